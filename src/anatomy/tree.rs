@@ -1,0 +1,310 @@
+//! The segment tree and its rest geometry (paper §3, figure 1).
+
+use crate::parts::load::Part;
+use crate::parts::{FaunaError, GeometryFile, Problem, Result, TreeFile, V3};
+use bevy::math::{Isometry3d, Mat3, Quat, Vec3};
+use bevy::reflect::Reflect;
+
+/// Index of a segment in its [`Tree`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, PartialOrd, Ord, Reflect)]
+pub struct SegmentId(pub u32);
+
+impl SegmentId {
+    /// The index into [`Tree::segments`].
+    pub fn index(self) -> usize {
+        self.0 as usize
+    }
+}
+
+/// One body segment (upper arm, hand, ...), with its own frame.
+///
+/// The frame's origin is the joint to the parent; its Z axis is the
+/// segment's longitudinal axis (§3.2).
+#[derive(Clone, Debug, PartialEq, Reflect)]
+pub struct Segment {
+    /// Unique name.
+    pub name: String,
+    /// The proximal segment; `None` for the root.
+    pub parent: Option<SegmentId>,
+    /// Distal segments.
+    pub children: Vec<SegmentId>,
+    /// The default transform of the segment frame to its parent's frame
+    /// (for the root, to the animal frame): the rest geometry (§3).
+    pub rest: Isometry3d,
+    /// The segment frame in the animal frame, at rest.
+    pub rest_world: Isometry3d,
+    /// Longitudinal (Z) extent of the bounding box of the neighbouring
+    /// joints and the tip: the default bone length (§3.2).
+    pub length: f32,
+    /// Z of the proximal end of that box, normally 0 (the joint).
+    pub start: f32,
+}
+
+/// The segment tree: segments stored parents before children, so one pass
+/// in order computes every frame.
+#[derive(Clone, Debug, Default, PartialEq, Reflect)]
+pub struct Tree {
+    segments: Vec<Segment>,
+}
+
+/// The state transform of every joint (§3): each segment's rotation about
+/// its joint from the rest orientation, in its rest frame. The root's entry
+/// turns the whole animal about the root joint.
+#[derive(Clone, Debug, Default, PartialEq, Reflect)]
+pub struct Pose {
+    /// One rotation per segment, by [`SegmentId`].
+    pub rotations: Vec<Quat>,
+}
+
+impl Pose {
+    /// The rest pose of `tree`: every joint at identity.
+    pub fn rest(tree: &Tree) -> Self {
+        Self {
+            rotations: vec![Quat::IDENTITY; tree.len()],
+        }
+    }
+
+    /// The rotation of one joint.
+    pub fn get(&self, id: SegmentId) -> Quat {
+        self.rotations
+            .get(id.index())
+            .copied()
+            .unwrap_or(Quat::IDENTITY)
+    }
+
+    /// Sets one joint's rotation (normalised; non-finite input is ignored).
+    pub fn set(&mut self, id: SegmentId, rotation: Quat) {
+        if let Some(r) = self.rotations.get_mut(id.index())
+            && rotation.is_finite()
+            && rotation.length_squared() > 1e-12
+        {
+            *r = rotation.normalize();
+        }
+    }
+}
+
+fn v3(v: V3) -> Vec3 {
+    Vec3::new(v.0, v.1, v.2)
+}
+
+impl Tree {
+    /// Builds the tree from the tree and geometry files, checking names,
+    /// the single root, cycles and every number.
+    pub fn build(tree: &Part<TreeFile>, geometry: &Part<GeometryFile>) -> Result<Tree> {
+        let entries = &tree.value.segments;
+        for (i, e) in entries.iter().enumerate() {
+            if entries[..i].iter().any(|o| o.name == e.name) {
+                return Err(tree.duplicate("segment", &e.name));
+            }
+        }
+        let index = |name: &str| entries.iter().position(|e| e.name == name);
+        let mut parent = Vec::with_capacity(entries.len());
+        let mut root: Option<usize> = None;
+        for e in entries {
+            match &e.parent {
+                Some(p) => match index(p) {
+                    Some(i) => parent.push(Some(i)),
+                    None => {
+                        return Err(tree.invalid(p, Problem::UnknownSegment(p.clone())));
+                    }
+                },
+                None => {
+                    if let Some(first) = root {
+                        let first = entries[first].name.as_str();
+                        return Err(tree.invalid(
+                            &e.name,
+                            Problem::SecondRoot {
+                                first: first.to_string(),
+                                second: e.name.clone(),
+                            },
+                        ));
+                    }
+                    root = Some(parent.len());
+                    parent.push(None);
+                }
+            }
+        }
+        let Some(root) = root else {
+            return Err(match entries.first() {
+                Some(e) => {
+                    // Every segment has a parent, so following parents loops.
+                    tree.invalid(&e.name, Problem::Cycle(e.name.clone()))
+                }
+                None => FaunaError::Invalid {
+                    location: crate::parts::SourceLocation::file(&tree.path),
+                    problem: Problem::NoRoot,
+                },
+            });
+        };
+        // Order parents before children (breadth first from the root, in
+        // file order); anything not reached is on a cycle.
+        let mut order = vec![root];
+        let mut k = 0;
+        while k < order.len() {
+            let p = order[k];
+            order.extend((0..entries.len()).filter(|&c| parent[c] == Some(p)));
+            k += 1;
+        }
+        if order.len() < entries.len() {
+            let lost = (0..entries.len()).find(|i| !order.contains(i)).unwrap_or(0);
+            let name = &entries[lost].name;
+            return Err(tree.invalid(name, Problem::Cycle(name.clone())));
+        }
+        // Geometry: every segment has one entry, every entry names a segment.
+        for (name, _) in geometry.value.segments.iter() {
+            if index(name).is_none() {
+                return Err(geometry.invalid(name, Problem::UnknownSegment(name.to_string())));
+            }
+        }
+        let mut joint = vec![Vec3::ZERO; entries.len()];
+        let mut tip = vec![None; entries.len()];
+        let mut up = vec![None; entries.len()];
+        for (i, e) in entries.iter().enumerate() {
+            let Some(g) = geometry.value.segments.get(&e.name) else {
+                return Err(tree.invalid(&e.name, Problem::MissingGeometry(e.name.clone())));
+            };
+            let check = |what: &str, v: V3| -> Result<Vec3> {
+                let v = v3(v);
+                if !v.is_finite() {
+                    let bad = [v.x, v.y, v.z].into_iter().find(|c| !c.is_finite());
+                    return Err(geometry.invalid(
+                        &e.name,
+                        Problem::NotFinite {
+                            what: format!("segment \"{}\" {what}", e.name),
+                            value: bad.unwrap_or(f32::NAN),
+                        },
+                    ));
+                }
+                Ok(v)
+            };
+            joint[i] = check("joint", g.joint)?;
+            tip[i] = g.tip.map(|t| check("tip", t)).transpose()?;
+            up[i] = g.up.map(|t| check("up", t)).transpose()?;
+        }
+        // Rest frames, parents first.
+        let mut new_index = vec![0u32; entries.len()];
+        for (n, &old) in order.iter().enumerate() {
+            new_index[old] = n as u32;
+        }
+        let mut segments: Vec<Segment> = Vec::with_capacity(entries.len());
+        for &old in &order {
+            let children: Vec<usize> = (0..entries.len())
+                .filter(|&c| parent[c] == Some(old))
+                .collect();
+            let parent_frame = parent[old].map(|p| segments[new_index[p] as usize].rest_world);
+            let target = tip[old].or_else(|| {
+                (!children.is_empty()).then(|| {
+                    children.iter().map(|&c| joint[c]).sum::<Vec3>() / children.len() as f32
+                })
+            });
+            let parent_z = parent_frame.map_or(Vec3::Z, |f| f.rotation * Vec3::Z);
+            let parent_y = parent_frame.map_or(Vec3::Y, |f| f.rotation * Vec3::Y);
+            let z = target
+                .map(|t| t - joint[old])
+                .filter(|d| d.length() > 1e-6)
+                .map_or(parent_z, Vec3::normalize);
+            let y = [up[old].unwrap_or(Vec3::Y), parent_y, Vec3::Z, Vec3::X]
+                .into_iter()
+                .map(|u| u - z * u.dot(z))
+                .find(|u| u.length() > 1e-3)
+                .unwrap_or(Vec3::X)
+                .normalize();
+            let x = y.cross(z);
+            let rotation = Quat::from_mat3(&Mat3::from_cols(x, y, z)).normalize();
+            let rest_world = Isometry3d::new(joint[old], rotation);
+            let rest = parent_frame.map_or(rest_world, |p| p.inverse() * rest_world);
+            // Neighbouring joints (and the tip) along the longitudinal axis.
+            let zs = std::iter::once(0.0)
+                .chain(
+                    children
+                        .iter()
+                        .map(|&c| rest_world.inverse_transform_point(joint[c]).z),
+                )
+                .chain(tip[old].map(|t| rest_world.inverse_transform_point(t).z));
+            let (lo, hi) = zs.fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), z| {
+                (lo.min(z), hi.max(z))
+            });
+            segments.push(Segment {
+                name: entries[old].name.clone(),
+                parent: parent[old].map(|p| SegmentId(new_index[p])),
+                children: children.iter().map(|&c| SegmentId(new_index[c])).collect(),
+                rest,
+                rest_world,
+                length: hi - lo,
+                start: lo,
+            });
+        }
+        Ok(Tree { segments })
+    }
+
+    /// Number of segments.
+    pub fn len(&self) -> usize {
+        self.segments.len()
+    }
+
+    /// Whether the tree has no segment (never true for a built tree).
+    pub fn is_empty(&self) -> bool {
+        self.segments.is_empty()
+    }
+
+    /// All segments, parents before children.
+    pub fn segments(&self) -> &[Segment] {
+        &self.segments
+    }
+
+    /// One segment.
+    pub fn get(&self, id: SegmentId) -> &Segment {
+        &self.segments[id.index()]
+    }
+
+    /// The segment called `name`.
+    pub fn find(&self, name: &str) -> Option<SegmentId> {
+        self.segments
+            .iter()
+            .position(|s| s.name == name)
+            .map(|i| SegmentId(i as u32))
+    }
+
+    /// The root segment.
+    pub fn root(&self) -> SegmentId {
+        SegmentId(0)
+    }
+
+    /// Every joint, named by its distal segment: all segments but the root.
+    pub fn joints(&self) -> impl Iterator<Item = SegmentId> + '_ {
+        (1..self.segments.len()).map(|i| SegmentId(i as u32))
+    }
+
+    /// Whether `ancestor` is a proper ancestor of `id` (proximal to it).
+    pub fn is_ancestor(&self, ancestor: SegmentId, id: SegmentId) -> bool {
+        let mut at = self.get(id).parent;
+        while let Some(p) = at {
+            if p == ancestor {
+                return true;
+            }
+            at = self.get(p).parent;
+        }
+        false
+    }
+
+    /// The frame of `id` in its parent's frame for a joint state: rest
+    /// transform × state transform (§3).
+    pub fn local_frame(&self, id: SegmentId, rotation: Quat) -> Isometry3d {
+        let s = self.get(id);
+        Isometry3d::new(s.rest.translation, s.rest.rotation * rotation)
+    }
+
+    /// Every segment's frame in the animal frame for `pose`, into `out`
+    /// (resized; no allocation once it has the capacity).
+    pub fn frames(&self, pose: &Pose, out: &mut Vec<Isometry3d>) {
+        out.clear();
+        for (i, s) in self.segments.iter().enumerate() {
+            let local = self.local_frame(SegmentId(i as u32), pose.get(SegmentId(i as u32)));
+            let frame = match s.parent {
+                Some(p) => out[p.index()] * local,
+                None => local,
+            };
+            out.push(frame);
+        }
+    }
+}

@@ -1,0 +1,178 @@
+//! `fauna`: inspect, bake and animate bevy_fauna animals from the command
+//! line. Build with `--features cli`.
+
+use bevy_fauna::anatomy::{Anatomy, sweep_muscles};
+use bevy_fauna::parts::load::AnimalParts;
+use bevy_fauna::parts::{save::write_atomic, to_ron};
+use serde_json::json;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+const USAGE: &str = "\
+usage: fauna <command> ...
+
+commands:
+  inspect <spec.animal.ron> [--json]
+      counts, checks and the muscle sweep; --json prints one JSON object
+  explicit <spec.animal.ron> [--out DIR]
+      writes the bones and muscles files with every default baked in as an
+      explicit entry (into DIR, default: over the files the spec names)
+";
+
+fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    match run(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(message) => {
+            eprintln!("fauna: {message}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Splits arguments into positionals and `--flag [value]` options.
+struct Args<'a> {
+    positional: Vec<&'a str>,
+    flags: Vec<(&'a str, Option<&'a str>)>,
+}
+
+impl<'a> Args<'a> {
+    fn parse(args: &'a [String], with_value: &[&str], known: &[&str]) -> Result<Self, String> {
+        let mut out = Args {
+            positional: Vec::new(),
+            flags: Vec::new(),
+        };
+        let mut it = args.iter();
+        while let Some(a) = it.next() {
+            if let Some(flag) = a.strip_prefix("--") {
+                if with_value.contains(&flag) {
+                    let v = it
+                        .next()
+                        .ok_or_else(|| format!("--{flag} needs a value\n\n{USAGE}"))?;
+                    out.flags.push((flag, Some(v)));
+                } else if known.contains(&flag) {
+                    out.flags.push((flag, None));
+                } else {
+                    return Err(format!("unknown option --{flag}\n\n{USAGE}"));
+                }
+            } else {
+                out.positional.push(a);
+            }
+        }
+        Ok(out)
+    }
+
+    fn has(&self, flag: &str) -> bool {
+        self.flags.iter().any(|(f, _)| *f == flag)
+    }
+
+    fn value(&self, flag: &str) -> Option<&'a str> {
+        self.flags
+            .iter()
+            .find(|(f, _)| *f == flag)
+            .and_then(|(_, v)| *v)
+    }
+
+    fn spec(&self) -> Result<&'a str, String> {
+        match self.positional.as_slice() {
+            [spec] => Ok(spec),
+            _ => Err(format!("expected one spec file\n\n{USAGE}")),
+        }
+    }
+}
+
+fn run(args: &[String]) -> Result<(), String> {
+    let Some((command, rest)) = args.split_first() else {
+        return Err(USAGE.to_string());
+    };
+    match command.as_str() {
+        "inspect" => inspect(&Args::parse(rest, &[], &["json"])?),
+        "explicit" => explicit(&Args::parse(rest, &["out"], &[])?),
+        "help" | "--help" | "-h" => {
+            print!("{USAGE}");
+            Ok(())
+        }
+        other => Err(format!("unknown command {other:?}\n\n{USAGE}")),
+    }
+}
+
+fn load(spec: &str) -> Result<(AnimalParts, Anatomy), String> {
+    let parts = AnimalParts::load(spec).map_err(|e| e.to_string())?;
+    let anatomy = Anatomy::build(&parts).map_err(|e| e.to_string())?;
+    Ok((parts, anatomy))
+}
+
+fn inspect(args: &Args) -> Result<(), String> {
+    let spec = args.spec()?;
+    let (_, a) = load(spec)?;
+    let (drift, span) = sweep_muscles(&a);
+    let default_bones = a.bones.iter().filter(|b| b.is_default).count();
+    let default_muscles = a.muscles.iter().filter(|m| m.is_default).count();
+    if args.has("json") {
+        let out = json!({
+            "name": a.name,
+            "segments": a.tree.len(),
+            "joints": a.tree.joints().count(),
+            "bones": a.bones.len(),
+            "muscles": a.muscles.len(),
+            "stuffings": a.stuffings.len(),
+            "ellipsoids": a.ellipsoid_count(),
+            "default_bones": default_bones,
+            "default_muscles": default_muscles,
+            "muscle_volume_drift": drift,
+            "muscle_span_error": span,
+        });
+        println!("{out}");
+    } else {
+        println!("{} ({spec})", a.name);
+        println!(
+            "  segments    {:>5}  ({} joints)",
+            a.tree.len(),
+            a.tree.joints().count()
+        );
+        println!(
+            "  bones       {:>5}  ({default_bones} default)",
+            a.bones.len()
+        );
+        println!(
+            "  muscles     {:>5}  ({default_muscles} default)",
+            a.muscles.len()
+        );
+        println!("  stuffings   {:>5}", a.stuffings.len());
+        println!("  ellipsoids  {:>5}", a.ellipsoid_count());
+        let ok = |x: f32| if x < 1e-5 { "ok" } else { "TOO LARGE" };
+        println!("  muscle sweep, every joint through ±90° about each axis:");
+        println!("    volume drift {drift:.2e} ({})", ok(drift));
+        println!("    span error   {span:.2e} ({})", ok(span));
+    }
+    Ok(())
+}
+
+fn explicit(args: &Args) -> Result<(), String> {
+    let spec = args.spec()?;
+    let (parts, a) = load(spec)?;
+    let target = |named: Option<&str>, suffix: &str| -> PathBuf {
+        match args.value("out") {
+            Some(dir) => Path::new(dir).join(format!("{}.{suffix}.ron", a.name)),
+            None => PathBuf::from(named.map_or_else(
+                || bevy_fauna::parts::load::resolve(spec, &format!("{}.{suffix}.ron", a.name)),
+                |p| p.to_string(),
+            )),
+        }
+    };
+    let files = [
+        (
+            target(parts.bones.as_ref().map(|p| p.path.as_str()), "bones"),
+            to_ron(&a.bones_file()),
+        ),
+        (
+            target(parts.muscles.as_ref().map(|p| p.path.as_str()), "muscles"),
+            to_ron(&a.muscles_file()),
+        ),
+    ];
+    for (path, text) in files {
+        write_atomic(&path, text.as_bytes()).map_err(|e| format!("{}: {e}", path.display()))?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}

@@ -1,0 +1,195 @@
+//! Errors for part files: every one names the file, the line and column
+//! where there is one, and what is wrong.
+
+use std::fmt;
+
+/// Where in which file a problem is.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct SourceLocation {
+    /// The file, as the user named it (relative to the spec file's folder
+    /// joined to the spec file's path).
+    pub path: String,
+    /// 1-based line and column, where the problem has one.
+    pub position: Option<(usize, usize)>,
+}
+
+impl SourceLocation {
+    /// A location with no line: the file as a whole.
+    pub fn file(path: impl Into<String>) -> Self {
+        Self {
+            path: path.into(),
+            position: None,
+        }
+    }
+
+    /// The location of the first occurrence of `needle` in `text`, or of the
+    /// file as a whole when it does not occur.
+    pub fn find(path: impl Into<String>, text: &str, needle: &str) -> Self {
+        Self {
+            path: path.into(),
+            position: find_position(text, needle),
+        }
+    }
+}
+
+impl fmt::Display for SourceLocation {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.position {
+            Some((line, col)) => write!(f, "{}:{}:{}", self.path, line, col),
+            None => write!(f, "{}", self.path),
+        }
+    }
+}
+
+/// 1-based line and column of the first occurrence of `needle` in `text`.
+pub fn find_position(text: &str, needle: &str) -> Option<(usize, usize)> {
+    find_nth_position(text, needle, 0)
+}
+
+/// 1-based line and column of occurrence `n` (0-based) of `needle` in `text`.
+pub fn find_nth_position(text: &str, needle: &str, n: usize) -> Option<(usize, usize)> {
+    if needle.is_empty() {
+        return None;
+    }
+    let (at, _) = text.match_indices(needle).nth(n)?;
+    let before = &text[..at];
+    let line = before.matches('\n').count() + 1;
+    let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    Some((line, col))
+}
+
+/// Anything that can go wrong reading an animal's part files.
+#[derive(Debug, thiserror::Error)]
+pub enum FaunaError {
+    /// The file could not be read.
+    #[error("{path}: cannot read: {message}")]
+    Io {
+        /// The file.
+        path: String,
+        /// What the operating system or asset source said.
+        message: String,
+    },
+    /// The file is not valid RON or does not have the expected shape.
+    #[error("{path}:{}:{}: {}", .error.span.start.line, .error.span.start.col, .error.code)]
+    Syntax {
+        /// The file.
+        path: String,
+        /// RON's error, with its position.
+        #[source]
+        error: Box<ron::error::SpannedError>,
+    },
+    /// The file parsed but its content is wrong (an unknown name, a cycle, a
+    /// bad number...).
+    #[error("{location}: {problem}")]
+    Invalid {
+        /// Where.
+        location: SourceLocation,
+        /// What.
+        problem: Problem,
+    },
+}
+
+impl FaunaError {
+    /// The file the error is about.
+    pub fn path(&self) -> &str {
+        match self {
+            FaunaError::Io { path, .. } | FaunaError::Syntax { path, .. } => path,
+            FaunaError::Invalid { location, .. } => &location.path,
+        }
+    }
+
+    /// 1-based line and column, where known.
+    pub fn position(&self) -> Option<(usize, usize)> {
+        match self {
+            FaunaError::Io { .. } => None,
+            FaunaError::Syntax { error, .. } => Some((error.span.start.line, error.span.start.col)),
+            FaunaError::Invalid { location, .. } => location.position,
+        }
+    }
+
+    /// The semantic problem, for `Invalid` errors.
+    pub fn problem(&self) -> Option<&Problem> {
+        match self {
+            FaunaError::Invalid { problem, .. } => Some(problem),
+            _ => None,
+        }
+    }
+}
+
+/// What is wrong in a part file that parsed.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum Problem {
+    /// A segment name that the tree file does not define.
+    #[error("unknown segment \"{0}\"")]
+    UnknownSegment(String),
+    /// A joint name that is not a non-root segment of the tree.
+    #[error("unknown joint \"{0}\" (a joint is named by its distal segment; the root has none)")]
+    UnknownJoint(String),
+    /// Two entries of one kind with the same name.
+    #[error("{kind} \"{name}\" is defined twice")]
+    Duplicate {
+        /// "segment", "bone", ...
+        kind: &'static str,
+        /// The repeated name.
+        name: String,
+    },
+    /// Following parents from this segment comes back to it.
+    #[error("the tree has a cycle through segment \"{0}\"")]
+    Cycle(String),
+    /// More than one segment has no parent.
+    #[error("the tree has a second root \"{second}\" (the first is \"{first}\"); give it a parent")]
+    SecondRoot {
+        /// The first parentless segment.
+        first: String,
+        /// Another parentless segment.
+        second: String,
+    },
+    /// No segment, or no parentless segment.
+    #[error("the tree has no root segment")]
+    NoRoot,
+    /// A muscle must cross at least one joint, from proximal to distal.
+    #[error(
+        "muscle \"{muscle}\": insertion segment \"{insertion}\" is not distal to origin segment \"{origin}\""
+    )]
+    NotDistal {
+        /// The muscle.
+        muscle: String,
+        /// Its origin segment.
+        origin: String,
+        /// Its insertion segment.
+        insertion: String,
+    },
+    /// A number that must be positive and finite is not.
+    #[error("{what} must be positive and finite, got {value}")]
+    NotPositive {
+        /// Which number, e.g. `bone "femur" ellipsoid 2 axes`.
+        what: String,
+        /// The value given.
+        value: f32,
+    },
+    /// A coordinate or angle that must be finite is not.
+    #[error("{what} must be finite, got {value}")]
+    NotFinite {
+        /// Which number.
+        what: String,
+        /// The value given.
+        value: f32,
+    },
+    /// A segment of the tree has no entry in the geometry file.
+    #[error("segment \"{0}\" has no entry in the geometry file")]
+    MissingGeometry(String),
+    /// A default bone or muscle needs a segment length, and it is zero.
+    #[error(
+        "segment \"{0}\" has zero length (no child joints and no `tip`): give it a `tip` in the geometry file"
+    )]
+    ZeroLength(String),
+    /// A muscle's origin and insertion coincide in the rest pose.
+    #[error("muscle \"{0}\": origin and insertion coincide in the rest pose")]
+    ZeroLengthMuscle(String),
+    /// Any other rule a value breaks.
+    #[error("{0}")]
+    Other(String),
+}
+
+/// Shorthand for the `Result` of part-file operations.
+pub type Result<T, E = FaunaError> = std::result::Result<T, E>;

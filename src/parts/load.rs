@@ -1,0 +1,155 @@
+//! Reading an animal's part files from disk (the CLI and tests) or from any
+//! other source of bytes (the Bevy asset loader).
+
+use super::{
+    BonesFile, FaunaError, GeometryFile, MusclesFile, Problem, Result, SourceLocation, SpecFile,
+    StuffingFile, TreeFile, parse,
+};
+use serde::Deserialize;
+use std::path::{Component, Path, PathBuf};
+
+/// One part file as read: its path (named in errors), its text (to find the
+/// line of a name it uses) and its parsed value.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Part<T> {
+    /// The file's path, as errors name it.
+    pub path: String,
+    /// The file's text.
+    pub text: String,
+    /// The parsed content.
+    pub value: T,
+}
+
+impl<T: for<'de> Deserialize<'de>> Part<T> {
+    /// Parses `text`, read from `path`.
+    pub fn parse(path: impl Into<String>, text: impl Into<String>) -> Result<Self> {
+        let (path, text) = (path.into(), text.into());
+        let value = parse(&path, &text)?;
+        Ok(Self { path, text, value })
+    }
+}
+
+impl<T> Part<T> {
+    /// The location of the first use of the quoted name `name` in the file.
+    pub fn locate(&self, name: &str) -> SourceLocation {
+        SourceLocation::find(&self.path, &self.text, &format!("\"{name}\""))
+    }
+
+    /// A [`Problem::Duplicate`] at the second use of `name`.
+    pub fn duplicate(&self, kind: &'static str, name: &str) -> FaunaError {
+        let needle = format!("\"{name}\"");
+        let position = super::find_nth_position(&self.text, &needle, 1)
+            .or_else(|| super::find_position(&self.text, &needle));
+        FaunaError::Invalid {
+            location: SourceLocation {
+                path: self.path.clone(),
+                position,
+            },
+            problem: Problem::Duplicate {
+                kind,
+                name: name.to_string(),
+            },
+        }
+    }
+
+    /// An [`FaunaError::Invalid`] at the first use of `name`.
+    pub fn invalid(&self, name: &str, problem: Problem) -> FaunaError {
+        FaunaError::Invalid {
+            location: self.locate(name),
+            problem,
+        }
+    }
+}
+
+/// All part files of one animal, parsed but not yet checked against each
+/// other (that is [`crate::anatomy::Anatomy::build`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct AnimalParts {
+    /// The spec file.
+    pub spec: Part<SpecFile>,
+    /// The segment tree.
+    pub tree: Part<TreeFile>,
+    /// Rest joint geometry.
+    pub geometry: Part<GeometryFile>,
+    /// Bones, if the spec names a bones file.
+    pub bones: Option<Part<BonesFile>>,
+    /// Muscles, if the spec names a muscles file.
+    pub muscles: Option<Part<MusclesFile>>,
+    /// Stuffing, if the spec names a stuffing file.
+    pub stuffing: Option<Part<StuffingFile>>,
+}
+
+impl AnimalParts {
+    /// Reads a spec file and the part files it names from disk.
+    pub fn load(spec_path: impl AsRef<Path>) -> Result<Self> {
+        let spec_path = spec_path.as_ref().to_string_lossy().into_owned();
+        Self::read_with(&spec_path, |p| {
+            std::fs::read_to_string(p).map_err(|e| e.to_string())
+        })
+    }
+
+    /// Reads a spec file and its part files with `read`, which maps a path to
+    /// the file's text or an error message.
+    pub fn read_with(
+        spec_path: &str,
+        mut read: impl FnMut(&str) -> std::result::Result<String, String>,
+    ) -> Result<Self> {
+        let mut get = |path: &str| {
+            read(path).map_err(|message| FaunaError::Io {
+                path: path.to_string(),
+                message,
+            })
+        };
+        let spec: Part<SpecFile> = Part::parse(spec_path, get(spec_path)?)?;
+        let mut part = |rel: &str| -> Result<(String, String)> {
+            let path = resolve(spec_path, rel);
+            let text = get(&path)?;
+            Ok((path, text))
+        };
+        let (p, t) = part(&spec.value.tree)?;
+        let tree = Part::parse(p, t)?;
+        let (p, t) = part(&spec.value.geometry)?;
+        let geometry = Part::parse(p, t)?;
+        let mut optional = |rel: &Option<String>| -> Result<Option<(String, String)>> {
+            rel.as_deref().map(&mut part).transpose()
+        };
+        let bones = optional(&spec.value.bones)?
+            .map(|(p, t)| Part::parse(p, t))
+            .transpose()?;
+        let muscles = optional(&spec.value.muscles)?
+            .map(|(p, t)| Part::parse(p, t))
+            .transpose()?;
+        let stuffing = optional(&spec.value.stuffing)?
+            .map(|(p, t)| Part::parse(p, t))
+            .transpose()?;
+        Ok(Self {
+            spec,
+            tree,
+            geometry,
+            bones,
+            muscles,
+            stuffing,
+        })
+    }
+}
+
+/// The path of `relative` (as written in the spec file at `spec_path`),
+/// joined to the spec file's folder with `.` and `..` folded away.
+pub fn resolve(spec_path: &str, relative: &str) -> String {
+    let base = Path::new(spec_path).parent().unwrap_or(Path::new(""));
+    let mut out = PathBuf::new();
+    for c in base.join(relative).components() {
+        match c {
+            Component::CurDir => {}
+            Component::ParentDir => {
+                if matches!(out.components().next_back(), Some(Component::Normal(_))) {
+                    out.pop();
+                } else {
+                    out.push("..");
+                }
+            }
+            other => out.push(other.as_os_str()),
+        }
+    }
+    out.to_string_lossy().replace('\\', "/")
+}

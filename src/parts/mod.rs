@@ -1,0 +1,397 @@
+//! The RON part files an animal is made of (paper §3: "Tree, geometry, bones,
+//! muscles, stuffing, and skin are all stored in separate files").
+//!
+//! These are the *serialized* forms, written for people who edit them by
+//! hand: everything is referred to by name, lengths are in metres, angles in
+//! degrees, and the animal's frame has +Y up. A spec file
+//! (`<name>.animal.ron`) names the other files by paths relative to itself,
+//! so two animals can share a part file.
+//!
+//! [`load`] reads them from disk; the Bevy asset loader reads the same forms
+//! through its load context. [`crate::anatomy::Anatomy::build`] turns them into
+//! the model.
+
+mod error;
+pub mod load;
+pub mod save;
+
+pub use error::{FaunaError, Problem, Result, SourceLocation, find_nth_position, find_position};
+
+use serde::de::{MapAccess, Visitor};
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
+use std::fmt;
+use std::marker::PhantomData;
+
+/// A point or vector `(x, y, z)` in metres, or Euler angles in degrees.
+pub type V3 = (f32, f32, f32);
+
+/// The spec file `<name>.animal.ron`: the animal's name and its part files,
+/// by paths relative to the spec file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SpecFile {
+    /// Display name of the animal.
+    pub name: String,
+    /// The segment tree ([`TreeFile`]).
+    pub tree: String,
+    /// Rest joint locations ([`GeometryFile`]).
+    pub geometry: String,
+    /// Bones ([`BonesFile`]); none when absent.
+    #[serde(default)]
+    pub bones: Option<String>,
+    /// Muscles ([`MusclesFile`]); none when absent.
+    #[serde(default)]
+    pub muscles: Option<String>,
+    /// Stuffing ([`StuffingFile`]); none when absent.
+    #[serde(default)]
+    pub stuffing: Option<String>,
+    /// Skin parameters and baked result; no skin when absent.
+    #[serde(default)]
+    pub skin: Option<String>,
+}
+
+/// The tree file: named segments and their parents. Exactly one segment (the
+/// root) has no parent.
+///
+/// ```ron
+/// (segments: [
+///     (name: "body"),
+///     (name: "l_upper_arm", parent: "body"),
+/// ])
+/// ```
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TreeFile {
+    /// Segments, in any order.
+    pub segments: Vec<TreeEntry>,
+}
+
+/// One segment of the tree file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TreeEntry {
+    /// Unique segment name.
+    pub name: String,
+    /// The proximal (parent) segment; absent for the root.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub parent: Option<String>,
+}
+
+/// The geometry file: where each segment's joint is in the rest pose.
+///
+/// ```ron
+/// (segments: {
+///     "body": (joint: (0.0, 1.0, 0.0), tip: (0.0, 1.6, 0.0)),
+///     "l_upper_arm": (joint: (0.2, 1.5, 0.0)),
+/// })
+/// ```
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GeometryFile {
+    /// Per segment (by name) its rest joint geometry.
+    pub segments: NamedMap<JointGeometry>,
+}
+
+/// Rest geometry of one segment, in the animal's frame (metres, +Y up).
+///
+/// The segment frame has its origin at `joint` and its Z axis (the
+/// longitudinal axis, §3.2) towards `tip`, which defaults to the mean of the
+/// child segments' joints. Its Y axis is `up` made perpendicular to Z.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JointGeometry {
+    /// The joint to the parent (for the root: the segment origin).
+    pub joint: V3,
+    /// The distal end of the segment; needed for leaf segments, whose length
+    /// is otherwise zero.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tip: Option<V3>,
+    /// Which way the segment's Y axis points; default the animal's +Y.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub up: Option<V3>,
+}
+
+/// Which segments (or joints) get default components.
+///
+/// A joint is named by its distal segment (the joint "l_lower_arm" is the
+/// elbow between "l_upper_arm" and "l_lower_arm").
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub enum Defaults {
+    /// No defaults: only the explicit entries.
+    #[default]
+    None,
+    /// Every segment (bones) or every joint (muscles).
+    All,
+    /// Every one except these.
+    AllExcept(Vec<String>),
+    /// Only these.
+    Only(Vec<String>),
+}
+
+impl Defaults {
+    /// The names this selection refers to explicitly.
+    pub fn names(&self) -> &[String] {
+        match self {
+            Defaults::AllExcept(v) | Defaults::Only(v) => v,
+            _ => &[],
+        }
+    }
+
+    /// Whether `name` is selected.
+    pub fn selects(&self, name: &str) -> bool {
+        match self {
+            Defaults::None => false,
+            Defaults::All => true,
+            Defaults::AllExcept(v) => !v.iter().any(|n| n == name),
+            Defaults::Only(v) => v.iter().any(|n| n == name),
+        }
+    }
+}
+
+/// An ellipsoid as written in a part file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EllipsoidEntry {
+    /// Centre in the owner's frame (metres).
+    pub center: V3,
+    /// Semi-axes `(a, b, c)` (metres, positive).
+    pub axes: V3,
+    /// Rotation in the owner's frame: Euler angles in degrees, applied X,
+    /// then Y, then Z (intrinsic).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub rotate: V3,
+}
+
+/// The bones file.
+///
+/// ```ron
+/// (
+///     defaults: AllExcept(["pelvis"]),
+///     bones: [(name: "pelvis", segment: "pelvis", ellipsoids: [...])],
+/// )
+/// ```
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BonesFile {
+    /// Segments that get a default bone (named like the segment).
+    #[serde(default)]
+    pub defaults: Defaults,
+    /// Explicit bones, e.g. the non-standard pelvis, scapulae and ribs.
+    #[serde(default)]
+    pub bones: Vec<BoneEntry>,
+}
+
+/// An explicit bone: a bone frame in its segment and three ellipsoids in
+/// that frame (§3.2).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoneEntry {
+    /// Unique bone name.
+    pub name: String,
+    /// The segment it belongs to.
+    pub segment: String,
+    /// Origin of the bone frame (its proximal end) in the segment frame.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub at: V3,
+    /// Rotation of the bone frame in the segment frame (degrees, XYZ).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub rotate: V3,
+    /// The three ellipsoids, in the bone frame.
+    pub ellipsoids: [EllipsoidEntry; 3],
+}
+
+/// The muscles file.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MusclesFile {
+    /// Joints (named by their distal segment) that get the four default
+    /// muscles (abductor, adductor, flexor, extensor; §3.3).
+    #[serde(default)]
+    pub defaults: Defaults,
+    /// Explicit muscles.
+    #[serde(default)]
+    pub muscles: Vec<MuscleEntry>,
+}
+
+/// Where a muscle attaches: a point in a segment's frame.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Attachment {
+    /// The segment.
+    pub segment: String,
+    /// The point, in the segment frame (metres).
+    pub point: V3,
+}
+
+/// An explicit muscle (§3.3): tendon–body–tendon from an origin on a
+/// proximal segment to an insertion on a distal one.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MuscleEntry {
+    /// Unique muscle name.
+    pub name: String,
+    /// Origin, on the proximal segment.
+    pub origin: Attachment,
+    /// Insertion, on a segment distal to the origin's.
+    pub insertion: Attachment,
+    /// Shape of the three ellipsoids; the paper's defaults when absent.
+    #[serde(default, skip_serializing_if = "MuscleShape::is_default")]
+    pub shape: MuscleShape,
+}
+
+/// Shape parameters of a muscle's three ellipsoids.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MuscleShape {
+    /// Fractions of the origin–insertion distance taken by the proximal
+    /// tendon, the body and the distal tendon; they sum to 1. Default
+    /// `(0.2, 0.6, 0.2)`.
+    pub proportions: V3,
+    /// Width (diameter) of each ellipsoid as a fraction of its length.
+    /// Default 0.4.
+    pub width: f32,
+    /// The `a/b` ratio of each ellipsoid's cross-section. Default 1 (round).
+    pub ratio: f32,
+}
+
+impl Default for MuscleShape {
+    fn default() -> Self {
+        Self {
+            proportions: (0.2, 0.6, 0.2),
+            width: 0.4,
+            ratio: 1.0,
+        }
+    }
+}
+
+impl MuscleShape {
+    fn is_default(&self) -> bool {
+        *self == Self::default()
+    }
+}
+
+/// The stuffing file: soft tissue, ears, eyes, noses... (§3.2).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StuffingFile {
+    /// The stuffings.
+    #[serde(default)]
+    pub stuffings: Vec<StuffingEntry>,
+}
+
+/// One stuffing: a single ellipsoid in its segment frame.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StuffingEntry {
+    /// Unique stuffing name.
+    pub name: String,
+    /// The segment it belongs to.
+    pub segment: String,
+    /// Centre in the segment frame (metres).
+    pub center: V3,
+    /// Semi-axes `(a, b, c)` (metres, positive).
+    pub axes: V3,
+    /// Rotation in the segment frame (degrees, XYZ).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub rotate: V3,
+}
+
+impl StuffingEntry {
+    /// The stuffing's ellipsoid as an [`EllipsoidEntry`].
+    pub fn ellipsoid(&self) -> EllipsoidEntry {
+        EllipsoidEntry {
+            center: self.center,
+            axes: self.axes,
+            rotate: self.rotate,
+        }
+    }
+}
+
+fn is_zero(v: &V3) -> bool {
+    *v == (0.0, 0.0, 0.0)
+}
+
+/// A map from names to values that keeps the file's order and rejects a
+/// name given twice (with the position of the second).
+#[derive(Clone, Debug, PartialEq)]
+pub struct NamedMap<T>(pub Vec<(String, T)>);
+
+impl<T> Default for NamedMap<T> {
+    fn default() -> Self {
+        Self(Vec::new())
+    }
+}
+
+impl<T> NamedMap<T> {
+    /// The value for `name`.
+    pub fn get(&self, name: &str) -> Option<&T> {
+        self.0.iter().find(|(n, _)| n == name).map(|(_, v)| v)
+    }
+
+    /// Entries in file order.
+    pub fn iter(&self) -> impl Iterator<Item = (&str, &T)> {
+        self.0.iter().map(|(n, v)| (n.as_str(), v))
+    }
+}
+
+impl<T: Serialize> Serialize for NamedMap<T> {
+    fn serialize<S: Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        s.collect_map(self.0.iter().map(|(k, v)| (k, v)))
+    }
+}
+
+impl<'de, T: Deserialize<'de>> Deserialize<'de> for NamedMap<T> {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        struct V<T>(PhantomData<T>);
+        impl<'de, T: Deserialize<'de>> Visitor<'de> for V<T> {
+            type Value = NamedMap<T>;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("a map from names to entries")
+            }
+            fn visit_map<A: MapAccess<'de>>(
+                self,
+                mut map: A,
+            ) -> std::result::Result<Self::Value, A::Error> {
+                let mut out: Vec<(String, T)> = Vec::new();
+                while let Some(k) = map.next_key::<String>()? {
+                    if out.iter().any(|(n, _)| *n == k) {
+                        return Err(serde::de::Error::custom(format!("\"{k}\" is given twice")));
+                    }
+                    let v = map.next_value()?;
+                    out.push((k, v));
+                }
+                Ok(NamedMap(out))
+            }
+        }
+        d.deserialize_map(V(PhantomData))
+    }
+}
+
+/// RON options used for every part file: `Some(..)` may be left out.
+pub fn ron_options() -> ron::Options {
+    ron::Options::default().with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME)
+}
+
+/// Parses one part file, mapping RON errors to [`FaunaError::Syntax`].
+pub fn parse<T: for<'de> Deserialize<'de>>(path: &str, text: &str) -> Result<T> {
+    ron_options()
+        .from_str(text)
+        .map_err(|error| FaunaError::Syntax {
+            path: path.to_string(),
+            error: Box::new(error),
+        })
+}
+
+/// Writes a part file as pretty RON, the way people read it.
+pub fn to_ron<T: Serialize>(value: &T) -> String {
+    let config = ron::ser::PrettyConfig::new()
+        .depth_limit(4)
+        .struct_names(false)
+        .indentor("    ".to_string());
+    ron_options()
+        .to_string_pretty(value, config)
+        .expect("part files contain only serializable data")
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,137 @@
+//! Writing part files without ever leaving a truncated one behind, and
+//! turning a built anatomy back into explicit part-file entries.
+
+use super::{
+    Attachment, BoneEntry, BonesFile, Defaults, EllipsoidEntry, MuscleEntry, MuscleShape,
+    MusclesFile, StuffingEntry, StuffingFile, V3,
+};
+use crate::anatomy::Anatomy;
+use crate::ellipsoid::Ellipsoid;
+use bevy::math::{EulerRot, Isometry3d, Quat, Vec3};
+use std::io::Write;
+use std::path::Path;
+
+/// Writes `contents` to `path` atomically: into a temporary file beside it,
+/// flushed to disk, then renamed over the target. A reader (or a crash)
+/// sees the old file or the new one, never a part. The previous version is
+/// kept as `<path>.bak`.
+pub fn write_atomic(path: &Path, contents: &[u8]) -> std::io::Result<()> {
+    let file_name = path
+        .file_name()
+        .ok_or_else(|| std::io::Error::other("no file name"))?
+        .to_string_lossy()
+        .into_owned();
+    let tmp = path.with_file_name(format!(".{file_name}.tmp"));
+    {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(contents)?;
+        f.sync_all()?;
+    }
+    if path.exists() {
+        let bak = path.with_file_name(format!("{file_name}.bak"));
+        std::fs::copy(path, bak)?;
+    }
+    std::fs::rename(&tmp, path).inspect_err(|_| {
+        let _ = std::fs::remove_file(&tmp);
+    })
+}
+
+fn v(v: impl Into<Vec3>) -> V3 {
+    let v = v.into();
+    // Rounded to 0.1 µm: keeps saved files readable, far below any use.
+    let r = |x: f32| (x as f64 * 1e7).round() as f32 / 1e7;
+    (r(v.x), r(v.y), r(v.z))
+}
+
+fn degrees(q: Quat) -> V3 {
+    let (x, y, z) = q.to_euler(EulerRot::XYZ);
+    let r = |a: f32| ((a.to_degrees() as f64) * 1e4).round() as f32 / 1e4;
+    (r(x), r(y), r(z))
+}
+
+fn entry(e: &Ellipsoid) -> EllipsoidEntry {
+    EllipsoidEntry {
+        center: v(e.frame.translation),
+        axes: v(e.axes),
+        rotate: degrees(e.frame.rotation),
+    }
+}
+
+fn frame_parts(f: &Isometry3d) -> (V3, V3) {
+    (v(f.translation), degrees(f.rotation))
+}
+
+impl Anatomy {
+    /// The bones as a bones file with every bone listed explicitly
+    /// (defaults baked in).
+    pub fn bones_file(&self) -> BonesFile {
+        BonesFile {
+            defaults: Defaults::None,
+            bones: self
+                .bones
+                .iter()
+                .map(|b| {
+                    let (at, rotate) = frame_parts(&b.frame);
+                    BoneEntry {
+                        name: b.name.clone(),
+                        segment: self.tree.get(b.segment).name.clone(),
+                        at,
+                        rotate,
+                        ellipsoids: b.ellipsoids.each_ref().map(entry),
+                    }
+                })
+                .collect(),
+        }
+    }
+
+    /// The muscles as a muscles file with every muscle listed explicitly.
+    pub fn muscles_file(&self) -> MusclesFile {
+        MusclesFile {
+            defaults: Defaults::None,
+            muscles: self
+                .muscles
+                .iter()
+                .map(|m| MuscleEntry {
+                    name: m.name.clone(),
+                    origin: Attachment {
+                        segment: self.tree.get(m.origin_segment).name.clone(),
+                        point: v(m.origin),
+                    },
+                    insertion: Attachment {
+                        segment: self.tree.get(m.insertion_segment).name.clone(),
+                        point: v(m.insertion),
+                    },
+                    shape: MuscleShape {
+                        proportions: (
+                            m.shape.proportions[0],
+                            m.shape.proportions[1],
+                            m.shape.proportions[2],
+                        ),
+                        width: m.shape.width,
+                        ratio: m.shape.ratio,
+                    },
+                })
+                .collect(),
+        }
+    }
+
+    /// The stuffing as a stuffing file.
+    pub fn stuffing_file(&self) -> StuffingFile {
+        StuffingFile {
+            stuffings: self
+                .stuffings
+                .iter()
+                .map(|s| {
+                    let e = entry(&s.ellipsoid);
+                    StuffingEntry {
+                        name: s.name.clone(),
+                        segment: self.tree.get(s.segment).name.clone(),
+                        center: e.center,
+                        axes: e.axes,
+                        rotate: e.rotate,
+                    }
+                })
+                .collect(),
+        }
+    }
+}

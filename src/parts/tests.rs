@@ -1,0 +1,327 @@
+use super::load::AnimalParts;
+use super::*;
+use crate::anatomy::Anatomy;
+use std::collections::HashMap;
+
+const SPEC: &str = r#"(name: "t", tree: "t.tree.ron", geometry: "t.geometry.ron",
+    bones: "t.bones.ron", muscles: "t.muscles.ron", stuffing: "t.stuffing.ron")"#;
+const TREE: &str = r#"(segments: [
+    (name: "a"),
+    (name: "b", parent: "a"),
+    (name: "c", parent: "b"),
+])"#;
+const GEOMETRY: &str = r#"(segments: {
+    "a": (joint: (0.0, 0.0, 0.0)),
+    "b": (joint: (0.0, 0.0, 1.0)),
+    "c": (joint: (0.0, 0.0, 2.0), tip: (0.0, 0.0, 3.0)),
+})"#;
+const BONES: &str = "(defaults: All)";
+const MUSCLES: &str = r#"(defaults: All, muscles: [
+    (name: "long", origin: (segment: "a", point: (0.1, 0.0, 0.2)),
+     insertion: (segment: "c", point: (0.1, 0.0, 0.3))),
+])"#;
+const STUFFING: &str =
+    r#"(stuffings: [(name: "s", segment: "c", center: (0.0, 0.0, 0.5), axes: (0.2, 0.2, 0.4))])"#;
+
+/// Builds the test animal from memory with one file replaced.
+fn build_with(file: &str, text: &str) -> Result<Anatomy> {
+    let mut files: HashMap<&str, &str> = HashMap::from([
+        ("dir/t.animal.ron", SPEC),
+        ("dir/t.tree.ron", TREE),
+        ("dir/t.geometry.ron", GEOMETRY),
+        ("dir/t.bones.ron", BONES),
+        ("dir/t.muscles.ron", MUSCLES),
+        ("dir/t.stuffing.ron", STUFFING),
+    ]);
+    if text.is_empty() {
+        files.remove(file);
+    } else {
+        files.insert(file, text);
+    }
+    let parts = AnimalParts::read_with("dir/t.animal.ron", |p| {
+        files
+            .get(p)
+            .map(|s| s.to_string())
+            .ok_or_else(|| "No such file or directory".to_string())
+    })?;
+    Anatomy::build(&parts)
+}
+
+/// Asserts the error names `file`, has a line if `line` is given, and says
+/// `what`.
+#[track_caller]
+fn assert_error(result: Result<Anatomy>, file: &str, line: Option<usize>, what: &str) {
+    let err = result.expect_err("must fail");
+    let msg = err.to_string();
+    assert_eq!(err.path(), file, "{msg}");
+    if let Some(line) = line {
+        assert_eq!(err.position().map(|p| p.0), Some(line), "{msg}");
+        assert!(msg.starts_with(&format!("{file}:{line}:")), "{msg}");
+    }
+    assert!(msg.contains(what), "{msg:?} should say {what:?}");
+}
+
+#[test]
+fn the_test_animal_builds() {
+    let a = build_with("", "").unwrap();
+    assert_eq!(a.tree.len(), 3);
+    assert_eq!(a.bones.len(), 3);
+    assert_eq!(a.muscles.len(), 9, "4 per joint and one across two joints");
+    assert_eq!(a.stuffings.len(), 1);
+}
+
+#[test]
+fn missing_file() {
+    assert_error(
+        build_with("dir/t.bones.ron", ""),
+        "dir/t.bones.ron",
+        None,
+        "cannot read",
+    );
+}
+
+#[test]
+fn ron_syntax_error() {
+    assert_error(
+        build_with(
+            "dir/t.tree.ron",
+            "(segments: [\n  (name: \"a\"\n  (name: \"b\")])",
+        ),
+        "dir/t.tree.ron",
+        Some(3),
+        "",
+    );
+    assert_error(
+        build_with("dir/t.bones.ron", "(defaults: Everything)"),
+        "dir/t.bones.ron",
+        Some(1),
+        "Everything",
+    );
+}
+
+#[test]
+fn unknown_segment() {
+    let stuffing = STUFFING.replace("segment: \"c\"", "segment: \"tail\"");
+    assert_error(
+        build_with("dir/t.stuffing.ron", &stuffing),
+        "dir/t.stuffing.ron",
+        Some(1),
+        "unknown segment \"tail\"",
+    );
+    let tree = TREE.replace("parent: \"b\"", "parent: \"bb\"");
+    assert_error(
+        build_with("dir/t.tree.ron", &tree),
+        "dir/t.tree.ron",
+        Some(4),
+        "\"bb\"",
+    );
+    let geometry = GEOMETRY.replace("\"c\":", "\"d\":");
+    assert_error(
+        build_with("dir/t.geometry.ron", &geometry),
+        "dir/t.geometry.ron",
+        Some(4),
+        "unknown segment \"d\"",
+    );
+    let bones = "(defaults: AllExcept([\"x\"]))";
+    assert_error(
+        build_with("dir/t.bones.ron", bones),
+        "dir/t.bones.ron",
+        Some(1),
+        "\"x\"",
+    );
+}
+
+#[test]
+fn unknown_joint() {
+    assert_error(
+        build_with("dir/t.muscles.ron", "(defaults: Only([\"a\"]))"),
+        "dir/t.muscles.ron",
+        Some(1),
+        "unknown joint \"a\"",
+    );
+}
+
+#[test]
+fn cycle_and_second_root() {
+    let tree = r#"(segments: [
+    (name: "a"),
+    (name: "b", parent: "c"),
+    (name: "c", parent: "b"),
+])"#;
+    assert_error(
+        build_with("dir/t.tree.ron", tree),
+        "dir/t.tree.ron",
+        Some(3),
+        "cycle",
+    );
+    let tree = r#"(segments: [
+    (name: "a"),
+    (name: "b", parent: "a"),
+    (name: "c"),
+])"#;
+    assert_error(
+        build_with("dir/t.tree.ron", tree),
+        "dir/t.tree.ron",
+        Some(4),
+        "second root \"c\"",
+    );
+}
+
+#[test]
+fn duplicate_names() {
+    let tree = TREE.replace(
+        "(name: \"c\", parent: \"b\")",
+        "(name: \"b\", parent: \"a\")",
+    );
+    assert_error(
+        build_with("dir/t.tree.ron", &tree),
+        "dir/t.tree.ron",
+        Some(4),
+        "defined twice",
+    );
+    let stuffing = r#"(stuffings: [
+    (name: "s", segment: "c", center: (0.0, 0.0, 0.5), axes: (0.2, 0.2, 0.4)),
+    (name: "s", segment: "c", center: (0.0, 0.0, 0.5), axes: (0.2, 0.2, 0.4)),
+])"#;
+    assert_error(
+        build_with("dir/t.stuffing.ron", stuffing),
+        "dir/t.stuffing.ron",
+        Some(3),
+        "stuffing \"s\" is defined twice",
+    );
+    let geometry = GEOMETRY.replace("\"c\": (joint", "\"b\": (joint");
+    assert_error(
+        build_with("dir/t.geometry.ron", &geometry),
+        "dir/t.geometry.ron",
+        Some(4),
+        "given twice",
+    );
+}
+
+#[test]
+fn muscle_not_distal() {
+    let muscles = MUSCLES
+        .replace("segment: \"a\"", "segment: \"x_tmp\"")
+        .replace("segment: \"c\"", "segment: \"a\"")
+        .replace("x_tmp", "c");
+    assert_error(
+        build_with("dir/t.muscles.ron", &muscles),
+        "dir/t.muscles.ron",
+        Some(2),
+        "not distal",
+    );
+}
+
+#[test]
+fn non_positive_and_non_finite_numbers() {
+    for axes in [
+        "(0.2, 0.0, 0.4)",
+        "(0.2, -1.0, 0.4)",
+        "(0.2, NaN, 0.4)",
+        "(inf, 0.2, 0.4)",
+    ] {
+        let stuffing = STUFFING.replace("(0.2, 0.2, 0.4)", axes);
+        assert_error(
+            build_with("dir/t.stuffing.ron", &stuffing),
+            "dir/t.stuffing.ron",
+            Some(1),
+            "must be positive and finite",
+        );
+    }
+    let geometry = GEOMETRY.replace("(0.0, 0.0, 2.0)", "(0.0, NaN, 2.0)");
+    assert_error(
+        build_with("dir/t.geometry.ron", &geometry),
+        "dir/t.geometry.ron",
+        Some(4),
+        "must be finite",
+    );
+    let muscles = MUSCLES.replace("(0.1, 0.0, 0.3)", "(0.1, inf, 0.3)");
+    assert_error(
+        build_with("dir/t.muscles.ron", &muscles),
+        "dir/t.muscles.ron",
+        Some(2),
+        "insertion point must be finite",
+    );
+    let muscles = MUSCLES.replace(
+        "point: (0.1, 0.0, 0.3))",
+        "point: (0.1, 0.0, 0.3)), shape: (width: -0.4)",
+    );
+    assert_error(
+        build_with("dir/t.muscles.ron", &muscles),
+        "dir/t.muscles.ron",
+        Some(2),
+        "shape width",
+    );
+}
+
+#[test]
+fn zero_length_segment_for_defaults() {
+    let geometry = GEOMETRY.replace(", tip: (0.0, 0.0, 3.0)", "");
+    assert_error(
+        build_with("dir/t.geometry.ron", &geometry),
+        "dir/t.geometry.ron",
+        Some(4),
+        "zero length",
+    );
+}
+
+#[test]
+fn missing_geometry() {
+    let geometry = GEOMETRY.replace(
+        "    \"c\": (joint: (0.0, 0.0, 2.0), tip: (0.0, 0.0, 3.0)),\n",
+        "",
+    );
+    assert_error(
+        build_with("dir/t.geometry.ron", &geometry),
+        "dir/t.tree.ron",
+        Some(4),
+        "no entry in the geometry file",
+    );
+}
+
+#[test]
+fn paths_resolve_relative_to_the_spec() {
+    assert_eq!(load::resolve("a/b/x.animal.ron", "y.ron"), "a/b/y.ron");
+    assert_eq!(load::resolve("a/b/x.animal.ron", "../c/y.ron"), "a/c/y.ron");
+    assert_eq!(load::resolve("x.animal.ron", "../../y.ron"), "../../y.ron");
+    assert_eq!(load::resolve("a/x.animal.ron", "./y.ron"), "a/y.ron");
+}
+
+/// Every part file under `assets/animals` parses, writes back and parses
+/// to the same value.
+#[test]
+fn every_part_file_round_trips() {
+    fn check<
+        T: for<'de> serde::Deserialize<'de> + serde::Serialize + PartialEq + std::fmt::Debug,
+    >(
+        path: &str,
+        text: &str,
+    ) {
+        let a: T = parse(path, text).unwrap();
+        let written = to_ron(&a);
+        let b: T = parse(path, &written).unwrap_or_else(|e| panic!("{e}\n{written}"));
+        assert_eq!(a, b, "{path}");
+    }
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/animals");
+    let mut n = 0;
+    for dir in std::fs::read_dir(root).unwrap() {
+        for f in std::fs::read_dir(dir.unwrap().path()).unwrap() {
+            let p = f.unwrap().path();
+            let name = p.to_string_lossy().to_string();
+            let Ok(text) = std::fs::read_to_string(&p) else {
+                continue;
+            };
+            match name.rsplit('/').next().unwrap().split('.').rev().nth(1) {
+                Some("animal") => check::<SpecFile>(&name, &text),
+                Some("tree") => check::<TreeFile>(&name, &text),
+                Some("geometry") => check::<GeometryFile>(&name, &text),
+                Some("bones") => check::<BonesFile>(&name, &text),
+                Some("muscles") => check::<MusclesFile>(&name, &text),
+                Some("stuffing") => check::<StuffingFile>(&name, &text),
+                _ => continue,
+            }
+            n += 1;
+        }
+    }
+    assert!(n >= 6, "found {n} part files");
+}

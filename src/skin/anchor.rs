@@ -1,0 +1,121 @@
+//! Anchoring (paper §3.6): each skin point to its nearest ellipsoid, with
+//! its anchor and virtual anchor stored in that ellipsoid's frame divided by
+//! its axes, so they follow the ellipsoid as a muscle changes shape.
+
+use super::volume::{UNCLAIMED, Volume};
+use crate::ellipsoid::{PlacedEllipsoid, closest_point, closest_point_reference, surface_normal};
+use bevy::math::{DVec3, IVec3, Vec3, Vec3A};
+
+/// One skin point's attachment to the anatomy.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Anchoring {
+    /// Index of the anchor ellipsoid.
+    pub ellipsoid: u32,
+    /// The anchor: the nearest point on the ellipsoid, parameterised (its
+    /// position in the ellipsoid frame divided by the axes).
+    pub anchor: Vec3,
+    /// The skin point's rest position (its virtual anchor), parameterised.
+    pub point: Vec3,
+    /// Rest distance from the skin point to its anchor.
+    pub length: f32,
+    /// Whether the point was pushed out (it was inside the ellipsoid or
+    /// closer than the minimum distance).
+    pub pushed: bool,
+}
+
+/// Candidate ellipsoids for a point: those that claimed samples near it.
+/// Starts with the 5×5×5 samples around it and widens until something is
+/// found, then two rings more (an ellipsoid first seen in a wider ring may
+/// still be the nearest one).
+pub fn candidates(volume: &Volume, p: Vec3, out: &mut Vec<u32>) {
+    out.clear();
+    let g = &volume.grid;
+    let c = ((p - g.origin) / g.spacing).round().as_ivec3();
+    let dims = g.dims.as_ivec3();
+    let max_r = dims.max_element();
+    let mut found_at = None;
+    let mut r = 2;
+    while r <= max_r {
+        let lo = (c - IVec3::splat(r)).max(IVec3::ZERO);
+        let hi = (c + IVec3::splat(r)).min(dims - 1);
+        for z in lo.z..=hi.z {
+            for y in lo.y..=hi.y {
+                for x in lo.x..=hi.x {
+                    let id = volume.claims[g.index(x as u32, y as u32, z as u32)];
+                    if id != UNCLAIMED && !out.contains(&id) {
+                        out.push(id);
+                    }
+                }
+            }
+        }
+        match found_at {
+            None if !out.is_empty() => found_at = Some(r),
+            Some(f) if r >= f + 2 => break,
+            _ => {}
+        }
+        r += 1;
+    }
+}
+
+/// Signed distance from a world point to an ellipsoid's surface (negative
+/// inside), with the nearest surface point in the ellipsoid frame.
+pub fn nearest_on(e: &PlacedEllipsoid, world: Vec3) -> (f32, DVec3) {
+    let local = DVec3::from(Vec3::from(e.to_local.transform_point(world)));
+    let axes = e.axes.as_dvec3();
+    let near = closest_point(axes, local);
+    let d = (near - local).length();
+    let inside = (local / axes).length_squared() < 1.0;
+    ((if inside { -d } else { d }) as f32, near)
+}
+
+/// Anchors one skin point (§3.6) to the nearest of `candidates`; a point
+/// inside its ellipsoid or closer than `min_distance` is first moved out
+/// along the ellipsoid normal at its anchor to `min_distance`.
+///
+/// Returns the anchoring and the (possibly moved) world position; `None`
+/// when there is no candidate.
+pub fn anchor_point(
+    ellipsoids: &[PlacedEllipsoid],
+    candidates: &[u32],
+    world: Vec3,
+    min_distance: f32,
+) -> Option<(Anchoring, Vec3)> {
+    let (id, (dist, near)) = candidates
+        .iter()
+        .map(|&id| (id, nearest_on(&ellipsoids[id as usize], world)))
+        .min_by(|a, b| a.1.0.total_cmp(&b.1.0))?;
+    let e = &ellipsoids[id as usize];
+    let axes = e.axes.as_dvec3();
+    let mut p = world;
+    let pushed = dist < min_distance;
+    if pushed {
+        let n = surface_normal(axes, near);
+        let local = near + n * min_distance as f64;
+        p = Vec3::from(e.to_world.transform_point(Vec3A::from(local.as_vec3())));
+    }
+    let near_world = Vec3::from(e.to_world.transform_point(Vec3A::from(near.as_vec3())));
+    Some((
+        Anchoring {
+            ellipsoid: id,
+            anchor: (near / axes).as_vec3(),
+            point: Vec3::from(e.world_to_param(Vec3A::from(p))),
+            length: (p - near_world).length(),
+            pushed,
+        },
+        p,
+    ))
+}
+
+/// How far the Newton anchor of a point is from the true nearest surface
+/// point (bisection to full precision), relative to the ellipsoid's
+/// smallest axis.
+pub fn closest_point_error(e: &PlacedEllipsoid, world: Vec3) -> f32 {
+    let local = DVec3::from(Vec3::from(e.to_local.transform_point(world)));
+    let axes = e.axes.as_dvec3();
+    let newton = closest_point(axes, local);
+    let reference = closest_point_reference(axes, local);
+    // Compare distances: a point on a symmetry plane may have two nearest
+    // points, equally good.
+    let err = ((newton - local).length() - (reference - local).length()).abs();
+    (err / axes.min_element()) as f32
+}

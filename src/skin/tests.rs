@@ -1,0 +1,138 @@
+use super::*;
+use crate::anatomy::AnatomyState;
+
+fn two_armed() -> crate::anatomy::Anatomy {
+    crate::anatomy::tests::two_armed()
+}
+
+fn paper_params() -> SkinParams {
+    SkinParams {
+        resolution: 60,
+        filter_iterations: 7,
+        decay: 2.0,
+        ..Default::default()
+    }
+}
+
+#[test]
+fn two_armed_skin_is_closed_and_anchored() {
+    let a = two_armed();
+    let (skin, stats) = grow(&a, &paper_params()).unwrap();
+    assert!(stats.topology.is_closed_manifold(), "{:?}", stats.topology);
+    let chi = stats.topology.euler(skin.len(), skin.triangles.len());
+    assert_eq!(chi, 2, "one closed surface of genus 0");
+    assert_eq!(stats.inside_points, 0);
+    assert!(
+        stats.max_closest_point_error < 1e-4,
+        "{}",
+        stats.max_closest_point_error
+    );
+    assert!(skin.len() > 1000, "{} vertices", skin.len());
+    // Every anchor lies on its ellipsoid; every virtual anchor maps back to
+    // the rest position.
+    let state = AnatomyState::new(&a, &a.rest_pose());
+    for v in 0..skin.len() {
+        assert!((skin.anchor[v].length() - 1.0).abs() < 1e-4);
+        let e = &state.ellipsoids[skin.ellipsoid[v] as usize];
+        let back = bevy::math::Vec3::from(e.param_to_world(skin.virtual_anchor[v].into()));
+        assert!((back - skin.rest_positions[v]).length() < 1e-4);
+        assert!(skin.anchor_length[v] >= 0.0 && skin.anchor_length[v].is_finite());
+    }
+    // Edge lists: both directions, positive rest lengths.
+    assert_eq!(
+        skin.adjacency.neighbors.len(),
+        2 * stats.topology.edges.len()
+    );
+    assert!(skin.rest_length.iter().all(|&l| l > 0.0 && l.is_finite()));
+}
+
+#[test]
+fn anchors_are_the_nearest_ellipsoid() {
+    let a = two_armed();
+    let (skin, _) = grow(&a, &paper_params()).unwrap();
+    let state = AnatomyState::new(&a, &a.rest_pose());
+    for v in (0..skin.len()).step_by(37) {
+        let p = skin.rest_positions[v];
+        let best = state
+            .ellipsoids
+            .iter()
+            .map(|e| anchor::nearest_on(e, p).0)
+            .fold(f32::INFINITY, f32::min);
+        let chosen = anchor::nearest_on(&state.ellipsoids[skin.ellipsoid[v] as usize], p).0;
+        assert!(chosen <= best + 1e-5, "point {v}: {chosen} vs {best}");
+    }
+}
+
+#[test]
+fn generation_is_deterministic() {
+    let a = two_armed();
+    let p = SkinParams {
+        resolution: 30,
+        ..paper_params()
+    };
+    let (s1, _) = grow(&a, &p).unwrap();
+    let (s2, _) = grow(&a, &p).unwrap();
+    assert_eq!(s1, s2);
+}
+
+#[test]
+fn min_anchor_distance_pushes_points_out() {
+    let a = two_armed();
+    let d = 0.03;
+    let p = SkinParams {
+        resolution: 30,
+        min_anchor_distance: d,
+        ..paper_params()
+    };
+    let (skin, stats) = grow(&a, &p).unwrap();
+    assert!(stats.pushed_points > 0);
+    assert!(
+        skin.anchor_length.iter().all(|&l| l >= d - 1e-4),
+        "pushed to the minimum"
+    );
+}
+
+#[test]
+fn bad_parameters_are_errors() {
+    let a = two_armed();
+    for (p, what) in [
+        (
+            SkinParams {
+                resolution: 0,
+                ..Default::default()
+            },
+            "resolution",
+        ),
+        (
+            SkinParams {
+                decay: -1.0,
+                ..Default::default()
+            },
+            "decay",
+        ),
+        (
+            SkinParams {
+                threshold: 9.0,
+                ..Default::default()
+            },
+            "threshold",
+        ),
+        (
+            SkinParams {
+                threshold: 0.0,
+                ..Default::default()
+            },
+            "threshold",
+        ),
+        (
+            SkinParams {
+                resolution: 3000,
+                ..Default::default()
+            },
+            "limit",
+        ),
+    ] {
+        let err = grow(&a, &p).unwrap_err().to_string();
+        assert!(err.contains(what), "{err}");
+    }
+}

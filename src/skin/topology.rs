@@ -1,0 +1,129 @@
+//! Mesh topology: the edge list of each skin point (§3.5) and the checks
+//! that a skin is closed.
+
+/// Undirected edges and the counts that tell whether a mesh is a closed,
+/// consistently oriented 2-manifold.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Topology {
+    /// Each undirected edge once, `[low, high]`, sorted.
+    pub edges: Vec<[u32; 2]>,
+    /// Edges used by only one triangle (holes).
+    pub boundary_edges: usize,
+    /// Edges used by more than two triangles.
+    pub nonmanifold_edges: usize,
+    /// Directed edges used twice (two neighbours wound the same way).
+    pub misoriented_edges: usize,
+    /// Triangles with a repeated vertex.
+    pub degenerate_triangles: usize,
+}
+
+impl Topology {
+    /// Analyses `triangles`.
+    pub fn of(triangles: &[[u32; 3]]) -> Self {
+        let mut directed: Vec<u64> = Vec::with_capacity(3 * triangles.len());
+        let mut degenerate = 0;
+        for t in triangles {
+            if t[0] == t[1] || t[1] == t[2] || t[0] == t[2] {
+                degenerate += 1;
+            }
+            for k in 0..3 {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                directed.push(((a as u64) << 32) | b as u64);
+            }
+        }
+        directed.sort_unstable();
+        let misoriented = directed.windows(2).filter(|w| w[0] == w[1]).count();
+        let mut undirected: Vec<u64> = directed
+            .iter()
+            .map(|&k| {
+                let (a, b) = ((k >> 32) as u32, k as u32);
+                ((a.min(b) as u64) << 32) | a.max(b) as u64
+            })
+            .collect();
+        undirected.sort_unstable();
+        let mut edges = Vec::new();
+        let (mut boundary, mut nonmanifold) = (0, 0);
+        let mut i = 0;
+        while i < undirected.len() {
+            let mut j = i;
+            while j < undirected.len() && undirected[j] == undirected[i] {
+                j += 1;
+            }
+            match j - i {
+                1 => boundary += 1,
+                2 => {}
+                _ => nonmanifold += 1,
+            }
+            let k = undirected[i];
+            edges.push([(k >> 32) as u32, k as u32]);
+            i = j;
+        }
+        Self {
+            edges,
+            boundary_edges: boundary,
+            nonmanifold_edges: nonmanifold,
+            misoriented_edges: misoriented,
+            degenerate_triangles: degenerate,
+        }
+    }
+
+    /// Whether every edge has exactly two triangles, wound oppositely, and
+    /// no triangle repeats a vertex.
+    pub fn is_closed_manifold(&self) -> bool {
+        self.boundary_edges == 0
+            && self.nonmanifold_edges == 0
+            && self.misoriented_edges == 0
+            && self.degenerate_triangles == 0
+    }
+
+    /// Euler characteristic `V − E + F` (2 per sphere-like closed surface,
+    /// 0 for a torus).
+    pub fn euler(&self, vertices: usize, triangles: usize) -> i64 {
+        vertices as i64 - self.edges.len() as i64 + triangles as i64
+    }
+}
+
+/// Neighbour lists of every vertex in one flat array (CSR): the neighbours
+/// of `v` are `neighbors[offsets[v]..offsets[v + 1]]`.
+#[derive(Clone, Debug, Default, PartialEq, bevy::reflect::Reflect)]
+pub struct Adjacency {
+    /// Start of each vertex's run; `len() = vertices + 1`.
+    pub offsets: Vec<u32>,
+    /// Neighbour vertex ids.
+    pub neighbors: Vec<u32>,
+}
+
+impl Adjacency {
+    /// Builds both directions of every edge.
+    pub fn new(vertices: usize, edges: &[[u32; 2]]) -> Self {
+        let mut count = vec![0u32; vertices + 1];
+        for &[a, b] in edges {
+            count[a as usize + 1] += 1;
+            count[b as usize + 1] += 1;
+        }
+        for i in 0..vertices {
+            count[i + 1] += count[i];
+        }
+        let offsets = count.clone();
+        let mut fill = count;
+        let mut neighbors = vec![0u32; 2 * edges.len()];
+        for &[a, b] in edges {
+            neighbors[fill[a as usize] as usize] = b;
+            fill[a as usize] += 1;
+            neighbors[fill[b as usize] as usize] = a;
+            fill[b as usize] += 1;
+        }
+        Self { offsets, neighbors }
+    }
+
+    /// Neighbours of `v`.
+    pub fn of(&self, v: usize) -> &[u32] {
+        &self.neighbors[self.offsets[v] as usize..self.offsets[v + 1] as usize]
+    }
+
+    /// The range of `v`'s neighbours in [`Adjacency::neighbors`] (for
+    /// per-half-edge arrays laid out the same way).
+    pub fn range(&self, v: usize) -> std::ops::Range<usize> {
+        self.offsets[v] as usize..self.offsets[v + 1] as usize
+    }
+}
