@@ -1,0 +1,109 @@
+//! The `fauna` command line, run as a user would.
+#![cfg(feature = "cli")]
+
+use std::process::Command;
+
+fn fauna(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_fauna"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("fauna runs")
+}
+
+const TWO_ARMED: &str = "assets/animals/two_armed/two_armed.animal.ron";
+
+#[test]
+fn inspect_json_is_one_object_with_the_counts() {
+    let out = fauna(&["inspect", TWO_ARMED, "--json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    assert_eq!(v["segments"], 7);
+    assert_eq!(v["joints"], 6);
+    assert_eq!(v["bones"], 7);
+    assert_eq!(v["muscles"], 24);
+    assert_eq!(v["stuffings"], 2);
+    assert_eq!(v["ellipsoids"], 95);
+    assert!(v["muscle_volume_drift"].as_f64().unwrap() < 1e-5);
+    assert!(v["muscle_span_error"].as_f64().unwrap() < 1e-5);
+}
+
+#[test]
+fn inspect_without_json_is_readable() {
+    let out = fauna(&["inspect", TWO_ARMED]);
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(text.contains("muscles") && text.contains("24"), "{text}");
+}
+
+#[test]
+fn errors_go_to_stderr_with_a_non_zero_exit() {
+    let out = fauna(&["inspect", "assets/animals/none/none.animal.ron"]);
+    assert!(!out.status.success());
+    assert!(out.stdout.is_empty());
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert!(
+        err.contains("assets/animals/none/none.animal.ron") && err.contains("cannot read"),
+        "{err}"
+    );
+    let out = fauna(&["frobnicate"]);
+    assert!(!out.status.success());
+}
+
+#[test]
+fn explicit_bakes_defaults_into_entries_that_rebuild_the_same_animal() {
+    let dir = std::env::temp_dir().join(format!("fauna-explicit-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = fauna(&["explicit", TWO_ARMED, "--out", dir.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let bones = std::fs::read_to_string(dir.join("two_armed.bones.ron")).unwrap();
+    let muscles = std::fs::read_to_string(dir.join("two_armed.muscles.ron")).unwrap();
+    assert_eq!(bones.matches("ellipsoids").count(), 7);
+    assert!(muscles.contains("l_lower_arm_flexor"));
+    // Rebuild with the explicit files instead of the defaults.
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/animals/two_armed");
+    for f in ["tree", "geometry", "stuffing"] {
+        std::fs::copy(
+            root.join(format!("two_armed.{f}.ron")),
+            dir.join(format!("two_armed.{f}.ron")),
+        )
+        .unwrap();
+    }
+    std::fs::copy(
+        root.join("two_armed.animal.ron"),
+        dir.join("two_armed.animal.ron"),
+    )
+    .unwrap();
+    let spec = dir.join("two_armed.animal.ron");
+    let a = bevy_fauna::anatomy::Anatomy::build(
+        &bevy_fauna::parts::load::AnimalParts::load(&spec).unwrap(),
+    )
+    .unwrap();
+    let b = bevy_fauna::anatomy::Anatomy::build(
+        &bevy_fauna::parts::load::AnimalParts::load(root.join("two_armed.animal.ron")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(a.bones.len(), b.bones.len());
+    assert_eq!(a.muscles.len(), b.muscles.len());
+    for (x, y) in a.muscles.iter().zip(&b.muscles) {
+        assert_eq!(x.name, y.name);
+        assert!((x.rest.length - y.rest.length).abs() < 1e-5);
+        for (e, f) in x.rest.ellipsoids.iter().zip(&y.rest.ellipsoids) {
+            assert!((e.axes - f.axes).length() < 1e-5);
+        }
+    }
+    for (x, y) in a.bones.iter().zip(&b.bones) {
+        for (e, f) in x.ellipsoids.iter().zip(&y.ellipsoids) {
+            assert!((e.axes - f.axes).length() < 1e-5);
+            assert!((e.frame.translation - f.frame.translation).length() < 1e-5);
+        }
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
