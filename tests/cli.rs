@@ -30,6 +30,70 @@ fn inspect_json_is_one_object_with_the_counts() {
     assert_eq!(v["ellipsoids"], 95);
     assert!(v["muscle_volume_drift"].as_f64().unwrap() < 1e-5);
     assert!(v["muscle_span_error"].as_f64().unwrap() < 1e-5);
+    let skin = &v["skin"];
+    assert!(skin["vertices"].as_u64().unwrap() > 1000);
+    assert_eq!(skin["boundary_edges"], 0);
+    assert_eq!(skin["nonmanifold_edges"], 0);
+    assert_eq!(skin["inside_points"], 0);
+    assert_eq!(skin["euler"], 2);
+    assert_eq!(skin["filter_iterations"], 7);
+    assert_eq!(skin["resolution"].as_array().unwrap().len(), 3);
+    assert!(skin["max_closest_point_error"].as_f64().unwrap() < 1e-4);
+    for k in [
+        "build_ms",
+        "voxelize_ms",
+        "filter_ms",
+        "extract_ms",
+        "anchor_ms",
+    ] {
+        assert!(skin[k].as_f64().unwrap() >= 0.0, "{k}");
+    }
+    let (v, e, f) = (
+        skin["vertices"].as_i64().unwrap(),
+        skin["edges"].as_i64().unwrap(),
+        skin["triangles"].as_i64().unwrap(),
+    );
+    assert_eq!(v - e + f, 2);
+}
+
+#[test]
+fn bake_writes_the_skin_and_names_it() {
+    let dir = std::env::temp_dir().join(format!("fauna-bake-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/animals/two_armed");
+    for f in std::fs::read_dir(&root).unwrap() {
+        let f = f.unwrap().path();
+        if f.extension().is_some_and(|e| e == "ron") {
+            std::fs::copy(&f, dir.join(f.file_name().unwrap())).unwrap();
+        }
+    }
+    std::fs::write(
+        dir.join("two_armed.skin.ron"),
+        "// mine\n(resolution: 20)\n",
+    )
+    .unwrap();
+    let spec = dir.join("two_armed.animal.ron");
+    let out = fauna(&["bake", spec.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(dir.join("two_armed.skin.ron")).unwrap();
+    assert!(
+        text.starts_with("// mine") && text.contains("baked: \"two_armed.skin.bin\""),
+        "{text}"
+    );
+    let parts = bevy_fauna::parts::load::AnimalParts::load(&spec).unwrap();
+    let a = bevy_fauna::anatomy::Anatomy::build(&parts).unwrap();
+    let (_, origin) = bevy_fauna::skin::load_or_grow(&a, &parts).unwrap().unwrap();
+    assert_eq!(origin, bevy_fauna::skin::SkinOrigin::Baked);
+    // Bad parameters: a clear error, exit non-zero.
+    std::fs::write(dir.join("two_armed.skin.ron"), "(decay: -1.0)").unwrap();
+    let out = fauna(&["bake", spec.to_str().unwrap()]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("decay"));
+    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
@@ -69,7 +133,7 @@ fn explicit_bakes_defaults_into_entries_that_rebuild_the_same_animal() {
     assert!(muscles.contains("l_lower_arm_flexor"));
     // Rebuild with the explicit files instead of the defaults.
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/animals/two_armed");
-    for f in ["tree", "geometry", "stuffing"] {
+    for f in ["tree", "geometry", "stuffing", "skin"] {
         std::fs::copy(
             root.join(format!("two_armed.{f}.ron")),
             dir.join(format!("two_armed.{f}.ron")),

@@ -4,6 +4,7 @@
 use bevy_fauna::anatomy::{Anatomy, sweep_muscles};
 use bevy_fauna::parts::load::AnimalParts;
 use bevy_fauna::parts::{save::write_atomic, to_ron};
+use bevy_fauna::skin::{bake::encode, bake::input_hash, grow};
 use serde_json::json;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -14,6 +15,9 @@ usage: fauna <command> ...
 commands:
   inspect <spec.animal.ron> [--json]
       counts, checks and the muscle sweep; --json prints one JSON object
+  bake <spec.animal.ron>
+      grows the skin and writes it beside the skin file (<name>.skin.bin),
+      naming it in the skin file
   explicit <spec.animal.ron> [--out DIR]
       writes the bones and muscles files with every default baked in as an
       explicit entry (into DIR, default: over the files the spec names)
@@ -88,6 +92,7 @@ fn run(args: &[String]) -> Result<(), String> {
     match command.as_str() {
         "inspect" => inspect(&Args::parse(rest, &[], &["json"])?),
         "explicit" => explicit(&Args::parse(rest, &["out"], &[])?),
+        "bake" => bake(&Args::parse(rest, &[], &[])?),
         "help" | "--help" | "-h" => {
             print!("{USAGE}");
             Ok(())
@@ -104,8 +109,15 @@ fn load(spec: &str) -> Result<(AnimalParts, Anatomy), String> {
 
 fn inspect(args: &Args) -> Result<(), String> {
     let spec = args.spec()?;
-    let (_, a) = load(spec)?;
+    let (parts, a) = load(spec)?;
     let (drift, span) = sweep_muscles(&a);
+    // Grown afresh (not read from the baked file) so the timings are real.
+    let skin = match &parts.skin {
+        Some(file) => {
+            Some(grow(&a, &file.value.params()).map_err(|e| format!("{}: {e}", file.path))?)
+        }
+        None => None,
+    };
     let default_bones = a.bones.iter().filter(|b| b.is_default).count();
     let default_muscles = a.muscles.iter().filter(|m| m.is_default).count();
     if args.has("json") {
@@ -121,6 +133,26 @@ fn inspect(args: &Args) -> Result<(), String> {
             "default_muscles": default_muscles,
             "muscle_volume_drift": drift,
             "muscle_span_error": span,
+            "skin": skin.as_ref().map(|(skin, st)| json!({
+                "vertices": skin.len(),
+                "triangles": skin.triangles.len(),
+                "edges": st.topology.edges.len(),
+                "boundary_edges": st.topology.boundary_edges,
+                "nonmanifold_edges": st.topology.nonmanifold_edges,
+                "misoriented_edges": st.topology.misoriented_edges,
+                "degenerate_triangles": st.topology.degenerate_triangles,
+                "euler": st.topology.euler(skin.len(), skin.triangles.len()),
+                "resolution": st.resolution.to_array(),
+                "filter_iterations": parts.skin.as_ref().map(|f| f.value.filter_iterations),
+                "build_ms": st.build_ms,
+                "voxelize_ms": st.voxelize_ms,
+                "filter_ms": st.filter_ms,
+                "extract_ms": st.extract_ms,
+                "anchor_ms": st.anchor_ms,
+                "max_closest_point_error": st.max_closest_point_error,
+                "pushed_points": st.pushed_points,
+                "inside_points": st.inside_points,
+            })),
         });
         println!("{out}");
     } else {
@@ -144,6 +176,37 @@ fn inspect(args: &Args) -> Result<(), String> {
         println!("  muscle sweep, every joint through ±90° about each axis:");
         println!("    volume drift {drift:.2e} ({})", ok(drift));
         println!("    span error   {span:.2e} ({})", ok(span));
+        if let Some((skin, st)) = &skin {
+            let t = &st.topology;
+            let closed = if t.is_closed_manifold() {
+                "closed"
+            } else {
+                "NOT CLOSED"
+            };
+            println!(
+                "  skin        {:>5} vertices, {} triangles, {} edges, euler {} ({closed})",
+                skin.len(),
+                skin.triangles.len(),
+                t.edges.len(),
+                t.euler(skin.len(), skin.triangles.len())
+            );
+            let r = st.resolution;
+            println!(
+                "    volume {}×{}×{}; built in {:.1} ms (voxelize {:.1}, filter {:.1}, extract {:.1}, anchor {:.1})",
+                r.x,
+                r.y,
+                r.z,
+                st.build_ms,
+                st.voxelize_ms,
+                st.filter_ms,
+                st.extract_ms,
+                st.anchor_ms
+            );
+            println!(
+                "    anchors: closest-point error {:.1e}, {} pushed out, {} left inside",
+                st.max_closest_point_error, st.pushed_points, st.inside_points
+            );
+        }
     }
     Ok(())
 }
@@ -173,6 +236,61 @@ fn explicit(args: &Args) -> Result<(), String> {
     for (path, text) in files {
         write_atomic(&path, text.as_bytes()).map_err(|e| format!("{}: {e}", path.display()))?;
         println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+fn bake(args: &Args) -> Result<(), String> {
+    let spec = args.spec()?;
+    let (parts, a) = load(spec)?;
+    let Some(file) = &parts.skin else {
+        return Err(format!(
+            "{spec}: the spec names no skin file (add `skin: \"{}.skin.ron\"`)",
+            a.name
+        ));
+    };
+    let params = file.value.params();
+    let (skin, stats) = grow(&a, &params).map_err(|e| format!("{}: {e}", file.path))?;
+    let rel = file
+        .value
+        .baked
+        .clone()
+        .unwrap_or_else(|| format!("{}.skin.bin", a.name));
+    let bin = bevy_fauna::parts::load::resolve(&file.path, &rel);
+    let bytes = encode(&skin, input_hash(&a, &params));
+    write_atomic(Path::new(&bin), &bytes).map_err(|e| format!("{bin}: {e}"))?;
+    println!(
+        "wrote {bin}: {} vertices, {} triangles in {:.1} ms",
+        skin.len(),
+        skin.triangles.len(),
+        stats.build_ms
+    );
+    if file.value.baked.is_none() {
+        // Name the baked file in the skin file, keeping its text otherwise.
+        let mut text = file.text.trim_end().to_string();
+        match text.rfind(')') {
+            Some(close) => {
+                let before = text[..close].trim_end();
+                let comma = if before.ends_with(',') || before.ends_with('(') {
+                    ""
+                } else {
+                    ","
+                };
+                text = format!("{before}{comma}\n    baked: \"{rel}\",\n)\n");
+            }
+            None => return Err(format!("{}: not a RON struct", file.path)),
+        }
+        let check: Result<bevy_fauna::parts::SkinFile, _> =
+            bevy_fauna::parts::parse(&file.path, &text);
+        if !matches!(check, Ok(f) if f.baked.as_deref() == Some(rel.as_str())) {
+            return Err(format!(
+                "{}: could not add `baked: \"{rel}\"` automatically; add it by hand",
+                file.path
+            ));
+        }
+        write_atomic(Path::new(&file.path), text.as_bytes())
+            .map_err(|e| format!("{}: {e}", file.path))?;
+        println!("named it in {}", file.path);
     }
     Ok(())
 }

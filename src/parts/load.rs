@@ -2,8 +2,8 @@
 //! other source of bytes (the Bevy asset loader).
 
 use super::{
-    BonesFile, FaunaError, GeometryFile, MusclesFile, Problem, Result, SourceLocation, SpecFile,
-    StuffingFile, TreeFile, parse,
+    BonesFile, FaunaError, GeometryFile, MusclesFile, Problem, Result, SkinFile, SourceLocation,
+    SpecFile, StuffingFile, TreeFile, parse,
 };
 use serde::Deserialize;
 use std::path::{Component, Path, PathBuf};
@@ -77,27 +77,34 @@ pub struct AnimalParts {
     pub muscles: Option<Part<MusclesFile>>,
     /// Stuffing, if the spec names a stuffing file.
     pub stuffing: Option<Part<StuffingFile>>,
+    /// Skin parameters, if the spec names a skin file.
+    pub skin: Option<Part<SkinFile>>,
+    /// The baked skin the skin file names, as `(path, bytes)`, if it exists.
+    /// A missing baked file is not an error: the skin is grown instead.
+    pub baked_skin: Option<(String, Vec<u8>)>,
 }
 
 impl AnimalParts {
     /// Reads a spec file and the part files it names from disk.
     pub fn load(spec_path: impl AsRef<Path>) -> Result<Self> {
         let spec_path = spec_path.as_ref().to_string_lossy().into_owned();
-        Self::read_with(&spec_path, |p| {
-            std::fs::read_to_string(p).map_err(|e| e.to_string())
-        })
+        Self::read_with(&spec_path, |p| std::fs::read(p).map_err(|e| e.to_string()))
     }
 
     /// Reads a spec file and its part files with `read`, which maps a path to
-    /// the file's text or an error message.
+    /// the file's bytes or an error message.
     pub fn read_with(
         spec_path: &str,
-        mut read: impl FnMut(&str) -> std::result::Result<String, String>,
+        mut read: impl FnMut(&str) -> std::result::Result<Vec<u8>, String>,
     ) -> Result<Self> {
-        let mut get = |path: &str| {
-            read(path).map_err(|message| FaunaError::Io {
+        let mut get = |path: &str| -> Result<String> {
+            let bytes = read(path).map_err(|message| FaunaError::Io {
                 path: path.to_string(),
                 message,
+            })?;
+            String::from_utf8(bytes).map_err(|e| FaunaError::Io {
+                path: path.to_string(),
+                message: format!("not UTF-8 text ({e})"),
             })
         };
         let spec: Part<SpecFile> = Part::parse(spec_path, get(spec_path)?)?;
@@ -122,6 +129,13 @@ impl AnimalParts {
         let stuffing = optional(&spec.value.stuffing)?
             .map(|(p, t)| Part::parse(p, t))
             .transpose()?;
+        let skin: Option<Part<SkinFile>> = optional(&spec.value.skin)?
+            .map(|(p, t)| Part::parse(p, t))
+            .transpose()?;
+        let baked_skin = skin.as_ref().and_then(|s| {
+            let path = resolve(&s.path, s.value.baked.as_deref()?);
+            read(&path).ok().map(|bytes| (path, bytes))
+        });
         Ok(Self {
             spec,
             tree,
@@ -129,12 +143,14 @@ impl AnimalParts {
             bones,
             muscles,
             stuffing,
+            skin,
+            baked_skin,
         })
     }
 }
 
-/// The path of `relative` (as written in the spec file at `spec_path`),
-/// joined to the spec file's folder with `.` and `..` folded away.
+/// The path of `relative` (as written in the file at `spec_path`), joined to
+/// that file's folder with `.` and `..` folded away.
 pub fn resolve(spec_path: &str, relative: &str) -> String {
     let base = Path::new(spec_path).parent().unwrap_or(Path::new(""));
     let mut out = PathBuf::new();

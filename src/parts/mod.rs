@@ -307,6 +307,65 @@ impl StuffingEntry {
     }
 }
 
+/// The skin file `<name>.skin.ron` (§3.5): generation parameters and, once
+/// baked, the binary file holding the result (mesh, anchors, per-point
+/// settings), so the skin loads without regenerating and edits persist.
+///
+/// Every field may be left out; the defaults are the paper's.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SkinFile {
+    /// Cells along the longest side of the animal's bounding box.
+    pub resolution: u32,
+    /// Filter passes (eq. 4).
+    pub filter_iterations: u32,
+    /// Filter decay (eq. 4).
+    pub decay: f32,
+    /// Isosurface density, in (0, 4): bone 4, muscle 3, tendon 2, stuffing 1.
+    pub threshold: f32,
+    /// Minimum skin-to-anchor distance (metres).
+    pub min_anchor_distance: f32,
+    /// Default `k` of skin–skin edges.
+    pub edge_stiffness: f32,
+    /// Default `k` of the edges to the virtual anchors.
+    pub anchor_stiffness: f32,
+    /// The baked skin, relative to this file; regenerated when absent or
+    /// when the anatomy or these parameters changed since it was baked.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub baked: Option<String>,
+}
+
+impl Default for SkinFile {
+    fn default() -> Self {
+        let p = crate::skin::SkinParams::default();
+        Self {
+            resolution: p.resolution,
+            filter_iterations: p.filter_iterations,
+            decay: p.decay,
+            threshold: p.threshold,
+            min_anchor_distance: p.min_anchor_distance,
+            edge_stiffness: p.edge_stiffness,
+            anchor_stiffness: p.anchor_stiffness,
+            baked: None,
+        }
+    }
+}
+
+impl SkinFile {
+    /// The generation parameters.
+    pub fn params(&self) -> crate::skin::SkinParams {
+        crate::skin::SkinParams {
+            resolution: self.resolution,
+            filter_iterations: self.filter_iterations,
+            decay: self.decay,
+            threshold: self.threshold,
+            min_anchor_distance: self.min_anchor_distance,
+            edge_stiffness: self.edge_stiffness,
+            anchor_stiffness: self.anchor_stiffness,
+        }
+    }
+}
+
 fn is_zero(v: &V3) -> bool {
     *v == (0.0, 0.0, 0.0)
 }

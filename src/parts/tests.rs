@@ -41,7 +41,7 @@ fn build_with(file: &str, text: &str) -> Result<Anatomy> {
     let parts = AnimalParts::read_with("dir/t.animal.ron", |p| {
         files
             .get(p)
-            .map(|s| s.to_string())
+            .map(|s| s.as_bytes().to_vec())
             .ok_or_else(|| "No such file or directory".to_string())
     })?;
     Anatomy::build(&parts)
@@ -318,6 +318,7 @@ fn every_part_file_round_trips() {
                 Some("bones") => check::<BonesFile>(&name, &text),
                 Some("muscles") => check::<MusclesFile>(&name, &text),
                 Some("stuffing") => check::<StuffingFile>(&name, &text),
+                Some("skin") => check::<SkinFile>(&name, &text),
                 _ => continue,
             }
             n += 1;

@@ -136,3 +136,103 @@ fn bad_parameters_are_errors() {
         assert!(err.contains(what), "{err}");
     }
 }
+
+#[test]
+fn baked_skin_round_trips_and_detects_staleness() {
+    let a = two_armed();
+    let p = SkinParams {
+        resolution: 24,
+        ..paper_params()
+    };
+    let (mut skin, _) = grow(&a, &p).unwrap();
+    // An edit that must persist.
+    skin.anchor_stiffness[3] = 0.125;
+    skin.edge_stiffness[5] = 0.5;
+    let hash = bake::input_hash(&a, &p);
+    let bytes = bake::encode(&skin, hash);
+    let (back, h) = bake::decode(&bytes, a.ellipsoid_count()).unwrap();
+    assert_eq!(h, hash);
+    assert_eq!(back, skin);
+    // Other parameters, or another anatomy, give another hash.
+    assert_ne!(
+        bake::input_hash(
+            &a,
+            &SkinParams {
+                decay: 2.5,
+                ..p.clone()
+            }
+        ),
+        hash
+    );
+    let mut b = a.clone();
+    b.stuffings[0].ellipsoid.axes.x *= 1.1;
+    assert_ne!(bake::input_hash(&b, &p), hash);
+    // Damage is an error, never a panic.
+    assert!(bake::decode(&bytes[..bytes.len() - 3], a.ellipsoid_count()).is_err());
+    assert!(bake::decode(b"FAUNASKN", a.ellipsoid_count()).is_err());
+    assert!(bake::decode(&bytes, 3).unwrap_err().contains("ellipsoid"));
+    let mut bad = bytes.clone();
+    bad[0] = b'X';
+    assert!(
+        bake::decode(&bad, a.ellipsoid_count())
+            .unwrap_err()
+            .contains("magic")
+    );
+    let mut nan = bytes.clone();
+    nan[32..36].copy_from_slice(&f32::NAN.to_le_bytes());
+    assert!(
+        bake::decode(&nan, a.ellipsoid_count())
+            .unwrap_err()
+            .contains("non-finite")
+    );
+}
+
+#[test]
+fn load_or_grow_uses_a_current_bake_and_regrows_a_stale_one() {
+    use crate::parts::load::AnimalParts;
+    let dir = std::env::temp_dir().join(format!("fauna-bake-{}", std::process::id()));
+    let src = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/animals/two_armed");
+    std::fs::create_dir_all(&dir).unwrap();
+    for f in std::fs::read_dir(src).unwrap() {
+        let f = f.unwrap().path();
+        std::fs::copy(&f, dir.join(f.file_name().unwrap())).unwrap();
+    }
+    let skin_ron = dir.join("two_armed.skin.ron");
+    std::fs::write(&skin_ron, "(resolution: 24, baked: \"two_armed.skin.bin\")").unwrap();
+    let spec = dir.join("two_armed.animal.ron");
+    let parts = AnimalParts::load(&spec).unwrap();
+    let a = crate::anatomy::Anatomy::build(&parts).unwrap();
+    let (skin, origin) = load_or_grow(&a, &parts).unwrap().unwrap();
+    assert!(matches!(origin, SkinOrigin::Grown(_)), "no baked file yet");
+    let params = parts.skin.as_ref().unwrap().value.params();
+    let mut edited = skin.clone();
+    edited.anchor_stiffness[0] = 0.25;
+    std::fs::write(
+        dir.join("two_armed.skin.bin"),
+        bake::encode(&edited, bake::input_hash(&a, &params)),
+    )
+    .unwrap();
+    let parts = AnimalParts::load(&spec).unwrap();
+    let (skin, origin) = load_or_grow(&a, &parts).unwrap().unwrap();
+    assert_eq!(origin, SkinOrigin::Baked);
+    assert_eq!(skin.anchor_stiffness[0], 0.25, "edits persist");
+    // Changing a parameter makes the bake stale.
+    std::fs::write(&skin_ron, "(resolution: 25, baked: \"two_armed.skin.bin\")").unwrap();
+    let parts = AnimalParts::load(&spec).unwrap();
+    let (_, origin) = load_or_grow(&a, &parts).unwrap().unwrap();
+    assert!(matches!(origin, SkinOrigin::Grown(_)));
+    // A damaged bake is an error naming it.
+    std::fs::write(dir.join("two_armed.skin.bin"), b"garbage").unwrap();
+    let parts = AnimalParts::load(&spec).unwrap();
+    let err = load_or_grow(&a, &parts).unwrap_err().to_string();
+    assert!(err.contains("two_armed.skin.bin"), "{err}");
+    // Bad parameters name the skin file.
+    std::fs::write(&skin_ron, "(resolution: 0)").unwrap();
+    let parts = AnimalParts::load(&spec).unwrap();
+    let err = load_or_grow(&a, &parts).unwrap_err().to_string();
+    assert!(
+        err.contains("two_armed.skin.ron") && err.contains("resolution"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

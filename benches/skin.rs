@@ -1,0 +1,53 @@
+//! Skin build (voxelize, filter, extract, anchor) at the paper's settings
+//! and beyond. Run with `cargo bench --bench skin`; figures go in README.
+//! One core: the build is single-threaded.
+
+use bevy_fauna::anatomy::Anatomy;
+use bevy_fauna::parts::load::AnimalParts;
+use bevy_fauna::skin::{SkinParams, grow};
+use criterion::{Criterion, criterion_group, criterion_main};
+use std::hint::black_box;
+
+fn animal(name: &str) -> Anatomy {
+    let path = format!(
+        "{}/assets/animals/{name}/{name}.animal.ron",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    Anatomy::build(&AnimalParts::load(path).expect("parts")).expect("anatomy")
+}
+
+fn skin_build(c: &mut Criterion) {
+    let two_armed = animal("two_armed");
+    let mut group = c.benchmark_group("skin_build");
+    group.sample_size(10);
+    for (label, resolution, iterations) in [
+        ("two_armed_60_7it", 60, 7),
+        ("two_armed_83_5it", 83, 5),
+        ("two_armed_256_5it", 256, 5),
+    ] {
+        let params = SkinParams {
+            resolution,
+            filter_iterations: iterations,
+            min_anchor_distance: 0.01,
+            ..Default::default()
+        };
+        let (skin, stats) = grow(&two_armed, &params).expect("skin");
+        println!(
+            "{label}: {} vertices, {} triangles, volume {:?}; stages ms: voxelize {:.2} filter {:.2} extract {:.2} anchor {:.2}",
+            skin.len(),
+            skin.triangles.len(),
+            stats.resolution.to_array(),
+            stats.voxelize_ms,
+            stats.filter_ms,
+            stats.extract_ms,
+            stats.anchor_ms
+        );
+        group.bench_function(label, |b| {
+            b.iter(|| grow(black_box(&two_armed), black_box(&params)).expect("skin"))
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, skin_build);
+criterion_main!(benches);
