@@ -64,3 +64,7 @@ pub fn load_or_grow(
     let (skin, stats) = grow(anatomy, &params).map_err(|e| invalid(e.to_string()))?;
     Ok(Some((skin, SkinOrigin::Grown(stats))))
 }
+mod modify;
+pub mod relax;
+
+pub use relax::{RelaxSettings, SkinState, SpringSum};

@@ -1,0 +1,280 @@
+//! Skin adjustment during motion (paper §3.8): reproject every skin point
+//! from its ellipsoid's new frame, relax it against its neighbours and its
+//! virtual anchor (eq. 16–17), store it back in the ellipsoid frame.
+
+use super::Skin;
+use crate::anatomy::{Anatomy, SegmentId};
+use crate::ellipsoid::{PlacedEllipsoid, closest_point};
+use bevy::math::{DVec3, Vec3, Vec3A};
+use bevy::reflect::Reflect;
+
+/// How the per-edge displacements of eq. 16 are combined into a step.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Reflect)]
+pub enum SpringSum {
+    /// `P += Σ Dp_i / Σ k_i`: the literal sum divided by the total spring
+    /// constant of the point's edges (virtual anchor included). Each step
+    /// moves a point to a weighted mean of where each edge alone would put
+    /// it, so it never overshoots. The default.
+    #[default]
+    Normalized,
+    /// `P += Σ Dp_i` exactly as eq. 17 is written. With `k = 1` every
+    /// stretched edge alone would fully correct the point, so several pulling
+    /// together overshoot and oscillate; kept for comparison.
+    Literal,
+}
+
+/// Relaxation settings.
+#[derive(Clone, Debug, PartialEq, Reflect)]
+pub struct RelaxSettings {
+    /// Iterations per frame; "movement ... is not visible ... after about
+    /// five iterations" (§3.8).
+    pub iterations: u32,
+    /// How displacements combine (see [`SpringSum`]).
+    pub sum: SpringSum,
+    /// Let compressed skin–skin edges push (for wrinkles on fine meshes);
+    /// off by default, as the paper found "visually desirable".
+    pub wrinkles: bool,
+    /// Push skin points out of the ellipsoids of their own and neighbouring
+    /// segments after each iteration.
+    pub collide: bool,
+}
+
+impl Default for RelaxSettings {
+    fn default() -> Self {
+        Self {
+            iterations: 5,
+            sum: SpringSum::Normalized,
+            wrinkles: false,
+            collide: false,
+        }
+    }
+}
+
+/// The moving state of one skin: where every point is now, in the animal
+/// frame and in its anchor ellipsoid's frame (parameterised by the axes).
+/// Buffers are reused from frame to frame: stepping allocates nothing.
+#[derive(Clone, Debug, Default, PartialEq, Reflect)]
+pub struct SkinState {
+    /// Present positions, animal frame.
+    pub positions: Vec<Vec3>,
+    /// Present positions in the anchor ellipsoid frame divided by its axes:
+    /// the state carried from frame to frame (§3.8).
+    pub local: Vec<Vec3>,
+    /// Present vertex normals.
+    pub normals: Vec<Vec3>,
+    /// Root-mean-square displacement of each relaxation iteration of the
+    /// last frame.
+    pub residuals: Vec<f32>,
+    /// Virtual anchors in the animal frame for the present pose.
+    virtual_world: Vec<Vec3>,
+    scratch: Vec<Vec3>,
+    /// Per segment, the ellipsoids of it and its neighbours (collision).
+    nearby: Vec<Vec<u32>>,
+    /// Per ellipsoid, the segment it moves with.
+    ellipsoid_segment: Vec<SegmentId>,
+}
+
+impl SkinState {
+    /// The rest state of `skin`.
+    pub fn new(skin: &Skin, anatomy: &Anatomy) -> Self {
+        let n = skin.len();
+        let tags = anatomy.ellipsoid_tags();
+        let tree = &anatomy.tree;
+        let nearby = (0..tree.len())
+            .map(|s| {
+                let s = SegmentId(s as u32);
+                let seg = tree.get(s);
+                tags.iter()
+                    .enumerate()
+                    .filter(|(_, t)| {
+                        t.segment == s
+                            || Some(t.segment) == seg.parent
+                            || seg.children.contains(&t.segment)
+                    })
+                    .map(|(i, _)| i as u32)
+                    .collect()
+            })
+            .collect();
+        let mut state = Self {
+            positions: skin.rest_positions.clone(),
+            local: skin.virtual_anchor.clone(),
+            normals: vec![Vec3::Y; n],
+            residuals: Vec::new(),
+            virtual_world: vec![Vec3::ZERO; n],
+            scratch: vec![Vec3::ZERO; n],
+            nearby,
+            ellipsoid_segment: tags.iter().map(|t| t.segment).collect(),
+        };
+        state.compute_normals(skin);
+        state
+    }
+
+    /// Step 4 (§3.8): each point's last local position mapped to the animal
+    /// frame with its ellipsoid's new matrix; virtual anchors likewise.
+    pub fn reproject(&mut self, skin: &Skin, ellipsoids: &[PlacedEllipsoid]) {
+        for i in 0..skin.len() {
+            let e = &ellipsoids[skin.ellipsoid[i] as usize];
+            self.positions[i] = Vec3::from(e.param_to_world(Vec3A::from(self.local[i])));
+            self.virtual_world[i] =
+                Vec3::from(e.param_to_world(Vec3A::from(skin.virtual_anchor[i])));
+        }
+    }
+
+    /// Step 5 (§3.8): `settings.iterations` Jacobi sweeps of eq. 16–17 (each
+    /// point reads its neighbours' previous positions). Returns the last
+    /// iteration's RMS displacement.
+    ///
+    /// Per edge, `Dp = k (l_p − l_r)/l_p · P` (eq. 16), with `P` the vector
+    /// to the other end. The edge to the virtual anchor has `l_r = 0`, and
+    /// no displacement when `l_p = 0`. A compressed skin–skin edge pushes
+    /// nothing unless [`RelaxSettings::wrinkles`]. Two coincident skin
+    /// points push apart by 1 % of their rest length along their rest-pose
+    /// direction (the paper's "small amount in a set direction").
+    pub fn relax(
+        &mut self,
+        skin: &Skin,
+        ellipsoids: &[PlacedEllipsoid],
+        settings: &RelaxSettings,
+    ) -> f32 {
+        self.residuals.clear();
+        let n = skin.len();
+        let mut last = 0.0;
+        for _ in 0..settings.iterations {
+            let mut sq = 0.0f64;
+            for i in 0..n {
+                let p = self.positions[i];
+                let mut sum = Vec3::ZERO;
+                let mut ksum = 0.0f32;
+                for h in skin.adjacency.range(i) {
+                    let j = skin.adjacency.neighbors[h] as usize;
+                    let k = skin.edge_stiffness[h];
+                    let lr = skin.rest_length[h];
+                    let d = self.positions[j] - p;
+                    let lp = d.length();
+                    ksum += k;
+                    if lp <= lr * 1e-6 {
+                        if lr > 0.0 {
+                            let away = (skin.rest_positions[i] - skin.rest_positions[j])
+                                .normalize_or(Vec3::X);
+                            sum += k * 0.01 * lr * away;
+                        }
+                        continue;
+                    }
+                    if lp < lr && !settings.wrinkles {
+                        continue;
+                    }
+                    sum += k * (lp - lr) / lp * d; // eq. 16
+                }
+                let ka = skin.anchor_stiffness[i];
+                ksum += ka;
+                // Virtual anchor: l_r = 0, so Dp = k P (zero when l_p = 0).
+                sum += ka * (self.virtual_world[i] - p);
+                let step = match settings.sum {
+                    SpringSum::Normalized if ksum > 0.0 => sum / ksum,
+                    SpringSum::Normalized => Vec3::ZERO,
+                    SpringSum::Literal => sum,
+                };
+                let step = if step.is_finite() { step } else { Vec3::ZERO };
+                self.scratch[i] = p + step; // eq. 17
+                sq += step.length_squared() as f64;
+            }
+            std::mem::swap(&mut self.positions, &mut self.scratch);
+            if settings.collide {
+                self.collide(skin, ellipsoids);
+            }
+            last = (sq / n.max(1) as f64).sqrt() as f32;
+            self.residuals.push(last);
+        }
+        last
+    }
+
+    /// Pushes points out of the ellipsoids of their anchor's segment and its
+    /// neighbours, onto the nearest surface point.
+    fn collide(&mut self, skin: &Skin, ellipsoids: &[PlacedEllipsoid]) {
+        for i in 0..skin.len() {
+            let seg = self.ellipsoid_segment[skin.ellipsoid[i] as usize];
+            for &e in &self.nearby[seg.index()] {
+                let e = &ellipsoids[e as usize];
+                let q = e.world_to_param(Vec3A::from(self.positions[i]));
+                if q.length_squared() < 1.0 {
+                    let axes = e.axes.as_dvec3();
+                    let local = DVec3::from(Vec3::from(q)) * axes;
+                    let near = closest_point(axes, local).as_vec3();
+                    self.positions[i] = Vec3::from(e.to_world.transform_point(Vec3A::from(near)));
+                }
+            }
+        }
+    }
+
+    /// Step 6 (§3.8): each point's new position stored back in its ellipsoid
+    /// frame, parameterised.
+    pub fn store_local(&mut self, skin: &Skin, ellipsoids: &[PlacedEllipsoid]) {
+        for i in 0..skin.len() {
+            let e = &ellipsoids[skin.ellipsoid[i] as usize];
+            let q = Vec3::from(e.world_to_param(Vec3A::from(self.positions[i])));
+            if q.is_finite() {
+                self.local[i] = q;
+            }
+        }
+    }
+
+    /// Step 7: area-weighted vertex normals. A vertex whose triangles have
+    /// no area keeps its previous normal.
+    pub fn compute_normals(&mut self, skin: &Skin) {
+        self.scratch.iter_mut().for_each(|n| *n = Vec3::ZERO);
+        for t in &skin.triangles {
+            let [a, b, c] = t.map(|i| self.positions[i as usize]);
+            let n = (b - a).cross(c - a);
+            for &i in t {
+                self.scratch[i as usize] += n;
+            }
+        }
+        for (n, acc) in self.normals.iter_mut().zip(&self.scratch) {
+            let m = acc.normalize_or_zero();
+            if m != Vec3::ZERO && m.is_finite() {
+                *n = m;
+            }
+        }
+    }
+
+    /// Steps 4–7 for ellipsoids already placed in the present pose.
+    pub fn step(
+        &mut self,
+        skin: &Skin,
+        ellipsoids: &[PlacedEllipsoid],
+        settings: &RelaxSettings,
+    ) -> f32 {
+        self.reproject(skin, ellipsoids);
+        let r = self.relax(skin, ellipsoids, settings);
+        self.store_local(skin, ellipsoids);
+        self.compute_normals(skin);
+        r
+    }
+
+    /// Largest distance of any point from its virtual anchor.
+    pub fn max_distance_to_virtual_anchor(&self) -> f32 {
+        self.positions
+            .iter()
+            .zip(&self.virtual_world)
+            .map(|(p, v)| (*p - *v).length())
+            .fold(0.0, f32::max)
+    }
+
+    /// Virtual anchors in the animal frame, as of the last reprojection.
+    pub fn virtual_anchors_world(&self) -> &[Vec3] {
+        &self.virtual_world
+    }
+
+    /// Number of non-finite coordinates in positions and normals (0 always;
+    /// reported by tests and the CLI).
+    pub fn nan_count(&self) -> usize {
+        self.positions
+            .iter()
+            .chain(&self.normals)
+            .filter(|v| !v.is_finite())
+            .count()
+    }
+}
+
+#[cfg(test)]
+mod tests;

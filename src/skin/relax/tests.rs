@@ -1,0 +1,253 @@
+use super::*;
+use crate::anatomy::{AnatomyState, Pose};
+use crate::skin::{SkinParams, grow};
+use crate::test_util::Rng;
+use bevy::math::Quat;
+
+fn setup() -> (Anatomy, Skin) {
+    let a = crate::anatomy::tests::two_armed();
+    let params = SkinParams {
+        resolution: 40,
+        filter_iterations: 5,
+        min_anchor_distance: 0.01,
+        ..Default::default()
+    };
+    let (skin, _) = grow(&a, &params).unwrap();
+    (a, skin)
+}
+
+fn diagonal(skin: &Skin) -> f32 {
+    let (lo, hi) = skin.rest_positions.iter().fold(
+        (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)),
+        |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+    );
+    (hi - lo).length()
+}
+
+fn bent(a: &Anatomy) -> Pose {
+    let mut pose = a.rest_pose();
+    pose.set(
+        a.tree.find("l_lower_arm").unwrap(),
+        Quat::from_rotation_x(1.57),
+    );
+    pose.set(
+        a.tree.find("r_upper_arm").unwrap(),
+        Quat::from_rotation_y(-1.2),
+    );
+    pose
+}
+
+#[test]
+fn rest_pose_is_a_fixed_point() {
+    let (a, skin) = setup();
+    let mut s = SkinState::new(&skin, &a);
+    let state = AnatomyState::new(&a, &a.rest_pose());
+    let r = s.step(&skin, &state.ellipsoids, &RelaxSettings::default());
+    assert!(r < 1e-5, "residual {r}");
+    for (p, q) in s.positions.iter().zip(&skin.rest_positions) {
+        assert!((*p - *q).length() < 1e-4);
+    }
+}
+
+#[test]
+fn bending_an_elbow_moves_the_skin_without_nan_and_converges() {
+    let (a, skin) = setup();
+    let mut s = SkinState::new(&skin, &a);
+    let state = AnatomyState::new(&a, &bent(&a));
+    let settings = RelaxSettings {
+        iterations: 30,
+        ..Default::default()
+    };
+    s.step(&skin, &state.ellipsoids, &settings);
+    assert_eq!(s.nan_count(), 0);
+    let moved = s
+        .positions
+        .iter()
+        .zip(&skin.rest_positions)
+        .filter(|(p, q)| (**p - **q).length() > 0.05)
+        .count();
+    assert!(
+        moved > 100,
+        "the skin follows the arm ({moved} points moved)"
+    );
+    assert!(s.max_distance_to_virtual_anchor() < 0.1 * diagonal(&skin));
+    // The residual falls monotonically, without oscillation.
+    for w in s.residuals.windows(2) {
+        assert!(w[1] <= w[0] * 1.001 + 1e-7, "{:?}", s.residuals);
+    }
+    assert!(s.residuals.last().unwrap() < &(s.residuals[0] * 0.5));
+}
+
+#[test]
+fn extreme_random_poses_converge_monotonically() {
+    let (a, skin) = setup();
+    let mut rng = Rng(9);
+    let settings = RelaxSettings {
+        iterations: 12,
+        ..Default::default()
+    };
+    for _ in 0..6 {
+        let mut pose = a.rest_pose();
+        for j in a.tree.joints() {
+            let axis = Vec3::new(
+                rng.range(-1.0, 1.0) as f32,
+                rng.range(-1.0, 1.0) as f32,
+                rng.range(-1.0, 1.0) as f32,
+            )
+            .normalize();
+            pose.set(
+                j,
+                Quat::from_axis_angle(axis, rng.range(-1.57, 1.57) as f32),
+            );
+        }
+        let mut s = SkinState::new(&skin, &a);
+        let state = AnatomyState::new(&a, &pose);
+        s.step(&skin, &state.ellipsoids, &settings);
+        assert_eq!(s.nan_count(), 0);
+        for w in s.residuals.windows(2) {
+            assert!(w[1] <= w[0] * 1.001 + 1e-7, "{:?}", s.residuals);
+        }
+    }
+}
+
+#[test]
+fn literal_sum_overshoots_which_is_why_it_is_not_the_default() {
+    let (a, skin) = setup();
+    let state = AnatomyState::new(&a, &bent(&a));
+    let mut literal = SkinState::new(&skin, &a);
+    let settings = RelaxSettings {
+        iterations: 20,
+        sum: SpringSum::Literal,
+        ..Default::default()
+    };
+    literal.step(&skin, &state.ellipsoids, &settings);
+    let mut normal = SkinState::new(&skin, &a);
+    normal.step(
+        &skin,
+        &state.ellipsoids,
+        &RelaxSettings {
+            iterations: 20,
+            ..Default::default()
+        },
+    );
+    let rises = literal
+        .residuals
+        .windows(2)
+        .filter(|w| w[1] > w[0] * 1.001)
+        .count();
+    assert!(
+        rises > 0 || literal.residuals.last() > normal.residuals.last(),
+        "literal {:?} normalized {:?}",
+        literal.residuals,
+        normal.residuals
+    );
+}
+
+#[test]
+fn compressed_edges_push_nothing_unless_wrinkles() {
+    let (a, skin) = setup();
+    let state = AnatomyState::new(&a, &a.rest_pose());
+    let mut s = SkinState::new(&skin, &a);
+    s.reproject(&skin, &state.ellipsoids);
+    // Pull one point's neighbours onto it: its edges are all compressed, and
+    // its virtual anchor is where it is, so nothing should move it.
+    let v = 100;
+    let nbrs: Vec<u32> = skin.adjacency.of(v).to_vec();
+    for &n in &nbrs {
+        s.positions[n as usize] = s.positions[v].lerp(s.positions[n as usize], 0.5);
+    }
+    let before = s.positions[v];
+    let mut t = s.clone();
+    s.relax(
+        &skin,
+        &state.ellipsoids,
+        &RelaxSettings {
+            iterations: 1,
+            ..Default::default()
+        },
+    );
+    assert!((s.positions[v] - before).length() < 1e-6);
+    t.relax(
+        &skin,
+        &state.ellipsoids,
+        &RelaxSettings {
+            iterations: 1,
+            wrinkles: true,
+            ..Default::default()
+        },
+    );
+    assert!((t.positions[v] - before).length() > 1e-5);
+}
+
+#[test]
+fn collision_pushes_points_out_of_nearby_ellipsoids() {
+    let (a, skin) = setup();
+    let state = AnatomyState::new(&a, &bent(&a));
+    let mut s = SkinState::new(&skin, &a);
+    let settings = RelaxSettings {
+        iterations: 3,
+        collide: true,
+        ..Default::default()
+    };
+    s.step(&skin, &state.ellipsoids, &settings);
+    let tags = a.ellipsoid_tags();
+    let inside = (0..skin.len())
+        .filter(|&i| {
+            let seg = tags[skin.ellipsoid[i] as usize].segment;
+            s.nearby[seg.index()].iter().any(|&e| {
+                state.ellipsoids[e as usize].equation_world(Vec3A::from(s.positions[i]))
+                    < 1.0 - 1e-3
+            })
+        })
+        .count();
+    assert_eq!(inside, 0);
+}
+
+#[test]
+fn anchor_length_and_rest_point_edits() {
+    let (a, mut skin) = setup();
+    let hand = a.tree.find("l_hand").unwrap();
+    let points = skin.points_of_segment(&a, hand);
+    assert!(!points.is_empty());
+    skin.set_anchor_length(&a, &points, 0.002);
+    for &p in &points {
+        assert!((skin.anchor_length[p as usize] - 0.002).abs() < 1e-4);
+    }
+    let tip = skin.nearest_point(Vec3::new(1.3, 1.0, 0.0)).unwrap();
+    let before = skin.rest_positions[tip as usize];
+    skin.offset_rest_points(&a, &[tip], Vec3::Y * 0.05);
+    assert!((skin.rest_positions[tip as usize] - before - Vec3::Y * 0.05).length() < 1e-5);
+    // The rest pose reproduces the edited rest positions.
+    let mut s = SkinState::new(&skin, &a);
+    let state = AnatomyState::new(&a, &a.rest_pose());
+    s.reproject(&skin, &state.ellipsoids);
+    assert!(
+        (s.virtual_anchors_world()[tip as usize] - skin.rest_positions[tip as usize]).length()
+            < 1e-4
+    );
+    // Rest lengths follow the moved point.
+    for h in skin.adjacency.range(tip as usize) {
+        let n = skin.adjacency.neighbors[h] as usize;
+        let l = (skin.rest_positions[n] - skin.rest_positions[tip as usize]).length();
+        assert!((skin.rest_length[h] - l).abs() < 1e-6);
+    }
+    skin.set_anchor_stiffness(&points, 0.1);
+    skin.set_edge_stiffness_among(&points, 0.3);
+    assert!(
+        points
+            .iter()
+            .all(|&p| skin.anchor_stiffness[p as usize] == 0.1)
+    );
+}
+
+#[test]
+fn enclosed_volume_is_positive_and_near_the_rest_value() {
+    let (a, skin) = setup();
+    let v0 = skin.enclosed_volume(&skin.rest_positions);
+    assert!(v0 > 0.0);
+    let mut s = SkinState::new(&skin, &a);
+    let state = AnatomyState::new(&a, &bent(&a));
+    s.step(&skin, &state.ellipsoids, &RelaxSettings::default());
+    let v = skin.enclosed_volume(&s.positions);
+    assert!((v / v0 - 1.0).abs() < 0.2, "{v} vs {v0}");
+}
