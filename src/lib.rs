@@ -2,16 +2,29 @@
 #![warn(missing_docs)]
 
 pub mod anatomy;
+pub mod animation;
+pub mod asset;
+pub mod components;
 pub mod ellipsoid;
 pub mod parts;
+mod plugin;
 pub mod skin;
+
+pub use plugin::{FaunaPlugin, FaunaSettings, FaunaSystems, skin_mesh, skin_mut};
 
 /// The types most users need.
 pub mod prelude {
     pub use crate::anatomy::{Anatomy, AnatomyState, Pose, SegmentId, Tissue};
+    pub use crate::asset::AnimalAsset;
+    pub use crate::components::{
+        Animal, AnimalPose, AnimalRelax, AnimalRig, BakedPlayback, SegmentOf, SkinMotion,
+        SkinVertices,
+    };
     pub use crate::ellipsoid::{Ellipsoid, PlacedEllipsoid};
     pub use crate::parts::FaunaError;
     pub use crate::parts::load::AnimalParts;
+    pub use crate::skin::{RelaxSettings, SpringSum};
+    pub use crate::{FaunaPlugin, FaunaSettings, FaunaSystems};
 }
 
 #[cfg(test)]

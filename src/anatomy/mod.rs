@@ -10,6 +10,7 @@ mod stuffing;
 mod tree;
 
 pub use bone::{Bone, END_DIAMETER, SHAFT_WIDTH};
+pub(crate) use build::rotation_from_degrees;
 pub use muscle::{MIN_STRETCH, MUSCLE_PARTS, Muscle, MuscleShape, MuscleState};
 pub use stuffing::Stuffing;
 pub use tree::{Pose, Segment, SegmentId, Tree};
@@ -157,12 +158,26 @@ impl AnatomyState {
     }
 
     /// As [`AnatomyState::update`], with [`AnatomyState::frames`] already set
-    /// (e.g. from Bevy's transform propagation).
+    /// (e.g. from the segment entities' transforms).
     pub fn update_from_frames(&mut self, anatomy: &Anatomy) {
+        self.update_muscles(anatomy);
+        self.place_ellipsoids(anatomy);
+    }
+
+    /// Each muscle's present state from the frames (eq. 1–3).
+    pub fn update_muscles(&mut self, anatomy: &Anatomy) {
         self.muscles.clear();
         self.muscles
             .extend(anatomy.muscles.iter().map(|m| m.present(&self.frames)));
+    }
+
+    /// Every ellipsoid's placement in the animal frame, with its inverse,
+    /// from the frames and the present muscles.
+    pub fn place_ellipsoids(&mut self, anatomy: &Anatomy) {
         self.ellipsoids.clear();
+        if self.muscles.len() != anatomy.muscles.len() {
+            self.update_muscles(anatomy);
+        }
         let frames = &self.frames;
         let place =
             |owner: Isometry3d, e: &Ellipsoid| PlacedEllipsoid::new(e.axes, owner * e.frame);

@@ -79,6 +79,8 @@ pub struct AnimalParts {
     pub stuffing: Option<Part<StuffingFile>>,
     /// Skin parameters, if the spec names a skin file.
     pub skin: Option<Part<SkinFile>>,
+    /// Keyframe clips.
+    pub clips: Vec<Part<crate::animation::ClipFile>>,
     /// The baked skin the skin file names, as `(path, bytes)`, if it exists.
     /// A missing baked file is not an error: the skin is grown instead.
     pub baked_skin: Option<(String, Vec<u8>)>,
@@ -97,45 +99,80 @@ impl AnimalParts {
         spec_path: &str,
         mut read: impl FnMut(&str) -> std::result::Result<Vec<u8>, String>,
     ) -> Result<Self> {
-        let mut get = |path: &str| -> Result<String> {
-            let bytes = read(path).map_err(|message| FaunaError::Io {
+        let mut get = |path: &str| {
+            read(path).map_err(|message| FaunaError::Io {
                 path: path.to_string(),
                 message,
-            })?;
-            String::from_utf8(bytes).map_err(|e| FaunaError::Io {
-                path: path.to_string(),
-                message: format!("not UTF-8 text ({e})"),
             })
         };
-        let spec: Part<SpecFile> = Part::parse(spec_path, get(spec_path)?)?;
-        let mut part = |rel: &str| -> Result<(String, String)> {
-            let path = resolve(spec_path, rel);
-            let text = get(&path)?;
-            Ok((path, text))
+        let spec = Part::parse(spec_path, text(spec_path, get(spec_path)?)?)?;
+        let mut files = Vec::new();
+        for path in Self::part_paths(&spec) {
+            let bytes = get(&path)?;
+            files.push((path, bytes));
+        }
+        let mut parts = Self::assemble(spec, files)?;
+        if let Some(path) = parts.baked_skin_path() {
+            parts.baked_skin = get(&path).ok().map(|bytes| (path, bytes));
+        }
+        Ok(parts)
+    }
+
+    /// The paths of the part files `spec` names (resolved against it), in
+    /// the order [`AnimalParts::assemble`] expects them.
+    pub fn part_paths(spec: &Part<SpecFile>) -> Vec<String> {
+        let s = &spec.value;
+        [Some(&s.tree), Some(&s.geometry)]
+            .into_iter()
+            .chain([&s.bones, &s.muscles, &s.stuffing, &s.skin].map(Option::as_ref))
+            .flatten()
+            .chain(&s.clips)
+            .map(|rel| resolve(&spec.path, rel))
+            .collect()
+    }
+
+    /// Parses the part files read for `spec` (as `(path, bytes)`, in the
+    /// order of [`AnimalParts::part_paths`]).
+    pub fn assemble(spec: Part<SpecFile>, files: Vec<(String, Vec<u8>)>) -> Result<Self> {
+        let mut files = files.into_iter();
+        let mut next = || -> Result<(String, String)> {
+            let (path, bytes) = files.next().ok_or_else(|| FaunaError::Io {
+                path: spec.path.clone(),
+                message: "a part file was not read".into(),
+            })?;
+            let t = text(&path, bytes)?;
+            Ok((path, t))
         };
-        let (p, t) = part(&spec.value.tree)?;
+        let s = spec.value.clone();
+        let (p, t) = next()?;
         let tree = Part::parse(p, t)?;
-        let (p, t) = part(&spec.value.geometry)?;
+        let (p, t) = next()?;
         let geometry = Part::parse(p, t)?;
-        let mut optional = |rel: &Option<String>| -> Result<Option<(String, String)>> {
-            rel.as_deref().map(&mut part).transpose()
-        };
-        let bones = optional(&spec.value.bones)?
-            .map(|(p, t)| Part::parse(p, t))
+        let bones = s
+            .bones
+            .as_ref()
+            .map(|_| next().and_then(|(p, t)| Part::parse(p, t)))
             .transpose()?;
-        let muscles = optional(&spec.value.muscles)?
-            .map(|(p, t)| Part::parse(p, t))
+        let muscles = s
+            .muscles
+            .as_ref()
+            .map(|_| next().and_then(|(p, t)| Part::parse(p, t)))
             .transpose()?;
-        let stuffing = optional(&spec.value.stuffing)?
-            .map(|(p, t)| Part::parse(p, t))
+        let stuffing = s
+            .stuffing
+            .as_ref()
+            .map(|_| next().and_then(|(p, t)| Part::parse(p, t)))
             .transpose()?;
-        let skin: Option<Part<SkinFile>> = optional(&spec.value.skin)?
-            .map(|(p, t)| Part::parse(p, t))
+        let skin = s
+            .skin
+            .as_ref()
+            .map(|_| next().and_then(|(p, t)| Part::parse(p, t)))
             .transpose()?;
-        let baked_skin = skin.as_ref().and_then(|s| {
-            let path = resolve(&s.path, s.value.baked.as_deref()?);
-            read(&path).ok().map(|bytes| (path, bytes))
-        });
+        let clips = s
+            .clips
+            .iter()
+            .map(|_| next().and_then(|(p, t)| Part::parse(p, t)))
+            .collect::<Result<_>>()?;
         Ok(Self {
             spec,
             tree,
@@ -144,9 +181,23 @@ impl AnimalParts {
             muscles,
             stuffing,
             skin,
-            baked_skin,
+            clips,
+            baked_skin: None,
         })
     }
+
+    /// The baked skin file the skin file names, resolved.
+    pub fn baked_skin_path(&self) -> Option<String> {
+        let skin = self.skin.as_ref()?;
+        Some(resolve(&skin.path, skin.value.baked.as_deref()?))
+    }
+}
+
+fn text(path: &str, bytes: Vec<u8>) -> Result<String> {
+    String::from_utf8(bytes).map_err(|e| FaunaError::Io {
+        path: path.to_string(),
+        message: format!("not UTF-8 text ({e})"),
+    })
 }
 
 /// The path of `relative` (as written in the file at `spec_path`), joined to

@@ -48,6 +48,9 @@ pub struct SpecFile {
     /// Skin parameters and baked result; no skin when absent.
     #[serde(default)]
     pub skin: Option<String>,
+    /// Keyframe clips ([`crate::animation::ClipFile`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub clips: Vec<String>,
 }
 
 /// The tree file: named segments and their parents. Exactly one segment (the

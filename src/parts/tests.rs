@@ -319,6 +319,7 @@ fn every_part_file_round_trips() {
                 Some("muscles") => check::<MusclesFile>(&name, &text),
                 Some("stuffing") => check::<StuffingFile>(&name, &text),
                 Some("skin") => check::<SkinFile>(&name, &text),
+                Some("clip") => check::<crate::animation::ClipFile>(&name, &text),
                 _ => continue,
             }
             n += 1;

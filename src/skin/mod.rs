@@ -68,3 +68,4 @@ mod modify;
 pub mod relax;
 
 pub use relax::{RelaxSettings, SkinState, SpringSum};
+pub mod playback;

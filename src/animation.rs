@@ -1,0 +1,281 @@
+//! Keyframe animation (paper §4: "simple key-framing with a Hermite
+//! spline"): joint rotations at times in a RON clip file, interpolated per
+//! joint and axis with a cubic Hermite spline, and turned into a Bevy
+//! [`AnimationClip`] so Bevy's `AnimationPlayer` drives the segments.
+
+use crate::anatomy::{Anatomy, Pose, SegmentId, Tree, rotation_from_degrees};
+use crate::parts::load::Part;
+use crate::parts::{NamedMap, Problem, Result, V3};
+use bevy::animation::{AnimationClip, AnimationTargetId, animated_field, prelude::*};
+use bevy::math::curve::SampleAutoCurve;
+use bevy::math::{Quat, Vec3};
+use bevy::prelude::{Name, Transform};
+use bevy::reflect::Reflect;
+use serde::{Deserialize, Serialize};
+
+/// A clip file `<name>.clip.ron`.
+///
+/// ```ron
+/// (name: "wave", keys: [
+///     (time: 0.0, joints: {"l_lower_arm": (0.0, 0.0, 0.0)}),
+///     (time: 1.0, joints: {"l_lower_arm": (90.0, 0.0, 0.0)}),
+///     (time: 2.0, joints: {"l_lower_arm": (0.0, 0.0, 0.0)}),
+/// ])
+/// ```
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClipFile {
+    /// Clip name (unique per animal).
+    pub name: String,
+    /// Whether the clip repeats; then a joint's first and last keys should
+    /// agree, and the spline's tangents wrap around.
+    #[serde(default = "yes")]
+    pub looping: bool,
+    /// Keyframes, in increasing time.
+    pub keys: Vec<KeyFrame>,
+}
+
+fn yes() -> bool {
+    true
+}
+
+/// One keyframe: the state rotation of some joints at a time.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct KeyFrame {
+    /// Seconds from the start.
+    pub time: f32,
+    /// Joint (by distal segment name) → rotation from rest, Euler degrees
+    /// X, then Y, then Z, in the segment's rest frame. A joint left out of a
+    /// key is interpolated between the keys that name it.
+    pub joints: NamedMap<V3>,
+}
+
+/// One joint's keys.
+#[derive(Clone, Debug, PartialEq, Reflect)]
+pub struct Channel {
+    /// The joint's distal segment.
+    pub segment: SegmentId,
+    /// `(time, Euler degrees)` in increasing time.
+    pub keys: Vec<(f32, Vec3)>,
+}
+
+/// A clip ready to sample: channels per joint.
+#[derive(Clone, Debug, PartialEq, Reflect)]
+pub struct JointClip {
+    /// Clip name.
+    pub name: String,
+    /// Length in seconds (the last key's time).
+    pub duration: f32,
+    /// Whether it repeats.
+    pub looping: bool,
+    /// One channel per animated joint.
+    pub channels: Vec<Channel>,
+}
+
+impl JointClip {
+    /// Checks a clip file against `tree`: joints exist, times are finite
+    /// and increasing, angles finite.
+    pub fn from_file(file: &Part<ClipFile>, tree: &Tree) -> Result<JointClip> {
+        let c = &file.value;
+        let mut channels: Vec<Channel> = Vec::new();
+        let mut last = f32::NEG_INFINITY;
+        for k in &c.keys {
+            if !k.time.is_finite() || k.time < 0.0 || k.time <= last {
+                return Err(file.invalid(
+                    &c.name,
+                    Problem::Other(format!(
+                        "clip \"{}\": key times must be finite, non-negative and increasing; got {} after {last}",
+                        c.name, k.time
+                    )),
+                ));
+            }
+            last = k.time;
+            for (joint, angles) in k.joints.iter() {
+                let Some(id) = tree.find(joint).filter(|&id| tree.get(id).parent.is_some()) else {
+                    return Err(file.invalid(joint, Problem::UnknownJoint(joint.to_string())));
+                };
+                let v = Vec3::new(angles.0, angles.1, angles.2);
+                if !v.is_finite() {
+                    return Err(file.invalid(
+                        joint,
+                        Problem::NotFinite {
+                            what: format!("clip \"{}\" joint \"{joint}\" angle", c.name),
+                            value: [v.x, v.y, v.z]
+                                .into_iter()
+                                .find(|x| !x.is_finite())
+                                .unwrap_or(f32::NAN),
+                        },
+                    ));
+                }
+                match channels.iter_mut().find(|ch| ch.segment == id) {
+                    Some(ch) => ch.keys.push((k.time, v)),
+                    None => channels.push(Channel {
+                        segment: id,
+                        keys: vec![(k.time, v)],
+                    }),
+                }
+            }
+        }
+        if c.keys.is_empty() {
+            return Err(file.invalid(
+                &c.name,
+                Problem::Other(format!("clip \"{}\" has no keys", c.name)),
+            ));
+        }
+        Ok(JointClip {
+            name: c.name.clone(),
+            duration: last.max(0.0),
+            looping: c.looping,
+            channels,
+        })
+    }
+
+    /// A clip that bends every joint in turn through ±`degrees` about its
+    /// X axis (flexion), then its Y axis (abduction), `seconds` per swing.
+    pub fn sweep(anatomy: &Anatomy, degrees: f32, seconds: f32) -> JointClip {
+        let joints: Vec<SegmentId> = anatomy.tree.joints().collect();
+        let s = seconds;
+        let duration = 4.0 * s * joints.len() as f32;
+        let channels = joints
+            .iter()
+            .enumerate()
+            .map(|(i, &segment)| {
+                let w = 4.0 * s * i as f32;
+                let mut keys = vec![(0.0, Vec3::ZERO)];
+                for (offset, axis) in [(0.0, Vec3::X), (2.0 * s, Vec3::Y)] {
+                    let t = w + offset;
+                    keys.push((t, Vec3::ZERO));
+                    keys.push((t + 0.5 * s, axis * degrees));
+                    keys.push((t + 1.5 * s, -axis * degrees));
+                }
+                keys.push((w + 4.0 * s, Vec3::ZERO));
+                keys.push((duration, Vec3::ZERO));
+                keys.dedup_by(|b, a| b.0 <= a.0);
+                Channel { segment, keys }
+            })
+            .collect();
+        JointClip {
+            name: "sweep".into(),
+            duration,
+            looping: true,
+            channels,
+        }
+    }
+
+    /// The joint state at time `t` into `pose` (joints without a channel
+    /// are left alone). Looping clips wrap `t`; others clamp it.
+    pub fn sample(&self, t: f32, pose: &mut Pose) {
+        let t = if self.looping && self.duration > 0.0 {
+            t.rem_euclid(self.duration)
+        } else {
+            t.clamp(0.0, self.duration)
+        };
+        for ch in &self.channels {
+            pose.set(
+                ch.segment,
+                degrees_to_quat(hermite(&ch.keys, t, self.looping)),
+            );
+        }
+    }
+
+    /// A Bevy [`AnimationClip`] animating each segment's `Transform` rotation
+    /// (rest rotation × state, so it composes with the rest geometry the way
+    /// the segment entities do), sampled at `fps` and interpolated between
+    /// samples by Bevy (slerp). `targets[i]` is segment `i`'s target id.
+    pub fn to_animation_clip(
+        &self,
+        tree: &Tree,
+        targets: &[AnimationTargetId],
+        fps: f32,
+    ) -> AnimationClip {
+        let mut clip = AnimationClip::default();
+        let frames = ((self.duration * fps).ceil() as usize).max(1);
+        for ch in &self.channels {
+            let rest = tree.get(ch.segment).rest.rotation;
+            let samples: Vec<Quat> = (0..=frames)
+                .map(|f| {
+                    let t = self.duration * f as f32 / frames as f32;
+                    rest * degrees_to_quat(hermite(&ch.keys, t, self.looping))
+                })
+                .collect();
+            let interval = bevy::math::curve::Interval::new(0.0, self.duration.max(1e-3))
+                .expect("a positive duration");
+            if let Ok(curve) = SampleAutoCurve::new(interval, samples) {
+                clip.add_curve_to_target(
+                    targets[ch.segment.index()],
+                    AnimatableCurve::new(animated_field!(Transform::rotation), curve),
+                );
+            }
+        }
+        clip.set_duration(self.duration);
+        clip
+    }
+}
+
+/// The animation target id of each segment: from the names of the segments
+/// from the root down to it.
+pub fn segment_target_ids(tree: &Tree) -> Vec<AnimationTargetId> {
+    (0..tree.len())
+        .map(|i| {
+            let mut names = Vec::new();
+            let mut at = Some(SegmentId(i as u32));
+            while let Some(s) = at {
+                names.push(Name::new(tree.get(s).name.clone()));
+                at = tree.get(s).parent;
+            }
+            names.reverse();
+            AnimationTargetId::from_names(names.iter())
+        })
+        .collect()
+}
+
+fn degrees_to_quat(d: Vec3) -> Quat {
+    rotation_from_degrees((d.x, d.y, d.z))
+}
+
+/// Cubic Hermite interpolation of `keys` at `t`, with Catmull–Rom tangents
+/// (one-sided at the ends of a non-looping clip; wrapped for a looping one).
+pub fn hermite(keys: &[(f32, Vec3)], t: f32, looping: bool) -> Vec3 {
+    match keys {
+        [] => Vec3::ZERO,
+        [(_, v)] => *v,
+        _ => {
+            let n = keys.len();
+            if t <= keys[0].0 {
+                return keys[0].1;
+            }
+            if t >= keys[n - 1].0 {
+                return keys[n - 1].1;
+            }
+            let k = keys.partition_point(|(kt, _)| *kt <= t) - 1;
+            let (t0, v0) = keys[k];
+            let (t1, v1) = keys[k + 1];
+            let h = t1 - t0;
+            let tangent = |i: usize| -> Vec3 {
+                if i > 0 && i + 1 < n {
+                    (keys[i + 1].1 - keys[i - 1].1) / (keys[i + 1].0 - keys[i - 1].0)
+                } else if looping && n > 2 {
+                    // Wrap: the last key is the first one again.
+                    let span = (keys[1].0 - keys[0].0) + (keys[n - 1].0 - keys[n - 2].0);
+                    (keys[1].1 - keys[n - 2].1) / span
+                } else if i == 0 {
+                    (keys[1].1 - keys[0].1) / (keys[1].0 - keys[0].0)
+                } else {
+                    (keys[n - 1].1 - keys[n - 2].1) / (keys[n - 1].0 - keys[n - 2].0)
+                }
+            };
+            let (m0, m1) = (tangent(k), tangent(k + 1));
+            let s = (t - t0) / h;
+            let (s2, s3) = (s * s, s * s * s);
+            let h00 = 2.0 * s3 - 3.0 * s2 + 1.0;
+            let h10 = s3 - 2.0 * s2 + s;
+            let h01 = -2.0 * s3 + 3.0 * s2;
+            let h11 = s3 - s2;
+            h00 * v0 + h10 * h * m0 + h01 * v1 + h11 * h * m1
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,91 @@
+use super::*;
+use crate::parts::load::Part;
+
+fn two_armed() -> Anatomy {
+    crate::anatomy::tests::two_armed()
+}
+
+#[test]
+fn hermite_passes_through_keys_and_is_smooth() {
+    let keys = vec![
+        (0.0, Vec3::ZERO),
+        (1.0, Vec3::new(90.0, 0.0, 0.0)),
+        (2.0, Vec3::new(0.0, 30.0, 0.0)),
+    ];
+    for (t, v) in &keys {
+        assert!((hermite(&keys, *t, false) - *v).length() < 1e-4);
+    }
+    // C1 at the inner key: slopes from both sides agree.
+    let e = 1e-3;
+    let left = (hermite(&keys, 1.0, false) - hermite(&keys, 1.0 - e, false)) / e;
+    let right = (hermite(&keys, 1.0 + e, false) - hermite(&keys, 1.0, false)) / e;
+    assert!((left - right).length() < 1.0, "{left} vs {right}");
+    // Between keys it is not linear (a spline, not a lerp).
+    let mid = hermite(&keys, 0.5, false);
+    assert!((mid - Vec3::new(45.0, 0.0, 0.0)).length() > 1.0);
+}
+
+#[test]
+fn clip_files_are_checked_against_the_tree() {
+    let a = two_armed();
+    let ok = r#"(name: "wave", looping: false, keys: [
+        (time: 0.0, joints: {"l_lower_arm": (0.0, 0.0, 0.0)}),
+        (time: 1.0, joints: {"l_lower_arm": (90.0, 0.0, 0.0)}),
+    ])"#;
+    let clip = JointClip::from_file(&Part::parse("w.clip.ron", ok).unwrap(), &a.tree).unwrap();
+    assert_eq!(clip.duration, 1.0);
+    let mut pose = a.rest_pose();
+    clip.sample(1.0, &mut pose);
+    let elbow = a.tree.find("l_lower_arm").unwrap();
+    assert!(
+        pose.get(elbow)
+            .angle_between(Quat::from_rotation_x(90f32.to_radians()))
+            < 1e-4
+    );
+
+    let bad = ok.replace("l_lower_arm\": (90", "tail\": (90");
+    let err = JointClip::from_file(&Part::parse("w.clip.ron", bad).unwrap(), &a.tree).unwrap_err();
+    assert!(err.to_string().starts_with("w.clip.ron:3:"), "{err}");
+    assert!(err.to_string().contains("unknown joint \"tail\""));
+    let bad = ok.replace("time: 1.0", "time: 0.0");
+    let err = JointClip::from_file(&Part::parse("w.clip.ron", bad).unwrap(), &a.tree).unwrap_err();
+    assert!(err.to_string().contains("increasing"), "{err}");
+    let root = ok.replace("l_lower_arm\": (90", "body\": (90");
+    assert!(JointClip::from_file(&Part::parse("w.clip.ron", root).unwrap(), &a.tree).is_err());
+}
+
+#[test]
+fn sweep_bends_every_joint() {
+    let a = two_armed();
+    let clip = JointClip::sweep(&a, 60.0, 0.5);
+    assert_eq!(clip.channels.len(), 6);
+    let mut pose = a.rest_pose();
+    let mut max_angle = vec![0.0f32; a.tree.len()];
+    let mut t = 0.0;
+    while t < clip.duration {
+        clip.sample(t, &mut pose);
+        for j in a.tree.joints() {
+            max_angle[j.index()] =
+                max_angle[j.index()].max(pose.get(j).angle_between(Quat::IDENTITY));
+        }
+        t += 0.05;
+    }
+    for j in a.tree.joints() {
+        assert!(max_angle[j.index()] > 50f32.to_radians(), "{:?}", max_angle);
+    }
+}
+
+#[test]
+fn bevy_clip_matches_the_sampled_pose() {
+    let a = two_armed();
+    let clip = JointClip::sweep(&a, 45.0, 0.25);
+    let targets = segment_target_ids(&a.tree);
+    let bevy_clip = clip.to_animation_clip(&a.tree, &targets, 60.0);
+    assert!((bevy_clip.duration() - clip.duration).abs() < 1e-5);
+    assert_eq!(bevy_clip.curves().len(), 6);
+    // Target ids are distinct per segment.
+    let mut ids = targets.clone();
+    ids.sort();
+    ids.dedup();
+    assert_eq!(ids.len(), a.tree.len());
+}

@@ -1,0 +1,208 @@
+//! The `.animal.ron` asset: a spec file and every part file it names, loaded
+//! as one [`AnimalAsset`] (in the two-layer way of Bevy's animation-graph
+//! loader: the serialized spec holds paths, resolved through the load
+//! context). Every part file is a loader dependency, so editing any of them
+//! reloads the animal when Bevy's `file_watcher` is on.
+
+use crate::anatomy::Anatomy;
+use crate::animation::{JointClip, segment_target_ids};
+use crate::parts::load::{AnimalParts, Part};
+use crate::parts::{FaunaError, Problem};
+use crate::skin::{Skin, SkinOrigin, bake, load_or_grow};
+use bevy::animation::AnimationClip;
+use bevy::animation::graph::{AnimationGraph, AnimationNodeIndex};
+use bevy::asset::io::Reader;
+use bevy::asset::{Asset, AssetLoader, AssetPath, Handle, LoadContext};
+use bevy::log::info;
+use bevy::reflect::TypePath;
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+
+/// One keyframe clip of an animal.
+#[derive(Clone, Debug)]
+pub struct AnimalClip {
+    /// The clip's name.
+    pub name: String,
+    /// The clip as joint keys (for headless playback and baking).
+    pub joints: Arc<JointClip>,
+    /// The clip as a Bevy animation clip targeting the segment entities.
+    pub clip: Handle<AnimationClip>,
+    /// Its node in [`AnimalAsset::graph`].
+    pub node: AnimationNodeIndex,
+}
+
+/// A loaded animal: its anatomy, its skin (baked or grown), and its clips.
+#[derive(Asset, TypePath, Clone, Debug)]
+pub struct AnimalAsset {
+    /// The anatomy in its rest state.
+    pub anatomy: Arc<Anatomy>,
+    /// The skin, if the spec names a skin file.
+    pub skin: Option<Arc<Skin>>,
+    /// Keyframe clips.
+    pub clips: Vec<AnimalClip>,
+    /// An animation graph holding every clip (for `AnimationPlayer`).
+    pub graph: Handle<AnimationGraph>,
+}
+
+impl AnimalAsset {
+    /// The clip called `name`.
+    pub fn clip(&self, name: &str) -> Option<&AnimalClip> {
+        self.clips.iter().find(|c| c.name == name)
+    }
+}
+
+/// Loads `.animal.ron` files.
+///
+/// Grown skins are cached by the hash of their inputs, so a reload that did
+/// not change the anatomy or the skin parameters (a clip edit, say) does not
+/// grow the skin again.
+#[derive(Default, TypePath)]
+pub struct AnimalAssetLoader {
+    cache: Arc<Mutex<HashMap<u64, Arc<Skin>>>>,
+}
+
+/// Why an animal could not be loaded.
+#[derive(Debug, thiserror::Error)]
+pub enum AnimalLoadError {
+    /// A part file is missing, malformed or inconsistent (names the file,
+    /// line and column).
+    #[error(transparent)]
+    Fauna(#[from] FaunaError),
+}
+
+impl AssetLoader for AnimalAssetLoader {
+    type Asset = AnimalAsset;
+    type Settings = ();
+    type Error = AnimalLoadError;
+
+    async fn load(
+        &self,
+        reader: &mut dyn Reader,
+        _settings: &(),
+        load_context: &mut LoadContext<'_>,
+    ) -> Result<AnimalAsset, AnimalLoadError> {
+        let spec_path = load_context
+            .path()
+            .path()
+            .to_string_lossy()
+            .replace('\\', "/");
+        let source = load_context.path().source().clone_owned();
+        let io = |path: &str, e: &dyn std::fmt::Display| FaunaError::Io {
+            path: path.to_string(),
+            message: e.to_string(),
+        };
+        let mut bytes = Vec::new();
+        reader
+            .read_to_end(&mut bytes)
+            .await
+            .map_err(|e| io(&spec_path, &e))?;
+        let text = String::from_utf8(bytes).map_err(|e| io(&spec_path, &e))?;
+        let spec = Part::parse(spec_path.clone(), text)?;
+        let mut files = Vec::new();
+        for path in AnimalParts::part_paths(&spec) {
+            let asset_path = AssetPath::from(path.clone()).with_source(source.clone());
+            let bytes = load_context
+                .read_asset_bytes(asset_path)
+                .await
+                .map_err(|e| io(&path, &e))?;
+            files.push((path, bytes));
+        }
+        let mut parts = AnimalParts::assemble(spec, files)?;
+        if let Some(path) = parts.baked_skin_path() {
+            let asset_path = AssetPath::from(path.clone()).with_source(source.clone());
+            if let Ok(bytes) = load_context.read_asset_bytes(asset_path).await {
+                parts.baked_skin = Some((path, bytes));
+            }
+        }
+        let anatomy = Anatomy::build(&parts)?;
+        let skin = self.skin(&anatomy, &parts)?;
+        let clips = parts.joint_clips(&anatomy)?;
+        let targets = segment_target_ids(&anatomy.tree);
+        let handles: Vec<Handle<AnimationClip>> = clips
+            .iter()
+            .map(|c| {
+                load_context.add_labeled_asset(
+                    format!("clip/{}", c.name),
+                    c.to_animation_clip(&anatomy.tree, &targets, 60.0),
+                )
+            })
+            .collect();
+        let (graph, nodes) = AnimationGraph::from_clips(handles.iter().cloned());
+        let graph = load_context.add_labeled_asset("graph".to_string(), graph);
+        Ok(AnimalAsset {
+            anatomy: Arc::new(anatomy),
+            skin,
+            clips: clips
+                .into_iter()
+                .zip(handles)
+                .zip(nodes)
+                .map(|((joints, clip), node)| AnimalClip {
+                    name: joints.name.clone(),
+                    joints: Arc::new(joints),
+                    clip,
+                    node,
+                })
+                .collect(),
+            graph,
+        })
+    }
+
+    fn extensions(&self) -> &[&str] {
+        &["animal.ron"]
+    }
+}
+
+impl AnimalAssetLoader {
+    fn skin(
+        &self,
+        anatomy: &Anatomy,
+        parts: &AnimalParts,
+    ) -> Result<Option<Arc<Skin>>, FaunaError> {
+        let Some(file) = &parts.skin else {
+            return Ok(None);
+        };
+        let hash = bake::input_hash(anatomy, &file.value.params());
+        if parts.baked_skin.is_none()
+            && let Some(skin) = self.cache.lock().ok().and_then(|c| c.get(&hash).cloned())
+        {
+            return Ok(Some(skin));
+        }
+        let Some((skin, origin)) = load_or_grow(anatomy, parts)? else {
+            return Ok(None);
+        };
+        if let SkinOrigin::Grown(stats) = &origin {
+            info!(
+                "{}: grew a skin of {} vertices in {:.0} ms",
+                file.path,
+                skin.len(),
+                stats.build_ms
+            );
+        }
+        let skin = Arc::new(skin);
+        if let Ok(mut c) = self.cache.lock() {
+            c.insert(hash, skin.clone());
+        }
+        Ok(Some(skin))
+    }
+}
+
+impl AnimalParts {
+    /// The clips, checked against the anatomy's tree; names must be unique.
+    pub fn joint_clips(&self, anatomy: &Anatomy) -> Result<Vec<JointClip>, FaunaError> {
+        let mut out: Vec<JointClip> = Vec::new();
+        for part in &self.clips {
+            let clip = JointClip::from_file(part, &anatomy.tree)?;
+            if out.iter().any(|c| c.name == clip.name) {
+                return Err(part.invalid(
+                    &clip.name,
+                    Problem::Duplicate {
+                        kind: "clip",
+                        name: clip.name.clone(),
+                    },
+                ));
+            }
+            out.push(clip);
+        }
+        Ok(out)
+    }
+}

@@ -1,0 +1,161 @@
+//! The ECS face of an animal. Users spawn [`Animal`]; the plugin builds the
+//! rest: segment entities in a transform hierarchy, one entity per bone,
+//! muscle and stuffing, and one skin entity with its mesh.
+//!
+//! Authored data (what the part files say) and derived data (what the
+//! systems compute each frame) live in separate components, so the
+//! systems' own writes never look like user edits to change detection.
+
+use crate::anatomy::{Anatomy, AnatomyState, Bone, Muscle, Pose, SegmentId, Stuffing};
+use crate::asset::AnimalAsset;
+use crate::ellipsoid::PlacedEllipsoid;
+use crate::skin::{RelaxSettings, Skin, SkinState};
+use bevy::asset::{AssetId, Handle};
+use bevy::ecs::prelude::*;
+use bevy::mesh::Mesh;
+use bevy::prelude::{Transform, Visibility};
+use bevy::reflect::Reflect;
+use std::sync::Arc;
+
+/// An animal: spawn this with a handle to its `.animal.ron` spec.
+///
+/// ```no_run
+/// # use bevy::prelude::*;
+/// # use bevy_fauna::prelude::*;
+/// fn spawn(mut commands: Commands, assets: Res<AssetServer>) {
+///     commands.spawn(Animal(assets.load("animals/two_armed/two_armed.animal.ron")));
+/// }
+/// ```
+#[derive(Component, Reflect, Clone, Debug, Default)]
+#[reflect(Component)]
+#[require(Transform, Visibility)]
+pub struct Animal(pub Handle<AnimalAsset>);
+
+/// Joint rotations set from code (gameplay, the editor). Whenever this
+/// changes, the segment entities' transforms are set from it; an animal
+/// animated by an `AnimationPlayer` need not have it.
+#[derive(Component, Reflect, Clone, Debug, Default)]
+#[reflect(Component)]
+pub struct AnimalPose(pub Pose);
+
+/// Relaxation settings for one animal, overriding
+/// [`crate::FaunaSettings::relax`].
+#[derive(Component, Reflect, Clone, Debug, Default)]
+#[reflect(Component)]
+pub struct AnimalRelax(pub RelaxSettings);
+
+/// Built by the plugin on an [`Animal`]: its anatomy, the entities made for
+/// it, and its live (derived) state.
+#[derive(Component, Reflect, Clone, Debug)]
+#[reflect(Component)]
+pub struct AnimalRig {
+    /// The asset this rig was built from.
+    #[reflect(ignore)]
+    pub asset: AssetId<AnimalAsset>,
+    /// The anatomy (shared with the asset).
+    #[reflect(ignore)]
+    pub anatomy: Arc<Anatomy>,
+    /// Segment entities, by [`SegmentId`].
+    pub segments: Vec<Entity>,
+    /// Bone, muscle and stuffing entities.
+    pub parts: Vec<Entity>,
+    /// The skin entity, if the animal has a skin.
+    pub skin: Option<Entity>,
+    /// Segment frames, present muscles and placed ellipsoids for the present
+    /// pose (derived).
+    pub state: AnatomyState,
+}
+
+/// A segment entity. Its `Transform` is the segment's rest transform times
+/// its joint state (§3); Bevy's hierarchy composes them.
+#[derive(Component, Reflect, Clone, Copy, Debug)]
+#[reflect(Component)]
+pub struct SegmentOf {
+    /// The animal.
+    pub animal: Entity,
+    /// Which segment.
+    pub segment: SegmentId,
+}
+
+/// Which anatomy component an entity stands for, and its ellipsoids in the
+/// animal's ellipsoid order.
+#[derive(Component, Reflect, Clone, Copy, Debug)]
+#[reflect(Component)]
+pub struct PartOf {
+    /// The animal.
+    pub animal: Entity,
+    /// First ellipsoid index.
+    pub first: u32,
+    /// Number of ellipsoids (3, or 1 for stuffing).
+    pub count: u32,
+}
+
+/// A bone as authored (rest state, in its segment).
+#[derive(Component, Reflect, Clone, Debug)]
+#[reflect(Component)]
+pub struct AuthoredBone(pub Bone);
+
+/// A muscle as authored (attachments and rest state).
+#[derive(Component, Reflect, Clone, Debug)]
+#[reflect(Component)]
+pub struct AuthoredMuscle(pub Muscle);
+
+/// A stuffing as authored.
+#[derive(Component, Reflect, Clone, Debug)]
+#[reflect(Component)]
+pub struct AuthoredStuffing(pub Stuffing);
+
+/// The present shape of a part's ellipsoids in the animal frame (derived,
+/// written every frame).
+#[derive(Component, Reflect, Clone, Debug, Default)]
+#[reflect(Component)]
+pub struct PresentEllipsoids(pub Vec<PlacedEllipsoid>);
+
+/// The skin entity's vertex data, as grown or baked: per vertex its
+/// ellipsoid, anchor, virtual anchor and spring constants, and the edges
+/// with their rest lengths, as contiguous arrays (authored).
+#[derive(Component, Reflect, Clone, Debug)]
+#[reflect(Component)]
+pub struct SkinVertices {
+    /// The animal.
+    pub animal: Entity,
+    /// The skin (shared with the asset until edited).
+    #[reflect(ignore)]
+    pub skin: Arc<Skin>,
+}
+
+/// The skin's moving state (derived): present positions, local positions in
+/// the anchor ellipsoids, normals; and the mesh it writes.
+#[derive(Component, Reflect, Clone, Debug)]
+#[reflect(Component)]
+pub struct SkinMotion {
+    /// Relaxation state.
+    pub state: SkinState,
+    /// The mesh written each frame.
+    pub mesh: Handle<Mesh>,
+}
+
+/// Plays a precomputed skin animation instead of relaxing (§4: "save the
+/// skin and animate it by simply redrawing it"). Put it on the skin entity.
+#[derive(Component, Reflect, Clone, Debug)]
+#[reflect(Component)]
+pub struct BakedPlayback {
+    /// The frames.
+    #[reflect(ignore)]
+    pub clip: Arc<crate::skin::playback::BakedClip>,
+    /// Playback time in seconds.
+    pub time: f32,
+    /// Playback speed (1 = real time).
+    pub speed: f32,
+}
+
+impl BakedPlayback {
+    /// Plays `clip` from the start at real-time speed.
+    pub fn new(clip: Arc<crate::skin::playback::BakedClip>) -> Self {
+        Self {
+            clip,
+            time: 0.0,
+            speed: 1.0,
+        }
+    }
+}

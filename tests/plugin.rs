@@ -1,0 +1,282 @@
+//! The plugin in a headless app: MinimalPlugins, assets, animation, a
+//! manual clock.
+
+use bevy::animation::AnimationPlugin;
+use bevy::asset::AssetPlugin;
+use bevy::mesh::{Mesh, VertexAttributeValues};
+use bevy::prelude::*;
+use bevy::time::TimeUpdateStrategy;
+use bevy::transform::TransformPlugin;
+use bevy_fauna::components::{AuthoredMuscle, PresentEllipsoids};
+use bevy_fauna::prelude::*;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+const SPEC: &str = "animals/two_armed/two_armed.animal.ron";
+
+fn app_with_root(root: &Path, watch: bool) -> App {
+    let mut app = App::new();
+    app.add_plugins((
+        MinimalPlugins,
+        AssetPlugin {
+            file_path: root.to_string_lossy().into_owned(),
+            watch_for_changes_override: Some(watch),
+            ..Default::default()
+        },
+        TransformPlugin,
+        AnimationPlugin,
+        FaunaPlugin::default(),
+    ))
+    .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f32(
+        1.0 / 60.0,
+    )));
+    app
+}
+
+fn app() -> App {
+    app_with_root(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets"), false)
+}
+
+/// Runs `n` frames.
+fn tick_app(app: &mut App, n: usize) {
+    for _ in 0..n {
+        app.update();
+    }
+}
+
+/// Updates until `done` or a time limit (asset loads run on other threads).
+fn tick_until(app: &mut App, mut done: impl FnMut(&mut App) -> bool) {
+    let start = std::time::Instant::now();
+    while !done(app) {
+        assert!(start.elapsed() < Duration::from_secs(60), "timed out");
+        app.update();
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
+fn spawn(app: &mut App) -> Entity {
+    let handle = app.world().resource::<AssetServer>().load(SPEC);
+    let e = app.world_mut().spawn(Animal(handle)).id();
+    tick_until(app, |app| app.world().get::<AnimalRig>(e).is_some());
+    tick_app(app, 2);
+    e
+}
+
+fn mesh_positions(app: &App, animal: Entity) -> Vec<Vec3> {
+    let rig = app.world().get::<AnimalRig>(animal).unwrap();
+    let skin = rig.skin.unwrap();
+    let motion = app.world().get::<SkinMotion>(skin).unwrap();
+    let mesh = app
+        .world()
+        .resource::<Assets<Mesh>>()
+        .get(&motion.mesh)
+        .unwrap();
+    match mesh.attribute(Mesh::ATTRIBUTE_POSITION).unwrap() {
+        VertexAttributeValues::Float32x3(v) => v.iter().map(|p| Vec3::from(*p)).collect(),
+        _ => panic!("positions are Float32x3"),
+    }
+}
+
+fn muscle_entity(app: &mut App, name: &str) -> Entity {
+    let mut q = app.world_mut().query::<(Entity, &AuthoredMuscle)>();
+    q.iter(app.world())
+        .find(|(_, m)| m.0.name == name)
+        .map(|(e, _)| e)
+        .unwrap()
+}
+
+#[test]
+fn spawning_builds_segments_parts_and_a_skin_mesh() {
+    let mut app = app();
+    let e = spawn(&mut app);
+    let rig = app.world().get::<AnimalRig>(e).unwrap().clone();
+    assert_eq!(rig.segments.len(), 7);
+    assert_eq!(rig.parts.len(), 7 + 24 + 2);
+    let skin = rig.skin.expect("two_armed has a skin");
+    let vertices = app.world().get::<SkinVertices>(skin).unwrap().skin.len();
+    assert!(vertices > 1000);
+    assert_eq!(mesh_positions(&app, e).len(), vertices);
+    assert!(app.world().get::<Mesh3d>(skin).is_some());
+    // Segment entities form a hierarchy under the animal.
+    let root_seg = rig.segments[0];
+    assert_eq!(app.world().get::<ChildOf>(root_seg).unwrap().parent(), e);
+    let names: Vec<String> = rig
+        .segments
+        .iter()
+        .map(|s| app.world().get::<Name>(*s).unwrap().to_string())
+        .collect();
+    assert!(names.contains(&"l_lower_arm".to_string()));
+}
+
+#[test]
+fn bending_an_elbow_bulges_the_flexor_and_the_skin_follows() {
+    let mut app = app();
+    let e = spawn(&mut app);
+    let rest_positions = mesh_positions(&app, e);
+    let flexor = muscle_entity(&mut app, "l_lower_arm_flexor");
+    let rest_body = app.world().get::<PresentEllipsoids>(flexor).unwrap().0[1];
+
+    let rig = app.world().get::<AnimalRig>(e).unwrap().clone();
+    let elbow = rig.anatomy.tree.find("l_lower_arm").unwrap();
+    let mut pose = rig.anatomy.rest_pose();
+    pose.set(elbow, Quat::from_rotation_x(std::f32::consts::FRAC_PI_2));
+    app.world_mut().entity_mut(e).insert(AnimalPose(pose));
+    tick_app(&mut app, 3);
+
+    let body = app.world().get::<PresentEllipsoids>(flexor).unwrap().0[1];
+    assert!(body.axes.z < rest_body.axes.z, "the flexor shortens");
+    assert!(body.axes.x > rest_body.axes.x, "and bulges");
+    let v = |a: Vec3| a.x * a.y * a.z;
+    assert!(
+        (v(body.axes) / v(rest_body.axes) - 1.0).abs() < 1e-4,
+        "volume constant"
+    );
+
+    let positions = mesh_positions(&app, e);
+    assert!(
+        positions.iter().all(|p| p.is_finite()),
+        "no NaN in the mesh"
+    );
+    let moved = positions
+        .iter()
+        .zip(&rest_positions)
+        .filter(|(a, b)| (**a - **b).length() > 0.05)
+        .count();
+    assert!(moved > 50, "the skin follows ({moved} points moved)");
+    let skin = rig.skin.unwrap();
+    let motion = app.world().get::<SkinMotion>(skin).unwrap();
+    assert!(motion.state.max_distance_to_virtual_anchor() < 0.3);
+    let r = &motion.state.residuals;
+    assert!(!r.is_empty());
+    assert!(r.windows(2).all(|w| w[1] <= w[0] * 1.001 + 1e-7), "{r:?}");
+}
+
+#[test]
+fn a_clip_drives_the_joints_through_the_animation_player() {
+    let mut app = app();
+    let e = spawn(&mut app);
+    let handle = app.world().get::<Animal>(e).unwrap().0.clone();
+    let node = app
+        .world()
+        .resource::<Assets<AnimalAsset>>()
+        .get(&handle)
+        .unwrap()
+        .clip("wave")
+        .expect("two_armed has a wave clip")
+        .node;
+    app.world_mut()
+        .get_mut::<AnimationPlayer>(e)
+        .unwrap()
+        .play(node)
+        .repeat();
+    let before = mesh_positions(&app, e);
+    tick_app(&mut app, 40);
+    let after = mesh_positions(&app, e);
+    let moved = before
+        .iter()
+        .zip(&after)
+        .filter(|(a, b)| (**a - **b).length() > 0.02)
+        .count();
+    assert!(moved > 50, "{moved} points moved");
+    assert!(after.iter().all(|p| p.is_finite()));
+}
+
+#[test]
+fn baked_playback_reproduces_the_relaxed_frames() {
+    use bevy_fauna::skin::playback::bake_clip;
+    let mut app = app();
+    let e = spawn(&mut app);
+    let handle = app.world().get::<Animal>(e).unwrap().0.clone();
+    let asset = app
+        .world()
+        .resource::<Assets<AnimalAsset>>()
+        .get(&handle)
+        .unwrap()
+        .clone();
+    let settings = app.world().resource::<FaunaSettings>().relax.clone();
+    let clip = asset.clip("wave").unwrap().joints.clone();
+    let skin = asset.skin.clone().unwrap();
+    let baked = std::sync::Arc::new(bake_clip(&asset.anatomy, &skin, &clip, 60.0, &settings));
+    assert_eq!(baked.frames(), 120);
+    // The baked frames are the relaxed ones: run the same frames live.
+    let mut pose = asset.anatomy.rest_pose();
+    let mut state = AnatomyState::default();
+    let mut sim = bevy_fauna::skin::SkinState::new(&skin, &asset.anatomy);
+    for f in 0..=30 {
+        clip.sample(f as f32 / 60.0, &mut pose);
+        state.update(&asset.anatomy, &pose);
+        sim.step(&skin, &state.ellipsoids, &settings);
+    }
+    assert_eq!(baked.frame(30).0, &sim.positions[..]);
+    // Playing it writes those frames into the mesh without relaxing.
+    let skin_entity = app.world().get::<AnimalRig>(e).unwrap().skin.unwrap();
+    app.world_mut()
+        .entity_mut(skin_entity)
+        .insert(BakedPlayback::new(baked.clone()));
+    tick_app(&mut app, 1);
+    let t = app.world().get::<BakedPlayback>(skin_entity).unwrap().time;
+    let f = baked.frame_at(t);
+    assert_eq!(mesh_positions(&app, e), baked.frame(f).0);
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for f in std::fs::read_dir(from).unwrap() {
+        let f = f.unwrap().path();
+        if f.is_file() {
+            std::fs::copy(&f, to.join(f.file_name().unwrap())).unwrap();
+        }
+    }
+}
+
+fn temp_assets(tag: &str) -> PathBuf {
+    let root = std::env::temp_dir().join(format!("fauna-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    copy_dir(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/animals/two_armed"),
+        &root.join("animals/two_armed"),
+    );
+    root
+}
+
+fn hand_axes(app: &App, e: Entity) -> Vec3 {
+    let rig = app.world().get::<AnimalRig>(e).unwrap();
+    rig.anatomy.stuffings[0].ellipsoid.axes
+}
+
+#[test]
+fn hot_reload_updates_the_live_animal_and_survives_a_broken_file() {
+    let root = temp_assets("reload");
+    let mut app = app_with_root(&root, true);
+    let e = spawn(&mut app);
+    let stuffing = root.join("animals/two_armed/two_armed.stuffing.ron");
+    let text = std::fs::read_to_string(&stuffing).unwrap();
+    let before = hand_axes(&app, e);
+    // Give the watcher a moment, then edit.
+    tick_app(&mut app, 5);
+    std::thread::sleep(Duration::from_millis(300));
+    std::fs::write(
+        &stuffing,
+        text.replace("(0.08, 0.045, 0.13)", "(0.1, 0.05, 0.15)"),
+    )
+    .unwrap();
+    tick_until(&mut app, |app| (hand_axes(app, e) - before).length() > 1e-3);
+    let grown = hand_axes(&app, e);
+    assert!((grown - Vec3::new(0.1, 0.05, 0.15)).length() < 1e-5);
+
+    // A broken edit: logged, and the animal stays as it was.
+    std::thread::sleep(Duration::from_millis(300));
+    std::fs::write(&stuffing, "(stuffings: [(name: \"x\", segment: \"tail\"").unwrap();
+    let start = std::time::Instant::now();
+    while start.elapsed() < Duration::from_secs(2) {
+        app.update();
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    assert_eq!(hand_axes(&app, e), grown);
+    assert!(mesh_positions(&app, e).iter().all(|p| p.is_finite()));
+
+    // A later good file is picked up.
+    std::fs::write(&stuffing, text).unwrap();
+    tick_until(&mut app, |app| (hand_axes(app, e) - before).length() < 1e-6);
+    let _ = std::fs::remove_dir_all(&root);
+}
