@@ -133,18 +133,13 @@ fn explicit_bakes_defaults_into_entries_that_rebuild_the_same_animal() {
     assert!(muscles.contains("l_lower_arm_flexor"));
     // Rebuild with the explicit files instead of the defaults.
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/animals/two_armed");
-    for f in ["tree", "geometry", "stuffing", "skin"] {
-        std::fs::copy(
-            root.join(format!("two_armed.{f}.ron")),
-            dir.join(format!("two_armed.{f}.ron")),
-        )
-        .unwrap();
+    for f in std::fs::read_dir(&root).unwrap() {
+        let f = f.unwrap().path();
+        let name = f.file_name().unwrap().to_string_lossy().to_string();
+        if name.ends_with(".ron") && !name.contains(".bones.") && !name.contains(".muscles.") {
+            std::fs::copy(&f, dir.join(name)).unwrap();
+        }
     }
-    std::fs::copy(
-        root.join("two_armed.animal.ron"),
-        dir.join("two_armed.animal.ron"),
-    )
-    .unwrap();
     let spec = dir.join("two_armed.animal.ron");
     let a = bevy_fauna::anatomy::Anatomy::build(
         &bevy_fauna::parts::load::AnimalParts::load(&spec).unwrap(),
