@@ -166,3 +166,57 @@ fn explicit_bakes_defaults_into_entries_that_rebuild_the_same_animal() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn animate_json_reports_a_healthy_skin() {
+    let out = fauna(&["animate", TWO_ARMED, "--frames", "40", "--json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    assert_eq!(v["frames"], 40);
+    assert_eq!(v["nan_count"], 0);
+    assert!(v["vertices"].as_u64().unwrap() > 1000);
+    assert!(v["max_dist_to_virtual_anchor"].as_f64().unwrap() < 0.1);
+    let (lo, hi) = (
+        v["volume_ratio_min"].as_f64().unwrap(),
+        v["volume_ratio_max"].as_f64().unwrap(),
+    );
+    assert!(lo > 0.8 && hi < 1.2 && lo <= hi, "{lo} {hi}");
+    assert!(v["frame_ms_median"].as_f64().unwrap() > 0.0);
+    assert!(v["relax_residual_last"].as_f64().unwrap() < 1e-2);
+}
+
+#[test]
+fn animate_exports_one_obj_per_frame_and_takes_clips_by_name() {
+    let dir = std::env::temp_dir().join(format!("fauna-obj-{}", std::process::id()));
+    let out = fauna(&[
+        "animate",
+        TWO_ARMED,
+        "--clip",
+        "wave",
+        "--frames",
+        "3",
+        "--iterations",
+        "2",
+        "--collide",
+        "--export-obj",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let objs: Vec<_> = std::fs::read_dir(&dir).unwrap().collect();
+    assert_eq!(objs.len(), 3);
+    let text = std::fs::read_to_string(dir.join("two_armed_00002.obj")).unwrap();
+    assert!(text.lines().filter(|l| l.starts_with("f ")).count() > 1000);
+    let out = fauna(&["animate", TWO_ARMED, "--clip", "nope"]);
+    assert!(!out.status.success());
+    let out = fauna(&["animate", TWO_ARMED, "--frames", "many"]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--frames takes a number"));
+    std::fs::remove_dir_all(&dir).ok();
+}

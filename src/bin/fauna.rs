@@ -18,6 +18,10 @@ commands:
   bake <spec.animal.ron>
       grows the skin and writes it beside the skin file (<name>.skin.bin),
       naming it in the skin file
+  animate <spec.animal.ron> [--clip NAME|FILE] [--frames N] [--iterations K]
+          [--collide] [--export-obj DIR] [--json]
+      runs the motion headless at 60 frames per second (default clip: a sweep
+      bending every joint ±60° about X, then Y) and reports on the skin
   explicit <spec.animal.ron> [--out DIR]
       writes the bones and muscles files with every default baked in as an
       explicit entry (into DIR, default: over the files the spec names)
@@ -93,6 +97,11 @@ fn run(args: &[String]) -> Result<(), String> {
         "inspect" => inspect(&Args::parse(rest, &[], &["json"])?),
         "explicit" => explicit(&Args::parse(rest, &["out"], &[])?),
         "bake" => bake(&Args::parse(rest, &[], &[])?),
+        "animate" => animate(&Args::parse(
+            rest,
+            &["clip", "frames", "iterations", "export-obj"],
+            &["collide", "json"],
+        )?),
         "help" | "--help" | "-h" => {
             print!("{USAGE}");
             Ok(())
@@ -293,4 +302,149 @@ fn bake(args: &Args) -> Result<(), String> {
         println!("named it in {}", file.path);
     }
     Ok(())
+}
+
+fn number<T: std::str::FromStr>(args: &Args, flag: &str, default: T) -> Result<T, String> {
+    match args.value(flag) {
+        Some(v) => v
+            .parse()
+            .map_err(|_| format!("--{flag} takes a number, got {v:?}")),
+        None => Ok(default),
+    }
+}
+
+fn animate(args: &Args) -> Result<(), String> {
+    use bevy_fauna::anatomy::AnatomyState;
+    use bevy_fauna::animation::{ClipFile, JointClip};
+    use bevy_fauna::parts::load::Part;
+    use bevy_fauna::skin::{RelaxSettings, SkinState, load_or_grow};
+    use std::time::Instant;
+
+    let spec = args.spec()?;
+    let (parts, a) = load(spec)?;
+    let (skin, _) = load_or_grow(&a, &parts)
+        .map_err(|e| e.to_string())?
+        .ok_or_else(|| format!("{spec}: the spec names no skin file"))?;
+    let clip = match args.value("clip") {
+        None => JointClip::sweep(&a, 60.0, 0.5),
+        Some(name) => {
+            let clips = parts.joint_clips(&a).map_err(|e| e.to_string())?;
+            match clips.into_iter().find(|c| c.name == name) {
+                Some(c) => c,
+                None => {
+                    let text = std::fs::read_to_string(name).map_err(|e| {
+                        format!(
+                            "{name}: no such clip in the spec, and cannot read it as a file: {e}"
+                        )
+                    })?;
+                    let part: Part<ClipFile> =
+                        Part::parse(name, text).map_err(|e| e.to_string())?;
+                    JointClip::from_file(&part, &a.tree).map_err(|e| e.to_string())?
+                }
+            }
+        }
+    };
+    let fps = 60.0;
+    let default_frames = ((clip.duration * fps).round() as usize).max(1);
+    let frames: usize = number(args, "frames", default_frames)?;
+    let settings = RelaxSettings {
+        iterations: number(args, "iterations", RelaxSettings::default().iterations)?,
+        collide: args.has("collide"),
+        ..Default::default()
+    };
+    let export = args.value("export-obj").map(PathBuf::from);
+    if let Some(dir) = &export {
+        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    }
+    let (lo, hi) = skin.rest_positions.iter().fold(
+        (
+            bevy::math::Vec3::splat(f32::MAX),
+            bevy::math::Vec3::splat(f32::MIN),
+        ),
+        |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+    );
+    let diagonal = (hi - lo).length().max(1e-9);
+    let rest_volume = skin.enclosed_volume(&skin.rest_positions);
+    let mut pose = a.rest_pose();
+    let mut state = AnatomyState::default();
+    let mut sim = SkinState::new(&skin, &a);
+    let mut times = Vec::with_capacity(frames);
+    let (mut max_dist, mut nan, mut vmin, mut vmax, mut residual) =
+        (0.0f32, 0usize, f32::INFINITY, f32::NEG_INFINITY, 0.0f32);
+    for f in 0..frames {
+        clip.sample(f as f32 / fps, &mut pose);
+        let t = Instant::now();
+        state.update(&a, &pose);
+        residual = sim.step(&skin, &state.ellipsoids, &settings);
+        times.push(t.elapsed().as_secs_f64() * 1e3);
+        max_dist = max_dist.max(sim.max_distance_to_virtual_anchor() / diagonal);
+        nan += sim.nan_count();
+        let ratio = skin.enclosed_volume(&sim.positions) / rest_volume;
+        vmin = vmin.min(ratio);
+        vmax = vmax.max(ratio);
+        if let Some(dir) = &export {
+            let path = dir.join(format!("{}_{f:05}.obj", a.name));
+            write_obj(&path, &sim.positions, &sim.normals, &skin.triangles)
+                .map_err(|e| format!("{}: {e}", path.display()))?;
+        }
+    }
+    times.sort_by(f64::total_cmp);
+    let median = times.get(times.len() / 2).copied().unwrap_or(0.0);
+    if args.has("json") {
+        println!(
+            "{}",
+            json!({
+                "clip": clip.name,
+                "frames": frames,
+                "vertices": skin.len(),
+                "iterations": settings.iterations,
+                "collide": settings.collide,
+                "frame_ms_median": median,
+                "max_dist_to_virtual_anchor": max_dist,
+                "nan_count": nan,
+                "volume_ratio_min": vmin,
+                "volume_ratio_max": vmax,
+                "relax_residual_last": residual,
+            })
+        );
+    } else {
+        println!(
+            "{}: clip {:?}, {frames} frames, {} vertices, {} iterations{}",
+            a.name,
+            clip.name,
+            skin.len(),
+            settings.iterations,
+            if settings.collide { ", collision" } else { "" }
+        );
+        println!("  frame time (median)           {median:.3} ms");
+        println!("  max distance to virtual anchor {max_dist:.4} of the diagonal");
+        println!("  enclosed volume / rest         {vmin:.3} .. {vmax:.3}");
+        println!("  last relaxation residual       {residual:.2e}");
+        println!("  NaN                            {nan}");
+    }
+    if nan > 0 {
+        return Err(format!("{nan} non-finite coordinates"));
+    }
+    Ok(())
+}
+
+fn write_obj(
+    path: &Path,
+    positions: &[bevy::math::Vec3],
+    normals: &[bevy::math::Vec3],
+    triangles: &[[u32; 3]],
+) -> std::io::Result<()> {
+    use std::fmt::Write as _;
+    let mut s = String::with_capacity(positions.len() * 64 + triangles.len() * 32);
+    for p in positions {
+        let _ = writeln!(s, "v {} {} {}", p.x, p.y, p.z);
+    }
+    for n in normals {
+        let _ = writeln!(s, "vn {} {} {}", n.x, n.y, n.z);
+    }
+    for t in triangles {
+        let [a, b, c] = t.map(|i| i + 1);
+        let _ = writeln!(s, "f {a}//{a} {b}//{b} {c}//{c}");
+    }
+    write_atomic(path, s.as_bytes())
 }

@@ -1,0 +1,186 @@
+//! The per-frame skin update (muscles, reprojection, relaxation, store,
+//! normals) against a plain CPU linear-blend-skinning pass over the same
+//! mesh, and a headless app with 100 animals animating.
+//! Run with `cargo bench --bench frame`; figures go in README.
+
+use bevy::math::{Isometry3d, Vec3};
+use bevy_fauna::anatomy::{Anatomy, AnatomyState, Pose};
+use bevy_fauna::animation::JointClip;
+use bevy_fauna::parts::load::AnimalParts;
+use bevy_fauna::skin::{RelaxSettings, Skin, SkinParams, SkinState, grow};
+use criterion::{Criterion, criterion_group, criterion_main};
+use std::hint::black_box;
+
+fn two_armed() -> Anatomy {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/assets/animals/two_armed/two_armed.animal.ron"
+    );
+    Anatomy::build(&AnimalParts::load(path).expect("parts")).expect("anatomy")
+}
+
+/// Linear blend skinning with the 4 nearest segments per vertex: the
+/// baseline a user would otherwise pick.
+struct Lbs {
+    joints: Vec<[u32; 4]>,
+    weights: Vec<[f32; 4]>,
+    rest_inv: Vec<Isometry3d>,
+    rest: Vec<Vec3>,
+}
+
+impl Lbs {
+    fn new(anatomy: &Anatomy, skin: &Skin) -> Self {
+        let segs = anatomy.tree.segments();
+        let (mut joints, mut weights) = (Vec::new(), Vec::new());
+        for p in &skin.rest_positions {
+            // Distance to each segment's axis from its joint to its far end.
+            let mut d: Vec<(f32, u32)> = segs
+                .iter()
+                .enumerate()
+                .map(|(i, s)| {
+                    let a = Vec3::from(s.rest_world.translation);
+                    let b = Vec3::from(s.rest_world.transform_point(Vec3::Z * s.length));
+                    let t =
+                        ((*p - a).dot(b - a) / (b - a).length_squared().max(1e-9)).clamp(0.0, 1.0);
+                    ((a + (b - a) * t - *p).length(), i as u32)
+                })
+                .collect();
+            d.sort_by(|x, y| x.0.total_cmp(&y.0));
+            let w: Vec<f32> = d
+                .iter()
+                .take(4)
+                .map(|(x, _)| 1.0 / (x + 1e-3).powi(2))
+                .collect();
+            let sum: f32 = w.iter().sum();
+            joints.push([d[0].1, d[1].1, d[2].1, d[3].1]);
+            weights.push([w[0] / sum, w[1] / sum, w[2] / sum, w[3] / sum]);
+        }
+        Self {
+            joints,
+            weights,
+            rest_inv: segs.iter().map(|s| s.rest_world.inverse()).collect(),
+            rest: skin.rest_positions.clone(),
+        }
+    }
+
+    fn skin(&self, frames: &[Isometry3d], skinning: &mut Vec<Isometry3d>, out: &mut [Vec3]) {
+        skinning.clear();
+        skinning.extend(frames.iter().zip(&self.rest_inv).map(|(f, r)| *f * *r));
+        for (i, o) in out.iter_mut().enumerate() {
+            let mut p = Vec3::ZERO;
+            for k in 0..4 {
+                let m = skinning[self.joints[i][k] as usize];
+                p += self.weights[i][k] * Vec3::from(m.transform_point(self.rest[i]));
+            }
+            *o = p;
+        }
+    }
+}
+
+fn frame(c: &mut Criterion) {
+    let anatomy = two_armed();
+    let clip = JointClip::sweep(&anatomy, 60.0, 0.5);
+    let mut group = c.benchmark_group("frame");
+    for resolution in [60, 83] {
+        let params = SkinParams {
+            resolution,
+            filter_iterations: 7,
+            min_anchor_distance: 0.01,
+            ..Default::default()
+        };
+        let (skin, _) = grow(&anatomy, &params).expect("skin");
+        println!("two_armed at {resolution}: {} vertices", skin.len());
+        for iterations in [1, 5] {
+            let settings = RelaxSettings {
+                iterations,
+                ..Default::default()
+            };
+            let mut pose = Pose::rest(&anatomy.tree);
+            let mut state = AnatomyState::default();
+            let mut sim = SkinState::new(&skin, &anatomy);
+            let mut t = 0.0;
+            group.bench_function(format!("two_armed_{}v_{iterations}it", skin.len()), |b| {
+                b.iter(|| {
+                    t += 1.0 / 60.0;
+                    clip.sample(t, &mut pose);
+                    state.update(&anatomy, &pose);
+                    black_box(sim.step(&skin, &state.ellipsoids, &settings))
+                })
+            });
+        }
+        let lbs = Lbs::new(&anatomy, &skin);
+        let mut pose = Pose::rest(&anatomy.tree);
+        let mut frames = Vec::new();
+        let mut skinning = Vec::new();
+        let mut out = vec![Vec3::ZERO; skin.len()];
+        let mut t = 0.0;
+        group.bench_function(format!("lbs_baseline_{}v", skin.len()), |b| {
+            b.iter(|| {
+                t += 1.0 / 60.0;
+                clip.sample(t, &mut pose);
+                anatomy.tree.frames(&pose, &mut frames);
+                lbs.skin(&frames, &mut skinning, &mut out);
+                black_box(&out);
+            })
+        });
+    }
+    group.finish();
+}
+
+fn herd(c: &mut Criterion) {
+    use bevy::animation::AnimationPlugin;
+    use bevy::prelude::*;
+    use bevy::transform::TransformPlugin;
+    use bevy_fauna::prelude::*;
+    let mut app = App::new();
+    app.add_plugins((
+        MinimalPlugins,
+        bevy::asset::AssetPlugin {
+            file_path: concat!(env!("CARGO_MANIFEST_DIR"), "/assets").into(),
+            ..Default::default()
+        },
+        TransformPlugin,
+        AnimationPlugin,
+        FaunaPlugin::default(),
+    ));
+    let handle: Handle<AnimalAsset> = app
+        .world()
+        .resource::<AssetServer>()
+        .load("animals/two_armed/two_armed.animal.ron");
+    let animals: Vec<Entity> = (0..100)
+        .map(|i| {
+            app.world_mut()
+                .spawn((
+                    Animal(handle.clone()),
+                    Transform::from_xyz((i % 10) as f32 * 3.0, 0.0, (i / 10) as f32 * 3.0),
+                ))
+                .id()
+        })
+        .collect();
+    let start = std::time::Instant::now();
+    while animals
+        .iter()
+        .any(|e| app.world().get::<AnimalRig>(*e).is_none())
+    {
+        assert!(start.elapsed().as_secs() < 120, "animals did not load");
+        app.update();
+    }
+    app.update();
+    let node = app
+        .world()
+        .resource::<Assets<AnimalAsset>>()
+        .get(&handle)
+        .and_then(|a| a.clip("wave").map(|c| c.node))
+        .expect("wave clip");
+    for (i, e) in animals.iter().enumerate() {
+        let mut player = app.world_mut().get_mut::<AnimationPlayer>(*e).unwrap();
+        player.play(node).repeat().seek_to(i as f32 * 0.02);
+    }
+    let mut group = c.benchmark_group("herd");
+    group.sample_size(20);
+    group.bench_function("app_update_100_two_armed_5it", |b| b.iter(|| app.update()));
+    group.finish();
+}
+
+criterion_group!(benches, frame, herd);
+criterion_main!(benches);
