@@ -6,11 +6,12 @@
 
 use crate::anatomy::Anatomy;
 use crate::animation::{JointClip, segment_target_ids};
-use crate::parts::load::{AnimalParts, Part};
+use crate::parts::load::{AnimalParts, PartSource};
 use crate::parts::{FaunaError, Problem};
 use crate::skin::{Skin, SkinOrigin, bake, load_or_grow};
 use bevy::animation::AnimationClip;
 use bevy::animation::graph::{AnimationGraph, AnimationNodeIndex};
+use bevy::asset::io::AssetSourceId;
 use bevy::asset::io::Reader;
 use bevy::asset::{Asset, AssetLoader, AssetPath, Handle, LoadContext};
 use bevy::log::info;
@@ -87,33 +88,21 @@ impl AssetLoader for AnimalAssetLoader {
             .to_string_lossy()
             .replace('\\', "/");
         let source = load_context.path().source().clone_owned();
-        let io = |path: &str, e: &dyn std::fmt::Display| FaunaError::Io {
-            path: path.to_string(),
-            message: e.to_string(),
-        };
         let mut bytes = Vec::new();
         reader
             .read_to_end(&mut bytes)
             .await
-            .map_err(|e| io(&spec_path, &e))?;
-        let text = String::from_utf8(bytes).map_err(|e| io(&spec_path, &e))?;
-        let spec = Part::parse(spec_path.clone(), text)?;
-        let mut files = Vec::new();
-        for path in AnimalParts::part_paths(&spec) {
-            let asset_path = AssetPath::from(path.clone()).with_source(source.clone());
-            let bytes = load_context
-                .read_asset_bytes(asset_path)
-                .await
-                .map_err(|e| io(&path, &e))?;
-            files.push((path, bytes));
-        }
-        let mut parts = AnimalParts::assemble(spec, files)?;
-        if let Some(path) = parts.baked_skin_path() {
-            let asset_path = AssetPath::from(path.clone()).with_source(source.clone());
-            if let Ok(bytes) = load_context.read_asset_bytes(asset_path).await {
-                parts.baked_skin = Some((path, bytes));
-            }
-        }
+            .map_err(|e| FaunaError::Io {
+                path: spec_path.clone(),
+                message: e.to_string(),
+            })?;
+        let mut src = ContextSource {
+            context: load_context,
+            source,
+            spec: Some((spec_path.clone(), bytes)),
+        };
+        let parts = AnimalParts::read(&spec_path, &mut src).await?;
+        let load_context = src.context;
         let anatomy = Anatomy::build(&parts)?;
         let skin = self.skin(&anatomy, &parts)?;
         let clips = parts.joint_clips(&anatomy)?;
@@ -149,6 +138,30 @@ impl AssetLoader for AnimalAssetLoader {
 
     fn extensions(&self) -> &[&str] {
         &["animal.ron"]
+    }
+}
+
+/// Part files read through the load context, so each is a dependency of the
+/// animal (editing it reloads the animal).
+struct ContextSource<'a, 'b> {
+    context: &'a mut LoadContext<'b>,
+    source: AssetSourceId<'static>,
+    /// The spec file, already read by the loader.
+    spec: Option<(String, Vec<u8>)>,
+}
+
+impl PartSource for ContextSource<'_, '_> {
+    async fn read(&mut self, path: &str) -> Result<Vec<u8>, String> {
+        if let Some((p, _)) = &self.spec
+            && p == path
+        {
+            return Ok(self.spec.take().map(|s| s.1).unwrap_or_default());
+        }
+        let asset_path = AssetPath::from(path.to_string()).with_source(self.source.clone());
+        self.context
+            .read_asset_bytes(asset_path)
+            .await
+            .map_err(|e| e.to_string())
     }
 }
 

@@ -4,7 +4,7 @@
 use super::defaults::default_muscles;
 use super::{Anatomy, Bone, Muscle, MuscleShape, SegmentId, Stuffing, Tree};
 use crate::ellipsoid::{Ellipsoid, MIN_AXIS};
-use crate::parts::load::{AnimalParts, Part};
+use crate::parts::load::{AnimalParts, INHERITED_DEFAULTS, Part};
 use crate::parts::{
     BonesFile, Defaults, EllipsoidEntry, MusclesFile, Problem, Result, StuffingFile, V3,
 };
@@ -76,8 +76,11 @@ impl<T> Checker<'_, T> {
     }
 
     fn defaults(&self, tree: &Tree, defaults: &Defaults, joints: bool) -> Result<()> {
+        let inherited = self.part.is_inherited(INHERITED_DEFAULTS);
         for name in defaults.names() {
             match tree.find(name) {
+                // Inherited defaults may name segments this animal removed.
+                None if inherited => {}
                 Some(id) if joints && tree.get(id).parent.is_none() => {
                     return Err(self.part.invalid(name, Problem::UnknownJoint(name.clone())));
                 }
@@ -94,6 +97,13 @@ impl<T> Checker<'_, T> {
         }
         Ok(())
     }
+}
+
+/// An entry inherited from a base file that names a segment this animal's
+/// tree does not have is dropped: removing a segment from a derived tree
+/// removes everything on it.
+fn dropped<T>(tree: &Tree, file: &Part<T>, name: &str, segments: &[&str]) -> bool {
+    file.is_inherited(name) && segments.iter().any(|s| tree.find(s).is_none())
 }
 
 impl Anatomy {
@@ -138,6 +148,9 @@ fn build_bones(tree: &Tree, parts: &AnimalParts, file: &Part<BonesFile>) -> Resu
     for b in &file.value.bones {
         if bones.iter().any(|o| o.name == b.name) {
             return Err(file.duplicate("bone", &b.name));
+        }
+        if dropped(tree, file, &b.name, &[&b.segment]) {
+            continue;
         }
         let segment = check.segment(tree, &b.segment)?;
         let at = check.finite(&b.name, format!("bone \"{}\" at", b.name), b.at)?;
@@ -187,6 +200,14 @@ fn build_muscles(
     for m in &file.value.muscles {
         if muscles.iter().any(|o: &Muscle| o.name == m.name) {
             return Err(file.duplicate("muscle", &m.name));
+        }
+        if dropped(
+            tree,
+            file,
+            &m.name,
+            &[&m.origin.segment, &m.insertion.segment],
+        ) {
+            continue;
         }
         let origin_segment = check.segment(tree, &m.origin.segment)?;
         let insertion_segment = check.segment(tree, &m.insertion.segment)?;
@@ -243,6 +264,9 @@ fn build_stuffing(tree: &Tree, file: &Part<StuffingFile>) -> Result<Vec<Stuffing
     for s in &file.value.stuffings {
         if out.iter().any(|o| o.name == s.name) {
             return Err(file.duplicate("stuffing", &s.name));
+        }
+        if dropped(tree, file, &s.name, &[&s.segment]) {
+            continue;
         }
         let segment = check.segment(tree, &s.segment)?;
         let ellipsoid =

@@ -152,7 +152,8 @@ impl Tree {
         }
         // Geometry: every segment has one entry, every entry names a segment.
         for (name, _) in geometry.value.segments.iter() {
-            if index(name).is_none() {
+            // An inherited entry for a segment this tree removed is dropped.
+            if index(name).is_none() && !geometry.is_inherited(name) {
                 return Err(geometry.invalid(name, Problem::UnknownSegment(name.to_string())));
             }
         }

@@ -16,23 +16,49 @@ pub struct Part<T> {
     pub path: String,
     /// The file's text.
     pub text: String,
-    /// The parsed content.
+    /// The parsed content (merged with its bases, if it has any).
     pub value: T,
+    /// The files this one inherits from, nearest first, as `(path, text)`.
+    pub bases: Vec<(String, String)>,
+    /// Names of entries that came from a base file rather than this one.
+    pub inherited: Vec<String>,
 }
+
+/// Marks, in [`Part::inherited`], that the `defaults` came from a base.
+pub const INHERITED_DEFAULTS: &str = "\u{0}defaults";
 
 impl<T: for<'de> Deserialize<'de>> Part<T> {
     /// Parses `text`, read from `path`.
     pub fn parse(path: impl Into<String>, text: impl Into<String>) -> Result<Self> {
         let (path, text) = (path.into(), text.into());
         let value = parse(&path, &text)?;
-        Ok(Self { path, text, value })
+        Ok(Self {
+            path,
+            text,
+            value,
+            bases: Vec::new(),
+            inherited: Vec::new(),
+        })
     }
 }
 
 impl<T> Part<T> {
-    /// The location of the first use of the quoted name `name` in the file.
+    /// The location of the first use of the quoted name `name`: in this
+    /// file, or else in the nearest base file that uses it.
     pub fn locate(&self, name: &str) -> SourceLocation {
-        SourceLocation::find(&self.path, &self.text, &format!("\"{name}\""))
+        let needle = format!("\"{name}\"");
+        std::iter::once((&self.path, &self.text))
+            .chain(self.bases.iter().map(|(p, t)| (p, t)))
+            .find(|(_, t)| t.contains(&needle))
+            .map_or_else(
+                || SourceLocation::file(&self.path),
+                |(p, t)| SourceLocation::find(p, t, &needle),
+            )
+    }
+
+    /// Whether the entry called `name` came from a base file.
+    pub fn is_inherited(&self, name: &str) -> bool {
+        self.inherited.iter().any(|n| n == name)
     }
 
     /// A [`Problem::Duplicate`] at the second use of `name`.
@@ -86,6 +112,105 @@ pub struct AnimalParts {
     pub baked_skin: Option<(String, Vec<u8>)>,
 }
 
+/// Where part files come from: the disk, memory, or Bevy's asset sources.
+pub trait PartSource {
+    /// The bytes of the file at `path`, or what went wrong.
+    fn read(
+        &mut self,
+        path: &str,
+    ) -> impl std::future::Future<Output = std::result::Result<Vec<u8>, String>> + Send;
+}
+
+/// A [`PartSource`] from a function.
+pub struct FnSource<F>(pub F);
+
+impl<F: FnMut(&str) -> std::result::Result<Vec<u8>, String> + Send> PartSource for FnSource<F> {
+    fn read(
+        &mut self,
+        path: &str,
+    ) -> impl std::future::Future<Output = std::result::Result<Vec<u8>, String>> + Send {
+        std::future::ready((self.0)(path))
+    }
+}
+
+/// Part files that can inherit from a base file (`base: "../cat/cat.bones.ron"`):
+/// the base's entries, less those named in `remove`, with this file's
+/// entries replacing same-named ones or added after them.
+pub trait Inherit: Sized + for<'de> Deserialize<'de> {
+    /// The base file, relative to this one.
+    fn base(&self) -> Option<&str>;
+    /// Merges `base` under `self`; returns the merged value and the names of
+    /// the entries taken from the base.
+    fn merge(self, base: Self) -> (Self, Vec<String>);
+}
+
+/// How deep a chain of base files may be.
+pub const MAX_BASE_DEPTH: usize = 8;
+
+async fn read_text<S: PartSource>(src: &mut S, path: &str) -> Result<String> {
+    let bytes = src.read(path).await.map_err(|message| FaunaError::Io {
+        path: path.to_string(),
+        message,
+    })?;
+    text(path, bytes)
+}
+
+/// Reads the part file at `path` and its chain of base files, merged.
+pub async fn read_part<T: Inherit, S: PartSource>(src: &mut S, path: String) -> Result<Part<T>> {
+    let t = read_text(src, &path).await?;
+    let part: Part<T> = Part::parse(path, t)?;
+    let mut chain: Vec<(String, String, T)> = Vec::new();
+    let mut next = part.value.base().map(|b| resolve(&part.path, b));
+    while let Some(p) = next {
+        if chain.len() >= MAX_BASE_DEPTH || p == part.path || chain.iter().any(|(q, ..)| *q == p) {
+            return Err(FaunaError::Invalid {
+                location: SourceLocation::file(&part.path),
+                problem: Problem::Other(format!(
+                    "its chain of base files loops or is deeper than {MAX_BASE_DEPTH} (at {p})"
+                )),
+            });
+        }
+        let t = read_text(src, &p).await?;
+        let v: T = parse(&p, &t)?;
+        next = v.base().map(|b| resolve(&p, b));
+        chain.push((p, t, v));
+    }
+    let mut merged: Option<T> = None;
+    let mut bases = Vec::with_capacity(chain.len());
+    for (p, t, v) in chain.into_iter().rev() {
+        merged = Some(match merged {
+            None => v,
+            Some(base) => v.merge(base).0,
+        });
+        bases.insert(0, (p, t));
+    }
+    let Part {
+        path, text, value, ..
+    } = part;
+    let (value, inherited) = match merged {
+        Some(base) => value.merge(base),
+        None => (value, Vec::new()),
+    };
+    Ok(Part {
+        path,
+        text,
+        value,
+        bases,
+        inherited,
+    })
+}
+
+async fn optional<T: Inherit, S: PartSource>(
+    src: &mut S,
+    spec: &Part<SpecFile>,
+    rel: &Option<String>,
+) -> Result<Option<Part<T>>> {
+    match rel {
+        Some(rel) => Ok(Some(read_part(src, resolve(&spec.path, rel)).await?)),
+        None => Ok(None),
+    }
+}
+
 impl AnimalParts {
     /// Reads a spec file and the part files it names from disk.
     pub fn load(spec_path: impl AsRef<Path>) -> Result<Self> {
@@ -97,83 +222,26 @@ impl AnimalParts {
     /// the file's bytes or an error message.
     pub fn read_with(
         spec_path: &str,
-        mut read: impl FnMut(&str) -> std::result::Result<Vec<u8>, String>,
+        read: impl FnMut(&str) -> std::result::Result<Vec<u8>, String> + Send,
     ) -> Result<Self> {
-        let mut get = |path: &str| {
-            read(path).map_err(|message| FaunaError::Io {
-                path: path.to_string(),
-                message,
-            })
-        };
-        let spec = Part::parse(spec_path, text(spec_path, get(spec_path)?)?)?;
-        let mut files = Vec::new();
-        for path in Self::part_paths(&spec) {
-            let bytes = get(&path)?;
-            files.push((path, bytes));
-        }
-        let mut parts = Self::assemble(spec, files)?;
-        if let Some(path) = parts.baked_skin_path() {
-            parts.baked_skin = get(&path).ok().map(|bytes| (path, bytes));
-        }
-        Ok(parts)
+        bevy::tasks::block_on(Self::read(spec_path, &mut FnSource(read)))
     }
 
-    /// The paths of the part files `spec` names (resolved against it), in
-    /// the order [`AnimalParts::assemble`] expects them.
-    pub fn part_paths(spec: &Part<SpecFile>) -> Vec<String> {
-        let s = &spec.value;
-        [Some(&s.tree), Some(&s.geometry)]
-            .into_iter()
-            .chain([&s.bones, &s.muscles, &s.stuffing, &s.skin].map(Option::as_ref))
-            .flatten()
-            .chain(&s.clips)
-            .map(|rel| resolve(&spec.path, rel))
-            .collect()
-    }
-
-    /// Parses the part files read for `spec` (as `(path, bytes)`, in the
-    /// order of [`AnimalParts::part_paths`]).
-    pub fn assemble(spec: Part<SpecFile>, files: Vec<(String, Vec<u8>)>) -> Result<Self> {
-        let mut files = files.into_iter();
-        let mut next = || -> Result<(String, String)> {
-            let (path, bytes) = files.next().ok_or_else(|| FaunaError::Io {
-                path: spec.path.clone(),
-                message: "a part file was not read".into(),
-            })?;
-            let t = text(&path, bytes)?;
-            Ok((path, t))
-        };
-        let s = spec.value.clone();
-        let (p, t) = next()?;
-        let tree = Part::parse(p, t)?;
-        let (p, t) = next()?;
-        let geometry = Part::parse(p, t)?;
-        let bones = s
-            .bones
-            .as_ref()
-            .map(|_| next().and_then(|(p, t)| Part::parse(p, t)))
-            .transpose()?;
-        let muscles = s
-            .muscles
-            .as_ref()
-            .map(|_| next().and_then(|(p, t)| Part::parse(p, t)))
-            .transpose()?;
-        let stuffing = s
-            .stuffing
-            .as_ref()
-            .map(|_| next().and_then(|(p, t)| Part::parse(p, t)))
-            .transpose()?;
-        let skin = s
-            .skin
-            .as_ref()
-            .map(|_| next().and_then(|(p, t)| Part::parse(p, t)))
-            .transpose()?;
-        let clips = s
-            .clips
-            .iter()
-            .map(|_| next().and_then(|(p, t)| Part::parse(p, t)))
-            .collect::<Result<_>>()?;
-        Ok(Self {
+    /// Reads a spec file and its part files (and their bases) from `src`.
+    pub async fn read<S: PartSource>(spec_path: &str, src: &mut S) -> Result<Self> {
+        let t = read_text(src, spec_path).await?;
+        let spec: Part<SpecFile> = Part::parse(spec_path, t)?;
+        let tree = read_part(src, resolve(spec_path, &spec.value.tree)).await?;
+        let geometry = read_part(src, resolve(spec_path, &spec.value.geometry)).await?;
+        let bones = optional(src, &spec, &spec.value.bones).await?;
+        let muscles = optional(src, &spec, &spec.value.muscles).await?;
+        let stuffing = optional(src, &spec, &spec.value.stuffing).await?;
+        let skin: Option<Part<SkinFile>> = optional(src, &spec, &spec.value.skin).await?;
+        let mut clips = Vec::new();
+        for rel in &spec.value.clips {
+            clips.push(read_part(src, resolve(spec_path, rel)).await?);
+        }
+        let mut parts = Self {
             spec,
             tree,
             geometry,
@@ -183,7 +251,11 @@ impl AnimalParts {
             skin,
             clips,
             baked_skin: None,
-        })
+        };
+        if let Some(path) = parts.baked_skin_path() {
+            parts.baked_skin = src.read(&path).await.ok().map(|bytes| (path, bytes));
+        }
+        Ok(parts)
     }
 
     /// The baked skin file the skin file names, resolved.

@@ -12,6 +12,7 @@
 //! the model.
 
 mod error;
+mod inherit;
 pub mod load;
 pub mod save;
 
@@ -65,7 +66,15 @@ pub struct SpecFile {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TreeFile {
+    /// A file this one is made from (relative to this one): its entries,
+    /// less `remove`, with this file's entries replacing same-named ones.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub base: Option<String>,
+    /// Segments of the base to leave out, with everything distal to them.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub remove: Vec<String>,
     /// Segments, in any order.
+    #[serde(default)]
     pub segments: Vec<TreeEntry>,
 }
 
@@ -91,7 +100,15 @@ pub struct TreeEntry {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GeometryFile {
+    /// A file this one is made from (relative to this one): its entries,
+    /// less `remove`, with this file's entries replacing same-named ones.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub base: Option<String>,
+    /// Names of the base's entries to leave out.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub remove: Vec<String>,
     /// Per segment (by name) its rest joint geometry.
+    #[serde(default)]
     pub segments: NamedMap<JointGeometry>,
 }
 
@@ -176,7 +193,15 @@ pub struct EllipsoidEntry {
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BonesFile {
-    /// Segments that get a default bone (named like the segment).
+    /// A file this one is made from (relative to this one): its entries,
+    /// less `remove`, with this file's entries replacing same-named ones.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub base: Option<String>,
+    /// Names of the base's entries to leave out.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub remove: Vec<String>,
+    /// Segments that get a default bone (named like the segment); a file
+    /// with a base inherits the base's unless it gives its own.
     #[serde(default)]
     pub defaults: Defaults,
     /// Explicit bones, e.g. the non-standard pelvis, scapulae and ribs.
@@ -207,6 +232,13 @@ pub struct BoneEntry {
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MusclesFile {
+    /// A file this one is made from (relative to this one): its entries,
+    /// less `remove`, with this file's entries replacing same-named ones.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub base: Option<String>,
+    /// Names of the base's entries to leave out.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub remove: Vec<String>,
     /// Joints (named by their distal segment) that get the four default
     /// muscles (abductor, adductor, flexor, extensor; §3.3).
     #[serde(default)]
@@ -277,6 +309,13 @@ impl MuscleShape {
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct StuffingFile {
+    /// A file this one is made from (relative to this one): its entries,
+    /// less `remove`, with this file's entries replacing same-named ones.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub base: Option<String>,
+    /// Names of the base's entries to leave out.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub remove: Vec<String>,
     /// The stuffings.
     #[serde(default)]
     pub stuffings: Vec<StuffingEntry>,

@@ -66,6 +66,8 @@ impl Anatomy {
     /// (defaults baked in).
     pub fn bones_file(&self) -> BonesFile {
         BonesFile {
+            base: None,
+            remove: Vec::new(),
             defaults: Defaults::None,
             bones: self
                 .bones
@@ -87,6 +89,8 @@ impl Anatomy {
     /// The muscles as a muscles file with every muscle listed explicitly.
     pub fn muscles_file(&self) -> MusclesFile {
         MusclesFile {
+            base: None,
+            remove: Vec::new(),
             defaults: Defaults::None,
             muscles: self
                 .muscles
@@ -118,6 +122,8 @@ impl Anatomy {
     /// The stuffing as a stuffing file.
     pub fn stuffing_file(&self) -> StuffingFile {
         StuffingFile {
+            base: None,
+            remove: Vec::new(),
             stuffings: self
                 .stuffings
                 .iter()

@@ -327,3 +327,129 @@ fn every_part_file_round_trips() {
     }
     assert!(n >= 6, "found {n} part files");
 }
+
+/// An animal made from the test animal's files, as the toad is made from
+/// the cat's.
+fn build_derived(files: &[(&str, &str)]) -> Result<Anatomy> {
+    let mut map: HashMap<String, String> = HashMap::from(
+        [
+            ("base/t.tree.ron", TREE),
+            ("base/t.geometry.ron", GEOMETRY),
+            ("base/t.bones.ron", BONES),
+            ("base/t.muscles.ron", MUSCLES),
+            ("base/t.stuffing.ron", STUFFING),
+        ]
+        .map(|(a, b)| (a.to_string(), b.to_string())),
+    );
+    map.insert(
+        "d/d.animal.ron".into(),
+        r#"(name: "d", tree: "d.tree.ron", geometry: "d.geometry.ron", bones: "d.bones.ron",
+            muscles: "d.muscles.ron", stuffing: "d.stuffing.ron")"#
+            .into(),
+    );
+    for kind in ["tree", "geometry", "bones", "muscles", "stuffing"] {
+        map.insert(
+            format!("d/d.{kind}.ron"),
+            format!("(base: \"../base/t.{kind}.ron\")"),
+        );
+    }
+    for (p, t) in files {
+        map.insert(p.to_string(), t.to_string());
+    }
+    let parts = AnimalParts::read_with("d/d.animal.ron", |p| {
+        map.get(p)
+            .map(|s| s.as_bytes().to_vec())
+            .ok_or_else(|| "No such file or directory".to_string())
+    })?;
+    Anatomy::build(&parts)
+}
+
+#[test]
+fn a_derived_animal_inherits_everything_by_default() {
+    let a = build_derived(&[]).unwrap();
+    let b = build_with("", "").unwrap();
+    assert_eq!(a.tree.len(), b.tree.len());
+    assert_eq!(a.bones.len(), b.bones.len());
+    assert_eq!(a.muscles.len(), b.muscles.len());
+    assert_eq!(a.stuffings, b.stuffings);
+}
+
+#[test]
+fn removing_a_segment_drops_what_was_inherited_on_it() {
+    let a = build_derived(&[
+        ("d/d.tree.ron", r#"(base: "../base/t.tree.ron", remove: ["c"])"#),
+        (
+            "d/d.geometry.ron",
+            r#"(base: "../base/t.geometry.ron", segments: {"b": (joint: (0.0, 0.0, 1.5), tip: (0.0, 0.0, 2.5))})"#,
+        ),
+    ])
+    .unwrap();
+    assert_eq!(a.tree.len(), 2);
+    assert_eq!(a.bones.len(), 2);
+    assert_eq!(a.muscles.len(), 4, "the a–c muscle went with c");
+    assert!(a.stuffings.is_empty(), "the stuffing on c went with it");
+    let b = a.tree.get(a.tree.find("b").unwrap());
+    assert!((b.length - 1.0).abs() < 1e-5, "geometry override");
+}
+
+#[test]
+fn overriding_and_removing_entries_by_name() {
+    let a = build_derived(&[
+        (
+            "d/d.stuffing.ron",
+            r#"(base: "../base/t.stuffing.ron", stuffings: [
+                (name: "s", segment: "c", center: (0.0, 0.0, 0.5), axes: (0.3, 0.3, 0.3)),
+                (name: "extra", segment: "b", center: (0.0, 0.0, 0.5), axes: (0.1, 0.1, 0.1)),
+            ])"#,
+        ),
+        (
+            "d/d.muscles.ron",
+            r#"(base: "../base/t.muscles.ron", remove: ["long"])"#,
+        ),
+    ])
+    .unwrap();
+    assert_eq!(a.stuffings.len(), 2);
+    assert_eq!(a.stuffings[0].ellipsoid.axes.x, 0.3);
+    assert_eq!(a.muscles.len(), 8);
+}
+
+#[test]
+fn own_entries_on_missing_segments_are_still_errors() {
+    let err = build_derived(&[
+        ("d/d.tree.ron", r#"(base: "../base/t.tree.ron", remove: ["c"])"#),
+        (
+            "d/d.geometry.ron",
+            r#"(base: "../base/t.geometry.ron", segments: {"b": (joint: (0.0, 0.0, 1.0), tip: (0.0, 0.0, 2.0))})"#,
+        ),
+        (
+            "d/d.stuffing.ron",
+            r#"(base: "../base/t.stuffing.ron", stuffings: [
+    (name: "ear", segment: "c", center: (0.0, 0.0, 0.5), axes: (0.1, 0.1, 0.1)),
+])"#,
+        ),
+    ])
+    .unwrap_err();
+    assert_eq!(err.path(), "d/d.stuffing.ron");
+    assert_eq!(err.position().map(|p| p.0), Some(2));
+    assert!(err.to_string().contains("unknown segment \"c\""), "{err}");
+}
+
+#[test]
+fn errors_in_inherited_entries_point_into_the_base_file() {
+    let err = build_derived(&[(
+        "base/t.stuffing.ron",
+        r#"(stuffings: [(name: "s", segment: "c", center: (0.0, 0.0, 0.5), axes: (0.2, -0.2, 0.4))])"#,
+    )])
+    .unwrap_err();
+    assert_eq!(err.path(), "base/t.stuffing.ron", "{err}");
+}
+
+#[test]
+fn a_base_chain_that_loops_is_an_error() {
+    let err = build_derived(&[
+        ("d/d.bones.ron", r#"(base: "../base/t.bones.ron")"#),
+        ("base/t.bones.ron", r#"(base: "../d/d.bones.ron")"#),
+    ])
+    .unwrap_err();
+    assert!(err.to_string().contains("loops"), "{err}");
+}
