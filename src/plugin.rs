@@ -254,6 +254,7 @@ fn spawn_animals(
         let skin = asset.skin.as_ref().map(|skin| {
             let state = SkinState::new(skin, &anatomy);
             let mesh = meshes.add(skin_mesh(skin, &state));
+            #[cfg_attr(not(feature = "render"), allow(unused_mut))]
             let mut entity = commands.spawn((
                 Name::new("skin"),
                 SkinVertices {
