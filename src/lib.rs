@@ -5,6 +5,8 @@ pub mod anatomy;
 pub mod animation;
 pub mod asset;
 pub mod components;
+#[cfg(feature = "render")]
+pub mod debug;
 pub mod ellipsoid;
 pub mod parts;
 mod plugin;

@@ -1,0 +1,346 @@
+//! Every animal under `assets/animals/` in one scene, each moving by its
+//! first clip, with the paper's display layers.
+//!
+//! ```sh
+//! cargo run --release --example menagerie
+//! cargo run --example menagerie -- --only cat --layers anatomy --screenshot cat.png --frames 300
+//! ```
+//!
+//! Keys: 1 skin, 2 wireframe, 3 bones and tendons, 4 muscles, 5 stuffing,
+//! 6 anchor vectors; Up/Down relaxation iterations; C collision; Space
+//! pause. Drag with the left mouse button to orbit, wheel to zoom.
+
+use bevy::input::mouse::{AccumulatedMouseMotion, AccumulatedMouseScroll};
+use bevy::prelude::*;
+use bevy::render::view::screenshot::{Screenshot, save_to_disk};
+use bevy_fauna::debug::{DisplayLayers, FaunaDebugPlugin};
+use bevy_fauna::prelude::*;
+
+/// The repository's assets, wherever the example is run from.
+const ASSETS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/assets");
+
+#[derive(Resource, Clone, Debug, Default)]
+struct Options {
+    only: Option<String>,
+    screenshot: Option<String>,
+    frames: u32,
+    layers: Option<DisplayLayers>,
+    yaw: Option<f32>,
+}
+
+fn options() -> Result<Options, String> {
+    let mut o = Options {
+        frames: 300,
+        ..Default::default()
+    };
+    let mut args = std::env::args().skip(1);
+    while let Some(a) = args.next() {
+        let mut value = || args.next().ok_or(format!("{a} needs a value"));
+        match a.as_str() {
+            "--only" => o.only = Some(value()?),
+            "--screenshot" => o.screenshot = Some(value()?),
+            "--frames" => o.frames = value()?.parse().map_err(|_| "--frames takes a number")?,
+            "--layers" => o.layers = Some(DisplayLayers::parse(&value()?)?),
+            "--yaw" => o.yaw = Some(value()?.parse().map_err(|_| "--yaw takes degrees")?),
+            other => return Err(format!("unknown argument {other}")),
+        }
+    }
+    Ok(o)
+}
+
+fn main() {
+    let options = match options() {
+        Ok(o) => o,
+        Err(e) => {
+            eprintln!("menagerie: {e}");
+            std::process::exit(2);
+        }
+    };
+    let layers = options.layers.clone().unwrap_or_default();
+    App::new()
+        .add_plugins((
+            DefaultPlugins
+                .set(WindowPlugin {
+                    primary_window: Some(Window {
+                        title: "bevy_fauna menagerie".into(),
+                        resolution: (1280, 720).into(),
+                        ..Default::default()
+                    }),
+                    ..Default::default()
+                })
+                .set(AssetPlugin {
+                    file_path: ASSETS.into(),
+                    ..Default::default()
+                }),
+            FaunaPlugin::default(),
+            FaunaDebugPlugin,
+        ))
+        .insert_resource(layers)
+        .insert_resource(options)
+        .insert_resource(ClearColor(Color::srgb(0.62, 0.7, 0.78)))
+        .add_systems(Startup, setup)
+        .add_systems(
+            Update,
+            (
+                play_first_clip,
+                keys,
+                orbit_camera,
+                frame_herd,
+                overlay,
+                screenshot,
+            ),
+        )
+        .run();
+}
+
+#[derive(Component)]
+struct Orbit {
+    focus: Vec3,
+    distance: f32,
+    yaw: f32,
+    pitch: f32,
+}
+
+#[derive(Component)]
+struct Overlay;
+
+#[derive(Component)]
+struct Playing;
+
+fn animal_specs(only: Option<&str>) -> Vec<String> {
+    let mut out: Vec<String> = std::fs::read_dir(format!("{ASSETS}/animals"))
+        .map(|d| {
+            d.filter_map(|e| e.ok())
+                .filter_map(|e| {
+                    let name = e.file_name().to_string_lossy().into_owned();
+                    let spec = e.path().join(format!("{name}.animal.ron"));
+                    spec.exists()
+                        .then(|| format!("animals/{name}/{name}.animal.ron"))
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    out.sort();
+    if let Some(only) = only {
+        out.retain(|s| s.starts_with(&format!("animals/{only}/")));
+    }
+    out
+}
+
+fn setup(mut commands: Commands, assets: Res<AssetServer>, options: Res<Options>) {
+    let specs = animal_specs(options.only.as_deref());
+    if specs.is_empty() {
+        error!(
+            "no animals found under assets/animals (only: {:?})",
+            options.only
+        );
+    }
+    let n = specs.len().max(1) as f32;
+    for (i, spec) in specs.iter().enumerate() {
+        let x = (i as f32 - (n - 1.0) / 2.0) * 2.2;
+        commands.spawn((
+            Animal(assets.load(spec.clone())),
+            Transform::from_xyz(x, 0.0, 0.0),
+        ));
+    }
+    commands.spawn((
+        Camera3d::default(),
+        Transform::default(),
+        Orbit {
+            focus: Vec3::new(0.0, 0.5, 0.0),
+            distance: 2.5 + 1.6 * n,
+            yaw: options.yaw.unwrap_or(35.0).to_radians(),
+            pitch: -0.3,
+        },
+    ));
+    commands.spawn((
+        DirectionalLight {
+            illuminance: 9000.0,
+            shadow_maps_enabled: true,
+            ..Default::default()
+        },
+        Transform::from_xyz(3.0, 6.0, 4.0).looking_at(Vec3::ZERO, Vec3::Y),
+    ));
+    commands.insert_resource(GlobalAmbientLight {
+        brightness: 400.0,
+        ..Default::default()
+    });
+    commands.spawn((
+        Mesh3d(assets.add(Plane3d::default().mesh().size(60.0, 60.0).build())),
+        MeshMaterial3d(assets.add(StandardMaterial {
+            base_color: Color::srgb(0.45, 0.5, 0.38),
+            perceptual_roughness: 1.0,
+            ..Default::default()
+        })),
+        Transform::from_xyz(0.0, -0.002, 0.0),
+    ));
+    commands.spawn((
+        Text::new(""),
+        TextFont {
+            font_size: FontSize::Px(15.0),
+            ..Default::default()
+        },
+        Node {
+            position_type: PositionType::Absolute,
+            left: Val::Px(8.0),
+            top: Val::Px(6.0),
+            ..Default::default()
+        },
+        Overlay,
+    ));
+}
+
+type NotPlayingYet = (With<AnimalRig>, Without<Playing>);
+
+/// Starts each animal's first clip once it is built.
+fn play_first_clip(
+    mut commands: Commands,
+    mut animals: Query<(Entity, &Animal, &mut AnimationPlayer), NotPlayingYet>,
+    assets: Res<Assets<AnimalAsset>>,
+) {
+    for (e, animal, mut player) in &mut animals {
+        if let Some(clip) = assets.get(&animal.0).and_then(|a| a.clips.first()) {
+            player.play(clip.node).repeat();
+        }
+        commands.entity(e).insert(Playing);
+    }
+}
+
+/// Once the animals are built, aims the camera at the middle of the herd.
+fn frame_herd(
+    rigs: Query<(&AnimalRig, &GlobalTransform), Added<AnimalRig>>,
+    mut orbit: Query<&mut Orbit>,
+    all: Query<(&AnimalRig, &GlobalTransform)>,
+) {
+    if rigs.is_empty() {
+        return;
+    }
+    let (mut lo, mut hi) = (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN));
+    for (rig, g) in &all {
+        let (a, b) = rig.state.bounds();
+        if a.is_finite() && b.is_finite() {
+            lo = lo.min(g.transform_point(a));
+            hi = hi.max(g.transform_point(b));
+        }
+    }
+    if let Ok(mut o) = orbit.single_mut()
+        && lo.is_finite()
+    {
+        o.focus = (lo + hi) / 2.0;
+        o.distance = (hi - lo).length().max(0.5) * 1.1;
+    }
+}
+
+fn keys(
+    input: Res<ButtonInput<KeyCode>>,
+    mut layers: ResMut<DisplayLayers>,
+    mut settings: ResMut<FaunaSettings>,
+    mut time: ResMut<Time<Virtual>>,
+) {
+    let l = &mut *layers;
+    for (key, flag) in [
+        (KeyCode::Digit1, &mut l.skin),
+        (KeyCode::Digit2, &mut l.wireframe),
+        (KeyCode::Digit3, &mut l.bones),
+        (KeyCode::Digit4, &mut l.muscles),
+        (KeyCode::Digit5, &mut l.stuffing),
+        (KeyCode::Digit6, &mut l.anchors),
+    ] {
+        if input.just_pressed(key) {
+            *flag = !*flag;
+        }
+    }
+    let r = &mut settings.relax;
+    if input.just_pressed(KeyCode::ArrowUp) {
+        r.iterations = (r.iterations + 1).min(50);
+    }
+    if input.just_pressed(KeyCode::ArrowDown) {
+        r.iterations = r.iterations.saturating_sub(1);
+    }
+    if input.just_pressed(KeyCode::KeyC) {
+        r.collide = !r.collide;
+    }
+    if input.just_pressed(KeyCode::Space) {
+        if time.is_paused() {
+            time.unpause();
+        } else {
+            time.pause();
+        }
+    }
+}
+
+fn orbit_camera(
+    mut cameras: Query<(&mut Transform, &mut Orbit)>,
+    buttons: Res<ButtonInput<MouseButton>>,
+    motion: Res<AccumulatedMouseMotion>,
+    scroll: Res<AccumulatedMouseScroll>,
+) {
+    for (mut t, mut o) in &mut cameras {
+        if buttons.pressed(MouseButton::Left) {
+            o.yaw -= motion.delta.x * 0.005;
+            o.pitch = (o.pitch - motion.delta.y * 0.005).clamp(-1.5, 1.5);
+        }
+        o.distance = (o.distance * (1.0 - scroll.delta.y * 0.1)).clamp(0.2, 100.0);
+        let rot = Quat::from_euler(EulerRot::YXZ, o.yaw, o.pitch, 0.0);
+        *t = Transform::from_translation(o.focus + rot * Vec3::Z * o.distance)
+            .looking_at(o.focus, Vec3::Y);
+    }
+}
+
+fn overlay(
+    mut text: Query<&mut Text, With<Overlay>>,
+    time: Res<Time<Real>>,
+    layers: Res<DisplayLayers>,
+    settings: Res<FaunaSettings>,
+    mut fps: Local<f32>,
+) {
+    let dt = time.delta_secs();
+    if dt > 0.0 {
+        *fps = if *fps == 0.0 {
+            1.0 / dt
+        } else {
+            *fps * 0.95 + 0.05 / dt
+        };
+    }
+    let on = |b: bool| if b { "on" } else { "off" };
+    if let Ok(mut t) = text.single_mut() {
+        t.0 = format!(
+            "{:.0} fps | [1] skin {} [2] wireframe {} [3] bones {} [4] muscles {} [5] stuffing {} [6] anchors {} | [up/down] iterations {} | [C] collision {}",
+            *fps,
+            on(layers.skin),
+            on(layers.wireframe),
+            on(layers.bones),
+            on(layers.muscles),
+            on(layers.stuffing),
+            on(layers.anchors),
+            settings.relax.iterations,
+            on(settings.relax.collide),
+        );
+    }
+}
+
+/// With `--screenshot PATH`, saves the window after `--frames` frames and
+/// exits once the file is written.
+fn screenshot(
+    mut commands: Commands,
+    options: Res<Options>,
+    mut frame: Local<u32>,
+    mut exit: MessageWriter<AppExit>,
+) {
+    let Some(path) = &options.screenshot else {
+        return;
+    };
+    *frame += 1;
+    if *frame == options.frames {
+        commands
+            .spawn(Screenshot::primary_window())
+            .observe(save_to_disk(path.clone()));
+    }
+    if *frame > options.frames + 30 && std::path::Path::new(path).exists() {
+        exit.write(AppExit::Success);
+    }
+    if *frame > options.frames + 600 {
+        error!("screenshot {path} was not written");
+        exit.write(AppExit::error());
+    }
+}
