@@ -8,7 +8,7 @@ use crate::anatomy::Anatomy;
 use crate::animation::{JointClip, segment_target_ids};
 use crate::parts::load::{AnimalParts, PartSource};
 use crate::parts::{FaunaError, Problem};
-use crate::skin::{Skin, SkinOrigin, bake, load_or_grow};
+use crate::skin::{Skin, SkinOrigin, load_or_grow};
 use bevy::animation::AnimationClip;
 use bevy::animation::graph::{AnimationGraph, AnimationNodeIndex};
 use bevy::asset::io::AssetSourceId;
@@ -174,7 +174,7 @@ impl AnimalAssetLoader {
         let Some(file) = &parts.skin else {
             return Ok(None);
         };
-        let hash = bake::input_hash(anatomy, &file.value.params());
+        let hash = file.value.input_hash(anatomy);
         if parts.baked_skin.is_none()
             && let Some(skin) = self.cache.lock().ok().and_then(|c| c.get(&hash).cloned())
         {

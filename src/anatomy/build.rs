@@ -155,6 +155,16 @@ fn build_bones(tree: &Tree, parts: &AnimalParts, file: &Part<BonesFile>) -> Resu
         let segment = check.segment(tree, &b.segment)?;
         let at = check.finite(&b.name, format!("bone \"{}\" at", b.name), b.at)?;
         let rot = check.finite(&b.name, format!("bone \"{}\" rotate", b.name), b.rotate)?;
+        if b.ellipsoids.len() != 3 {
+            return Err(file.invalid(
+                &b.name,
+                Problem::Other(format!(
+                    "bone \"{}\" must have exactly 3 ellipsoids, it has {}",
+                    b.name,
+                    b.ellipsoids.len()
+                )),
+            ));
+        }
         let mut ellipsoids = [Ellipsoid::default(); 3];
         for (k, (e, entry)) in ellipsoids.iter_mut().zip(&b.ellipsoids).enumerate() {
             *e = check.ellipsoid(

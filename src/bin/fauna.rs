@@ -4,7 +4,7 @@
 use bevy_fauna::anatomy::{Anatomy, sweep_muscles};
 use bevy_fauna::parts::load::AnimalParts;
 use bevy_fauna::parts::{save::write_atomic, to_ron};
-use bevy_fauna::skin::{bake::encode, bake::input_hash, grow};
+use bevy_fauna::skin::bake::encode;
 use serde_json::json;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -122,9 +122,7 @@ fn inspect(args: &Args) -> Result<(), String> {
     let (drift, span) = sweep_muscles(&a);
     // Grown afresh (not read from the baked file) so the timings are real.
     let skin = match &parts.skin {
-        Some(file) => {
-            Some(grow(&a, &file.value.params()).map_err(|e| format!("{}: {e}", file.path))?)
-        }
+        Some(file) => Some(file.value.grow(&a, file).map_err(|e| e.to_string())?),
         None => None,
     };
     let default_bones = a.bones.iter().filter(|b| b.is_default).count();
@@ -258,15 +256,14 @@ fn bake(args: &Args) -> Result<(), String> {
             a.name
         ));
     };
-    let params = file.value.params();
-    let (skin, stats) = grow(&a, &params).map_err(|e| format!("{}: {e}", file.path))?;
+    let (skin, stats) = file.value.grow(&a, file).map_err(|e| e.to_string())?;
     let rel = file
         .value
         .baked
         .clone()
         .unwrap_or_else(|| format!("{}.skin.bin", a.name));
     let bin = bevy_fauna::parts::load::resolve(&file.path, &rel);
-    let bytes = encode(&skin, input_hash(&a, &params));
+    let bytes = encode(&skin, file.value.input_hash(&a));
     write_atomic(Path::new(&bin), &bytes).map_err(|e| format!("{bin}: {e}"))?;
     println!(
         "wrote {bin}: {} vertices, {} triangles in {:.1} ms",

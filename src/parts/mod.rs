@@ -224,8 +224,8 @@ pub struct BoneEntry {
     /// Rotation of the bone frame in the segment frame (degrees, XYZ).
     #[serde(default, skip_serializing_if = "is_zero")]
     pub rotate: V3,
-    /// The three ellipsoids, in the bone frame.
-    pub ellipsoids: [EllipsoidEntry; 3],
+    /// The three ellipsoids, in the bone frame (a list of exactly three).
+    pub ellipsoids: Vec<EllipsoidEntry>,
 }
 
 /// The muscles file.
@@ -371,10 +371,44 @@ pub struct SkinFile {
     pub edge_stiffness: f32,
     /// Default `k` of the edges to the virtual anchors.
     pub anchor_stiffness: f32,
+    /// Per-segment settings for the points anchored to the segment's
+    /// ellipsoids (§3.7), applied after growing.
+    #[serde(skip_serializing_if = "NamedMap::is_empty")]
+    pub segments: NamedMap<SegmentSkin>,
+    /// Rest points to move (§3.7; the cat's raised ear tips), applied after
+    /// growing.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub moves: Vec<PointMove>,
     /// The baked skin, relative to this file; regenerated when absent or
-    /// when the anatomy or these parameters changed since it was baked.
+    /// when the anatomy or these settings changed since it was baked.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub baked: Option<String>,
+}
+
+/// Skin settings for the points of one segment (§3.7).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SegmentSkin {
+    /// `k` of these points' virtual-anchor edges (small: baggy skin).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub anchor_stiffness: Option<f32>,
+    /// `k` of the edges among these points.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub edge_stiffness: Option<f32>,
+    /// Their distance to their anchors, times this (below 1: skin drawn
+    /// closer to the tissue, as the cat's head).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub anchor_length_scale: Option<f32>,
+}
+
+/// Moves the rest position of the skin point nearest to `near` by `by`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PointMove {
+    /// A position near the point, in the animal frame at rest (metres).
+    pub near: V3,
+    /// How far to move it (metres).
+    pub by: V3,
 }
 
 impl Default for SkinFile {
@@ -388,6 +422,8 @@ impl Default for SkinFile {
             min_anchor_distance: p.min_anchor_distance,
             edge_stiffness: p.edge_stiffness,
             anchor_stiffness: p.anchor_stiffness,
+            segments: NamedMap::default(),
+            moves: Vec::new(),
             baked: None,
         }
     }
@@ -427,6 +463,11 @@ impl<T> NamedMap<T> {
     /// The value for `name`.
     pub fn get(&self, name: &str) -> Option<&T> {
         self.0.iter().find(|(n, _)| n == name).map(|(_, v)| v)
+    }
+
+    /// Whether there is no entry.
+    pub fn is_empty(&self) -> bool {
+        self.0.is_empty()
     }
 
     /// Entries in file order.

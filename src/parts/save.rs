@@ -79,7 +79,7 @@ impl Anatomy {
                         segment: self.tree.get(b.segment).name.clone(),
                         at,
                         rotate,
-                        ellipsoids: b.ellipsoids.each_ref().map(entry),
+                        ellipsoids: b.ellipsoids.iter().map(entry).collect(),
                     }
                 })
                 .collect(),

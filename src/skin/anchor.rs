@@ -57,6 +57,82 @@ pub fn candidates(volume: &Volume, p: Vec3, out: &mut Vec<u32>) {
     }
 }
 
+/// Ellipsoids by region: the bounding box of every ellipsoid entered into a
+/// coarse grid of blocks, so the ellipsoids containing a point are found by
+/// testing only those whose boxes overlap its block. Catches ellipsoids
+/// smaller than a sample spacing, which claim no sample.
+#[derive(Clone, Debug)]
+pub struct EllipsoidIndex {
+    origin: Vec3,
+    block: f32,
+    dims: IVec3,
+    lists: Vec<Vec<u32>>,
+}
+
+impl EllipsoidIndex {
+    /// Indexes `ellipsoids` with blocks of side `block`.
+    pub fn new(ellipsoids: &[PlacedEllipsoid], block: f32) -> Self {
+        let (lo, hi) = ellipsoids.iter().fold(
+            (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
+            |(lo, hi), e| {
+                let (a, b) = e.world_bounds();
+                (lo.min(a), hi.max(b))
+            },
+        );
+        let block = block.max(1e-6);
+        let dims = if lo.is_finite() && hi.is_finite() {
+            (((hi - lo) / block).floor().as_ivec3() + 1).min(IVec3::splat(256))
+        } else {
+            IVec3::ONE
+        };
+        let block = if lo.is_finite() {
+            block.max(((hi - lo) / 255.0).max_element())
+        } else {
+            block
+        };
+        let mut index = Self {
+            origin: if lo.is_finite() { lo } else { Vec3::ZERO },
+            block,
+            dims,
+            lists: vec![Vec::new(); (dims.x * dims.y * dims.z) as usize],
+        };
+        for (i, e) in ellipsoids.iter().enumerate() {
+            let (a, b) = e.world_bounds();
+            if !(a.is_finite() && b.is_finite()) {
+                continue;
+            }
+            let (a, b) = (index.cell(a), index.cell(b));
+            for z in a.z..=b.z {
+                for y in a.y..=b.y {
+                    for x in a.x..=b.x {
+                        let k = (x + index.dims.x * (y + index.dims.y * z)) as usize;
+                        index.lists[k].push(i as u32);
+                    }
+                }
+            }
+        }
+        index
+    }
+
+    fn cell(&self, p: Vec3) -> IVec3 {
+        ((p - self.origin) / self.block)
+            .floor()
+            .as_ivec3()
+            .clamp(IVec3::ZERO, self.dims - 1)
+    }
+
+    /// Adds to `out` every ellipsoid that contains `p` and is not in it yet.
+    pub fn containing(&self, ellipsoids: &[PlacedEllipsoid], p: Vec3, out: &mut Vec<u32>) {
+        let c = self.cell(p);
+        let k = (c.x + self.dims.x * (c.y + self.dims.y * c.z)) as usize;
+        for &i in &self.lists[k] {
+            if !out.contains(&i) && ellipsoids[i as usize].equation_world(Vec3A::from(p)) < 1.0 {
+                out.push(i);
+            }
+        }
+    }
+}
+
 /// Signed distance from a world point to an ellipsoid's surface (negative
 /// inside), with the nearest surface point in the ellipsoid frame.
 pub fn nearest_on(e: &PlacedEllipsoid, world: Vec3) -> (f32, DVec3) {

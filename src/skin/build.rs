@@ -1,7 +1,7 @@
 //! Growing a skin from an anatomy (paper §3.5–3.6): voxelize, filter,
 //! extract, build the edge lists, anchor.
 
-use super::anchor::{anchor_point, candidates, closest_point_error};
+use super::anchor::{EllipsoidIndex, anchor_point, candidates, closest_point_error};
 use super::isosurface::extract;
 use super::topology::{Adjacency, Topology};
 use super::volume::{MAX_DENSITY, VolumeError, filter, layout, voxelize};
@@ -230,15 +230,18 @@ pub fn grow(anatomy: &Anatomy, params: &SkinParams) -> Result<(Skin, SkinStats),
         ..Default::default()
     };
     let all: Vec<u32> = (0..state.ellipsoids.len() as u32).collect();
+    let index = EllipsoidIndex::new(&state.ellipsoids, 4.0 * volume.grid.spacing);
     let mut cand = Vec::new();
     for &p in &mesh.positions {
-        candidates(&volume, p, &mut cand);
-        let list = if cand.is_empty() { &all } else { &cand };
         // A point pushed out of one ellipsoid may land in a neighbour: anchor
-        // again from there, a few times at most.
+        // again from there (with every ellipsoid containing it as a
+        // candidate), a few times at most.
         let mut at = p;
         let mut anchoring = None;
-        for _ in 0..4 {
+        for _ in 0..8 {
+            candidates(&volume, at, &mut cand);
+            index.containing(&state.ellipsoids, at, &mut cand);
+            let list = if cand.is_empty() { &all } else { &cand };
             let (a, moved) = anchor_point(&state.ellipsoids, list, at, params.min_anchor_distance)
                 .expect("an anatomy with a surface has ellipsoids");
             let again = a.pushed;

@@ -30,8 +30,82 @@ pub enum SkinOrigin {
     Grown(SkinStats),
 }
 
+impl crate::parts::SkinFile {
+    /// The hash of everything the skin is made from: the anatomy, the
+    /// parameters and the per-segment settings and moves.
+    pub fn input_hash(&self, anatomy: &Anatomy) -> u64 {
+        let mut h = bake::input_hash(anatomy, &self.params());
+        for b in format!("{:?}{:?}", self.segments, self.moves).bytes() {
+            h ^= b as u64;
+            h = h.wrapping_mul(0x0100_0000_01b3);
+        }
+        h
+    }
+
+    /// Grows the skin and applies the per-segment settings and moves.
+    /// `path` and `text` locate errors (an unknown segment name).
+    pub fn grow(
+        &self,
+        anatomy: &Anatomy,
+        file: &crate::parts::load::Part<crate::parts::SkinFile>,
+    ) -> Result<(Skin, SkinStats), FaunaError> {
+        let invalid = |message: String| FaunaError::Invalid {
+            location: SourceLocation::file(&file.path),
+            problem: Problem::Other(message),
+        };
+        let (mut skin, stats) =
+            grow(anatomy, &self.params()).map_err(|e| invalid(e.to_string()))?;
+        for (name, s) in self.segments.iter() {
+            let Some(seg) = anatomy.tree.find(name) else {
+                return Err(file.invalid(name, Problem::UnknownSegment(name.to_string())));
+            };
+            let points = skin.points_of_segment(anatomy, seg);
+            for (what, v) in [
+                ("anchor_stiffness", s.anchor_stiffness),
+                ("edge_stiffness", s.edge_stiffness),
+                ("anchor_length_scale", s.anchor_length_scale),
+            ] {
+                if let Some(v) = v
+                    && !(v.is_finite() && v >= 0.0)
+                {
+                    return Err(file.invalid(
+                        name,
+                        Problem::Other(format!(
+                            "segment \"{name}\": {what} must be zero or positive, got {v}"
+                        )),
+                    ));
+                }
+            }
+            if let Some(k) = s.anchor_stiffness {
+                skin.set_anchor_stiffness(&points, k);
+            }
+            if let Some(k) = s.edge_stiffness {
+                skin.set_edge_stiffness_among(&points, k);
+            }
+            if let Some(scale) = s.anchor_length_scale {
+                for &p in &points {
+                    let l = skin.anchor_length[p as usize] * scale;
+                    skin.set_anchor_length(anatomy, &[p], l);
+                }
+            }
+        }
+        for m in &self.moves {
+            let near = bevy::math::Vec3::new(m.near.0, m.near.1, m.near.2);
+            let by = bevy::math::Vec3::new(m.by.0, m.by.1, m.by.2);
+            if !(near.is_finite() && by.is_finite()) {
+                return Err(invalid("moves must be finite".into()));
+            }
+            if let Some(p) = skin.nearest_point(near) {
+                skin.offset_rest_points(anatomy, &[p], by);
+            }
+        }
+        Ok((skin, stats))
+    }
+}
+
 /// The skin of an animal: the baked one when it is current, otherwise grown
-/// from the anatomy. `None` when the spec names no skin file.
+/// from the anatomy (with the skin file's settings applied). `None` when
+/// the spec names no skin file.
 ///
 /// A baked file that cannot be decoded is an error (naming it), not silently
 /// replaced: it may hold edits the user saved.
@@ -43,12 +117,11 @@ pub fn load_or_grow(
         return Ok(None);
     };
     let params = file.value.params();
-    let invalid = |message: String| FaunaError::Invalid {
+    params.validate().map_err(|e| FaunaError::Invalid {
         location: SourceLocation::file(&file.path),
-        problem: Problem::Other(message),
-    };
-    params.validate().map_err(|e| invalid(e.to_string()))?;
-    let hash = bake::input_hash(anatomy, &params);
+        problem: Problem::Other(e.to_string()),
+    })?;
+    let hash = file.value.input_hash(anatomy);
     if let Some((path, bytes)) = &parts.baked_skin {
         let (skin, baked_hash) =
             bake::decode(bytes, anatomy.ellipsoid_count()).map_err(|message| {
@@ -61,11 +134,12 @@ pub fn load_or_grow(
             return Ok(Some((skin, SkinOrigin::Baked)));
         }
     }
-    let (skin, stats) = grow(anatomy, &params).map_err(|e| invalid(e.to_string()))?;
+    let (skin, stats) = file.value.grow(anatomy, file)?;
     Ok(Some((skin, SkinOrigin::Grown(stats))))
 }
+
 mod modify;
+pub mod playback;
 pub mod relax;
 
 pub use relax::{RelaxSettings, SkinState, SpringSum};
-pub mod playback;

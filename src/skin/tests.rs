@@ -204,12 +204,12 @@ fn load_or_grow_uses_a_current_bake_and_regrows_a_stale_one() {
     let a = crate::anatomy::Anatomy::build(&parts).unwrap();
     let (skin, origin) = load_or_grow(&a, &parts).unwrap().unwrap();
     assert!(matches!(origin, SkinOrigin::Grown(_)), "no baked file yet");
-    let params = parts.skin.as_ref().unwrap().value.params();
+    let file = &parts.skin.as_ref().unwrap().value;
     let mut edited = skin.clone();
     edited.anchor_stiffness[0] = 0.25;
     std::fs::write(
         dir.join("two_armed.skin.bin"),
-        bake::encode(&edited, bake::input_hash(&a, &params)),
+        bake::encode(&edited, file.input_hash(&a)),
     )
     .unwrap();
     let parts = AnimalParts::load(&spec).unwrap();

@@ -1,0 +1,82 @@
+//! Every animal under `assets/animals/` grows a closed skin and moves
+//! through each of its clips without NaN, staying near its virtual anchors,
+//! with the relaxation converging.
+
+use bevy::math::Vec3;
+use bevy_fauna::anatomy::{Anatomy, AnatomyState, sweep_muscles};
+use bevy_fauna::parts::load::AnimalParts;
+use bevy_fauna::skin::topology::Topology;
+use bevy_fauna::skin::{RelaxSettings, SkinState, load_or_grow};
+
+fn animals() -> Vec<(String, AnimalParts)> {
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/animals");
+    let mut out = Vec::new();
+    for dir in std::fs::read_dir(root).unwrap() {
+        let dir = dir.unwrap().path();
+        let name = dir.file_name().unwrap().to_string_lossy().to_string();
+        let spec = dir.join(format!("{name}.animal.ron"));
+        if spec.exists() {
+            out.push((
+                name,
+                AnimalParts::load(&spec).unwrap_or_else(|e| panic!("{e}")),
+            ));
+        }
+    }
+    out.sort_by(|a, b| a.0.cmp(&b.0));
+    out
+}
+
+#[test]
+fn every_animal_moves_through_its_clips() {
+    let all = animals();
+    assert!(all.len() >= 2, "found {}", all.len());
+    for (name, parts) in all {
+        let anatomy = Anatomy::build(&parts).unwrap_or_else(|e| panic!("{e}"));
+        let (drift, span) = sweep_muscles(&anatomy);
+        assert!(
+            drift < 1e-5 && span < 1e-5,
+            "{name}: muscle sweep {drift} {span}"
+        );
+        let (skin, _) = load_or_grow(&anatomy, &parts)
+            .unwrap_or_else(|e| panic!("{e}"))
+            .unwrap_or_else(|| panic!("{name} has no skin"));
+        let topology = Topology::of(&skin.triangles);
+        assert!(
+            topology.is_closed_manifold(),
+            "{name}: {:?}",
+            (topology.boundary_edges, topology.nonmanifold_edges)
+        );
+        let clips = parts.joint_clips(&anatomy).unwrap();
+        assert!(!clips.is_empty(), "{name} has no clip");
+        let (lo, hi) = skin.rest_positions.iter().fold(
+            (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)),
+            |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+        );
+        let diagonal = (hi - lo).length();
+        let settings = RelaxSettings::default();
+        for clip in &clips {
+            let mut pose = anatomy.rest_pose();
+            let mut state = AnatomyState::default();
+            let mut sim = SkinState::new(&skin, &anatomy);
+            let frames = 200;
+            for f in 0..frames {
+                clip.sample(f as f32 / 60.0, &mut pose);
+                state.update(&anatomy, &pose);
+                sim.step(&skin, &state.ellipsoids, &settings);
+                assert_eq!(sim.nan_count(), 0, "{name}/{}: NaN at frame {f}", clip.name);
+                let r = &sim.residuals;
+                assert!(
+                    r.windows(2).all(|w| w[1] <= w[0] * 1.001 + 1e-7),
+                    "{name}/{}: residual rises at frame {f}: {r:?}",
+                    clip.name
+                );
+            }
+            let d = sim.max_distance_to_virtual_anchor() / diagonal;
+            assert!(
+                d < 0.1,
+                "{name}/{}: {d} of the diagonal from a virtual anchor",
+                clip.name
+            );
+        }
+    }
+}
