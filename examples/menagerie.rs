@@ -6,6 +6,11 @@
 //! cargo run --example menagerie -- --only cat --layers anatomy --screenshot cat.png --frames 300
 //! ```
 //!
+//! Options: `--only NAME` one animal; `--layers LIST` the layers shown at
+//! start (`skin,wireframe,bones,muscles,stuffing,anchors`, `anatomy`, `all`);
+//! `--screenshot PATH` save the window after `--frames N` frames and exit;
+//! `--yaw DEGREES` camera angle; `--size WxH` window size.
+//!
 //! Keys: 1 skin, 2 wireframe, 3 bones and tendons, 4 muscles, 5 stuffing,
 //! 6 anchor vectors; Up/Down relaxation iterations; C collision; Space
 //! pause. Drag with the left mouse button to orbit, wheel to zoom.
@@ -26,11 +31,13 @@ struct Options {
     frames: u32,
     layers: Option<DisplayLayers>,
     yaw: Option<f32>,
+    size: (u32, u32),
 }
 
 fn options() -> Result<Options, String> {
     let mut o = Options {
         frames: 300,
+        size: (1280, 720),
         ..Default::default()
     };
     let mut args = std::env::args().skip(1);
@@ -42,6 +49,14 @@ fn options() -> Result<Options, String> {
             "--frames" => o.frames = value()?.parse().map_err(|_| "--frames takes a number")?,
             "--layers" => o.layers = Some(DisplayLayers::parse(&value()?)?),
             "--yaw" => o.yaw = Some(value()?.parse().map_err(|_| "--yaw takes degrees")?),
+            "--size" => {
+                let v = value()?;
+                let (w, h) = v.split_once('x').ok_or("--size takes WIDTHxHEIGHT")?;
+                o.size = (
+                    w.parse().map_err(|_| "--size takes WIDTHxHEIGHT")?,
+                    h.parse().map_err(|_| "--size takes WIDTHxHEIGHT")?,
+                );
+            }
             other => return Err(format!("unknown argument {other}")),
         }
     }
@@ -63,7 +78,7 @@ fn main() {
                 .set(WindowPlugin {
                     primary_window: Some(Window {
                         title: "bevy_fauna menagerie".into(),
-                        resolution: (1280, 720).into(),
+                        resolution: options.size.into(),
                         ..Default::default()
                     }),
                     ..Default::default()
@@ -227,7 +242,7 @@ fn frame_herd(
         && lo.is_finite()
     {
         o.focus = (lo + hi) / 2.0;
-        o.distance = (hi - lo).length().max(0.5) * 1.1;
+        o.distance = (hi - lo).length().max(0.5) * 1.5;
     }
 }
 

@@ -45,8 +45,9 @@ fn yes() -> bool {
 pub struct KeyFrame {
     /// Seconds from the start.
     pub time: f32,
-    /// Joint (by distal segment name) → rotation from rest, Euler degrees
-    /// X, then Y, then Z, in the segment's rest frame. A joint left out of a
+    /// Joint (by distal segment name; the root turns the whole animal) →
+    /// rotation from rest, Euler degrees X, then Y, then Z, in the segment's
+    /// rest frame. A joint left out of a
     /// key is interpolated between the keys that name it.
     pub joints: NamedMap<V3>,
 }
@@ -92,7 +93,9 @@ impl JointClip {
             }
             last = k.time;
             for (joint, angles) in k.joints.iter() {
-                let Some(id) = tree.find(joint).filter(|&id| tree.get(id).parent.is_some()) else {
+                // The root may be keyed too: its rotation turns the whole
+                // animal about the root joint.
+                let Some(id) = tree.find(joint) else {
                     return Err(file.invalid(joint, Problem::UnknownJoint(joint.to_string())));
                 };
                 let v = Vec3::new(angles.0, angles.1, angles.2);

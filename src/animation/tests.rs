@@ -50,8 +50,10 @@ fn clip_files_are_checked_against_the_tree() {
     let bad = ok.replace("time: 1.0", "time: 0.0");
     let err = JointClip::from_file(&Part::parse("w.clip.ron", bad).unwrap(), &a.tree).unwrap_err();
     assert!(err.to_string().contains("increasing"), "{err}");
+    // The root may be keyed: it turns the whole animal.
     let root = ok.replace("l_lower_arm\": (90", "body\": (90");
-    assert!(JointClip::from_file(&Part::parse("w.clip.ron", root).unwrap(), &a.tree).is_err());
+    let clip = JointClip::from_file(&Part::parse("w.clip.ron", root).unwrap(), &a.tree).unwrap();
+    assert_eq!(clip.channels.len(), 2);
 }
 
 #[test]

@@ -24,9 +24,9 @@ pub struct Anchoring {
 }
 
 /// Candidate ellipsoids for a point: those that claimed samples near it.
-/// Starts with the 5×5×5 samples around it and widens until something is
-/// found, then two rings more (an ellipsoid first seen in a wider ring may
-/// still be the nearest one).
+/// Scans the 5×5×5 samples around it, then shells one sample wider until
+/// something is found, then one shell more (an ellipsoid first seen in a
+/// wider shell may still be the nearest one).
 pub fn candidates(volume: &Volume, p: Vec3, out: &mut Vec<u32>) {
     out.clear();
     let g = &volume.grid;
@@ -35,22 +35,34 @@ pub fn candidates(volume: &Volume, p: Vec3, out: &mut Vec<u32>) {
     let max_r = dims.max_element();
     let mut found_at = None;
     let mut r = 2;
+    let mut inner = -1; // the radius already scanned
     while r <= max_r {
         let lo = (c - IVec3::splat(r)).max(IVec3::ZERO);
         let hi = (c + IVec3::splat(r)).min(dims - 1);
         for z in lo.z..=hi.z {
+            let dz = (z - c.z).abs() > inner;
             for y in lo.y..=hi.y {
-                for x in lo.x..=hi.x {
-                    let id = volume.claims[g.index(x as u32, y as u32, z as u32)];
+                let dy = dz || (y - c.y).abs() > inner;
+                let row = g.index(0, y as u32, z as u32);
+                let mut x = lo.x;
+                while x <= hi.x {
+                    if !dy && (x - c.x).abs() <= inner {
+                        // Inside the part already scanned: jump across it.
+                        x = c.x + inner + 1;
+                        continue;
+                    }
+                    let id = volume.claims[row + x as usize];
                     if id != UNCLAIMED && !out.contains(&id) {
                         out.push(id);
                     }
+                    x += 1;
                 }
             }
         }
+        inner = r;
         match found_at {
             None if !out.is_empty() => found_at = Some(r),
-            Some(f) if r >= f + 2 => break,
+            Some(f) if r > f => break,
             _ => {}
         }
         r += 1;
