@@ -43,6 +43,8 @@ pub struct AnimalAsset {
     pub clips: Vec<AnimalClip>,
     /// An animation graph holding every clip (for `AnimationPlayer`).
     pub graph: Handle<AnimationGraph>,
+    /// The skin's colouring, if the skin file gives one.
+    pub coat: Option<crate::skin::coat::Coat>,
 }
 
 impl AnimalAsset {
@@ -133,6 +135,7 @@ impl AssetLoader for AnimalAssetLoader {
                 })
                 .collect(),
             graph,
+            coat: parts.skin.as_ref().and_then(|s| s.value.coat.clone()),
         })
     }
 

@@ -253,7 +253,7 @@ fn spawn_animals(
         let parts = spawn_parts(&mut commands, e, &anatomy, &segments);
         let skin = asset.skin.as_ref().map(|skin| {
             let state = SkinState::new(skin, &anatomy);
-            let mesh = meshes.add(skin_mesh(skin, &state));
+            let mesh = meshes.add(skin_mesh(skin, &state, asset.coat.as_ref()));
             #[cfg_attr(not(feature = "render"), allow(unused_mut))]
             let mut entity = commands.spawn((
                 Name::new("skin"),
@@ -274,7 +274,12 @@ fn spawn_animals(
             if let Some(materials) = materials.as_deref_mut() {
                 entity.insert(bevy::pbr::MeshMaterial3d(materials.add(
                     bevy::pbr::StandardMaterial {
-                        base_color: bevy::color::Color::srgb(0.78, 0.62, 0.48),
+                        // Vertex colours (the coat) multiply the base colour.
+                        base_color: if asset.coat.is_some() {
+                            bevy::color::Color::WHITE
+                        } else {
+                            bevy::color::Color::srgb(0.78, 0.62, 0.48)
+                        },
                         perceptual_roughness: 0.8,
                         ..Default::default()
                     },
@@ -364,8 +369,12 @@ fn spawn_parts(
 }
 
 /// The skin mesh at its present state: positions, normals, UVs from the
-/// anchor parameterisation, and the triangles.
-pub fn skin_mesh(skin: &crate::skin::Skin, state: &SkinState) -> Mesh {
+/// anchor parameterisation, the coat as vertex colours, and the triangles.
+pub fn skin_mesh(
+    skin: &crate::skin::Skin,
+    state: &SkinState,
+    coat: Option<&crate::skin::coat::Coat>,
+) -> Mesh {
     let uv: Vec<[f32; 2]> = skin
         .anchor
         .iter()
@@ -375,7 +384,7 @@ pub fn skin_mesh(skin: &crate::skin::Skin, state: &SkinState) -> Mesh {
             [u, v]
         })
         .collect();
-    Mesh::new(
+    let mut mesh = Mesh::new(
         PrimitiveTopology::TriangleList,
         RenderAssetUsages::default(),
     )
@@ -398,7 +407,11 @@ pub fn skin_mesh(skin: &crate::skin::Skin, state: &SkinState) -> Mesh {
     .with_inserted_attribute(Mesh::ATTRIBUTE_UV_0, uv)
     .with_inserted_indices(Indices::U32(
         skin.triangles.iter().flatten().copied().collect(),
-    ))
+    ));
+    if let Some(coat) = coat {
+        mesh.insert_attribute(Mesh::ATTRIBUTE_COLOR, coat.colors(&skin.rest_positions));
+    }
+    mesh
 }
 
 /// Set 1.

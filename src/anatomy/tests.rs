@@ -10,7 +10,8 @@ pub(crate) fn two_armed() -> Anatomy {
     Anatomy::build(&AnimalParts::load(path).expect("two_armed parses")).expect("two_armed builds")
 }
 
-fn random_pose(anatomy: &Anatomy, rng: &mut Rng, max_angle: f64) -> Pose {
+/// A pose turning every joint about a random axis by up to `max_angle`.
+pub(crate) fn random_pose(anatomy: &Anatomy, rng: &mut Rng, max_angle: f64) -> Pose {
     let mut pose = anatomy.rest_pose();
     for j in anatomy.tree.joints() {
         let axis = Vec3::new(

@@ -379,6 +379,9 @@ pub struct SkinFile {
     /// growing.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub moves: Vec<PointMove>,
+    /// How the skin is coloured (a solid texture as vertex colours).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub coat: Option<crate::skin::coat::Coat>,
     /// The baked skin, relative to this file; regenerated when absent or
     /// when the anatomy or these settings changed since it was baked.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -424,6 +427,7 @@ impl Default for SkinFile {
             anchor_stiffness: p.anchor_stiffness,
             segments: NamedMap::default(),
             moves: Vec::new(),
+            coat: None,
             baked: None,
         }
     }

@@ -138,6 +138,7 @@ pub fn load_or_grow(
     Ok(Some((skin, SkinOrigin::Grown(stats))))
 }
 
+pub mod coat;
 mod modify;
 pub mod playback;
 pub mod relax;

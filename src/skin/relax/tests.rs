@@ -87,19 +87,7 @@ fn extreme_random_poses_converge_monotonically() {
         ..Default::default()
     };
     for _ in 0..6 {
-        let mut pose = a.rest_pose();
-        for j in a.tree.joints() {
-            let axis = Vec3::new(
-                rng.range(-1.0, 1.0) as f32,
-                rng.range(-1.0, 1.0) as f32,
-                rng.range(-1.0, 1.0) as f32,
-            )
-            .normalize();
-            pose.set(
-                j,
-                Quat::from_axis_angle(axis, rng.range(-1.57, 1.57) as f32),
-            );
-        }
+        let pose = crate::anatomy::tests::random_pose(&a, &mut rng, 1.57);
         let mut s = SkinState::new(&skin, &a);
         let state = AnatomyState::new(&a, &pose);
         s.step(&skin, &state.ellipsoids, &settings);
