@@ -133,8 +133,14 @@ fn herd(c: &mut Criterion) {
     use bevy::transform::TransformPlugin;
     use bevy_fauna::prelude::*;
     let mut app = App::new();
+    // On 2 cores Bevy's default split gives the compute pool (which runs
+    // `par_iter`) a single thread, beside one for IO and one for async
+    // compute; ask for two compute threads so the herd uses both cores.
+    let tasks = bevy::app::TaskPoolPlugin {
+        task_pool_options: bevy::app::TaskPoolOptions::with_num_threads(4),
+    };
     app.add_plugins((
-        MinimalPlugins,
+        MinimalPlugins.set(tasks),
         bevy::asset::AssetPlugin {
             file_path: concat!(env!("CARGO_MANIFEST_DIR"), "/assets").into(),
             ..Default::default()

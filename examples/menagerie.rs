@@ -75,6 +75,11 @@ fn main() {
     App::new()
         .add_plugins((
             DefaultPlugins
+                // Two compute threads even on a 2-core machine, so the herd's
+                // skins relax on both cores (see README, Performance).
+                .set(TaskPoolPlugin {
+                    task_pool_options: TaskPoolOptions::with_num_threads(4),
+                })
                 .set(WindowPlugin {
                     primary_window: Some(Window {
                         title: "bevy_fauna menagerie".into(),
@@ -122,6 +127,10 @@ struct Overlay;
 #[derive(Component)]
 struct Playing;
 
+/// Spawn order, for the layout.
+#[derive(Component)]
+struct Slot(usize);
+
 fn animal_specs(only: Option<&str>) -> Vec<String> {
     let mut out: Vec<String> = std::fs::read_dir(format!("{ASSETS}/animals"))
         .map(|d| {
@@ -156,6 +165,7 @@ fn setup(mut commands: Commands, assets: Res<AssetServer>, options: Res<Options>
         commands.spawn((
             Animal(assets.load(spec.clone())),
             Transform::from_xyz(x, 0.0, 0.0),
+            Slot(i),
         ));
     }
     commands.spawn((
@@ -221,28 +231,40 @@ fn play_first_clip(
     }
 }
 
-/// Once the animals are built, aims the camera at the middle of the herd.
+/// Whenever an animal is built, lays the herd out in a row (in spawn order,
+/// each beside the last with a small gap) and aims the camera at it.
 fn frame_herd(
-    rigs: Query<(&AnimalRig, &GlobalTransform), Added<AnimalRig>>,
+    added: Query<(), Added<AnimalRig>>,
+    mut animals: Query<(&Slot, &AnimalRig, &mut Transform)>,
     mut orbit: Query<&mut Orbit>,
-    all: Query<(&AnimalRig, &GlobalTransform)>,
 ) {
-    if rigs.is_empty() {
+    if added.is_empty() {
         return;
     }
+    let mut row: Vec<(usize, Vec3, Vec3, Mut<Transform>)> = animals
+        .iter_mut()
+        .filter_map(|(slot, rig, t)| {
+            let (lo, hi) = rig.state.bounds();
+            (lo.is_finite() && hi.is_finite()).then_some((slot.0, lo, hi, t))
+        })
+        .collect();
+    row.sort_by_key(|r| r.0);
+    let gap = 0.15;
+    let width: f32 = row.iter().map(|r| r.2.x - r.1.x + gap).sum::<f32>() - gap;
+    let mut x = -width / 2.0;
     let (mut lo, mut hi) = (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN));
-    for (rig, g) in &all {
-        let (a, b) = rig.state.bounds();
-        if a.is_finite() && b.is_finite() {
-            lo = lo.min(g.transform_point(a));
-            hi = hi.max(g.transform_point(b));
-        }
+    for (_, a, b, t) in &mut row {
+        let offset = Vec3::new(x - a.x, 0.0, -(a.z + b.z) / 2.0);
+        t.translation = offset;
+        lo = lo.min(*a + offset);
+        hi = hi.max(*b + offset);
+        x += b.x - a.x + gap;
     }
     if let Ok(mut o) = orbit.single_mut()
         && lo.is_finite()
     {
         o.focus = (lo + hi) / 2.0;
-        o.distance = (hi - lo).length().max(0.5) * 1.5;
+        o.distance = (hi - lo).length().max(0.5) * 1.3;
     }
 }
 

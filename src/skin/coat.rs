@@ -59,9 +59,7 @@ fn noise(p: Vec3) -> f32 {
     let i = p.floor();
     let f = p - i;
     let u = f * f * (Vec3::splat(3.0) - 2.0 * f);
-    let c = |dx: i32, dy: i32, dz: i32| {
-        hash([i.x as i32 + dx, i.y as i32 + dy, i.z as i32 + dz])
-    };
+    let c = |dx: i32, dy: i32, dz: i32| hash([i.x as i32 + dx, i.y as i32 + dy, i.z as i32 + dz]);
     let lerp = |a: f32, b: f32, t: f32| a + (b - a) * t;
     let x00 = lerp(c(0, 0, 0), c(1, 0, 0), u.x);
     let x10 = lerp(c(0, 1, 0), c(1, 1, 0), u.x);
@@ -142,7 +140,12 @@ mod tests {
 
     #[test]
     fn patterns_vary_and_stay_in_range() {
-        for pattern in [Pattern::Tabby, Pattern::Spots, Pattern::Scales, Pattern::Mottled] {
+        for pattern in [
+            Pattern::Tabby,
+            Pattern::Spots,
+            Pattern::Scales,
+            Pattern::Mottled,
+        ] {
             let coat = Coat {
                 pattern,
                 base: (0.8, 0.6, 0.4),
@@ -151,11 +154,23 @@ mod tests {
                 countershade: 0.3,
             };
             let points: Vec<Vec3> = (0..400)
-                .map(|i| Vec3::new((i % 20) as f32 * 0.007, (i / 20) as f32 * 0.011, i as f32 * 0.003))
+                .map(|i| {
+                    Vec3::new(
+                        (i % 20) as f32 * 0.007,
+                        (i / 20) as f32 * 0.011,
+                        i as f32 * 0.003,
+                    )
+                })
                 .collect();
             let marks: Vec<f32> = points.iter().map(|p| coat.mark(*p)).collect();
-            assert!(marks.iter().all(|m| (0.0..=1.0).contains(m) && m.is_finite()));
-            let (lo, hi) = marks.iter().fold((1f32, 0f32), |(a, b), m| (a.min(*m), b.max(*m)));
+            assert!(
+                marks
+                    .iter()
+                    .all(|m| (0.0..=1.0).contains(m) && m.is_finite())
+            );
+            let (lo, hi) = marks
+                .iter()
+                .fold((1f32, 0f32), |(a, b), m| (a.min(*m), b.max(*m)));
             assert!(hi - lo > 0.5, "{pattern:?} has contrast");
             let colors = coat.colors(&points);
             assert!(colors.iter().flatten().all(|c| (0.0..=1.0).contains(c)));
@@ -168,6 +183,11 @@ mod tests {
             countershade: 0.0,
         };
         let linear = 0.5f32.powf(2.2);
-        assert!(plain.colors(&[Vec3::ZERO, Vec3::ONE]).iter().all(|c| (c[0] - linear).abs() < 1e-6));
+        assert!(
+            plain
+                .colors(&[Vec3::ZERO, Vec3::ONE])
+                .iter()
+                .all(|c| (c[0] - linear).abs() < 1e-6)
+        );
     }
 }

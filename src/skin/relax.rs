@@ -141,26 +141,32 @@ impl SkinState {
         let mut last = 0.0;
         for _ in 0..settings.iterations {
             let mut sq = 0.0f64;
+            let positions = &self.positions;
             for i in 0..n {
-                let p = self.positions[i];
+                let p = positions[i];
                 let mut sum = Vec3::ZERO;
                 let mut ksum = 0.0f32;
-                for h in skin.adjacency.range(i) {
-                    let j = skin.adjacency.neighbors[h] as usize;
-                    let k = skin.edge_stiffness[h];
-                    let lr = skin.rest_length[h];
-                    let d = self.positions[j] - p;
-                    let lp = d.length();
+                let r = skin.adjacency.range(i);
+                let springs = skin.adjacency.neighbors[r.clone()]
+                    .iter()
+                    .zip(&skin.edge_stiffness[r.clone()])
+                    .zip(&skin.rest_length[r]);
+                for ((&j, &k), &lr) in springs {
+                    let j = j as usize;
+                    let d = positions[j] - p;
+                    let lp2 = d.length_squared();
                     ksum += k;
+                    // Compressed: pushes nothing (decided without a sqrt).
+                    if lp2 < lr * lr && !settings.wrinkles && lp2 > lr * lr * 1e-12 {
+                        continue;
+                    }
+                    let lp = lp2.sqrt();
                     if lp <= lr * 1e-6 {
                         if lr > 0.0 {
                             let away = (skin.rest_positions[i] - skin.rest_positions[j])
                                 .normalize_or(Vec3::X);
                             sum += k * 0.01 * lr * away;
                         }
-                        continue;
-                    }
-                    if lp < lr && !settings.wrinkles {
                         continue;
                     }
                     sum += k * (lp - lr) / lp * d; // eq. 16
