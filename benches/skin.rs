@@ -18,20 +18,27 @@ fn animal(name: &str) -> Anatomy {
 
 fn skin_build(c: &mut Criterion) {
     let two_armed = animal("two_armed");
+    let cat = animal("cat");
     let mut group = c.benchmark_group("skin_build");
     group.sample_size(10);
-    for (label, resolution, iterations) in [
-        ("two_armed_60_7it", 60, 7),
-        ("two_armed_83_5it", 83, 5),
-        ("two_armed_256_5it", 256, 5),
+    for (label, anatomy, resolution, iterations) in [
+        ("two_armed_60_7it", &two_armed, 60, 7),
+        ("two_armed_83_5it", &two_armed, 83, 5),
+        ("cat_83_5it", &cat, 83, 5),
+        ("two_armed_256_5it", &two_armed, 256, 5),
+        ("cat_256_5it", &cat, 256, 5),
     ] {
         let params = SkinParams {
             resolution,
             filter_iterations: iterations,
-            min_anchor_distance: 0.01,
+            min_anchor_distance: if std::ptr::eq(anatomy, &cat) {
+                0.002
+            } else {
+                0.01
+            },
             ..Default::default()
         };
-        let (skin, stats) = grow(&two_armed, &params).expect("skin");
+        let (skin, stats) = grow(anatomy, &params).expect("skin");
         println!(
             "{label}: {} vertices, {} triangles, volume {:?}; stages ms: voxelize {:.2} filter {:.2} extract {:.2} anchor {:.2}",
             skin.len(),
@@ -43,7 +50,7 @@ fn skin_build(c: &mut Criterion) {
             stats.anchor_ms
         );
         group.bench_function(label, |b| {
-            b.iter(|| grow(black_box(&two_armed), black_box(&params)).expect("skin"))
+            b.iter(|| grow(black_box(anatomy), black_box(&params)).expect("skin"))
         });
     }
     group.finish();

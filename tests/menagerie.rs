@@ -40,6 +40,17 @@ fn every_animal_moves_through_its_clips() {
         let (skin, _) = load_or_grow(&anatomy, &parts)
             .unwrap_or_else(|e| panic!("{e}"))
             .unwrap_or_else(|| panic!("{name} has no skin"));
+        let mut stats = bevy_fauna::skin::SkinStats::default();
+        bevy_fauna::skin::diagnose(&anatomy, &skin, &mut stats);
+        assert_eq!(
+            stats.inside_points, 0,
+            "{name}: skin points inside the anatomy"
+        );
+        assert!(
+            stats.max_closest_point_error < 1e-4,
+            "{name}: {}",
+            stats.max_closest_point_error
+        );
         let topology = Topology::of(&skin.triangles);
         assert!(
             topology.is_closed_manifold(),

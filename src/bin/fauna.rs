@@ -122,7 +122,11 @@ fn inspect(args: &Args) -> Result<(), String> {
     let (drift, span) = sweep_muscles(&a);
     // Grown afresh (not read from the baked file) so the timings are real.
     let skin = match &parts.skin {
-        Some(file) => Some(file.value.grow(&a, file).map_err(|e| e.to_string())?),
+        Some(file) => {
+            let (skin, mut stats) = file.value.grow(&a, file).map_err(|e| e.to_string())?;
+            bevy_fauna::skin::diagnose(&a, &skin, &mut stats);
+            Some((skin, stats))
+        }
         None => None,
     };
     let default_bones = a.bones.iter().filter(|b| b.is_default).count();

@@ -156,6 +156,11 @@ pub fn nearest_on(e: &PlacedEllipsoid, world: Vec3) -> (f32, DVec3) {
     ((if inside { -d } else { d }) as f32, near)
 }
 
+/// A lower bound of the signed distance from `world` to the ellipsoid.
+fn lower_bound(e: &PlacedEllipsoid, world: Vec3) -> f32 {
+    (world - Vec3::from(e.to_world.translation)).length() - e.axes.max_element()
+}
+
 /// Anchors one skin point (§3.6) to the nearest of `candidates`; a point
 /// inside its ellipsoid or closer than `min_distance` is first moved out
 /// along the ellipsoid normal at its anchor to `min_distance`.
@@ -168,10 +173,36 @@ pub fn anchor_point(
     world: Vec3,
     min_distance: f32,
 ) -> Option<(Anchoring, Vec3)> {
-    let (id, (dist, near)) = candidates
-        .iter()
-        .map(|&id| (id, nearest_on(&ellipsoids[id as usize], world)))
-        .min_by(|a, b| a.1.0.total_cmp(&b.1.0))?;
+    // The signed distance to an ellipsoid is at least |p − centre| − a_max:
+    // visit candidates by that bound and stop once it passes the best exact
+    // distance, so most never need the Newton iteration.
+    let mut order: [(f32, u32); 64] = [(0.0, 0); 64];
+    let mut bounds: Vec<(f32, u32)> = Vec::new();
+    let list: &mut [(f32, u32)] = if candidates.len() <= order.len() {
+        for (slot, &id) in order.iter_mut().zip(candidates) {
+            *slot = (lower_bound(&ellipsoids[id as usize], world), id);
+        }
+        &mut order[..candidates.len()]
+    } else {
+        bounds.extend(
+            candidates
+                .iter()
+                .map(|&id| (lower_bound(&ellipsoids[id as usize], world), id)),
+        );
+        &mut bounds
+    };
+    list.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    let mut best: Option<(u32, (f32, DVec3))> = None;
+    for &(bound, id) in list.iter() {
+        if best.is_some_and(|(_, (d, _))| bound >= d) {
+            break;
+        }
+        let r = nearest_on(&ellipsoids[id as usize], world);
+        if best.is_none_or(|(_, (d, _))| r.0 < d) {
+            best = Some((id, r));
+        }
+    }
+    let (id, (dist, near)) = best?;
     let e = &ellipsoids[id as usize];
     let axes = e.axes.as_dvec3();
     let mut p = world;

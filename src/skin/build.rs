@@ -173,11 +173,13 @@ pub struct SkinStats {
     /// The whole build.
     pub build_ms: f64,
     /// Largest distance of a Newton anchor from the true nearest surface
-    /// point, relative to the anchor ellipsoid's smallest axis.
+    /// point, relative to the anchor ellipsoid's smallest axis (set by
+    /// [`diagnose`]).
     pub max_closest_point_error: f32,
     /// Points pushed out (§3.6).
     pub pushed_points: usize,
-    /// Points left inside any ellipsoid after pushing out.
+    /// Points left inside any ellipsoid after pushing out (set by
+    /// [`diagnose`]).
     pub inside_points: usize,
     /// The mesh's topology.
     pub topology: Topology,
@@ -265,7 +267,16 @@ pub fn grow(anatomy: &Anatomy, params: &SkinParams) -> Result<(Skin, SkinStats),
     stats.topology = skin.rebuild_edges(params.edge_stiffness);
     stats.extract_ms += ms(t);
     stats.build_ms = ms(start);
-    // Diagnostics, outside the timings.
+    Ok((skin, stats))
+}
+
+/// Checks of a grown skin, kept out of [`grow`] (they cost as much as
+/// anchoring): how far each Newton anchor is from the true nearest surface
+/// point (bisection to full precision), relative to the ellipsoid's
+/// smallest axis, at most; and how many points lie inside any ellipsoid.
+pub fn diagnose(anatomy: &Anatomy, skin: &Skin, stats: &mut SkinStats) {
+    let state = AnatomyState::new(anatomy, &anatomy.rest_pose());
+    stats.max_closest_point_error = 0.0;
     for (v, &p) in skin.rest_positions.iter().enumerate() {
         let e = &state.ellipsoids[skin.ellipsoid[v] as usize];
         stats.max_closest_point_error =
@@ -281,5 +292,4 @@ pub fn grow(anatomy: &Anatomy, params: &SkinParams) -> Result<(Skin, SkinStats),
                 .any(|e| e.equation_world(p.into()) < 1.0 - 1e-4)
         })
         .count();
-    Ok((skin, stats))
 }

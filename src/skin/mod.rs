@@ -9,7 +9,7 @@ pub mod isosurface;
 pub mod topology;
 pub mod volume;
 
-pub use build::{Skin, SkinError, SkinParams, SkinStats, grow};
+pub use build::{Skin, SkinError, SkinParams, SkinStats, diagnose, grow};
 
 #[cfg(test)]
 mod tests;

@@ -17,7 +17,8 @@ fn paper_params() -> SkinParams {
 #[test]
 fn two_armed_skin_is_closed_and_anchored() {
     let a = two_armed();
-    let (skin, stats) = grow(&a, &paper_params()).unwrap();
+    let (skin, mut stats) = grow(&a, &paper_params()).unwrap();
+    diagnose(&a, &skin, &mut stats);
     assert!(stats.topology.is_closed_manifold(), "{:?}", stats.topology);
     let chi = stats.topology.euler(skin.len(), skin.triangles.len());
     assert_eq!(chi, 2, "one closed surface of genus 0");
