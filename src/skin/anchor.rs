@@ -157,8 +157,21 @@ pub fn nearest_on(e: &PlacedEllipsoid, world: Vec3) -> (f32, DVec3) {
 }
 
 /// A lower bound of the signed distance from `world` to the ellipsoid.
-fn lower_bound(e: &PlacedEllipsoid, world: Vec3) -> f32 {
-    (world - Vec3::from(e.to_world.translation)).length() - e.axes.max_element()
+///
+/// With `q = |p / axes|` in the ellipsoid frame, dividing by the axes
+/// shrinks distances by at most `1/a_min` and at least `1/a_max`, and the
+/// unit sphere is `|q − 1|` away, so the distance outside is at least
+/// `a_min (q − 1)` and the depth inside at most `a_max (1 − q)`.
+pub(crate) fn lower_bound(e: &PlacedEllipsoid, world: Vec3) -> f32 {
+    let q = e.world_to_param(Vec3A::from(world)).length();
+    let sphere = (world - Vec3::from(e.to_world.translation)).length() - e.axes.max_element();
+    let scaled = if q >= 1.0 {
+        e.axes.min_element() * (q - 1.0)
+    } else {
+        -e.axes.max_element() * (1.0 - q)
+    };
+    // Slack for rounding: the bound only orders and prunes.
+    sphere.max(scaled) - 1e-6
 }
 
 /// Anchors one skin point (§3.6) to the nearest of `candidates`; a point
@@ -173,9 +186,9 @@ pub fn anchor_point(
     world: Vec3,
     min_distance: f32,
 ) -> Option<(Anchoring, Vec3)> {
-    // The signed distance to an ellipsoid is at least |p − centre| − a_max:
-    // visit candidates by that bound and stop once it passes the best exact
-    // distance, so most never need the Newton iteration.
+    // Visit candidates by a lower bound of their signed distance and stop
+    // once it passes the best exact distance, so most never need the
+    // Newton iteration.
     let mut order: [(f32, u32); 64] = [(0.0, 0); 64];
     let mut bounds: Vec<(f32, u32)> = Vec::new();
     let list: &mut [(f32, u32)] = if candidates.len() <= order.len() {

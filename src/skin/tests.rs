@@ -237,3 +237,32 @@ fn load_or_grow_uses_a_current_bake_and_regrows_a_stale_one() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn the_pruning_bound_never_exceeds_the_signed_distance() {
+    use crate::ellipsoid::PlacedEllipsoid;
+    use bevy::math::{Isometry3d, Quat, Vec3};
+    let mut rng = crate::test_util::Rng(21);
+    for _ in 0..2000 {
+        let axes = Vec3::new(
+            rng.range(0.01, 1.0) as f32,
+            rng.range(0.01, 1.0) as f32,
+            rng.range(0.01, 1.0) as f32,
+        );
+        let rot = Quat::from_euler(
+            bevy::math::EulerRot::XYZ,
+            rng.range(-3.0, 3.0) as f32,
+            rng.range(-3.0, 3.0) as f32,
+            rng.range(-3.0, 3.0) as f32,
+        );
+        let e = PlacedEllipsoid::new(axes, Isometry3d::new(Vec3::new(0.3, -0.2, 0.1), rot));
+        let p = Vec3::new(
+            rng.range(-2.0, 2.0) as f32,
+            rng.range(-2.0, 2.0) as f32,
+            rng.range(-2.0, 2.0) as f32,
+        );
+        let (d, _) = anchor::nearest_on(&e, p);
+        let b = anchor::lower_bound(&e, p);
+        assert!(b <= d + 1e-5, "bound {b} above distance {d}");
+    }
+}
