@@ -5,7 +5,7 @@
 use super::Skin;
 use crate::anatomy::{Anatomy, SegmentId};
 use crate::ellipsoid::{PlacedEllipsoid, closest_point};
-use bevy::math::{DVec3, Vec3, Vec3A};
+use bevy::math::{Affine3A, DVec3, Vec3, Vec3A};
 use bevy::reflect::Reflect;
 
 /// How the per-edge displacements of eq. 16 are combined into a step.
@@ -72,6 +72,12 @@ pub struct SkinState {
     nearby: Vec<Vec<u32>>,
     /// Per ellipsoid, the segment it moves with.
     ellipsoid_segment: Vec<SegmentId>,
+    /// Per ellipsoid, parameterised → animal frame (this frame).
+    #[reflect(ignore)]
+    to_world: Vec<Affine3A>,
+    /// Per ellipsoid, animal frame → parameterised (this frame).
+    #[reflect(ignore)]
+    to_param: Vec<Affine3A>,
 }
 
 impl SkinState {
@@ -104,6 +110,8 @@ impl SkinState {
             scratch: vec![Vec3::ZERO; n],
             nearby,
             ellipsoid_segment: tags.iter().map(|t| t.segment).collect(),
+            to_world: Vec::new(),
+            to_param: Vec::new(),
         };
         state.compute_normals(skin);
         state
@@ -112,11 +120,20 @@ impl SkinState {
     /// Step 4 (§3.8): each point's last local position mapped to the animal
     /// frame with its ellipsoid's new matrix; virtual anchors likewise.
     pub fn reproject(&mut self, skin: &Skin, ellipsoids: &[PlacedEllipsoid]) {
+        // One affine map per ellipsoid (axes folded in): 9 multiply-adds a
+        // point instead of a scale and a quaternion rotation.
+        self.to_world.clear();
+        self.to_world.extend(ellipsoids.iter().map(|e| {
+            Affine3A::from_scale_rotation_translation(
+                e.axes,
+                e.to_world.rotation,
+                e.to_world.translation.into(),
+            )
+        }));
         for i in 0..skin.len() {
-            let e = &ellipsoids[skin.ellipsoid[i] as usize];
-            self.positions[i] = Vec3::from(e.param_to_world(Vec3A::from(self.local[i])));
-            self.virtual_world[i] =
-                Vec3::from(e.param_to_world(Vec3A::from(skin.virtual_anchor[i])));
+            let m = &self.to_world[skin.ellipsoid[i] as usize];
+            self.positions[i] = m.transform_point3(self.local[i]);
+            self.virtual_world[i] = m.transform_point3(skin.virtual_anchor[i]);
         }
     }
 
@@ -215,9 +232,17 @@ impl SkinState {
     /// Step 6 (§3.8): each point's new position stored back in its ellipsoid
     /// frame, parameterised.
     pub fn store_local(&mut self, skin: &Skin, ellipsoids: &[PlacedEllipsoid]) {
+        self.to_param.clear();
+        self.to_param.extend(ellipsoids.iter().map(|e| {
+            // diag(1/axes) · (the isometry's inverse).
+            let inv = e.to_local;
+            let r = bevy::math::Mat3A::from_quat(inv.rotation);
+            let s = Vec3A::ONE / Vec3A::from(e.axes);
+            let m = bevy::math::Mat3A::from_cols(r.x_axis * s, r.y_axis * s, r.z_axis * s);
+            Affine3A::from_mat3_translation(m.into(), (inv.translation * s).into())
+        }));
         for i in 0..skin.len() {
-            let e = &ellipsoids[skin.ellipsoid[i] as usize];
-            let q = Vec3::from(e.world_to_param(Vec3A::from(self.positions[i])));
+            let q = self.to_param[skin.ellipsoid[i] as usize].transform_point3(self.positions[i]);
             if q.is_finite() {
                 self.local[i] = q;
             }

@@ -239,3 +239,18 @@ fn enclosed_volume_is_positive_and_near_the_rest_value() {
     let v = skin.enclosed_volume(&s.positions);
     assert!((v / v0 - 1.0).abs() < 0.2, "{v} vs {v0}");
 }
+
+#[test]
+fn stored_local_positions_map_back_to_the_world_positions() {
+    let (a, skin) = setup();
+    let state = AnatomyState::new(&a, &bent(&a));
+    let mut s = SkinState::new(&skin, &a);
+    s.step(&skin, &state.ellipsoids, &RelaxSettings::default());
+    for i in (0..skin.len()).step_by(7) {
+        let e = &state.ellipsoids[skin.ellipsoid[i] as usize];
+        let back = Vec3::from(e.param_to_world(Vec3A::from(s.local[i])));
+        assert!((back - s.positions[i]).length() < 1e-4, "point {i}");
+        let va = Vec3::from(e.param_to_world(Vec3A::from(skin.virtual_anchor[i])));
+        assert!((va - s.virtual_anchors_world()[i]).length() < 1e-4);
+    }
+}
