@@ -99,15 +99,12 @@ impl JointClip {
                     return Err(file.invalid(joint, Problem::UnknownJoint(joint.to_string())));
                 };
                 let v = Vec3::new(angles.0, angles.1, angles.2);
-                if !v.is_finite() {
+                if let Some(bad) = crate::parts::bad_component(*angles) {
                     return Err(file.invalid(
                         joint,
                         Problem::NotFinite {
                             what: format!("clip \"{}\" joint \"{joint}\" angle", c.name),
-                            value: [v.x, v.y, v.z]
-                                .into_iter()
-                                .find(|x| !x.is_finite())
-                                .unwrap_or(f32::NAN),
+                            value: bad,
                         },
                     ));
                 }

@@ -6,7 +6,8 @@ use super::{Anatomy, Bone, Muscle, MuscleShape, SegmentId, Stuffing, Tree};
 use crate::ellipsoid::{Ellipsoid, MIN_AXIS};
 use crate::parts::load::{AnimalParts, INHERITED_DEFAULTS, Part};
 use crate::parts::{
-    BonesFile, Defaults, EllipsoidEntry, MusclesFile, Problem, Result, StuffingFile, V3,
+    BonesFile, Defaults, EllipsoidEntry, MAX_COORDINATE, MusclesFile, Problem, Result,
+    StuffingFile, V3,
 };
 use bevy::math::{EulerRot, Isometry3d, Quat, Vec3};
 
@@ -31,14 +32,14 @@ struct Checker<'a, T> {
 
 impl<T> Checker<'_, T> {
     fn finite(&self, at: &str, what: String, v: V3) -> Result<Vec3> {
-        match [v.0, v.1, v.2].into_iter().find(|c| !c.is_finite()) {
+        match crate::parts::bad_component(v) {
             Some(value) => Err(self.part.invalid(at, Problem::NotFinite { what, value })),
             None => Ok(v3(v)),
         }
     }
 
     fn positive(&self, at: &str, what: String, v: f32) -> Result<f32> {
-        if v.is_finite() && v > 0.0 {
+        if v.is_finite() && v > 0.0 && v <= MAX_COORDINATE {
             Ok(v)
         } else {
             Err(self
@@ -49,7 +50,7 @@ impl<T> Checker<'_, T> {
 
     fn axes(&self, at: &str, what: String, v: V3) -> Result<Vec3> {
         for c in [v.0, v.1, v.2] {
-            if !(c.is_finite() && c >= MIN_AXIS) {
+            if !(c.is_finite() && (MIN_AXIS..=MAX_COORDINATE).contains(&c)) {
                 return Err(self
                     .part
                     .invalid(at, Problem::NotPositive { what, value: c }));

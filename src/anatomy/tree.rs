@@ -165,18 +165,16 @@ impl Tree {
                 return Err(tree.invalid(&e.name, Problem::MissingGeometry(e.name.clone())));
             };
             let check = |what: &str, v: V3| -> Result<Vec3> {
-                let v = v3(v);
-                if !v.is_finite() {
-                    let bad = [v.x, v.y, v.z].into_iter().find(|c| !c.is_finite());
+                if let Some(bad) = crate::parts::bad_component(v) {
                     return Err(geometry.invalid(
                         &e.name,
                         Problem::NotFinite {
                             what: format!("segment \"{}\" {what}", e.name),
-                            value: bad.unwrap_or(f32::NAN),
+                            value: bad,
                         },
                     ));
                 }
-                Ok(v)
+                Ok(v3(v))
             };
             joint[i] = check("joint", g.joint)?;
             tip[i] = g.tip.map(|t| check("tip", t)).transpose()?;

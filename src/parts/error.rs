@@ -159,16 +159,18 @@ pub enum Problem {
         /// Its insertion segment.
         insertion: String,
     },
-    /// A number that must be positive and finite is not.
-    #[error("{what} must be positive and finite, got {value}")]
+    /// A number that must be positive and finite (and at most
+    /// [`crate::parts::MAX_COORDINATE`]) is not.
+    #[error("{what} must be positive and finite (at most 1e4), got {value}")]
     NotPositive {
         /// Which number, e.g. `bone "femur" ellipsoid 2 axes`.
         what: String,
         /// The value given.
         value: f32,
     },
-    /// A coordinate or angle that must be finite is not.
-    #[error("{what} must be finite, got {value}")]
+    /// A coordinate or angle that must be finite is not, or is beyond
+    /// [`crate::parts::MAX_COORDINATE`].
+    #[error("{what} must be finite and within ±10 km (±1e4), got {value}")]
     NotFinite {
         /// Which number.
         what: String,

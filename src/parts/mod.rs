@@ -26,6 +26,19 @@ use std::marker::PhantomData;
 /// A point or vector `(x, y, z)` in metres, or Euler angles in degrees.
 pub type V3 = (f32, f32, f32);
 
+/// The largest coordinate, length or angle a part file may give (metres or
+/// degrees): beyond it squared lengths overflow `f32`, so larger values are
+/// errors rather than NaN later.
+pub const MAX_COORDINATE: f32 = 1.0e4;
+
+/// Whether every component is finite and within [`MAX_COORDINATE`]; the
+/// first one that is not.
+pub fn bad_component(v: V3) -> Option<f32> {
+    [v.0, v.1, v.2]
+        .into_iter()
+        .find(|c| !(c.is_finite() && c.abs() <= MAX_COORDINATE))
+}
+
 /// The spec file `<name>.animal.ron`: the animal's name and its part files,
 /// by paths relative to the spec file.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -1,0 +1,170 @@
+//! Mutated part files (truncated, bytes changed, numbers replaced by NaN,
+//! infinities, negatives and huge values, names changed): loading and
+//! building must return an error naming a file, never panic. Deterministic,
+//! so a failure reproduces.
+
+use bevy_fauna::anatomy::Anatomy;
+use bevy_fauna::parts::load::AnimalParts;
+use std::collections::HashMap;
+use std::panic::{AssertUnwindSafe, catch_unwind};
+
+struct Rng(u64);
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        self.0
+    }
+    fn below(&mut self, n: usize) -> usize {
+        (self.next() % n.max(1) as u64) as usize
+    }
+}
+
+fn files(animal: &str) -> HashMap<String, Vec<u8>> {
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/animals");
+    let mut out = HashMap::new();
+    for dir in std::fs::read_dir(root).unwrap() {
+        let dir = dir.unwrap().path();
+        for f in std::fs::read_dir(&dir).unwrap() {
+            let f = f.unwrap().path();
+            if f.extension().is_some_and(|e| e == "ron") {
+                let rel = format!(
+                    "animals/{}/{}",
+                    dir.file_name().unwrap().to_string_lossy(),
+                    f.file_name().unwrap().to_string_lossy()
+                );
+                out.insert(rel, std::fs::read(&f).unwrap());
+            }
+        }
+    }
+    assert!(out.keys().any(|k| k.contains(animal)));
+    out
+}
+
+fn mutate(rng: &mut Rng, bytes: &[u8]) -> Vec<u8> {
+    let mut b = bytes.to_vec();
+    match rng.below(6) {
+        0 => b.truncate(rng.below(b.len())),
+        1 => {
+            for _ in 0..1 + rng.below(4) {
+                let i = rng.below(b.len());
+                b[i] = b"(){}[],:\"0.-ea \n"[rng.below(16)];
+            }
+        }
+        _ => {
+            // Replace one number with a hostile one, or one name with another.
+            let text = String::from_utf8_lossy(&b).to_string();
+            let numbers: Vec<(usize, usize)> = text
+                .match_indices(|c: char| c.is_ascii_digit())
+                .map(|(i, _)| i)
+                .filter(|&i| {
+                    i == 0
+                        || !text.as_bytes()[i - 1].is_ascii_digit()
+                            && text.as_bytes()[i - 1] != b'.'
+                })
+                .map(|i| {
+                    let end = text[i..]
+                        .find(|c: char| !(c.is_ascii_digit() || c == '.'))
+                        .map_or(text.len(), |e| i + e);
+                    (i, end)
+                })
+                .collect();
+            let names: Vec<(usize, usize)> = text
+                .match_indices('"')
+                .map(|(i, _)| i)
+                .collect::<Vec<_>>()
+                .chunks(2)
+                .filter(|c| c.len() == 2)
+                .map(|c| (c[0] + 1, c[1]))
+                .collect();
+            let hostile = [
+                "NaN",
+                "inf",
+                "-inf",
+                "-1.0",
+                "0.0",
+                "1e30",
+                "-0.0",
+                "1e-30",
+                "4294967295",
+            ];
+            if !numbers.is_empty() && rng.below(3) > 0 {
+                let (s, e) = numbers[rng.below(numbers.len())];
+                b = format!(
+                    "{}{}{}",
+                    &text[..s],
+                    hostile[rng.below(hostile.len())],
+                    &text[e..]
+                )
+                .into_bytes();
+            } else if names.len() >= 2 {
+                let (s, e) = names[rng.below(names.len())];
+                let (s2, e2) = names[rng.below(names.len())];
+                b = format!("{}{}{}", &text[..s], &text[s2..e2], &text[e..]).into_bytes();
+            }
+        }
+    }
+    b
+}
+
+#[test]
+fn mutated_part_files_give_errors_not_panics() {
+    let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
+    let mut errors = 0;
+    for animal in ["two_armed", "cat", "toad"] {
+        let original = files(animal);
+        let spec = format!("animals/{animal}/{animal}.animal.ron");
+        let targets: Vec<String> = original
+            .keys()
+            .filter(|k| {
+                k.starts_with(&format!("animals/{animal}/"))
+                    || (animal == "toad" && k.contains("/cat/"))
+            })
+            .cloned()
+            .collect();
+        for round in 0..400 {
+            let mut files = original.clone();
+            let target = &targets[rng.below(targets.len())];
+            let mutated = mutate(&mut rng, &files[target]);
+            files.insert(target.clone(), mutated);
+            let result = catch_unwind(AssertUnwindSafe(|| {
+                let parts = AnimalParts::read_with(&spec, |p| {
+                    files
+                        .get(p)
+                        .cloned()
+                        .ok_or_else(|| "no such file".to_string())
+                })?;
+                let anatomy = Anatomy::build(&parts)?;
+                let clips = parts.joint_clips(&anatomy)?;
+                Ok::<_, bevy_fauna::parts::FaunaError>((anatomy, clips))
+            }));
+            match result {
+                Err(_) => panic!("{animal} round {round}: panicked on a mutated {target}"),
+                Ok(Err(e)) => {
+                    errors += 1;
+                    let msg = e.to_string();
+                    assert!(msg.starts_with("animals/"), "error names no file: {msg}");
+                    assert!(!e.path().is_empty());
+                }
+                Ok(Ok((anatomy, _))) => {
+                    // Accepted input must still be sane.
+                    let state =
+                        bevy_fauna::anatomy::AnatomyState::new(&anatomy, &anatomy.rest_pose());
+                    for (i, e) in state.ellipsoids.iter().enumerate() {
+                        assert!(
+                            e.axes.is_finite()
+                                && e.axes.min_element() > 0.0
+                                && e.to_world.translation.is_finite(),
+                            "{animal} round {round}: {target} accepted but {} is {:?}\n{}",
+                            anatomy.describe(&anatomy.ellipsoid_tags()[i]),
+                            e,
+                            String::from_utf8_lossy(&files[target])
+                        );
+                    }
+                }
+            }
+        }
+    }
+    assert!(errors > 300, "mutations found only {errors} errors");
+}
