@@ -125,8 +125,12 @@ pub struct Skin {
     pub adjacency: Adjacency,
     /// Per half-edge (laid out like [`Adjacency::neighbors`]): rest length.
     pub rest_length: Vec<f32>,
-    /// Per half-edge: `k` of the skin–skin spring.
+    /// Per half-edge: `k` of the skin–skin spring (the pull on the
+    /// half-edge's own point).
     pub edge_stiffness: Vec<f32>,
+    /// Per half-edge: the index of the same edge seen from its other end
+    /// (derived from the adjacency).
+    pub reverse: Vec<u32>,
 }
 
 impl Skin {
@@ -153,6 +157,17 @@ impl Skin {
             }
         }
         self.edge_stiffness = vec![k; self.adjacency.neighbors.len()];
+        self.reverse = (0..self.len())
+            .flat_map(|v| {
+                let adjacency = &self.adjacency;
+                adjacency.of(v).iter().map(move |&n| {
+                    adjacency
+                        .range(n as usize)
+                        .find(|&b| adjacency.neighbors[b] as usize == v)
+                        .unwrap_or(0) as u32
+                })
+            })
+            .collect();
         topology
     }
 }

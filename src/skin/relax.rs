@@ -72,6 +72,12 @@ pub struct SkinState {
     nearby: Vec<Vec<u32>>,
     /// Per ellipsoid, the segment it moves with.
     ellipsoid_segment: Vec<SegmentId>,
+    /// Per point, the total k of its springs (this frame).
+    #[reflect(ignore)]
+    ksum: Vec<f32>,
+    /// Per point, the summed spring displacements of one iteration.
+    #[reflect(ignore)]
+    acc: Vec<Vec3>,
     /// Per ellipsoid, parameterised → animal frame (this frame).
     #[reflect(ignore)]
     to_world: Vec<Affine3A>,
@@ -112,6 +118,8 @@ impl SkinState {
             ellipsoid_segment: tags.iter().map(|t| t.segment).collect(),
             to_world: Vec::new(),
             to_param: Vec::new(),
+            ksum: Vec::new(),
+            acc: Vec::new(),
         };
         state.compute_normals(skin);
         state
@@ -156,42 +164,67 @@ impl SkinState {
         self.residuals.clear();
         let n = skin.len();
         let mut last = 0.0;
+        // The total k at each point does not change within a frame.
+        self.ksum.clear();
+        self.ksum.extend((0..n).map(|i| {
+            skin.edge_stiffness[skin.adjacency.range(i)]
+                .iter()
+                .sum::<f32>()
+                + skin.anchor_stiffness[i]
+        }));
+        self.acc.resize(n, Vec3::ZERO);
         for _ in 0..settings.iterations {
             let mut sq = 0.0f64;
             let positions = &self.positions;
+            let acc = &mut self.acc;
+            acc.iter_mut().for_each(|a| *a = Vec3::ZERO);
+            // Each spring once (from its lower end), its displacement added to
+            // one end and subtracted from the other, each with the k of its
+            // own half-edge.
             for i in 0..n {
                 let p = positions[i];
-                let mut sum = Vec3::ZERO;
-                let mut ksum = 0.0f32;
                 let r = skin.adjacency.range(i);
                 let springs = skin.adjacency.neighbors[r.clone()]
                     .iter()
+                    .zip(&skin.reverse[r.clone()])
                     .zip(&skin.edge_stiffness[r.clone()])
                     .zip(&skin.rest_length[r]);
-                for ((&j, &k), &lr) in springs {
+                let mut sum = Vec3::ZERO;
+                for (((&j, &back), &k), &lr) in springs {
                     let j = j as usize;
+                    if j < i {
+                        continue;
+                    }
                     let d = positions[j] - p;
                     let lp2 = d.length_squared();
-                    ksum += k;
                     // Compressed: pushes nothing (decided without a sqrt).
                     if lp2 < lr * lr && !settings.wrinkles && lp2 > lr * lr * 1e-12 {
                         continue;
                     }
+                    let kb = skin.edge_stiffness[back as usize];
                     let lp = lp2.sqrt();
                     if lp <= lr * 1e-6 {
                         if lr > 0.0 {
                             let away = (skin.rest_positions[i] - skin.rest_positions[j])
-                                .normalize_or(Vec3::X);
-                            sum += k * 0.01 * lr * away;
+                                .normalize_or(Vec3::X)
+                                * (0.01 * lr);
+                            sum += k * away;
+                            acc[j] -= kb * away;
                         }
                         continue;
                     }
-                    sum += k * (lp - lr) / lp * d; // eq. 16
+                    let f = (lp - lr) / lp * d; // eq. 16, without k
+                    sum += k * f;
+                    acc[j] -= kb * f;
                 }
+                acc[i] += sum;
+            }
+            for i in 0..n {
+                let p = positions[i];
                 let ka = skin.anchor_stiffness[i];
-                ksum += ka;
                 // Virtual anchor: l_r = 0, so Dp = k P (zero when l_p = 0).
-                sum += ka * (self.virtual_world[i] - p);
+                let sum = acc[i] + ka * (self.virtual_world[i] - p);
+                let ksum = self.ksum[i];
                 let step = match settings.sum {
                     SpringSum::Normalized if ksum > 0.0 => sum / ksum,
                     SpringSum::Normalized => Vec3::ZERO,

@@ -254,3 +254,51 @@ fn stored_local_positions_map_back_to_the_world_positions() {
         assert!((va - s.virtual_anchors_world()[i]).length() < 1e-4);
     }
 }
+
+/// Eq. 16–17 written point by point, as the paper states them: the
+/// reference the edge-wise sweep must match.
+fn reference_iteration(skin: &Skin, positions: &[Vec3], virtual_world: &[Vec3]) -> Vec<Vec3> {
+    (0..skin.len())
+        .map(|i| {
+            let p = positions[i];
+            let (mut sum, mut ksum) = (Vec3::ZERO, 0.0);
+            for h in skin.adjacency.range(i) {
+                let j = skin.adjacency.neighbors[h] as usize;
+                let (k, lr) = (skin.edge_stiffness[h], skin.rest_length[h]);
+                let d = positions[j] - p;
+                let lp = d.length();
+                ksum += k;
+                if lp >= lr {
+                    sum += k * (lp - lr) / lp * d;
+                }
+            }
+            let ka = skin.anchor_stiffness[i];
+            sum += ka * (virtual_world[i] - p);
+            p + sum / (ksum + ka)
+        })
+        .collect()
+}
+
+#[test]
+fn the_edge_wise_sweep_matches_the_point_wise_equations() {
+    let (a, mut skin) = setup();
+    // Uneven spring constants, so each half-edge's own k matters.
+    let hand = skin.points_of_segment(&a, a.tree.find("l_hand").unwrap());
+    skin.set_edge_stiffness_among(&hand, 0.3);
+    skin.set_anchor_stiffness(&hand, 0.05);
+    let state = AnatomyState::new(&a, &bent(&a));
+    let mut s = SkinState::new(&skin, &a);
+    s.reproject(&skin, &state.ellipsoids);
+    let want = reference_iteration(&skin, &s.positions, s.virtual_anchors_world());
+    s.relax(
+        &skin,
+        &state.ellipsoids,
+        &RelaxSettings {
+            iterations: 1,
+            ..Default::default()
+        },
+    );
+    for (got, want) in s.positions.iter().zip(&want) {
+        assert!((*got - *want).length() < 1e-5, "{got} vs {want}");
+    }
+}
