@@ -13,6 +13,7 @@ use bevy::asset::{AssetApp, AssetEvent, AssetId, Assets, RenderAssetUsages};
 use bevy::ecs::intern::Interned;
 use bevy::ecs::prelude::*;
 use bevy::ecs::schedule::ScheduleLabel;
+use bevy::ecs::system::EntityCommands;
 use bevy::math::Isometry3d;
 use bevy::mesh::{Indices, Mesh, Mesh3d, PrimitiveTopology, VertexAttributeValues};
 use bevy::prelude::{ChildOf, Name, Transform, Visibility};
@@ -314,56 +315,38 @@ fn spawn_parts(
 ) -> Vec<Entity> {
     let mut out = Vec::new();
     let mut first = 0u32;
-    let base = |first: u32, count: u32| {
-        (
-            PartOf {
-                animal,
-                first,
-                count,
-            },
-            PresentEllipsoids::default(),
-            Transform::default(),
-            Visibility::default(),
-        )
-    };
+    let mut spawn =
+        |name: String, count: u32, segment: SegmentId, authored: &dyn Fn(&mut EntityCommands)| {
+            let mut e = commands.spawn((
+                Name::new(name),
+                PartOf {
+                    animal,
+                    first,
+                    count,
+                },
+                PresentEllipsoids::default(),
+                Transform::default(),
+                Visibility::default(),
+                ChildOf(segments[segment.index()]),
+            ));
+            authored(&mut e);
+            out.push(e.id());
+            first += count;
+        };
     for b in &anatomy.bones {
-        out.push(
-            commands
-                .spawn((
-                    Name::new(format!("bone {}", b.name)),
-                    base(first, 3),
-                    AuthoredBone(b.clone()),
-                    ChildOf(segments[b.segment.index()]),
-                ))
-                .id(),
-        );
-        first += 3;
+        spawn(format!("bone {}", b.name), 3, b.segment, &|e| {
+            e.insert(AuthoredBone(b.clone()));
+        });
     }
     for m in &anatomy.muscles {
-        out.push(
-            commands
-                .spawn((
-                    Name::new(format!("muscle {}", m.name)),
-                    base(first, 3),
-                    AuthoredMuscle(m.clone()),
-                    ChildOf(segments[m.origin_segment.index()]),
-                ))
-                .id(),
-        );
-        first += 3;
+        spawn(format!("muscle {}", m.name), 3, m.origin_segment, &|e| {
+            e.insert(AuthoredMuscle(m.clone()));
+        });
     }
     for s in &anatomy.stuffings {
-        out.push(
-            commands
-                .spawn((
-                    Name::new(format!("stuffing {}", s.name)),
-                    base(first, 1),
-                    AuthoredStuffing(s.clone()),
-                    ChildOf(segments[s.segment.index()]),
-                ))
-                .id(),
-        );
-        first += 1;
+        spawn(format!("stuffing {}", s.name), 1, s.segment, &|e| {
+            e.insert(AuthoredStuffing(s.clone()));
+        });
     }
     out
 }
