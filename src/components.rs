@@ -66,6 +66,15 @@ pub struct AnimalRig {
     pub state: AnatomyState,
 }
 
+impl AnimalRig {
+    /// Every ellipsoid placed for the present pose, once all of them are
+    /// (not before the first frame's placement has run).
+    pub fn placed_ellipsoids(&self) -> Option<&[PlacedEllipsoid]> {
+        (self.state.ellipsoids.len() == self.anatomy.ellipsoid_count())
+            .then_some(&self.state.ellipsoids[..])
+    }
+}
+
 /// A segment entity. Its `Transform` is the segment's rest transform times
 /// its joint state (§3); Bevy's hierarchy composes them.
 #[derive(Component, Reflect, Clone, Copy, Debug)]

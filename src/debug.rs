@@ -274,10 +274,12 @@ fn draw_lines(
                 }
             }
         }
-        if layers.anchors && rig.state.ellipsoids.len() == rig.anatomy.ellipsoid_count() {
+        if layers.anchors
+            && let Some(ellipsoids) = rig.placed_ellipsoids()
+        {
             let virtual_anchors = m.state.virtual_anchors_world();
             for i in 0..p.len().min(virtual_anchors.len()) {
-                let e = &rig.state.ellipsoids[v.skin.ellipsoid[i] as usize];
+                let e = &ellipsoids[v.skin.ellipsoid[i] as usize];
                 let anchor = Vec3::from(e.param_to_world(Vec3A::from(v.skin.anchor[i])));
                 gizmos.line(to_world(p[i]), to_world(anchor), Color::srgb(0.1, 0.3, 1.0));
                 gizmos.line(

@@ -482,10 +482,8 @@ fn reproject(
     rigs: Query<&AnimalRig>,
 ) {
     skins.par_iter_mut().for_each(|(v, mut m)| {
-        if let Ok(rig) = rigs.get(v.animal)
-            && rig.state.ellipsoids.len() == rig.anatomy.ellipsoid_count()
-        {
-            m.state.reproject(&v.skin, &rig.state.ellipsoids);
+        if let Some(ellipsoids) = rigs.get(v.animal).ok().and_then(|r| r.placed_ellipsoids()) {
+            m.state.reproject(&v.skin, ellipsoids);
         }
     });
 }
@@ -498,11 +496,9 @@ fn relax(
     settings: Res<FaunaSettings>,
 ) {
     skins.par_iter_mut().for_each(|(v, mut m)| {
-        if let Ok(rig) = rigs.get(v.animal)
-            && rig.state.ellipsoids.len() == rig.anatomy.ellipsoid_count()
-        {
+        if let Some(ellipsoids) = rigs.get(v.animal).ok().and_then(|r| r.placed_ellipsoids()) {
             let s = settings_for(v.animal, &overrides, &settings);
-            m.state.relax(&v.skin, &rig.state.ellipsoids, s);
+            m.state.relax(&v.skin, ellipsoids, s);
         }
     });
 }
@@ -527,10 +523,8 @@ fn store_local(
     rigs: Query<&AnimalRig>,
 ) {
     skins.par_iter_mut().for_each(|(v, mut m)| {
-        if let Ok(rig) = rigs.get(v.animal)
-            && rig.state.ellipsoids.len() == rig.anatomy.ellipsoid_count()
-        {
-            m.state.store_local(&v.skin, &rig.state.ellipsoids);
+        if let Some(ellipsoids) = rigs.get(v.animal).ok().and_then(|r| r.placed_ellipsoids()) {
+            m.state.store_local(&v.skin, ellipsoids);
         }
     });
 }
