@@ -168,3 +168,68 @@ fn mutated_part_files_give_errors_not_panics() {
     }
     assert!(errors > 300, "mutations found only {errors} errors");
 }
+
+/// Reads the `// replaces:` and `// expect:` header of a corpus file.
+fn header(text: &str, key: &str) -> Option<String> {
+    text.lines()
+        .take_while(|l| l.starts_with("//"))
+        .find_map(|l| l.strip_prefix(&format!("// {key}: ")))
+        .map(str::to_string)
+}
+
+/// Loads two_armed with one file replaced, through every stage a load goes
+/// through (parts, anatomy, clips, skin).
+fn load_two_armed(files: &HashMap<String, Vec<u8>>) -> Result<(), bevy_fauna::parts::FaunaError> {
+    let spec = "animals/two_armed/two_armed.animal.ron";
+    let parts = AnimalParts::read_with(spec, |p| {
+        files
+            .get(p)
+            .cloned()
+            .ok_or_else(|| "no such file".to_string())
+    })?;
+    let anatomy = Anatomy::build(&parts)?;
+    parts.joint_clips(&anatomy)?;
+    bevy_fauna::skin::load_or_grow(&anatomy, &parts)?;
+    Ok(())
+}
+
+/// The corpus in `tests/broken/`: each file replaces one of two_armed's
+/// files and must give exactly the error its `// expect:` line names (file,
+/// line, column and what is wrong). Some errors rightly name another file:
+/// a segment missing from the geometry file is reported where the tree
+/// defines it, a missing part file by its own path and the spec line that
+/// names it.
+#[test]
+fn every_broken_file_in_the_corpus_gives_its_error() {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/broken");
+    let original = files("two_armed");
+    let mut failures = Vec::new();
+    let mut count = 0;
+    let mut entries: Vec<_> = std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().path()).collect();
+    entries.sort();
+    for path in entries {
+        let bytes = std::fs::read(&path).unwrap();
+        let text = String::from_utf8_lossy(&bytes);
+        let name = path.file_name().unwrap().to_string_lossy().into_owned();
+        let replaces = header(&text, "replaces").unwrap_or_else(|| panic!("{name}: no `// replaces:`"));
+        let expect = header(&text, "expect").unwrap_or_default();
+        let target = format!("animals/two_armed/{replaces}");
+        assert!(original.contains_key(&target), "{name}: no such file {replaces}");
+        let mut files = original.clone();
+        files.insert(target.clone(), bytes);
+        count += 1;
+        match catch_unwind(AssertUnwindSafe(|| load_two_armed(&files))) {
+            Err(_) => failures.push(format!("{name}: panicked")),
+            Ok(Ok(())) => failures.push(format!("{name}: accepted")),
+            Ok(Err(e)) => {
+                let msg = e.to_string();
+                // The expectation holds the path, line and column.
+                if expect.is_empty() || msg != expect {
+                    failures.push(format!("{name}:\n    expect: {expect}\n    got:    {msg}"));
+                }
+            }
+        }
+    }
+    assert!(count >= 25, "the corpus has only {count} files");
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}

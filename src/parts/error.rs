@@ -46,12 +46,30 @@ pub fn find_position(text: &str, needle: &str) -> Option<(usize, usize)> {
     find_nth_position(text, needle, 0)
 }
 
-/// 1-based line and column of occurrence `n` (0-based) of `needle` in `text`.
+/// 1-based line and column of occurrence `n` (0-based) of `needle` in `text`,
+/// not counting occurrences in `//` comments.
 pub fn find_nth_position(text: &str, needle: &str, n: usize) -> Option<(usize, usize)> {
     if needle.is_empty() {
         return None;
     }
-    let (at, _) = text.match_indices(needle).nth(n)?;
+    let in_comment = |at: usize| {
+        let line_start = text[..at].rfind('\n').map_or(0, |i| i + 1);
+        let mut in_string = false;
+        let mut prev = ' ';
+        for c in text[line_start..at].chars() {
+            match c {
+                '"' if prev != '\\' => in_string = !in_string,
+                '/' if prev == '/' && !in_string => return true,
+                _ => {}
+            }
+            prev = c;
+        }
+        false
+    };
+    let (at, _) = text
+        .match_indices(needle)
+        .filter(|(at, _)| !in_comment(*at))
+        .nth(n)?;
     let before = &text[..at];
     let line = before.matches('\n').count() + 1;
     let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
@@ -161,7 +179,7 @@ pub enum Problem {
     },
     /// A number that must be positive and finite (and at most
     /// [`crate::parts::MAX_COORDINATE`]) is not.
-    #[error("{what} must be positive and finite (at most 1e4), got {value}")]
+    #[error("{what} must be positive and finite (at most 1e4), got {}", show(*.value))]
     NotPositive {
         /// Which number, e.g. `bone "femur" ellipsoid 2 axes`.
         what: String,
@@ -170,7 +188,7 @@ pub enum Problem {
     },
     /// A coordinate or angle that must be finite is not, or is beyond
     /// [`crate::parts::MAX_COORDINATE`].
-    #[error("{what} must be finite and within ±10 km (±1e4), got {value}")]
+    #[error("{what} must be finite and within ±10 km (±1e4), got {}", show(*.value))]
     NotFinite {
         /// Which number.
         what: String,
@@ -191,6 +209,15 @@ pub enum Problem {
     /// Any other rule a value breaks.
     #[error("{0}")]
     Other(String),
+}
+
+/// A number as a user would write it: huge and tiny ones in exponent form.
+fn show(v: f32) -> String {
+    if v != 0.0 && v.is_finite() && !(1e-4..1e6).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
 }
 
 /// Shorthand for the `Result` of part-file operations.

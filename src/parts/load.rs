@@ -170,7 +170,9 @@ pub async fn read_part<T: Inherit, S: PartSource>(src: &mut S, path: String) -> 
                 )),
             });
         }
-        let t = read_text(src, &p).await?;
+        let t = read_text(src, &p)
+            .await
+            .map_err(|e| named_at(e, &part.path, &part.text, part.value.base().unwrap_or("")))?;
         let v: T = parse(&p, &t)?;
         next = v.base().map(|b| resolve(&p, b));
         chain.push((p, t, v));
@@ -206,8 +208,37 @@ async fn optional<T: Inherit, S: PartSource>(
     rel: &Option<String>,
 ) -> Result<Option<Part<T>>> {
     match rel {
-        Some(rel) => Ok(Some(read_part(src, resolve(&spec.path, rel)).await?)),
+        Some(rel) => Ok(Some(child(src, spec, rel).await?)),
         None => Ok(None),
+    }
+}
+
+/// The part file `rel` names in the spec; a file that cannot be read is
+/// reported with the place in the spec that names it.
+async fn child<T: Inherit, S: PartSource>(
+    src: &mut S,
+    spec: &Part<SpecFile>,
+    rel: &str,
+) -> Result<Part<T>> {
+    read_part(src, resolve(&spec.path, rel))
+        .await
+        .map_err(|e| named_at(e, &spec.path, &spec.text, rel))
+}
+
+/// Adds to a read error on a file the place (`path:line:col`) that names it.
+fn named_at(e: FaunaError, path: &str, text: &str, rel: &str) -> FaunaError {
+    match e {
+        FaunaError::Io {
+            path: missing,
+            message,
+        } => {
+            let at = SourceLocation::find(path, text, &format!("\"{rel}\""));
+            FaunaError::Io {
+                path: missing,
+                message: format!("{message} (named at {at})"),
+            }
+        }
+        e => e,
     }
 }
 
@@ -231,15 +262,15 @@ impl AnimalParts {
     pub async fn read<S: PartSource>(spec_path: &str, src: &mut S) -> Result<Self> {
         let t = read_text(src, spec_path).await?;
         let spec: Part<SpecFile> = Part::parse(spec_path, t)?;
-        let tree = read_part(src, resolve(spec_path, &spec.value.tree)).await?;
-        let geometry = read_part(src, resolve(spec_path, &spec.value.geometry)).await?;
+        let tree = child(src, &spec, &spec.value.tree).await?;
+        let geometry = child(src, &spec, &spec.value.geometry).await?;
         let bones = optional(src, &spec, &spec.value.bones).await?;
         let muscles = optional(src, &spec, &spec.value.muscles).await?;
         let stuffing = optional(src, &spec, &spec.value.stuffing).await?;
         let skin: Option<Part<SkinFile>> = optional(src, &spec, &spec.value.skin).await?;
         let mut clips = Vec::new();
         for rel in &spec.value.clips {
-            clips.push(read_part(src, resolve(spec_path, rel)).await?);
+            clips.push(child(src, &spec, rel).await?);
         }
         let mut parts = Self {
             spec,
@@ -266,9 +297,23 @@ impl AnimalParts {
 }
 
 fn text(path: &str, bytes: Vec<u8>) -> Result<String> {
-    String::from_utf8(bytes).map_err(|e| FaunaError::Io {
-        path: path.to_string(),
-        message: format!("not UTF-8 text ({e})"),
+    String::from_utf8(bytes).map_err(|e| {
+        // Located at the first bad byte, counting lines of the valid part.
+        let at = e.utf8_error().valid_up_to();
+        let bytes = e.as_bytes();
+        let valid = String::from_utf8_lossy(&bytes[..at]);
+        let line = valid.matches('\n').count() + 1;
+        let col = valid.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+        FaunaError::Invalid {
+            location: SourceLocation {
+                path: path.to_string(),
+                position: Some((line, col)),
+            },
+            problem: Problem::Other(format!(
+                "not UTF-8 text: byte 0x{:02x} is not a character",
+                bytes[at]
+            )),
+        }
     })
 }
 

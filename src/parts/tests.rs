@@ -453,3 +453,13 @@ fn a_base_chain_that_loops_is_an_error() {
     .unwrap_err();
     assert!(err.to_string().contains("loops"), "{err}");
 }
+
+#[test]
+fn locations_skip_names_in_comments() {
+    let text = "// the \"knot\" muscle\n(muscles: [(name: \"knot\")]) // \"knot\"\n";
+    assert_eq!(super::find_position(text, "\"knot\""), Some((2, 19)));
+    assert_eq!(super::find_nth_position(text, "\"knot\"", 1), None);
+    // A `//` inside a string is not a comment.
+    let text = "(name: \"a//b\", x: \"knot\")";
+    assert_eq!(super::find_position(text, "\"knot\""), Some((1, 19)));
+}

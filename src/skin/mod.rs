@@ -53,8 +53,14 @@ impl crate::parts::SkinFile {
             location: SourceLocation::file(&file.path),
             problem: Problem::Other(message),
         };
-        let (mut skin, stats) =
-            grow(anatomy, &self.params()).map_err(|e| invalid(e.to_string()))?;
+        let (mut skin, stats) = grow(anatomy, &self.params()).map_err(|e| match e {
+            // The volume's size follows from the resolution.
+            SkinError::Volume(_) => FaunaError::Invalid {
+                location: SourceLocation::find(&file.path, &file.text, "resolution:"),
+                problem: Problem::Other(e.to_string()),
+            },
+            e => parameter_error(file, e.to_string()),
+        })?;
         for (name, s) in self.segments.iter() {
             let Some(seg) = anatomy.tree.find(name) else {
                 return Err(file.invalid(name, Problem::UnknownSegment(name.to_string())));
@@ -103,6 +109,16 @@ impl crate::parts::SkinFile {
     }
 }
 
+/// A skin-parameter error, located at the parameter its message starts
+/// with (`resolution must be ...` points at `resolution:`).
+fn parameter_error(file: &crate::parts::load::Part<crate::parts::SkinFile>, message: String) -> FaunaError {
+    let field = message.split_whitespace().next().unwrap_or_default();
+    FaunaError::Invalid {
+        location: SourceLocation::find(&file.path, &file.text, &format!("{field}:")),
+        problem: Problem::Other(message),
+    }
+}
+
 /// The skin of an animal: the baked one when it is current, otherwise grown
 /// from the anatomy (with the skin file's settings applied). `None` when
 /// the spec names no skin file.
@@ -117,10 +133,9 @@ pub fn load_or_grow(
         return Ok(None);
     };
     let params = file.value.params();
-    params.validate().map_err(|e| FaunaError::Invalid {
-        location: SourceLocation::file(&file.path),
-        problem: Problem::Other(e.to_string()),
-    })?;
+    params
+        .validate()
+        .map_err(|e| parameter_error(file, e.to_string()))?;
     let hash = file.value.input_hash(anatomy);
     if let Some((path, bytes)) = &parts.baked_skin {
         let (skin, baked_hash) =
