@@ -205,16 +205,23 @@ fn every_broken_file_in_the_corpus_gives_its_error() {
     let original = files("two_armed");
     let mut failures = Vec::new();
     let mut count = 0;
-    let mut entries: Vec<_> = std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().path()).collect();
+    let mut entries: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
     entries.sort();
     for path in entries {
         let bytes = std::fs::read(&path).unwrap();
         let text = String::from_utf8_lossy(&bytes);
         let name = path.file_name().unwrap().to_string_lossy().into_owned();
-        let replaces = header(&text, "replaces").unwrap_or_else(|| panic!("{name}: no `// replaces:`"));
+        let replaces =
+            header(&text, "replaces").unwrap_or_else(|| panic!("{name}: no `// replaces:`"));
         let expect = header(&text, "expect").unwrap_or_default();
         let target = format!("animals/two_armed/{replaces}");
-        assert!(original.contains_key(&target), "{name}: no such file {replaces}");
+        assert!(
+            original.contains_key(&target),
+            "{name}: no such file {replaces}"
+        );
         let mut files = original.clone();
         files.insert(target.clone(), bytes);
         count += 1;

@@ -43,7 +43,13 @@ fn a_save_failing_at_any_stage_keeps_the_old_file_whole() {
     })
     .unwrap();
     assert!(stages.contains(&SaveStage::Created) && stages.contains(&SaveStage::BackedUp));
-    assert!(stages.iter().filter(|s| matches!(s, SaveStage::Wrote(_))).count() > 2);
+    assert!(
+        stages
+            .iter()
+            .filter(|s| matches!(s, SaveStage::Wrote(_)))
+            .count()
+            > 2
+    );
     for fail in &stages {
         let err = write_atomic_with(&path, &new, &mut |s| {
             if s == *fail {

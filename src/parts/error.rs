@@ -177,9 +177,9 @@ pub enum Problem {
         /// Its insertion segment.
         insertion: String,
     },
-    /// A number that must be positive and finite (and at most
-    /// [`crate::parts::MAX_COORDINATE`]) is not.
-    #[error("{what} must be positive and finite (at most 1e4), got {}", show(*.value))]
+    /// A length that must be at least [`crate::ellipsoid::MIN_AXIS`] and at
+    /// most [`crate::parts::MAX_COORDINATE`] is not.
+    #[error("{what} must be finite and between 1e-5 and 1e4, got {}", show(*.value))]
     NotPositive {
         /// Which number, e.g. `bone "femur" ellipsoid 2 axes`.
         what: String,

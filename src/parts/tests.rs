@@ -225,7 +225,7 @@ fn non_positive_and_non_finite_numbers() {
             build_with("dir/t.stuffing.ron", &stuffing),
             "dir/t.stuffing.ron",
             Some(1),
-            "must be positive and finite",
+            "must be finite and between 1e-5 and 1e4",
         );
     }
     let geometry = GEOMETRY.replace("(0.0, 0.0, 2.0)", "(0.0, NaN, 2.0)");

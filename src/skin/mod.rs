@@ -111,7 +111,10 @@ impl crate::parts::SkinFile {
 
 /// A skin-parameter error, located at the parameter its message starts
 /// with (`resolution must be ...` points at `resolution:`).
-fn parameter_error(file: &crate::parts::load::Part<crate::parts::SkinFile>, message: String) -> FaunaError {
+fn parameter_error(
+    file: &crate::parts::load::Part<crate::parts::SkinFile>,
+    message: String,
+) -> FaunaError {
     let field = message.split_whitespace().next().unwrap_or_default();
     FaunaError::Invalid {
         location: SourceLocation::find(&file.path, &file.text, &format!("{field}:")),
