@@ -9,7 +9,8 @@
 //! Options: `--only NAME` one animal; `--layers LIST` the layers shown at
 //! start (`skin,wireframe,bones,muscles,stuffing,anchors`, `anatomy`, `all`);
 //! `--screenshot PATH` save the window after `--frames N` frames and exit;
-//! `--yaw DEGREES` camera angle; `--size WxH` window size.
+//! `--yaw DEGREES` camera angle; `--size WxH` window size; `--clip NAME` play
+//! that clip instead of the first (`--clip rest`: hold the rest pose).
 //!
 //! Keys: 1 skin, 2 wireframe, 3 bones and tendons, 4 muscles, 5 stuffing,
 //! 6 anchor vectors; Up/Down relaxation iterations; C collision; Space
@@ -32,6 +33,7 @@ struct Options {
     layers: Option<DisplayLayers>,
     yaw: Option<f32>,
     size: (u32, u32),
+    clip: Option<String>,
 }
 
 fn options() -> Result<Options, String> {
@@ -45,6 +47,7 @@ fn options() -> Result<Options, String> {
         let mut value = || args.next().ok_or(format!("{a} needs a value"));
         match a.as_str() {
             "--only" => o.only = Some(value()?),
+            "--clip" => o.clip = Some(value()?),
             "--screenshot" => o.screenshot = Some(value()?),
             "--frames" => o.frames = value()?.parse().map_err(|_| "--frames takes a number")?,
             "--layers" => o.layers = Some(DisplayLayers::parse(&value()?)?),
@@ -217,14 +220,24 @@ fn setup(mut commands: Commands, assets: Res<AssetServer>, options: Res<Options>
 
 type NotPlayingYet = (With<AnimalRig>, Without<Playing>);
 
-/// Starts each animal's first clip once it is built.
+/// Starts each animal's first clip (or the one `--clip` names; `--clip
+/// rest` holds the rest pose) once it is built.
 fn play_first_clip(
     mut commands: Commands,
     mut animals: Query<(Entity, &Animal, &mut AnimationPlayer), NotPlayingYet>,
     assets: Res<Assets<AnimalAsset>>,
+    options: Res<Options>,
 ) {
     for (e, animal, mut player) in &mut animals {
-        if let Some(clip) = assets.get(&animal.0).and_then(|a| a.clips.first()) {
+        let clips = assets
+            .get(&animal.0)
+            .map(|a| a.clips.as_slice())
+            .unwrap_or(&[]);
+        let clip = match &options.clip {
+            Some(name) => clips.iter().find(|c| &c.name == name),
+            None => clips.first(),
+        };
+        if let Some(clip) = clip {
             player.play(clip.node).repeat();
         }
         commands.entity(e).insert(Playing);

@@ -31,6 +31,14 @@ use std::sync::Arc;
 #[require(Transform, Visibility)]
 pub struct Animal(pub Handle<AnimalAsset>);
 
+/// Why the animal's asset last failed to load (or to reload): the error
+/// with its file, line and column. While an animal has this, it keeps what
+/// it had before the failed load; the next good load removes it. Bevy's
+/// asset server also logs the error.
+#[derive(Component, Reflect, Clone, Debug, PartialEq, Eq)]
+#[reflect(Component)]
+pub struct AnimalLoadError(pub String);
+
 /// Joint rotations set from code (gameplay, the editor). Whenever this
 /// changes, the segment entities' transforms are set from it; an animal
 /// animated by an `AnimationPlayer` need not have it.

@@ -8,6 +8,8 @@ pub mod components;
 #[cfg(feature = "render")]
 pub mod debug;
 pub mod ellipsoid;
+#[cfg(feature = "gltf")]
+pub mod gltf;
 pub mod parts;
 mod plugin;
 pub mod skin;
@@ -19,8 +21,8 @@ pub mod prelude {
     pub use crate::anatomy::{Anatomy, AnatomyState, Pose, SegmentId, Tissue};
     pub use crate::asset::AnimalAsset;
     pub use crate::components::{
-        Animal, AnimalPose, AnimalRelax, AnimalRig, BakedPlayback, SegmentOf, SkinMotion,
-        SkinVertices,
+        Animal, AnimalLoadError, AnimalPose, AnimalRelax, AnimalRig, BakedPlayback, SegmentOf,
+        SkinMotion, SkinVertices,
     };
     pub use crate::ellipsoid::{Ellipsoid, PlacedEllipsoid};
     pub use crate::parts::FaunaError;

@@ -9,7 +9,7 @@ use crate::skin::{RelaxSettings, SkinState};
 use bevy::animation::graph::AnimationGraphHandle;
 use bevy::animation::{AnimatedBy, AnimationPlayer};
 use bevy::app::{AnimationSystems, App, Plugin, PostUpdate, PreUpdate};
-use bevy::asset::{AssetApp, AssetEvent, AssetId, Assets, RenderAssetUsages};
+use bevy::asset::{AssetApp, AssetEvent, AssetId, AssetLoadFailedEvent, Assets, RenderAssetUsages};
 use bevy::ecs::intern::Interned;
 use bevy::ecs::prelude::*;
 use bevy::ecs::schedule::ScheduleLabel;
@@ -119,7 +119,8 @@ impl Plugin for FaunaPlugin {
             .register_type::<PresentEllipsoids>()
             .register_type::<SkinVertices>()
             .register_type::<SkinMotion>()
-            .add_systems(PreUpdate, spawn_animals);
+            .register_type::<AnimalLoadError>()
+            .add_systems(PreUpdate, (record_load_errors, spawn_animals).chain());
         // Clips are labeled assets of the animal: without Bevy's animation
         // plugin their asset types still have to exist.
         Self::ensure_assets(app);
@@ -180,6 +181,23 @@ impl FaunaPlugin {
 
 fn transform_of(iso: Isometry3d) -> Transform {
     Transform::from_isometry(iso)
+}
+
+/// Marks animals whose asset failed to load with [`AnimalLoadError`].
+fn record_load_errors(
+    mut commands: Commands,
+    mut failures: MessageReader<AssetLoadFailedEvent<AnimalAsset>>,
+    animals: Query<(Entity, &Animal)>,
+) {
+    for failure in failures.read() {
+        for (e, animal) in &animals {
+            if animal.0.id() == failure.id {
+                commands
+                    .entity(e)
+                    .insert(AnimalLoadError(failure.error.to_string()));
+            }
+        }
+    }
 }
 
 /// Builds (or, after a hot reload, rebuilds) the entities of every animal
@@ -290,6 +308,7 @@ fn spawn_animals(
         });
         let state = crate::anatomy::AnatomyState::new(&anatomy, &rest);
         let mut root = commands.entity(e);
+        root.remove::<AnimalLoadError>();
         root.insert(AnimalRig {
             asset: id,
             anatomy,

@@ -220,3 +220,148 @@ fn animate_exports_one_obj_per_frame_and_takes_clips_by_name() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("--frames takes a number"));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+fn soak_json(args: &[&str]) -> serde_json::Value {
+    let out = Command::new(env!("CARGO_BIN_EXE_fauna"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .arg("soak")
+        .args(args)
+        .arg("--json")
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+/// Random poses hold joints up to 80° from rest: the bound on the distance
+/// to the virtual anchors (of the bounding-box diagonal) is wider than the
+/// clips' 0.1.
+fn check_soak(v: &serde_json::Value, frames: u64, animals: usize) {
+    assert_eq!(v["frames"], frames);
+    assert_eq!(v["nan_count"], 0);
+    let list = v["animals"].as_array().unwrap();
+    assert!(list.len() >= animals, "{v}");
+    for a in list {
+        let d = a["max_dist_to_virtual_anchor"].as_f64().unwrap();
+        assert!(d < 0.2, "{a}");
+    }
+    if cfg!(target_os = "linux") {
+        assert!(v["rss_start_kib"].as_u64().unwrap() > 0, "{v}");
+    }
+}
+
+#[test]
+fn soak_animates_random_poses_and_reports_memory() {
+    let v = soak_json(&[TWO_ARMED, "--frames", "300", "--collide"]);
+    check_soak(&v, 300, 1);
+}
+
+/// The long run: `cargo test --release --features cli --test cli -- --ignored soak_million`.
+#[test]
+#[ignore = "the million-frame soak run, minutes in release"]
+fn soak_million_frames() {
+    let v = soak_json(&["--frames", "1000000"]);
+    println!("{v}");
+    check_soak(&v, 1_000_000, 6);
+    // Memory flat: nothing grows with the frame count.
+    let start = v["rss_start_kib"].as_u64().unwrap() as i64;
+    let end = v["rss_end_kib"].as_u64().unwrap() as i64;
+    assert!(
+        end - start < 16 * 1024,
+        "resident memory grew {start} → {end} KiB"
+    );
+}
+
+#[test]
+fn import_writes_an_animal_that_inspects_clean() {
+    let out_dir = std::env::temp_dir().join(format!("fauna-import-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out_dir);
+    let out = fauna(&[
+        "import",
+        "assets/models/Husky.gltf",
+        "--out",
+        out_dir.to_str().unwrap(),
+        "--name",
+        "dog",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["name"], "dog");
+    assert_eq!(v["closed"], true);
+    assert!(v["silhouette_error"].as_f64().unwrap() < 0.025, "{v}");
+    assert!(v["clips"].as_array().unwrap().iter().any(|c| c == "Gallop"));
+    let spec = out_dir.join("dog.animal.ron");
+    let out = fauna(&["inspect", spec.to_str().unwrap(), "--json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = fauna(&[
+        "animate",
+        spec.to_str().unwrap(),
+        "--clip",
+        "Gallop",
+        "--frames",
+        "20",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let a: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(a["nan_count"], 0);
+    // Not a model: a clear error, non-zero exit.
+    let out = fauna(&["import", TWO_ARMED, "--out", out_dir.to_str().unwrap()]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("two_armed.animal.ron"));
+    let _ = std::fs::remove_dir_all(&out_dir);
+}
+
+#[test]
+fn export_writes_a_glb_and_obj_frames() {
+    let dir = std::env::temp_dir().join(format!("fauna-export-cli-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let glb = dir.join("wave.glb");
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = fauna(&[
+        "export",
+        TWO_ARMED,
+        "--clip",
+        "wave",
+        "--gltf",
+        glb.to_str().unwrap(),
+        "--obj-dir",
+        dir.join("obj").to_str().unwrap(),
+        "--fps",
+        "10",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let bytes = std::fs::read(&glb).unwrap();
+    assert_eq!(&bytes[..4], b"glTF");
+    assert_eq!(
+        u32::from_le_bytes(bytes[8..12].try_into().unwrap()) as usize,
+        bytes.len()
+    );
+    let objs = std::fs::read_dir(dir.join("obj")).unwrap().count();
+    assert!(objs >= 10, "{objs} OBJ files");
+    let out = fauna(&["export", TWO_ARMED, "--clip", "nope", "--gltf", "x.glb"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no clip \"nope\""));
+    let _ = std::fs::remove_dir_all(&dir);
+}

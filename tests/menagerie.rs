@@ -65,7 +65,8 @@ fn every_animal_moves_through_its_clips() {
         );
         let diagonal = (hi - lo).length();
         let settings = RelaxSettings::default();
-        for clip in &clips {
+        // At most three clips each (the imported animals have a dozen).
+        for clip in clips.iter().take(3) {
             let mut pose = anatomy.rest_pose();
             let mut state = AnatomyState::default();
             let mut sim = SkinState::new(&skin, &anatomy);

@@ -280,3 +280,73 @@ fn hot_reload_updates_the_live_animal_and_survives_a_broken_file() {
     tick_until(&mut app, |app| (hand_axes(app, e) - before).length() < 1e-6);
     let _ = std::fs::remove_dir_all(&root);
 }
+
+fn load_error(app: &App, e: Entity) -> Option<String> {
+    app.world().get::<AnimalLoadError>(e).map(|m| m.0.clone())
+}
+
+/// Runs frames for `secs` of wall time (the file watcher works in real
+/// time).
+fn tick_for(app: &mut App, secs: f32) {
+    let start = std::time::Instant::now();
+    while start.elapsed() < Duration::from_secs_f32(secs) {
+        app.update();
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+#[test]
+fn hot_reload_faults_keep_the_last_good_animal() {
+    let root = temp_assets("faults");
+    let mut app = app_with_root(&root, true);
+    let e = spawn(&mut app);
+    let stuffing = root.join("animals/two_armed/two_armed.stuffing.ron");
+    let text = std::fs::read_to_string(&stuffing).unwrap();
+    let good = hand_axes(&app, e);
+    let mesh = mesh_positions(&app, e);
+    tick_app(&mut app, 5);
+    std::thread::sleep(Duration::from_millis(300));
+    let unchanged = |app: &App| {
+        assert_eq!(hand_axes(app, e), good);
+        let now = mesh_positions(app, e);
+        assert_eq!(now.len(), mesh.len());
+        assert!(now.iter().all(|p| p.is_finite()));
+    };
+
+    // Deleted: nothing to load; the animal stays.
+    std::fs::remove_file(&stuffing).unwrap();
+    tick_for(&mut app, 1.0);
+    unchanged(&app);
+
+    // Half-written: an error naming the file, the animal as it was.
+    std::fs::write(&stuffing, &text[..text.len() / 2]).unwrap();
+    tick_until(&mut app, |app| load_error(app, e).is_some());
+    let message = load_error(&app, e).unwrap();
+    assert!(
+        message.contains("two_armed.stuffing.ron:"),
+        "the error names no file and line: {message}"
+    );
+    unchanged(&app);
+
+    // Replaced with garbage bytes.
+    std::thread::sleep(Duration::from_millis(300));
+    std::fs::write(&stuffing, b"\x00\xff\x89PNG\r\n\x1a\n garbage").unwrap();
+    tick_until(&mut app, |app| {
+        load_error(app, e).is_some_and(|m| m.contains("not UTF-8"))
+    });
+    unchanged(&app);
+
+    // A later good file is picked up and clears the error.
+    std::thread::sleep(Duration::from_millis(300));
+    std::fs::write(
+        &stuffing,
+        text.replace("(0.08, 0.045, 0.13)", "(0.1, 0.05, 0.15)"),
+    )
+    .unwrap();
+    tick_until(&mut app, |app| {
+        (hand_axes(app, e) - Vec3::new(0.1, 0.05, 0.15)).length() < 1e-5
+            && load_error(app, e).is_none()
+    });
+    assert!(mesh_positions(&app, e).iter().all(|p| p.is_finite()));
+    let _ = std::fs::remove_dir_all(&root);
+}

@@ -22,6 +22,19 @@ commands:
           [--collide] [--export-obj DIR] [--json]
       runs the motion headless at 60 frames per second (default clip: a sweep
       bending every joint ±60° about X, then Y) and reports on the skin
+  soak [spec.animal.ron ...] [--frames N] [--seed S] [--collide] [--json]
+      animates every animal given (default: all under assets/animals) with
+      random joint poses for N frames in total (default 1,000,000), checking
+      every frame for NaN; reports the distance to the virtual anchors at
+      the end and the resident memory at the start and the end
+  import <model.gltf|glb> --out DIR [--name NAME] [--resolution N] [--json]
+      makes an animal from a rigged glTF model: segments from its weighted
+      joints, default bones and muscles, stuffing fitted to its mesh, and
+      its clips; writes the spec and part files into DIR
+  export <spec.animal.ron> --clip NAME [--gltf OUT.glb] [--obj-dir DIR]
+         [--fps F] [--iterations K]
+      bakes the relaxed skin over a clip into a glTF binary (one morph
+      target per frame, played by a weights animation) and/or OBJ files
   explicit <spec.animal.ron> [--out DIR]
       writes the bones and muscles files with every default baked in as an
       explicit entry (into DIR, default: over the files the spec names)
@@ -100,6 +113,21 @@ fn run(args: &[String]) -> Result<(), String> {
         "animate" => animate(&Args::parse(
             rest,
             &["clip", "frames", "iterations", "export-obj"],
+            &["collide", "json"],
+        )?),
+        "import" => import(&Args::parse(
+            rest,
+            &["out", "name", "resolution"],
+            &["json"],
+        )?),
+        "export" => export(&Args::parse(
+            rest,
+            &["clip", "gltf", "obj-dir", "fps", "iterations"],
+            &[],
+        )?),
+        "soak" => soak(&Args::parse(
+            rest,
+            &["frames", "seed"],
             &["collide", "json"],
         )?),
         "help" | "--help" | "-h" => {
@@ -425,6 +453,294 @@ fn animate(args: &Args) -> Result<(), String> {
     }
     if nan > 0 {
         return Err(format!("{nan} non-finite coordinates"));
+    }
+    Ok(())
+}
+
+fn import(args: &Args) -> Result<(), String> {
+    use bevy_fauna::gltf::{ImportOptions, import_gltf};
+    let model = args.spec()?;
+    let out = args
+        .value("out")
+        .ok_or_else(|| format!("import needs --out DIR\n\n{USAGE}"))?;
+    let options = ImportOptions {
+        name: args.value("name").map(str::to_string),
+        resolution: number(args, "resolution", ImportOptions::default().resolution)?,
+        ..Default::default()
+    };
+    let report = import_gltf(Path::new(model), Path::new(out), &options)
+        .map_err(|e| format!("{model}: {e}"))?;
+    let spec = report
+        .files
+        .first()
+        .map(|p| p.display().to_string())
+        .unwrap_or_default();
+    // Grow the skin to report how close it comes to the model.
+    let (parts, a) = load(&spec)?;
+    let (skin, _) = bevy_fauna::skin::load_or_grow(&a, &parts)
+        .map_err(|e| e.to_string())?
+        .ok_or_else(|| format!("{spec}: no skin"))?;
+    let topology = bevy_fauna::skin::topology::Topology::of(&skin.triangles);
+    let source =
+        bevy_fauna::gltf::Model::read(Path::new(model)).map_err(|e| format!("{model}: {e}"))?;
+    let silhouette = bevy_fauna::gltf::import::silhouette_error(&source, &skin.rest_positions);
+    if args.has("json") {
+        println!(
+            "{}",
+            json!({
+                "name": report.name,
+                "spec": spec,
+                "segments": report.segments.len(),
+                "dropped": report.dropped,
+                "reparented": report.reparented,
+                "clips": report.clips,
+                "stuffings": report.stuffings,
+                "vertices": skin.len(),
+                "closed": topology.is_closed_manifold(),
+                "euler": topology.euler(skin.len(), skin.triangles.len()),
+                "silhouette_error": silhouette,
+            })
+        );
+    } else {
+        println!(
+            "{}: {} segments, {} stuffings, {} clips",
+            report.name,
+            report.segments.len(),
+            report.stuffings,
+            report.clips.len()
+        );
+        println!("  dropped (no skin weight): {}", report.dropped.join(", "));
+        for (j, p) in &report.reparented {
+            println!("  re-parented {j} to {p}");
+        }
+        println!("  clips: {}", report.clips.join(", "));
+        println!(
+            "  skin: {} vertices, euler {}, mean distance from the model's vertices {:.4} of the diagonal",
+            skin.len(),
+            topology.euler(skin.len(), skin.triangles.len()),
+            silhouette
+        );
+        println!("  wrote {spec} and its part files");
+    }
+    Ok(())
+}
+
+fn export(args: &Args) -> Result<(), String> {
+    use bevy_fauna::gltf::export::{ExportOptions, export_glb};
+    use bevy_fauna::skin::{RelaxSettings, load_or_grow};
+    let spec = args.spec()?;
+    let (parts, a) = load(spec)?;
+    let (skin, _) = load_or_grow(&a, &parts)
+        .map_err(|e| e.to_string())?
+        .ok_or_else(|| format!("{spec}: the spec names no skin file"))?;
+    let name = args
+        .value("clip")
+        .ok_or_else(|| format!("export needs --clip NAME\n\n{USAGE}"))?;
+    let clips = parts.joint_clips(&a).map_err(|e| e.to_string())?;
+    let clip = clips.iter().find(|c| c.name == name).ok_or_else(|| {
+        let names: Vec<&str> = clips.iter().map(|c| c.name.as_str()).collect();
+        format!("{spec}: no clip {name:?} (it has {})", names.join(", "))
+    })?;
+    let (glb, obj) = (args.value("gltf"), args.value("obj-dir"));
+    if glb.is_none() && obj.is_none() {
+        return Err(format!(
+            "export needs --gltf OUT.glb or --obj-dir DIR\n\n{USAGE}"
+        ));
+    }
+    let options = ExportOptions {
+        fps: number(args, "fps", 30.0)?,
+        relax: RelaxSettings {
+            iterations: number(args, "iterations", RelaxSettings::default().iterations)?,
+            ..Default::default()
+        },
+    };
+    let coat = parts.skin.as_ref().and_then(|s| s.value.coat.clone());
+    let (bytes, baked) =
+        export_glb(&a, &skin, coat.as_ref(), clip, &options).map_err(|e| format!("{spec}: {e}"))?;
+    if let Some(out) = glb {
+        write_atomic(Path::new(out), &bytes).map_err(|e| format!("{out}: {e}"))?;
+        println!(
+            "{out}: {} frames at {:.2} fps, {} vertices",
+            baked.frames(),
+            baked.fps,
+            baked.vertices
+        );
+    }
+    if let Some(dir) = obj {
+        std::fs::create_dir_all(dir).map_err(|e| format!("{dir}: {e}"))?;
+        for f in 0..baked.frames() {
+            let (p, n) = baked.frame(f);
+            let path = Path::new(dir).join(format!("{}_{f:05}.obj", a.name));
+            write_obj(&path, p, n, &skin.triangles)
+                .map_err(|e| format!("{}: {e}", path.display()))?;
+        }
+        println!("{dir}: {} OBJ files", baked.frames());
+    }
+    Ok(())
+}
+
+/// Resident and peak resident memory of this process in KiB (Linux; zeros
+/// elsewhere).
+fn memory_kib() -> (u64, u64) {
+    let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    let field = |name: &str| {
+        status
+            .lines()
+            .find_map(|l| l.strip_prefix(name))
+            .and_then(|v| v.split_whitespace().next()?.parse().ok())
+            .unwrap_or(0)
+    };
+    (field("VmRSS:"), field("VmHWM:"))
+}
+
+fn soak(args: &Args) -> Result<(), String> {
+    use bevy::math::{EulerRot, Quat};
+    use bevy_fauna::anatomy::AnatomyState;
+    use bevy_fauna::skin::{RelaxSettings, SkinState, load_or_grow};
+    use std::time::Instant;
+
+    let mut specs: Vec<String> = args.positional.iter().map(|s| s.to_string()).collect();
+    if specs.is_empty() {
+        let root = Path::new("assets/animals");
+        let dirs = std::fs::read_dir(root).map_err(|e| {
+            format!(
+                "{}: {e} (give spec files, or run from the repository)",
+                root.display()
+            )
+        })?;
+        for dir in dirs.flatten() {
+            let name = dir.file_name().to_string_lossy().into_owned();
+            let spec = dir.path().join(format!("{name}.animal.ron"));
+            if spec.exists() {
+                specs.push(spec.to_string_lossy().into_owned());
+            }
+        }
+        specs.sort();
+    }
+    let total: usize = number(args, "frames", 1_000_000)?;
+    let mut rng: u64 = number(args, "seed", 0x5EED_F00Du64)?.max(1);
+    let mut random = move || {
+        rng ^= rng << 13;
+        rng ^= rng >> 7;
+        rng ^= rng << 17;
+        (rng >> 11) as f32 / (1u64 << 53) as f32
+    };
+    let settings = RelaxSettings {
+        collide: args.has("collide"),
+        ..Default::default()
+    };
+    struct Run {
+        name: String,
+        anatomy: Anatomy,
+        skin: bevy_fauna::skin::Skin,
+        sim: SkinState,
+        state: AnatomyState,
+        diagonal: f32,
+    }
+    let mut runs = Vec::new();
+    for spec in &specs {
+        let (parts, anatomy) = load(spec)?;
+        let (skin, _) = load_or_grow(&anatomy, &parts)
+            .map_err(|e| e.to_string())?
+            .ok_or_else(|| format!("{spec}: the spec names no skin file"))?;
+        let (lo, hi) = skin.rest_positions.iter().fold(
+            (
+                bevy::math::Vec3::splat(f32::MAX),
+                bevy::math::Vec3::splat(f32::MIN),
+            ),
+            |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+        );
+        let sim = SkinState::new(&skin, &anatomy);
+        runs.push(Run {
+            name: anatomy.name.clone(),
+            state: AnatomyState::new(&anatomy, &anatomy.rest_pose()),
+            anatomy,
+            skin,
+            sim,
+            diagonal: (hi - lo).length().max(1e-9),
+        });
+    }
+    if runs.is_empty() {
+        return Err("no animals to soak".into());
+    }
+    let (rss_start, _) = memory_kib();
+    let start = Instant::now();
+    let per_animal = total.div_ceil(runs.len());
+    let mut frames = 0usize;
+    let mut report = Vec::new();
+    for run in &mut runs {
+        let joints: Vec<_> = run.anatomy.tree.joints().collect();
+        let mut pose = run.anatomy.rest_pose();
+        let (mut from, mut to) = (pose.clone(), pose.clone());
+        // A new random target every 20 frames (±80° flexion, ±35° about
+        // the other axes), reached by slerp: joint motion as fast as a
+        // gallop, through poses no clip would hold.
+        let hold = 20;
+        for f in 0..per_animal.min(total - frames) {
+            if f % hold == 0 {
+                from = to.clone();
+                for &j in &joints {
+                    let r = |s: f32, random: &mut dyn FnMut() -> f32| {
+                        (random() * 2.0 - 1.0) * s.to_radians()
+                    };
+                    let q = Quat::from_euler(
+                        EulerRot::XYZ,
+                        r(80.0, &mut random),
+                        r(35.0, &mut random),
+                        r(35.0, &mut random),
+                    );
+                    to.set(j, q);
+                }
+            }
+            let t = (f % hold) as f32 / hold as f32;
+            for &j in &joints {
+                pose.set(j, from.get(j).slerp(to.get(j), t));
+            }
+            run.state.update(&run.anatomy, &pose);
+            run.sim.step(&run.skin, &run.state.ellipsoids, &settings);
+            let nan = run.sim.nan_count();
+            if nan > 0 {
+                return Err(format!(
+                    "{}: {nan} non-finite coordinates at frame {f}",
+                    run.name
+                ));
+            }
+            frames += 1;
+        }
+        let d = run.sim.max_distance_to_virtual_anchor() / run.diagonal;
+        report.push(json!({"animal": run.name, "vertices": run.skin.len(), "max_dist_to_virtual_anchor": d}));
+    }
+    let seconds = start.elapsed().as_secs_f64();
+    let (rss_end, rss_peak) = memory_kib();
+    if args.has("json") {
+        println!(
+            "{}",
+            json!({
+                "frames": frames,
+                "seconds": seconds,
+                "nan_count": 0,
+                "rss_start_kib": rss_start,
+                "rss_end_kib": rss_end,
+                "rss_peak_kib": rss_peak,
+                "animals": report,
+            })
+        );
+    } else {
+        println!(
+            "soak: {frames} frames over {} animals in {seconds:.1} s, no NaN",
+            runs.len()
+        );
+        for r in &report {
+            println!(
+                "  {:<10} {:>6} vertices, max distance to virtual anchor {:.4} of the diagonal",
+                r["animal"].as_str().unwrap_or(""),
+                r["vertices"],
+                r["max_dist_to_virtual_anchor"].as_f64().unwrap_or(0.0)
+            );
+        }
+        println!(
+            "  resident memory: {rss_start} KiB at the start, {rss_end} KiB at the end, {rss_peak} KiB peak"
+        );
     }
     Ok(())
 }

@@ -1,0 +1,477 @@
+//! A rigged glTF model read into plain arrays: the node hierarchy with its
+//! rest transforms, the skin's joints, the skinned mesh in its rest pose and
+//! the animation channels, sampled as glTF defines them.
+
+use super::GltfError;
+use base64::Engine;
+use bevy::math::{Affine3A, Mat4, Quat, Vec3, Vec4};
+use std::path::Path;
+
+/// One node: its name, parent and rest transform (the file's TRS).
+#[derive(Clone, Debug)]
+pub struct Node {
+    /// The node's name (`node<i>` when it has none).
+    pub name: String,
+    /// Parent node index.
+    pub parent: Option<usize>,
+    /// Rest translation, rotation and scale relative to the parent.
+    pub trs: (Vec3, Quat, Vec3),
+}
+
+/// How an animation channel interpolates between keys.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Interpolation {
+    /// Hold the previous key.
+    Step,
+    /// Linear (spherical for rotations).
+    Linear,
+    /// Cubic Hermite with in- and out-tangents per key.
+    CubicSpline,
+}
+
+/// Which part of a node's transform a channel animates.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Path3 {
+    /// Translation.
+    Translation,
+    /// Rotation (quaternion values as `Vec4`).
+    Rotation,
+    /// Scale.
+    Scale,
+}
+
+/// One animation channel.
+#[derive(Clone, Debug)]
+pub struct Channel {
+    /// The animated node.
+    pub node: usize,
+    /// Which part of its transform.
+    pub path: Path3,
+    /// Interpolation.
+    pub interpolation: Interpolation,
+    /// Key times (seconds, increasing).
+    pub times: Vec<f32>,
+    /// Values (for cubic splines: in-tangent, value, out-tangent per key).
+    pub values: Vec<Vec4>,
+}
+
+/// One animation.
+#[derive(Clone, Debug)]
+pub struct Animation {
+    /// The clip's name (`clip<i>` when it has none).
+    pub name: String,
+    /// Its channels.
+    pub channels: Vec<Channel>,
+    /// The last key time.
+    pub duration: f32,
+}
+
+/// A rigged model.
+#[derive(Clone, Debug)]
+pub struct Model {
+    /// Every node of the file.
+    pub nodes: Vec<Node>,
+    /// The skin's joints (node indices).
+    pub joints: Vec<usize>,
+    /// Per joint: its inverse bind matrix.
+    pub inverse_bind: Vec<Mat4>,
+    /// The skinned mesh in the rest pose, in the model's world frame.
+    pub positions: Vec<Vec3>,
+    /// Per vertex: up to four (joint index into `joints`, weight).
+    pub weights: Vec<[(u16, f32); 4]>,
+    /// Triangles over `positions`.
+    pub triangles: Vec<[u32; 3]>,
+    /// Per vertex: its material's base colour (linear RGB).
+    pub colors: Vec<Vec3>,
+    /// The animations.
+    pub animations: Vec<Animation>,
+}
+
+fn decode_buffers(
+    doc: &gltf::Document,
+    blob: Option<&[u8]>,
+    dir: &Path,
+) -> Result<Vec<Vec<u8>>, GltfError> {
+    let mut out = Vec::new();
+    for buffer in doc.buffers() {
+        let data = match buffer.source() {
+            gltf::buffer::Source::Bin => blob
+                .ok_or_else(|| GltfError::Invalid("a buffer refers to a missing BIN chunk".into()))?
+                .to_vec(),
+            gltf::buffer::Source::Uri(uri) => {
+                if let Some(rest) = uri.strip_prefix("data:") {
+                    let (_, b64) = rest.split_once(";base64,").ok_or_else(|| {
+                        GltfError::Invalid(format!(
+                            "buffer {}: a data URI that is not base64",
+                            buffer.index()
+                        ))
+                    })?;
+                    base64::engine::general_purpose::STANDARD
+                        .decode(b64)
+                        .map_err(|e| {
+                            GltfError::Invalid(format!("buffer {}: {e}", buffer.index()))
+                        })?
+                } else {
+                    let path = dir.join(uri);
+                    std::fs::read(&path)
+                        .map_err(|e| GltfError::Io(format!("{}: {e}", path.display())))?
+                }
+            }
+        };
+        if data.len() < buffer.length() {
+            return Err(GltfError::Invalid(format!(
+                "buffer {} holds {} bytes, the file says {}",
+                buffer.index(),
+                data.len(),
+                buffer.length()
+            )));
+        }
+        out.push(data);
+    }
+    Ok(out)
+}
+
+impl Model {
+    /// Reads a `.gltf` (with embedded or external buffers) or `.glb` file.
+    pub fn read(path: &Path) -> Result<Self, GltfError> {
+        let bytes =
+            std::fs::read(path).map_err(|e| GltfError::Io(format!("{}: {e}", path.display())))?;
+        let dir = path.parent().unwrap_or(Path::new("."));
+        Self::from_slice(&bytes, dir)
+    }
+
+    /// Reads a model from the bytes of a `.gltf` or `.glb` file; external
+    /// buffers are read relative to `dir`.
+    pub fn from_slice(bytes: &[u8], dir: &Path) -> Result<Self, GltfError> {
+        let gltf = gltf::Gltf::from_slice(bytes).map_err(|e| GltfError::Invalid(e.to_string()))?;
+        let doc = &gltf.document;
+        let buffers = decode_buffers(doc, gltf.blob.as_deref(), dir)?;
+        let get = |b: gltf::Buffer| buffers.get(b.index()).map(|d| d.as_slice());
+
+        let mut nodes: Vec<Node> = doc
+            .nodes()
+            .map(|n| {
+                let (t, r, s) = n.transform().decomposed();
+                Node {
+                    name: n
+                        .name()
+                        .map_or_else(|| format!("node{}", n.index()), str::to_string),
+                    parent: None,
+                    trs: (
+                        Vec3::from(t),
+                        Quat::from_array(r).normalize(),
+                        Vec3::from(s),
+                    ),
+                }
+            })
+            .collect();
+        for n in doc.nodes() {
+            for c in n.children() {
+                nodes[c.index()].parent = Some(n.index());
+            }
+        }
+        // Parents must not loop (a malformed file could say so).
+        for i in 0..nodes.len() {
+            let mut at = nodes[i].parent;
+            let mut steps = 0;
+            while let Some(p) = at {
+                steps += 1;
+                if steps > nodes.len() {
+                    return Err(GltfError::Invalid(format!(
+                        "node {} is its own ancestor",
+                        nodes[i].name
+                    )));
+                }
+                at = nodes[p].parent;
+            }
+        }
+
+        let skinned = doc
+            .nodes()
+            .find(|n| n.skin().is_some() && n.mesh().is_some())
+            .ok_or_else(|| {
+                GltfError::Invalid(
+                    "no skinned mesh: the model has no node with both a mesh and a skin".into(),
+                )
+            })?;
+        let skin = skinned.skin().unwrap();
+        let joints: Vec<usize> = skin.joints().map(|j| j.index()).collect();
+        let inverse_bind: Vec<Mat4> = match skin.reader(get).read_inverse_bind_matrices() {
+            Some(m) => m.map(|m| Mat4::from_cols_array_2d(&m)).collect(),
+            None => vec![Mat4::IDENTITY; joints.len()],
+        };
+        if inverse_bind.len() != joints.len() {
+            return Err(GltfError::Invalid(
+                "the skin has a different number of inverse bind matrices and joints".into(),
+            ));
+        }
+        let mut model = Model {
+            nodes,
+            joints,
+            inverse_bind,
+            positions: Vec::new(),
+            weights: Vec::new(),
+            triangles: Vec::new(),
+            colors: Vec::new(),
+            animations: Vec::new(),
+        };
+        // The mesh in the rest pose: linear blend skinning with the rest
+        // joint matrices (world × inverse bind), as a glTF viewer shows it.
+        let world = model.world_transforms(&model.rest_locals());
+        let joint_mats: Vec<Mat4> = model
+            .joints
+            .iter()
+            .zip(&model.inverse_bind)
+            .map(|(&j, ib)| Mat4::from(world[j]) * *ib)
+            .collect();
+        for prim in skinned.mesh().unwrap().primitives() {
+            if prim.mode() != gltf::mesh::Mode::Triangles {
+                continue;
+            }
+            let reader = prim.reader(get);
+            let Some(pos) = reader.read_positions() else {
+                continue;
+            };
+            let pos: Vec<Vec3> = pos.map(Vec3::from).collect();
+            let js: Vec<[u16; 4]> = match reader.read_joints(0) {
+                Some(j) => j.into_u16().collect(),
+                None => {
+                    return Err(GltfError::Invalid(
+                        "a skinned primitive has no JOINTS_0".into(),
+                    ));
+                }
+            };
+            let ws: Vec<[f32; 4]> = match reader.read_weights(0) {
+                Some(w) => w.into_f32().collect(),
+                None => {
+                    return Err(GltfError::Invalid(
+                        "a skinned primitive has no WEIGHTS_0".into(),
+                    ));
+                }
+            };
+            if js.len() != pos.len() || ws.len() != pos.len() {
+                return Err(GltfError::Invalid(
+                    "JOINTS_0/WEIGHTS_0 and POSITION differ in length".into(),
+                ));
+            }
+            let color = prim.material().pbr_metallic_roughness().base_color_factor();
+            let base = model.positions.len() as u32;
+            for ((p, j), w) in pos.iter().zip(&js).zip(&ws) {
+                let mut m = Mat4::ZERO;
+                let mut entry = [(0u16, 0.0f32); 4];
+                let mut total = 0.0;
+                for k in 0..4 {
+                    let ji = j[k] as usize;
+                    if ji >= joint_mats.len() || !w[k].is_finite() || w[k] <= 0.0 {
+                        continue;
+                    }
+                    m += joint_mats[ji] * w[k];
+                    total += w[k];
+                    entry[k] = (j[k], w[k]);
+                }
+                let q = if total > 0.0 {
+                    (m * (1.0 / total)).transform_point3(*p)
+                } else {
+                    *p
+                };
+                if !q.is_finite() {
+                    return Err(GltfError::Invalid(
+                        "a vertex skins to a non-finite position".into(),
+                    ));
+                }
+                model.positions.push(q);
+                model.weights.push(entry);
+                model.colors.push(Vec3::new(color[0], color[1], color[2]));
+            }
+            let n = pos.len() as u32;
+            let idx: Vec<u32> = match reader.read_indices() {
+                Some(i) => i.into_u32().collect(),
+                None => (0..n).collect(),
+            };
+            for t in idx.chunks_exact(3) {
+                if t.iter().all(|&i| i < n) {
+                    model
+                        .triangles
+                        .push([base + t[0], base + t[1], base + t[2]]);
+                }
+            }
+        }
+        if model.positions.is_empty() {
+            return Err(GltfError::Invalid(
+                "the skinned mesh has no triangles".into(),
+            ));
+        }
+
+        for (ai, anim) in doc.animations().enumerate() {
+            let mut channels = Vec::new();
+            let mut duration = 0.0f32;
+            for ch in anim.channels() {
+                let path = match ch.target().property() {
+                    gltf::animation::Property::Translation => Path3::Translation,
+                    gltf::animation::Property::Rotation => Path3::Rotation,
+                    gltf::animation::Property::Scale => Path3::Scale,
+                    gltf::animation::Property::MorphTargetWeights => continue,
+                };
+                let interpolation = match ch.sampler().interpolation() {
+                    gltf::animation::Interpolation::Step => Interpolation::Step,
+                    gltf::animation::Interpolation::Linear => Interpolation::Linear,
+                    gltf::animation::Interpolation::CubicSpline => Interpolation::CubicSpline,
+                };
+                let reader = ch.reader(get);
+                let Some(times) = reader.read_inputs() else {
+                    continue;
+                };
+                let times: Vec<f32> = times.collect();
+                let values: Vec<Vec4> = match reader.read_outputs() {
+                    Some(gltf::animation::util::ReadOutputs::Translations(t)) => {
+                        t.map(|v| Vec3::from(v).extend(0.0)).collect()
+                    }
+                    Some(gltf::animation::util::ReadOutputs::Scales(t)) => {
+                        t.map(|v| Vec3::from(v).extend(0.0)).collect()
+                    }
+                    Some(gltf::animation::util::ReadOutputs::Rotations(r)) => {
+                        r.into_f32().map(Vec4::from).collect()
+                    }
+                    _ => continue,
+                };
+                let per_key = if interpolation == Interpolation::CubicSpline {
+                    3
+                } else {
+                    1
+                };
+                if times.is_empty()
+                    || values.len() != times.len() * per_key
+                    || times.windows(2).any(|w| !(w[1] >= w[0]))
+                    || times.iter().any(|t| !t.is_finite())
+                {
+                    return Err(GltfError::Invalid(format!(
+                        "animation {}: a channel's keys are malformed",
+                        anim.name().unwrap_or("?")
+                    )));
+                }
+                duration = duration.max(*times.last().unwrap());
+                channels.push(Channel {
+                    node: ch.target().node().index(),
+                    path,
+                    interpolation,
+                    times,
+                    values,
+                });
+            }
+            model.animations.push(Animation {
+                name: anim
+                    .name()
+                    .map_or_else(|| format!("clip{ai}"), str::to_string),
+                channels,
+                duration,
+            });
+        }
+        Ok(model)
+    }
+
+    /// The rest local transforms of every node.
+    pub fn rest_locals(&self) -> Vec<(Vec3, Quat, Vec3)> {
+        self.nodes.iter().map(|n| n.trs).collect()
+    }
+
+    /// World transforms of every node from local ones.
+    pub fn world_transforms(&self, locals: &[(Vec3, Quat, Vec3)]) -> Vec<Affine3A> {
+        let mut out: Vec<Option<Affine3A>> = vec![None; self.nodes.len()];
+        fn world(
+            i: usize,
+            nodes: &[Node],
+            locals: &[(Vec3, Quat, Vec3)],
+            out: &mut Vec<Option<Affine3A>>,
+        ) -> Affine3A {
+            if let Some(w) = out[i] {
+                return w;
+            }
+            let (t, r, s) = locals[i];
+            let local = Affine3A::from_scale_rotation_translation(s, r, t);
+            let w = match nodes[i].parent {
+                Some(p) => world(p, nodes, locals, out) * local,
+                None => local,
+            };
+            out[i] = Some(w);
+            w
+        }
+        (0..self.nodes.len())
+            .map(|i| world(i, &self.nodes, locals, &mut out))
+            .collect()
+    }
+
+    /// Local transforms of every node at `time` of `animation`.
+    pub fn locals_at(&self, animation: &Animation, time: f32) -> Vec<(Vec3, Quat, Vec3)> {
+        let mut locals = self.rest_locals();
+        for ch in &animation.channels {
+            let Some(local) = locals.get_mut(ch.node) else {
+                continue;
+            };
+            let v = ch.sample(time);
+            match ch.path {
+                Path3::Translation => local.0 = v.truncate(),
+                Path3::Scale => local.2 = v.truncate(),
+                Path3::Rotation => {
+                    let q = Quat::from_vec4(v);
+                    if q.length_squared() > 1e-12 {
+                        local.1 = q.normalize();
+                    }
+                }
+            }
+        }
+        locals
+    }
+}
+
+impl Channel {
+    /// The channel's value at `time` (clamped to its keys).
+    pub fn sample(&self, time: f32) -> Vec4 {
+        let n = self.times.len();
+        let value = |k: usize| match self.interpolation {
+            Interpolation::CubicSpline => self.values[3 * k + 1],
+            _ => self.values[k],
+        };
+        if n == 1 || time <= self.times[0] {
+            return value(0);
+        }
+        if time >= self.times[n - 1] {
+            return value(n - 1);
+        }
+        let k = self.times.partition_point(|&t| t <= time) - 1;
+        let (t0, t1) = (self.times[k], self.times[k + 1]);
+        let dt = t1 - t0;
+        let u = if dt > 0.0 { (time - t0) / dt } else { 0.0 };
+        match self.interpolation {
+            Interpolation::Step => value(k),
+            Interpolation::Linear => {
+                let (a, b) = (value(k), value(k + 1));
+                if self.path == Path3::Rotation {
+                    let (qa, qb) = (
+                        Quat::from_vec4(a).normalize(),
+                        Quat::from_vec4(b).normalize(),
+                    );
+                    Vec4::from(qa.slerp(qb, u))
+                } else {
+                    a.lerp(b, u)
+                }
+            }
+            Interpolation::CubicSpline => {
+                // glTF's cubic Hermite spline (glTF 2.0, appendix C).
+                let p0 = self.values[3 * k + 1];
+                let m0 = self.values[3 * k + 2] * dt;
+                let p1 = self.values[3 * (k + 1) + 1];
+                let m1 = self.values[3 * (k + 1)] * dt;
+                let (u2, u3) = (u * u, u * u * u);
+                let v = p0 * (2.0 * u3 - 3.0 * u2 + 1.0)
+                    + m0 * (u3 - 2.0 * u2 + u)
+                    + p1 * (-2.0 * u3 + 3.0 * u2)
+                    + m1 * (u3 - u2);
+                if self.path == Path3::Rotation {
+                    Vec4::from(Quat::from_vec4(v).normalize())
+                } else {
+                    v
+                }
+            }
+        }
+    }
+}
