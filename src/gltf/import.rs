@@ -114,15 +114,15 @@ pub fn symmetric_eigen(m: Mat3) -> (Vec3, Mat3) {
             let t = if theta == 0.0 { 1.0 } else { t };
             let c = 1.0 / (t * t + 1.0).sqrt();
             let s = t * c;
-            for k in 0..3 {
-                let (akp, akq) = (a[k][p], a[k][q]);
-                a[k][p] = c * akp - s * akq;
-                a[k][q] = s * akp + c * akq;
+            for row in &mut a {
+                let (akp, akq) = (row[p], row[q]);
+                row[p] = c * akp - s * akq;
+                row[q] = s * akp + c * akq;
             }
+            let (rp, rq) = (a[p], a[q]);
             for k in 0..3 {
-                let (apk, aqk) = (a[p][k], a[q][k]);
-                a[p][k] = c * apk - s * aqk;
-                a[q][k] = s * apk + c * aqk;
+                a[p][k] = c * rp[k] - s * rq[k];
+                a[q][k] = s * rp[k] + c * rq[k];
             }
             for row in &mut v {
                 let (vp, vq) = (row[p], row[q]);
@@ -602,7 +602,7 @@ pub fn import(
             None => colors.push((*c, 1)),
         }
     }
-    colors.sort_by(|a, b| b.1.cmp(&a.1));
+    colors.sort_by_key(|c| std::cmp::Reverse(c.1));
     let srgb = |c: Vec3| {
         let f = |x: f32| {
             let x = x.clamp(0.0, 1.0);

@@ -341,7 +341,7 @@ impl Model {
                 };
                 if times.is_empty()
                     || values.len() != times.len() * per_key
-                    || times.windows(2).any(|w| !(w[1] >= w[0]))
+                    || times.windows(2).any(|w| w[1] < w[0])
                     || times.iter().any(|t| !t.is_finite())
                 {
                     return Err(GltfError::Invalid(format!(
