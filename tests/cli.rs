@@ -365,3 +365,19 @@ fn export_writes_a_glb_and_obj_frames() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("no clip \"nope\""));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_closed_stdout_is_not_a_panic() {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_fauna"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args(["inspect", TWO_ARMED])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Close the read end before it writes.
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+}

@@ -40,6 +40,19 @@ commands:
       explicit entry (into DIR, default: over the files the spec names)
 ";
 
+/// `println!` that ends the program quietly when stdout is closed (`fauna
+/// inspect x | head`) instead of panicking.
+macro_rules! out {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        if let Err(e) = writeln!(std::io::stdout(), $($t)*)
+            && e.kind() == std::io::ErrorKind::BrokenPipe
+        {
+            std::process::exit(0);
+        }
+    }};
+}
+
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
     match run(&args) {
@@ -131,7 +144,7 @@ fn run(args: &[String]) -> Result<(), String> {
             &["collide", "json"],
         )?),
         "help" | "--help" | "-h" => {
-            print!("{USAGE}");
+            out!("{}", USAGE.trim_end());
             Ok(())
         }
         other => Err(format!("unknown command {other:?}\n\n{USAGE}")),
@@ -191,30 +204,31 @@ fn inspect(args: &Args) -> Result<(), String> {
                 "max_closest_point_error": st.max_closest_point_error,
                 "pushed_points": st.pushed_points,
                 "inside_points": st.inside_points,
+                "dropped_specks": st.dropped_specks,
             })),
         });
-        println!("{out}");
+        out!("{out}");
     } else {
-        println!("{} ({spec})", a.name);
-        println!(
+        out!("{} ({spec})", a.name);
+        out!(
             "  segments    {:>5}  ({} joints)",
             a.tree.len(),
             a.tree.joints().count()
         );
-        println!(
+        out!(
             "  bones       {:>5}  ({default_bones} default)",
             a.bones.len()
         );
-        println!(
+        out!(
             "  muscles     {:>5}  ({default_muscles} default)",
             a.muscles.len()
         );
-        println!("  stuffings   {:>5}", a.stuffings.len());
-        println!("  ellipsoids  {:>5}", a.ellipsoid_count());
+        out!("  stuffings   {:>5}", a.stuffings.len());
+        out!("  ellipsoids  {:>5}", a.ellipsoid_count());
         let ok = |x: f32| if x < 1e-5 { "ok" } else { "TOO LARGE" };
-        println!("  muscle sweep, every joint through ±90° about each axis:");
-        println!("    volume drift {drift:.2e} ({})", ok(drift));
-        println!("    span error   {span:.2e} ({})", ok(span));
+        out!("  muscle sweep, every joint through ±90° about each axis:");
+        out!("    volume drift {drift:.2e} ({})", ok(drift));
+        out!("    span error   {span:.2e} ({})", ok(span));
         if let Some((skin, st)) = &skin {
             let t = &st.topology;
             let closed = if t.is_closed_manifold() {
@@ -222,7 +236,7 @@ fn inspect(args: &Args) -> Result<(), String> {
             } else {
                 "NOT CLOSED"
             };
-            println!(
+            out!(
                 "  skin        {:>5} vertices, {} triangles, {} edges, euler {} ({closed})",
                 skin.len(),
                 skin.triangles.len(),
@@ -230,7 +244,7 @@ fn inspect(args: &Args) -> Result<(), String> {
                 t.euler(skin.len(), skin.triangles.len())
             );
             let r = st.resolution;
-            println!(
+            out!(
                 "    volume {}×{}×{}; built in {:.1} ms (voxelize {:.1}, filter {:.1}, extract {:.1}, anchor {:.1})",
                 r.x,
                 r.y,
@@ -241,9 +255,11 @@ fn inspect(args: &Args) -> Result<(), String> {
                 st.extract_ms,
                 st.anchor_ms
             );
-            println!(
+            out!(
                 "    anchors: closest-point error {:.1e}, {} pushed out, {} left inside",
-                st.max_closest_point_error, st.pushed_points, st.inside_points
+                st.max_closest_point_error,
+                st.pushed_points,
+                st.inside_points
             );
         }
     }
@@ -274,7 +290,7 @@ fn explicit(args: &Args) -> Result<(), String> {
     ];
     for (path, text) in files {
         write_atomic(&path, text.as_bytes()).map_err(|e| format!("{}: {e}", path.display()))?;
-        println!("wrote {}", path.display());
+        out!("wrote {}", path.display());
     }
     Ok(())
 }
@@ -297,7 +313,7 @@ fn bake(args: &Args) -> Result<(), String> {
     let bin = bevy_fauna::parts::load::resolve(&file.path, &rel);
     let bytes = encode(&skin, file.value.input_hash(&a));
     write_atomic(Path::new(&bin), &bytes).map_err(|e| format!("{bin}: {e}"))?;
-    println!(
+    out!(
         "wrote {bin}: {} vertices, {} triangles in {:.1} ms",
         skin.len(),
         skin.triangles.len(),
@@ -328,7 +344,7 @@ fn bake(args: &Args) -> Result<(), String> {
         }
         write_atomic(Path::new(&file.path), text.as_bytes())
             .map_err(|e| format!("{}: {e}", file.path))?;
-        println!("named it in {}", file.path);
+        out!("named it in {}", file.path);
     }
     Ok(())
 }
@@ -420,7 +436,7 @@ fn animate(args: &Args) -> Result<(), String> {
     times.sort_by(f64::total_cmp);
     let median = times.get(times.len() / 2).copied().unwrap_or(0.0);
     if args.has("json") {
-        println!(
+        out!(
             "{}",
             json!({
                 "clip": clip.name,
@@ -437,7 +453,7 @@ fn animate(args: &Args) -> Result<(), String> {
             })
         );
     } else {
-        println!(
+        out!(
             "{}: clip {:?}, {frames} frames, {} vertices, {} iterations{}",
             a.name,
             clip.name,
@@ -445,11 +461,11 @@ fn animate(args: &Args) -> Result<(), String> {
             settings.iterations,
             if settings.collide { ", collision" } else { "" }
         );
-        println!("  frame time (median)           {median:.3} ms");
-        println!("  max distance to virtual anchor {max_dist:.4} of the diagonal");
-        println!("  enclosed volume / rest         {vmin:.3} .. {vmax:.3}");
-        println!("  last relaxation residual       {residual:.2e}");
-        println!("  NaN                            {nan}");
+        out!("  frame time (median)           {median:.3} ms");
+        out!("  max distance to virtual anchor {max_dist:.4} of the diagonal");
+        out!("  enclosed volume / rest         {vmin:.3} .. {vmax:.3}");
+        out!("  last relaxation residual       {residual:.2e}");
+        out!("  NaN                            {nan}");
     }
     if nan > 0 {
         return Err(format!("{nan} non-finite coordinates"));
@@ -485,7 +501,7 @@ fn import(args: &Args) -> Result<(), String> {
         bevy_fauna::gltf::Model::read(Path::new(model)).map_err(|e| format!("{model}: {e}"))?;
     let silhouette = bevy_fauna::gltf::import::silhouette_error(&source, &skin.rest_positions);
     if args.has("json") {
-        println!(
+        out!(
             "{}",
             json!({
                 "name": report.name,
@@ -502,25 +518,25 @@ fn import(args: &Args) -> Result<(), String> {
             })
         );
     } else {
-        println!(
+        out!(
             "{}: {} segments, {} stuffings, {} clips",
             report.name,
             report.segments.len(),
             report.stuffings,
             report.clips.len()
         );
-        println!("  dropped (no skin weight): {}", report.dropped.join(", "));
+        out!("  dropped (no skin weight): {}", report.dropped.join(", "));
         for (j, p) in &report.reparented {
-            println!("  re-parented {j} to {p}");
+            out!("  re-parented {j} to {p}");
         }
-        println!("  clips: {}", report.clips.join(", "));
-        println!(
+        out!("  clips: {}", report.clips.join(", "));
+        out!(
             "  skin: {} vertices, euler {}, mean distance from the model's vertices {:.4} of the diagonal",
             skin.len(),
             topology.euler(skin.len(), skin.triangles.len()),
             silhouette
         );
-        println!("  wrote {spec} and its part files");
+        out!("  wrote {spec} and its part files");
     }
     Ok(())
 }
@@ -559,7 +575,7 @@ fn export(args: &Args) -> Result<(), String> {
         export_glb(&a, &skin, coat.as_ref(), clip, &options).map_err(|e| format!("{spec}: {e}"))?;
     if let Some(out) = glb {
         write_atomic(Path::new(out), &bytes).map_err(|e| format!("{out}: {e}"))?;
-        println!(
+        out!(
             "{out}: {} frames at {:.2} fps, {} vertices",
             baked.frames(),
             baked.fps,
@@ -574,7 +590,7 @@ fn export(args: &Args) -> Result<(), String> {
             write_obj(&path, p, n, &skin.triangles)
                 .map_err(|e| format!("{}: {e}", path.display()))?;
         }
-        println!("{dir}: {} OBJ files", baked.frames());
+        out!("{dir}: {} OBJ files", baked.frames());
     }
     Ok(())
 }
@@ -713,7 +729,7 @@ fn soak(args: &Args) -> Result<(), String> {
     let seconds = start.elapsed().as_secs_f64();
     let (rss_end, rss_peak) = memory_kib();
     if args.has("json") {
-        println!(
+        out!(
             "{}",
             json!({
                 "frames": frames,
@@ -726,19 +742,19 @@ fn soak(args: &Args) -> Result<(), String> {
             })
         );
     } else {
-        println!(
+        out!(
             "soak: {frames} frames over {} animals in {seconds:.1} s, no NaN",
             runs.len()
         );
         for r in &report {
-            println!(
+            out!(
                 "  {:<10} {:>6} vertices, max distance to virtual anchor {:.4} of the diagonal",
                 r["animal"].as_str().unwrap_or(""),
                 r["vertices"],
                 r["max_dist_to_virtual_anchor"].as_f64().unwrap_or(0.0)
             );
         }
-        println!(
+        out!(
             "  resident memory: {rss_start} KiB at the start, {rss_end} KiB at the end, {rss_peak} KiB peak"
         );
     }

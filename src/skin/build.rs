@@ -172,6 +172,10 @@ impl Skin {
     }
 }
 
+/// Isosurface pieces with fewer vertices than this fraction of the
+/// largest piece are dropped (see [`super::isosurface::TriMesh::drop_specks`]).
+pub const SPECK_FRACTION: f32 = 0.02;
+
 /// Figures of one skin build.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct SkinStats {
@@ -198,6 +202,8 @@ pub struct SkinStats {
     pub inside_points: usize,
     /// The mesh's topology.
     pub topology: Topology,
+    /// Vertices of isosurface specks dropped ([`SPECK_FRACTION`]).
+    pub dropped_specks: usize,
 }
 
 fn ms(t: Instant) -> f64 {
@@ -228,10 +234,11 @@ pub fn grow(anatomy: &Anatomy, params: &SkinParams) -> Result<(Skin, SkinStats),
     stats.filter_ms = ms(t);
 
     let t = Instant::now();
-    let mesh = extract(&volume.grid, params.threshold);
+    let mut mesh = extract(&volume.grid, params.threshold);
     if mesh.triangles.is_empty() {
         return Err(SkinError::NoSurface(params.threshold));
     }
+    stats.dropped_specks = mesh.drop_specks(SPECK_FRACTION);
     stats.extract_ms = ms(t);
 
     let t = Instant::now();

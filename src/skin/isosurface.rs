@@ -260,3 +260,56 @@ fn fan(mesh: &mut TriMesh, edges: &[u8], ids: &[u32; 12]) {
 
 #[cfg(test)]
 mod tests;
+
+impl TriMesh {
+    /// Drops connected pieces with fewer than `fraction` of the largest
+    /// piece's vertices, renumbering what is left; returns how many
+    /// vertices went.
+    ///
+    /// A deviation from the paper's plain isosurface: where thin tissue
+    /// (an ear tip) barely crosses the threshold, the isosurface leaves
+    /// specks floating beside the body, which no skin should have.
+    pub fn drop_specks(&mut self, fraction: f32) -> usize {
+        let n = self.positions.len();
+        let mut parent: Vec<u32> = (0..n as u32).collect();
+        fn find(parent: &mut [u32], mut i: u32) -> u32 {
+            while parent[i as usize] != i {
+                parent[i as usize] = parent[parent[i as usize] as usize];
+                i = parent[i as usize];
+            }
+            i
+        }
+        for t in &self.triangles {
+            for e in 0..2 {
+                let (a, b) = (find(&mut parent, t[e]), find(&mut parent, t[e + 1]));
+                if a != b {
+                    parent[a.max(b) as usize] = a.min(b);
+                }
+            }
+        }
+        let mut size = vec![0u32; n];
+        let roots: Vec<u32> = (0..n as u32).map(|i| find(&mut parent, i)).collect();
+        for &r in &roots {
+            size[r as usize] += 1;
+        }
+        let largest = size.iter().copied().max().unwrap_or(0);
+        let keep = |r: u32| size[r as usize] as f32 >= fraction * largest as f32;
+        let mut map = vec![u32::MAX; n];
+        let mut positions = Vec::with_capacity(n);
+        for i in 0..n {
+            if keep(roots[i]) {
+                map[i] = positions.len() as u32;
+                positions.push(self.positions[i]);
+            }
+        }
+        let dropped = n - positions.len();
+        if dropped > 0 {
+            self.triangles.retain(|t| keep(roots[t[0] as usize]));
+            for t in &mut self.triangles {
+                *t = t.map(|i| map[i as usize]);
+            }
+            self.positions = positions;
+        }
+        dropped
+    }
+}

@@ -266,3 +266,41 @@ fn the_pruning_bound_never_exceeds_the_signed_distance() {
         assert!(b <= d + 1e-5, "bound {b} above distance {d}");
     }
 }
+
+#[test]
+fn specks_beside_the_body_are_dropped_and_the_rest_renumbered() {
+    use super::isosurface::TriMesh;
+    use bevy::math::Vec3;
+    // A big piece (a fan of 200 triangles) and a speck of one triangle.
+    let mut mesh = TriMesh::default();
+    mesh.positions.push(Vec3::ZERO);
+    for i in 0..=200 {
+        let a = i as f32 * 0.03;
+        mesh.positions.push(Vec3::new(a.cos(), a.sin(), 0.0));
+    }
+    for i in 1..=200u32 {
+        mesh.triangles.push([0, i, i + 1]);
+    }
+    let base = mesh.positions.len() as u32;
+    mesh.positions.extend([
+        Vec3::splat(5.0),
+        Vec3::new(5.1, 5.0, 5.0),
+        Vec3::new(5.0, 5.1, 5.0),
+    ]);
+    mesh.triangles.push([base, base + 1, base + 2]);
+    let before = mesh.clone();
+    assert_eq!(mesh.drop_specks(0.02), 3);
+    assert_eq!(mesh.positions.len(), before.positions.len() - 3);
+    assert_eq!(mesh.triangles.len(), 200);
+    assert!(
+        mesh.triangles
+            .iter()
+            .flatten()
+            .all(|&i| (i as usize) < mesh.positions.len())
+    );
+    assert_eq!(mesh.positions[..202], before.positions[..202]);
+    // Nothing small enough: nothing changes.
+    let mut whole = before.clone();
+    assert_eq!(whole.drop_specks(0.001), 0);
+    assert_eq!(whole, before);
+}
