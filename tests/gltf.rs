@@ -259,3 +259,249 @@ fn an_exported_clip_loads_in_bevy_and_matches_the_live_skin() {
     assert!(worst < 1e-5, "frame {frame}: {worst} from the live skin");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A rig from another source, with other conventions: the cat's skeleton
+/// and skin written as a glTF binary, bones along their local Z (not +Y),
+/// an armature node that turns and scales everything, other joint names,
+/// and the left hind paw hanging off an unweighted controller under the
+/// armature (as IK rigs do). Its skin weights are rigid (one joint per
+/// vertex), so the paw can only be re-parented by mesh edges.
+#[test]
+fn a_rig_from_another_source_imports_too() {
+    use bevy::math::{Affine3A, Mat4, Quat};
+    use serde_json::json;
+
+    let spec = Path::new(ROOT).join("assets/animals/cat/cat.animal.ron");
+    let parts = AnimalParts::load(&spec).unwrap();
+    let cat = Anatomy::build(&parts).unwrap();
+    let (cat_skin, _) = load_or_grow(&cat, &parts).unwrap().unwrap();
+    let tags = cat.ellipsoid_tags();
+    let tree = &cat.tree;
+    let n = tree.len();
+    let armature = Affine3A::from_scale_rotation_translation(
+        Vec3::splat(2.0),
+        Quat::from_rotation_y(std::f32::consts::FRAC_PI_2),
+        Vec3::new(0.0, 0.5, 0.0),
+    );
+    let paw = tree.find("l_hind_foot").unwrap().index();
+    // Nodes: 0 armature, 1..=n segments, n+1 the controller, n+2 the mesh.
+    let ik = n + 1;
+    let mut nodes = vec![json!({"name": "Armature", "children": [1, ik],
+        "scale": [2.0, 2.0, 2.0], "rotation": Quat::from_rotation_y(std::f32::consts::FRAC_PI_2).to_array(),
+        "translation": [0.0, 0.5, 0.0]})];
+    for (i, s) in tree.segments().iter().enumerate() {
+        let (t, r) = if i == paw {
+            (Vec3::ZERO, Quat::IDENTITY)
+        } else {
+            (Vec3::from(s.rest.translation), s.rest.rotation)
+        };
+        let children: Vec<usize> = s
+            .children
+            .iter()
+            .map(|c| c.index() + 1)
+            .filter(|&c| c != paw + 1)
+            .collect();
+        let mut node = json!({"name": format!("bone_{}", s.name), "translation": t.to_array(), "rotation": r.to_array()});
+        if !children.is_empty() {
+            node["children"] = json!(children);
+        }
+        nodes.push(node);
+    }
+    let paw_rest = tree
+        .get(bevy_fauna::anatomy::SegmentId(paw as u32))
+        .rest_world;
+    nodes.push(json!({"name": "ik_paw", "children": [paw + 1],
+        "translation": Vec3::from(paw_rest.translation).to_array(), "rotation": paw_rest.rotation.to_array()}));
+    nodes.push(json!({"name": "Cat", "mesh": 0, "skin": 0}));
+    // World rest transforms, for the inverse bind matrices.
+    let world = |i: usize| -> Mat4 {
+        let f = if i == ik {
+            paw_rest
+        } else {
+            tree.get(bevy_fauna::anatomy::SegmentId((i - 1) as u32))
+                .rest_world
+        };
+        Mat4::from(armature)
+            * Mat4::from_rotation_translation(f.rotation, Vec3::from(f.translation))
+    };
+    let joints: Vec<usize> = (1..=n + 1).collect();
+    let mut bin: Vec<u8> = Vec::new();
+    let mut views = Vec::new();
+    let mut accessors = Vec::new();
+    let mut push = |bytes: Vec<u8>,
+                    component: u32,
+                    count: usize,
+                    kind: &str,
+                    extra: serde_json::Value| {
+        while bin.len() % 4 != 0 {
+            bin.push(0);
+        }
+        views.push(json!({"buffer": 0, "byteOffset": bin.len(), "byteLength": bytes.len()}));
+        bin.extend(bytes);
+        let mut a = json!({"bufferView": views.len() - 1, "componentType": component, "count": count, "type": kind});
+        if let serde_json::Value::Object(m) = extra {
+            for (k, v) in m {
+                a[k] = v;
+            }
+        }
+        accessors.push(a);
+        accessors.len() - 1
+    };
+    let f32s = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
+    let ibm: Vec<f32> = joints
+        .iter()
+        .flat_map(|&j| world(j).inverse().to_cols_array())
+        .collect();
+    let ibm = push(f32s(&ibm), 5126, joints.len(), "MAT4", json!({}));
+    let positions: Vec<Vec3> = cat_skin
+        .rest_positions
+        .iter()
+        .map(|p| armature.transform_point3(*p))
+        .collect();
+    let (lo, hi) = positions
+        .iter()
+        .fold((Vec3::MAX, Vec3::MIN), |(lo, hi), p| {
+            (lo.min(*p), hi.max(*p))
+        });
+    let pos = push(
+        f32s(
+            &positions
+                .iter()
+                .flat_map(|p| p.to_array())
+                .collect::<Vec<_>>(),
+        ),
+        5126,
+        positions.len(),
+        "VEC3",
+        json!({"min": lo.to_array(), "max": hi.to_array()}),
+    );
+    let joint_of: Vec<u16> = cat_skin
+        .ellipsoid
+        .iter()
+        .map(|&e| tags[e as usize].segment.index() as u16)
+        .collect();
+    let j0 = push(
+        joint_of
+            .iter()
+            .flat_map(|&j| [j, 0, 0, 0])
+            .flat_map(u16::to_le_bytes)
+            .collect(),
+        5123,
+        positions.len(),
+        "VEC4",
+        json!({}),
+    );
+    let w0 = push(
+        f32s(&[1.0, 0.0, 0.0, 0.0].repeat(positions.len())),
+        5126,
+        positions.len(),
+        "VEC4",
+        json!({}),
+    );
+    let idx = push(
+        cat_skin
+            .triangles
+            .iter()
+            .flatten()
+            .flat_map(|i| i.to_le_bytes())
+            .collect(),
+        5125,
+        cat_skin.triangles.len() * 3,
+        "SCALAR",
+        json!({}),
+    );
+    // A clip swinging a front leg and the neck.
+    let arm = tree.find("l_upper_arm").unwrap();
+    let neck = tree.find("neck").unwrap();
+    let times = push(
+        f32s(&[0.0, 0.5, 1.0]),
+        5126,
+        3,
+        "SCALAR",
+        json!({"min": [0.0], "max": [1.0]}),
+    );
+    let swing = |id: bevy_fauna::anatomy::SegmentId, angle: f32| {
+        let r = tree.get(id).rest.rotation;
+        [r, r * Quat::from_rotation_x(angle), r]
+            .iter()
+            .flat_map(|q| q.to_array())
+            .collect::<Vec<f32>>()
+    };
+    let arm_keys = push(f32s(&swing(arm, 0.8)), 5126, 3, "VEC4", json!({}));
+    let neck_keys = push(f32s(&swing(neck, -0.5)), 5126, 3, "VEC4", json!({}));
+    let doc = json!({
+        "asset": {"version": "2.0"},
+        "scene": 0,
+        "scenes": [{"nodes": [0, n + 2]}],
+        "nodes": nodes,
+        "skins": [{"joints": joints, "inverseBindMatrices": ibm}],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": pos, "JOINTS_0": j0, "WEIGHTS_0": w0}, "indices": idx}]}],
+        "animations": [{"name": "Swing",
+            "channels": [
+                {"sampler": 0, "target": {"node": arm.index() + 1, "path": "rotation"}},
+                {"sampler": 1, "target": {"node": neck.index() + 1, "path": "rotation"}}],
+            "samplers": [
+                {"input": times, "output": arm_keys, "interpolation": "LINEAR"},
+                {"input": times, "output": neck_keys, "interpolation": "LINEAR"}]}],
+        "buffers": [{"byteLength": bin.len()}],
+        "bufferViews": views,
+        "accessors": accessors,
+    });
+    let mut json_bytes = serde_json::to_vec(&doc).unwrap();
+    while json_bytes.len() % 4 != 0 {
+        json_bytes.push(b' ');
+    }
+    while bin.len() % 4 != 0 {
+        bin.push(0);
+    }
+    let mut glb = b"glTF".to_vec();
+    glb.extend(2u32.to_le_bytes());
+    glb.extend(((28 + json_bytes.len() + bin.len()) as u32).to_le_bytes());
+    glb.extend((json_bytes.len() as u32).to_le_bytes());
+    glb.extend(b"JSON");
+    glb.extend(&json_bytes);
+    glb.extend((bin.len() as u32).to_le_bytes());
+    glb.extend(b"BIN\0");
+    glb.extend(&bin);
+
+    let model = Model::from_slice(&glb, Path::new(".")).unwrap_or_else(|e| panic!("{e}"));
+    let (report, parts) = imported(&model, "rigid_cat");
+    // Segments with skin anchored to them (the cat's front paws have none).
+    let weighted: std::collections::BTreeSet<u16> = joint_of.iter().copied().collect();
+    assert_eq!(report.segments.len(), weighted.len(), "{:?}", report.segments);
+    assert!(report.dropped.contains(&"ik_paw".to_string()), "{:?}", report.dropped);
+    assert_eq!(report.dropped.len(), n + 1 - weighted.len());
+    assert_eq!(
+        report.reparented,
+        vec![("bone_l_hind_foot".to_string(), "bone_l_shin".to_string())]
+    );
+    let anatomy = Anatomy::build(&parts).unwrap_or_else(|e| panic!("{e}"));
+    let (skin, _) = load_or_grow(&anatomy, &parts).unwrap().unwrap();
+    assert!(Topology::of(&skin.triangles).is_closed_manifold());
+    let silhouette = silhouette_error(&model, &skin.rest_positions);
+    println!("rigid cat: silhouette error {silhouette:.4}");
+    assert!(silhouette < 0.03, "silhouette error {silhouette}");
+    // Pure rotations: the converted clip puts every joint where glTF does.
+    let clips = parts.joint_clips(&anatomy).unwrap();
+    let clip = &clips[0];
+    let anim = &model.animations[0];
+    let size = diagonal(&model.positions);
+    let mut pose = anatomy.rest_pose();
+    let mut frames = Vec::new();
+    for k in 0..=6 {
+        let t = k as f32 / 6.0;
+        clip.sample(t, &mut pose);
+        anatomy.tree.frames(&pose, &mut frames);
+        let world = model.world_transforms(&model.locals_at(anim, t));
+        for (i, s) in anatomy.tree.segments().iter().enumerate() {
+            let node = model.nodes.iter().position(|nd| nd.name == s.name).unwrap();
+            let theirs = Vec3::from(world[node].translation);
+            let ours = Vec3::from(frames[i].translation);
+            assert!(
+                theirs.distance(ours) / size < 0.005,
+                "{} at {t}: {theirs} vs {ours}",
+                s.name
+            );
+        }
+    }
+}
