@@ -7,6 +7,7 @@ pub mod asset;
 pub mod components;
 #[cfg(feature = "render")]
 pub mod debug;
+pub mod edit;
 pub mod ellipsoid;
 #[cfg(feature = "gltf")]
 pub mod gltf;

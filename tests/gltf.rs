@@ -468,8 +468,17 @@ fn a_rig_from_another_source_imports_too() {
     let (report, parts) = imported(&model, "rigid_cat");
     // Segments with skin anchored to them (the cat's front paws have none).
     let weighted: std::collections::BTreeSet<u16> = joint_of.iter().copied().collect();
-    assert_eq!(report.segments.len(), weighted.len(), "{:?}", report.segments);
-    assert!(report.dropped.contains(&"ik_paw".to_string()), "{:?}", report.dropped);
+    assert_eq!(
+        report.segments.len(),
+        weighted.len(),
+        "{:?}",
+        report.segments
+    );
+    assert!(
+        report.dropped.contains(&"ik_paw".to_string()),
+        "{:?}",
+        report.dropped
+    );
     assert_eq!(report.dropped.len(), n + 1 - weighted.len());
     assert_eq!(
         report.reparented,
