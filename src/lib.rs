@@ -8,6 +8,8 @@ pub mod components;
 #[cfg(feature = "render")]
 pub mod debug;
 pub mod edit;
+#[cfg(feature = "editor")]
+pub mod editor;
 pub mod ellipsoid;
 #[cfg(feature = "gltf")]
 pub mod gltf;

@@ -333,7 +333,7 @@ fn a_rig_from_another_source_imports_too() {
                     count: usize,
                     kind: &str,
                     extra: serde_json::Value| {
-        while bin.len() % 4 != 0 {
+        while !bin.len().is_multiple_of(4) {
             bin.push(0);
         }
         views.push(json!({"buffer": 0, "byteOffset": bin.len(), "byteLength": bytes.len()}));
@@ -448,10 +448,10 @@ fn a_rig_from_another_source_imports_too() {
         "accessors": accessors,
     });
     let mut json_bytes = serde_json::to_vec(&doc).unwrap();
-    while json_bytes.len() % 4 != 0 {
+    while !json_bytes.len().is_multiple_of(4) {
         json_bytes.push(b' ');
     }
-    while bin.len() % 4 != 0 {
+    while !bin.len().is_multiple_of(4) {
         bin.push(0);
     }
     let mut glb = b"glTF".to_vec();

@@ -350,3 +350,62 @@ fn hot_reload_faults_keep_the_last_good_animal() {
     assert!(mesh_positions(&app, e).iter().all(|p| p.is_finite()));
     let _ = std::fs::remove_dir_all(&root);
 }
+
+/// The editor without its window: an edit reaches the live animal, the skin
+/// regrows in the background (the app keeps updating meanwhile), and undo
+/// brings the animal back.
+#[cfg(feature = "editor")]
+#[test]
+fn editor_edits_reach_the_live_animal() {
+    use bevy_fauna::edit::Edit;
+    use bevy_fauna::editor::{Editor, FaunaEditPlugin};
+    use bevy_fauna::parts::{Attachment, MuscleEntry, MuscleShape};
+    let mut app = app();
+    app.add_plugins(FaunaEditPlugin);
+    let e = spawn(&mut app);
+    let spec = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("assets")
+        .join(SPEC);
+    app.insert_resource(Editor::new(spec.to_string_lossy(), e));
+    tick_until(&mut app, |app| {
+        app.world().resource::<Editor>().document.is_some()
+    });
+    let muscles = |app: &App| {
+        app.world()
+            .get::<AnimalRig>(e)
+            .unwrap()
+            .anatomy
+            .muscles
+            .len()
+    };
+    assert_eq!(muscles(&app), 24);
+    app.world_mut()
+        .resource_mut::<Editor>()
+        .apply(Edit::AddMuscle(MuscleEntry {
+            name: "l_brachialis".into(),
+            origin: Attachment {
+                segment: "l_upper_arm".into(),
+                point: (0.0, 0.03, 0.25),
+            },
+            insertion: Attachment {
+                segment: "l_lower_arm".into(),
+                point: (0.0, 0.02, 0.08),
+            },
+            shape: MuscleShape::default(),
+        }));
+    let mut updates_while_growing = 0;
+    tick_until(&mut app, |app| {
+        let growing = app.world().resource::<Editor>().is_regrowing();
+        updates_while_growing += growing as usize;
+        muscles(app) == 25 && !growing && app.world().get::<AnimalRig>(e).unwrap().skin.is_some()
+    });
+    assert!(
+        updates_while_growing > 0,
+        "the skin regrew inside one frame"
+    );
+    assert!(mesh_positions(&app, e).iter().all(|p| p.is_finite()));
+    app.world_mut().resource_mut::<Editor>().undo();
+    tick_until(&mut app, |app| {
+        muscles(app) == 24 && app.world().get::<AnimalRig>(e).unwrap().skin.is_some()
+    });
+}

@@ -27,7 +27,8 @@ commands:
       random joint poses for N frames in total (default 1,000,000), checking
       every frame for NaN; reports the distance to the virtual anchors at
       the end and the resident memory at the start and the end
-  import <model.gltf|glb> --out DIR [--name NAME] [--resolution N] [--json]
+  import <model.gltf|glb> --out DIR [--name NAME] [--resolution N] [--scale S]
+         [--json]
       makes an animal from a rigged glTF model: segments from its weighted
       joints, default bones and muscles, stuffing fitted to its mesh, and
       its clips; writes the spec and part files into DIR
@@ -130,7 +131,7 @@ fn run(args: &[String]) -> Result<(), String> {
         )?),
         "import" => import(&Args::parse(
             rest,
-            &["out", "name", "resolution"],
+            &["out", "name", "resolution", "scale"],
             &["json"],
         )?),
         "export" => export(&Args::parse(
@@ -482,6 +483,7 @@ fn import(args: &Args) -> Result<(), String> {
     let options = ImportOptions {
         name: args.value("name").map(str::to_string),
         resolution: number(args, "resolution", ImportOptions::default().resolution)?,
+        scale: number(args, "scale", 1.0)?,
         ..Default::default()
     };
     let report = import_gltf(Path::new(model), Path::new(out), &options)
@@ -497,8 +499,9 @@ fn import(args: &Args) -> Result<(), String> {
         .map_err(|e| e.to_string())?
         .ok_or_else(|| format!("{spec}: no skin"))?;
     let topology = bevy_fauna::skin::topology::Topology::of(&skin.triangles);
-    let source =
+    let mut source =
         bevy_fauna::gltf::Model::read(Path::new(model)).map_err(|e| format!("{model}: {e}"))?;
+    source.scale(options.scale);
     let silhouette = bevy_fauna::gltf::import::silhouette_error(&source, &skin.rest_positions);
     if args.has("json") {
         out!(

@@ -40,6 +40,8 @@ pub struct ImportOptions {
     /// At most this many stuffing ellipsoids per segment (long segments get
     /// several along their length).
     pub max_stuffing_per_segment: usize,
+    /// Uniform scale applied to the model first (its units to metres).
+    pub scale: f32,
 }
 
 impl Default for ImportOptions {
@@ -49,6 +51,7 @@ impl Default for ImportOptions {
             resolution: 64,
             fps: 30.0,
             max_stuffing_per_segment: 3,
+            scale: 1.0,
         }
     }
 }
@@ -560,6 +563,10 @@ pub fn import(
                     }
                 };
                 let mut e = degrees(r.normalize());
+                // A malformed key (NaN in the file) holds the last good one.
+                if !e.is_finite() {
+                    e = last[i];
+                }
                 // Unwrapped against the previous key, so splines do not
                 // swing the long way round at ±180°.
                 if f > 0 {
@@ -735,7 +742,14 @@ pub fn import_gltf(
     out_dir: &Path,
     options: &ImportOptions,
 ) -> Result<ImportReport, GltfError> {
-    let model = Model::read(path)?;
+    let mut model = Model::read(path)?;
+    if !(options.scale.is_finite() && options.scale > 0.0) {
+        return Err(GltfError::Invalid(format!(
+            "scale must be positive, got {}",
+            options.scale
+        )));
+    }
+    model.scale(options.scale);
     let name = options.name.clone().unwrap_or_else(|| {
         file_stem(
             &path

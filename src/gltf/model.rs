@@ -369,6 +369,31 @@ impl Model {
         Ok(model)
     }
 
+    /// Scales the model uniformly about the origin (positions, joint
+    /// offsets, translation keys): for models authored in other units.
+    pub fn scale(&mut self, s: f32) {
+        for p in &mut self.positions {
+            *p *= s;
+        }
+        for n in &mut self.nodes {
+            n.trs.0 *= s;
+        }
+        for m in &mut self.inverse_bind {
+            m.w_axis = (m.w_axis.truncate() * s).extend(m.w_axis.w);
+        }
+        for a in &mut self.animations {
+            for c in a
+                .channels
+                .iter_mut()
+                .filter(|c| c.path == Path3::Translation)
+            {
+                for v in &mut c.values {
+                    *v *= s;
+                }
+            }
+        }
+    }
+
     /// The rest local transforms of every node.
     pub fn rest_locals(&self) -> Vec<(Vec3, Quat, Vec3)> {
         self.nodes.iter().map(|n| n.trs).collect()

@@ -1,0 +1,246 @@
+//! The anatomy editor on one animal (default: the cat).
+//!
+//! ```sh
+//! cargo run --release --features editor --example editor -- assets/animals/toad/toad.animal.ron
+//! ```
+//!
+//! Left click selects a part (or pick it in the tree); right drag orbits,
+//! the wheel zooms. Ctrl+Z / Ctrl+Y undo and redo, Ctrl+S saves (the part
+//! files are rewritten atomically, the previous versions kept as `.bak`).
+//! `--select NAME` starts with a part selected; `--layers LIST` the layers
+//! shown (as the menagerie's); `--screenshot PATH --frames N` saves the
+//! window after N frames and exits.
+
+use bevy::input::mouse::{AccumulatedMouseMotion, AccumulatedMouseScroll};
+use bevy::prelude::*;
+use bevy::render::view::screenshot::{Screenshot, save_to_disk};
+use bevy_egui::EguiContexts;
+use bevy_fauna::debug::{DisplayLayers, FaunaDebugPlugin};
+use bevy_fauna::editor::{Editor, FaunaEditorPlugin, Selection};
+use bevy_fauna::prelude::*;
+use std::path::PathBuf;
+
+#[derive(Resource, Clone, Debug)]
+struct Options {
+    spec: PathBuf,
+    select: Option<String>,
+    screenshot: Option<String>,
+    frames: u32,
+    layers: DisplayLayers,
+}
+
+fn options() -> Result<Options, String> {
+    let mut o = Options {
+        spec: PathBuf::from(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/assets/animals/cat/cat.animal.ron"
+        )),
+        select: None,
+        screenshot: None,
+        frames: 240,
+        layers: DisplayLayers {
+            skin: true,
+            wireframe: false,
+            bones: true,
+            muscles: true,
+            stuffing: false,
+            anchors: false,
+        },
+    };
+    let mut args = std::env::args().skip(1);
+    while let Some(a) = args.next() {
+        let mut value = || args.next().ok_or(format!("{a} needs a value"));
+        match a.as_str() {
+            "--select" => o.select = Some(value()?),
+            "--layers" => o.layers = DisplayLayers::parse(&value()?)?,
+            "--screenshot" => o.screenshot = Some(value()?),
+            "--frames" => o.frames = value()?.parse().map_err(|_| "--frames takes a number")?,
+            other if other.starts_with("--") => return Err(format!("unknown option {other}")),
+            spec => o.spec = PathBuf::from(spec),
+        }
+    }
+    o.spec = o
+        .spec
+        .canonicalize()
+        .map_err(|e| format!("{}: {e}", o.spec.display()))?;
+    Ok(o)
+}
+
+#[derive(Component)]
+struct Orbit {
+    focus: Vec3,
+    distance: f32,
+    yaw: f32,
+    pitch: f32,
+}
+
+fn main() {
+    let options = match options() {
+        Ok(o) => o,
+        Err(e) => {
+            eprintln!("editor: {e}");
+            std::process::exit(2);
+        }
+    };
+    // Assets are read from the directory holding the animal's folder, so
+    // part files that reach into a sibling animal (`../cat/...`) resolve.
+    let animal_dir = options.spec.parent().expect("a spec in a folder");
+    let root = animal_dir.parent().unwrap_or(animal_dir).to_path_buf();
+    App::new()
+        .add_plugins((
+            DefaultPlugins
+                .set(AssetPlugin {
+                    file_path: root.to_string_lossy().into_owned(),
+                    ..Default::default()
+                })
+                .set(WindowPlugin {
+                    primary_window: Some(Window {
+                        title: "bevy_fauna editor".into(),
+                        resolution: (1280, 720).into(),
+                        ..Default::default()
+                    }),
+                    ..Default::default()
+                }),
+            FaunaPlugin::default(),
+            FaunaDebugPlugin,
+            FaunaEditorPlugin,
+        ))
+        .insert_resource(options.layers.clone())
+        .insert_resource(options)
+        .add_systems(Startup, setup)
+        .add_systems(Update, (orbit, frame_animal, screenshot))
+        .run();
+}
+
+fn setup(
+    mut commands: Commands,
+    assets: Res<AssetServer>,
+    options: Res<Options>,
+    mut meshes: ResMut<Assets<Mesh>>,
+    mut materials: ResMut<Assets<StandardMaterial>>,
+) {
+    let dir = options.spec.parent().unwrap();
+    let rel = format!(
+        "{}/{}",
+        dir.file_name().unwrap().to_string_lossy(),
+        options.spec.file_name().unwrap().to_string_lossy()
+    );
+    let animal = commands.spawn(Animal(assets.load(rel))).id();
+    let mut editor = Editor::new(options.spec.to_string_lossy(), animal);
+    if let Some(s) = &options.select {
+        editor.selection = Selection::Part(s.clone());
+    }
+    commands.insert_resource(editor);
+    commands.spawn((
+        Camera3d::default(),
+        Transform::default(),
+        Orbit {
+            focus: Vec3::new(0.0, 0.3, 0.0),
+            distance: 2.0,
+            yaw: 0.6,
+            pitch: -0.3,
+        },
+    ));
+    commands.spawn((
+        DirectionalLight {
+            illuminance: 9000.0,
+            shadow_maps_enabled: true,
+            ..Default::default()
+        },
+        Transform::from_xyz(3.0, 6.0, 4.0).looking_at(Vec3::ZERO, Vec3::Y),
+    ));
+    commands.insert_resource(GlobalAmbientLight {
+        brightness: 400.0,
+        ..Default::default()
+    });
+    commands.spawn((
+        Mesh3d(meshes.add(Plane3d::default().mesh().size(60.0, 60.0).build())),
+        MeshMaterial3d(materials.add(StandardMaterial {
+            base_color: Color::srgb(0.45, 0.5, 0.38),
+            perceptual_roughness: 1.0,
+            ..Default::default()
+        })),
+        Transform::from_xyz(0.0, -0.002, 0.0),
+    ));
+}
+
+/// Once the animal is built, aims the camera at it, standing on the ground.
+fn frame_animal(
+    mut added: Query<(&AnimalRig, &mut Transform), Added<AnimalRig>>,
+    mut orbit: Query<&mut Orbit, Without<AnimalRig>>,
+    mut framed: Local<bool>,
+) {
+    for (rig, mut t) in &mut added {
+        let rest = AnatomyState::new(&rig.anatomy, &rig.anatomy.rest_pose());
+        let (lo, hi) = rest
+            .ellipsoids
+            .iter()
+            .fold((Vec3::MAX, Vec3::MIN), |(lo, hi), e| {
+                let c = Vec3::from(e.to_world.translation);
+                (
+                    lo.min(c - e.axes.max_element()),
+                    hi.max(c + e.axes.max_element()),
+                )
+            });
+        if *framed || !lo.is_finite() {
+            continue;
+        }
+        *framed = true;
+        t.translation.y = -lo.y;
+        if let Ok(mut o) = orbit.single_mut() {
+            o.focus = Vec3::new(
+                (lo.x + hi.x) / 2.0,
+                (hi.y - lo.y) / 2.0,
+                (lo.z + hi.z) / 2.0,
+            );
+            // Room on the left for the panel.
+            o.distance = (hi - lo).length() * 1.6;
+        }
+    }
+}
+
+fn orbit(
+    mut cameras: Query<(&mut Transform, &mut Orbit)>,
+    buttons: Res<ButtonInput<MouseButton>>,
+    motion: Res<AccumulatedMouseMotion>,
+    scroll: Res<AccumulatedMouseScroll>,
+    mut contexts: EguiContexts,
+) {
+    let over_ui = contexts.ctx_mut().is_ok_and(|c| c.is_pointer_over_egui());
+    for (mut t, mut o) in &mut cameras {
+        if buttons.pressed(MouseButton::Right) {
+            o.yaw -= motion.delta.x * 0.005;
+            o.pitch = (o.pitch - motion.delta.y * 0.005).clamp(-1.5, 1.5);
+        }
+        if !over_ui {
+            o.distance = (o.distance * (1.0 - scroll.delta.y * 0.1)).clamp(0.1, 100.0);
+        }
+        let rot = Quat::from_euler(EulerRot::YXZ, o.yaw, o.pitch, 0.0);
+        // The focus sits right of centre, clear of the panel.
+        let right = rot * Vec3::X;
+        *t = Transform::from_translation(
+            o.focus - right * o.distance * 0.2 + rot * Vec3::Z * o.distance,
+        )
+        .looking_at(o.focus - right * o.distance * 0.2, Vec3::Y);
+    }
+}
+
+fn screenshot(
+    mut commands: Commands,
+    options: Res<Options>,
+    mut frame: Local<u32>,
+    mut exit: MessageWriter<AppExit>,
+) {
+    let Some(path) = &options.screenshot else {
+        return;
+    };
+    *frame += 1;
+    if *frame == options.frames {
+        commands
+            .spawn(Screenshot::primary_window())
+            .observe(save_to_disk(path.clone()));
+    }
+    if *frame == options.frames + 30 {
+        exit.write(AppExit::Success);
+    }
+}
