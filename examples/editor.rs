@@ -11,13 +11,15 @@
 //! shown (as the menagerie's); `--screenshot PATH --frames N` saves the
 //! window after N frames and exits.
 
-use bevy::input::mouse::{AccumulatedMouseMotion, AccumulatedMouseScroll};
 use bevy::prelude::*;
-use bevy::render::view::screenshot::{Screenshot, save_to_disk};
 use bevy_egui::EguiContexts;
 use bevy_fauna::debug::{DisplayLayers, FaunaDebugPlugin};
 use bevy_fauna::editor::{Editor, FaunaEditorPlugin, Selection};
 use bevy_fauna::prelude::*;
+
+#[path = "common/mod.rs"]
+mod common;
+use common::{Capture, Orbit, capture, orbit_camera, spawn_stage};
 use std::path::PathBuf;
 
 #[derive(Resource, Clone, Debug)]
@@ -66,14 +68,6 @@ fn options() -> Result<Options, String> {
     Ok(o)
 }
 
-#[derive(Component)]
-struct Orbit {
-    focus: Vec3,
-    distance: f32,
-    yaw: f32,
-    pitch: f32,
-}
-
 fn main() {
     let options = match options() {
         Ok(o) => o,
@@ -106,9 +100,16 @@ fn main() {
             FaunaEditorPlugin,
         ))
         .insert_resource(options.layers.clone())
+        .insert_resource(Capture {
+            path: options.screenshot.clone(),
+            frames: options.frames,
+        })
         .insert_resource(options)
         .add_systems(Startup, setup)
-        .add_systems(Update, (orbit, frame_animal, screenshot))
+        .add_systems(
+            Update,
+            (block_orbit, orbit_camera, frame_animal, capture).chain(),
+        )
         .run();
 }
 
@@ -135,33 +136,11 @@ fn setup(
         Camera3d::default(),
         Transform::default(),
         Orbit {
-            focus: Vec3::new(0.0, 0.3, 0.0),
-            distance: 2.0,
-            yaw: 0.6,
-            pitch: -0.3,
+            shift: 0.2,
+            ..Orbit::new(Vec3::new(0.0, 0.3, 0.0), 2.0, 0.6, MouseButton::Right)
         },
     ));
-    commands.spawn((
-        DirectionalLight {
-            illuminance: 9000.0,
-            shadow_maps_enabled: true,
-            ..Default::default()
-        },
-        Transform::from_xyz(3.0, 6.0, 4.0).looking_at(Vec3::ZERO, Vec3::Y),
-    ));
-    commands.insert_resource(GlobalAmbientLight {
-        brightness: 400.0,
-        ..Default::default()
-    });
-    commands.spawn((
-        Mesh3d(meshes.add(Plane3d::default().mesh().size(60.0, 60.0).build())),
-        MeshMaterial3d(materials.add(StandardMaterial {
-            base_color: Color::srgb(0.45, 0.5, 0.38),
-            perceptual_roughness: 1.0,
-            ..Default::default()
-        })),
-        Transform::from_xyz(0.0, -0.002, 0.0),
-    ));
+    spawn_stage(&mut commands, &mut meshes, &mut materials);
 }
 
 /// Once the animal is built, aims the camera at it, standing on the ground.
@@ -199,48 +178,10 @@ fn frame_animal(
     }
 }
 
-fn orbit(
-    mut cameras: Query<(&mut Transform, &mut Orbit)>,
-    buttons: Res<ButtonInput<MouseButton>>,
-    motion: Res<AccumulatedMouseMotion>,
-    scroll: Res<AccumulatedMouseScroll>,
-    mut contexts: EguiContexts,
-) {
+/// The wheel zooms only when the pointer is not over the editor window.
+fn block_orbit(mut contexts: EguiContexts, mut cameras: Query<&mut Orbit>) {
     let over_ui = contexts.ctx_mut().is_ok_and(|c| c.is_pointer_over_egui());
-    for (mut t, mut o) in &mut cameras {
-        if buttons.pressed(MouseButton::Right) {
-            o.yaw -= motion.delta.x * 0.005;
-            o.pitch = (o.pitch - motion.delta.y * 0.005).clamp(-1.5, 1.5);
-        }
-        if !over_ui {
-            o.distance = (o.distance * (1.0 - scroll.delta.y * 0.1)).clamp(0.1, 100.0);
-        }
-        let rot = Quat::from_euler(EulerRot::YXZ, o.yaw, o.pitch, 0.0);
-        // The focus sits right of centre, clear of the panel.
-        let right = rot * Vec3::X;
-        *t = Transform::from_translation(
-            o.focus - right * o.distance * 0.2 + rot * Vec3::Z * o.distance,
-        )
-        .looking_at(o.focus - right * o.distance * 0.2, Vec3::Y);
-    }
-}
-
-fn screenshot(
-    mut commands: Commands,
-    options: Res<Options>,
-    mut frame: Local<u32>,
-    mut exit: MessageWriter<AppExit>,
-) {
-    let Some(path) = &options.screenshot else {
-        return;
-    };
-    *frame += 1;
-    if *frame == options.frames {
-        commands
-            .spawn(Screenshot::primary_window())
-            .observe(save_to_disk(path.clone()));
-    }
-    if *frame == options.frames + 30 {
-        exit.write(AppExit::Success);
+    for mut o in &mut cameras {
+        o.blocked = over_ui;
     }
 }

@@ -16,11 +16,13 @@
 //! 6 anchor vectors; Up/Down relaxation iterations; C collision; Space
 //! pause. Drag with the left mouse button to orbit, wheel to zoom.
 
-use bevy::input::mouse::{AccumulatedMouseMotion, AccumulatedMouseScroll};
 use bevy::prelude::*;
-use bevy::render::view::screenshot::{Screenshot, save_to_disk};
 use bevy_fauna::debug::{DisplayLayers, FaunaDebugPlugin};
+
+#[path = "common/mod.rs"]
+mod common;
 use bevy_fauna::prelude::*;
+use common::{Capture, Orbit, capture, orbit_camera, spawn_stage};
 
 /// The repository's assets, wherever the example is run from.
 const ASSETS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/assets");
@@ -99,6 +101,10 @@ fn main() {
             FaunaDebugPlugin,
         ))
         .insert_resource(layers)
+        .insert_resource(Capture {
+            path: options.screenshot.clone(),
+            frames: options.frames,
+        })
         .insert_resource(options)
         .insert_resource(ClearColor(Color::srgb(0.62, 0.7, 0.78)))
         .add_systems(Startup, setup)
@@ -110,18 +116,10 @@ fn main() {
                 orbit_camera,
                 frame_herd,
                 overlay,
-                screenshot,
+                capture,
             ),
         )
         .run();
-}
-
-#[derive(Component)]
-struct Orbit {
-    focus: Vec3,
-    distance: f32,
-    yaw: f32,
-    pitch: f32,
 }
 
 #[derive(Component)]
@@ -154,7 +152,13 @@ fn animal_specs(only: Option<&str>) -> Vec<String> {
     out
 }
 
-fn setup(mut commands: Commands, assets: Res<AssetServer>, options: Res<Options>) {
+fn setup(
+    mut commands: Commands,
+    assets: Res<AssetServer>,
+    options: Res<Options>,
+    mut meshes: ResMut<Assets<Mesh>>,
+    mut materials: ResMut<Assets<StandardMaterial>>,
+) {
     let specs = animal_specs(options.only.as_deref());
     if specs.is_empty() {
         error!(
@@ -174,34 +178,14 @@ fn setup(mut commands: Commands, assets: Res<AssetServer>, options: Res<Options>
     commands.spawn((
         Camera3d::default(),
         Transform::default(),
-        Orbit {
-            focus: Vec3::new(0.0, 0.5, 0.0),
-            distance: 2.5 + 1.6 * n,
-            yaw: options.yaw.unwrap_or(35.0).to_radians(),
-            pitch: -0.3,
-        },
+        Orbit::new(
+            Vec3::new(0.0, 0.5, 0.0),
+            2.5 + 1.6 * n,
+            options.yaw.unwrap_or(35.0).to_radians(),
+            MouseButton::Left,
+        ),
     ));
-    commands.spawn((
-        DirectionalLight {
-            illuminance: 9000.0,
-            shadow_maps_enabled: true,
-            ..Default::default()
-        },
-        Transform::from_xyz(3.0, 6.0, 4.0).looking_at(Vec3::ZERO, Vec3::Y),
-    ));
-    commands.insert_resource(GlobalAmbientLight {
-        brightness: 400.0,
-        ..Default::default()
-    });
-    commands.spawn((
-        Mesh3d(assets.add(Plane3d::default().mesh().size(60.0, 60.0).build())),
-        MeshMaterial3d(assets.add(StandardMaterial {
-            base_color: Color::srgb(0.45, 0.5, 0.38),
-            perceptual_roughness: 1.0,
-            ..Default::default()
-        })),
-        Transform::from_xyz(0.0, -0.002, 0.0),
-    ));
+    spawn_stage(&mut commands, &mut meshes, &mut materials);
     commands.spawn((
         Text::new(""),
         TextFont {
@@ -319,24 +303,6 @@ fn keys(
     }
 }
 
-fn orbit_camera(
-    mut cameras: Query<(&mut Transform, &mut Orbit)>,
-    buttons: Res<ButtonInput<MouseButton>>,
-    motion: Res<AccumulatedMouseMotion>,
-    scroll: Res<AccumulatedMouseScroll>,
-) {
-    for (mut t, mut o) in &mut cameras {
-        if buttons.pressed(MouseButton::Left) {
-            o.yaw -= motion.delta.x * 0.005;
-            o.pitch = (o.pitch - motion.delta.y * 0.005).clamp(-1.5, 1.5);
-        }
-        o.distance = (o.distance * (1.0 - scroll.delta.y * 0.1)).clamp(0.2, 100.0);
-        let rot = Quat::from_euler(EulerRot::YXZ, o.yaw, o.pitch, 0.0);
-        *t = Transform::from_translation(o.focus + rot * Vec3::Z * o.distance)
-            .looking_at(o.focus, Vec3::Y);
-    }
-}
-
 fn overlay(
     mut text: Query<&mut Text, With<Overlay>>,
     time: Res<Time<Real>>,
@@ -366,31 +332,5 @@ fn overlay(
             settings.relax.iterations,
             on(settings.relax.collide),
         );
-    }
-}
-
-/// With `--screenshot PATH`, saves the window after `--frames` frames and
-/// exits once the file is written.
-fn screenshot(
-    mut commands: Commands,
-    options: Res<Options>,
-    mut frame: Local<u32>,
-    mut exit: MessageWriter<AppExit>,
-) {
-    let Some(path) = &options.screenshot else {
-        return;
-    };
-    *frame += 1;
-    if *frame == options.frames {
-        commands
-            .spawn(Screenshot::primary_window())
-            .observe(save_to_disk(path.clone()));
-    }
-    if *frame > options.frames + 30 && std::path::Path::new(path).exists() {
-        exit.write(AppExit::Success);
-    }
-    if *frame > options.frames + 600 {
-        error!("screenshot {path} was not written");
-        exit.write(AppExit::error());
     }
 }

@@ -16,6 +16,8 @@ use crate::parts::{Attachment, MuscleEntry, MuscleShape, StuffingEntry, V3};
 use crate::skin::Skin;
 use bevy::animation::AnimationPlayer;
 use bevy::ecs::prelude::*;
+use bevy::gizmos::AppGizmoBuilder;
+use bevy::gizmos::config::{GizmoConfig, GizmoConfigGroup, GizmoLineConfig};
 use bevy::input::ButtonInput;
 use bevy::input::keyboard::KeyCode;
 use bevy::input::mouse::MouseButton;
@@ -23,6 +25,7 @@ use bevy::math::{EulerRot, Isometry3d, Quat, Vec2, Vec3};
 use bevy::prelude::{
     App, Assets, Camera, Color, Gizmos, GlobalTransform, Plugin, PostUpdate, Update,
 };
+use bevy::reflect::Reflect;
 use bevy::tasks::{AsyncComputeTaskPool, Task};
 use bevy::window::{PrimaryWindow, Window};
 use bevy_egui::{EguiContexts, EguiPlugin, EguiPrimaryContextPass, egui};
@@ -41,6 +44,18 @@ impl Plugin for FaunaEditorPlugin {
         if !app.is_plugin_added::<FaunaEditPlugin>() {
             app.add_plugins(FaunaEditPlugin);
         }
+        // The selection outline is drawn over everything, thick.
+        app.insert_gizmo_config(
+            SelectionGizmos,
+            GizmoConfig {
+                depth_bias: -1.0,
+                line: GizmoLineConfig {
+                    width: 3.0,
+                    ..Default::default()
+                },
+                ..Default::default()
+            },
+        );
         // Everything waits for an `Editor` resource.
         let on = resource_exists::<Editor>;
         app.add_systems(Update, (pick, shortcuts).run_if(on))
@@ -69,6 +84,10 @@ impl Plugin for FaunaEditPlugin {
         );
     }
 }
+
+/// The gizmo group of the selection outline.
+#[derive(Default, Reflect, GizmoConfigGroup)]
+pub struct SelectionGizmos;
 
 /// What is selected.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
@@ -344,7 +363,11 @@ fn shortcuts(mut editor: ResMut<Editor>, keys: Res<ButtonInput<KeyCode>>) {
 }
 
 /// The selected part's ellipsoids, outlined.
-fn highlight(editor: Res<Editor>, rigs: Query<(&AnimalRig, &GlobalTransform)>, mut gizmos: Gizmos) {
+fn highlight(
+    editor: Res<Editor>,
+    rigs: Query<(&AnimalRig, &GlobalTransform)>,
+    mut gizmos: Gizmos<SelectionGizmos>,
+) {
     let (Selection::Part(name), Some(entity)) = (&editor.selection, editor.animal) else {
         return;
     };
@@ -640,7 +663,7 @@ fn panel(
                         }
                     } else if let Some(m) = muscles.muscles.iter().find(|m| &m.name == name) {
                         ui.strong(format!(
-                            "muscle {name}: {} → {}",
+                            "muscle {name}: {} to {}",
                             m.origin.segment, m.insertion.segment
                         ));
                         let (mut o, mut i) = (m.origin.point, m.insertion.point);

@@ -129,12 +129,7 @@ fn mutated_part_files_give_errors_not_panics() {
             let mutated = mutate(&mut rng, &files[target]);
             files.insert(target.clone(), mutated);
             let result = catch_unwind(AssertUnwindSafe(|| {
-                let parts = AnimalParts::read_with(&spec, |p| {
-                    files
-                        .get(p)
-                        .cloned()
-                        .ok_or_else(|| "no such file".to_string())
-                })?;
+                let parts = read_from(&spec, &files)?;
                 let anatomy = Anatomy::build(&parts)?;
                 let clips = parts.joint_clips(&anatomy)?;
                 Ok::<_, bevy_fauna::parts::FaunaError>((anatomy, clips))
@@ -169,6 +164,19 @@ fn mutated_part_files_give_errors_not_panics() {
     assert!(errors > 300, "mutations found only {errors} errors");
 }
 
+/// Reads an animal's parts from files held in memory.
+fn read_from(
+    spec: &str,
+    files: &HashMap<String, Vec<u8>>,
+) -> Result<AnimalParts, bevy_fauna::parts::FaunaError> {
+    AnimalParts::read_with(spec, |p| {
+        files
+            .get(p)
+            .cloned()
+            .ok_or_else(|| "no such file".to_string())
+    })
+}
+
 /// Reads the `// replaces:` and `// expect:` header of a corpus file.
 fn header(text: &str, key: &str) -> Option<String> {
     text.lines()
@@ -180,13 +188,7 @@ fn header(text: &str, key: &str) -> Option<String> {
 /// Loads two_armed with one file replaced, through every stage a load goes
 /// through (parts, anatomy, clips, skin).
 fn load_two_armed(files: &HashMap<String, Vec<u8>>) -> Result<(), bevy_fauna::parts::FaunaError> {
-    let spec = "animals/two_armed/two_armed.animal.ron";
-    let parts = AnimalParts::read_with(spec, |p| {
-        files
-            .get(p)
-            .cloned()
-            .ok_or_else(|| "no such file".to_string())
-    })?;
+    let parts = read_from("animals/two_armed/two_armed.animal.ron", files)?;
     let anatomy = Anatomy::build(&parts)?;
     parts.joint_clips(&anatomy)?;
     bevy_fauna::skin::load_or_grow(&anatomy, &parts)?;

@@ -1,0 +1,116 @@
+//! What the examples share: the stage (sun, sky light, ground) and an
+//! orbiting camera.
+
+use bevy::input::mouse::{AccumulatedMouseMotion, AccumulatedMouseScroll};
+use bevy::prelude::*;
+
+/// A camera circling `focus`: drag with `button` to turn, the wheel zooms
+/// (unless `blocked`, e.g. while the pointer is over a panel). `shift`
+/// moves the view sideways by that fraction of the distance, to leave room
+/// for a panel.
+#[derive(Component, Clone, Debug)]
+pub struct Orbit {
+    pub focus: Vec3,
+    pub distance: f32,
+    pub yaw: f32,
+    pub pitch: f32,
+    pub button: MouseButton,
+    pub shift: f32,
+    pub blocked: bool,
+}
+
+impl Orbit {
+    pub fn new(focus: Vec3, distance: f32, yaw: f32, button: MouseButton) -> Self {
+        Self {
+            focus,
+            distance,
+            yaw,
+            pitch: -0.3,
+            button,
+            shift: 0.0,
+            blocked: false,
+        }
+    }
+}
+
+pub fn orbit_camera(
+    mut cameras: Query<(&mut Transform, &mut Orbit)>,
+    buttons: Res<ButtonInput<MouseButton>>,
+    motion: Res<AccumulatedMouseMotion>,
+    scroll: Res<AccumulatedMouseScroll>,
+) {
+    for (mut t, mut o) in &mut cameras {
+        if buttons.pressed(o.button) && !o.blocked {
+            o.yaw -= motion.delta.x * 0.005;
+            o.pitch = (o.pitch - motion.delta.y * 0.005).clamp(-1.5, 1.5);
+        }
+        if !o.blocked {
+            o.distance = (o.distance * (1.0 - scroll.delta.y * 0.1)).clamp(0.1, 100.0);
+        }
+        let rot = Quat::from_euler(EulerRot::YXZ, o.yaw, o.pitch, 0.0);
+        let aim = o.focus - rot * Vec3::X * (o.distance * o.shift);
+        *t = Transform::from_translation(aim + rot * Vec3::Z * o.distance).looking_at(aim, Vec3::Y);
+    }
+}
+
+/// The sun (with shadows), sky light and a ground plane.
+pub fn spawn_stage(
+    commands: &mut Commands,
+    meshes: &mut Assets<Mesh>,
+    materials: &mut Assets<StandardMaterial>,
+) {
+    commands.spawn((
+        DirectionalLight {
+            illuminance: 9000.0,
+            shadow_maps_enabled: true,
+            ..Default::default()
+        },
+        Transform::from_xyz(3.0, 6.0, 4.0).looking_at(Vec3::ZERO, Vec3::Y),
+    ));
+    commands.insert_resource(GlobalAmbientLight {
+        brightness: 400.0,
+        ..Default::default()
+    });
+    commands.spawn((
+        Mesh3d(meshes.add(Plane3d::default().mesh().size(60.0, 60.0).build())),
+        MeshMaterial3d(materials.add(StandardMaterial {
+            base_color: Color::srgb(0.45, 0.5, 0.38),
+            perceptual_roughness: 1.0,
+            ..Default::default()
+        })),
+        Transform::from_xyz(0.0, -0.002, 0.0),
+    ));
+}
+
+/// `--screenshot PATH --frames N`: what [`capture`] does.
+#[derive(Resource, Clone, Debug)]
+pub struct Capture {
+    pub path: Option<String>,
+    pub frames: u32,
+}
+
+/// Saves the window after `frames` frames and exits once the file is
+/// written (with an error if it never is).
+pub fn capture(
+    mut commands: Commands,
+    capture: Res<Capture>,
+    mut frame: Local<u32>,
+    mut exit: MessageWriter<AppExit>,
+) {
+    let Some(path) = &capture.path else {
+        return;
+    };
+    *frame += 1;
+    if *frame == capture.frames {
+        commands
+            .spawn(bevy::render::view::screenshot::Screenshot::primary_window())
+            .observe(bevy::render::view::screenshot::save_to_disk(path.clone()));
+    }
+    if *frame > capture.frames + 30 && std::path::Path::new(path).exists() {
+        exit.write(AppExit::Success);
+    }
+    if *frame > capture.frames + 600 {
+        error!("screenshot {path} was not written");
+        exit.write(AppExit::error());
+    }
+}
