@@ -231,13 +231,23 @@ fn play_first_clip(
 /// Whenever an animal is built, lays the herd out in a row (in spawn order,
 /// each beside the last with a small gap) and aims the camera at it.
 fn frame_herd(
-    added: Query<(), Added<AnimalRig>>,
     mut animals: Query<(&Slot, &AnimalRig, &mut Transform)>,
     mut orbit: Query<&mut Orbit>,
+    mut laid: Local<usize>,
 ) {
-    if added.is_empty() {
+    // Again whenever one more animal has its first placed ellipsoids (its
+    // bounds are unknown in the frame it is built).
+    let ready = animals
+        .iter()
+        .filter(|(_, rig, _)| {
+            let (lo, hi) = rig.state.bounds();
+            lo.is_finite() && hi.is_finite()
+        })
+        .count();
+    if ready == *laid {
         return;
     }
+    *laid = ready;
     let mut row: Vec<(usize, Vec3, Vec3, Mut<Transform>)> = animals
         .iter_mut()
         .filter_map(|(slot, rig, t)| {

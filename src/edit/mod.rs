@@ -179,10 +179,9 @@ impl Document {
 
     /// Whether there are edits not yet saved.
     pub fn is_dirty(&self) -> bool {
-        Snapshot {
-            pose: self.saved.pose.clone(),
-            ..self.current.clone()
-        } != self.saved
+        // The pose is not saved, so it does not count.
+        let (c, s) = (&self.current, &self.saved);
+        c.bones != s.bones || c.muscles != s.muscles || c.stuffing != s.stuffing || c.skin != s.skin
     }
 
     /// Whether [`Document::undo`] / [`Document::redo`] would do anything.
