@@ -158,6 +158,15 @@ fn load(spec: &str) -> Result<(AnimalParts, Anatomy), String> {
     Ok((parts, anatomy))
 }
 
+/// [`load`], and the animal's skin (baked or grown).
+fn load_skinned(spec: &str) -> Result<(AnimalParts, Anatomy, bevy_fauna::skin::Skin), String> {
+    let (parts, anatomy) = load(spec)?;
+    let (skin, _) = bevy_fauna::skin::load_or_grow(&anatomy, &parts)
+        .map_err(|e| e.to_string())?
+        .ok_or_else(|| format!("{spec}: the spec names no skin file"))?;
+    Ok((parts, anatomy, skin))
+}
+
 fn inspect(args: &Args) -> Result<(), String> {
     let spec = args.spec()?;
     let (parts, a) = load(spec)?;
@@ -363,14 +372,11 @@ fn animate(args: &Args) -> Result<(), String> {
     use bevy_fauna::anatomy::AnatomyState;
     use bevy_fauna::animation::{ClipFile, JointClip};
     use bevy_fauna::parts::load::Part;
-    use bevy_fauna::skin::{RelaxSettings, SkinState, load_or_grow};
+    use bevy_fauna::skin::{RelaxSettings, SkinState};
     use std::time::Instant;
 
     let spec = args.spec()?;
-    let (parts, a) = load(spec)?;
-    let (skin, _) = load_or_grow(&a, &parts)
-        .map_err(|e| e.to_string())?
-        .ok_or_else(|| format!("{spec}: the spec names no skin file"))?;
+    let (parts, a, skin) = load_skinned(spec)?;
     let clip = match args.value("clip") {
         None => JointClip::sweep(&a, 60.0, 0.5),
         Some(name) => {
@@ -402,13 +408,7 @@ fn animate(args: &Args) -> Result<(), String> {
     if let Some(dir) = &export {
         std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     }
-    let (lo, hi) = skin.rest_positions.iter().fold(
-        (
-            bevy::math::Vec3::splat(f32::MAX),
-            bevy::math::Vec3::splat(f32::MIN),
-        ),
-        |(lo, hi), p| (lo.min(*p), hi.max(*p)),
-    );
+    let (lo, hi) = bevy_fauna::skin::point_bounds(&skin.rest_positions);
     let diagonal = (hi - lo).length().max(1e-9);
     let rest_volume = skin.enclosed_volume(&skin.rest_positions);
     let mut pose = a.rest_pose();
@@ -494,10 +494,7 @@ fn import(args: &Args) -> Result<(), String> {
         .map(|p| p.display().to_string())
         .unwrap_or_default();
     // Grow the skin to report how close it comes to the model.
-    let (parts, a) = load(&spec)?;
-    let (skin, _) = bevy_fauna::skin::load_or_grow(&a, &parts)
-        .map_err(|e| e.to_string())?
-        .ok_or_else(|| format!("{spec}: no skin"))?;
+    let (_, _, skin) = load_skinned(&spec)?;
     let topology = bevy_fauna::skin::topology::Topology::of(&skin.triangles);
     let mut source =
         bevy_fauna::gltf::Model::read(Path::new(model)).map_err(|e| format!("{model}: {e}"))?;
@@ -546,12 +543,9 @@ fn import(args: &Args) -> Result<(), String> {
 
 fn export(args: &Args) -> Result<(), String> {
     use bevy_fauna::gltf::export::{ExportOptions, export_glb};
-    use bevy_fauna::skin::{RelaxSettings, load_or_grow};
+    use bevy_fauna::skin::RelaxSettings;
     let spec = args.spec()?;
-    let (parts, a) = load(spec)?;
-    let (skin, _) = load_or_grow(&a, &parts)
-        .map_err(|e| e.to_string())?
-        .ok_or_else(|| format!("{spec}: the spec names no skin file"))?;
+    let (parts, a, skin) = load_skinned(spec)?;
     let name = args
         .value("clip")
         .ok_or_else(|| format!("export needs --clip NAME\n\n{USAGE}"))?;
@@ -615,7 +609,7 @@ fn memory_kib() -> (u64, u64) {
 fn soak(args: &Args) -> Result<(), String> {
     use bevy::math::{EulerRot, Quat};
     use bevy_fauna::anatomy::AnatomyState;
-    use bevy_fauna::skin::{RelaxSettings, SkinState, load_or_grow};
+    use bevy_fauna::skin::{RelaxSettings, SkinState};
     use std::time::Instant;
 
     let mut specs: Vec<String> = args.positional.iter().map(|s| s.to_string()).collect();
@@ -658,17 +652,8 @@ fn soak(args: &Args) -> Result<(), String> {
     }
     let mut runs = Vec::new();
     for spec in &specs {
-        let (parts, anatomy) = load(spec)?;
-        let (skin, _) = load_or_grow(&anatomy, &parts)
-            .map_err(|e| e.to_string())?
-            .ok_or_else(|| format!("{spec}: the spec names no skin file"))?;
-        let (lo, hi) = skin.rest_positions.iter().fold(
-            (
-                bevy::math::Vec3::splat(f32::MAX),
-                bevy::math::Vec3::splat(f32::MIN),
-            ),
-            |(lo, hi), p| (lo.min(*p), hi.max(*p)),
-        );
+        let (_, anatomy, skin) = load_skinned(spec)?;
+        let (lo, hi) = bevy_fauna::skin::point_bounds(&skin.rest_positions);
         let sim = SkinState::new(&skin, &anatomy);
         runs.push(Run {
             name: anatomy.name.clone(),

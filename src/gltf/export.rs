@@ -87,9 +87,7 @@ impl Bin {
         let view = self.view(&bytes, Some(34962));
         let mut a = json!({"bufferView": view, "componentType": 5126, "count": values.len(), "type": "VEC3"});
         if bounds {
-            let (lo, hi) = values.iter().fold((Vec3::MAX, Vec3::MIN), |(lo, hi), p| {
-                (lo.min(*p), hi.max(*p))
-            });
+            let (lo, hi) = crate::skin::point_bounds(values);
             let (lo, hi) = if values.is_empty() {
                 (Vec3::ZERO, Vec3::ZERO)
             } else {

@@ -624,12 +624,7 @@ pub fn import(
     };
     let base = colors.first().map_or(Vec3::splat(0.6), |c| c.0);
     let marks = colors.get(1).map_or(base * 0.7, |c| c.0);
-    let (lo, hi) = model
-        .positions
-        .iter()
-        .fold((Vec3::MAX, Vec3::MIN), |(lo, hi), p| {
-            (lo.min(*p), hi.max(*p))
-        });
+    let (lo, hi) = crate::skin::point_bounds(&model.positions);
     let size = (hi - lo).max_element().max(1e-3);
     let skin_file = SkinFile {
         resolution: options.resolution,
@@ -775,12 +770,7 @@ pub fn import_gltf(
 /// distance from the model's rest vertices to the nearest skin point,
 /// relative to the model's bounding-box diagonal.
 pub fn silhouette_error(model: &Model, skin_points: &[Vec3]) -> f32 {
-    let (lo, hi) = model
-        .positions
-        .iter()
-        .fold((Vec3::MAX, Vec3::MIN), |(lo, hi), p| {
-            (lo.min(*p), hi.max(*p))
-        });
+    let (lo, hi) = crate::skin::point_bounds(&model.positions);
     let diagonal = (hi - lo).length().max(1e-9);
     if skin_points.is_empty() {
         return f32::INFINITY;

@@ -109,6 +109,15 @@ impl crate::parts::SkinFile {
     }
 }
 
+/// The axis-aligned box around `points`: `(min, max)`, or
+/// `(Vec3::MAX, Vec3::MIN)` (not finite) when there are none.
+pub fn point_bounds(points: &[bevy::math::Vec3]) -> (bevy::math::Vec3, bevy::math::Vec3) {
+    use bevy::math::Vec3;
+    points.iter().fold((Vec3::MAX, Vec3::MIN), |(lo, hi), p| {
+        (lo.min(*p), hi.max(*p))
+    })
+}
+
 /// A skin-parameter error, located at the parameter its message starts
 /// with (`resolution must be ...` points at `resolution:`).
 fn parameter_error(
