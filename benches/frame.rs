@@ -108,6 +108,36 @@ fn frame(c: &mut Criterion) {
                 })
             });
         }
+        // The stages alone, in a bent pose (where the springs work).
+        let settings = RelaxSettings {
+            iterations: 1,
+            ..Default::default()
+        };
+        let mut pose = Pose::rest(&anatomy.tree);
+        clip.sample(0.3, &mut pose);
+        let state = AnatomyState::new(&anatomy, &pose);
+        let mut sim = SkinState::new(&skin, &anatomy);
+        let e = &state.ellipsoids;
+        let n = skin.len();
+        group.bench_function(format!("stage_reproject_{n}v"), |b| {
+            b.iter(|| sim.reproject(&skin, e))
+        });
+        group.bench_function(format!("stage_relax_1it_{n}v"), |b| {
+            b.iter(|| black_box(sim.relax(&skin, e, &settings)))
+        });
+        group.bench_function(format!("stage_store_{n}v"), |b| {
+            b.iter(|| sim.store_local(&skin, e))
+        });
+        group.bench_function(format!("stage_normals_{n}v"), |b| {
+            b.iter(|| sim.compute_normals(&skin))
+        });
+        let mut anatomy_state = AnatomyState::default();
+        group.bench_function(format!("stage_anatomy_{n}v"), |b| {
+            b.iter(|| {
+                clip.sample(0.3, &mut pose);
+                anatomy_state.update(&anatomy, &pose);
+            })
+        });
         let lbs = Lbs::new(&anatomy, &skin);
         let mut pose = Pose::rest(&anatomy.tree);
         let mut frames = Vec::new();

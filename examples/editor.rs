@@ -8,8 +8,10 @@
 //! the wheel zooms. Ctrl+Z / Ctrl+Y undo and redo, Ctrl+S saves (the part
 //! files are rewritten atomically, the previous versions kept as `.bak`).
 //! `--select NAME` starts with a part selected; `--layers LIST` the layers
-//! shown (as the menagerie's); `--screenshot PATH --frames N` saves the
-//! window after N frames and exits.
+//! shown (as the menagerie's); `--brush X,Y,Z,R` starts with the skin
+//! brush placed at that rest-pose point with radius R (with the brush on,
+//! left click places it on the skin); `--screenshot PATH --frames N` saves
+//! the window after N frames and exits.
 
 use bevy::prelude::*;
 use bevy_egui::EguiContexts;
@@ -26,6 +28,7 @@ use std::path::PathBuf;
 struct Options {
     spec: PathBuf,
     select: Option<String>,
+    brush: Option<[f32; 4]>,
     screenshot: Option<String>,
     frames: u32,
     layers: DisplayLayers,
@@ -38,6 +41,7 @@ fn options() -> Result<Options, String> {
             "/assets/animals/cat/cat.animal.ron"
         )),
         select: None,
+        brush: None,
         screenshot: None,
         frames: 240,
         layers: DisplayLayers {
@@ -54,6 +58,14 @@ fn options() -> Result<Options, String> {
         let mut value = || args.next().ok_or(format!("{a} needs a value"));
         match a.as_str() {
             "--select" => o.select = Some(value()?),
+            "--brush" => {
+                let v: Vec<f32> = value()?
+                    .split(',')
+                    .map(|x| x.trim().parse::<f32>())
+                    .collect::<Result<_, _>>()
+                    .map_err(|_| "--brush takes X,Y,Z,R")?;
+                o.brush = Some(v.try_into().map_err(|_| "--brush takes X,Y,Z,R")?);
+            }
             "--layers" => o.layers = DisplayLayers::parse(&value()?)?,
             "--screenshot" => o.screenshot = Some(value()?),
             "--frames" => o.frames = value()?.parse().map_err(|_| "--frames takes a number")?,
@@ -130,6 +142,13 @@ fn setup(
     let mut editor = Editor::new(options.spec.to_string_lossy(), animal);
     if let Some(s) = &options.select {
         editor.selection = Selection::Part(s.clone());
+    }
+    if let Some([x, y, z, r]) = options.brush {
+        editor.brush.on = true;
+        editor.brush.placed = true;
+        editor.brush.stroke.center = (x, y, z);
+        editor.brush.stroke.radius = r;
+        editor.brush.stroke.anchor_stiffness = Some(0.2);
     }
     commands.insert_resource(editor);
     commands.spawn((

@@ -2,17 +2,22 @@
 //! over a live animal. Every change goes through [`crate::edit::Document`]
 //! (undoable, saved atomically), and the live animal is rebuilt from the
 //! edited anatomy; when an edit changes which ellipsoids exist, the skin
-//! regrows on a background task while the UI keeps running.
+//! regrows on a background task while the UI keeps running. The skin brush
+//! (§3.7) paints spring constants, anchor lengths and rest offsets onto the
+//! skin points under a click; strokes are kept in the skin file, and the
+//! skin shown is the grown one with them applied, so a stroke shows at once.
 //!
 //! Add [`FaunaEditorPlugin`] after `FaunaPlugin` and `FaunaDebugPlugin`, and
 //! insert an [`Editor`] naming the animal's spec; the `editor` example does.
 
 use crate::anatomy::{SegmentId, Tissue};
 use crate::asset::AnimalAsset;
-use crate::components::{Animal, AnimalPose, AnimalRig};
+use crate::components::{Animal, AnimalPose, AnimalRig, SkinMotion, SkinVertices};
 use crate::debug::DisplayLayers;
 use crate::edit::{Document, Edit};
-use crate::parts::{Attachment, MuscleEntry, MuscleShape, StuffingEntry, V3};
+use crate::parts::{
+    Attachment, MuscleEntry, MuscleShape, SegmentSkin, SkinBrush, SkinFile, StuffingEntry, V3,
+};
 use crate::skin::Skin;
 use bevy::animation::AnimationPlayer;
 use bevy::ecs::prelude::*;
@@ -101,6 +106,36 @@ pub enum Selection {
     Part(String),
 }
 
+/// The skin brush (§3.7): a sphere placed on the skin with a click; a
+/// stroke gives the points it covers the settings chosen.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SkinBrushTool {
+    /// Clicks in the 3D view place the brush instead of selecting parts.
+    pub on: bool,
+    /// The next stroke: its centre (rest pose) is where the skin was last
+    /// clicked; its settings are those to apply.
+    pub stroke: SkinBrush,
+    /// Whether the brush has been placed on the skin.
+    pub placed: bool,
+}
+
+impl Default for SkinBrushTool {
+    fn default() -> Self {
+        Self {
+            on: false,
+            stroke: SkinBrush {
+                center: (0.0, 0.0, 0.0),
+                radius: 0.02,
+                anchor_stiffness: None,
+                edge_stiffness: None,
+                anchor_length: None,
+                offset: None,
+            },
+            placed: false,
+        }
+    }
+}
+
 /// The editor's state: the document, the animal it shows and the selection.
 #[derive(Resource)]
 pub struct Editor {
@@ -114,7 +149,14 @@ pub struct Editor {
     pub selection: Selection,
     /// The last message (saved, refused edit, ...).
     pub status: String,
+    /// The skin brush.
+    pub brush: SkinBrushTool,
     regrow: Option<(Task<Result<Skin, String>>, Instant)>,
+    /// The skin as grown, before the skin file's per-segment settings,
+    /// moves and brushes: a stroke re-applies them to a copy of it.
+    grown: Option<Arc<Skin>>,
+    /// The skin file the skin shown was made with.
+    applied: Option<SkinFile>,
     /// The skin parameters of the skin shown (or being grown).
     grown_with: Option<crate::skin::SkinParams>,
     /// Bumped on every change the live animal must follow.
@@ -132,7 +174,10 @@ impl Editor {
             document: None,
             selection: Selection::None,
             status: String::new(),
+            brush: SkinBrushTool::default(),
             regrow: None,
+            grown: None,
+            applied: None,
             grown_with: None,
             revision: 0,
             shown: 0,
@@ -172,6 +217,21 @@ impl Editor {
         }
     }
 
+    /// Applies the brush's stroke where it was placed (an edit of the skin
+    /// file, so undoable and saved with it).
+    pub fn paint(&mut self) {
+        let Some(mut skin) = self.document.as_ref().and_then(|d| d.skin().cloned()) else {
+            self.status = "the animal has no skin file".into();
+            return;
+        };
+        if !self.brush.placed {
+            self.status = "click the skin to place the brush".into();
+            return;
+        }
+        skin.brushes.push(self.brush.stroke.clone());
+        self.apply(Edit::SetSkin(skin));
+    }
+
     /// Saves the document (see [`Document::save`]).
     pub fn save(&mut self) {
         let Some(doc) = &mut self.document else {
@@ -193,6 +253,7 @@ fn open_document(mut editor: ResMut<Editor>, rigs: Query<(), With<AnimalRig>>) {
         Ok(d) => {
             editor.status = format!("editing {}", d.anatomy.name);
             editor.grown_with = d.skin().map(|s| s.params());
+            editor.applied = d.skin().cloned();
             editor.document = Some(d);
             editor.shown = editor.revision;
         }
@@ -203,8 +264,10 @@ fn open_document(mut editor: ResMut<Editor>, rigs: Query<(), With<AnimalRig>>) {
     }
 }
 
-/// Rebuilds the live animal from the document when it changed: same
-/// ellipsoids → the skin is kept, else it regrows in the background.
+/// Rebuilds the live animal from the document when it changed. Same
+/// ellipsoids and skin parameters → the grown skin is kept (with the skin
+/// file's settings re-applied if they changed), else it regrows in the
+/// background.
 fn sync(
     mut editor: ResMut<Editor>,
     mut assets: ResMut<Assets<AnimalAsset>>,
@@ -222,14 +285,16 @@ fn sync(
         return;
     };
     let anatomy = doc.anatomy.clone();
-    let skin_params = doc.skin().map(|s| s.params());
-    let skin_changed = skin_params != editor.grown_with;
+    let file = doc.skin_part();
+    let params = file.as_ref().map(|f| f.value.params());
+    let params_changed = params != editor.grown_with;
+    let settings_changed = file.as_ref().map(|f| &f.value) != editor.applied.as_ref();
     commands.entity(entity).insert(AnimalPose(doc.pose.clone()));
     let Some(mut asset) = assets.get_mut(animal.0.id()) else {
         return;
     };
     let same = asset.anatomy.ellipsoid_tags() == anatomy.ellipsoid_tags();
-    if same && !skin_changed {
+    if same && !params_changed && !settings_changed {
         asset.anatomy = Arc::new(anatomy);
         return;
     }
@@ -237,16 +302,34 @@ fn sync(
     if !same {
         // The old skin's anchors name ellipsoids that moved or went.
         asset.skin = None;
+        editor.grown = None;
     }
-    editor.grown_with = skin_params.clone();
-    if let Some(params) = skin_params {
-        let task = AsyncComputeTaskPool::get().spawn(async move {
-            crate::skin::grow(&anatomy, &params)
-                .map(|(s, _)| s)
-                .map_err(|e| e.to_string())
-        });
-        editor.regrow = Some((task, Instant::now()));
+    let Some(file) = file else {
+        return;
+    };
+    if same && !params_changed && editor.regrow.is_some() {
+        // The skin being grown gets the latest settings when it is ready.
+        return;
     }
+    if let (Some(grown), false, true) = (&editor.grown, params_changed, same) {
+        let mut skin = (**grown).clone();
+        match file.value.apply(&anatomy, &mut skin, &file) {
+            Ok(()) => {
+                asset.skin = Some(Arc::new(skin));
+                editor.applied = Some(file.value);
+            }
+            Err(e) => editor.status = format!("skin settings not applied: {e}"),
+        }
+        return;
+    }
+    editor.grown_with = params.clone();
+    let params = file.value.params();
+    let task = AsyncComputeTaskPool::get().spawn(async move {
+        crate::skin::grow(&anatomy, &params)
+            .map(|(s, _)| s)
+            .map_err(|e| e.to_string())
+    });
+    editor.regrow = Some((task, Instant::now()));
 }
 
 fn poll_regrow(
@@ -261,17 +344,33 @@ fn poll_regrow(
         return;
     };
     editor.regrow = None;
-    match result {
-        Ok(skin) => {
-            if let Some(animal) = editor.animal.and_then(|e| animals.get(e).ok())
-                && let Some(mut asset) = assets.get_mut(animal.0.id())
-            {
-                asset.skin = Some(Arc::new(skin));
-            }
-            editor.status = "skin regrown".into();
+    let grown = match result {
+        Ok(skin) => Arc::new(skin),
+        Err(e) => {
+            editor.status = format!("skin not regrown: {e}");
+            return;
         }
-        Err(e) => editor.status = format!("skin not regrown: {e}"),
+    };
+    editor.grown = Some(grown.clone());
+    let Some(doc) = &editor.document else {
+        return;
+    };
+    // The settings as they are now (they may have changed while growing).
+    let Some(file) = doc.skin_part() else {
+        return;
+    };
+    let mut skin = (*grown).clone();
+    if let Err(e) = file.value.apply(&doc.anatomy, &mut skin, &file) {
+        editor.status = format!("skin settings not applied: {e}");
+        return;
     }
+    if let Some(animal) = editor.animal.and_then(|e| animals.get(e).ok())
+        && let Some(mut asset) = assets.get_mut(animal.0.id())
+    {
+        asset.skin = Some(Arc::new(skin));
+    }
+    editor.applied = Some(file.value);
+    editor.status = "skin regrown".into();
 }
 
 /// Ray–ellipsoid intersection: the ray parameter of the nearest hit.
@@ -287,7 +386,9 @@ fn hit(e: &crate::ellipsoid::PlacedEllipsoid, origin: Vec3, dir: Vec3) -> Option
     (t > 0.0).then_some(t)
 }
 
-/// Clicking an ellipsoid in the 3D view selects its part.
+/// Clicking an ellipsoid in the 3D view selects its part; with the brush
+/// on, clicking the skin places the brush there.
+#[allow(clippy::too_many_arguments)]
 fn pick(
     mut editor: ResMut<Editor>,
     mut contexts: EguiContexts,
@@ -295,6 +396,7 @@ fn pick(
     window: Query<&Window, With<PrimaryWindow>>,
     cameras: Query<(&Camera, &GlobalTransform)>,
     rigs: Query<(&AnimalRig, &GlobalTransform)>,
+    skins: Query<(&SkinVertices, &SkinMotion)>,
 ) {
     if !buttons.just_pressed(MouseButton::Left) {
         return;
@@ -325,6 +427,17 @@ fn pick(
     let dir = to_animal
         .transform_vector3(*ray.direction)
         .normalize_or_zero();
+    if editor.brush.on {
+        let hit = rig
+            .skin
+            .and_then(|s| skins.get(s).ok())
+            .and_then(|(v, m)| v.skin.ray_hit(&m.state.positions, origin, dir));
+        if let Some((_, at)) = hit {
+            editor.brush.stroke.center = at.into();
+            editor.brush.placed = true;
+        }
+        return;
+    }
     let tags = rig.anatomy.ellipsoid_tags();
     let best = rig
         .state
@@ -362,16 +475,35 @@ fn shortcuts(mut editor: ResMut<Editor>, keys: Res<ButtonInput<KeyCode>>) {
     }
 }
 
-/// The selected part's ellipsoids, outlined.
+/// The selected part's ellipsoids, outlined; with the brush placed, the
+/// skin points it covers, marked where they are now.
 fn highlight(
     editor: Res<Editor>,
     rigs: Query<(&AnimalRig, &GlobalTransform)>,
+    skins: Query<(&SkinVertices, &SkinMotion)>,
     mut gizmos: Gizmos<SelectionGizmos>,
 ) {
-    let (Selection::Part(name), Some(entity)) = (&editor.selection, editor.animal) else {
+    let Some((rig, at)) = editor.animal.and_then(|e| rigs.get(e).ok()) else {
         return;
     };
-    let Ok((rig, at)) = rigs.get(entity) else {
+    if editor.brush.on
+        && editor.brush.placed
+        && let Some((v, m)) = rig.skin.and_then(|s| skins.get(s).ok())
+    {
+        let b = &editor.brush.stroke;
+        let cyan = Color::srgb(0.1, 0.9, 1.0);
+        let size = (b.radius * 0.15).clamp(0.001, 0.01);
+        for p in v.skin.brush_points(Vec3::from(b.center), b.radius) {
+            if let Some(&x) = m.state.positions.get(p as usize) {
+                gizmos.cross(
+                    Isometry3d::from_translation(at.transform_point(x)),
+                    size,
+                    cyan,
+                );
+            }
+        }
+    }
+    let Selection::Part(name) = &editor.selection else {
         return;
     };
     let tags = rig.anatomy.ellipsoid_tags();
@@ -414,6 +546,119 @@ fn v3_edit(ui: &mut egui::Ui, label: &str, v: &mut V3, speed: f64) -> bool {
     changed
 }
 
+/// A setting that may be left out: a checkbox, and its value when ticked.
+fn optional_edit(
+    ui: &mut egui::Ui,
+    label: &str,
+    value: &mut Option<f32>,
+    default: f32,
+    range: std::ops::RangeInclusive<f32>,
+) -> bool {
+    ui.horizontal(|ui| {
+        let mut on = value.is_some();
+        let mut changed = ui.checkbox(&mut on, label).changed();
+        let mut v = value.unwrap_or(default);
+        if on {
+            changed |= ui
+                .add(egui::DragValue::new(&mut v).speed(0.005).range(range))
+                .changed();
+        }
+        *value = on.then_some(v);
+        changed
+    })
+    .inner
+}
+
+/// The per-segment skin settings of `segment` (§3.7), as an edit when
+/// changed.
+fn segment_skin_edit(ui: &mut egui::Ui, skin: &SkinFile, segment: &str) -> Option<Edit> {
+    let at = skin.segments.0.iter().position(|(n, _)| n == segment);
+    let mut s: SegmentSkin = at.map(|i| skin.segments.0[i].1.clone()).unwrap_or_default();
+    ui.label("skin of this segment's points:");
+    let mut c = optional_edit(ui, "anchor k", &mut s.anchor_stiffness, 1.0, 0.0..=10.0);
+    c |= optional_edit(ui, "edge k", &mut s.edge_stiffness, 1.0, 0.0..=10.0);
+    c |= optional_edit(
+        ui,
+        "anchor length ×",
+        &mut s.anchor_length_scale,
+        1.0,
+        0.0..=4.0,
+    );
+    if !c {
+        return None;
+    }
+    let mut file = skin.clone();
+    let empty = s == SegmentSkin::default();
+    match (at, empty) {
+        (Some(i), true) => {
+            file.segments.0.remove(i);
+        }
+        (Some(i), false) => file.segments.0[i].1 = s,
+        (None, false) => file.segments.0.push((segment.to_string(), s)),
+        (None, true) => return None,
+    }
+    Some(Edit::SetSkin(file))
+}
+
+/// The brush: turn it on, size it, choose what a stroke sets, apply; and
+/// the strokes so far, each removable.
+fn brush_ui(
+    ui: &mut egui::Ui,
+    brush: &mut SkinBrushTool,
+    skin: &SkinFile,
+    covered: Option<usize>,
+    paint: &mut bool,
+) -> Option<Edit> {
+    ui.checkbox(&mut brush.on, "brush: click the skin to place it");
+    if !brush.on {
+        return None;
+    }
+    let b = &mut brush.stroke;
+    ui.add(egui::Slider::new(&mut b.radius, 0.0..=0.2).text("radius (m)"));
+    optional_edit(ui, "anchor k", &mut b.anchor_stiffness, 0.2, 0.0..=10.0);
+    optional_edit(ui, "edge k", &mut b.edge_stiffness, 1.0, 0.0..=10.0);
+    optional_edit(ui, "anchor length", &mut b.anchor_length, 0.005, 0.0..=0.5);
+    ui.horizontal(|ui| {
+        let mut on = b.offset.is_some();
+        ui.checkbox(&mut on, "move rest by");
+        let mut o = b.offset.unwrap_or((0.0, 0.01, 0.0));
+        if on {
+            for c in [&mut o.0, &mut o.1, &mut o.2] {
+                ui.add(egui::DragValue::new(c).speed(0.001));
+            }
+        }
+        b.offset = on.then_some(o);
+    });
+    let label = match covered {
+        Some(n) if brush.placed => format!("apply to {n} points"),
+        _ => "apply (place the brush first)".to_string(),
+    };
+    *paint = ui
+        .add_enabled(brush.placed, egui::Button::new(label))
+        .clicked();
+    let mut remove = None;
+    for (i, s) in skin.brushes.iter().enumerate() {
+        ui.horizontal(|ui| {
+            ui.label(format!(
+                "stroke {} at ({:.3}, {:.3}, {:.3}) r {:.3}",
+                i + 1,
+                s.center.0,
+                s.center.1,
+                s.center.2,
+                s.radius
+            ));
+            if ui.small_button("remove").clicked() {
+                remove = Some(i);
+            }
+        });
+    }
+    remove.map(|i| {
+        let mut file = skin.clone();
+        file.brushes.remove(i);
+        Edit::SetSkin(file)
+    })
+}
+
 #[allow(clippy::too_many_arguments)]
 fn panel(
     mut contexts: EguiContexts,
@@ -433,6 +678,18 @@ fn panel(
         .regrow
         .as_ref()
         .map(|(_, t)| t.elapsed().as_secs_f32());
+    let mut brush = editor.brush.clone();
+    let mut paint = false;
+    // How many points the brush covers, on the skin shown.
+    let covered = editor
+        .animal
+        .and_then(|e| animals.get(e).ok())
+        .and_then(|a| assets.get(&a.0))
+        .and_then(|a| a.skin.as_ref())
+        .map(|s| {
+            s.brush_points(Vec3::from(brush.stroke.center), brush.stroke.radius)
+                .len()
+        });
     egui::Window::new("bevy_fauna editor")
         .default_pos([8.0, 8.0])
         .default_width(340.0)
@@ -612,6 +869,9 @@ fn panel(
                                 degrees: (d[0], d[1], d[2]),
                             });
                         }
+                        if let Some(skin) = doc.skin() {
+                            edits.extend(segment_skin_edit(ui, skin, name));
+                        }
                         ui.horizontal_wrapped(|ui| {
                             if ui.button("default bone").clicked() {
                                 edits.push(Edit::DefaultBone(name.clone()));
@@ -718,7 +978,8 @@ fn panel(
             }
             ui.separator();
             if let Some(skin) = doc.skin() {
-                ui.collapsing("skin", |ui| {
+                let header = egui::CollapsingHeader::new("skin").default_open(brush.on);
+                header.show(ui, |ui| {
                     let mut s = skin.clone();
                     let mut c = ui
                         .add(egui::Slider::new(&mut s.resolution, 16..=160).text("resolution"))
@@ -738,9 +999,15 @@ fn panel(
                     if c {
                         edits.push(Edit::SetSkin(s));
                     }
+                    ui.separator();
+                    edits.extend(brush_ui(ui, &mut brush, skin, covered, &mut paint));
                 });
             }
         });
+    editor.brush = brush;
+    if paint {
+        editor.paint();
+    }
     if let Some(s) = select {
         editor.selection = s;
     }

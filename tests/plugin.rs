@@ -409,3 +409,93 @@ fn editor_edits_reach_the_live_animal() {
         muscles(app) == 24 && app.world().get::<AnimalRig>(e).unwrap().skin.is_some()
     });
 }
+
+/// The editor's skin brush: the first stroke grows the plain skin once in
+/// the background; later strokes show on the live skin at once, without
+/// growing; a regrow for an anatomy edit keeps the strokes; undo takes a
+/// stroke off.
+#[cfg(feature = "editor")]
+#[test]
+fn editor_brush_strokes_reach_the_live_skin() {
+    use bevy_fauna::edit::Edit;
+    use bevy_fauna::editor::{Editor, FaunaEditPlugin};
+    use bevy_fauna::parts::{Attachment, MuscleEntry, MuscleShape};
+    let mut app = app();
+    app.add_plugins(FaunaEditPlugin);
+    let e = spawn(&mut app);
+    let spec = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("assets")
+        .join(SPEC);
+    app.insert_resource(Editor::new(spec.to_string_lossy(), e));
+    tick_until(&mut app, |app| {
+        app.world().resource::<Editor>().document.is_some()
+    });
+    // The anchor k of the live skin's points (what the relaxation uses).
+    let live = |app: &App| {
+        let skin = app.world().get::<AnimalRig>(e).unwrap().skin?;
+        let v = app.world().get::<SkinVertices>(skin)?;
+        Some(v.skin.clone())
+    };
+    let skin = live(&app).unwrap();
+    let (lo, hi) = bevy_fauna::skin::point_bounds(&skin.rest_positions);
+    let radius = 0.06 * (hi - lo).length();
+    let at = |i: usize| skin.rest_positions[i * skin.len() / 5];
+    let stroke = |app: &mut App, center: Vec3, k: f32| {
+        let mut editor = app.world_mut().resource_mut::<Editor>();
+        editor.brush.stroke.center = center.into();
+        editor.brush.stroke.radius = radius;
+        editor.brush.stroke.anchor_stiffness = Some(k);
+        editor.brush.placed = true;
+        editor.paint();
+        assert!(editor.status.is_empty(), "{}", editor.status);
+    };
+    let shows = |app: &App, center: Vec3, k: f32| {
+        live(app).is_some_and(|s| {
+            let points = s.brush_points(center, radius);
+            !points.is_empty() && points.iter().all(|&p| s.anchor_stiffness[p as usize] == k)
+        })
+    };
+    stroke(&mut app, at(1), 0.1);
+    tick_until(&mut app, |app| {
+        !app.world().resource::<Editor>().is_regrowing() && shows(app, at(1), 0.1)
+    });
+    stroke(&mut app, at(4), 0.4);
+    app.update();
+    assert!(!app.world().resource::<Editor>().is_regrowing());
+    tick_app(&mut app, 2);
+    assert!(shows(&app, at(4), 0.4) && shows(&app, at(1), 0.1));
+    // An anatomy edit regrows the skin; the strokes are applied to it.
+    app.world_mut()
+        .resource_mut::<Editor>()
+        .apply(Edit::AddMuscle(MuscleEntry {
+            name: "l_brachialis".into(),
+            origin: Attachment {
+                segment: "l_upper_arm".into(),
+                point: (0.0, 0.03, 0.25),
+            },
+            insertion: Attachment {
+                segment: "l_lower_arm".into(),
+                point: (0.0, 0.02, 0.08),
+            },
+            shape: MuscleShape::default(),
+        }));
+    tick_until(&mut app, |app| {
+        let rig = app.world().get::<AnimalRig>(e).unwrap();
+        rig.anatomy.muscles.len() == 25 && !app.world().resource::<Editor>().is_regrowing()
+    });
+    tick_app(&mut app, 2);
+    assert!(shows(&app, at(4), 0.4) && shows(&app, at(1), 0.1));
+    // Undo the muscle, then the second stroke.
+    app.world_mut().resource_mut::<Editor>().undo();
+    tick_until(&mut app, |app| {
+        let rig = app.world().get::<AnimalRig>(e).unwrap();
+        rig.anatomy.muscles.len() == 24
+            && !app.world().resource::<Editor>().is_regrowing()
+            && live(app).is_some()
+    });
+    assert!(shows(&app, at(4), 0.4));
+    app.world_mut().resource_mut::<Editor>().undo();
+    tick_app(&mut app, 3);
+    assert!(!shows(&app, at(4), 0.4) && shows(&app, at(1), 0.1));
+    assert!(mesh_positions(&app, e).iter().all(|p| p.is_finite()));
+}

@@ -73,7 +73,8 @@ pub enum Edit {
     DefaultBone(String),
     /// Adds the four default muscles of a joint (§3.3).
     DefaultMuscles(String),
-    /// Replaces the skin file's parameters (the skin regrows on load).
+    /// Replaces the skin file: new parameters regrow the skin; per-segment
+    /// settings, moves and brushes (§3.7) apply to the grown skin.
     SetSkin(SkinFile),
 }
 
@@ -175,6 +176,13 @@ impl Document {
     /// The skin file as it is now.
     pub fn skin(&self) -> Option<&SkinFile> {
         self.current.skin.as_ref()
+    }
+
+    /// The skin file as it is now, as a part (its path as loaded, its text
+    /// as it would be saved), for [`SkinFile::grow`] and [`SkinFile::apply`].
+    pub fn skin_part(&self) -> Option<Part<SkinFile>> {
+        let path = self.parts.skin.as_ref()?.path.clone();
+        Some(part(path, self.current.skin.clone()?))
     }
 
     /// Whether there are edits not yet saved.
@@ -372,16 +380,30 @@ impl Document {
                 }
             }
             Edit::SetSkin(skin) => {
-                if s.skin.is_none() {
-                    return Err(EditError::NoSkin);
-                }
-                skin.params().validate().map_err(|e| {
+                let path = match &self.parts.skin {
+                    Some(p) if s.skin.is_some() => p.path.clone(),
+                    _ => return Err(EditError::NoSkin),
+                };
+                // Named by file only: a line would be in the file as it will
+                // be saved, not as it is on disk.
+                let unlocated = |problem: crate::parts::Problem| {
                     EditError::Invalid(FaunaError::Invalid {
-                        location: crate::parts::SourceLocation::file(
-                            self.parts.skin.as_ref().map_or("", |p| p.path.as_str()),
-                        ),
-                        problem: crate::parts::Problem::Other(e.to_string()),
+                        location: crate::parts::SourceLocation::file(&path),
+                        problem,
                     })
+                };
+                skin.params()
+                    .validate()
+                    .map_err(|e| unlocated(crate::parts::Problem::Other(e.to_string())))?;
+                // Segment names and brush values, checked on an empty skin.
+                skin.apply(
+                    &self.anatomy,
+                    &mut crate::skin::Skin::default(),
+                    &part(path.clone(), skin.clone()),
+                )
+                .map_err(|e| match e {
+                    FaunaError::Invalid { problem, .. } => unlocated(problem),
+                    e => EditError::Invalid(e),
                 })?;
                 s.skin = Some(skin);
             }

@@ -189,3 +189,130 @@ fn save_then_reload_gives_the_same_animal() {
     assert_eq!(again.skin().unwrap().resolution, 40);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+fn temp_copy(tag: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("fauna-edit-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let src = std::path::Path::new(TWO_ARMED).parent().unwrap();
+    for f in std::fs::read_dir(src).unwrap() {
+        let f = f.unwrap().path();
+        std::fs::copy(&f, dir.join(f.file_name().unwrap())).unwrap();
+    }
+    dir
+}
+
+/// Skin edits (§3.7): a brush stroke and a segment's settings are undoable,
+/// saved in the skin file, and give the same skin after reloading.
+#[test]
+fn skin_brush_and_segment_settings_undo_save_and_reload() {
+    use crate::parts::{SegmentSkin, SkinBrush};
+    let dir = temp_copy("brush");
+    let spec = dir.join("two_armed.animal.ron");
+    let mut d = Document::open(&spec).unwrap();
+    let mut file = d.skin().unwrap().clone();
+    file.resolution = 32;
+    d.apply(Edit::SetSkin(file.clone())).unwrap();
+    let grow = |d: &Document| {
+        let part = d.skin_part().unwrap();
+        part.value.grow(&d.anatomy, &part).unwrap().0
+    };
+    let plain = grow(&d);
+    let center = plain.rest_positions[plain.len() / 3];
+    file.brushes.push(SkinBrush {
+        center: center.into(),
+        radius: 0.04,
+        anchor_stiffness: Some(0.1),
+        edge_stiffness: Some(0.5),
+        anchor_length: None,
+        offset: None,
+    });
+    d.apply(Edit::SetSkin(file.clone())).unwrap();
+    let hand = d.anatomy.tree.find("l_hand").unwrap();
+    file.segments.0.push((
+        "l_hand".into(),
+        SegmentSkin {
+            anchor_stiffness: Some(0.3),
+            ..Default::default()
+        },
+    ));
+    d.apply(Edit::SetSkin(file.clone())).unwrap();
+    let skin = grow(&d);
+    let brushed = skin.brush_points(center, 0.04);
+    let hand_points = skin.points_of_segment(&d.anatomy, hand);
+    assert!(!brushed.is_empty() && !hand_points.is_empty());
+    for v in 0..skin.len() as u32 {
+        let want = if brushed.contains(&v) {
+            0.1 // the brush comes after the segment settings
+        } else if hand_points.contains(&v) {
+            0.3
+        } else {
+            plain.anchor_stiffness[v as usize]
+        };
+        assert_eq!(skin.anchor_stiffness[v as usize], want, "point {v}");
+    }
+    // Undo takes off the segment setting, then the stroke.
+    assert!(d.undo());
+    assert!(d.skin().unwrap().segments.is_empty());
+    assert!(d.undo());
+    assert!(d.skin().unwrap().brushes.is_empty());
+    assert_eq!(grow(&d), plain);
+    assert!(d.redo() && d.redo());
+    d.save().unwrap();
+    let again = Document::open(&spec).unwrap();
+    assert_eq!(again.skin(), d.skin());
+    // What loads (as the plugin and CLI load it) is the painted skin.
+    let parts = crate::parts::load::AnimalParts::load(&spec).unwrap();
+    let (loaded, _) = crate::skin::load_or_grow(&again.anatomy, &parts)
+        .unwrap()
+        .unwrap();
+    assert_eq!(loaded, skin);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Bad skin settings are refused with what is wrong, and change nothing.
+#[test]
+fn bad_skin_settings_are_refused() {
+    use crate::parts::{SegmentSkin, SkinBrush};
+    let mut d = open();
+    let good = d.skin().unwrap().clone();
+    let mut f = good.clone();
+    f.brushes.push(SkinBrush {
+        center: (0.0, 0.0, 0.0),
+        radius: f32::NAN,
+        anchor_stiffness: None,
+        edge_stiffness: None,
+        anchor_length: None,
+        offset: None,
+    });
+    let e = d.apply(Edit::SetSkin(f)).unwrap_err().to_string();
+    assert!(
+        e.contains("two_armed.skin.ron") && e.contains("brush 1: radius must be zero or positive"),
+        "{e}"
+    );
+    let mut f = good.clone();
+    f.segments.0.push((
+        "l_wing".into(),
+        SegmentSkin {
+            edge_stiffness: Some(1.0),
+            ..Default::default()
+        },
+    ));
+    let e = d.apply(Edit::SetSkin(f)).unwrap_err().to_string();
+    assert!(e.contains("unknown segment \"l_wing\""), "{e}");
+    let mut f = good.clone();
+    f.segments.0.push((
+        "l_hand".into(),
+        SegmentSkin {
+            anchor_stiffness: Some(-1.0),
+            ..Default::default()
+        },
+    ));
+    let e = d.apply(Edit::SetSkin(f)).unwrap_err().to_string();
+    assert!(
+        e.contains("anchor_stiffness must be zero or positive"),
+        "{e}"
+    );
+    assert_eq!(d.skin(), Some(&good));
+    assert!(!d.can_undo());
+}

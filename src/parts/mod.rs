@@ -392,6 +392,11 @@ pub struct SkinFile {
     /// growing.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub moves: Vec<PointMove>,
+    /// Brush strokes over skin points (§3.7), applied in order after the
+    /// per-segment settings and moves. Kept as positions, not point
+    /// numbers, so they still apply after the skin regrows.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub brushes: Vec<SkinBrush>,
     /// How the skin is coloured (a solid texture as vertex colours).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub coat: Option<crate::skin::coat::Coat>,
@@ -427,6 +432,30 @@ pub struct PointMove {
     pub by: V3,
 }
 
+/// One brush stroke over the skin (§3.7): every skin point whose rest
+/// position lies within `radius` of `center` (the nearest point when none
+/// does) gets the settings given; settings left out are kept.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SkinBrush {
+    /// The brush centre, in the animal frame at rest (metres).
+    pub center: V3,
+    /// The brush radius (metres; 0 paints the nearest point only).
+    pub radius: f32,
+    /// `k` of these points' virtual-anchor edges.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub anchor_stiffness: Option<f32>,
+    /// `k` of the edges among these points.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub edge_stiffness: Option<f32>,
+    /// Their rest distance from their anchors (metres).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub anchor_length: Option<f32>,
+    /// How far to move their rest positions (metres).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub offset: Option<V3>,
+}
+
 impl Default for SkinFile {
     fn default() -> Self {
         let p = crate::skin::SkinParams::default();
@@ -440,6 +469,7 @@ impl Default for SkinFile {
             anchor_stiffness: p.anchor_stiffness,
             segments: NamedMap::default(),
             moves: Vec::new(),
+            brushes: Vec::new(),
             coat: None,
             baked: None,
         }

@@ -19,6 +19,7 @@ pub mod bake;
 use crate::anatomy::Anatomy;
 use crate::parts::load::AnimalParts;
 use crate::parts::{FaunaError, Problem, SourceLocation};
+use bevy::math::Vec3;
 
 /// Where a loaded skin came from.
 #[derive(Clone, Debug, PartialEq)]
@@ -32,27 +33,23 @@ pub enum SkinOrigin {
 
 impl crate::parts::SkinFile {
     /// The hash of everything the skin is made from: the anatomy, the
-    /// parameters and the per-segment settings and moves.
+    /// parameters and the per-segment settings, moves and brushes.
     pub fn input_hash(&self, anatomy: &Anatomy) -> u64 {
         let mut h = bake::input_hash(anatomy, &self.params());
-        for b in format!("{:?}{:?}", self.segments, self.moves).bytes() {
+        for b in format!("{:?}{:?}{:?}", self.segments, self.moves, self.brushes).bytes() {
             h ^= b as u64;
             h = h.wrapping_mul(0x0100_0000_01b3);
         }
         h
     }
 
-    /// Grows the skin and applies the per-segment settings and moves.
-    /// `path` and `text` locate errors (an unknown segment name).
+    /// Grows the skin and applies the per-segment settings, moves and
+    /// brushes. `file` locates errors (an unknown segment name).
     pub fn grow(
         &self,
         anatomy: &Anatomy,
         file: &crate::parts::load::Part<crate::parts::SkinFile>,
     ) -> Result<(Skin, SkinStats), FaunaError> {
-        let invalid = |message: String| FaunaError::Invalid {
-            location: SourceLocation::file(&file.path),
-            problem: Problem::Other(message),
-        };
         let (mut skin, stats) = grow(anatomy, &self.params()).map_err(|e| match e {
             // The volume's size follows from the resolution.
             SkinError::Volume(_) => FaunaError::Invalid {
@@ -61,27 +58,51 @@ impl crate::parts::SkinFile {
             },
             e => parameter_error(file, e.to_string()),
         })?;
+        self.apply(anatomy, &mut skin, file)?;
+        Ok((skin, stats))
+    }
+
+    /// Applies the settings that come after growing (§3.7), in order: the
+    /// per-segment settings, the point moves, then the brushes. The editor
+    /// calls this on a copy of the grown skin so these edits show at once,
+    /// without growing again.
+    pub fn apply(
+        &self,
+        anatomy: &Anatomy,
+        skin: &mut Skin,
+        file: &crate::parts::load::Part<crate::parts::SkinFile>,
+    ) -> Result<(), FaunaError> {
+        let located = |needle: &str, n: usize, message: String| FaunaError::Invalid {
+            location: SourceLocation {
+                path: file.path.clone(),
+                position: crate::parts::find_nth_position(&file.text, needle, n),
+            },
+            problem: Problem::Other(message),
+        };
+        let check = |what: &str, v: Option<f32>| -> Result<(), String> {
+            match v {
+                Some(v)
+                    if !(v.is_finite() && (0.0..=crate::parts::MAX_COORDINATE).contains(&v)) =>
+                {
+                    Err(format!("{what} must be zero or positive, got {v}"))
+                }
+                _ => Ok(()),
+            }
+        };
         for (name, s) in self.segments.iter() {
             let Some(seg) = anatomy.tree.find(name) else {
                 return Err(file.invalid(name, Problem::UnknownSegment(name.to_string())));
             };
-            let points = skin.points_of_segment(anatomy, seg);
             for (what, v) in [
                 ("anchor_stiffness", s.anchor_stiffness),
                 ("edge_stiffness", s.edge_stiffness),
                 ("anchor_length_scale", s.anchor_length_scale),
             ] {
-                if let Some(v) = v
-                    && !(v.is_finite() && v >= 0.0)
-                {
-                    return Err(file.invalid(
-                        name,
-                        Problem::Other(format!(
-                            "segment \"{name}\": {what} must be zero or positive, got {v}"
-                        )),
-                    ));
-                }
+                check(what, v).map_err(|m| {
+                    file.invalid(name, Problem::Other(format!("segment \"{name}\": {m}")))
+                })?;
             }
+            let points = skin.points_of_segment(anatomy, seg);
             if let Some(k) = s.anchor_stiffness {
                 skin.set_anchor_stiffness(&points, k);
             }
@@ -89,30 +110,50 @@ impl crate::parts::SkinFile {
                 skin.set_edge_stiffness_among(&points, k);
             }
             if let Some(scale) = s.anchor_length_scale {
-                for &p in &points {
-                    let l = skin.anchor_length[p as usize] * scale;
-                    skin.set_anchor_length(anatomy, &[p], l);
-                }
+                skin.set_anchor_length_with(anatomy, &points, |l| l * scale);
             }
         }
-        for m in &self.moves {
-            let near = bevy::math::Vec3::new(m.near.0, m.near.1, m.near.2);
-            let by = bevy::math::Vec3::new(m.by.0, m.by.1, m.by.2);
+        for (n, m) in self.moves.iter().enumerate() {
+            let near = Vec3::from(m.near);
+            let by = Vec3::from(m.by);
             if !(near.is_finite() && by.is_finite()) {
-                return Err(invalid("moves must be finite".into()));
+                return Err(located(
+                    "near:",
+                    n,
+                    format!("move {}: must be finite", n + 1),
+                ));
             }
             if let Some(p) = skin.nearest_point(near) {
                 skin.offset_rest_points(anatomy, &[p], by);
             }
         }
-        Ok((skin, stats))
+        for (n, b) in self.brushes.iter().enumerate() {
+            let center = Vec3::from(b.center);
+            let offset = b.offset.map(Vec3::from);
+            let problem = if !center.is_finite() || !offset.is_none_or(|o| o.is_finite()) {
+                Some("center and offset must be finite".to_string())
+            } else {
+                [
+                    ("radius", Some(b.radius)),
+                    ("anchor_stiffness", b.anchor_stiffness),
+                    ("edge_stiffness", b.edge_stiffness),
+                    ("anchor_length", b.anchor_length),
+                ]
+                .into_iter()
+                .find_map(|(what, v)| check(what, v).err())
+            };
+            if let Some(problem) = problem {
+                return Err(located("center:", n, format!("brush {}: {problem}", n + 1)));
+            }
+            skin.paint(anatomy, b);
+        }
+        Ok(())
     }
 }
 
 /// The axis-aligned box around `points`: `(min, max)`, or
 /// `(Vec3::MAX, Vec3::MIN)` (not finite) when there are none.
-pub fn point_bounds(points: &[bevy::math::Vec3]) -> (bevy::math::Vec3, bevy::math::Vec3) {
-    use bevy::math::Vec3;
+pub fn point_bounds(points: &[Vec3]) -> (Vec3, Vec3) {
     points.iter().fold((Vec3::MAX, Vec3::MIN), |(lo, hi), p| {
         (lo.min(*p), hi.max(*p))
     })

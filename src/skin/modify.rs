@@ -5,6 +5,7 @@
 
 use super::Skin;
 use crate::anatomy::{Anatomy, AnatomyState, SegmentId};
+use crate::parts::SkinBrush;
 use bevy::math::{Vec3, Vec3A};
 
 impl Skin {
@@ -59,6 +60,17 @@ impl Skin {
     /// anchor (and rest position) moves along the line from its anchor, so
     /// skin sits closer to or farther from the tissue below (§3.7).
     pub fn set_anchor_length(&mut self, anatomy: &Anatomy, points: &[u32], length: f32) {
+        self.set_anchor_length_with(anatomy, points, |_| length);
+    }
+
+    /// Like [`Skin::set_anchor_length`], with each point's new length a
+    /// function of its present one (a segment's lengths scaled).
+    pub fn set_anchor_length_with(
+        &mut self,
+        anatomy: &Anatomy,
+        points: &[u32],
+        length: impl Fn(f32) -> f32,
+    ) {
         let rest = AnatomyState::new(anatomy, &anatomy.rest_pose());
         for &p in points {
             let p = p as usize;
@@ -78,9 +90,45 @@ impl Skin {
             } else {
                 dir
             };
-            self.move_rest_point(&rest, p, anchor + dir * length.max(0.0));
+            let l = length(self.anchor_length[p]);
+            if l.is_finite() {
+                self.move_rest_point(&rest, p, anchor + dir * l.max(0.0));
+            }
         }
         self.refresh_rest_lengths(points);
+    }
+
+    /// The points a brush at `center` (rest pose) of `radius` covers: those
+    /// within the radius, or the nearest one when none is.
+    pub fn brush_points(&self, center: Vec3, radius: f32) -> Vec<u32> {
+        let r2 = radius * radius;
+        let within: Vec<u32> = (0..self.len() as u32)
+            .filter(|&v| (self.rest_positions[v as usize] - center).length_squared() <= r2)
+            .collect();
+        if within.is_empty() {
+            self.nearest_point(center).into_iter().collect()
+        } else {
+            within
+        }
+    }
+
+    /// Applies one brush stroke (§3.7): the settings it gives, to the points
+    /// it covers. Rest positions move last, so an anchor length and an
+    /// offset in one stroke compose.
+    pub fn paint(&mut self, anatomy: &Anatomy, brush: &SkinBrush) {
+        let points = self.brush_points(Vec3::from(brush.center), brush.radius);
+        if let Some(k) = brush.anchor_stiffness {
+            self.set_anchor_stiffness(&points, k);
+        }
+        if let Some(k) = brush.edge_stiffness {
+            self.set_edge_stiffness_among(&points, k);
+        }
+        if let Some(l) = brush.anchor_length {
+            self.set_anchor_length(anatomy, &points, l);
+        }
+        if let Some(offset) = brush.offset {
+            self.offset_rest_points(anatomy, &points, Vec3::from(offset));
+        }
     }
 
     /// Moves the rest positions (virtual anchors) of `points` by `offset`
@@ -127,6 +175,40 @@ impl Skin {
                 }
             }
         }
+    }
+
+    /// Where a ray first meets the skin with its points at `positions` (the
+    /// present pose, so a brush can be placed on a posed animal): the ray
+    /// parameter and the point hit carried back to the rest pose
+    /// (barycentric in the hit triangle), where brushes are kept.
+    pub fn ray_hit(&self, positions: &[Vec3], origin: Vec3, dir: Vec3) -> Option<(f32, Vec3)> {
+        let mut best: Option<(f32, Vec3)> = None;
+        for t in &self.triangles {
+            let [a, b, c] = t.map(|i| positions.get(i as usize).copied());
+            let (Some(a), Some(b), Some(c)) = (a, b, c) else {
+                continue;
+            };
+            // Möller–Trumbore, both faces.
+            let (e1, e2) = (b - a, c - a);
+            let p = dir.cross(e2);
+            let det = e1.dot(p);
+            if det.abs() < 1e-12 {
+                continue;
+            }
+            let s = (origin - a) / det;
+            let u = s.dot(p);
+            let q = s.cross(e1);
+            let v = dir.dot(q);
+            let along = e2.dot(q);
+            if u < 0.0 || v < 0.0 || u + v > 1.0 || along <= 0.0 {
+                continue;
+            }
+            if best.is_none_or(|(b, _)| along < b) {
+                let [ra, rb, rc] = t.map(|i| self.rest_positions[i as usize]);
+                best = Some((along, ra * (1.0 - u - v) + rb * u + rc * v));
+            }
+        }
+        best
     }
 
     /// The skin point nearest to `position` (rest pose).

@@ -50,6 +50,74 @@ impl Default for RelaxSettings {
     }
 }
 
+/// The skin–skin springs of a skin, each once (lower end first), in the
+/// order of its adjacency: their ends and the half-edges holding each end's
+/// constant and the rest length, so the loop reads them nearly in order.
+#[derive(Clone, Debug, Default, PartialEq)]
+struct Springs {
+    /// Per point, where its springs (to higher points) start; `n + 1`.
+    first: Vec<u32>,
+    ends: Vec<[u32; 2]>,
+    /// `[h, back]`: the half-edge from the lower end, and its reverse.
+    halves: Vec<[u32; 2]>,
+    /// This frame's constants, packed for the loop.
+    packed: Vec<Spring>,
+    /// The skin's vertex and half-edge counts they were made for.
+    made_for: (usize, usize),
+}
+
+/// One spring as the loop reads it, from its lower end.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct Spring {
+    other: u32,
+    rest: f32,
+    /// `k` of the lower end's half-edge, and of the other's.
+    k: f32,
+    k_other: f32,
+}
+
+impl Springs {
+    fn new(skin: &Skin) -> Self {
+        let mut s = Self {
+            made_for: (skin.len(), skin.adjacency.neighbors.len()),
+            ..Default::default()
+        };
+        for i in 0..skin.len() {
+            s.first.push(s.ends.len() as u32);
+            for h in skin.adjacency.range(i) {
+                let j = skin.adjacency.neighbors[h];
+                if (j as usize) > i {
+                    s.ends.push([i as u32, j]);
+                    s.halves.push([h as u32, skin.reverse[h]]);
+                }
+            }
+        }
+        s.first.push(s.ends.len() as u32);
+        s
+    }
+
+    /// Reads this frame's constants and rest lengths from the skin.
+    fn pack(&mut self, skin: &Skin) {
+        let (k, rest) = (&skin.edge_stiffness, &skin.rest_length);
+        self.packed.clear();
+        self.packed.extend(
+            self.ends
+                .iter()
+                .zip(&self.halves)
+                .map(|(&[_, b], &[h, back])| Spring {
+                    other: b,
+                    rest: rest[h as usize],
+                    k: k[h as usize],
+                    k_other: k[back as usize],
+                }),
+        );
+    }
+
+    fn fits(&self, skin: &Skin) -> bool {
+        self.made_for == (skin.len(), skin.adjacency.neighbors.len())
+    }
+}
+
 /// The moving state of one skin: where every point is now, in the animal
 /// frame and in its anchor ellipsoid's frame (parameterised by the axes).
 /// Buffers are reused from frame to frame: stepping allocates nothing.
@@ -68,6 +136,17 @@ pub struct SkinState {
     /// Virtual anchors in the animal frame for the present pose.
     virtual_world: Vec<Vec3>,
     scratch: Vec<Vec3>,
+    /// Each skin–skin spring once, from the skin's adjacency (fixed for a
+    /// skin: edits change constants and lengths, never the edges).
+    #[reflect(ignore)]
+    springs: Springs,
+    /// Positions while relaxing (16-byte lanes), and the next iterate.
+    #[reflect(ignore)]
+    work: Vec<Vec3A>,
+    #[reflect(ignore)]
+    next: Vec<Vec3A>,
+    #[reflect(ignore)]
+    virtual_work: Vec<Vec3A>,
     /// Per segment, the ellipsoids of it and its neighbours (collision).
     nearby: Vec<Vec<u32>>,
     /// Per ellipsoid, the segment it moves with.
@@ -77,7 +156,7 @@ pub struct SkinState {
     ksum: Vec<f32>,
     /// Per point, the summed spring displacements of one iteration.
     #[reflect(ignore)]
-    acc: Vec<Vec3>,
+    acc: Vec<Vec3A>,
     /// Per ellipsoid, parameterised → animal frame (this frame).
     #[reflect(ignore)]
     to_world: Vec<Affine3A>,
@@ -114,6 +193,10 @@ impl SkinState {
             residuals: Vec::new(),
             virtual_world: vec![Vec3::ZERO; n],
             scratch: vec![Vec3::ZERO; n],
+            springs: Springs::new(skin),
+            work: Vec::new(),
+            next: Vec::new(),
+            virtual_work: Vec::new(),
             nearby,
             ellipsoid_segment: tags.iter().map(|t| t.segment).collect(),
             to_world: Vec::new(),
@@ -163,84 +246,103 @@ impl SkinState {
     ) -> f32 {
         self.residuals.clear();
         let n = skin.len();
-        let mut last = 0.0;
-        // The total k at each point does not change within a frame.
+        if !self.springs.fits(skin) {
+            self.springs = Springs::new(skin);
+        }
+        // Taken out for the loop (collision borrows the state mutably).
+        let mut springs = std::mem::take(&mut self.springs);
+        springs.pack(skin);
+        // Per point, what its summed displacement is multiplied by: 1 / the
+        // total k of its springs (fixed within a frame), or 1 (literal).
         self.ksum.clear();
-        self.ksum.extend((0..n).map(|i| {
-            skin.edge_stiffness[skin.adjacency.range(i)]
-                .iter()
-                .sum::<f32>()
-                + skin.anchor_stiffness[i]
-        }));
-        self.acc.resize(n, Vec3::ZERO);
+        self.ksum.extend_from_slice(&skin.anchor_stiffness);
+        // Slices held locally: the compiler cannot tell that writes through
+        // one vector leave the others' pointers alone, and would reload
+        // them on every spring.
+        let ksum = &mut self.ksum[..];
+        for (&[a, b], s) in springs.ends.iter().zip(&springs.packed) {
+            ksum[a as usize] += s.k;
+            ksum[b as usize] += s.k_other;
+        }
+        for k in ksum.iter_mut() {
+            *k = match settings.sum {
+                SpringSum::Normalized if *k > 0.0 => 1.0 / *k,
+                SpringSum::Normalized => 0.0,
+                SpringSum::Literal => 1.0,
+            };
+        }
+        // Compressed springs push nothing: their factor is clamped at 0.
+        let floor = if settings.wrinkles {
+            f32::NEG_INFINITY
+        } else {
+            0.0
+        };
+        self.work.clear();
+        self.work
+            .extend(self.positions.iter().map(|&p| Vec3A::from(p)));
+        self.virtual_work.clear();
+        self.virtual_work
+            .extend(self.virtual_world.iter().map(|&p| Vec3A::from(p)));
+        self.next.resize(n, Vec3A::ZERO);
+        self.acc.clear();
+        self.acc.resize(n, Vec3A::ZERO);
+        let mut last = 0.0;
         for _ in 0..settings.iterations {
-            let mut sq = 0.0f64;
-            let positions = &self.positions;
-            let acc = &mut self.acc;
-            acc.iter_mut().for_each(|a| *a = Vec3::ZERO);
-            // Each spring once (from its lower end), its displacement added to
-            // one end and subtracted from the other, each with the k of its
-            // own half-edge.
+            let positions = &self.work[..];
+            let next = &mut self.next[..];
+            let acc = &mut self.acc[..];
+            let (ksum, virtual_world) = (&self.ksum[..], &self.virtual_work[..]);
+            let (packed, first) = (&springs.packed[..], &springs.first[..]);
+            let anchor_k = &skin.anchor_stiffness[..];
+            let mut sq = 0.0f32;
+            // One pass: a point's springs to higher points are summed here
+            // and their reactions left at those points; by the time the pass
+            // reaches a point, every spring to a lower point has left its
+            // share, so the point steps at once (eq. 17).
             for i in 0..n {
                 let p = positions[i];
-                let r = skin.adjacency.range(i);
-                let springs = skin.adjacency.neighbors[r.clone()]
-                    .iter()
-                    .zip(&skin.reverse[r.clone()])
-                    .zip(&skin.edge_stiffness[r.clone()])
-                    .zip(&skin.rest_length[r]);
-                let mut sum = Vec3::ZERO;
-                for (((&j, &back), &k), &lr) in springs {
-                    let j = j as usize;
-                    if j < i {
-                        continue;
-                    }
-                    let d = positions[j] - p;
+                let mut sum = std::mem::take(&mut acc[i]);
+                let run = first[i] as usize..first[i + 1] as usize;
+                for s in &packed[run] {
+                    let b = s.other as usize;
+                    let d = positions[b] - p;
                     let lp2 = d.length_squared();
-                    // Compressed: pushes nothing (decided without a sqrt).
-                    if lp2 < lr * lr && !settings.wrinkles && lp2 > lr * lr * 1e-12 {
+                    let f = if lp2 > s.rest * s.rest * 1e-12 {
+                        let lp = lp2.sqrt();
+                        let c = (lp - s.rest) / lp; // eq. 16, without k
+                        // `max` without its NaN case: lp > 0 here.
+                        (if c > floor { c } else { floor }) * d
+                    } else if s.rest > 0.0 {
+                        // Coincident: apart by 1 % of the rest length along
+                        // the rest-pose direction ("a small amount in a set
+                        // direction").
+                        Vec3A::from(
+                            (skin.rest_positions[i] - skin.rest_positions[b]).normalize_or(Vec3::X),
+                        ) * (0.01 * s.rest)
+                    } else {
                         continue;
-                    }
-                    let kb = skin.edge_stiffness[back as usize];
-                    let lp = lp2.sqrt();
-                    if lp <= lr * 1e-6 {
-                        if lr > 0.0 {
-                            let away = (skin.rest_positions[i] - skin.rest_positions[j])
-                                .normalize_or(Vec3::X)
-                                * (0.01 * lr);
-                            sum += k * away;
-                            acc[j] -= kb * away;
-                        }
-                        continue;
-                    }
-                    let f = (lp - lr) / lp * d; // eq. 16, without k
-                    sum += k * f;
-                    acc[j] -= kb * f;
+                    };
+                    sum += s.k * f;
+                    acc[b] -= s.k_other * f;
                 }
-                acc[i] += sum;
-            }
-            for i in 0..n {
-                let p = positions[i];
-                let ka = skin.anchor_stiffness[i];
                 // Virtual anchor: l_r = 0, so Dp = k P (zero when l_p = 0).
-                let sum = acc[i] + ka * (self.virtual_world[i] - p);
-                let ksum = self.ksum[i];
-                let step = match settings.sum {
-                    SpringSum::Normalized if ksum > 0.0 => sum / ksum,
-                    SpringSum::Normalized => Vec3::ZERO,
-                    SpringSum::Literal => sum,
-                };
-                let step = if step.is_finite() { step } else { Vec3::ZERO };
-                self.scratch[i] = p + step; // eq. 17
-                sq += step.length_squared() as f64;
+                sum += anchor_k[i] * (virtual_world[i] - p);
+                let step = sum * ksum[i];
+                let step = if step.is_finite() { step } else { Vec3A::ZERO };
+                next[i] = p + step; // eq. 17
+                sq += step.length_squared();
             }
-            std::mem::swap(&mut self.positions, &mut self.scratch);
+            std::mem::swap(&mut self.work, &mut self.next);
             if settings.collide {
                 self.collide(skin, ellipsoids);
             }
-            last = (sq / n.max(1) as f64).sqrt() as f32;
+            last = (sq / n.max(1) as f32).sqrt();
             self.residuals.push(last);
         }
+        for (p, w) in self.positions.iter_mut().zip(&self.work) {
+            *p = Vec3::from(*w);
+        }
+        self.springs = springs;
         last
     }
 
@@ -251,12 +353,12 @@ impl SkinState {
             let seg = self.ellipsoid_segment[skin.ellipsoid[i] as usize];
             for &e in &self.nearby[seg.index()] {
                 let e = &ellipsoids[e as usize];
-                let q = e.world_to_param(Vec3A::from(self.positions[i]));
+                let q = e.world_to_param(self.work[i]);
                 if q.length_squared() < 1.0 {
                     let axes = e.axes.as_dvec3();
                     let local = DVec3::from(Vec3::from(q)) * axes;
                     let near = closest_point(axes, local).as_vec3();
-                    self.positions[i] = Vec3::from(e.to_world.transform_point(Vec3A::from(near)));
+                    self.work[i] = e.to_world.transform_point(Vec3A::from(near));
                 }
             }
         }
@@ -285,18 +387,21 @@ impl SkinState {
     /// Step 7: area-weighted vertex normals. A vertex whose triangles have
     /// no area keeps its previous normal.
     pub fn compute_normals(&mut self, skin: &Skin) {
-        self.scratch.iter_mut().for_each(|n| *n = Vec3::ZERO);
+        self.acc.clear();
+        self.acc.resize(skin.len(), Vec3A::ZERO);
+        let (acc, positions) = (&mut self.acc[..], &self.positions[..]);
         for t in &skin.triangles {
-            let [a, b, c] = t.map(|i| self.positions[i as usize]);
-            let n = (b - a).cross(c - a);
-            for &i in t {
-                self.scratch[i as usize] += n;
-            }
+            let [a, b, c] = t.map(|i| i as usize);
+            let pa = Vec3A::from(positions[a]);
+            let n = (Vec3A::from(positions[b]) - pa).cross(Vec3A::from(positions[c]) - pa);
+            acc[a] += n;
+            acc[b] += n;
+            acc[c] += n;
         }
-        for (n, acc) in self.normals.iter_mut().zip(&self.scratch) {
+        for (n, acc) in self.normals.iter_mut().zip(acc.iter()) {
             let m = acc.normalize_or_zero();
-            if m != Vec3::ZERO && m.is_finite() {
-                *n = m;
+            if m != Vec3A::ZERO && m.is_finite() {
+                *n = m.into();
             }
         }
     }

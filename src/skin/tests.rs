@@ -304,3 +304,102 @@ fn specks_beside_the_body_are_dropped_and_the_rest_renumbered() {
     assert_eq!(whole.drop_specks(0.001), 0);
     assert_eq!(whole, before);
 }
+
+/// A brush covers the points within its radius (the nearest one when none
+/// is), sets only what it gives, and leaves every other point alone.
+#[test]
+fn a_brush_stroke_sets_its_points_and_no_others() {
+    let a = two_armed();
+    let (skin, _) = grow(
+        &a,
+        &SkinParams {
+            resolution: 32,
+            ..paper_params()
+        },
+    )
+    .unwrap();
+    let (lo, hi) = crate::skin::point_bounds(&skin.rest_positions);
+    let radius = 0.08 * (hi - lo).length();
+    let center = skin.rest_positions[skin.len() / 2];
+    let covered = skin.brush_points(center, radius);
+    assert!(
+        covered.len() > 3 && covered.len() < skin.len() / 4,
+        "{}",
+        covered.len()
+    );
+    assert_eq!(skin.brush_points(center + Vec3::X * 10.0, 0.0).len(), 1);
+    let mut painted = skin.clone();
+    painted.paint(
+        &a,
+        &crate::parts::SkinBrush {
+            center: center.into(),
+            radius,
+            anchor_stiffness: Some(0.05),
+            edge_stiffness: None,
+            anchor_length: None,
+            offset: Some((0.0, 0.01, 0.0)),
+        },
+    );
+    for v in 0..skin.len() {
+        let inside = covered.contains(&(v as u32));
+        let k = painted.anchor_stiffness[v];
+        assert_eq!(
+            k,
+            if inside {
+                0.05
+            } else {
+                skin.anchor_stiffness[v]
+            },
+            "{v}"
+        );
+        let moved = painted.rest_positions[v] - skin.rest_positions[v];
+        if inside {
+            assert!(
+                (moved - Vec3::new(0.0, 0.01, 0.0)).length() < 1e-5,
+                "{moved}"
+            );
+        } else {
+            assert_eq!(moved, Vec3::ZERO);
+        }
+    }
+    assert_eq!(painted.edge_stiffness, skin.edge_stiffness);
+}
+
+/// A ray through the skin hits its near side and reports the rest-pose
+/// point there, even when the skin has moved.
+#[test]
+fn a_ray_finds_the_skin_it_meets_first() {
+    let a = two_armed();
+    let (skin, _) = grow(
+        &a,
+        &SkinParams {
+            resolution: 32,
+            ..paper_params()
+        },
+    )
+    .unwrap();
+    let (lo, hi) = crate::skin::point_bounds(&skin.rest_positions);
+    let mid = (lo + hi) / 2.0;
+    let origin = Vec3::new(mid.x, mid.y, hi.z + 1.0);
+    let (t, at) = skin
+        .ray_hit(&skin.rest_positions, origin, Vec3::NEG_Z)
+        .expect("a ray through the middle hits the body");
+    // The front of the body: the largest z any point has near that line.
+    let cell = (hi - lo).max_element() / 32.0;
+    let front = skin
+        .rest_positions
+        .iter()
+        .filter(|p| (p.x - mid.x).abs() < 1.5 * cell && (p.y - mid.y).abs() < 1.5 * cell)
+        .map(|p| p.z)
+        .fold(f32::MIN, f32::max);
+    assert!((at.z - front).abs() < cell, "hit {at} front {front}");
+    assert!((origin.z - t - at.z).abs() < 1e-4);
+    // Moved 1 m along X, a ray moved with it still reports the rest point.
+    let moved: Vec<Vec3> = skin.rest_positions.iter().map(|p| *p + Vec3::X).collect();
+    let (_, again) = skin.ray_hit(&moved, origin + Vec3::X, Vec3::NEG_Z).unwrap();
+    assert!((again - at).length() < 1e-4, "{again} vs {at}");
+    assert!(
+        skin.ray_hit(&skin.rest_positions, origin, Vec3::Z)
+            .is_none()
+    );
+}
