@@ -90,27 +90,38 @@ fn frame(c: &mut Criterion) {
         };
         let (skin, _) = grow(&anatomy, &params).expect("skin");
         println!("two_armed at {resolution}: {} vertices", skin.len());
-        for iterations in [1, 5] {
+        for (iterations, sleep) in [(1, true), (5, true), (5, false)] {
             let settings = RelaxSettings {
                 iterations,
+                sleep: if sleep {
+                    RelaxSettings::default().sleep
+                } else {
+                    0.0
+                },
                 ..Default::default()
             };
+            let tag = if sleep { "" } else { "_nosleep" };
             let mut pose = Pose::rest(&anatomy.tree);
             let mut state = AnatomyState::default();
             let mut sim = SkinState::new(&skin, &anatomy);
             let mut t = 0.0;
-            group.bench_function(format!("two_armed_{}v_{iterations}it", skin.len()), |b| {
-                b.iter(|| {
-                    t += 1.0 / 60.0;
-                    clip.sample(t, &mut pose);
-                    state.update(&anatomy, &pose);
-                    black_box(sim.step(&skin, &state.ellipsoids, &settings))
-                })
-            });
+            group.bench_function(
+                format!("two_armed_{}v_{iterations}it{tag}", skin.len()),
+                |b| {
+                    b.iter(|| {
+                        t += 1.0 / 60.0;
+                        clip.sample(t, &mut pose);
+                        state.update(&anatomy, &pose);
+                        black_box(sim.step(&skin, &state.ellipsoids, &settings))
+                    })
+                },
+            );
         }
-        // The stages alone, in a bent pose (where the springs work).
+        // The stages alone, in a bent pose (where the springs work; without
+        // sleeping, which would soon skip the repeated relaxation).
         let settings = RelaxSettings {
             iterations: 1,
+            sleep: 0.0,
             ..Default::default()
         };
         let mut pose = Pose::rest(&anatomy.tree);
@@ -138,6 +149,17 @@ fn frame(c: &mut Criterion) {
                 anatomy_state.update(&anatomy, &pose);
             })
         });
+        // Held still in a bent pose once settled: sleeping skin costs only
+        // its reprojection, store and normals.
+        let settings = RelaxSettings::default();
+        let mut sim = SkinState::new(&skin, &anatomy);
+        for _ in 0..600 {
+            sim.step(&skin, e, &settings);
+        }
+        println!("held still: {} of {n} points awake", sim.awake_count());
+        group.bench_function(format!("two_armed_{n}v_5it_held_still"), |b| {
+            b.iter(|| black_box(sim.step(&skin, e, &settings)))
+        });
         let lbs = Lbs::new(&anatomy, &skin);
         let mut pose = Pose::rest(&anatomy.tree);
         let mut frames = Vec::new();
@@ -158,6 +180,20 @@ fn frame(c: &mut Criterion) {
 }
 
 fn herd(c: &mut Criterion) {
+    let mut group = c.benchmark_group("herd");
+    group.sample_size(20);
+    // The asset's own skin (60 cells), and one grown at 83 cells: the
+    // ~5,500-vertex animal of the target.
+    for resolution in [None, Some(83)] {
+        herd_of(&mut group, resolution);
+    }
+    group.finish();
+}
+
+fn herd_of(
+    group: &mut criterion::BenchmarkGroup<criterion::measurement::WallTime>,
+    resolution: Option<u32>,
+) {
     use bevy::animation::AnimationPlugin;
     use bevy::prelude::*;
     use bevy::transform::TransformPlugin;
@@ -201,7 +237,25 @@ fn herd(c: &mut Criterion) {
         assert!(start.elapsed().as_secs() < 120, "animals did not load");
         app.update();
     }
+    if let Some(resolution) = resolution {
+        let params = SkinParams {
+            resolution,
+            filter_iterations: 7,
+            min_anchor_distance: 0.01,
+            ..Default::default()
+        };
+        let mut assets = app.world_mut().resource_mut::<Assets<AnimalAsset>>();
+        let mut asset = assets.get_mut(&handle).expect("asset");
+        let (skin, _) = grow(&asset.anatomy, &params).expect("skin");
+        asset.skin = Some(std::sync::Arc::new(skin));
+    }
     app.update();
+    app.update();
+    let vertices = {
+        let rig = app.world().get::<AnimalRig>(animals[0]).unwrap();
+        let skin = rig.skin.expect("a skin");
+        app.world().get::<SkinVertices>(skin).unwrap().skin.len()
+    };
     let node = app
         .world()
         .resource::<Assets<AnimalAsset>>()
@@ -212,10 +266,9 @@ fn herd(c: &mut Criterion) {
         let mut player = app.world_mut().get_mut::<AnimationPlayer>(*e).unwrap();
         player.play(node).repeat().seek_to(i as f32 * 0.02);
     }
-    let mut group = c.benchmark_group("herd");
-    group.sample_size(20);
-    group.bench_function("app_update_100_two_armed_5it", |b| b.iter(|| app.update()));
-    group.finish();
+    group.bench_function(format!("app_update_100_two_armed_{vertices}v_5it"), |b| {
+        b.iter(|| app.update())
+    });
 }
 
 criterion_group!(benches, frame, herd);

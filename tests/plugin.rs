@@ -351,15 +351,10 @@ fn hot_reload_faults_keep_the_last_good_animal() {
     let _ = std::fs::remove_dir_all(&root);
 }
 
-/// The editor without its window: an edit reaches the live animal, the skin
-/// regrows in the background (the app keeps updating meanwhile), and undo
-/// brings the animal back.
+/// A headless app with the editor open on the two-armed structure.
 #[cfg(feature = "editor")]
-#[test]
-fn editor_edits_reach_the_live_animal() {
-    use bevy_fauna::edit::Edit;
+fn editor_app() -> (App, Entity) {
     use bevy_fauna::editor::{Editor, FaunaEditPlugin};
-    use bevy_fauna::parts::{Attachment, MuscleEntry, MuscleShape};
     let mut app = app();
     app.add_plugins(FaunaEditPlugin);
     let e = spawn(&mut app);
@@ -370,6 +365,36 @@ fn editor_edits_reach_the_live_animal() {
     tick_until(&mut app, |app| {
         app.world().resource::<Editor>().document.is_some()
     });
+    (app, e)
+}
+
+/// A muscle the two-armed structure does not have.
+#[cfg(feature = "editor")]
+fn brachialis() -> bevy_fauna::parts::MuscleEntry {
+    use bevy_fauna::parts::{Attachment, MuscleEntry, MuscleShape};
+    MuscleEntry {
+        name: "l_brachialis".into(),
+        origin: Attachment {
+            segment: "l_upper_arm".into(),
+            point: (0.0, 0.03, 0.25),
+        },
+        insertion: Attachment {
+            segment: "l_lower_arm".into(),
+            point: (0.0, 0.02, 0.08),
+        },
+        shape: MuscleShape::default(),
+    }
+}
+
+/// The editor without its window: an edit reaches the live animal, the skin
+/// regrows in the background (the app keeps updating meanwhile), and undo
+/// brings the animal back.
+#[cfg(feature = "editor")]
+#[test]
+fn editor_edits_reach_the_live_animal() {
+    use bevy_fauna::edit::Edit;
+    use bevy_fauna::editor::Editor;
+    let (mut app, e) = editor_app();
     let muscles = |app: &App| {
         app.world()
             .get::<AnimalRig>(e)
@@ -381,18 +406,7 @@ fn editor_edits_reach_the_live_animal() {
     assert_eq!(muscles(&app), 24);
     app.world_mut()
         .resource_mut::<Editor>()
-        .apply(Edit::AddMuscle(MuscleEntry {
-            name: "l_brachialis".into(),
-            origin: Attachment {
-                segment: "l_upper_arm".into(),
-                point: (0.0, 0.03, 0.25),
-            },
-            insertion: Attachment {
-                segment: "l_lower_arm".into(),
-                point: (0.0, 0.02, 0.08),
-            },
-            shape: MuscleShape::default(),
-        }));
+        .apply(Edit::AddMuscle(brachialis()));
     let mut updates_while_growing = 0;
     tick_until(&mut app, |app| {
         let growing = app.world().resource::<Editor>().is_regrowing();
@@ -418,18 +432,8 @@ fn editor_edits_reach_the_live_animal() {
 #[test]
 fn editor_brush_strokes_reach_the_live_skin() {
     use bevy_fauna::edit::Edit;
-    use bevy_fauna::editor::{Editor, FaunaEditPlugin};
-    use bevy_fauna::parts::{Attachment, MuscleEntry, MuscleShape};
-    let mut app = app();
-    app.add_plugins(FaunaEditPlugin);
-    let e = spawn(&mut app);
-    let spec = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("assets")
-        .join(SPEC);
-    app.insert_resource(Editor::new(spec.to_string_lossy(), e));
-    tick_until(&mut app, |app| {
-        app.world().resource::<Editor>().document.is_some()
-    });
+    use bevy_fauna::editor::Editor;
+    let (mut app, e) = editor_app();
     // The anchor k of the live skin's points (what the relaxation uses).
     let live = |app: &App| {
         let skin = app.world().get::<AnimalRig>(e).unwrap().skin?;
@@ -467,18 +471,7 @@ fn editor_brush_strokes_reach_the_live_skin() {
     // An anatomy edit regrows the skin; the strokes are applied to it.
     app.world_mut()
         .resource_mut::<Editor>()
-        .apply(Edit::AddMuscle(MuscleEntry {
-            name: "l_brachialis".into(),
-            origin: Attachment {
-                segment: "l_upper_arm".into(),
-                point: (0.0, 0.03, 0.25),
-            },
-            insertion: Attachment {
-                segment: "l_lower_arm".into(),
-                point: (0.0, 0.02, 0.08),
-            },
-            shape: MuscleShape::default(),
-        }));
+        .apply(Edit::AddMuscle(brachialis()));
     tick_until(&mut app, |app| {
         let rig = app.world().get::<AnimalRig>(e).unwrap();
         rig.anatomy.muscles.len() == 25 && !app.world().resource::<Editor>().is_regrowing()

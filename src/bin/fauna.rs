@@ -19,9 +19,11 @@ commands:
       grows the skin and writes it beside the skin file (<name>.skin.bin),
       naming it in the skin file
   animate <spec.animal.ron> [--clip NAME|FILE] [--frames N] [--iterations K]
-          [--collide] [--export-obj DIR] [--json]
+          [--collide] [--sleep METRES] [--export-obj DIR] [--json]
       runs the motion headless at 60 frames per second (default clip: a sweep
-      bending every joint ±60° about X, then Y) and reports on the skin
+      bending every joint ±60° about X, then Y) and reports on the skin;
+      --sleep 0 relaxes every point every frame (default 1e-6: still skin
+      sleeps)
   soak [spec.animal.ron ...] [--frames N] [--seed S] [--collide] [--json]
       animates every animal given (default: all under assets/animals) with
       random joint poses for N frames in total (default 1,000,000), checking
@@ -126,7 +128,7 @@ fn run(args: &[String]) -> Result<(), String> {
         "bake" => bake(&Args::parse(rest, &[], &[])?),
         "animate" => animate(&Args::parse(
             rest,
-            &["clip", "frames", "iterations", "export-obj"],
+            &["clip", "frames", "iterations", "sleep", "export-obj"],
             &["collide", "json"],
         )?),
         "import" => import(&Args::parse(
@@ -402,6 +404,7 @@ fn animate(args: &Args) -> Result<(), String> {
     let settings = RelaxSettings {
         iterations: number(args, "iterations", RelaxSettings::default().iterations)?,
         collide: args.has("collide"),
+        sleep: number(args, "sleep", RelaxSettings::default().sleep)?,
         ..Default::default()
     };
     let export = args.value("export-obj").map(PathBuf::from);

@@ -156,14 +156,7 @@ fn defaults_come_back_after_removal() {
 
 #[test]
 fn save_then_reload_gives_the_same_animal() {
-    let dir = std::env::temp_dir().join(format!("fauna-edit-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    let src = std::path::Path::new(TWO_ARMED).parent().unwrap();
-    for f in std::fs::read_dir(src).unwrap() {
-        let f = f.unwrap().path();
-        std::fs::copy(&f, dir.join(f.file_name().unwrap())).unwrap();
-    }
+    let dir = temp_copy("save");
     let spec = dir.join("two_armed.animal.ron");
     let mut d = Document::open(&spec).unwrap();
     d.apply(Edit::AddMuscle(brachialis())).unwrap();

@@ -37,6 +37,14 @@ pub struct RelaxSettings {
     /// Push skin points out of the ellipsoids of their own and neighbouring
     /// segments after each iteration.
     pub collide: bool,
+    /// Sleeping (a deviation from §3.8, for speed; metres, 0 = off): a point
+    /// whose last step was below this, on skin that moved rigidly with its
+    /// neighbours since the last frame, and more than `iterations` springs
+    /// from any point that did not, keeps its reprojected position instead
+    /// of relaxing; relaxing it would move it by about as little. Idle
+    /// parts of an animal then cost only their reprojection. Off while
+    /// `collide` is on (a neighbouring segment may move into sleeping skin).
+    pub sleep: f32,
 }
 
 impl Default for RelaxSettings {
@@ -46,6 +54,7 @@ impl Default for RelaxSettings {
             sum: SpringSum::Normalized,
             wrinkles: false,
             collide: false,
+            sleep: 1e-6,
         }
     }
 }
@@ -118,6 +127,87 @@ impl Springs {
     }
 }
 
+/// One Jacobi iteration's inputs and outputs, as slices held locally: the
+/// compiler cannot tell that writes through one vector leave the others'
+/// pointers alone, and would reload them on every spring.
+struct Sweep<'a> {
+    positions: &'a [Vec3A],
+    next: &'a mut [Vec3A],
+    acc: &'a mut [Vec3A],
+    ksum: &'a [f32],
+    virtual_world: &'a [Vec3A],
+    springs: &'a Springs,
+    anchor_k: &'a [f32],
+    rest_positions: &'a [Vec3],
+    reach: &'a [u32],
+    settled: &'a mut [bool],
+    floor: f32,
+    iterations: u32,
+    /// On the last iteration, the squared step below which a point settles.
+    settle: Option<f32>,
+}
+
+impl Sweep<'_> {
+    /// One pass: a point's springs to higher points are summed here and
+    /// their reactions left at those points; by the time the pass reaches a
+    /// point, every spring to a lower point has left its share, so the point
+    /// steps at once (eq. 17). Returns the summed squared steps.
+    fn run<const REACH: bool, const SETTLE: bool>(&mut self) -> f32 {
+        let (positions, acc, next) = (self.positions, &mut *self.acc, &mut *self.next);
+        let (packed, first) = (&self.springs.packed[..], &self.springs.first[..]);
+        let floor = self.floor;
+        let mut sq = 0.0f32;
+        for i in 0..positions.len() {
+            let p = positions[i];
+            let r = if REACH { self.reach[i] } else { 0 };
+            if REACH && r > self.iterations + 1 {
+                acc[i] = Vec3A::ZERO;
+                next[i] = p;
+                continue;
+            }
+            let mut sum = std::mem::take(&mut acc[i]);
+            for s in &packed[first[i] as usize..first[i + 1] as usize] {
+                let b = s.other as usize;
+                let d = positions[b] - p;
+                let lp2 = d.length_squared();
+                let f = if lp2 > s.rest * s.rest * 1e-12 {
+                    let lp = lp2.sqrt();
+                    let c = (lp - s.rest) / lp; // eq. 16, without k
+                    // `max` without its NaN case: lp > 0 here.
+                    (if c > floor { c } else { floor }) * d
+                } else if s.rest > 0.0 {
+                    // Coincident: apart by 1 % of the rest length along the
+                    // rest-pose direction ("a small amount in a set
+                    // direction").
+                    Vec3A::from(
+                        (self.rest_positions[i] - self.rest_positions[b]).normalize_or(Vec3::X),
+                    ) * (0.01 * s.rest)
+                } else {
+                    continue;
+                };
+                sum += s.k * f;
+                acc[b] -= s.k_other * f;
+            }
+            if REACH && r > self.iterations {
+                // Its springs counted for its neighbours; it stays.
+                next[i] = p;
+                continue;
+            }
+            // Virtual anchor: l_r = 0, so Dp = k P (zero when l_p = 0).
+            sum += self.anchor_k[i] * (self.virtual_world[i] - p);
+            let step = sum * self.ksum[i];
+            let step = if step.is_finite() { step } else { Vec3A::ZERO };
+            next[i] = p + step; // eq. 17
+            let moved = step.length_squared();
+            sq += moved;
+            if SETTLE && let Some(settle) = self.settle {
+                self.settled[i] = moved <= settle;
+            }
+        }
+        sq
+    }
+}
+
 /// The moving state of one skin: where every point is now, in the animal
 /// frame and in its anchor ellipsoid's frame (parameterised by the axes).
 /// Buffers are reused from frame to frame: stepping allocates nothing.
@@ -151,9 +241,14 @@ pub struct SkinState {
     nearby: Vec<Vec<u32>>,
     /// Per ellipsoid, the segment it moves with.
     ellipsoid_segment: Vec<SegmentId>,
+    /// Which points sleep this frame.
+    #[reflect(ignore)]
+    sleep: sleep::Sleep,
     /// Per point, the total k of its springs (this frame).
     #[reflect(ignore)]
     ksum: Vec<f32>,
+    /// Points relaxed in the last frame.
+    awake: usize,
     /// Per point, the summed spring displacements of one iteration.
     #[reflect(ignore)]
     acc: Vec<Vec3A>,
@@ -194,6 +289,7 @@ impl SkinState {
             virtual_world: vec![Vec3::ZERO; n],
             scratch: vec![Vec3::ZERO; n],
             springs: Springs::new(skin),
+            sleep: sleep::Sleep::new(skin, anatomy),
             work: Vec::new(),
             next: Vec::new(),
             virtual_work: Vec::new(),
@@ -202,6 +298,7 @@ impl SkinState {
             to_world: Vec::new(),
             to_param: Vec::new(),
             ksum: Vec::new(),
+            awake: n,
             acc: Vec::new(),
         };
         state.compute_normals(skin);
@@ -226,6 +323,13 @@ impl SkinState {
             self.positions[i] = m.transform_point3(self.local[i]);
             self.virtual_world[i] = m.transform_point3(skin.virtual_anchor[i]);
         }
+        self.sleep.observe(ellipsoids);
+    }
+
+    /// How many points relaxed in the last frame (the rest slept; see
+    /// [`RelaxSettings::sleep`]).
+    pub fn awake_count(&self) -> usize {
+        self.awake
     }
 
     /// Step 5 (§3.8): `settings.iterations` Jacobi sweeps of eq. 16–17 (each
@@ -246,6 +350,30 @@ impl SkinState {
     ) -> f32 {
         self.residuals.clear();
         let n = skin.len();
+        let iterations = settings.iterations;
+        let sleeping = settings.sleep > 0.0 && !settings.collide && iterations > 0;
+        let all_awake = if sleeping {
+            self.sleep.wake(skin, iterations)
+        } else {
+            self.sleep.wake_all();
+            true
+        };
+        // Relaxed: within `iterations` springs of a seed; one ring more
+        // evaluates its springs (for those inside) without moving.
+        self.awake = if all_awake {
+            n
+        } else {
+            self.sleep
+                .reach
+                .iter()
+                .filter(|&&r| r <= iterations)
+                .count()
+        };
+        if self.awake == 0 {
+            // All asleep: the reprojected positions stand.
+            self.residuals.resize(iterations as usize, 0.0);
+            return 0.0;
+        }
         if !self.springs.fits(skin) {
             self.springs = Springs::new(skin);
         }
@@ -286,52 +414,31 @@ impl SkinState {
         self.next.resize(n, Vec3A::ZERO);
         self.acc.clear();
         self.acc.resize(n, Vec3A::ZERO);
+        let settle = settings.sleep * settings.sleep;
         let mut last = 0.0;
-        for _ in 0..settings.iterations {
-            let positions = &self.work[..];
-            let next = &mut self.next[..];
-            let acc = &mut self.acc[..];
-            let (ksum, virtual_world) = (&self.ksum[..], &self.virtual_work[..]);
-            let (packed, first) = (&springs.packed[..], &springs.first[..]);
-            let anchor_k = &skin.anchor_stiffness[..];
-            let mut sq = 0.0f32;
-            // One pass: a point's springs to higher points are summed here
-            // and their reactions left at those points; by the time the pass
-            // reaches a point, every spring to a lower point has left its
-            // share, so the point steps at once (eq. 17).
-            for i in 0..n {
-                let p = positions[i];
-                let mut sum = std::mem::take(&mut acc[i]);
-                let run = first[i] as usize..first[i + 1] as usize;
-                for s in &packed[run] {
-                    let b = s.other as usize;
-                    let d = positions[b] - p;
-                    let lp2 = d.length_squared();
-                    let f = if lp2 > s.rest * s.rest * 1e-12 {
-                        let lp = lp2.sqrt();
-                        let c = (lp - s.rest) / lp; // eq. 16, without k
-                        // `max` without its NaN case: lp > 0 here.
-                        (if c > floor { c } else { floor }) * d
-                    } else if s.rest > 0.0 {
-                        // Coincident: apart by 1 % of the rest length along
-                        // the rest-pose direction ("a small amount in a set
-                        // direction").
-                        Vec3A::from(
-                            (skin.rest_positions[i] - skin.rest_positions[b]).normalize_or(Vec3::X),
-                        ) * (0.01 * s.rest)
-                    } else {
-                        continue;
-                    };
-                    sum += s.k * f;
-                    acc[b] -= s.k_other * f;
-                }
-                // Virtual anchor: l_r = 0, so Dp = k P (zero when l_p = 0).
-                sum += anchor_k[i] * (virtual_world[i] - p);
-                let step = sum * ksum[i];
-                let step = if step.is_finite() { step } else { Vec3A::ZERO };
-                next[i] = p + step; // eq. 17
-                sq += step.length_squared();
-            }
+        for iteration in 0..iterations {
+            let last_iteration = iteration + 1 == iterations;
+            let mut sweep = Sweep {
+                positions: &self.work,
+                next: &mut self.next,
+                acc: &mut self.acc,
+                ksum: &self.ksum,
+                virtual_world: &self.virtual_work,
+                springs: &springs,
+                anchor_k: &skin.anchor_stiffness,
+                rest_positions: &skin.rest_positions,
+                reach: &self.sleep.reach,
+                settled: &mut self.sleep.settled,
+                floor,
+                iterations,
+                settle: last_iteration.then_some(settle),
+            };
+            // Copies of the loop without the tests they do not need.
+            let sq = match (sleeping, all_awake) {
+                (true, false) => sweep.run::<true, true>(),
+                (true, true) => sweep.run::<false, true>(),
+                (false, _) => sweep.run::<false, false>(),
+            };
             std::mem::swap(&mut self.work, &mut self.next);
             if settings.collide {
                 self.collide(skin, ellipsoids);
@@ -445,5 +552,6 @@ impl SkinState {
     }
 }
 
+mod sleep;
 #[cfg(test)]
 mod tests;

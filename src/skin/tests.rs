@@ -305,19 +305,22 @@ fn specks_beside_the_body_are_dropped_and_the_rest_renumbered() {
     assert_eq!(whole, before);
 }
 
+/// The two-armed structure with a coarse (32-cell) skin.
+fn small_skin() -> (crate::anatomy::Anatomy, Skin) {
+    let a = two_armed();
+    let params = SkinParams {
+        resolution: 32,
+        ..paper_params()
+    };
+    let (skin, _) = grow(&a, &params).unwrap();
+    (a, skin)
+}
+
 /// A brush covers the points within its radius (the nearest one when none
 /// is), sets only what it gives, and leaves every other point alone.
 #[test]
 fn a_brush_stroke_sets_its_points_and_no_others() {
-    let a = two_armed();
-    let (skin, _) = grow(
-        &a,
-        &SkinParams {
-            resolution: 32,
-            ..paper_params()
-        },
-    )
-    .unwrap();
+    let (a, skin) = small_skin();
     let (lo, hi) = crate::skin::point_bounds(&skin.rest_positions);
     let radius = 0.08 * (hi - lo).length();
     let center = skin.rest_positions[skin.len() / 2];
@@ -369,15 +372,7 @@ fn a_brush_stroke_sets_its_points_and_no_others() {
 /// point there, even when the skin has moved.
 #[test]
 fn a_ray_finds_the_skin_it_meets_first() {
-    let a = two_armed();
-    let (skin, _) = grow(
-        &a,
-        &SkinParams {
-            resolution: 32,
-            ..paper_params()
-        },
-    )
-    .unwrap();
+    let (_, skin) = small_skin();
     let (lo, hi) = crate::skin::point_bounds(&skin.rest_positions);
     let mid = (lo + hi) / 2.0;
     let origin = Vec3::new(mid.x, mid.y, hi.z + 1.0);

@@ -302,3 +302,60 @@ fn the_edge_wise_sweep_matches_the_point_wise_equations() {
         assert!((*got - *want).length() < 1e-5, "{got} vs {want}");
     }
 }
+
+/// Sleeping (a deviation for speed): with one elbow bending, skin far from
+/// it sleeps, and the skin stays where relaxing every point puts it; held
+/// still, the whole skin settles and sleeps.
+#[test]
+fn sleeping_skips_still_skin_and_changes_nothing_visible() {
+    let (a, skin) = setup();
+    let elbow = a.tree.find("l_lower_arm").unwrap();
+    let full = RelaxSettings {
+        sleep: 0.0,
+        ..Default::default()
+    };
+    let sleepy = RelaxSettings::default();
+    assert!(sleepy.sleep > 0.0, "on by default");
+    let mut all = SkinState::new(&skin, &a);
+    let mut some = SkinState::new(&skin, &a);
+    let diag = diagonal(&skin);
+    let (mut worst, mut awake_max) = (0.0f32, 0);
+    let mut pose = a.rest_pose();
+    for frame in 0..240 {
+        // Bend for two seconds, then hold.
+        let t = (frame.min(120) as f32) / 120.0;
+        pose.set(elbow, Quat::from_rotation_x(1.5 * t));
+        let state = AnatomyState::new(&a, &pose);
+        all.step(&skin, &state.ellipsoids, &full);
+        some.step(&skin, &state.ellipsoids, &sleepy);
+        assert_eq!(all.awake_count(), skin.len());
+        if (2..120).contains(&frame) {
+            awake_max = awake_max.max(some.awake_count());
+        }
+        let d = all
+            .positions
+            .iter()
+            .zip(&some.positions)
+            .map(|(p, q)| (*p - *q).length())
+            .fold(0.0, f32::max);
+        worst = worst.max(d);
+    }
+    assert_eq!(some.nan_count(), 0);
+    eprintln!(
+        "sleeping: at most {awake_max} of {} awake while bending, {} at the end, worst {worst} (diag {diag})",
+        skin.len(),
+        some.awake_count()
+    );
+    // The right arm, trunk and head do not move relative to each other.
+    assert!(
+        awake_max < skin.len() * 3 / 4,
+        "{awake_max} of {} points relaxed while one elbow bent",
+        skin.len()
+    );
+    assert!(worst < 1e-4 * diag, "sleeping moved the skin by {worst}");
+    assert!(
+        some.awake_count() < skin.len() / 20,
+        "{} points still awake after holding still",
+        some.awake_count()
+    );
+}
