@@ -225,7 +225,6 @@ pub struct SkinState {
     pub residuals: Vec<f32>,
     /// Virtual anchors in the animal frame for the present pose.
     virtual_world: Vec<Vec3>,
-    scratch: Vec<Vec3>,
     /// Each skin–skin spring once, from the skin's adjacency (fixed for a
     /// skin: edits change constants and lengths, never the edges).
     #[reflect(ignore)]
@@ -287,7 +286,6 @@ impl SkinState {
             normals: vec![Vec3::Y; n],
             residuals: Vec::new(),
             virtual_world: vec![Vec3::ZERO; n],
-            scratch: vec![Vec3::ZERO; n],
             springs: Springs::new(skin),
             sleep: sleep::Sleep::new(skin, anatomy),
             work: Vec::new(),
