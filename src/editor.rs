@@ -311,7 +311,10 @@ fn sync(
         // The skin being grown gets the latest settings when it is ready.
         return;
     }
-    if let (Some(grown), false, true) = (&editor.grown, params_changed, same) {
+    if same
+        && !params_changed
+        && let Some(grown) = &editor.grown
+    {
         let mut skin = (**grown).clone();
         match file.value.apply(&anatomy, &mut skin, &file) {
             Ok(()) => {
@@ -681,8 +684,10 @@ fn panel(
     let mut brush = editor.brush.clone();
     let mut paint = false;
     // How many points the brush covers, on the skin shown.
-    let covered = editor
-        .animal
+    let covered = brush
+        .on
+        .then_some(editor.animal)
+        .flatten()
         .and_then(|e| animals.get(e).ok())
         .and_then(|a| assets.get(&a.0))
         .and_then(|a| a.skin.as_ref())

@@ -306,6 +306,21 @@ fn bad_skin_settings_are_refused() {
         e.contains("anchor_stiffness must be zero or positive"),
         "{e}"
     );
+    // Past the largest number a part file may give, said as such.
+    let mut f = good.clone();
+    f.brushes.push(SkinBrush {
+        center: (0.0, 0.0, 0.0),
+        radius: 0.01,
+        anchor_stiffness: None,
+        edge_stiffness: Some(1e6),
+        anchor_length: None,
+        offset: None,
+    });
+    let e = d.apply(Edit::SetSkin(f)).unwrap_err().to_string();
+    assert!(
+        e.contains("brush 1: edge_stiffness must be at most 1e4, got 1e6"),
+        "{e}"
+    );
     assert_eq!(d.skin(), Some(&good));
     assert!(!d.can_undo());
 }

@@ -81,11 +81,13 @@ impl crate::parts::SkinFile {
         };
         let check = |what: &str, v: Option<f32>| -> Result<(), String> {
             match v {
-                Some(v)
-                    if !(v.is_finite() && (0.0..=crate::parts::MAX_COORDINATE).contains(&v)) =>
-                {
+                Some(v) if !(v.is_finite() && v >= 0.0) => {
                     Err(format!("{what} must be zero or positive, got {v}"))
                 }
+                Some(v) if v > crate::parts::MAX_COORDINATE => Err(format!(
+                    "{what} must be at most {:e}, got {v:e}",
+                    crate::parts::MAX_COORDINATE
+                )),
                 _ => Ok(()),
             }
         };
