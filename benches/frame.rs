@@ -16,7 +16,7 @@ fn two_armed() -> Anatomy {
         env!("CARGO_MANIFEST_DIR"),
         "/assets/animals/two_armed/two_armed.animal.ron"
     );
-    Anatomy::build(&AnimalParts::load(path).expect("parts")).expect("anatomy")
+    Anatomy::try_from(&AnimalParts::load(path).expect("parts")).expect("anatomy")
 }
 
 /// Linear blend skinning with the 4 nearest segments per vertex: the
@@ -213,7 +213,7 @@ fn herd_of(
         },
         TransformPlugin,
         AnimationPlugin,
-        FaunaPlugin::default(),
+        FaunaPlugins::default(),
     ));
     let handle: Handle<AnimalAsset> = app
         .world()
@@ -252,8 +252,11 @@ fn herd_of(
     app.update();
     app.update();
     let vertices = {
-        let rig = app.world().get::<AnimalRig>(animals[0]).unwrap();
-        let skin = rig.skin.expect("a skin");
+        let skin = app
+            .world()
+            .get::<RigSkin>(animals[0])
+            .expect("a skin")
+            .entity();
         app.world().get::<SkinVertices>(skin).unwrap().skin.len()
     };
     let node = app

@@ -13,7 +13,7 @@ fn animal(name: &str) -> Anatomy {
         "{}/assets/animals/{name}/{name}.animal.ron",
         env!("CARGO_MANIFEST_DIR")
     );
-    Anatomy::build(&AnimalParts::load(path).expect("parts")).expect("anatomy")
+    Anatomy::try_from(&AnimalParts::load(path).expect("parts")).expect("anatomy")
 }
 
 fn skin_build(c: &mut Criterion) {

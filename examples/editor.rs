@@ -15,7 +15,7 @@
 
 use bevy::prelude::*;
 use bevy_egui::EguiContexts;
-use bevy_fauna::debug::{DisplayLayers, FaunaDebugPlugin};
+use bevy_fauna::debug::DisplayLayers;
 use bevy_fauna::editor::{Editor, FaunaEditorPlugin, Selection};
 use bevy_fauna::prelude::*;
 
@@ -107,8 +107,7 @@ fn main() {
                     }),
                     ..Default::default()
                 }),
-            FaunaPlugin::default(),
-            FaunaDebugPlugin,
+            FaunaPlugins::default().with_debug_layers(),
             FaunaEditorPlugin,
         ))
         .insert_resource(options.layers.clone())

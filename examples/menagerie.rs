@@ -17,7 +17,7 @@
 //! pause. Drag with the left mouse button to orbit, wheel to zoom.
 
 use bevy::prelude::*;
-use bevy_fauna::debug::{DisplayLayers, FaunaDebugPlugin};
+use bevy_fauna::debug::DisplayLayers;
 
 #[path = "common/mod.rs"]
 mod common;
@@ -97,8 +97,7 @@ fn main() {
                     file_path: ASSETS.into(),
                     ..Default::default()
                 }),
-            FaunaPlugin::default(),
-            FaunaDebugPlugin,
+            FaunaPlugins::default().with_debug_layers(),
         ))
         .insert_resource(layers)
         .insert_resource(Capture {
@@ -231,7 +230,7 @@ fn play_first_clip(
 /// Whenever an animal is built, lays the herd out in a row (in spawn order,
 /// each beside the last with a small gap) and aims the camera at it.
 fn frame_herd(
-    mut animals: Query<(&Slot, &AnimalRig, &mut Transform)>,
+    mut animals: Query<(&Slot, &RigState, &mut Transform)>,
     mut orbit: Query<&mut Orbit>,
     mut laid: Local<usize>,
 ) {
@@ -240,7 +239,7 @@ fn frame_herd(
     let ready = animals
         .iter()
         .filter(|(_, rig, _)| {
-            let (lo, hi) = rig.state.bounds();
+            let (lo, hi) = rig.present.bounds();
             lo.is_finite() && hi.is_finite()
         })
         .count();
@@ -251,7 +250,7 @@ fn frame_herd(
     let mut row: Vec<(usize, Vec3, Vec3, Mut<Transform>)> = animals
         .iter_mut()
         .filter_map(|(slot, rig, t)| {
-            let (lo, hi) = rig.state.bounds();
+            let (lo, hi) = rig.present.bounds();
             (lo.is_finite() && hi.is_finite()).then_some((slot.0, lo, hi, t))
         })
         .collect();

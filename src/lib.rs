@@ -1,37 +1,46 @@
 #![doc = include_str!("../README.md")]
 #![warn(missing_docs)]
 
+// Layers, bottom-up (README, "Layout"); a module uses only those above it
+// in this list, and `tests/layers.rs` checks it:
+// math, the model, the formats, the asset, the plugins, the tools.
+pub mod ellipsoid;
+
 pub mod anatomy;
 pub mod animation;
+pub mod skin;
+
+pub mod parts;
+
+#[cfg(feature = "gltf")]
+pub mod gltf;
+
 pub mod asset;
-pub mod components;
-#[cfg(feature = "render")]
-pub mod debug;
+
+pub mod plugin;
+
 pub mod edit;
 #[cfg(feature = "editor")]
 pub mod editor;
-pub mod ellipsoid;
-#[cfg(feature = "gltf")]
-pub mod gltf;
-pub mod parts;
-mod plugin;
-pub mod skin;
 
-pub use plugin::{FaunaPlugin, FaunaSettings, FaunaSystems, skin_mesh, skin_mut};
+#[cfg(feature = "render")]
+pub use plugin::debug;
+pub use plugin::skin::skin_mut;
+pub use plugin::{FaunaPlugins, FaunaSettings, FaunaStep, FaunaSystems, components};
 
 /// The types most users need.
 pub mod prelude {
     pub use crate::anatomy::{Anatomy, AnatomyState, Pose, SegmentId, Tissue};
     pub use crate::asset::AnimalAsset;
     pub use crate::components::{
-        Animal, AnimalLoadError, AnimalPose, AnimalRelax, AnimalRig, BakedPlayback, SegmentOf,
-        SkinMotion, SkinVertices,
+        Animal, AnimalLoadError, AnimalPose, AnimalRelax, AnimalRig, BakedPlayback, PartOf,
+        RigParts, RigSegments, RigSkin, RigState, SegmentOf, SkinMotion, SkinOf, SkinVertices,
     };
     pub use crate::ellipsoid::{Ellipsoid, PlacedEllipsoid};
     pub use crate::parts::FaunaError;
     pub use crate::parts::load::AnimalParts;
     pub use crate::skin::{RelaxSettings, SpringSum};
-    pub use crate::{FaunaPlugin, FaunaSettings, FaunaSystems};
+    pub use crate::{FaunaPlugins, FaunaSettings, FaunaStep, FaunaSystems};
 }
 
 #[cfg(test)]
@@ -53,5 +62,41 @@ pub(crate) mod test_util {
         pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
             lo + (hi - lo) * (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
         }
+    }
+
+    /// The paper's two-armed structure (§4.1), loaded from its part files:
+    /// the fixture of the model's unit tests (tests may load through the
+    /// formats; library code below them may not).
+    pub fn two_armed() -> crate::anatomy::Anatomy {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/assets/animals/two_armed/two_armed.animal.ron"
+        );
+        crate::anatomy::Anatomy::try_from(
+            &crate::parts::load::AnimalParts::load(path).expect("two_armed parses"),
+        )
+        .expect("two_armed builds")
+    }
+
+    /// A pose turning every joint about a random axis by up to `max_angle`.
+    pub fn random_pose(
+        anatomy: &crate::anatomy::Anatomy,
+        rng: &mut Rng,
+        max_angle: f64,
+    ) -> crate::anatomy::Pose {
+        let mut pose = anatomy.rest_pose();
+        for j in anatomy.tree.joints() {
+            let axis = bevy::math::Vec3::new(
+                rng.range(-1.0, 1.0) as f32,
+                rng.range(-1.0, 1.0) as f32,
+                rng.range(-1.0, 1.0) as f32,
+            )
+            .normalize();
+            pose.set(
+                j,
+                bevy::math::Quat::from_axis_angle(axis, rng.range(-max_angle, max_angle) as f32),
+            );
+        }
+        pose
     }
 }

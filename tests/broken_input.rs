@@ -130,7 +130,7 @@ fn mutated_part_files_give_errors_not_panics() {
             files.insert(target.clone(), mutated);
             let result = catch_unwind(AssertUnwindSafe(|| {
                 let parts = read_from(&spec, &files)?;
-                let anatomy = Anatomy::build(&parts)?;
+                let anatomy = Anatomy::try_from(&parts)?;
                 let clips = parts.joint_clips(&anatomy)?;
                 Ok::<_, bevy_fauna::parts::FaunaError>((anatomy, clips))
             }));
@@ -189,9 +189,9 @@ fn header(text: &str, key: &str) -> Option<String> {
 /// through (parts, anatomy, clips, skin).
 fn load_two_armed(files: &HashMap<String, Vec<u8>>) -> Result<(), bevy_fauna::parts::FaunaError> {
     let parts = read_from("animals/two_armed/two_armed.animal.ron", files)?;
-    let anatomy = Anatomy::build(&parts)?;
+    let anatomy = Anatomy::try_from(&parts)?;
     parts.joint_clips(&anatomy)?;
-    bevy_fauna::skin::load_or_grow(&anatomy, &parts)?;
+    bevy_fauna::parts::convert::load_or_grow(&anatomy, &parts)?;
     Ok(())
 }
 

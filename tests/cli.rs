@@ -85,9 +85,11 @@ fn bake_writes_the_skin_and_names_it() {
         "{text}"
     );
     let parts = bevy_fauna::parts::load::AnimalParts::load(&spec).unwrap();
-    let a = bevy_fauna::anatomy::Anatomy::build(&parts).unwrap();
-    let (_, origin) = bevy_fauna::skin::load_or_grow(&a, &parts).unwrap().unwrap();
-    assert_eq!(origin, bevy_fauna::skin::SkinOrigin::Baked);
+    let a = bevy_fauna::anatomy::Anatomy::try_from(&parts).unwrap();
+    let (_, origin) = bevy_fauna::parts::convert::load_or_grow(&a, &parts)
+        .unwrap()
+        .unwrap();
+    assert_eq!(origin, bevy_fauna::parts::convert::SkinOrigin::Baked);
     // Bad parameters: a clear error, exit non-zero.
     std::fs::write(dir.join("two_armed.skin.ron"), "(decay: -1.0)").unwrap();
     let out = fauna(&["bake", spec.to_str().unwrap()]);
@@ -141,11 +143,11 @@ fn explicit_bakes_defaults_into_entries_that_rebuild_the_same_animal() {
         }
     }
     let spec = dir.join("two_armed.animal.ron");
-    let a = bevy_fauna::anatomy::Anatomy::build(
+    let a = bevy_fauna::anatomy::Anatomy::try_from(
         &bevy_fauna::parts::load::AnimalParts::load(&spec).unwrap(),
     )
     .unwrap();
-    let b = bevy_fauna::anatomy::Anatomy::build(
+    let b = bevy_fauna::anatomy::Anatomy::try_from(
         &bevy_fauna::parts::load::AnimalParts::load(root.join("two_armed.animal.ron")).unwrap(),
     )
     .unwrap();

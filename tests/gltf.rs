@@ -8,8 +8,11 @@ use bevy_fauna::anatomy::{Anatomy, AnatomyState};
 use bevy_fauna::gltf::import::{ImportOptions, import, silhouette_error};
 use bevy_fauna::gltf::{Model, export::ExportOptions, export::export_glb};
 use bevy_fauna::parts::load::AnimalParts;
-use bevy_fauna::skin::topology::Topology;
-use bevy_fauna::skin::{RelaxSettings, SkinState, load_or_grow};
+use bevy_fauna::skin::grow::topology::Topology;
+use bevy_fauna::{
+    parts::convert::load_or_grow,
+    skin::{RelaxSettings, SkinState},
+};
 use std::collections::HashMap;
 use std::path::Path;
 
@@ -67,7 +70,7 @@ fn check_quadruped(file: &str, name: &str) {
             report.reparented
         );
     }
-    let anatomy = Anatomy::build(&parts).unwrap_or_else(|e| panic!("{e}"));
+    let anatomy = Anatomy::try_from(&parts).unwrap_or_else(|e| panic!("{e}"));
     assert!(
         anatomy.tree.len() >= 40,
         "{name}: {} segments",
@@ -184,7 +187,7 @@ fn an_exported_clip_loads_in_bevy_and_matches_the_live_skin() {
 
     let spec = Path::new(ROOT).join("assets/animals/two_armed/two_armed.animal.ron");
     let parts = AnimalParts::load(&spec).unwrap();
-    let anatomy = Anatomy::build(&parts).unwrap();
+    let anatomy = Anatomy::try_from(&parts).unwrap();
     let (skin, _) = load_or_grow(&anatomy, &parts).unwrap().unwrap();
     let clip = parts.joint_clips(&anatomy).unwrap().remove(0);
     let options = ExportOptions::default();
@@ -273,7 +276,7 @@ fn a_rig_from_another_source_imports_too() {
 
     let spec = Path::new(ROOT).join("assets/animals/cat/cat.animal.ron");
     let parts = AnimalParts::load(&spec).unwrap();
-    let cat = Anatomy::build(&parts).unwrap();
+    let cat = Anatomy::try_from(&parts).unwrap();
     let (cat_skin, _) = load_or_grow(&cat, &parts).unwrap().unwrap();
     let tags = cat.ellipsoid_tags();
     let tree = &cat.tree;
@@ -484,7 +487,7 @@ fn a_rig_from_another_source_imports_too() {
         report.reparented,
         vec![("bone_l_hind_foot".to_string(), "bone_l_shin".to_string())]
     );
-    let anatomy = Anatomy::build(&parts).unwrap_or_else(|e| panic!("{e}"));
+    let anatomy = Anatomy::try_from(&parts).unwrap_or_else(|e| panic!("{e}"));
     let (skin, _) = load_or_grow(&anatomy, &parts).unwrap().unwrap();
     assert!(Topology::of(&skin.triangles).is_closed_manifold());
     let silhouette = silhouette_error(&model, &skin.rest_positions);

@@ -5,8 +5,11 @@
 use bevy::math::Vec3;
 use bevy_fauna::anatomy::{Anatomy, AnatomyState, sweep_muscles};
 use bevy_fauna::parts::load::AnimalParts;
-use bevy_fauna::skin::topology::Topology;
-use bevy_fauna::skin::{RelaxSettings, SkinState, load_or_grow};
+use bevy_fauna::skin::grow::topology::Topology;
+use bevy_fauna::{
+    parts::convert::load_or_grow,
+    skin::{RelaxSettings, SkinState},
+};
 
 fn animals() -> Vec<(String, AnimalParts)> {
     let root = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/animals");
@@ -31,7 +34,7 @@ fn every_animal_moves_through_its_clips() {
     let all = animals();
     assert!(all.len() >= 2, "found {}", all.len());
     for (name, parts) in all {
-        let anatomy = Anatomy::build(&parts).unwrap_or_else(|e| panic!("{e}"));
+        let anatomy = Anatomy::try_from(&parts).unwrap_or_else(|e| panic!("{e}"));
         let (drift, span) = sweep_muscles(&anatomy);
         assert!(
             drift < 1e-5 && span < 1e-5,

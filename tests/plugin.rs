@@ -25,7 +25,7 @@ fn app_with_root(root: &Path, watch: bool) -> App {
         },
         TransformPlugin,
         AnimationPlugin,
-        FaunaPlugin::default(),
+        FaunaPlugins::default(),
     ))
     .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f32(
         1.0 / 60.0,
@@ -63,8 +63,7 @@ fn spawn(app: &mut App) -> Entity {
 }
 
 fn mesh_positions(app: &App, animal: Entity) -> Vec<Vec3> {
-    let rig = app.world().get::<AnimalRig>(animal).unwrap();
-    let skin = rig.skin.unwrap();
+    let skin = app.world().get::<RigSkin>(animal).unwrap().entity();
     let motion = app.world().get::<SkinMotion>(skin).unwrap();
     let mesh = app
         .world()
@@ -89,21 +88,24 @@ fn muscle_entity(app: &mut App, name: &str) -> Entity {
 fn spawning_builds_segments_parts_and_a_skin_mesh() {
     let mut app = app();
     let e = spawn(&mut app);
-    let rig = app.world().get::<AnimalRig>(e).unwrap().clone();
-    assert_eq!(rig.segments.len(), 7);
-    assert_eq!(rig.parts.len(), 7 + 24 + 2);
-    let skin = rig.skin.expect("two_armed has a skin");
+    let segments = app.world().get::<RigSegments>(e).unwrap().clone();
+    assert_eq!(segments.len(), 7);
+    assert_eq!(app.world().get::<RigParts>(e).unwrap().len(), 7 + 24 + 2);
+    let skin = app
+        .world()
+        .get::<RigSkin>(e)
+        .map(RigSkin::entity)
+        .expect("two_armed has a skin");
     let vertices = app.world().get::<SkinVertices>(skin).unwrap().skin.len();
     assert!(vertices > 1000);
     assert_eq!(mesh_positions(&app, e).len(), vertices);
     assert!(app.world().get::<Mesh3d>(skin).is_some());
     // Segment entities form a hierarchy under the animal.
-    let root_seg = rig.segments[0];
+    let root_seg = segments[0];
     assert_eq!(app.world().get::<ChildOf>(root_seg).unwrap().parent(), e);
-    let names: Vec<String> = rig
-        .segments
+    let names: Vec<String> = segments
         .iter()
-        .map(|s| app.world().get::<Name>(*s).unwrap().to_string())
+        .map(|s| app.world().get::<Name>(s).unwrap().to_string())
         .collect();
     assert!(names.contains(&"l_lower_arm".to_string()));
 }
@@ -143,7 +145,7 @@ fn bending_an_elbow_bulges_the_flexor_and_the_skin_follows() {
         .filter(|(a, b)| (**a - **b).length() > 0.05)
         .count();
     assert!(moved > 50, "the skin follows ({moved} points moved)");
-    let skin = rig.skin.unwrap();
+    let skin = app.world().get::<RigSkin>(e).unwrap().entity();
     let motion = app.world().get::<SkinMotion>(skin).unwrap();
     assert!(motion.state.max_distance_to_virtual_anchor() < 0.3);
     let r = &motion.state.residuals;
@@ -183,7 +185,7 @@ fn a_clip_drives_the_joints_through_the_animation_player() {
 
 #[test]
 fn baked_playback_reproduces_the_relaxed_frames() {
-    use bevy_fauna::skin::playback::bake_clip;
+    use bevy_fauna::skin::motion::playback::bake_clip;
     let mut app = app();
     let e = spawn(&mut app);
     let handle = app.world().get::<Animal>(e).unwrap().0.clone();
@@ -209,7 +211,7 @@ fn baked_playback_reproduces_the_relaxed_frames() {
     }
     assert_eq!(baked.frame(30).0, &sim.positions[..]);
     // Playing it writes those frames into the mesh without relaxing.
-    let skin_entity = app.world().get::<AnimalRig>(e).unwrap().skin.unwrap();
+    let skin_entity = app.world().get::<RigSkin>(e).map(RigSkin::entity).unwrap();
     app.world_mut()
         .entity_mut(skin_entity)
         .insert(BakedPlayback::new(baked.clone()));
@@ -352,9 +354,9 @@ fn hot_reload_faults_keep_the_last_good_animal() {
 }
 
 /// A headless app with the editor open on the two-armed structure.
-#[cfg(feature = "editor")]
+
 fn editor_app() -> (App, Entity) {
-    use bevy_fauna::editor::{Editor, FaunaEditPlugin};
+    use bevy_fauna::edit::{Editor, FaunaEditPlugin};
     let mut app = app();
     app.add_plugins(FaunaEditPlugin);
     let e = spawn(&mut app);
@@ -369,7 +371,7 @@ fn editor_app() -> (App, Entity) {
 }
 
 /// A muscle the two-armed structure does not have.
-#[cfg(feature = "editor")]
+
 fn brachialis() -> bevy_fauna::parts::MuscleEntry {
     use bevy_fauna::parts::{Attachment, MuscleEntry, MuscleShape};
     MuscleEntry {
@@ -389,11 +391,11 @@ fn brachialis() -> bevy_fauna::parts::MuscleEntry {
 /// The editor without its window: an edit reaches the live animal, the skin
 /// regrows in the background (the app keeps updating meanwhile), and undo
 /// brings the animal back.
-#[cfg(feature = "editor")]
+
 #[test]
 fn editor_edits_reach_the_live_animal() {
     use bevy_fauna::edit::Edit;
-    use bevy_fauna::editor::Editor;
+    use bevy_fauna::edit::Editor;
     let (mut app, e) = editor_app();
     let muscles = |app: &App| {
         app.world()
@@ -411,7 +413,9 @@ fn editor_edits_reach_the_live_animal() {
     tick_until(&mut app, |app| {
         let growing = app.world().resource::<Editor>().is_regrowing();
         updates_while_growing += growing as usize;
-        muscles(app) == 25 && !growing && app.world().get::<AnimalRig>(e).unwrap().skin.is_some()
+        muscles(app) == 25
+            && !growing
+            && app.world().get::<RigSkin>(e).map(RigSkin::entity).is_some()
     });
     assert!(
         updates_while_growing > 0,
@@ -420,7 +424,7 @@ fn editor_edits_reach_the_live_animal() {
     assert!(mesh_positions(&app, e).iter().all(|p| p.is_finite()));
     app.world_mut().resource_mut::<Editor>().undo();
     tick_until(&mut app, |app| {
-        muscles(app) == 24 && app.world().get::<AnimalRig>(e).unwrap().skin.is_some()
+        muscles(app) == 24 && app.world().get::<RigSkin>(e).map(RigSkin::entity).is_some()
     });
 }
 
@@ -428,15 +432,15 @@ fn editor_edits_reach_the_live_animal() {
 /// the background; later strokes show on the live skin at once, without
 /// growing; a regrow for an anatomy edit keeps the strokes; undo takes a
 /// stroke off.
-#[cfg(feature = "editor")]
+
 #[test]
 fn editor_brush_strokes_reach_the_live_skin() {
     use bevy_fauna::edit::Edit;
-    use bevy_fauna::editor::Editor;
+    use bevy_fauna::edit::Editor;
     let (mut app, e) = editor_app();
     // The anchor k of the live skin's points (what the relaxation uses).
     let live = |app: &App| {
-        let skin = app.world().get::<AnimalRig>(e).unwrap().skin?;
+        let skin = app.world().get::<RigSkin>(e).map(RigSkin::entity)?;
         let v = app.world().get::<SkinVertices>(skin)?;
         Some(v.skin.clone())
     };

@@ -4,13 +4,16 @@
 
 use bevy::math::{DVec3, EulerRot, Quat, Vec3};
 use bevy_fauna::anatomy::{Anatomy, AnatomyState};
-use bevy_fauna::animation::ClipFile;
 use bevy_fauna::ellipsoid::closest_point;
+use bevy_fauna::parts::clip::ClipFile;
 use bevy_fauna::parts::load::AnimalParts;
 use bevy_fauna::parts::{
     BonesFile, GeometryFile, MusclesFile, SkinFile, SpecFile, StuffingFile, TreeFile, parse,
 };
-use bevy_fauna::skin::{RelaxSettings, SkinState, load_or_grow};
+use bevy_fauna::{
+    parts::convert::load_or_grow,
+    skin::{RelaxSettings, SkinState},
+};
 use proptest::prelude::*;
 use std::collections::HashMap;
 
@@ -193,7 +196,7 @@ fn check_random_animal(
         }
     };
     reached.parsed += 1;
-    let anatomy = match Anatomy::build(&parts) {
+    let anatomy = match Anatomy::try_from(&parts) {
         Ok(a) => a,
         Err(e) => {
             let msg = e.to_string();

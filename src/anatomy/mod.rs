@@ -2,15 +2,16 @@
 //! and stuffing made of ellipsoids. Plain data and functions; no Bevy `App`
 //! is needed to build, pose or test it.
 
+#[cfg(test)]
+mod tests;
+
 mod bone;
-mod build;
 pub mod defaults;
 mod muscle;
 mod stuffing;
 mod tree;
 
 pub use bone::{Bone, END_DIAMETER, SHAFT_WIDTH};
-pub(crate) use build::rotation_from_degrees;
 pub use muscle::{MIN_STRETCH, MUSCLE_PARTS, Muscle, MuscleShape, MuscleState};
 pub use stuffing::Stuffing;
 pub use tree::{Pose, Segment, SegmentId, Tree};
@@ -237,6 +238,3 @@ pub fn sweep_muscles(anatomy: &Anatomy) -> (f32, f32) {
     }
     (drift, span)
 }
-
-#[cfg(test)]
-pub(crate) mod tests;

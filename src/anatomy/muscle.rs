@@ -6,6 +6,7 @@ use super::tree::{SegmentId, Tree};
 use crate::ellipsoid::{Ellipsoid, MIN_AXIS, frame_from_z_axis, rotation_arc};
 use bevy::math::{Isometry3d, Vec3};
 use bevy::reflect::Reflect;
+use serde::{Deserialize, Serialize};
 
 /// Below this fraction of its rest length a muscle stops bulging: its
 /// ellipsoids keep shortening (so they still span origin to insertion) but
@@ -14,15 +15,27 @@ use bevy::reflect::Reflect;
 /// constant; no pose of a plausible joint range gets near this.
 pub const MIN_STRETCH: f32 = 0.05;
 
-/// Shape parameters of a muscle (see [`crate::parts::MuscleShape`]).
-#[derive(Clone, Copy, Debug, PartialEq, Reflect)]
+/// Shape parameters of a muscle's three ellipsoids; the muscle file
+/// writes them as they are.
+#[derive(Clone, Copy, Debug, PartialEq, Reflect, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct MuscleShape {
-    /// Fractions of the length for proximal tendon, body and distal tendon.
+    /// Fractions of the origin–insertion distance taken by the proximal
+    /// tendon, the body and the distal tendon; they sum to 1. Default
+    /// `(0.2, 0.6, 0.2)`.
     pub proportions: [f32; 3],
-    /// Width (diameter) of each ellipsoid over its length.
+    /// Width (diameter) of each ellipsoid as a fraction of its length.
+    /// Default 0.4.
     pub width: f32,
-    /// `a/b` of each ellipsoid.
+    /// The `a/b` ratio of each ellipsoid's cross-section. Default 1 (round).
     pub ratio: f32,
+}
+
+impl MuscleShape {
+    /// Whether these are the paper's defaults (left out of saved files).
+    pub fn is_default(&self) -> bool {
+        *self == Self::default()
+    }
 }
 
 impl Default for MuscleShape {

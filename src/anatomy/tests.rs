@@ -1,32 +1,5 @@
 use super::*;
-use crate::parts::load::AnimalParts;
-use crate::test_util::Rng;
-
-pub(crate) fn two_armed() -> Anatomy {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/assets/animals/two_armed/two_armed.animal.ron"
-    );
-    Anatomy::build(&AnimalParts::load(path).expect("two_armed parses")).expect("two_armed builds")
-}
-
-/// A pose turning every joint about a random axis by up to `max_angle`.
-pub(crate) fn random_pose(anatomy: &Anatomy, rng: &mut Rng, max_angle: f64) -> Pose {
-    let mut pose = anatomy.rest_pose();
-    for j in anatomy.tree.joints() {
-        let axis = Vec3::new(
-            rng.range(-1.0, 1.0) as f32,
-            rng.range(-1.0, 1.0) as f32,
-            rng.range(-1.0, 1.0) as f32,
-        )
-        .normalize();
-        pose.set(
-            j,
-            Quat::from_axis_angle(axis, rng.range(-max_angle, max_angle) as f32),
-        );
-    }
-    pose
-}
+use crate::test_util::{Rng, random_pose, two_armed};
 
 #[test]
 fn two_armed_counts_match_the_paper() {

@@ -1,8 +1,7 @@
 use super::*;
-use crate::parts::load::Part;
 
 fn two_armed() -> Anatomy {
-    crate::anatomy::tests::two_armed()
+    crate::test_util::two_armed()
 }
 
 #[test]
@@ -23,37 +22,6 @@ fn hermite_passes_through_keys_and_is_smooth() {
     // Between keys it is not linear (a spline, not a lerp).
     let mid = hermite(&keys, 0.5, false);
     assert!((mid - Vec3::new(45.0, 0.0, 0.0)).length() > 1.0);
-}
-
-#[test]
-fn clip_files_are_checked_against_the_tree() {
-    let a = two_armed();
-    let ok = r#"(name: "wave", looping: false, keys: [
-        (time: 0.0, joints: {"l_lower_arm": (0.0, 0.0, 0.0)}),
-        (time: 1.0, joints: {"l_lower_arm": (90.0, 0.0, 0.0)}),
-    ])"#;
-    let clip = JointClip::from_file(&Part::parse("w.clip.ron", ok).unwrap(), &a.tree).unwrap();
-    assert_eq!(clip.duration, 1.0);
-    let mut pose = a.rest_pose();
-    clip.sample(1.0, &mut pose);
-    let elbow = a.tree.find("l_lower_arm").unwrap();
-    assert!(
-        pose.get(elbow)
-            .angle_between(Quat::from_rotation_x(90f32.to_radians()))
-            < 1e-4
-    );
-
-    let bad = ok.replace("l_lower_arm\": (90", "tail\": (90");
-    let err = JointClip::from_file(&Part::parse("w.clip.ron", bad).unwrap(), &a.tree).unwrap_err();
-    assert!(err.to_string().starts_with("w.clip.ron:3:"), "{err}");
-    assert!(err.to_string().contains("unknown joint \"tail\""));
-    let bad = ok.replace("time: 1.0", "time: 0.0");
-    let err = JointClip::from_file(&Part::parse("w.clip.ron", bad).unwrap(), &a.tree).unwrap_err();
-    assert!(err.to_string().contains("increasing"), "{err}");
-    // The root may be keyed: it turns the whole animal.
-    let root = ok.replace("l_lower_arm\": (90", "body\": (90");
-    let clip = JointClip::from_file(&Part::parse("w.clip.ron", root).unwrap(), &a.tree).unwrap();
-    assert_eq!(clip.channels.len(), 2);
 }
 
 #[test]

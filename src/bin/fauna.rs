@@ -3,7 +3,7 @@
 
 use bevy_fauna::anatomy::{Anatomy, sweep_muscles};
 use bevy_fauna::parts::load::AnimalParts;
-use bevy_fauna::parts::{save::write_atomic, to_ron};
+use bevy_fauna::parts::{BonesFile, MusclesFile, save::write_atomic, to_ron};
 use bevy_fauna::skin::bake::encode;
 use serde_json::json;
 use std::path::{Path, PathBuf};
@@ -156,14 +156,14 @@ fn run(args: &[String]) -> Result<(), String> {
 
 fn load(spec: &str) -> Result<(AnimalParts, Anatomy), String> {
     let parts = AnimalParts::load(spec).map_err(|e| e.to_string())?;
-    let anatomy = Anatomy::build(&parts).map_err(|e| e.to_string())?;
+    let anatomy = Anatomy::try_from(&parts).map_err(|e| e.to_string())?;
     Ok((parts, anatomy))
 }
 
 /// [`load`], and the animal's skin (baked or grown).
 fn load_skinned(spec: &str) -> Result<(AnimalParts, Anatomy, bevy_fauna::skin::Skin), String> {
     let (parts, anatomy) = load(spec)?;
-    let (skin, _) = bevy_fauna::skin::load_or_grow(&anatomy, &parts)
+    let (skin, _) = bevy_fauna::parts::convert::load_or_grow(&anatomy, &parts)
         .map_err(|e| e.to_string())?
         .ok_or_else(|| format!("{spec}: the spec names no skin file"))?;
     Ok((parts, anatomy, skin))
@@ -207,7 +207,7 @@ fn inspect(args: &Args) -> Result<(), String> {
                 "degenerate_triangles": st.topology.degenerate_triangles,
                 "euler": st.topology.euler(skin.len(), skin.triangles.len()),
                 "resolution": st.resolution.to_array(),
-                "filter_iterations": parts.skin.as_ref().map(|f| f.value.filter_iterations),
+                "filter_iterations": parts.skin.as_ref().map(|f| f.value.params.filter_iterations),
                 "build_ms": st.build_ms,
                 "voxelize_ms": st.voxelize_ms,
                 "filter_ms": st.filter_ms,
@@ -293,11 +293,11 @@ fn explicit(args: &Args) -> Result<(), String> {
     let files = [
         (
             target(parts.bones.as_ref().map(|p| p.path.as_str()), "bones"),
-            to_ron(&a.bones_file()),
+            to_ron(&BonesFile::from(&a)),
         ),
         (
             target(parts.muscles.as_ref().map(|p| p.path.as_str()), "muscles"),
-            to_ron(&a.muscles_file()),
+            to_ron(&MusclesFile::from(&a)),
         ),
     ];
     for (path, text) in files {
@@ -372,9 +372,9 @@ fn number<T: std::str::FromStr>(args: &Args, flag: &str, default: T) -> Result<T
 
 fn animate(args: &Args) -> Result<(), String> {
     use bevy_fauna::anatomy::AnatomyState;
-    use bevy_fauna::animation::{ClipFile, JointClip};
     use bevy_fauna::parts::load::Part;
     use bevy_fauna::skin::{RelaxSettings, SkinState};
+    use bevy_fauna::{animation::JointClip, parts::clip::ClipFile};
     use std::time::Instant;
 
     let spec = args.spec()?;
@@ -393,7 +393,8 @@ fn animate(args: &Args) -> Result<(), String> {
                     })?;
                     let part: Part<ClipFile> =
                         Part::parse(name, text).map_err(|e| e.to_string())?;
-                    JointClip::from_file(&part, &a.tree).map_err(|e| e.to_string())?
+                    bevy_fauna::parts::clip::joint_clip(&part, &a.tree)
+                        .map_err(|e| e.to_string())?
                 }
             }
         }
@@ -498,7 +499,7 @@ fn import(args: &Args) -> Result<(), String> {
         .unwrap_or_default();
     // Grow the skin to report how close it comes to the model.
     let (_, _, skin) = load_skinned(&spec)?;
-    let topology = bevy_fauna::skin::topology::Topology::of(&skin.triangles);
+    let topology = bevy_fauna::skin::grow::topology::Topology::of(&skin.triangles);
     let mut source =
         bevy_fauna::gltf::Model::read(Path::new(model)).map_err(|e| format!("{model}: {e}"))?;
     source.scale(options.scale);

@@ -1,6 +1,8 @@
 //! Editing an animal without a window: operations on its authored part
-//! files ([`Edit`]), each undoable, and saving them back atomically. The
-//! interactive editor (issue #6) drives these; tests call them directly.
+//! files ([`Edit`]), each undoable, and saving them back atomically; and
+//! [`FaunaEditPlugin`], the headless session that keeps a live animal in
+//! step with its [`Document`]. The interactive editor ([`crate::editor`],
+//! feature `editor`) drives these; tests call them directly.
 //!
 //! A [`Document`] holds the bones, muscles and stuffing files in explicit
 //! form (defaults and base files' entries written out, as `fauna explicit`
@@ -9,8 +11,11 @@
 //! rejects (an unknown segment, a non-positive axis) is refused with that
 //! error and changes nothing.
 
+mod session;
 #[cfg(test)]
 mod tests;
+
+pub use session::{Editor, FaunaEditPlugin, Selection, SkinBrushTool};
 
 use crate::anatomy::{Anatomy, Pose};
 use crate::parts::load::{AnimalParts, Part};
@@ -144,12 +149,12 @@ impl Document {
 
     /// Starts editing loaded parts.
     pub fn from_parts(parts: AnimalParts) -> Result<Self, FaunaError> {
-        let anatomy = Anatomy::build(&parts)?;
+        let anatomy = Anatomy::try_from(&parts)?;
         let pose = anatomy.rest_pose();
         let current = Snapshot {
-            bones: anatomy.bones_file(),
-            muscles: anatomy.muscles_file(),
-            stuffing: anatomy.stuffing_file(),
+            bones: BonesFile::from(&anatomy),
+            muscles: MusclesFile::from(&anatomy),
+            stuffing: StuffingFile::from(&anatomy),
             skin: parts.skin.as_ref().map(|s| s.value.clone()),
             pose: pose.clone(),
         };
@@ -283,8 +288,8 @@ impl Document {
         ));
         parts.stuffing = None;
         parts.skin = None;
-        let a = Anatomy::build(&parts)?;
-        Ok((a.bones_file().bones, a.muscles_file().muscles))
+        let a = Anatomy::try_from(&parts)?;
+        Ok((BonesFile::from(&a).bones, MusclesFile::from(&a).muscles))
     }
 
     /// Applies an edit. A refused edit changes nothing.
@@ -392,7 +397,7 @@ impl Document {
                         problem,
                     })
                 };
-                skin.params()
+                skin.params
                     .validate()
                     .map_err(|e| unlocated(crate::parts::Problem::Other(e.to_string())))?;
                 // Segment names and brush values, checked on an empty skin.
@@ -408,7 +413,7 @@ impl Document {
                 s.skin = Some(skin);
             }
         }
-        let anatomy = Anatomy::build(&self.parts_with(&s))?;
+        let anatomy = Anatomy::try_from(&self.parts_with(&s))?;
         self.undo.push(std::mem::replace(&mut self.current, s));
         self.redo.clear();
         self.anatomy = anatomy;
@@ -418,7 +423,7 @@ impl Document {
 
     fn restore(&mut self, s: Snapshot) {
         // Every snapshot was built once, so it builds again.
-        if let Ok(a) = Anatomy::build(&self.parts_with(&s)) {
+        if let Ok(a) = Anatomy::try_from(&self.parts_with(&s)) {
             self.anatomy = a;
         }
         self.pose = s.pose.clone();

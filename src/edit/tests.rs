@@ -110,7 +110,7 @@ fn refused_edits_change_nothing() {
         Err(EditError::NoSuchJoint(_))
     ));
     let mut skin = d.skin().unwrap().clone();
-    skin.threshold = 9.0;
+    skin.params.threshold = 9.0;
     assert!(d.apply(Edit::SetSkin(skin)).is_err());
     assert_eq!(d.anatomy, before);
     assert!(!d.can_undo() && !d.is_dirty());
@@ -165,7 +165,7 @@ fn save_then_reload_gives_the_same_animal() {
     hand.rotate = (0.0, 0.0, 12.5);
     d.apply(Edit::SetStuffing(hand)).unwrap();
     let mut skin = d.skin().unwrap().clone();
-    skin.resolution = 40;
+    skin.params.resolution = 40;
     d.apply(Edit::SetSkin(skin)).unwrap();
     assert!(d.is_dirty());
     let old_muscles = std::fs::read_to_string(dir.join("two_armed.muscles.ron")).unwrap();
@@ -179,7 +179,7 @@ fn save_then_reload_gives_the_same_animal() {
     );
     let again = Document::open(&spec).unwrap();
     assert_eq!(again.anatomy, d.anatomy);
-    assert_eq!(again.skin().unwrap().resolution, 40);
+    assert_eq!(again.skin().unwrap().params.resolution, 40);
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -204,7 +204,7 @@ fn skin_brush_and_segment_settings_undo_save_and_reload() {
     let spec = dir.join("two_armed.animal.ron");
     let mut d = Document::open(&spec).unwrap();
     let mut file = d.skin().unwrap().clone();
-    file.resolution = 32;
+    file.params.resolution = 32;
     d.apply(Edit::SetSkin(file.clone())).unwrap();
     let grow = |d: &Document| {
         let part = d.skin_part().unwrap();
@@ -256,7 +256,7 @@ fn skin_brush_and_segment_settings_undo_save_and_reload() {
     assert_eq!(again.skin(), d.skin());
     // What loads (as the plugin and CLI load it) is the painted skin.
     let parts = crate::parts::load::AnimalParts::load(&spec).unwrap();
-    let (loaded, _) = crate::skin::load_or_grow(&again.anatomy, &parts)
+    let (loaded, _) = crate::parts::convert::load_or_grow(&again.anatomy, &parts)
         .unwrap()
         .unwrap();
     assert_eq!(loaded, skin);

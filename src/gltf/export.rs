@@ -14,7 +14,7 @@ use super::GltfError;
 use crate::anatomy::Anatomy;
 use crate::animation::JointClip;
 use crate::skin::coat::Coat;
-use crate::skin::playback::{BakedClip, bake_clip};
+use crate::skin::motion::playback::{BakedClip, bake_clip};
 use crate::skin::{RelaxSettings, Skin};
 use bevy::math::Vec3;
 use serde_json::json;

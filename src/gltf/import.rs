@@ -16,13 +16,13 @@
 
 use super::GltfError;
 use super::model::Model;
-use crate::anatomy::Tree;
-use crate::animation::{ClipFile, KeyFrame};
+use crate::parts::clip::{ClipFile, KeyFrame};
 use crate::parts::load::Part;
 use crate::parts::{
     BonesFile, Defaults, GeometryFile, JointGeometry, MusclesFile, NamedMap, SkinFile, SpecFile,
     StuffingEntry, StuffingFile, TreeEntry, TreeFile, V3, save::write_atomic, to_ron,
 };
+use crate::skin::SkinParams;
 use crate::skin::coat::{Coat, Pattern};
 use bevy::math::{EulerRot, Mat3, Quat, Vec3};
 use std::collections::HashMap;
@@ -486,7 +486,7 @@ pub fn import(
     };
     let tree_text = to_ron(&tree_file);
     let geometry_text = to_ron(&geometry_file);
-    let tree = Tree::build(
+    let tree = crate::parts::convert::tree(
         &Part::parse(format!("{name}.tree.ron"), tree_text.clone())
             .map_err(|e| GltfError::Invalid(e.to_string()))?,
         &Part::parse(format!("{name}.geometry.ron"), geometry_text.clone())
@@ -627,9 +627,12 @@ pub fn import(
     let (lo, hi) = crate::skin::point_bounds(&model.positions);
     let size = (hi - lo).max_element().max(1e-3);
     let skin_file = SkinFile {
-        resolution: options.resolution,
-        filter_iterations: 5,
-        min_anchor_distance: (size * 0.005 * 1e5).round() / 1e5,
+        params: SkinParams {
+            resolution: options.resolution,
+            filter_iterations: 5,
+            min_anchor_distance: (size * 0.005 * 1e5).round() / 1e5,
+            ..SkinParams::default()
+        },
         coat: Some(Coat {
             pattern: Pattern::Mottled,
             base: srgb(base),

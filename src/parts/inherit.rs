@@ -1,10 +1,49 @@
-//! How a part file merges with its base (see [`Inherit`]).
+//! How a part file merges with its base (see [`Inherit`]): the `base` and
+//! `remove` fields and the merge are written once, in [`inheriting_file!`];
+//! each file type says only how its entries merge.
 
 use super::load::{INHERITED_DEFAULTS, Inherit};
 use super::{
     BonesFile, Defaults, GeometryFile, MusclesFile, NamedMap, SkinFile, StuffingFile, TreeFile,
 };
-use crate::animation::ClipFile;
+use crate::parts::clip::ClipFile;
+
+/// Declares a part file that may inherit from a base file: adds the `base`
+/// and `remove` fields in front of the given ones, and implements
+/// [`Inherit`] through the type's `merge_entries`.
+macro_rules! inheriting_file {
+    (
+        $(#[$meta:meta])*
+        pub struct $name:ident {
+            $($(#[$fmeta:meta])* pub $field:ident: $ty:ty,)*
+        }
+    ) => {
+        $(#[$meta])*
+        pub struct $name {
+            /// A file this one is made from (relative to this one): its
+            /// entries, less `remove`, with this file's entries replacing
+            /// same-named ones.
+            #[serde(default, skip_serializing_if = "Option::is_none")]
+            pub base: Option<String>,
+            /// Names of the base's entries to leave out (a tree's removed
+            /// segments take everything distal to them).
+            #[serde(default, skip_serializing_if = "Vec::is_empty")]
+            pub remove: Vec<String>,
+            $($(#[$fmeta])* pub $field: $ty,)*
+        }
+
+        impl $crate::parts::load::Inherit for $name {
+            fn base(&self) -> Option<&str> {
+                self.base.as_deref()
+            }
+
+            fn merge(mut self, base: Self) -> (Self, Vec<String>) {
+                let inherited = self.merge_entries(base);
+                (self, inherited)
+            }
+        }
+    };
+}
 
 /// Base entries not removed and not replaced, then `own` (replacements in
 /// the base entry's place, new ones after).
@@ -46,12 +85,8 @@ fn merge_defaults(own: Defaults, base: Defaults, inherited: &mut Vec<String>) ->
     }
 }
 
-impl Inherit for TreeFile {
-    fn base(&self) -> Option<&str> {
-        self.base.as_deref()
-    }
-
-    fn merge(self, base: Self) -> (Self, Vec<String>) {
+impl TreeFile {
+    pub(crate) fn merge_entries(&mut self, base: Self) -> Vec<String> {
         // Removing a segment removes everything distal to it.
         let mut gone: Vec<String> = self.remove.clone();
         loop {
@@ -68,122 +103,65 @@ impl Inherit for TreeFile {
             }
             gone.extend(more);
         }
-        let (segments, inherited) =
-            merge_named(base.segments, self.segments, &gone, |e| e.name.as_str());
-        (
-            TreeFile {
-                base: self.base,
-                remove: self.remove,
-                segments,
-            },
-            inherited,
-        )
+        let own = std::mem::take(&mut self.segments);
+        let (segments, inherited) = merge_named(base.segments, own, &gone, |e| e.name.as_str());
+        self.segments = segments;
+        inherited
     }
 }
 
-impl Inherit for GeometryFile {
-    fn base(&self) -> Option<&str> {
-        self.base.as_deref()
-    }
-
-    fn merge(self, base: Self) -> (Self, Vec<String>) {
+impl GeometryFile {
+    pub(crate) fn merge_entries(&mut self, base: Self) -> Vec<String> {
+        let own = std::mem::take(&mut self.segments.0);
         let (segments, inherited) =
-            merge_named(base.segments.0, self.segments.0, &self.remove, |e| {
-                e.0.as_str()
-            });
-        (
-            GeometryFile {
-                base: self.base,
-                remove: self.remove,
-                segments: NamedMap(segments),
-            },
-            inherited,
-        )
+            merge_named(base.segments.0, own, &self.remove, |e| e.0.as_str());
+        self.segments = NamedMap(segments);
+        inherited
     }
 }
 
-impl Inherit for BonesFile {
-    fn base(&self) -> Option<&str> {
-        self.base.as_deref()
-    }
-
-    fn merge(self, base: Self) -> (Self, Vec<String>) {
+impl BonesFile {
+    pub(crate) fn merge_entries(&mut self, base: Self) -> Vec<String> {
+        let own = std::mem::take(&mut self.bones);
         let (bones, mut inherited) =
-            merge_named(base.bones, self.bones, &self.remove, |e| e.name.as_str());
-        let defaults = merge_defaults(self.defaults, base.defaults, &mut inherited);
-        (
-            BonesFile {
-                base: self.base,
-                remove: self.remove,
-                defaults,
-                bones,
-            },
-            inherited,
-        )
+            merge_named(base.bones, own, &self.remove, |e| e.name.as_str());
+        self.bones = bones;
+        self.defaults = merge_defaults(
+            std::mem::take(&mut self.defaults),
+            base.defaults,
+            &mut inherited,
+        );
+        inherited
     }
 }
 
-impl Inherit for MusclesFile {
-    fn base(&self) -> Option<&str> {
-        self.base.as_deref()
-    }
-
-    fn merge(self, base: Self) -> (Self, Vec<String>) {
-        let (muscles, mut inherited) = merge_named(base.muscles, self.muscles, &self.remove, |e| {
-            e.name.as_str()
-        });
-        let defaults = merge_defaults(self.defaults, base.defaults, &mut inherited);
-        (
-            MusclesFile {
-                base: self.base,
-                remove: self.remove,
-                defaults,
-                muscles,
-            },
-            inherited,
-        )
+impl MusclesFile {
+    pub(crate) fn merge_entries(&mut self, base: Self) -> Vec<String> {
+        let own = std::mem::take(&mut self.muscles);
+        let (muscles, mut inherited) =
+            merge_named(base.muscles, own, &self.remove, |e| e.name.as_str());
+        self.muscles = muscles;
+        self.defaults = merge_defaults(
+            std::mem::take(&mut self.defaults),
+            base.defaults,
+            &mut inherited,
+        );
+        inherited
     }
 }
 
-impl Inherit for StuffingFile {
-    fn base(&self) -> Option<&str> {
-        self.base.as_deref()
-    }
-
-    fn merge(self, base: Self) -> (Self, Vec<String>) {
+impl StuffingFile {
+    pub(crate) fn merge_entries(&mut self, base: Self) -> Vec<String> {
+        let own = std::mem::take(&mut self.stuffings);
         let (stuffings, inherited) =
-            merge_named(base.stuffings, self.stuffings, &self.remove, |e| {
-                e.name.as_str()
-            });
-        (
-            StuffingFile {
-                base: self.base,
-                remove: self.remove,
-                stuffings,
-            },
-            inherited,
-        )
+            merge_named(base.stuffings, own, &self.remove, |e| e.name.as_str());
+        self.stuffings = stuffings;
+        inherited
     }
 }
 
 /// Skin files do not inherit: every field has a default already.
-impl Inherit for SkinFile {
-    fn base(&self) -> Option<&str> {
-        None
-    }
-
-    fn merge(self, _: Self) -> (Self, Vec<String>) {
-        (self, Vec::new())
-    }
-}
+impl Inherit for SkinFile {}
 
 /// Clip files do not inherit.
-impl Inherit for ClipFile {
-    fn base(&self) -> Option<&str> {
-        None
-    }
-
-    fn merge(self, _: Self) -> (Self, Vec<String>) {
-        (self, Vec::new())
-    }
-}
+impl Inherit for ClipFile {}

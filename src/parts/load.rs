@@ -88,7 +88,7 @@ impl<T> Part<T> {
 }
 
 /// All part files of one animal, parsed but not yet checked against each
-/// other (that is [`crate::anatomy::Anatomy::build`]).
+/// other (that is `Anatomy::try_from(&parts)`, in [`super::convert`]).
 #[derive(Clone, Debug, PartialEq)]
 pub struct AnimalParts {
     /// The spec file.
@@ -106,7 +106,7 @@ pub struct AnimalParts {
     /// Skin parameters, if the spec names a skin file.
     pub skin: Option<Part<SkinFile>>,
     /// Keyframe clips.
-    pub clips: Vec<Part<crate::animation::ClipFile>>,
+    pub clips: Vec<Part<crate::parts::clip::ClipFile>>,
     /// The baked skin the skin file names, as `(path, bytes)`, if it exists.
     /// A missing baked file is not an error: the skin is grown instead.
     pub baked_skin: Option<(String, Vec<u8>)>,
@@ -136,12 +136,21 @@ impl<F: FnMut(&str) -> std::result::Result<Vec<u8>, String> + Send> PartSource f
 /// Part files that can inherit from a base file (`base: "../cat/cat.bones.ron"`):
 /// the base's entries, less those named in `remove`, with this file's
 /// entries replacing same-named ones or added after them.
+///
+/// Files declared with `inheriting_file!` get the `base` and `remove`
+/// fields and this trait's methods; the others (skin, clip) keep the
+/// defaults: no base, nothing to merge.
 pub trait Inherit: Sized + for<'de> Deserialize<'de> {
     /// The base file, relative to this one.
-    fn base(&self) -> Option<&str>;
+    fn base(&self) -> Option<&str> {
+        None
+    }
     /// Merges `base` under `self`; returns the merged value and the names of
     /// the entries taken from the base.
-    fn merge(self, base: Self) -> (Self, Vec<String>);
+    fn merge(self, base: Self) -> (Self, Vec<String>) {
+        let _ = base;
+        (self, Vec::new())
+    }
 }
 
 /// How deep a chain of base files may be.

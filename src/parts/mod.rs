@@ -8,14 +8,24 @@
 //! so two animals can share a part file.
 //!
 //! [`load`] reads them from disk; the Bevy asset loader reads the same forms
-//! through its load context. [`crate::anatomy::Anatomy::build`] turns them into
+//! through its load context. [`convert`] turns them into
 //! the model.
 
-mod error;
+#[cfg(test)]
+mod tests;
+
+#[macro_use]
 mod inherit;
+pub mod clip;
+pub mod convert;
+mod error;
 pub mod load;
 pub mod save;
 
+pub use crate::anatomy::MuscleShape;
+pub use crate::skin::SkinParams;
+pub use crate::skin::coat::Coat;
+pub use crate::skin::modify::SkinBrush;
 pub use error::{FaunaError, Problem, Result, SourceLocation, find_nth_position, find_position};
 
 use serde::de::{MapAccess, Visitor};
@@ -62,11 +72,12 @@ pub struct SpecFile {
     /// Skin parameters and baked result; no skin when absent.
     #[serde(default)]
     pub skin: Option<String>,
-    /// Keyframe clips ([`crate::animation::ClipFile`]).
+    /// Keyframe clips ([`crate::parts::clip::ClipFile`]).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub clips: Vec<String>,
 }
 
+inheriting_file! {
 /// The tree file: named segments and their parents. Exactly one segment (the
 /// root) has no parent.
 ///
@@ -79,16 +90,10 @@ pub struct SpecFile {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TreeFile {
-    /// A file this one is made from (relative to this one): its entries,
-    /// less `remove`, with this file's entries replacing same-named ones.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub base: Option<String>,
-    /// Segments of the base to leave out, with everything distal to them.
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub remove: Vec<String>,
     /// Segments, in any order.
     #[serde(default)]
     pub segments: Vec<TreeEntry>,
+}
 }
 
 /// One segment of the tree file.
@@ -102,6 +107,7 @@ pub struct TreeEntry {
     pub parent: Option<String>,
 }
 
+inheriting_file! {
 /// The geometry file: where each segment's joint is in the rest pose.
 ///
 /// ```ron
@@ -113,16 +119,10 @@ pub struct TreeEntry {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GeometryFile {
-    /// A file this one is made from (relative to this one): its entries,
-    /// less `remove`, with this file's entries replacing same-named ones.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub base: Option<String>,
-    /// Names of the base's entries to leave out.
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub remove: Vec<String>,
     /// Per segment (by name) its rest joint geometry.
     #[serde(default)]
     pub segments: NamedMap<JointGeometry>,
+}
 }
 
 /// Rest geometry of one segment, in the animal's frame (metres, +Y up).
@@ -195,6 +195,7 @@ pub struct EllipsoidEntry {
     pub rotate: V3,
 }
 
+inheriting_file! {
 /// The bones file.
 ///
 /// ```ron
@@ -206,13 +207,6 @@ pub struct EllipsoidEntry {
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BonesFile {
-    /// A file this one is made from (relative to this one): its entries,
-    /// less `remove`, with this file's entries replacing same-named ones.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub base: Option<String>,
-    /// Names of the base's entries to leave out.
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub remove: Vec<String>,
     /// Segments that get a default bone (named like the segment); a file
     /// with a base inherits the base's unless it gives its own.
     #[serde(default)]
@@ -220,6 +214,7 @@ pub struct BonesFile {
     /// Explicit bones, e.g. the non-standard pelvis, scapulae and ribs.
     #[serde(default)]
     pub bones: Vec<BoneEntry>,
+}
 }
 
 /// An explicit bone: a bone frame in its segment and three ellipsoids in
@@ -241,17 +236,11 @@ pub struct BoneEntry {
     pub ellipsoids: Vec<EllipsoidEntry>,
 }
 
+inheriting_file! {
 /// The muscles file.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MusclesFile {
-    /// A file this one is made from (relative to this one): its entries,
-    /// less `remove`, with this file's entries replacing same-named ones.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub base: Option<String>,
-    /// Names of the base's entries to leave out.
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub remove: Vec<String>,
     /// Joints (named by their distal segment) that get the four default
     /// muscles (abductor, adductor, flexor, extensor; §3.3).
     #[serde(default)]
@@ -259,6 +248,7 @@ pub struct MusclesFile {
     /// Explicit muscles.
     #[serde(default)]
     pub muscles: Vec<MuscleEntry>,
+}
 }
 
 /// Where a muscle attaches: a point in a segment's frame.
@@ -287,51 +277,15 @@ pub struct MuscleEntry {
     pub shape: MuscleShape,
 }
 
-/// Shape parameters of a muscle's three ellipsoids.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct MuscleShape {
-    /// Fractions of the origin–insertion distance taken by the proximal
-    /// tendon, the body and the distal tendon; they sum to 1. Default
-    /// `(0.2, 0.6, 0.2)`.
-    pub proportions: V3,
-    /// Width (diameter) of each ellipsoid as a fraction of its length.
-    /// Default 0.4.
-    pub width: f32,
-    /// The `a/b` ratio of each ellipsoid's cross-section. Default 1 (round).
-    pub ratio: f32,
-}
-
-impl Default for MuscleShape {
-    fn default() -> Self {
-        Self {
-            proportions: (0.2, 0.6, 0.2),
-            width: 0.4,
-            ratio: 1.0,
-        }
-    }
-}
-
-impl MuscleShape {
-    fn is_default(&self) -> bool {
-        *self == Self::default()
-    }
-}
-
+inheriting_file! {
 /// The stuffing file: soft tissue, ears, eyes, noses... (§3.2).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct StuffingFile {
-    /// A file this one is made from (relative to this one): its entries,
-    /// less `remove`, with this file's entries replacing same-named ones.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub base: Option<String>,
-    /// Names of the base's entries to leave out.
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub remove: Vec<String>,
     /// The stuffings.
     #[serde(default)]
     pub stuffings: Vec<StuffingEntry>,
+}
 }
 
 /// One stuffing: a single ellipsoid in its segment frame.
@@ -366,44 +320,100 @@ impl StuffingEntry {
 /// baked, the binary file holding the result (mesh, anchors, per-point
 /// settings), so the skin loads without regenerating and edits persist.
 ///
-/// Every field may be left out; the defaults are the paper's.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+/// Every field may be left out; the defaults are the paper's. The file
+/// writes the [`SkinParams`] fields at its top level, beside the settings
+/// applied after growing.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(from = "wire::SkinFile", into = "wire::SkinFile")]
 pub struct SkinFile {
-    /// Cells along the longest side of the animal's bounding box.
-    pub resolution: u32,
-    /// Filter passes (eq. 4).
-    pub filter_iterations: u32,
-    /// Filter decay (eq. 4).
-    pub decay: f32,
-    /// Isosurface density, in (0, 4): bone 4, muscle 3, tendon 2, stuffing 1.
-    pub threshold: f32,
-    /// Minimum skin-to-anchor distance (metres).
-    pub min_anchor_distance: f32,
-    /// Default `k` of skin–skin edges.
-    pub edge_stiffness: f32,
-    /// Default `k` of the edges to the virtual anchors.
-    pub anchor_stiffness: f32,
+    /// Generation parameters.
+    pub params: SkinParams,
     /// Per-segment settings for the points anchored to the segment's
     /// ellipsoids (§3.7), applied after growing.
-    #[serde(skip_serializing_if = "NamedMap::is_empty")]
     pub segments: NamedMap<SegmentSkin>,
     /// Rest points to move (§3.7; the cat's raised ear tips), applied after
     /// growing.
-    #[serde(skip_serializing_if = "Vec::is_empty")]
     pub moves: Vec<PointMove>,
     /// Brush strokes over skin points (§3.7), applied in order after the
     /// per-segment settings and moves. Kept as positions, not point
     /// numbers, so they still apply after the skin regrows.
-    #[serde(skip_serializing_if = "Vec::is_empty")]
     pub brushes: Vec<SkinBrush>,
     /// How the skin is coloured (a solid texture as vertex colours).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub coat: Option<crate::skin::coat::Coat>,
+    pub coat: Option<Coat>,
     /// The baked skin, relative to this file; regenerated when absent or
     /// when the anatomy or these settings changed since it was baked.
-    #[serde(skip_serializing_if = "Option::is_none")]
     pub baked: Option<String>,
+}
+
+/// The skin file as written: RON structs cannot flatten, so the
+/// parameters' fields are listed here once more, and nowhere else.
+mod wire {
+    use super::{Coat, NamedMap, PointMove, SegmentSkin, SkinBrush, SkinParams};
+    use serde::{Deserialize, Serialize};
+
+    macro_rules! skin_file {
+        ($($(#[$doc:meta])* $param:ident: $ty:ty,)*) => {
+            /// The serialized skin file (named like the public one, so
+            /// RON's errors read the same).
+            #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+            #[serde(deny_unknown_fields, default)]
+            pub struct SkinFile {
+                $($(#[$doc])* pub $param: $ty,)*
+                #[serde(skip_serializing_if = "NamedMap::is_empty")]
+                pub segments: NamedMap<SegmentSkin>,
+                #[serde(skip_serializing_if = "Vec::is_empty")]
+                pub moves: Vec<PointMove>,
+                #[serde(skip_serializing_if = "Vec::is_empty")]
+                pub brushes: Vec<SkinBrush>,
+                #[serde(skip_serializing_if = "Option::is_none")]
+                pub coat: Option<Coat>,
+                #[serde(skip_serializing_if = "Option::is_none")]
+                pub baked: Option<String>,
+            }
+
+            impl Default for SkinFile {
+                fn default() -> Self {
+                    super::SkinFile::default().into()
+                }
+            }
+
+            impl From<SkinFile> for super::SkinFile {
+                fn from(w: SkinFile) -> Self {
+                    Self {
+                        params: SkinParams { $($param: w.$param,)* },
+                        segments: w.segments,
+                        moves: w.moves,
+                        brushes: w.brushes,
+                        coat: w.coat,
+                        baked: w.baked,
+                    }
+                }
+            }
+
+            impl From<super::SkinFile> for SkinFile {
+                fn from(f: super::SkinFile) -> Self {
+                    Self {
+                        $($param: f.params.$param,)*
+                        segments: f.segments,
+                        moves: f.moves,
+                        brushes: f.brushes,
+                        coat: f.coat,
+                        baked: f.baked,
+                    }
+                }
+            }
+        };
+    }
+
+    skin_file! {
+        resolution: u32,
+        filter_iterations: u32,
+        decay: f32,
+        threshold: f32,
+        min_anchor_distance: f32,
+        edge_stiffness: f32,
+        anchor_stiffness: f32,
+    }
 }
 
 /// Skin settings for the points of one segment (§3.7).
@@ -430,65 +440,6 @@ pub struct PointMove {
     pub near: V3,
     /// How far to move it (metres).
     pub by: V3,
-}
-
-/// One brush stroke over the skin (§3.7): every skin point whose rest
-/// position lies within `radius` of `center` (the nearest point when none
-/// does) gets the settings given; settings left out are kept.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SkinBrush {
-    /// The brush centre, in the animal frame at rest (metres).
-    pub center: V3,
-    /// The brush radius (metres; 0 paints the nearest point only).
-    pub radius: f32,
-    /// `k` of these points' virtual-anchor edges.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub anchor_stiffness: Option<f32>,
-    /// `k` of the edges among these points.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub edge_stiffness: Option<f32>,
-    /// Their rest distance from their anchors (metres).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub anchor_length: Option<f32>,
-    /// How far to move their rest positions (metres).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub offset: Option<V3>,
-}
-
-impl Default for SkinFile {
-    fn default() -> Self {
-        let p = crate::skin::SkinParams::default();
-        Self {
-            resolution: p.resolution,
-            filter_iterations: p.filter_iterations,
-            decay: p.decay,
-            threshold: p.threshold,
-            min_anchor_distance: p.min_anchor_distance,
-            edge_stiffness: p.edge_stiffness,
-            anchor_stiffness: p.anchor_stiffness,
-            segments: NamedMap::default(),
-            moves: Vec::new(),
-            brushes: Vec::new(),
-            coat: None,
-            baked: None,
-        }
-    }
-}
-
-impl SkinFile {
-    /// The generation parameters.
-    pub fn params(&self) -> crate::skin::SkinParams {
-        crate::skin::SkinParams {
-            resolution: self.resolution,
-            filter_iterations: self.filter_iterations,
-            decay: self.decay,
-            threshold: self.threshold,
-            min_anchor_distance: self.min_anchor_distance,
-            edge_stiffness: self.edge_stiffness,
-            anchor_stiffness: self.anchor_stiffness,
-        }
-    }
 }
 
 fn is_zero(v: &V3) -> bool {
@@ -581,6 +532,3 @@ pub fn to_ron<T: Serialize>(value: &T) -> String {
         .to_string_pretty(value, config)
         .expect("part files contain only serializable data")
 }
-
-#[cfg(test)]
-mod tests;

@@ -1,6 +1,7 @@
-use super::load::AnimalParts;
+use super::load::{AnimalParts, Part};
 use super::*;
 use crate::anatomy::Anatomy;
+use bevy::math::Quat;
 use std::collections::HashMap;
 
 const SPEC: &str = r#"(name: "t", tree: "t.tree.ron", geometry: "t.geometry.ron",
@@ -44,7 +45,7 @@ fn build_with(file: &str, text: &str) -> Result<Anatomy> {
             .map(|s| s.as_bytes().to_vec())
             .ok_or_else(|| "No such file or directory".to_string())
     })?;
-    Anatomy::build(&parts)
+    Anatomy::try_from(&parts)
 }
 
 /// Asserts the error names `file`, has a line if `line` is given, and says
@@ -319,7 +320,7 @@ fn every_part_file_round_trips() {
                 Some("muscles") => check::<MusclesFile>(&name, &text),
                 Some("stuffing") => check::<StuffingFile>(&name, &text),
                 Some("skin") => check::<SkinFile>(&name, &text),
-                Some("clip") => check::<crate::animation::ClipFile>(&name, &text),
+                Some("clip") => check::<crate::parts::clip::ClipFile>(&name, &text),
                 _ => continue,
             }
             n += 1;
@@ -361,7 +362,7 @@ fn build_derived(files: &[(&str, &str)]) -> Result<Anatomy> {
             .map(|s| s.as_bytes().to_vec())
             .ok_or_else(|| "No such file or directory".to_string())
     })?;
-    Anatomy::build(&parts)
+    Anatomy::try_from(&parts)
 }
 
 #[test]
@@ -462,4 +463,89 @@ fn locations_skip_names_in_comments() {
     // A `//` inside a string is not a comment.
     let text = "(name: \"a//b\", x: \"knot\")";
     assert_eq!(super::find_position(text, "\"knot\""), Some((1, 19)));
+}
+
+#[test]
+fn clip_files_are_checked_against_the_tree() {
+    let a = crate::test_util::two_armed();
+    let ok = r#"(name: "wave", looping: false, keys: [
+        (time: 0.0, joints: {"l_lower_arm": (0.0, 0.0, 0.0)}),
+        (time: 1.0, joints: {"l_lower_arm": (90.0, 0.0, 0.0)}),
+    ])"#;
+    let clip =
+        crate::parts::clip::joint_clip(&Part::parse("w.clip.ron", ok).unwrap(), &a.tree).unwrap();
+    assert_eq!(clip.duration, 1.0);
+    let mut pose = a.rest_pose();
+    clip.sample(1.0, &mut pose);
+    let elbow = a.tree.find("l_lower_arm").unwrap();
+    assert!(
+        pose.get(elbow)
+            .angle_between(Quat::from_rotation_x(90f32.to_radians()))
+            < 1e-4
+    );
+
+    let bad = ok.replace("l_lower_arm\": (90", "tail\": (90");
+    let err = crate::parts::clip::joint_clip(&Part::parse("w.clip.ron", bad).unwrap(), &a.tree)
+        .unwrap_err();
+    assert!(err.to_string().starts_with("w.clip.ron:3:"), "{err}");
+    assert!(err.to_string().contains("unknown joint \"tail\""));
+    let bad = ok.replace("time: 1.0", "time: 0.0");
+    let err = crate::parts::clip::joint_clip(&Part::parse("w.clip.ron", bad).unwrap(), &a.tree)
+        .unwrap_err();
+    assert!(err.to_string().contains("increasing"), "{err}");
+    // The root may be keyed: it turns the whole animal.
+    let root = ok.replace("l_lower_arm\": (90", "body\": (90");
+    let clip =
+        crate::parts::clip::joint_clip(&Part::parse("w.clip.ron", root).unwrap(), &a.tree).unwrap();
+    assert_eq!(clip.channels.len(), 2);
+}
+
+#[test]
+fn load_or_grow_uses_a_current_bake_and_regrows_a_stale_one() {
+    use crate::parts::convert::{SkinOrigin, load_or_grow};
+    let dir = std::env::temp_dir().join(format!("fauna-bake-{}", std::process::id()));
+    let src = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/animals/two_armed");
+    std::fs::create_dir_all(&dir).unwrap();
+    for f in std::fs::read_dir(src).unwrap() {
+        let f = f.unwrap().path();
+        std::fs::copy(&f, dir.join(f.file_name().unwrap())).unwrap();
+    }
+    let skin_ron = dir.join("two_armed.skin.ron");
+    std::fs::write(&skin_ron, "(resolution: 24, baked: \"two_armed.skin.bin\")").unwrap();
+    let spec = dir.join("two_armed.animal.ron");
+    let parts = AnimalParts::load(&spec).unwrap();
+    let a = crate::anatomy::Anatomy::try_from(&parts).unwrap();
+    let (skin, origin) = load_or_grow(&a, &parts).unwrap().unwrap();
+    assert!(matches!(origin, SkinOrigin::Grown(_)), "no baked file yet");
+    let file = &parts.skin.as_ref().unwrap().value;
+    let mut edited = skin.clone();
+    edited.anchor_stiffness[0] = 0.25;
+    std::fs::write(
+        dir.join("two_armed.skin.bin"),
+        crate::skin::bake::encode(&edited, file.input_hash(&a)),
+    )
+    .unwrap();
+    let parts = AnimalParts::load(&spec).unwrap();
+    let (skin, origin) = load_or_grow(&a, &parts).unwrap().unwrap();
+    assert_eq!(origin, SkinOrigin::Baked);
+    assert_eq!(skin.anchor_stiffness[0], 0.25, "edits persist");
+    // Changing a parameter makes the bake stale.
+    std::fs::write(&skin_ron, "(resolution: 25, baked: \"two_armed.skin.bin\")").unwrap();
+    let parts = AnimalParts::load(&spec).unwrap();
+    let (_, origin) = load_or_grow(&a, &parts).unwrap().unwrap();
+    assert!(matches!(origin, SkinOrigin::Grown(_)));
+    // A damaged bake is an error naming it.
+    std::fs::write(dir.join("two_armed.skin.bin"), b"garbage").unwrap();
+    let parts = AnimalParts::load(&spec).unwrap();
+    let err = load_or_grow(&a, &parts).unwrap_err().to_string();
+    assert!(err.contains("two_armed.skin.bin"), "{err}");
+    // Bad parameters name the skin file.
+    std::fs::write(&skin_ron, "(resolution: 0)").unwrap();
+    let parts = AnimalParts::load(&spec).unwrap();
+    let err = load_or_grow(&a, &parts).unwrap_err().to_string();
+    assert!(
+        err.contains("two_armed.skin.ron") && err.contains("resolution"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
 }

@@ -11,7 +11,7 @@
 //! per half-edge (in adjacency order) its stiffness (f32). Edges and rest
 //! lengths are rebuilt from the triangles and rest positions.
 
-use super::build::{Skin, SkinParams};
+use super::{Skin, SkinParams};
 use crate::anatomy::{Anatomy, AnatomyState};
 use bevy::math::Vec3;
 

@@ -1,155 +1,196 @@
-//! The skin (paper §3.4–3.8): grown from the anatomy as an isosurface of a
-//! filtered density volume, anchored to the nearest ellipsoids. Plain data
-//! and functions; no Bevy `App` needed.
+//! The skin (paper §3.4–3.8), read as a pipeline:
+//!
+//! 1. [`grow`]: the rest skin from the anatomy (§3.5–3.6): voxelize,
+//!    filter, extract the isosurface, build the edges, anchor every point.
+//! 2. [`modify`]: the user's settings over it (§3.7): per-segment spring
+//!    constants, moved points, brush strokes.
+//! 3. [`motion`]: every frame, reproject from the ellipsoid frames and
+//!    relax with the edge and anchor springs (§3.8); or play a baked clip.
+//! 4. [`mesh`]: the Bevy mesh the state is written into.
+//!
+//! Beside the pipeline: [`bake`] (the skin saved so it loads without
+//! growing) and [`coat`] (solid-texture colour). Plain data and functions;
+//! no Bevy `App` needed.
 
-pub mod anchor;
-mod build;
-pub mod grid;
-pub mod isosurface;
-pub mod topology;
-pub mod volume;
-
-pub use build::{Skin, SkinError, SkinParams, SkinStats, diagnose, grow};
+pub mod bake;
+pub mod coat;
+pub mod grow;
+pub mod mesh;
+pub mod modify;
+pub mod motion;
 
 #[cfg(test)]
 mod tests;
 
-pub mod bake;
+pub use grow::{SkinStats, diagnose, grow};
+pub use motion::relax::{RelaxSettings, SkinState, SpringSum};
 
-use crate::anatomy::Anatomy;
-use crate::parts::load::AnimalParts;
-use crate::parts::{FaunaError, Problem, SourceLocation};
 use bevy::math::Vec3;
+use bevy::reflect::Reflect;
+use grow::topology::{Adjacency, Topology};
+use serde::{Deserialize, Serialize};
 
-/// Where a loaded skin came from.
-#[derive(Clone, Debug, PartialEq)]
-pub enum SkinOrigin {
-    /// Read from the baked file, which matched the anatomy and parameters.
-    Baked,
-    /// Grown now: there was no baked file, or it was stale (its anatomy or
-    /// parameters have changed since).
-    Grown(SkinStats),
+/// Skin generation parameters (the skin part file's settings).
+#[derive(Clone, Debug, PartialEq, Reflect, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SkinParams {
+    /// Cells along the longest side of the animal's bounding box (cells are
+    /// cubes); the paper's two-armed structure used 60, the cat 83.
+    pub resolution: u32,
+    /// Filter passes (eq. 4); "five is often good".
+    pub filter_iterations: u32,
+    /// Filter decay (eq. 4); default 2.
+    pub decay: f32,
+    /// Density of the isosurface, between 0 (air) and the largest tissue
+    /// density ([`grow::volume::MAX_DENSITY`]).
+    pub threshold: f32,
+    /// Skin points closer than this to their anchor ellipsoid (or inside
+    /// it) are pushed out to this distance (§3.6), in metres.
+    pub min_anchor_distance: f32,
+    /// Default spring constant `k` of skin–skin edges (§3.8; paper: 1).
+    pub edge_stiffness: f32,
+    /// Default `k` of the edge to each point's virtual anchor (paper: 1).
+    pub anchor_stiffness: f32,
 }
 
-impl crate::parts::SkinFile {
-    /// The hash of everything the skin is made from: the anatomy, the
-    /// parameters and the per-segment settings, moves and brushes.
-    pub fn input_hash(&self, anatomy: &Anatomy) -> u64 {
-        let mut h = bake::input_hash(anatomy, &self.params());
-        for b in format!("{:?}{:?}{:?}", self.segments, self.moves, self.brushes).bytes() {
-            h ^= b as u64;
-            h = h.wrapping_mul(0x0100_0000_01b3);
+impl Default for SkinParams {
+    fn default() -> Self {
+        Self {
+            resolution: 60,
+            filter_iterations: 5,
+            decay: 2.0,
+            threshold: 0.5,
+            min_anchor_distance: 0.0,
+            edge_stiffness: 1.0,
+            anchor_stiffness: 1.0,
         }
-        h
     }
+}
 
-    /// Grows the skin and applies the per-segment settings, moves and
-    /// brushes. `file` locates errors (an unknown segment name).
-    pub fn grow(
-        &self,
-        anatomy: &Anatomy,
-        file: &crate::parts::load::Part<crate::parts::SkinFile>,
-    ) -> Result<(Skin, SkinStats), FaunaError> {
-        let (mut skin, stats) = grow(anatomy, &self.params()).map_err(|e| match e {
-            // The volume's size follows from the resolution.
-            SkinError::Volume(_) => FaunaError::Invalid {
-                location: SourceLocation::find(&file.path, &file.text, "resolution:"),
-                problem: Problem::Other(e.to_string()),
-            },
-            e => parameter_error(file, e.to_string()),
-        })?;
-        self.apply(anatomy, &mut skin, file)?;
-        Ok((skin, stats))
-    }
+/// Why a skin cannot be grown.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum SkinError {
+    /// The volume cannot be made.
+    #[error(transparent)]
+    Volume(#[from] grow::volume::VolumeError),
+    /// A parameter is out of range.
+    #[error("{0}")]
+    Parameter(String),
+    /// The threshold leaves no surface.
+    #[error("no skin surface at threshold {0}: every sample is on one side of it")]
+    NoSurface(f32),
+}
 
-    /// Applies the settings that come after growing (§3.7), in order: the
-    /// per-segment settings, the point moves, then the brushes. The editor
-    /// calls this on a copy of the grown skin so these edits show at once,
-    /// without growing again.
-    pub fn apply(
-        &self,
-        anatomy: &Anatomy,
-        skin: &mut Skin,
-        file: &crate::parts::load::Part<crate::parts::SkinFile>,
-    ) -> Result<(), FaunaError> {
-        let located = |needle: &str, n: usize, message: String| FaunaError::Invalid {
-            location: SourceLocation {
-                path: file.path.clone(),
-                position: crate::parts::find_nth_position(&file.text, needle, n),
-            },
-            problem: Problem::Other(message),
-        };
-        let check = |what: &str, v: Option<f32>| -> Result<(), String> {
-            match v {
-                Some(v) if !(v.is_finite() && v >= 0.0) => {
-                    Err(format!("{what} must be zero or positive, got {v}"))
-                }
-                Some(v) if v > crate::parts::MAX_COORDINATE => Err(format!(
-                    "{what} must be at most {:e}, got {v:e}",
-                    crate::parts::MAX_COORDINATE
-                )),
-                _ => Ok(()),
-            }
-        };
-        for (name, s) in self.segments.iter() {
-            let Some(seg) = anatomy.tree.find(name) else {
-                return Err(file.invalid(name, Problem::UnknownSegment(name.to_string())));
-            };
-            for (what, v) in [
-                ("anchor_stiffness", s.anchor_stiffness),
-                ("edge_stiffness", s.edge_stiffness),
-                ("anchor_length_scale", s.anchor_length_scale),
-            ] {
-                check(what, v).map_err(|m| {
-                    file.invalid(name, Problem::Other(format!("segment \"{name}\": {m}")))
-                })?;
-            }
-            let points = skin.points_of_segment(anatomy, seg);
-            if let Some(k) = s.anchor_stiffness {
-                skin.set_anchor_stiffness(&points, k);
-            }
-            if let Some(k) = s.edge_stiffness {
-                skin.set_edge_stiffness_among(&points, k);
-            }
-            if let Some(scale) = s.anchor_length_scale {
-                skin.set_anchor_length_with(anatomy, &points, |l| l * scale);
-            }
+impl SkinParams {
+    /// Checks every parameter, naming the bad one.
+    pub fn validate(&self) -> Result<(), SkinError> {
+        let bad = |m: String| Err(SkinError::Parameter(m));
+        if self.resolution < 2 {
+            return bad(format!(
+                "resolution must be at least 2, got {}",
+                self.resolution
+            ));
         }
-        for (n, m) in self.moves.iter().enumerate() {
-            let near = Vec3::from(m.near);
-            let by = Vec3::from(m.by);
-            if !(near.is_finite() && by.is_finite()) {
-                return Err(located(
-                    "near:",
-                    n,
-                    format!("move {}: must be finite", n + 1),
-                ));
-            }
-            if let Some(p) = skin.nearest_point(near) {
-                skin.offset_rest_points(anatomy, &[p], by);
-            }
+        if self.filter_iterations > 64 {
+            return bad(format!(
+                "filter_iterations must be at most 64, got {}",
+                self.filter_iterations
+            ));
         }
-        for (n, b) in self.brushes.iter().enumerate() {
-            let center = Vec3::from(b.center);
-            let offset = b.offset.map(Vec3::from);
-            let problem = if !center.is_finite() || !offset.is_none_or(|o| o.is_finite()) {
-                Some("center and offset must be finite".to_string())
-            } else {
-                [
-                    ("radius", Some(b.radius)),
-                    ("anchor_stiffness", b.anchor_stiffness),
-                    ("edge_stiffness", b.edge_stiffness),
-                    ("anchor_length", b.anchor_length),
-                ]
-                .into_iter()
-                .find_map(|(what, v)| check(what, v).err())
-            };
-            if let Some(problem) = problem {
-                return Err(located("center:", n, format!("brush {}: {problem}", n + 1)));
+        if !(self.decay.is_finite() && self.decay >= 0.0) {
+            return bad(format!(
+                "decay must be zero or positive, got {}",
+                self.decay
+            ));
+        }
+        if !(self.threshold > 0.0 && self.threshold < grow::volume::MAX_DENSITY) {
+            return bad(format!(
+                "threshold must be inside the density range (0, {}), got {}",
+                grow::volume::MAX_DENSITY,
+                self.threshold
+            ));
+        }
+        for (name, v) in [
+            ("min_anchor_distance", self.min_anchor_distance),
+            ("edge_stiffness", self.edge_stiffness),
+            ("anchor_stiffness", self.anchor_stiffness),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(format!("{name} must be zero or positive, got {v}"));
             }
-            skin.paint(anatomy, b);
         }
         Ok(())
+    }
+}
+
+/// A grown skin in its rest pose: the mesh, each point's anchoring, and the
+/// edge springs, as contiguous per-point and per-edge arrays.
+#[derive(Clone, Debug, Default, PartialEq, Reflect)]
+pub struct Skin {
+    /// Rest positions (the virtual anchors) in the animal frame.
+    pub rest_positions: Vec<Vec3>,
+    /// Counter-clockwise triangles.
+    pub triangles: Vec<[u32; 3]>,
+    /// Per point: its anchor ellipsoid (index in the anatomy's ellipsoid
+    /// order, [`crate::anatomy::Anatomy::ellipsoid_tags`]).
+    pub ellipsoid: Vec<u32>,
+    /// Per point: the anchor on the ellipsoid, parameterised by its axes.
+    pub anchor: Vec<Vec3>,
+    /// Per point: the virtual anchor (rest position), parameterised.
+    pub virtual_anchor: Vec<Vec3>,
+    /// Per point: rest distance to its anchor (§3.6; §3.7 lets the user
+    /// change it per segment or per point).
+    pub anchor_length: Vec<f32>,
+    /// Per point: `k` of the edge to its virtual anchor.
+    pub anchor_stiffness: Vec<f32>,
+    /// Neighbours of each point (CSR).
+    pub adjacency: Adjacency,
+    /// Per half-edge (laid out like [`Adjacency::neighbors`]): rest length.
+    pub rest_length: Vec<f32>,
+    /// Per half-edge: `k` of the skin–skin spring (the pull on the
+    /// half-edge's own point).
+    pub edge_stiffness: Vec<f32>,
+    /// Per half-edge: the index of the same edge seen from its other end
+    /// (derived from the adjacency).
+    pub reverse: Vec<u32>,
+}
+
+impl Skin {
+    /// Number of skin points.
+    pub fn len(&self) -> usize {
+        self.rest_positions.len()
+    }
+
+    /// Whether the skin has no point.
+    pub fn is_empty(&self) -> bool {
+        self.rest_positions.is_empty()
+    }
+
+    /// Recomputes the edges and rest lengths from the triangles and rest
+    /// positions, with every edge at stiffness `k`.
+    pub fn rebuild_edges(&mut self, k: f32) -> Topology {
+        let topology = Topology::of(&self.triangles);
+        self.adjacency = Adjacency::new(self.len(), &topology.edges);
+        self.rest_length = Vec::with_capacity(self.adjacency.neighbors.len());
+        for v in 0..self.len() {
+            for &n in self.adjacency.of(v) {
+                let l = (self.rest_positions[v] - self.rest_positions[n as usize]).length();
+                self.rest_length.push(l);
+            }
+        }
+        self.edge_stiffness = vec![k; self.adjacency.neighbors.len()];
+        self.reverse = (0..self.len())
+            .flat_map(|v| {
+                let adjacency = &self.adjacency;
+                adjacency.of(v).iter().map(move |&n| {
+                    adjacency
+                        .range(n as usize)
+                        .find(|&b| adjacency.neighbors[b] as usize == v)
+                        .unwrap_or(0) as u32
+                })
+            })
+            .collect();
+        topology
     }
 }
 
@@ -160,57 +201,3 @@ pub fn point_bounds(points: &[Vec3]) -> (Vec3, Vec3) {
         (lo.min(*p), hi.max(*p))
     })
 }
-
-/// A skin-parameter error, located at the parameter its message starts
-/// with (`resolution must be ...` points at `resolution:`).
-fn parameter_error(
-    file: &crate::parts::load::Part<crate::parts::SkinFile>,
-    message: String,
-) -> FaunaError {
-    let field = message.split_whitespace().next().unwrap_or_default();
-    FaunaError::Invalid {
-        location: SourceLocation::find(&file.path, &file.text, &format!("{field}:")),
-        problem: Problem::Other(message),
-    }
-}
-
-/// The skin of an animal: the baked one when it is current, otherwise grown
-/// from the anatomy (with the skin file's settings applied). `None` when
-/// the spec names no skin file.
-///
-/// A baked file that cannot be decoded is an error (naming it), not silently
-/// replaced: it may hold edits the user saved.
-pub fn load_or_grow(
-    anatomy: &Anatomy,
-    parts: &AnimalParts,
-) -> Result<Option<(Skin, SkinOrigin)>, FaunaError> {
-    let Some(file) = &parts.skin else {
-        return Ok(None);
-    };
-    let params = file.value.params();
-    params
-        .validate()
-        .map_err(|e| parameter_error(file, e.to_string()))?;
-    let hash = file.value.input_hash(anatomy);
-    if let Some((path, bytes)) = &parts.baked_skin {
-        let (skin, baked_hash) =
-            bake::decode(bytes, anatomy.ellipsoid_count()).map_err(|message| {
-                FaunaError::Invalid {
-                    location: SourceLocation::file(path),
-                    problem: Problem::Other(message),
-                }
-            })?;
-        if baked_hash == hash {
-            return Ok(Some((skin, SkinOrigin::Baked)));
-        }
-    }
-    let (skin, stats) = file.value.grow(anatomy, file)?;
-    Ok(Some((skin, SkinOrigin::Grown(stats))))
-}
-
-pub mod coat;
-mod modify;
-pub mod playback;
-pub mod relax;
-
-pub use relax::{RelaxSettings, SkinState, SpringSum};

@@ -5,8 +5,32 @@
 
 use super::Skin;
 use crate::anatomy::{Anatomy, AnatomyState, SegmentId};
-use crate::parts::SkinBrush;
 use bevy::math::{Vec3, Vec3A};
+use serde::{Deserialize, Serialize};
+
+/// One brush stroke over the skin (§3.7): every skin point whose rest
+/// position lies within `radius` of `center` (the nearest point when none
+/// does) gets the settings given; settings left out are kept.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SkinBrush {
+    /// The brush centre, in the animal frame at rest (metres).
+    pub center: (f32, f32, f32),
+    /// The brush radius (metres; 0 paints the nearest point only).
+    pub radius: f32,
+    /// `k` of these points' virtual-anchor edges.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub anchor_stiffness: Option<f32>,
+    /// `k` of the edges among these points.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub edge_stiffness: Option<f32>,
+    /// Their rest distance from their anchors (metres).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub anchor_length: Option<f32>,
+    /// How far to move their rest positions (metres).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub offset: Option<(f32, f32, f32)>,
+}
 
 impl Skin {
     /// Sets `k` of every skin–skin edge.

@@ -2,7 +2,7 @@ use super::*;
 use crate::anatomy::AnatomyState;
 
 fn two_armed() -> crate::anatomy::Anatomy {
-    crate::anatomy::tests::two_armed()
+    crate::test_util::two_armed()
 }
 
 fn paper_params() -> SkinParams {
@@ -57,9 +57,9 @@ fn anchors_are_the_nearest_ellipsoid() {
         let best = state
             .ellipsoids
             .iter()
-            .map(|e| anchor::nearest_on(e, p).0)
+            .map(|e| grow::anchor::nearest_on(e, p).0)
             .fold(f32::INFINITY, f32::min);
-        let chosen = anchor::nearest_on(&state.ellipsoids[skin.ellipsoid[v] as usize], p).0;
+        let chosen = grow::anchor::nearest_on(&state.ellipsoids[skin.ellipsoid[v] as usize], p).0;
         assert!(chosen <= best + 1e-5, "point {v}: {chosen} vs {best}");
     }
 }
@@ -189,56 +189,6 @@ fn baked_skin_round_trips_and_detects_staleness() {
 }
 
 #[test]
-fn load_or_grow_uses_a_current_bake_and_regrows_a_stale_one() {
-    use crate::parts::load::AnimalParts;
-    let dir = std::env::temp_dir().join(format!("fauna-bake-{}", std::process::id()));
-    let src = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/animals/two_armed");
-    std::fs::create_dir_all(&dir).unwrap();
-    for f in std::fs::read_dir(src).unwrap() {
-        let f = f.unwrap().path();
-        std::fs::copy(&f, dir.join(f.file_name().unwrap())).unwrap();
-    }
-    let skin_ron = dir.join("two_armed.skin.ron");
-    std::fs::write(&skin_ron, "(resolution: 24, baked: \"two_armed.skin.bin\")").unwrap();
-    let spec = dir.join("two_armed.animal.ron");
-    let parts = AnimalParts::load(&spec).unwrap();
-    let a = crate::anatomy::Anatomy::build(&parts).unwrap();
-    let (skin, origin) = load_or_grow(&a, &parts).unwrap().unwrap();
-    assert!(matches!(origin, SkinOrigin::Grown(_)), "no baked file yet");
-    let file = &parts.skin.as_ref().unwrap().value;
-    let mut edited = skin.clone();
-    edited.anchor_stiffness[0] = 0.25;
-    std::fs::write(
-        dir.join("two_armed.skin.bin"),
-        bake::encode(&edited, file.input_hash(&a)),
-    )
-    .unwrap();
-    let parts = AnimalParts::load(&spec).unwrap();
-    let (skin, origin) = load_or_grow(&a, &parts).unwrap().unwrap();
-    assert_eq!(origin, SkinOrigin::Baked);
-    assert_eq!(skin.anchor_stiffness[0], 0.25, "edits persist");
-    // Changing a parameter makes the bake stale.
-    std::fs::write(&skin_ron, "(resolution: 25, baked: \"two_armed.skin.bin\")").unwrap();
-    let parts = AnimalParts::load(&spec).unwrap();
-    let (_, origin) = load_or_grow(&a, &parts).unwrap().unwrap();
-    assert!(matches!(origin, SkinOrigin::Grown(_)));
-    // A damaged bake is an error naming it.
-    std::fs::write(dir.join("two_armed.skin.bin"), b"garbage").unwrap();
-    let parts = AnimalParts::load(&spec).unwrap();
-    let err = load_or_grow(&a, &parts).unwrap_err().to_string();
-    assert!(err.contains("two_armed.skin.bin"), "{err}");
-    // Bad parameters name the skin file.
-    std::fs::write(&skin_ron, "(resolution: 0)").unwrap();
-    let parts = AnimalParts::load(&spec).unwrap();
-    let err = load_or_grow(&a, &parts).unwrap_err().to_string();
-    assert!(
-        err.contains("two_armed.skin.ron") && err.contains("resolution"),
-        "{err}"
-    );
-    std::fs::remove_dir_all(&dir).ok();
-}
-
-#[test]
 fn the_pruning_bound_never_exceeds_the_signed_distance() {
     use crate::ellipsoid::PlacedEllipsoid;
     use bevy::math::{Isometry3d, Quat, Vec3};
@@ -261,15 +211,15 @@ fn the_pruning_bound_never_exceeds_the_signed_distance() {
             rng.range(-2.0, 2.0) as f32,
             rng.range(-2.0, 2.0) as f32,
         );
-        let (d, _) = anchor::nearest_on(&e, p);
-        let b = anchor::lower_bound(&e, p);
+        let (d, _) = grow::anchor::nearest_on(&e, p);
+        let b = grow::anchor::lower_bound(&e, p);
         assert!(b <= d + 1e-5, "bound {b} above distance {d}");
     }
 }
 
 #[test]
 fn specks_beside_the_body_are_dropped_and_the_rest_renumbered() {
-    use super::isosurface::TriMesh;
+    use super::grow::isosurface::TriMesh;
     use bevy::math::Vec3;
     // A big piece (a fan of 200 triangles) and a speck of one triangle.
     let mut mesh = TriMesh::default();
@@ -334,7 +284,7 @@ fn a_brush_stroke_sets_its_points_and_no_others() {
     let mut painted = skin.clone();
     painted.paint(
         &a,
-        &crate::parts::SkinBrush {
+        &crate::skin::modify::SkinBrush {
             center: center.into(),
             radius,
             anchor_stiffness: Some(0.05),

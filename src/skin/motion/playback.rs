@@ -1,9 +1,9 @@
 //! Baked playback (paper §4): the relaxed skin of every frame of a clip,
 //! computed once and replayed by copying, with no relaxation.
 
-use super::{RelaxSettings, Skin, SkinState};
 use crate::anatomy::{Anatomy, AnatomyState};
 use crate::animation::JointClip;
+use crate::skin::{RelaxSettings, Skin, SkinState};
 use bevy::math::Vec3;
 
 /// A clip's skin, frame by frame.

@@ -6,9 +6,10 @@
 
 use crate::anatomy::Anatomy;
 use crate::animation::{JointClip, segment_target_ids};
+use crate::parts::FaunaError;
+use crate::parts::convert::{SkinOrigin, load_or_grow};
 use crate::parts::load::{AnimalParts, PartSource};
-use crate::parts::{FaunaError, Problem};
-use crate::skin::{Skin, SkinOrigin, load_or_grow};
+use crate::skin::Skin;
 use bevy::animation::AnimationClip;
 use bevy::animation::graph::{AnimationGraph, AnimationNodeIndex};
 use bevy::asset::io::AssetSourceId;
@@ -66,7 +67,7 @@ pub struct AnimalAssetLoader {
 
 /// Why an animal could not be loaded.
 #[derive(Debug, thiserror::Error)]
-pub enum AnimalLoadError {
+pub enum AnimalAssetLoaderError {
     /// A part file is missing, malformed or inconsistent (names the file,
     /// line and column).
     #[error(transparent)]
@@ -76,14 +77,14 @@ pub enum AnimalLoadError {
 impl AssetLoader for AnimalAssetLoader {
     type Asset = AnimalAsset;
     type Settings = ();
-    type Error = AnimalLoadError;
+    type Error = AnimalAssetLoaderError;
 
     async fn load(
         &self,
         reader: &mut dyn Reader,
         _settings: &(),
         load_context: &mut LoadContext<'_>,
-    ) -> Result<AnimalAsset, AnimalLoadError> {
+    ) -> Result<AnimalAsset, AnimalAssetLoaderError> {
         let spec_path = load_context
             .path()
             .path()
@@ -105,7 +106,7 @@ impl AssetLoader for AnimalAssetLoader {
         };
         let parts = AnimalParts::read(&spec_path, &mut src).await?;
         let load_context = src.context;
-        let anatomy = Anatomy::build(&parts)?;
+        let anatomy = Anatomy::try_from(&parts)?;
         let skin = self.skin(&anatomy, &parts)?;
         let clips = parts.joint_clips(&anatomy)?;
         let targets = segment_target_ids(&anatomy.tree);
@@ -199,26 +200,5 @@ impl AnimalAssetLoader {
             c.insert(hash, skin.clone());
         }
         Ok(Some(skin))
-    }
-}
-
-impl AnimalParts {
-    /// The clips, checked against the anatomy's tree; names must be unique.
-    pub fn joint_clips(&self, anatomy: &Anatomy) -> Result<Vec<JointClip>, FaunaError> {
-        let mut out: Vec<JointClip> = Vec::new();
-        for part in &self.clips {
-            let clip = JointClip::from_file(part, &anatomy.tree)?;
-            if out.iter().any(|c| c.name == clip.name) {
-                return Err(part.invalid(
-                    &clip.name,
-                    Problem::Duplicate {
-                        kind: "clip",
-                        name: clip.name.clone(),
-                    },
-                ));
-            }
-            out.push(clip);
-        }
-        Ok(out)
     }
 }

@@ -1,5 +1,5 @@
 use super::*;
-use crate::skin::topology::Topology;
+use crate::skin::grow::topology::Topology;
 use crate::test_util::Rng;
 
 #[track_caller]

@@ -2,6 +2,9 @@
 //! sample remembering which ellipsoid claimed it, then Gaussian-filtered
 //! (eq. 4).
 
+#[cfg(test)]
+mod tests;
+
 use super::grid::Grid;
 use crate::anatomy::Tissue;
 use crate::ellipsoid::PlacedEllipsoid;
@@ -259,6 +262,3 @@ pub fn filter_reference(grid: &Grid, decay: f32) -> Vec<f32> {
     }
     out
 }
-
-#[cfg(test)]
-mod tests;

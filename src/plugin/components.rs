@@ -1,6 +1,8 @@
 //! The ECS face of an animal. Users spawn [`Animal`]; the plugin builds the
-//! rest: segment entities in a transform hierarchy, one entity per bone,
-//! muscle and stuffing, and one skin entity with its mesh.
+//! rest: segment entities in a transform hierarchy ([`SegmentOf`] →
+//! [`RigSegments`]), one entity per bone, muscle and stuffing ([`PartOf`] →
+//! [`RigParts`]), and one skin entity with its mesh ([`SkinOf`] →
+//! [`RigSkin`]).
 //!
 //! Authored data (what the part files say) and derived data (what the
 //! systems compute each frame) live in separate components, so the
@@ -52,10 +54,13 @@ pub struct AnimalPose(pub Pose);
 #[reflect(Component)]
 pub struct AnimalRelax(pub RelaxSettings);
 
-/// Built by the plugin on an [`Animal`]: its anatomy, the entities made for
-/// it, and its live (derived) state.
+/// Built by the plugin on an [`Animal`] once its asset is ready (and again
+/// after a hot reload): the asset and its anatomy. Written only when the
+/// animal is (re)built, so `Changed<AnimalRig>` means "rebuilt"; the state
+/// that changes every frame is in [`RigState`].
 #[derive(Component, Reflect, Clone, Debug)]
 #[reflect(Component)]
+#[require(RigState)]
 pub struct AnimalRig {
     /// The asset this rig was built from.
     #[reflect(ignore)]
@@ -63,48 +68,113 @@ pub struct AnimalRig {
     /// The anatomy (shared with the asset).
     #[reflect(ignore)]
     pub anatomy: Arc<Anatomy>,
-    /// Segment entities, by [`SegmentId`].
-    pub segments: Vec<Entity>,
-    /// Bone, muscle and stuffing entities.
-    pub parts: Vec<Entity>,
-    /// The skin entity, if the animal has a skin.
-    pub skin: Option<Entity>,
-    /// Segment frames, present muscles and placed ellipsoids for the present
-    /// pose (derived).
-    pub state: AnatomyState,
 }
 
-impl AnimalRig {
+/// The rig's present state (derived, rewritten every frame): segment
+/// frames, present muscles and placed ellipsoids.
+#[derive(Component, Reflect, Clone, Debug, Default)]
+#[reflect(Component)]
+pub struct RigState {
+    /// Segment frames, muscles and ellipsoids for the present pose.
+    pub present: AnatomyState,
+    /// How many ellipsoids the anatomy has.
+    ellipsoids: usize,
+}
+
+impl RigState {
+    /// The state of `anatomy` in `pose`.
+    pub fn new(anatomy: &Anatomy, pose: &Pose) -> Self {
+        Self {
+            present: AnatomyState::new(anatomy, pose),
+            ellipsoids: anatomy.ellipsoid_count(),
+        }
+    }
+
     /// Every ellipsoid placed for the present pose, once all of them are
     /// (not before the first frame's placement has run).
     pub fn placed_ellipsoids(&self) -> Option<&[PlacedEllipsoid]> {
-        (self.state.ellipsoids.len() == self.anatomy.ellipsoid_count())
-            .then_some(&self.state.ellipsoids[..])
+        (self.ellipsoids > 0 && self.present.ellipsoids.len() == self.ellipsoids)
+            .then_some(&self.present.ellipsoids[..])
     }
 }
 
-/// A segment entity. Its `Transform` is the segment's rest transform times
-/// its joint state (§3); Bevy's hierarchy composes them.
-#[derive(Component, Reflect, Clone, Copy, Debug)]
+/// A segment entity (a relationship: the animal holds [`RigSegments`]).
+/// Its `Transform` is the segment's rest transform times its joint state
+/// (§3); Bevy's hierarchy composes them.
+#[derive(Component, Reflect, Clone, Copy, Debug, PartialEq, Eq)]
 #[reflect(Component)]
+#[relationship(relationship_target = RigSegments)]
 pub struct SegmentOf {
     /// The animal.
+    #[relationship]
     pub animal: Entity,
     /// Which segment.
     pub segment: SegmentId,
 }
 
-/// Which anatomy component an entity stands for, and its ellipsoids in the
-/// animal's ellipsoid order.
-#[derive(Component, Reflect, Clone, Copy, Debug)]
+/// The segment entities of an animal, in [`SegmentId`] order (they are
+/// spawned in that order).
+#[derive(Component, Reflect, Clone, Debug, Default, PartialEq, Eq)]
 #[reflect(Component)]
+#[relationship_target(relationship = SegmentOf)]
+pub struct RigSegments(Vec<Entity>);
+
+impl std::ops::Deref for RigSegments {
+    type Target = [Entity];
+
+    fn deref(&self) -> &[Entity] {
+        &self.0
+    }
+}
+
+/// An entity standing for a bone, muscle or stuffing (a relationship: the
+/// animal holds [`RigParts`]), and its ellipsoids in the animal's ellipsoid
+/// order.
+#[derive(Component, Reflect, Clone, Copy, Debug, PartialEq, Eq)]
+#[reflect(Component)]
+#[relationship(relationship_target = RigParts)]
 pub struct PartOf {
     /// The animal.
+    #[relationship]
     pub animal: Entity,
     /// First ellipsoid index.
     pub first: u32,
     /// Number of ellipsoids (3, or 1 for stuffing).
     pub count: u32,
+}
+
+/// The bone, muscle and stuffing entities of an animal.
+#[derive(Component, Reflect, Clone, Debug, Default, PartialEq, Eq)]
+#[reflect(Component)]
+#[relationship_target(relationship = PartOf)]
+pub struct RigParts(Vec<Entity>);
+
+impl std::ops::Deref for RigParts {
+    type Target = [Entity];
+
+    fn deref(&self) -> &[Entity] {
+        &self.0
+    }
+}
+
+/// The skin entity of an animal (a one-to-one relationship: the animal
+/// holds [`RigSkin`]).
+#[derive(Component, Reflect, Clone, Copy, Debug, PartialEq, Eq)]
+#[reflect(Component)]
+#[relationship(relationship_target = RigSkin)]
+pub struct SkinOf(pub Entity);
+
+/// An animal's skin entity, when it has a skin.
+#[derive(Component, Reflect, Clone, Debug, PartialEq, Eq)]
+#[reflect(Component)]
+#[relationship_target(relationship = SkinOf)]
+pub struct RigSkin(Entity);
+
+impl RigSkin {
+    /// The skin entity.
+    pub fn entity(&self) -> Entity {
+        self.0
+    }
 }
 
 /// A bone as authored (rest state, in its segment).
@@ -134,8 +204,6 @@ pub struct PresentEllipsoids(pub Vec<PlacedEllipsoid>);
 #[derive(Component, Reflect, Clone, Debug)]
 #[reflect(Component)]
 pub struct SkinVertices {
-    /// The animal.
-    pub animal: Entity,
     /// The skin (shared with the asset until edited).
     #[reflect(ignore)]
     pub skin: Arc<Skin>,
@@ -159,7 +227,7 @@ pub struct SkinMotion {
 pub struct BakedPlayback {
     /// The frames.
     #[reflect(ignore)]
-    pub clip: Arc<crate::skin::playback::BakedClip>,
+    pub clip: Arc<crate::skin::motion::playback::BakedClip>,
     /// Playback time in seconds.
     pub time: f32,
     /// Playback speed (1 = real time).
@@ -168,7 +236,7 @@ pub struct BakedPlayback {
 
 impl BakedPlayback {
     /// Plays `clip` from the start at real-time speed.
-    pub fn new(clip: Arc<crate::skin::playback::BakedClip>) -> Self {
+    pub fn new(clip: Arc<crate::skin::motion::playback::BakedClip>) -> Self {
         Self {
             clip,
             time: 0.0,

@@ -1,28 +1,18 @@
-//! Building an [`Anatomy`] from its part files, checking every name and
-//! number against the tree.
+//! An [`Anatomy`] from its part files (`Anatomy::try_from(&parts)`),
+//! checking every name and number against the tree.
 
-use super::defaults::default_muscles;
-use super::{Anatomy, Bone, Muscle, MuscleShape, SegmentId, Stuffing, Tree};
-use crate::ellipsoid::{Ellipsoid, MIN_AXIS};
+use crate::anatomy::defaults::default_muscles;
+use crate::anatomy::{Anatomy, Bone, Muscle, MuscleShape, SegmentId, Stuffing, Tree};
+use crate::ellipsoid::{Ellipsoid, MIN_AXIS, rotation_from_degrees};
 use crate::parts::load::{AnimalParts, INHERITED_DEFAULTS, Part};
 use crate::parts::{
-    BonesFile, Defaults, EllipsoidEntry, MAX_COORDINATE, MusclesFile, Problem, Result,
+    BonesFile, Defaults, EllipsoidEntry, FaunaError, MAX_COORDINATE, MusclesFile, Problem, Result,
     StuffingFile, V3,
 };
-use bevy::math::{EulerRot, Isometry3d, Quat, Vec3};
+use bevy::math::{Isometry3d, Vec3};
 
 fn v3(v: V3) -> Vec3 {
     Vec3::new(v.0, v.1, v.2)
-}
-
-/// Degrees (intrinsic X, then Y, then Z) to a rotation.
-pub(crate) fn rotation_from_degrees(d: V3) -> Quat {
-    Quat::from_euler(
-        EulerRot::XYZ,
-        d.0.to_radians(),
-        d.1.to_radians(),
-        d.2.to_radians(),
-    )
 }
 
 /// Checks against one part file, with the name to point at.
@@ -70,10 +60,7 @@ impl<T> Checker<'_, T> {
         let center = self.finite(at, format!("{what} center"), e.center)?;
         let axes = self.axes(at, format!("{what} axes"), e.axes)?;
         let rotate = self.finite(at, format!("{what} rotate"), e.rotate)?;
-        Ok(Ellipsoid::new(axes).with_frame(Isometry3d::new(
-            center,
-            rotation_from_degrees((rotate.x, rotate.y, rotate.z)),
-        )))
+        Ok(Ellipsoid::new(axes).with_frame(Isometry3d::new(center, rotation_from_degrees(rotate))))
     }
 
     fn defaults(&self, tree: &Tree, defaults: &Defaults, joints: bool) -> Result<()> {
@@ -107,13 +94,15 @@ fn dropped<T>(tree: &Tree, file: &Part<T>, name: &str, segments: &[&str]) -> boo
     file.is_inherited(name) && segments.iter().any(|s| tree.find(s).is_none())
 }
 
-impl Anatomy {
+impl TryFrom<&AnimalParts> for Anatomy {
+    type Error = FaunaError;
+
     /// Builds the anatomy from its parsed part files: the tree and rest
     /// geometry, default and explicit bones, default and explicit muscles,
     /// and stuffing. Every error names the file, the line and column of the
     /// offending name, and what is wrong.
-    pub fn build(parts: &AnimalParts) -> Result<Anatomy> {
-        let tree = Tree::build(&parts.tree, &parts.geometry)?;
+    fn try_from(parts: &AnimalParts) -> Result<Anatomy> {
+        let tree = super::tree::tree(&parts.tree, &parts.geometry)?;
         let mut anatomy = Anatomy {
             name: parts.spec.value.name.clone(),
             tree,
@@ -177,7 +166,7 @@ fn build_bones(tree: &Tree, parts: &AnimalParts, file: &Part<BonesFile>) -> Resu
         bones.push(Bone {
             name: b.name.clone(),
             segment,
-            frame: Isometry3d::new(at, rotation_from_degrees((rot.x, rot.y, rot.z))),
+            frame: Isometry3d::new(at, rotation_from_degrees(rot)),
             ellipsoids,
             is_default: false,
         });
@@ -236,10 +225,10 @@ fn build_muscles(
         let origin = check.finite(&m.name, what("origin point"), m.origin.point)?;
         let insertion = check.finite(&m.name, what("insertion point"), m.insertion.point)?;
         let p = m.shape.proportions;
-        for v in [p.0, p.1, p.2] {
+        for v in p {
             check.positive(&m.name, what("shape proportions"), v)?;
         }
-        let sum = p.0 + p.1 + p.2;
+        let sum = p[0] + p[1] + p[2];
         if (sum - 1.0).abs() > 1e-3 {
             return Err(file.invalid(
                 &m.name,
@@ -250,7 +239,7 @@ fn build_muscles(
             ));
         }
         let shape = MuscleShape {
-            proportions: [p.0, p.1, p.2],
+            proportions: p,
             width: check.positive(&m.name, what("shape width"), m.shape.width)?,
             ratio: check.positive(&m.name, what("shape ratio"), m.shape.ratio)?,
         };

@@ -6,10 +6,12 @@
 //! Ellipsoids are drawn as scaled sphere meshes (Bevy's sphere gizmo has no
 //! non-uniform scale); wireframe and anchor vectors with gizmos.
 
+use super::components::{AnimalRig, RigState, SkinMotion, SkinOf, SkinVertices};
 use crate::anatomy::Tissue;
-use crate::components::{AnimalRig, SkinMotion, SkinVertices};
 use bevy::color::Color;
+use bevy::ecs::intern::Interned;
 use bevy::ecs::prelude::*;
+use bevy::ecs::schedule::ScheduleLabel;
 use bevy::gizmos::gizmos::Gizmos;
 use bevy::math::{Vec3, Vec3A};
 use bevy::mesh::{Mesh, Mesh3d, Meshable};
@@ -86,18 +88,31 @@ impl DisplayLayers {
     }
 }
 
-/// Draws the display layers. Needs a renderer (`DefaultPlugins`).
-pub struct FaunaDebugPlugin;
+/// Draws the display layers, in [`FaunaSystems::Last`](crate::FaunaSystems::Last)
+/// of the group's schedule. Needs a renderer (`DefaultPlugins`); added by
+/// [`FaunaPlugins::with_debug_layers`](crate::FaunaPlugins::with_debug_layers).
+pub struct FaunaDebugPlugin {
+    /// Where the systems run (the group's schedule).
+    pub schedule: Interned<dyn ScheduleLabel>,
+}
+
+impl Default for FaunaDebugPlugin {
+    fn default() -> Self {
+        Self {
+            schedule: PostUpdate.intern(),
+        }
+    }
+}
 
 impl Plugin for FaunaDebugPlugin {
     fn build(&self, app: &mut App) {
         app.init_resource::<DisplayLayers>()
             .register_type::<DisplayLayers>()
             .add_systems(
-                PostUpdate,
+                self.schedule,
                 (spawn_ellipsoid_meshes, update_ellipsoid_meshes, draw_lines)
                     .chain()
-                    .after(crate::FaunaSystems::Mesh),
+                    .in_set(crate::FaunaSystems::Last),
             );
     }
 }
@@ -204,7 +219,7 @@ impl DebugAssets {
 
 fn update_ellipsoid_meshes(
     layers: Res<DisplayLayers>,
-    rigs: Query<&AnimalRig>,
+    rigs: Query<&RigState>,
     mut drawn: Query<(&EllipsoidMesh, &mut Transform, &mut Visibility)>,
     mut skins: Query<&mut Visibility, (With<SkinVertices>, Without<EllipsoidMesh>)>,
 ) {
@@ -238,7 +253,7 @@ fn update_ellipsoid_meshes(
         if let Some(e) = rigs
             .get(m.animal)
             .ok()
-            .and_then(|r| r.state.ellipsoids.get(m.index as usize))
+            .and_then(|r| r.present.ellipsoids.get(m.index as usize))
         {
             *t = Transform {
                 translation: e.to_world.translation.into(),
@@ -252,14 +267,14 @@ fn update_ellipsoid_meshes(
 fn draw_lines(
     layers: Res<DisplayLayers>,
     mut gizmos: Gizmos,
-    skins: Query<(&SkinVertices, &SkinMotion)>,
-    rigs: Query<(&AnimalRig, &GlobalTransform)>,
+    skins: Query<(&SkinOf, &SkinVertices, &SkinMotion)>,
+    rigs: Query<(&RigState, &GlobalTransform)>,
 ) {
     if !(layers.wireframe || layers.anchors) {
         return;
     }
-    for (v, m) in &skins {
-        let Ok((rig, global)) = rigs.get(v.animal) else {
+    for (of, v, m) in &skins {
+        let Ok((rig, global)) = rigs.get(of.0) else {
             continue;
         };
         let to_world = |p: Vec3| global.transform_point(p);

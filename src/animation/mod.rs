@@ -1,56 +1,19 @@
 //! Keyframe animation (paper §4: "simple key-framing with a Hermite
-//! spline"): joint rotations at times in a RON clip file, interpolated per
+//! spline"): joint rotations at times (read from a clip file by
+//! [`crate::parts::clip`]), interpolated per
 //! joint and axis with a cubic Hermite spline, and turned into a Bevy
 //! [`AnimationClip`] so Bevy's `AnimationPlayer` drives the segments.
 
-use crate::anatomy::{Anatomy, Pose, SegmentId, Tree, rotation_from_degrees};
-use crate::parts::load::Part;
-use crate::parts::{NamedMap, Problem, Result, V3};
+#[cfg(test)]
+mod tests;
+
+use crate::anatomy::{Anatomy, Pose, SegmentId, Tree};
+use crate::ellipsoid::rotation_from_degrees;
 use bevy::animation::{AnimationClip, AnimationTargetId, animated_field, prelude::*};
 use bevy::math::curve::SampleAutoCurve;
 use bevy::math::{Quat, Vec3};
 use bevy::prelude::{Name, Transform};
 use bevy::reflect::Reflect;
-use serde::{Deserialize, Serialize};
-
-/// A clip file `<name>.clip.ron`.
-///
-/// ```ron
-/// (name: "wave", keys: [
-///     (time: 0.0, joints: {"l_lower_arm": (0.0, 0.0, 0.0)}),
-///     (time: 1.0, joints: {"l_lower_arm": (90.0, 0.0, 0.0)}),
-///     (time: 2.0, joints: {"l_lower_arm": (0.0, 0.0, 0.0)}),
-/// ])
-/// ```
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ClipFile {
-    /// Clip name (unique per animal).
-    pub name: String,
-    /// Whether the clip repeats; then a joint's first and last keys should
-    /// agree, and the spline's tangents wrap around.
-    #[serde(default = "yes")]
-    pub looping: bool,
-    /// Keyframes, in increasing time.
-    pub keys: Vec<KeyFrame>,
-}
-
-fn yes() -> bool {
-    true
-}
-
-/// One keyframe: the state rotation of some joints at a time.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct KeyFrame {
-    /// Seconds from the start.
-    pub time: f32,
-    /// Joint (by distal segment name; the root turns the whole animal) →
-    /// rotation from rest, Euler degrees X, then Y, then Z, in the segment's
-    /// rest frame. A joint left out of a
-    /// key is interpolated between the keys that name it.
-    pub joints: NamedMap<V3>,
-}
 
 /// One joint's keys.
 #[derive(Clone, Debug, PartialEq, Reflect)]
@@ -75,62 +38,6 @@ pub struct JointClip {
 }
 
 impl JointClip {
-    /// Checks a clip file against `tree`: joints exist, times are finite
-    /// and increasing, angles finite.
-    pub fn from_file(file: &Part<ClipFile>, tree: &Tree) -> Result<JointClip> {
-        let c = &file.value;
-        let mut channels: Vec<Channel> = Vec::new();
-        let mut last = f32::NEG_INFINITY;
-        for k in &c.keys {
-            if !k.time.is_finite() || k.time < 0.0 || k.time <= last {
-                return Err(file.invalid(
-                    &c.name,
-                    Problem::Other(format!(
-                        "clip \"{}\": key times must be finite, non-negative and increasing; got {} after {last}",
-                        c.name, k.time
-                    )),
-                ));
-            }
-            last = k.time;
-            for (joint, angles) in k.joints.iter() {
-                // The root may be keyed too: its rotation turns the whole
-                // animal about the root joint.
-                let Some(id) = tree.find(joint) else {
-                    return Err(file.invalid(joint, Problem::UnknownJoint(joint.to_string())));
-                };
-                let v = Vec3::new(angles.0, angles.1, angles.2);
-                if let Some(bad) = crate::parts::bad_component(*angles) {
-                    return Err(file.invalid(
-                        joint,
-                        Problem::NotFinite {
-                            what: format!("clip \"{}\" joint \"{joint}\" angle", c.name),
-                            value: bad,
-                        },
-                    ));
-                }
-                match channels.iter_mut().find(|ch| ch.segment == id) {
-                    Some(ch) => ch.keys.push((k.time, v)),
-                    None => channels.push(Channel {
-                        segment: id,
-                        keys: vec![(k.time, v)],
-                    }),
-                }
-            }
-        }
-        if c.keys.is_empty() {
-            return Err(file.invalid(
-                &c.name,
-                Problem::Other(format!("clip \"{}\" has no keys", c.name)),
-            ));
-        }
-        Ok(JointClip {
-            name: c.name.clone(),
-            duration: last.max(0.0),
-            looping: c.looping,
-            channels,
-        })
-    }
-
     /// A clip that bends every joint in turn through ±`degrees` about its
     /// X axis (flexion), then its Y axis (abduction), `seconds` per swing.
     pub fn sweep(anatomy: &Anatomy, degrees: f32, seconds: f32) -> JointClip {
@@ -231,7 +138,7 @@ pub fn segment_target_ids(tree: &Tree) -> Vec<AnimationTargetId> {
 }
 
 fn degrees_to_quat(d: Vec3) -> Quat {
-    rotation_from_degrees((d.x, d.y, d.z))
+    rotation_from_degrees(d)
 }
 
 /// Cubic Hermite interpolation of `keys` at `t`, with Catmull–Rom tangents
@@ -276,6 +183,3 @@ pub fn hermite(keys: &[(f32, Vec3)], t: f32, looping: bool) -> Vec3 {
         }
     }
 }
-
-#[cfg(test)]
-mod tests;

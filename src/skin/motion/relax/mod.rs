@@ -2,9 +2,13 @@
 //! from its ellipsoid's new frame, relax it against its neighbours and its
 //! virtual anchor (eq. 16–17), store it back in the ellipsoid frame.
 
-use super::Skin;
+mod sleep;
+#[cfg(test)]
+mod tests;
+
 use crate::anatomy::{Anatomy, SegmentId};
 use crate::ellipsoid::{PlacedEllipsoid, closest_point};
+use crate::skin::Skin;
 use bevy::math::{Affine3A, DVec3, Vec3, Vec3A};
 use bevy::reflect::Reflect;
 
@@ -549,7 +553,3 @@ impl SkinState {
             .count()
     }
 }
-
-mod sleep;
-#[cfg(test)]
-mod tests;

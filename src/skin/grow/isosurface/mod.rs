@@ -16,6 +16,9 @@
 //! where the field touches the grid's border. Inside means `value > iso`.
 //! Triangles wind counter-clockwise seen from the air side (outward normals).
 
+#[cfg(test)]
+mod tests;
+
 use super::grid::Grid;
 use bevy::math::{UVec3, Vec3};
 use std::sync::OnceLock;
@@ -257,9 +260,6 @@ fn fan(mesh: &mut TriMesh, edges: &[u8], ids: &[u32; 12]) {
         }
     }
 }
-
-#[cfg(test)]
-mod tests;
 
 impl TriMesh {
     /// Drops connected pieces with fewer than `fraction` of the largest

@@ -2,6 +2,9 @@
 //! stuffing is made of, and the nearest-point search that anchors skin to
 //! them (§3.6, eq. 5–15).
 
+#[cfg(test)]
+mod tests;
+
 use bevy::math::{DVec3, Isometry3d, Quat, Vec3, Vec3A};
 use bevy::reflect::Reflect;
 
@@ -353,5 +356,13 @@ pub fn rotation_arc(from: Vec3, to: Vec3) -> Quat {
     Quat::from_xyzw(c.x, c.y, c.z, 1.0 + dot).normalize()
 }
 
-#[cfg(test)]
-mod tests;
+/// Degrees (intrinsic X, then Y, then Z) to a rotation: how part files and
+/// clips write orientations.
+pub fn rotation_from_degrees(d: Vec3) -> Quat {
+    Quat::from_euler(
+        bevy::math::EulerRot::XYZ,
+        d.x.to_radians(),
+        d.y.to_radians(),
+        d.z.to_radians(),
+    )
+}

@@ -5,7 +5,7 @@ use crate::test_util::Rng;
 use bevy::math::Quat;
 
 fn setup() -> (Anatomy, Skin) {
-    let a = crate::anatomy::tests::two_armed();
+    let a = crate::test_util::two_armed();
     let params = SkinParams {
         resolution: 40,
         filter_iterations: 5,
@@ -87,7 +87,7 @@ fn extreme_random_poses_converge_monotonically() {
         ..Default::default()
     };
     for _ in 0..6 {
-        let pose = crate::anatomy::tests::random_pose(&a, &mut rng, 1.57);
+        let pose = crate::test_util::random_pose(&a, &mut rng, 1.57);
         let mut s = SkinState::new(&skin, &a);
         let state = AnatomyState::new(&a, &pose);
         s.step(&skin, &state.ellipsoids, &settings);

@@ -1,0 +1,125 @@
+//! Clip files `<name>.clip.ron` (paper §4: keyframes of joint rotations),
+//! and their conversion to the model's [`JointClip`].
+
+use super::load::{AnimalParts, Part};
+use super::{NamedMap, Problem, Result, V3};
+use crate::anatomy::{Anatomy, Tree};
+use crate::animation::{Channel, JointClip};
+use bevy::math::Vec3;
+use serde::{Deserialize, Serialize};
+
+/// A clip file `<name>.clip.ron`.
+///
+/// ```ron
+/// (name: "wave", keys: [
+///     (time: 0.0, joints: {"l_lower_arm": (0.0, 0.0, 0.0)}),
+///     (time: 1.0, joints: {"l_lower_arm": (90.0, 0.0, 0.0)}),
+///     (time: 2.0, joints: {"l_lower_arm": (0.0, 0.0, 0.0)}),
+/// ])
+/// ```
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClipFile {
+    /// Clip name (unique per animal).
+    pub name: String,
+    /// Whether the clip repeats; then a joint's first and last keys should
+    /// agree, and the spline's tangents wrap around.
+    #[serde(default = "yes")]
+    pub looping: bool,
+    /// Keyframes, in increasing time.
+    pub keys: Vec<KeyFrame>,
+}
+
+fn yes() -> bool {
+    true
+}
+
+/// One keyframe: the state rotation of some joints at a time.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct KeyFrame {
+    /// Seconds from the start.
+    pub time: f32,
+    /// Joint (by distal segment name; the root turns the whole animal) →
+    /// rotation from rest, Euler degrees X, then Y, then Z, in the segment's
+    /// rest frame. A joint left out of a
+    /// key is interpolated between the keys that name it.
+    pub joints: NamedMap<V3>,
+}
+
+/// Checks a clip file against `tree`: joints exist, times are finite and
+/// increasing, angles finite.
+pub fn joint_clip(file: &Part<ClipFile>, tree: &Tree) -> Result<JointClip> {
+    let c = &file.value;
+    let mut channels: Vec<Channel> = Vec::new();
+    let mut last = f32::NEG_INFINITY;
+    for k in &c.keys {
+        if !k.time.is_finite() || k.time < 0.0 || k.time <= last {
+            return Err(file.invalid(
+                &c.name,
+                Problem::Other(format!(
+                    "clip \"{}\": key times must be finite, non-negative and increasing; got {} after {last}",
+                    c.name, k.time
+                )),
+            ));
+        }
+        last = k.time;
+        for (joint, angles) in k.joints.iter() {
+            // The root may be keyed too: its rotation turns the whole
+            // animal about the root joint.
+            let Some(id) = tree.find(joint) else {
+                return Err(file.invalid(joint, Problem::UnknownJoint(joint.to_string())));
+            };
+            let v = Vec3::new(angles.0, angles.1, angles.2);
+            if let Some(bad) = crate::parts::bad_component(*angles) {
+                return Err(file.invalid(
+                    joint,
+                    Problem::NotFinite {
+                        what: format!("clip \"{}\" joint \"{joint}\" angle", c.name),
+                        value: bad,
+                    },
+                ));
+            }
+            match channels.iter_mut().find(|ch| ch.segment == id) {
+                Some(ch) => ch.keys.push((k.time, v)),
+                None => channels.push(Channel {
+                    segment: id,
+                    keys: vec![(k.time, v)],
+                }),
+            }
+        }
+    }
+    if c.keys.is_empty() {
+        return Err(file.invalid(
+            &c.name,
+            Problem::Other(format!("clip \"{}\" has no keys", c.name)),
+        ));
+    }
+    Ok(JointClip {
+        name: c.name.clone(),
+        duration: last.max(0.0),
+        looping: c.looping,
+        channels,
+    })
+}
+
+impl AnimalParts {
+    /// The clips, checked against the anatomy's tree; names must be unique.
+    pub fn joint_clips(&self, anatomy: &Anatomy) -> Result<Vec<JointClip>> {
+        let mut out: Vec<JointClip> = Vec::new();
+        for part in &self.clips {
+            let clip = joint_clip(part, &anatomy.tree)?;
+            if out.iter().any(|c| c.name == clip.name) {
+                return Err(part.invalid(
+                    &clip.name,
+                    Problem::Duplicate {
+                        kind: "clip",
+                        name: clip.name.clone(),
+                    },
+                ));
+            }
+            out.push(clip);
+        }
+        Ok(out)
+    }
+}

@@ -1,0 +1,211 @@
+//! The Bevy face of the crate: [`FaunaPlugins`], a plugin group whose
+//! members all run in one schedule, and its public system sets.
+//!
+//! - [`spawn::FaunaAssetPlugin`]: the `.animal.ron` asset, and the entities
+//!   built for each [`Animal`](components::Animal) once its asset is ready.
+//! - [`rig::FaunaRigPlugin`]: every frame, joint pose → segment frames →
+//!   muscle reshaping (eq. 1–3) → ellipsoid matrices (§3.1).
+//! - [`skin::FaunaSkinPlugin`]: every frame, reproject → relax (eq. 16–17)
+//!   → store local → normals → mesh (§3.8).
+//! - [`debug::FaunaDebugPlugin`] (feature `render`, opt in): the paper's
+//!   display layers.
+
+pub mod components;
+#[cfg(feature = "render")]
+pub mod debug;
+pub mod rig;
+pub mod skin;
+pub mod spawn;
+
+use crate::skin::RelaxSettings;
+use bevy::app::{AnimationSystems, App, Plugin, PluginGroup, PluginGroupBuilder, PostUpdate};
+use bevy::ecs::intern::Interned;
+use bevy::ecs::prelude::*;
+use bevy::ecs::schedule::ScheduleLabel;
+use bevy::reflect::Reflect;
+use bevy::transform::TransformSystems;
+use components::AnimalRelax;
+
+/// Every bevy_fauna plugin, all running their per-frame work in one
+/// schedule (default `PostUpdate`: after Bevy's animation, around
+/// transform propagation, before the mesh is extracted for rendering).
+///
+/// Needs Bevy's `AssetPlugin` and, to play clips, `AnimationPlugin` (both
+/// in `DefaultPlugins`).
+///
+/// ```no_run
+/// # use bevy::prelude::*;
+/// # use bevy_fauna::prelude::*;
+/// App::new().add_plugins((DefaultPlugins, FaunaPlugins::default()));
+/// ```
+#[derive(Clone, Copy, Debug)]
+pub struct FaunaPlugins {
+    schedule: Interned<dyn ScheduleLabel>,
+    debug: bool,
+}
+
+impl Default for FaunaPlugins {
+    fn default() -> Self {
+        Self::new(PostUpdate)
+    }
+}
+
+impl FaunaPlugins {
+    /// The plugins, with their per-frame systems in `schedule`.
+    pub fn new(schedule: impl ScheduleLabel) -> Self {
+        Self {
+            schedule: schedule.intern(),
+            debug: false,
+        }
+    }
+
+    /// Also adds [`debug::FaunaDebugPlugin`] (the display layers; needs a
+    /// renderer) in the same schedule.
+    #[cfg(feature = "render")]
+    pub fn with_debug_layers(mut self) -> Self {
+        self.debug = true;
+        self
+    }
+}
+
+impl PluginGroup for FaunaPlugins {
+    fn build(self) -> PluginGroupBuilder {
+        let s = self.schedule;
+        let group = PluginGroupBuilder::start::<Self>()
+            .add(FaunaSetsPlugin { schedule: s })
+            .add(spawn::FaunaAssetPlugin)
+            .add(rig::FaunaRigPlugin { schedule: s })
+            .add(skin::FaunaSkinPlugin { schedule: s });
+        #[cfg(feature = "render")]
+        let group = if self.debug {
+            group.add(debug::FaunaDebugPlugin { schedule: s })
+        } else {
+            group
+        };
+        group
+    }
+}
+
+/// The plugin's coarse system sets, chained in this order in the group's
+/// schedule; each holds its fine steps ([`FaunaStep`]), chained too:
+///
+/// 1. [`FaunaSystems::First`]: nothing of the crate's; for user systems
+///    that must see the pose before the rig does.
+/// 2. [`FaunaSystems::Rig`]: [`FaunaStep::Pose`], [`FaunaStep::Frames`],
+///    [`FaunaStep::Muscles`], [`FaunaStep::Ellipsoids`]. After Bevy's
+///    animation (which writes the segment transforms), before transform
+///    propagation.
+/// 3. [`FaunaSystems::Skin`]: [`FaunaStep::Reproject`],
+///    [`FaunaStep::Relax`], [`FaunaStep::StoreLocal`].
+/// 4. [`FaunaSystems::Mesh`]: [`FaunaStep::Normals`],
+///    [`FaunaStep::WriteMesh`].
+/// 5. [`FaunaSystems::Last`]: the debug layers; user systems that read the
+///    finished skin.
+///
+/// Sets 3–5 run after transform propagation. Animals are processed in
+/// parallel on Bevy's compute task pool.
+#[derive(SystemSet, Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum FaunaSystems {
+    /// Before the rig.
+    First,
+    /// Pose, frames, muscles, ellipsoids.
+    Rig,
+    /// Skin motion.
+    Skin,
+    /// Normals and the mesh.
+    Mesh,
+    /// After everything.
+    Last,
+}
+
+/// The fine steps inside [`FaunaSystems`], in the order they run.
+#[derive(SystemSet, Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum FaunaStep {
+    /// An [`AnimalPose`](components::AnimalPose) that changed is written to
+    /// the segment transforms.
+    Pose,
+    /// Each segment's frame in the animal frame, from the segment
+    /// transforms (rest × joint state, §3).
+    Frames,
+    /// Muscle reshaping (eq. 1–3).
+    Muscles,
+    /// Every ellipsoid's world matrix and its inverse (§3.1), also copied to
+    /// each part entity's
+    /// [`PresentEllipsoids`](components::PresentEllipsoids).
+    Ellipsoids,
+    /// Each skin point's last local position mapped to the animal frame by
+    /// its ellipsoid's new matrix (§3.8).
+    Reproject,
+    /// Spring relaxation, N iterations (eq. 16–17), or baked playback.
+    Relax,
+    /// New positions stored back in the ellipsoid frames.
+    StoreLocal,
+    /// Vertex normals.
+    Normals,
+    /// Positions and normals written into the skin mesh in place.
+    WriteMesh,
+}
+
+/// Global settings.
+#[derive(Resource, Reflect, Clone, Debug, Default)]
+#[reflect(Resource)]
+pub struct FaunaSettings {
+    /// Relaxation settings for animals without an [`AnimalRelax`].
+    pub relax: RelaxSettings,
+}
+
+impl FaunaSettings {
+    /// The relaxation settings of `animal`: its [`AnimalRelax`], or these.
+    pub(crate) fn relax_for<'a>(
+        &'a self,
+        animal: Entity,
+        overrides: &'a Query<&AnimalRelax>,
+    ) -> &'a RelaxSettings {
+        overrides.get(animal).map_or(&self.relax, |r| &r.0)
+    }
+}
+
+/// Orders the sets in the group's schedule.
+struct FaunaSetsPlugin {
+    schedule: Interned<dyn ScheduleLabel>,
+}
+
+impl Plugin for FaunaSetsPlugin {
+    fn build(&self, app: &mut App) {
+        use FaunaStep::*;
+        let s = self.schedule;
+        app.init_resource::<FaunaSettings>()
+            .register_type::<FaunaSettings>();
+        app.configure_sets(
+            s,
+            (
+                FaunaSystems::First,
+                FaunaSystems::Rig,
+                FaunaSystems::Skin,
+                FaunaSystems::Mesh,
+                FaunaSystems::Last,
+            )
+                .chain()
+                .after(AnimationSystems),
+        )
+        .configure_sets(s, FaunaSystems::Rig.before(TransformSystems::Propagate))
+        .configure_sets(
+            s,
+            (FaunaSystems::Skin, FaunaSystems::Mesh, FaunaSystems::Last)
+                .after(TransformSystems::Propagate),
+        )
+        .configure_sets(
+            s,
+            (Pose, Frames, Muscles, Ellipsoids)
+                .chain()
+                .in_set(FaunaSystems::Rig),
+        )
+        .configure_sets(
+            s,
+            (Reproject, Relax, StoreLocal)
+                .chain()
+                .in_set(FaunaSystems::Skin),
+        )
+        .configure_sets(s, (Normals, WriteMesh).chain().in_set(FaunaSystems::Mesh));
+    }
+}

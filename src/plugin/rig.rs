@@ -1,0 +1,115 @@
+//! The rig, every frame ([`FaunaSystems::Rig`](super::FaunaSystems::Rig)):
+//! joint pose → segment frames → muscle reshaping (eq. 1–3) → ellipsoid
+//! matrices (§3.1).
+
+use super::FaunaStep;
+use super::components::*;
+use crate::anatomy::SegmentId;
+use bevy::app::{App, Plugin};
+use bevy::ecs::intern::Interned;
+use bevy::ecs::prelude::*;
+use bevy::ecs::schedule::ScheduleLabel;
+use bevy::math::Isometry3d;
+use bevy::prelude::Transform;
+
+/// The rig's systems, in the group's schedule.
+pub struct FaunaRigPlugin {
+    /// Where the systems run.
+    pub schedule: Interned<dyn ScheduleLabel>,
+}
+
+impl Plugin for FaunaRigPlugin {
+    fn build(&self, app: &mut App) {
+        let s = self.schedule;
+        app.add_systems(s, apply_pose.in_set(FaunaStep::Pose))
+            .add_systems(s, segment_frames.in_set(FaunaStep::Frames))
+            .add_systems(s, reshape_muscles.in_set(FaunaStep::Muscles))
+            .add_systems(
+                s,
+                (place_ellipsoids, present_ellipsoids)
+                    .chain()
+                    .in_set(FaunaStep::Ellipsoids),
+            );
+    }
+}
+
+/// Writes a changed [`AnimalPose`] into the segment transforms (only the
+/// ones that differ, so an unchanged joint trips no change detection).
+fn apply_pose(
+    animals: Query<(&AnimalPose, &AnimalRig, &RigSegments), Changed<AnimalPose>>,
+    mut segments: Query<(&SegmentOf, &mut Transform)>,
+) {
+    for (pose, rig, rig_segments) in &animals {
+        let tree = &rig.anatomy.tree;
+        for seg in rig_segments.iter() {
+            if let Ok((of, mut t)) = segments.get_mut(seg)
+                && of.segment.index() < tree.len()
+            {
+                let want =
+                    Transform::from_isometry(tree.local_frame(of.segment, pose.0.get(of.segment)));
+                if *t != want {
+                    *t = want;
+                }
+            }
+        }
+    }
+}
+
+/// Each segment's frame in the animal frame: its transform (rest × joint
+/// state, as the animation or [`apply_pose`] left it) composed with its
+/// parent's frame, parents first.
+fn segment_frames(
+    mut rigs: Query<(&AnimalRig, &RigSegments, &mut RigState)>,
+    segments: Query<(&SegmentOf, &Transform)>,
+) {
+    rigs.par_iter_mut()
+        .for_each(|(rig, rig_segments, mut state)| {
+            let tree = &rig.anatomy.tree;
+            let frames = &mut state.present.frames;
+            frames.clear();
+            frames.extend(
+                (0..tree.len()).map(|i| tree.local_frame(SegmentId(i as u32), Default::default())),
+            );
+            for seg in rig_segments.iter() {
+                if let Ok((of, t)) = segments.get(seg)
+                    && let Some(f) = frames.get_mut(of.segment.index())
+                {
+                    *f = Isometry3d::new(t.translation, t.rotation.normalize());
+                }
+            }
+            for (i, s) in tree.segments().iter().enumerate() {
+                if let Some(p) = s.parent {
+                    frames[i] = frames[p.index()] * frames[i];
+                }
+            }
+        });
+}
+
+/// Reshapes every muscle for the present frames (eq. 1–3).
+fn reshape_muscles(mut rigs: Query<(&AnimalRig, &mut RigState)>) {
+    rigs.par_iter_mut().for_each(|(rig, mut state)| {
+        state.present.update_muscles(&rig.anatomy);
+    });
+}
+
+/// Places every ellipsoid: its matrix in the animal frame and the inverse
+/// (§3.1).
+fn place_ellipsoids(mut rigs: Query<(&AnimalRig, &mut RigState)>) {
+    rigs.par_iter_mut().for_each(|(rig, mut state)| {
+        state.present.place_ellipsoids(&rig.anatomy);
+    });
+}
+
+/// Copies each part's placed ellipsoids to its [`PresentEllipsoids`], for
+/// inspection and drawing.
+fn present_ellipsoids(mut parts: Query<(&PartOf, &mut PresentEllipsoids)>, rigs: Query<&RigState>) {
+    parts.par_iter_mut().for_each(|(part, mut present)| {
+        if let Ok(state) = rigs.get(part.animal) {
+            let r = part.first as usize..(part.first + part.count) as usize;
+            if let Some(src) = state.present.ellipsoids.get(r) {
+                present.0.clear();
+                present.0.extend_from_slice(src);
+            }
+        }
+    });
+}

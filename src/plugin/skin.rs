@@ -1,0 +1,108 @@
+//! Skin motion, every frame ([`FaunaSystems::Skin`](super::FaunaSystems::Skin)
+//! and [`FaunaSystems::Mesh`](super::FaunaSystems::Mesh)): reproject →
+//! relax (eq. 16–17) or play a baked clip → store local → normals → mesh
+//! (§3.8). Each system is a few lines over the engine-free
+//! [`SkinState`](crate::skin::SkinState) stages.
+
+use super::components::*;
+use super::{FaunaSettings, FaunaStep};
+use crate::skin::mesh::write_state;
+use bevy::app::{App, Plugin};
+use bevy::asset::Assets;
+use bevy::ecs::intern::Interned;
+use bevy::ecs::prelude::*;
+use bevy::ecs::schedule::ScheduleLabel;
+use bevy::mesh::Mesh;
+use bevy::time::Time;
+
+/// The skin's systems, in the group's schedule.
+pub struct FaunaSkinPlugin {
+    /// Where the systems run.
+    pub schedule: Interned<dyn ScheduleLabel>,
+}
+
+impl Plugin for FaunaSkinPlugin {
+    fn build(&self, app: &mut App) {
+        let s = self.schedule;
+        app.add_systems(s, reproject.in_set(FaunaStep::Reproject))
+            .add_systems(s, (relax, play_baked).in_set(FaunaStep::Relax))
+            .add_systems(s, store_local.in_set(FaunaStep::StoreLocal))
+            .add_systems(s, compute_normals.in_set(FaunaStep::Normals))
+            .add_systems(s, write_meshes.in_set(FaunaStep::WriteMesh));
+    }
+}
+
+/// Skins that relax (not baked), with their animal.
+type Relaxing<'a> = (&'a SkinOf, &'a SkinVertices, &'a mut SkinMotion);
+
+/// Maps each point's last local position to the animal frame by its
+/// ellipsoid's new matrix.
+fn reproject(mut skins: Query<Relaxing, Without<BakedPlayback>>, rigs: Query<&RigState>) {
+    skins.par_iter_mut().for_each(|(of, v, mut m)| {
+        if let Some(ellipsoids) = rigs.get(of.0).ok().and_then(|r| r.placed_ellipsoids()) {
+            m.state.reproject(&v.skin, ellipsoids);
+        }
+    });
+}
+
+/// Relaxes the springs (eq. 16–17) with the animal's settings.
+fn relax(
+    mut skins: Query<Relaxing, Without<BakedPlayback>>,
+    rigs: Query<&RigState>,
+    overrides: Query<&AnimalRelax>,
+    settings: Res<FaunaSettings>,
+) {
+    skins.par_iter_mut().for_each(|(of, v, mut m)| {
+        if let Some(ellipsoids) = rigs.get(of.0).ok().and_then(|r| r.placed_ellipsoids()) {
+            let s = settings.relax_for(of.0, &overrides);
+            m.state.relax(&v.skin, ellipsoids, s);
+        }
+    });
+}
+
+/// Copies the baked frame for the playback time (skins with a
+/// [`BakedPlayback`]).
+fn play_baked(mut skins: Query<(&mut SkinMotion, &mut BakedPlayback)>, time: Res<Time>) {
+    for (mut m, mut b) in &mut skins {
+        b.time += time.delta_secs() * b.speed;
+        let f = b.clip.frame_at(b.time);
+        if b.clip.vertices != m.state.positions.len() || b.clip.frames() == 0 {
+            continue;
+        }
+        let (p, n) = b.clip.frame(f);
+        m.state.positions.copy_from_slice(p);
+        m.state.normals.copy_from_slice(n);
+    }
+}
+
+/// Stores the relaxed positions back in the ellipsoid frames: the state
+/// carried to the next frame.
+fn store_local(mut skins: Query<Relaxing, Without<BakedPlayback>>, rigs: Query<&RigState>) {
+    skins.par_iter_mut().for_each(|(of, v, mut m)| {
+        if let Some(ellipsoids) = rigs.get(of.0).ok().and_then(|r| r.placed_ellipsoids()) {
+            m.state.store_local(&v.skin, ellipsoids);
+        }
+    });
+}
+
+/// Vertex normals from the relaxed positions.
+fn compute_normals(mut skins: Query<(&SkinVertices, &mut SkinMotion), Without<BakedPlayback>>) {
+    skins.par_iter_mut().for_each(|(v, mut m)| {
+        m.state.compute_normals(&v.skin);
+    });
+}
+
+/// Positions and normals copied into the mesh's own buffers.
+fn write_meshes(skins: Query<&SkinMotion>, mut meshes: ResMut<Assets<Mesh>>) {
+    for m in &skins {
+        if let Some(mut mesh) = meshes.get_mut(&m.mesh) {
+            write_state(&mut mesh, &m.state);
+        }
+    }
+}
+
+/// Shared-ownership helper for code that edits an animal's skin: the
+/// asset's copy is shared, so the first edit clones it.
+pub fn skin_mut(v: &mut SkinVertices) -> &mut crate::skin::Skin {
+    std::sync::Arc::make_mut(&mut v.skin)
+}

@@ -1,0 +1,268 @@
+//! Spawning: the `.animal.ron` asset and, for each [`Animal`] whose asset is
+//! ready (or was reloaded), its segment, part and skin entities.
+
+use super::components::*;
+use crate::anatomy::{Anatomy, SegmentId};
+use crate::animation::segment_target_ids;
+use crate::asset::{AnimalAsset, AnimalAssetLoader};
+use crate::skin::SkinState;
+use crate::skin::mesh::skin_mesh;
+use bevy::animation::graph::AnimationGraphHandle;
+use bevy::animation::{AnimatedBy, AnimationPlayer};
+use bevy::app::{App, Plugin, PreUpdate};
+use bevy::asset::{AssetApp, AssetEvent, AssetId, AssetLoadFailedEvent, Assets};
+use bevy::ecs::prelude::*;
+use bevy::ecs::system::{EntityCommands, SystemParam};
+use bevy::mesh::{Mesh, Mesh3d};
+use bevy::prelude::{ChildOf, Name, Transform, Visibility};
+use std::collections::HashSet;
+
+/// The animal asset and spawning. Spawning runs in `PreUpdate` whatever
+/// the group's schedule: the entities must exist before the frame's
+/// animation and rig run.
+pub struct FaunaAssetPlugin;
+
+impl Plugin for FaunaAssetPlugin {
+    fn build(&self, app: &mut App) {
+        if !app.world().contains_resource::<Assets<Mesh>>() {
+            app.init_asset::<Mesh>();
+        }
+        // Clips are labeled assets of the animal: without Bevy's animation
+        // plugin their asset types still have to exist.
+        {
+            use bevy::animation::{AnimationClip, graph::AnimationGraph};
+            if !app.world().contains_resource::<Assets<AnimationClip>>() {
+                app.init_asset::<AnimationClip>();
+            }
+            if !app.world().contains_resource::<Assets<AnimationGraph>>() {
+                app.init_asset::<AnimationGraph>();
+            }
+        }
+        app.init_asset::<AnimalAsset>()
+            .init_asset_loader::<AnimalAssetLoader>()
+            .register_type::<Animal>()
+            .register_type::<AnimalPose>()
+            .register_type::<AnimalRelax>()
+            .register_type::<AnimalRig>()
+            .register_type::<RigState>()
+            .register_type::<SegmentOf>()
+            .register_type::<RigSegments>()
+            .register_type::<PartOf>()
+            .register_type::<RigParts>()
+            .register_type::<SkinOf>()
+            .register_type::<RigSkin>()
+            .register_type::<AuthoredBone>()
+            .register_type::<AuthoredMuscle>()
+            .register_type::<AuthoredStuffing>()
+            .register_type::<PresentEllipsoids>()
+            .register_type::<SkinVertices>()
+            .register_type::<SkinMotion>()
+            .register_type::<BakedPlayback>()
+            .register_type::<AnimalLoadError>()
+            .add_systems(PreUpdate, (record_load_errors, spawn_animals).chain());
+    }
+}
+
+/// Marks animals whose asset failed to load with [`AnimalLoadError`].
+fn record_load_errors(
+    mut commands: Commands,
+    mut failures: MessageReader<AssetLoadFailedEvent<AnimalAsset>>,
+    animals: Query<(Entity, &Animal)>,
+) {
+    for failure in failures.read() {
+        for (e, animal) in &animals {
+            if animal.0.id() == failure.id {
+                commands
+                    .entity(e)
+                    .insert(AnimalLoadError(failure.error.to_string()));
+            }
+        }
+    }
+}
+
+/// What spawning writes to: entities, meshes and (with `render`) the
+/// default skin material.
+#[derive(SystemParam)]
+struct Spawner<'w, 's> {
+    commands: Commands<'w, 's>,
+    meshes: ResMut<'w, Assets<Mesh>>,
+    #[cfg(feature = "render")]
+    materials: Option<ResMut<'w, Assets<bevy::pbr::StandardMaterial>>>,
+}
+
+/// Builds (or, after a hot reload, rebuilds) the entities of every animal
+/// whose asset is ready.
+fn spawn_animals(
+    mut spawner: Spawner,
+    mut events: MessageReader<AssetEvent<AnimalAsset>>,
+    assets: Res<Assets<AnimalAsset>>,
+    new: Query<(Entity, &Animal, Option<&AnimalPose>), Without<AnimalRig>>,
+    built: Query<(
+        Entity,
+        &Animal,
+        &AnimalRig,
+        Option<&AnimalPose>,
+        Option<&RigSegments>,
+        Option<&RigSkin>,
+    )>,
+    players: Query<(), With<AnimationPlayer>>,
+) {
+    let modified: HashSet<AssetId<AnimalAsset>> = events
+        .read()
+        .filter_map(|e| match e {
+            AssetEvent::Modified { id } => Some(*id),
+            _ => None,
+        })
+        .collect();
+    for (e, animal, pose) in &new {
+        if let Some(asset) = assets.get(&animal.0) {
+            spawner.build(e, animal.0.id(), asset, pose, players.contains(e));
+        }
+    }
+    for (e, animal, rig, pose, segments, skin) in &built {
+        let id = animal.0.id();
+        if (rig.asset != id || modified.contains(&id))
+            && let Some(asset) = assets.get(id)
+        {
+            // Tear down what was built; keep the animal entity and its pose.
+            // The root segment takes the others with it (hierarchy).
+            if let Some(&root) = segments.and_then(|s| s.first()) {
+                spawner.commands.entity(root).despawn();
+            }
+            if let Some(skin) = skin {
+                spawner.commands.entity(skin.entity()).despawn();
+            }
+            spawner.build(e, id, asset, pose, players.contains(e));
+        }
+    }
+}
+
+impl Spawner<'_, '_> {
+    /// Spawns the segments, parts and skin of the animal `e`.
+    fn build(
+        &mut self,
+        e: Entity,
+        id: AssetId<AnimalAsset>,
+        asset: &AnimalAsset,
+        pose: Option<&AnimalPose>,
+        has_player: bool,
+    ) {
+        let anatomy = asset.anatomy.clone();
+        let tree = &anatomy.tree;
+        let mut rest = anatomy.rest_pose();
+        if let Some(p) = pose.filter(|p| p.0.rotations.len() == tree.len()) {
+            rest = p.0.clone();
+        }
+        let targets = segment_target_ids(tree);
+        let mut segments: Vec<Entity> = Vec::with_capacity(tree.len());
+        for (i, s) in tree.segments().iter().enumerate() {
+            let sid = SegmentId(i as u32);
+            let parent = s.parent.map_or(e, |p| segments[p.index()]);
+            let seg = self
+                .commands
+                .spawn((
+                    Name::new(s.name.clone()),
+                    SegmentOf {
+                        animal: e,
+                        segment: sid,
+                    },
+                    Transform::from_isometry(tree.local_frame(sid, rest.get(sid))),
+                    Visibility::default(),
+                    targets[i],
+                    AnimatedBy(e),
+                    ChildOf(parent),
+                ))
+                .id();
+            segments.push(seg);
+        }
+        spawn_parts(&mut self.commands, e, &anatomy, &segments);
+        if let Some(skin) = asset.skin.as_ref() {
+            let state = SkinState::new(skin, &anatomy);
+            let mesh = self
+                .meshes
+                .add(skin_mesh(skin, &state, asset.coat.as_ref()));
+            #[cfg_attr(not(feature = "render"), allow(unused_mut))]
+            let mut entity = self.commands.spawn((
+                Name::new("skin"),
+                SkinOf(e),
+                SkinVertices { skin: skin.clone() },
+                SkinMotion {
+                    state,
+                    mesh: mesh.clone(),
+                },
+                Mesh3d(mesh),
+                Transform::default(),
+                Visibility::default(),
+                ChildOf(e),
+            ));
+            #[cfg(feature = "render")]
+            if let Some(materials) = self.materials.as_deref_mut() {
+                entity.insert(bevy::pbr::MeshMaterial3d(
+                    materials.add(default_material(asset.coat.is_some())),
+                ));
+            }
+        }
+        let state = RigState::new(&anatomy, &rest);
+        let mut root = self.commands.entity(e);
+        root.remove::<AnimalLoadError>();
+        root.insert((AnimalRig { asset: id, anatomy }, state));
+        if !has_player {
+            root.insert((
+                AnimationPlayer::default(),
+                AnimationGraphHandle(asset.graph.clone()),
+            ));
+        }
+    }
+}
+
+/// The skin's default material: the coat's vertex colours multiply the
+/// base colour, so a coated skin starts from white.
+#[cfg(feature = "render")]
+fn default_material(coated: bool) -> bevy::pbr::StandardMaterial {
+    bevy::pbr::StandardMaterial {
+        base_color: if coated {
+            bevy::color::Color::WHITE
+        } else {
+            bevy::color::Color::srgb(0.78, 0.62, 0.48)
+        },
+        perceptual_roughness: 0.8,
+        ..Default::default()
+    }
+}
+
+/// One entity per bone, muscle and stuffing, child of its segment.
+fn spawn_parts(commands: &mut Commands, animal: Entity, anatomy: &Anatomy, segments: &[Entity]) {
+    let mut first = 0u32;
+    let mut spawn =
+        |name: String, count: u32, segment: SegmentId, authored: &dyn Fn(&mut EntityCommands)| {
+            let mut e = commands.spawn((
+                Name::new(name),
+                PartOf {
+                    animal,
+                    first,
+                    count,
+                },
+                PresentEllipsoids::default(),
+                Transform::default(),
+                Visibility::default(),
+                ChildOf(segments[segment.index()]),
+            ));
+            authored(&mut e);
+            first += count;
+        };
+    for b in &anatomy.bones {
+        spawn(format!("bone {}", b.name), 3, b.segment, &|e| {
+            e.insert(AuthoredBone(b.clone()));
+        });
+    }
+    for m in &anatomy.muscles {
+        spawn(format!("muscle {}", m.name), 3, m.origin_segment, &|e| {
+            e.insert(AuthoredMuscle(m.clone()));
+        });
+    }
+    for s in &anatomy.stuffings {
+        spawn(format!("stuffing {}", s.name), 1, s.segment, &|e| {
+            e.insert(AuthoredStuffing(s.clone()));
+        });
+    }
+}

@@ -1,0 +1,163 @@
+//! Growing a skin from an anatomy (paper §3.5–3.6), in pipeline order:
+//! [`volume`] (voxelize, then the filter of eq. 4), [`isosurface`] (marching
+//! cubes), [`topology`] (edges, closedness), [`anchor`] (Newton closest
+//! points, eq. 5–15), joined by [`grow`].
+
+pub mod anchor;
+pub mod grid;
+pub mod isosurface;
+pub mod topology;
+pub mod volume;
+
+use super::{Skin, SkinError, SkinParams};
+use crate::anatomy::{Anatomy, AnatomyState, Tissue};
+use anchor::{EllipsoidIndex, anchor_point, candidates, closest_point_error};
+use bevy::math::UVec3;
+use bevy::platform::time::Instant;
+use isosurface::extract;
+use topology::Topology;
+use volume::{filter, layout, voxelize};
+
+/// Isosurface pieces with fewer vertices than this fraction of the
+/// largest piece are dropped (see [`isosurface::TriMesh::drop_specks`]).
+pub const SPECK_FRACTION: f32 = 0.02;
+
+/// Figures of one skin build.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SkinStats {
+    /// Samples along X, Y and Z.
+    pub resolution: UVec3,
+    /// Milliseconds per stage and in total.
+    pub voxelize_ms: f64,
+    /// Filter time.
+    pub filter_ms: f64,
+    /// Isosurface and edge-list time.
+    pub extract_ms: f64,
+    /// Anchoring time.
+    pub anchor_ms: f64,
+    /// The whole build.
+    pub build_ms: f64,
+    /// Largest distance of a Newton anchor from the true nearest surface
+    /// point, relative to the anchor ellipsoid's smallest axis (set by
+    /// [`diagnose`]).
+    pub max_closest_point_error: f32,
+    /// Points pushed out (§3.6).
+    pub pushed_points: usize,
+    /// Points left inside any ellipsoid after pushing out (set by
+    /// [`diagnose`]).
+    pub inside_points: usize,
+    /// The mesh's topology.
+    pub topology: Topology,
+    /// Vertices of isosurface specks dropped ([`SPECK_FRACTION`]).
+    pub dropped_specks: usize,
+}
+
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+/// Grows the skin of `anatomy` in its rest pose (§3.5: "skin should always be
+/// extracted from the resting position of the animal"). Deterministic.
+pub fn grow(anatomy: &Anatomy, params: &SkinParams) -> Result<(Skin, SkinStats), SkinError> {
+    params.validate()?;
+    let start = Instant::now();
+    let state = AnatomyState::new(anatomy, &anatomy.rest_pose());
+    let tissues: Vec<Tissue> = anatomy.ellipsoid_tags().iter().map(|t| t.tissue).collect();
+    let mut stats = SkinStats::default();
+
+    let t = Instant::now();
+    let layout = layout(
+        &state.ellipsoids,
+        params.resolution,
+        params.filter_iterations + 2,
+    )?;
+    let mut volume = voxelize(&state.ellipsoids, &tissues, layout);
+    stats.resolution = layout.0;
+    stats.voxelize_ms = ms(t);
+
+    let t = Instant::now();
+    filter(&mut volume.grid, params.filter_iterations, params.decay);
+    stats.filter_ms = ms(t);
+
+    let t = Instant::now();
+    let mut mesh = extract(&volume.grid, params.threshold);
+    if mesh.triangles.is_empty() {
+        return Err(SkinError::NoSurface(params.threshold));
+    }
+    stats.dropped_specks = mesh.drop_specks(SPECK_FRACTION);
+    stats.extract_ms = ms(t);
+
+    let t = Instant::now();
+    let n = mesh.positions.len();
+    let mut skin = Skin {
+        rest_positions: Vec::with_capacity(n),
+        triangles: mesh.triangles,
+        ellipsoid: Vec::with_capacity(n),
+        anchor: Vec::with_capacity(n),
+        virtual_anchor: Vec::with_capacity(n),
+        anchor_length: Vec::with_capacity(n),
+        anchor_stiffness: vec![params.anchor_stiffness; n],
+        ..Default::default()
+    };
+    let all: Vec<u32> = (0..state.ellipsoids.len() as u32).collect();
+    let index = EllipsoidIndex::new(&state.ellipsoids, 4.0 * volume.grid.spacing);
+    let mut cand = Vec::new();
+    for &p in &mesh.positions {
+        // A point pushed out of one ellipsoid may land in a neighbour: anchor
+        // again from there (with every ellipsoid containing it as a
+        // candidate), a few times at most.
+        let mut at = p;
+        let mut anchoring = None;
+        for _ in 0..8 {
+            candidates(&volume, at, &mut cand);
+            index.containing(&state.ellipsoids, at, &mut cand);
+            let list = if cand.is_empty() { &all } else { &cand };
+            let (a, moved) = anchor_point(&state.ellipsoids, list, at, params.min_anchor_distance)
+                .expect("an anatomy with a surface has ellipsoids");
+            let again = a.pushed;
+            at = moved;
+            anchoring = Some(a);
+            if !again {
+                break;
+            }
+        }
+        let a = anchoring.expect("anchored at least once");
+        stats.pushed_points += (at != p) as usize;
+        skin.rest_positions.push(at);
+        skin.ellipsoid.push(a.ellipsoid);
+        skin.anchor.push(a.anchor);
+        skin.virtual_anchor.push(a.point);
+        skin.anchor_length.push(a.length);
+    }
+    stats.anchor_ms = ms(t);
+
+    let t = Instant::now();
+    stats.topology = skin.rebuild_edges(params.edge_stiffness);
+    stats.extract_ms += ms(t);
+    stats.build_ms = ms(start);
+    Ok((skin, stats))
+}
+
+/// Checks of a grown skin, kept out of [`grow`] (they cost as much as
+/// anchoring): how far each Newton anchor is from the true nearest surface
+/// point (bisection to full precision), relative to the ellipsoid's
+/// smallest axis, at most; and how many points lie inside any ellipsoid.
+pub fn diagnose(anatomy: &Anatomy, skin: &Skin, stats: &mut SkinStats) {
+    let state = AnatomyState::new(anatomy, &anatomy.rest_pose());
+    stats.max_closest_point_error = 0.0;
+    for (v, &p) in skin.rest_positions.iter().enumerate() {
+        let e = &state.ellipsoids[skin.ellipsoid[v] as usize];
+        stats.max_closest_point_error =
+            stats.max_closest_point_error.max(closest_point_error(e, p));
+    }
+    stats.inside_points = skin
+        .rest_positions
+        .iter()
+        .filter(|&&p| {
+            state
+                .ellipsoids
+                .iter()
+                .any(|e| e.equation_world(p.into()) < 1.0 - 1e-4)
+        })
+        .count();
+}
