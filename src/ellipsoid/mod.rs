@@ -5,6 +5,10 @@
 #[cfg(test)]
 mod tests;
 
+pub mod eigen;
+
+pub use eigen::symmetric_eigen;
+
 use bevy::math::{DVec3, Isometry3d, Quat, Vec3, Vec3A};
 use bevy::reflect::Reflect;
 

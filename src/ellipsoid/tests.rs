@@ -1,6 +1,6 @@
 use super::*;
 use crate::test_util::Rng;
-use bevy::math::DVec3;
+use bevy::math::{DVec3, Mat3};
 
 fn random_axes(rng: &mut Rng) -> DVec3 {
     DVec3::new(
@@ -230,5 +230,22 @@ fn frame_from_axis_is_orthonormal() {
         let q = frame_from_z_axis(axis, Vec3::X);
         assert!((q * Vec3::Z - axis.normalize()).length() < 1e-6);
         assert!((q.length() - 1.0).abs() < 1e-6);
+    }
+}
+
+#[test]
+fn symmetric_eigen_recovers_a_rotated_diagonal() {
+    let r = Mat3::from_quat(Quat::from_euler(bevy::math::EulerRot::XYZ, 0.3, -1.1, 0.7));
+    let d = Mat3::from_diagonal(Vec3::new(0.5, 4.0, 1.5));
+    let m = r * d * r.transpose();
+    let (vals, vecs) = symmetric_eigen(m);
+    assert!(
+        (vals - Vec3::new(4.0, 1.5, 0.5)).abs().max_element() < 1e-4,
+        "{vals}"
+    );
+    assert!((vecs.determinant() - 1.0).abs() < 1e-4);
+    for (k, val) in vals.to_array().into_iter().enumerate() {
+        let v = vecs.col(k);
+        assert!((m * v - v * val).length() < 1e-4, "column {k}");
     }
 }

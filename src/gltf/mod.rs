@@ -6,8 +6,6 @@
 pub mod export;
 pub mod import;
 pub mod model;
-#[cfg(test)]
-mod tests;
 
 pub use import::{ImportOptions, ImportReport, import_gltf};
 pub use model::Model;

@@ -13,6 +13,13 @@
 //! joint through a dropped controller is kept) and re-expressed as joint
 //! rotations of the new tree. The skeleton's translations (root motion,
 //! stretching bones) are not kept: segments only rotate at their joints.
+//!
+//! The phases, in order: joints kept and re-parented, the tree and its
+//! geometry (here), [`stuffing`] fitted per segment, the clips (here), the
+//! [`coat`] from the material colours, then the part files.
+
+mod coat;
+mod stuffing;
 
 use super::GltfError;
 use super::model::Model;
@@ -20,11 +27,10 @@ use crate::parts::clip::{ClipFile, KeyFrame};
 use crate::parts::load::Part;
 use crate::parts::{
     BonesFile, Defaults, GeometryFile, JointGeometry, MusclesFile, NamedMap, SkinFile, SpecFile,
-    StuffingEntry, StuffingFile, TreeEntry, TreeFile, V3, save::write_atomic, to_ron,
+    StuffingFile, TreeEntry, TreeFile, V3, save::write_atomic, to_ron,
 };
 use crate::skin::SkinParams;
-use crate::skin::coat::{Coat, Pattern};
-use bevy::math::{EulerRot, Mat3, Quat, Vec3};
+use bevy::math::{EulerRot, Quat, Vec3};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
@@ -96,121 +102,6 @@ fn v3(v: Vec3) -> V3 {
 fn degrees(q: Quat) -> Vec3 {
     let (x, y, z) = q.to_euler(EulerRot::XYZ);
     Vec3::new(x, y, z) * (180.0 / std::f32::consts::PI)
-}
-
-/// Eigen-decomposition of a symmetric 3×3 matrix by Jacobi rotations:
-/// eigenvalues and eigenvectors (columns), largest first.
-pub fn symmetric_eigen(m: Mat3) -> (Vec3, Mat3) {
-    let mut a = m.to_cols_array_2d();
-    let mut v = [[1.0f32, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
-    for _ in 0..32 {
-        let off = a[0][1].abs() + a[0][2].abs() + a[1][2].abs();
-        if off < 1e-12 {
-            break;
-        }
-        for (p, q) in [(0, 1), (0, 2), (1, 2)] {
-            if a[p][q].abs() < 1e-20 {
-                continue;
-            }
-            let theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
-            let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
-            let t = if theta == 0.0 { 1.0 } else { t };
-            let c = 1.0 / (t * t + 1.0).sqrt();
-            let s = t * c;
-            for row in &mut a {
-                let (akp, akq) = (row[p], row[q]);
-                row[p] = c * akp - s * akq;
-                row[q] = s * akp + c * akq;
-            }
-            let (rp, rq) = (a[p], a[q]);
-            for k in 0..3 {
-                a[p][k] = c * rp[k] - s * rq[k];
-                a[q][k] = s * rp[k] + c * rq[k];
-            }
-            for row in &mut v {
-                let (vp, vq) = (row[p], row[q]);
-                row[p] = c * vp - s * vq;
-                row[q] = s * vp + c * vq;
-            }
-        }
-    }
-    // `v` rows index components, columns eigenvectors (Mat3 is
-    // column-major, so transpose into columns).
-    let vecs = Mat3::from_cols_array_2d(&v).transpose();
-    let mut order = [0usize, 1, 2];
-    order.sort_by(|&i, &j| a[j][j].total_cmp(&a[i][i]));
-    let vals = Vec3::new(
-        a[order[0]][order[0]],
-        a[order[1]][order[1]],
-        a[order[2]][order[2]],
-    );
-    let mut cols = Mat3::from_cols(vecs.col(order[0]), vecs.col(order[1]), vecs.col(order[2]));
-    if cols.determinant() < 0.0 {
-        cols.z_axis = -cols.z_axis;
-    }
-    (vals, cols)
-}
-
-/// One stuffing ellipsoid fitted to points (in a segment frame): centre at
-/// their mean, axes along their principal directions, each semi-axis the
-/// 90th percentile of the points' distance from the centre along it (exact
-/// for points on an ellipsoid, robust to a few strays).
-fn fit_ellipsoid(points: &[Vec3]) -> Option<(Vec3, Vec3, Quat)> {
-    if points.len() < 4 {
-        return None;
-    }
-    let n = points.len() as f32;
-    let mean = points.iter().copied().sum::<Vec3>() / n;
-    let mut c = Mat3::ZERO;
-    for p in points {
-        let d = *p - mean;
-        c += Mat3::from_cols(d * d.x, d * d.y, d * d.z);
-    }
-    let (_, axes) = symmetric_eigen(c * (1.0 / n));
-    let mut extent = [0.0f32; 3];
-    for (k, e) in extent.iter_mut().enumerate() {
-        let dir = axes.col(k);
-        let mut d: Vec<f32> = points.iter().map(|p| (*p - mean).dot(dir).abs()).collect();
-        d.sort_by(f32::total_cmp);
-        *e = d[((d.len() - 1) as f32 * 0.9) as usize];
-    }
-    let largest = extent[0].max(extent[1]).max(extent[2]);
-    if !(largest.is_finite() && largest > 1e-4) {
-        return None;
-    }
-    // Flat point sets (one side of a segment) still get some thickness.
-    let a = Vec3::from(extent).max(Vec3::splat(largest * 0.15));
-    let rotation = Quat::from_mat3(&axes).normalize();
-    Some((mean, a, rotation))
-}
-
-/// Splits points along their main principal axis into up to `max` slabs
-/// when they are long and thin, and fits one ellipsoid to each.
-fn fit_stuffing(points: &[Vec3], max: usize) -> Vec<(Vec3, Vec3, Quat)> {
-    let Some((center, axes, rotation)) = fit_ellipsoid(points) else {
-        return Vec::new();
-    };
-    let sorted = {
-        let mut a = [axes.x, axes.y, axes.z];
-        a.sort_by(|x, y| y.total_cmp(x));
-        a
-    };
-    let slabs = ((sorted[0] / sorted[1].max(1e-6)).round() as usize).clamp(1, max.max(1));
-    if slabs == 1 || points.len() < 30 * slabs {
-        return vec![(center, axes, rotation)];
-    }
-    let main = rotation * Vec3::X;
-    let mut by: Vec<(f32, Vec3)> = points
-        .iter()
-        .map(|p| ((*p - center).dot(main), *p))
-        .collect();
-    by.sort_by(|a, b| a.0.total_cmp(&b.0));
-    by.chunks(by.len().div_ceil(slabs))
-        .filter_map(|chunk| {
-            let pts: Vec<Vec3> = chunk.iter().map(|(_, p)| *p).collect();
-            fit_ellipsoid(&pts)
-        })
-        .collect()
 }
 
 fn file_stem(name: &str) -> String {
@@ -508,27 +399,7 @@ pub fn import(
         tree.segments().iter().map(|s| s.rest_world).collect();
 
     // Stuffing fitted to each segment's own vertices, in its frame.
-    let mut stuffings = Vec::new();
-    for (i, &j) in tree_joint.iter().enumerate() {
-        let Some(pts) = own.get(&j) else { continue };
-        let to_local = frames[i].inverse();
-        let local: Vec<Vec3> = pts
-            .iter()
-            .map(|p| Vec3::from(to_local.transform_point(*p)))
-            .collect();
-        for (k, (center, axes, rotation)) in fit_stuffing(&local, options.max_stuffing_per_segment)
-            .into_iter()
-            .enumerate()
-        {
-            stuffings.push(StuffingEntry {
-                name: format!("{}_flesh{}", seg_name(j), k + 1),
-                segment: seg_name(j),
-                center: v3(center),
-                axes: v3(axes.max(Vec3::splat(2e-4))),
-                rotate: v3(degrees(rotation)),
-            });
-        }
-    }
+    let stuffings = stuffing::fit(&tree_joint, &frames, &own, options, &seg_name);
 
     // Clips: sampled through the whole node hierarchy, re-expressed as
     // joint rotations in the new tree.
@@ -602,30 +473,7 @@ pub fn import(
     }
 
     // The coat: the base colour covering most of the mesh.
-    let mut colors: Vec<(Vec3, usize)> = Vec::new();
-    for c in &model.colors {
-        match colors.iter_mut().find(|(k, _)| k.distance(*c) < 1e-3) {
-            Some(e) => e.1 += 1,
-            None => colors.push((*c, 1)),
-        }
-    }
-    colors.sort_by_key(|c| std::cmp::Reverse(c.1));
-    let srgb = |c: Vec3| {
-        let f = |x: f32| {
-            let x = x.clamp(0.0, 1.0);
-            if x <= 0.003_130_8 {
-                12.92 * x
-            } else {
-                1.055 * x.powf(1.0 / 2.4) - 0.055
-            }
-        };
-        let r = |x: f32| (f(x) * 1000.0).round() / 1000.0;
-        (r(c.x), r(c.y), r(c.z))
-    };
-    let base = colors.first().map_or(Vec3::splat(0.6), |c| c.0);
-    let marks = colors.get(1).map_or(base * 0.7, |c| c.0);
-    let (lo, hi) = crate::skin::point_bounds(&model.positions);
-    let size = (hi - lo).max_element().max(1e-3);
+    let (coat, size) = coat::from_model(model);
     let skin_file = SkinFile {
         params: SkinParams {
             resolution: options.resolution,
@@ -633,13 +481,7 @@ pub fn import(
             min_anchor_distance: (size * 0.005 * 1e5).round() / 1e5,
             ..SkinParams::default()
         },
-        coat: Some(Coat {
-            pattern: Pattern::Mottled,
-            base: srgb(base),
-            marks: srgb(marks),
-            scale: (size * 0.05 * 1e4).round() / 1e4,
-            countershade: 0.2,
-        }),
+        coat: Some(coat),
         ..SkinFile::default()
     };
 
