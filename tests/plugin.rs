@@ -354,7 +354,6 @@ fn hot_reload_faults_keep_the_last_good_animal() {
 }
 
 /// A headless app with the editor open on the two-armed structure.
-
 fn editor_app() -> (App, Entity) {
     use bevy_fauna::edit::{Editor, FaunaEditPlugin};
     let mut app = app();
@@ -371,7 +370,6 @@ fn editor_app() -> (App, Entity) {
 }
 
 /// A muscle the two-armed structure does not have.
-
 fn brachialis() -> bevy_fauna::parts::MuscleEntry {
     use bevy_fauna::parts::{Attachment, MuscleEntry, MuscleShape};
     MuscleEntry {
@@ -391,7 +389,6 @@ fn brachialis() -> bevy_fauna::parts::MuscleEntry {
 /// The editor without its window: an edit reaches the live animal, the skin
 /// regrows in the background (the app keeps updating meanwhile), and undo
 /// brings the animal back.
-
 #[test]
 fn editor_edits_reach_the_live_animal() {
     use bevy_fauna::edit::Edit;
@@ -432,7 +429,6 @@ fn editor_edits_reach_the_live_animal() {
 /// the background; later strokes show on the live skin at once, without
 /// growing; a regrow for an anatomy edit keeps the strokes; undo takes a
 /// stroke off.
-
 #[test]
 fn editor_brush_strokes_reach_the_live_skin() {
     use bevy_fauna::edit::Edit;
@@ -495,4 +491,76 @@ fn editor_brush_strokes_reach_the_live_skin() {
     tick_app(&mut app, 3);
     assert!(!shows(&app, at(4), 0.4) && shows(&app, at(1), 0.1));
     assert!(mesh_positions(&app, e).iter().all(|p| p.is_finite()));
+}
+
+/// `FaunaPlugins::new(schedule)` hands the schedule to every member: with
+/// the group in `Update`, the rig and the skin run there, in set order, and
+/// the skin follows a bent elbow in the same frame the pose is set.
+#[test]
+fn the_group_runs_every_member_in_the_schedule_it_is_given() {
+    let mut app = App::new();
+    app.add_plugins((
+        MinimalPlugins,
+        AssetPlugin {
+            file_path: Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("assets")
+                .to_string_lossy()
+                .into_owned(),
+            ..Default::default()
+        },
+        TransformPlugin,
+        AnimationPlugin,
+        FaunaPlugins::new(Update),
+    ));
+    let e = spawn(&mut app);
+    let rest = mesh_positions(&app, e);
+    let rig = app.world().get::<AnimalRig>(e).unwrap().clone();
+    let elbow = rig.anatomy.tree.find("l_lower_arm").unwrap();
+    let mut pose = rig.anatomy.rest_pose();
+    pose.set(elbow, Quat::from_rotation_x(std::f32::consts::FRAC_PI_2));
+    app.world_mut().entity_mut(e).insert(AnimalPose(pose));
+    app.update();
+    let moved = mesh_positions(&app, e)
+        .iter()
+        .zip(&rest)
+        .filter(|(a, b)| (**a - **b).length() > 0.05)
+        .count();
+    assert!(
+        moved > 50,
+        "one Update frame moves the skin ({moved} points)"
+    );
+    // The steps are in Update, none in the default schedule.
+    fn has(app: &App, label: impl bevy::ecs::schedule::ScheduleLabel) -> bool {
+        app.get_schedule(label)
+            .is_some_and(|s| s.graph().system_sets.contains(FaunaStep::Relax))
+    }
+    assert!(has(&app, Update), "the steps are in Update");
+    assert!(!has(&app, PostUpdate), "no fauna step in PostUpdate");
+}
+
+/// The relationships are real: the animal's targets list exactly the
+/// entities pointing at it, and despawning the skin removes its target.
+#[test]
+fn segments_parts_and_skin_are_relationships_of_the_animal() {
+    let mut app = app();
+    let e = spawn(&mut app);
+    let world = app.world_mut();
+    let mut q = world.query::<(Entity, &SegmentOf)>();
+    let mut pointing: Vec<Entity> = q
+        .iter(world)
+        .filter(|(_, s)| s.animal == e)
+        .map(|(x, _)| x)
+        .collect();
+    let mut listed: Vec<Entity> = world.get::<RigSegments>(e).unwrap().to_vec();
+    pointing.sort();
+    listed.sort();
+    assert_eq!(pointing, listed);
+    let parts = world.get::<RigParts>(e).unwrap().len();
+    let mut q = world.query::<&PartOf>();
+    assert_eq!(q.iter(world).filter(|p| p.animal == e).count(), parts);
+    let skin = world.get::<RigSkin>(e).unwrap().entity();
+    assert_eq!(world.get::<SkinOf>(skin).unwrap().0, e);
+    // Despawning the skin entity removes the animal's target.
+    world.entity_mut(skin).despawn();
+    assert!(world.get::<RigSkin>(e).is_none());
 }

@@ -89,17 +89,17 @@ impl PluginGroup for FaunaPlugins {
 /// The plugin's coarse system sets, chained in this order in the group's
 /// schedule; each holds its fine steps ([`FaunaStep`]), chained too:
 ///
-/// 1. [`FaunaSystems::First`]: nothing of the crate's; for user systems
+/// 1. [`FaunaSystems::First`] — nothing of the crate's; for user systems
 ///    that must see the pose before the rig does.
-/// 2. [`FaunaSystems::Rig`]: [`FaunaStep::Pose`], [`FaunaStep::Frames`],
+/// 2. [`FaunaSystems::Rig`] — [`FaunaStep::Pose`], [`FaunaStep::Frames`],
 ///    [`FaunaStep::Muscles`], [`FaunaStep::Ellipsoids`]. After Bevy's
 ///    animation (which writes the segment transforms), before transform
 ///    propagation.
-/// 3. [`FaunaSystems::Skin`]: [`FaunaStep::Reproject`],
+/// 3. [`FaunaSystems::Skin`] — [`FaunaStep::Reproject`],
 ///    [`FaunaStep::Relax`], [`FaunaStep::StoreLocal`].
-/// 4. [`FaunaSystems::Mesh`]: [`FaunaStep::Normals`],
+/// 4. [`FaunaSystems::Mesh`] — [`FaunaStep::Normals`],
 ///    [`FaunaStep::WriteMesh`].
-/// 5. [`FaunaSystems::Last`]: the debug layers; user systems that read the
+/// 5. [`FaunaSystems::Last`] — the debug layers; user systems that read the
 ///    finished skin.
 ///
 /// Sets 3–5 run after transform propagation. Animals are processed in

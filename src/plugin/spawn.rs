@@ -90,6 +90,16 @@ struct Spawner<'w, 's> {
     materials: Option<ResMut<'w, Assets<bevy::pbr::StandardMaterial>>>,
 }
 
+/// An animal already built, with what a rebuild tears down.
+type Built<'a> = (
+    Entity,
+    &'a Animal,
+    &'a AnimalRig,
+    Option<&'a AnimalPose>,
+    Option<&'a RigSegments>,
+    Option<&'a RigSkin>,
+);
+
 /// Builds (or, after a hot reload, rebuilds) the entities of every animal
 /// whose asset is ready.
 fn spawn_animals(
@@ -97,14 +107,7 @@ fn spawn_animals(
     mut events: MessageReader<AssetEvent<AnimalAsset>>,
     assets: Res<Assets<AnimalAsset>>,
     new: Query<(Entity, &Animal, Option<&AnimalPose>), Without<AnimalRig>>,
-    built: Query<(
-        Entity,
-        &Animal,
-        &AnimalRig,
-        Option<&AnimalPose>,
-        Option<&RigSegments>,
-        Option<&RigSkin>,
-    )>,
+    built: Query<Built>,
     players: Query<(), With<AnimationPlayer>>,
 ) {
     let modified: HashSet<AssetId<AnimalAsset>> = events
