@@ -383,3 +383,59 @@ fn a_closed_stdout_is_not_a_panic() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!err.contains("panicked"), "{err}");
 }
+
+/// Every subcommand has its own `--help` (on stdout, exit 0) listing its
+/// flags; bad flags are refused naming the flag; `--flag=value` works.
+#[test]
+fn each_command_has_help_and_bad_flags_are_named() {
+    for (command, flag) in [
+        ("inspect", "--json"),
+        ("bake", "SPEC"),
+        ("animate", "--export-obj"),
+        ("soak", "--seed"),
+        ("import", "--scale"),
+        ("export", "--obj-dir"),
+        ("explicit", "--out"),
+    ] {
+        let out = fauna(&[command, "--help"]);
+        assert!(out.status.success(), "{command} --help");
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(text.contains(flag), "{command} --help lists {flag}: {text}");
+    }
+    let out = fauna(&["--help"]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        [
+            "inspect", "bake", "animate", "soak", "import", "export", "explicit"
+        ]
+        .iter()
+        .all(|c| text.contains(c)),
+        "{text}"
+    );
+    let out = fauna(&["inspect", TWO_ARMED, "--jsn"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--jsn"), "names the bad flag: {err}");
+    assert!(err.contains("--json"), "and suggests the right one: {err}");
+    let out = fauna(&["animate", TWO_ARMED, "--frames"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--frames"));
+    let out = fauna(&["export", TWO_ARMED, "--gltf", "x.glb"]);
+    assert!(!out.status.success(), "export needs --clip");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--clip"));
+    let out = fauna(&[
+        "animate",
+        TWO_ARMED,
+        "--frames=2",
+        "--iterations=1",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["frames"], 2);
+    assert_eq!(v["iterations"], 1);
+}

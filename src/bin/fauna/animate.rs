@@ -1,0 +1,154 @@
+//! `fauna animate`: the motion run headless at 60 frames per second, with a
+//! report on the skin.
+
+use crate::{load_skinned, number, write_obj};
+use serde_json::json;
+use std::path::PathBuf;
+
+/// Runs the motion headless at 60 frames per second (default clip: a sweep
+/// bending every joint ±60° about X, then Y) and reports on the skin.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The animal's spec file.
+    #[arg(value_name = "SPEC.animal.ron")]
+    pub spec: String,
+    /// A clip of the animal by name, or a clip file.
+    #[arg(long, value_name = "NAME|FILE")]
+    pub clip: Option<String>,
+    /// Frames to run (default: the clip's length).
+    #[arg(long, value_name = "N")]
+    pub frames: Option<String>,
+    /// Relaxation iterations per frame.
+    #[arg(long, value_name = "K")]
+    pub iterations: Option<String>,
+    /// Skin–ellipsoid collision.
+    #[arg(long)]
+    pub collide: bool,
+    /// Sleep threshold in metres (0 relaxes every point every frame;
+    /// default 1e-6: still skin sleeps).
+    #[arg(long, value_name = "METRES")]
+    pub sleep: Option<String>,
+    /// Write one OBJ per frame into DIR.
+    #[arg(long, value_name = "DIR")]
+    pub export_obj: Option<String>,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Runs the command.
+pub fn run(args: &Args) -> Result<(), String> {
+    use bevy_fauna::anatomy::AnatomyState;
+    use bevy_fauna::parts::load::Part;
+    use bevy_fauna::skin::{RelaxSettings, SkinState};
+    use bevy_fauna::{animation::JointClip, parts::clip::ClipFile};
+    use std::time::Instant;
+
+    let spec = args.spec.as_str();
+    let (parts, a, skin) = load_skinned(spec)?;
+    let clip = match args.clip.as_deref() {
+        None => JointClip::sweep(&a, 60.0, 0.5),
+        Some(name) => {
+            let clips = parts.joint_clips(&a).map_err(|e| e.to_string())?;
+            match clips.into_iter().find(|c| c.name == name) {
+                Some(c) => c,
+                None => {
+                    let text = std::fs::read_to_string(name).map_err(|e| {
+                        format!(
+                            "{name}: no such clip in the spec, and cannot read it as a file: {e}"
+                        )
+                    })?;
+                    let part: Part<ClipFile> =
+                        Part::parse(name, text).map_err(|e| e.to_string())?;
+                    bevy_fauna::parts::clip::joint_clip(&part, &a.tree)
+                        .map_err(|e| e.to_string())?
+                }
+            }
+        }
+    };
+    let fps = 60.0;
+    let default_frames = ((clip.duration * fps).round() as usize).max(1);
+    let frames: usize = number("--frames", args.frames.as_deref(), default_frames)?;
+    let settings = RelaxSettings {
+        iterations: number(
+            "--iterations",
+            args.iterations.as_deref(),
+            RelaxSettings::default().iterations,
+        )?,
+        collide: args.collide,
+        sleep: number(
+            "--sleep",
+            args.sleep.as_deref(),
+            RelaxSettings::default().sleep,
+        )?,
+        ..Default::default()
+    };
+    let export = args.export_obj.as_deref().map(PathBuf::from);
+    if let Some(dir) = &export {
+        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    }
+    let (lo, hi) = bevy_fauna::skin::point_bounds(&skin.rest_positions);
+    let diagonal = (hi - lo).length().max(1e-9);
+    let rest_volume = skin.enclosed_volume(&skin.rest_positions);
+    let mut pose = a.rest_pose();
+    let mut state = AnatomyState::default();
+    let mut sim = SkinState::new(&skin, &a);
+    let mut times = Vec::with_capacity(frames);
+    let (mut max_dist, mut nan, mut vmin, mut vmax, mut residual) =
+        (0.0f32, 0usize, f32::INFINITY, f32::NEG_INFINITY, 0.0f32);
+    for f in 0..frames {
+        clip.sample(f as f32 / fps, &mut pose);
+        let t = Instant::now();
+        state.update(&a, &pose);
+        residual = sim.step(&skin, &state.ellipsoids, &settings);
+        times.push(t.elapsed().as_secs_f64() * 1e3);
+        max_dist = max_dist.max(sim.max_distance_to_virtual_anchor() / diagonal);
+        nan += sim.nan_count();
+        let ratio = skin.enclosed_volume(&sim.positions) / rest_volume;
+        vmin = vmin.min(ratio);
+        vmax = vmax.max(ratio);
+        if let Some(dir) = &export {
+            let path = dir.join(format!("{}_{f:05}.obj", a.name));
+            write_obj(&path, &sim.positions, &sim.normals, &skin.triangles)
+                .map_err(|e| format!("{}: {e}", path.display()))?;
+        }
+    }
+    times.sort_by(f64::total_cmp);
+    let median = times.get(times.len() / 2).copied().unwrap_or(0.0);
+    if args.json {
+        out!(
+            "{}",
+            json!({
+                "clip": clip.name,
+                "frames": frames,
+                "vertices": skin.len(),
+                "iterations": settings.iterations,
+                "collide": settings.collide,
+                "frame_ms_median": median,
+                "max_dist_to_virtual_anchor": max_dist,
+                "nan_count": nan,
+                "volume_ratio_min": vmin,
+                "volume_ratio_max": vmax,
+                "relax_residual_last": residual,
+            })
+        );
+    } else {
+        out!(
+            "{}: clip {:?}, {frames} frames, {} vertices, {} iterations{}",
+            a.name,
+            clip.name,
+            skin.len(),
+            settings.iterations,
+            if settings.collide { ", collision" } else { "" }
+        );
+        out!("  frame time (median)           {median:.3} ms");
+        out!("  max distance to virtual anchor {max_dist:.4} of the diagonal");
+        out!("  enclosed volume / rest         {vmin:.3} .. {vmax:.3}");
+        out!("  last relaxation residual       {residual:.2e}");
+        out!("  NaN                            {nan}");
+    }
+    if nan > 0 {
+        return Err(format!("{nan} non-finite coordinates"));
+    }
+    Ok(())
+}

@@ -1,0 +1,82 @@
+//! `fauna export`: the relaxed skin over a clip, baked into a glTF binary
+//! and/or OBJ files.
+
+use crate::{load_skinned, number, write_obj};
+use bevy_fauna::parts::save::write_atomic;
+use std::path::Path;
+
+/// Bakes the relaxed skin over a clip into a glTF binary (one morph target
+/// per frame, played by a weights animation) and/or OBJ files.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The animal's spec file.
+    #[arg(value_name = "SPEC.animal.ron")]
+    pub spec: String,
+    /// The clip to bake.
+    #[arg(long, value_name = "NAME")]
+    pub clip: String,
+    /// Write a glTF binary.
+    #[arg(long, value_name = "OUT.glb")]
+    pub gltf: Option<String>,
+    /// Write one OBJ per frame into DIR.
+    #[arg(long, value_name = "DIR")]
+    pub obj_dir: Option<String>,
+    /// Frames per second of the bake.
+    #[arg(long, value_name = "F")]
+    pub fps: Option<String>,
+    /// Relaxation iterations per frame.
+    #[arg(long, value_name = "K")]
+    pub iterations: Option<String>,
+}
+
+/// Runs the command.
+pub fn run(args: &Args) -> Result<(), String> {
+    use bevy_fauna::gltf::export::{ExportOptions, export_glb};
+    use bevy_fauna::skin::RelaxSettings;
+    let spec = args.spec.as_str();
+    let (parts, a, skin) = load_skinned(spec)?;
+    let name = args.clip.as_str();
+    let clips = parts.joint_clips(&a).map_err(|e| e.to_string())?;
+    let clip = clips.iter().find(|c| c.name == name).ok_or_else(|| {
+        let names: Vec<&str> = clips.iter().map(|c| c.name.as_str()).collect();
+        format!("{spec}: no clip {name:?} (it has {})", names.join(", "))
+    })?;
+    let (glb, obj) = (args.gltf.as_deref(), args.obj_dir.as_deref());
+    if glb.is_none() && obj.is_none() {
+        return Err(format!("export needs --gltf OUT.glb or --obj-dir DIR"));
+    }
+    let options = ExportOptions {
+        fps: number("--fps", args.fps.as_deref(), 30.0)?,
+        relax: RelaxSettings {
+            iterations: number(
+                "--iterations",
+                args.iterations.as_deref(),
+                RelaxSettings::default().iterations,
+            )?,
+            ..Default::default()
+        },
+    };
+    let coat = parts.skin.as_ref().and_then(|s| s.value.coat.clone());
+    let (bytes, baked) =
+        export_glb(&a, &skin, coat.as_ref(), clip, &options).map_err(|e| format!("{spec}: {e}"))?;
+    if let Some(out) = glb {
+        write_atomic(Path::new(out), &bytes).map_err(|e| format!("{out}: {e}"))?;
+        out!(
+            "{out}: {} frames at {:.2} fps, {} vertices",
+            baked.frames(),
+            baked.fps,
+            baked.vertices
+        );
+    }
+    if let Some(dir) = obj {
+        std::fs::create_dir_all(dir).map_err(|e| format!("{dir}: {e}"))?;
+        for f in 0..baked.frames() {
+            let (p, n) = baked.frame(f);
+            let path = Path::new(dir).join(format!("{}_{f:05}.obj", a.name));
+            write_obj(&path, p, n, &skin.triangles)
+                .map_err(|e| format!("{}: {e}", path.display()))?;
+        }
+        out!("{dir}: {} OBJ files", baked.frames());
+    }
+    Ok(())
+}

@@ -1,0 +1,100 @@
+//! `fauna import`: an animal made from a rigged glTF model.
+
+use crate::{load_skinned, number};
+use serde_json::json;
+use std::path::Path;
+
+/// Makes an animal from a rigged glTF model: segments from its weighted
+/// joints, default bones and muscles, stuffing fitted to its mesh, and its
+/// clips; writes the spec and part files into DIR.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The model (.gltf or .glb).
+    #[arg(value_name = "MODEL")]
+    pub spec: String,
+    /// Where to write the animal's files.
+    #[arg(long, value_name = "DIR")]
+    pub out: String,
+    /// The animal's name (default: the model's file name).
+    #[arg(long)]
+    pub name: Option<String>,
+    /// Skin resolution (cells along the longest side).
+    #[arg(long, value_name = "N")]
+    pub resolution: Option<String>,
+    /// Scale to metres (0.01 for a model in centimetres).
+    #[arg(long, value_name = "S")]
+    pub scale: Option<String>,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Runs the command.
+pub fn run(args: &Args) -> Result<(), String> {
+    use bevy_fauna::gltf::{ImportOptions, import_gltf};
+    let model = args.spec.as_str();
+    let out = args.out.as_str();
+    let options = ImportOptions {
+        name: args.name.as_deref().map(str::to_string),
+        resolution: number(
+            "--resolution",
+            args.resolution.as_deref(),
+            ImportOptions::default().resolution,
+        )?,
+        scale: number("--scale", args.scale.as_deref(), 1.0)?,
+        ..Default::default()
+    };
+    let report = import_gltf(Path::new(model), Path::new(out), &options)
+        .map_err(|e| format!("{model}: {e}"))?;
+    let spec = report
+        .files
+        .first()
+        .map(|p| p.display().to_string())
+        .unwrap_or_default();
+    // Grow the skin to report how close it comes to the model.
+    let (_, _, skin) = load_skinned(&spec)?;
+    let topology = bevy_fauna::skin::grow::topology::Topology::of(&skin.triangles);
+    let mut source =
+        bevy_fauna::gltf::Model::read(Path::new(model)).map_err(|e| format!("{model}: {e}"))?;
+    source.scale(options.scale);
+    let silhouette = bevy_fauna::gltf::import::silhouette_error(&source, &skin.rest_positions);
+    if args.json {
+        out!(
+            "{}",
+            json!({
+                "name": report.name,
+                "spec": spec,
+                "segments": report.segments.len(),
+                "dropped": report.dropped,
+                "reparented": report.reparented,
+                "clips": report.clips,
+                "stuffings": report.stuffings,
+                "vertices": skin.len(),
+                "closed": topology.is_closed_manifold(),
+                "euler": topology.euler(skin.len(), skin.triangles.len()),
+                "silhouette_error": silhouette,
+            })
+        );
+    } else {
+        out!(
+            "{}: {} segments, {} stuffings, {} clips",
+            report.name,
+            report.segments.len(),
+            report.stuffings,
+            report.clips.len()
+        );
+        out!("  dropped (no skin weight): {}", report.dropped.join(", "));
+        for (j, p) in &report.reparented {
+            out!("  re-parented {j} to {p}");
+        }
+        out!("  clips: {}", report.clips.join(", "));
+        out!(
+            "  skin: {} vertices, euler {}, mean distance from the model's vertices {:.4} of the diagonal",
+            skin.len(),
+            topology.euler(skin.len(), skin.triangles.len()),
+            silhouette
+        );
+        out!("  wrote {spec} and its part files");
+    }
+    Ok(())
+}

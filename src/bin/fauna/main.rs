@@ -1,0 +1,143 @@
+//! `fauna`: inspect, bake, animate, soak, import and export bevy_fauna
+//! animals from the command line. Build with `--features cli`; one file per
+//! subcommand, `fauna <command> --help` for each.
+
+#[macro_use]
+mod out;
+
+mod animate;
+mod bake;
+mod explicit;
+mod export;
+mod import;
+mod inspect;
+mod soak;
+
+use bevy_fauna::anatomy::Anatomy;
+use bevy_fauna::parts::load::AnimalParts;
+use bevy_fauna::parts::save::write_atomic;
+use clap::{Parser, Subcommand};
+use std::path::Path;
+use std::process::ExitCode;
+
+/// Inspect, bake, animate, soak, import and export bevy_fauna animals.
+#[derive(Parser)]
+#[command(name = "fauna", version)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Counts, checks and the muscle sweep; --json prints one JSON object.
+    Inspect(inspect::Args),
+    /// Grows the skin and writes it beside the skin file, naming it there.
+    Bake(bake::Args),
+    /// Runs the motion headless and reports on the skin.
+    Animate(animate::Args),
+    /// Random poses over every animal, checked every frame for NaN.
+    Soak(soak::Args),
+    /// Makes an animal from a rigged glTF model.
+    Import(import::Args),
+    /// Bakes the relaxed skin over a clip into glTF and/or OBJ files.
+    Export(export::Args),
+    /// Writes the bones and muscles with every default as an explicit entry.
+    Explicit(explicit::Args),
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        // Help and version print and succeed; usage errors name the flag.
+        Err(e) => {
+            let _ = e.print();
+            return if e.use_stderr() {
+                ExitCode::FAILURE
+            } else {
+                ExitCode::SUCCESS
+            };
+        }
+    };
+    let result = match &cli.command {
+        Command::Inspect(a) => inspect::run(a),
+        Command::Bake(a) => bake::run(a),
+        Command::Animate(a) => animate::run(a),
+        Command::Soak(a) => soak::run(a),
+        Command::Import(a) => import::run(a),
+        Command::Export(a) => export::run(a),
+        Command::Explicit(a) => explicit::run(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(message) => {
+            eprintln!("fauna: {message}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// The parts and anatomy of the animal at `spec`.
+pub(crate) fn load(spec: &str) -> Result<(AnimalParts, Anatomy), String> {
+    let parts = AnimalParts::load(spec).map_err(|e| e.to_string())?;
+    let anatomy = Anatomy::try_from(&parts).map_err(|e| e.to_string())?;
+    Ok((parts, anatomy))
+}
+
+/// [`load`], and the animal's skin (baked or grown).
+pub(crate) fn load_skinned(
+    spec: &str,
+) -> Result<(AnimalParts, Anatomy, bevy_fauna::skin::Skin), String> {
+    let (parts, anatomy) = load(spec)?;
+    let (skin, _) = bevy_fauna::parts::convert::load_or_grow(&anatomy, &parts)
+        .map_err(|e| e.to_string())?
+        .ok_or_else(|| format!("{spec}: the spec names no skin file"))?;
+    Ok((parts, anatomy, skin))
+}
+
+/// The number given for `flag` (as typed: errors say "--frames takes a
+/// number, got ..."), or `default`.
+pub(crate) fn number<T: std::str::FromStr>(
+    flag: &str,
+    value: Option<&str>,
+    default: T,
+) -> Result<T, String> {
+    match value {
+        Some(v) => v
+            .parse()
+            .map_err(|_| format!("{flag} takes a number, got {v:?}")),
+        None => Ok(default),
+    }
+}
+
+/// One OBJ file: positions, normals and triangles.
+pub(crate) fn write_obj(
+    path: &Path,
+    positions: &[bevy::math::Vec3],
+    normals: &[bevy::math::Vec3],
+    triangles: &[[u32; 3]],
+) -> std::io::Result<()> {
+    use std::fmt::Write as _;
+    let mut s = String::with_capacity(positions.len() * 64 + triangles.len() * 32);
+    for p in positions {
+        let _ = writeln!(s, "v {} {} {}", p.x, p.y, p.z);
+    }
+    for n in normals {
+        let _ = writeln!(s, "vn {} {} {}", n.x, n.y, n.z);
+    }
+    for t in triangles {
+        let [a, b, c] = t.map(|i| i + 1);
+        let _ = writeln!(s, "f {a}//{a} {b}//{b} {c}//{c}");
+    }
+    write_atomic(path, s.as_bytes())
+}
+
+#[cfg(test)]
+mod tests {
+    /// Clap's own checks of the definition (duplicate flags, bad defaults).
+    #[test]
+    fn the_command_line_is_well_formed() {
+        use clap::CommandFactory;
+        super::Cli::command().debug_assert();
+    }
+}
