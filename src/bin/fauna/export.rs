@@ -43,7 +43,7 @@ pub fn run(args: &Args) -> Result<(), String> {
     })?;
     let (glb, obj) = (args.gltf.as_deref(), args.obj_dir.as_deref());
     if glb.is_none() && obj.is_none() {
-        return Err(format!("export needs --gltf OUT.glb or --obj-dir DIR"));
+        return Err("export needs --gltf OUT.glb or --obj-dir DIR".to_string());
     }
     let options = ExportOptions {
         fps: number("--fps", args.fps.as_deref(), 30.0)?,
