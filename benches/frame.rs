@@ -3,11 +3,12 @@
 //! mesh, and a headless app with 100 animals animating.
 //! Run with `cargo bench --bench frame`; figures go in README.
 
-use bevy::math::{Isometry3d, Vec3};
+use bevy::math::Vec3;
 use bevy_fauna::anatomy::{Anatomy, AnatomyState, Pose};
 use bevy_fauna::animation::JointClip;
 use bevy_fauna::parts::load::AnimalParts;
-use bevy_fauna::skin::{RelaxSettings, Skin, SkinParams, SkinState, grow};
+use bevy_fauna::skin::lbs::LinearBlend;
+use bevy_fauna::skin::{RelaxSettings, SkinParams, SkinState, grow};
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 
@@ -17,64 +18,6 @@ fn two_armed() -> Anatomy {
         "/assets/animals/two_armed/two_armed.animal.ron"
     );
     Anatomy::try_from(&AnimalParts::load(path).expect("parts")).expect("anatomy")
-}
-
-/// Linear blend skinning with the 4 nearest segments per vertex: the
-/// baseline a user would otherwise pick.
-struct Lbs {
-    joints: Vec<[u32; 4]>,
-    weights: Vec<[f32; 4]>,
-    rest_inv: Vec<Isometry3d>,
-    rest: Vec<Vec3>,
-}
-
-impl Lbs {
-    fn new(anatomy: &Anatomy, skin: &Skin) -> Self {
-        let segs = anatomy.tree.segments();
-        let (mut joints, mut weights) = (Vec::new(), Vec::new());
-        for p in &skin.rest_positions {
-            // Distance to each segment's axis from its joint to its far end.
-            let mut d: Vec<(f32, u32)> = segs
-                .iter()
-                .enumerate()
-                .map(|(i, s)| {
-                    let a = Vec3::from(s.rest_world.translation);
-                    let b = Vec3::from(s.rest_world.transform_point(Vec3::Z * s.length));
-                    let t =
-                        ((*p - a).dot(b - a) / (b - a).length_squared().max(1e-9)).clamp(0.0, 1.0);
-                    ((a + (b - a) * t - *p).length(), i as u32)
-                })
-                .collect();
-            d.sort_by(|x, y| x.0.total_cmp(&y.0));
-            let w: Vec<f32> = d
-                .iter()
-                .take(4)
-                .map(|(x, _)| 1.0 / (x + 1e-3).powi(2))
-                .collect();
-            let sum: f32 = w.iter().sum();
-            joints.push([d[0].1, d[1].1, d[2].1, d[3].1]);
-            weights.push([w[0] / sum, w[1] / sum, w[2] / sum, w[3] / sum]);
-        }
-        Self {
-            joints,
-            weights,
-            rest_inv: segs.iter().map(|s| s.rest_world.inverse()).collect(),
-            rest: skin.rest_positions.clone(),
-        }
-    }
-
-    fn skin(&self, frames: &[Isometry3d], skinning: &mut Vec<Isometry3d>, out: &mut [Vec3]) {
-        skinning.clear();
-        skinning.extend(frames.iter().zip(&self.rest_inv).map(|(f, r)| *f * *r));
-        for (i, o) in out.iter_mut().enumerate() {
-            let mut p = Vec3::ZERO;
-            for k in 0..4 {
-                let m = skinning[self.joints[i][k] as usize];
-                p += self.weights[i][k] * Vec3::from(m.transform_point(self.rest[i]));
-            }
-            *o = p;
-        }
-    }
 }
 
 fn frame(c: &mut Criterion) {
@@ -160,10 +103,9 @@ fn frame(c: &mut Criterion) {
         group.bench_function(format!("two_armed_{n}v_5it_held_still"), |b| {
             b.iter(|| black_box(sim.step(&skin, e, &settings)))
         });
-        let lbs = Lbs::new(&anatomy, &skin);
+        let mut lbs = LinearBlend::nearest_segments(&anatomy, &skin.rest_positions);
         let mut pose = Pose::rest(&anatomy.tree);
         let mut frames = Vec::new();
-        let mut skinning = Vec::new();
         let mut out = vec![Vec3::ZERO; skin.len()];
         let mut t = 0.0;
         group.bench_function(format!("lbs_baseline_{}v", skin.len()), |b| {
@@ -171,7 +113,7 @@ fn frame(c: &mut Criterion) {
                 t += 1.0 / 60.0;
                 clip.sample(t, &mut pose);
                 anatomy.tree.frames(&pose, &mut frames);
-                lbs.skin(&frames, &mut skinning, &mut out);
+                lbs.pose(&frames, &mut out);
                 black_box(&out);
             })
         });

@@ -439,3 +439,68 @@ fn each_command_has_help_and_bad_flags_are_named() {
     assert_eq!(v["frames"], 2);
     assert_eq!(v["iterations"], 1);
 }
+
+/// `fauna compare` prints one object with the figures the README quotes,
+/// for a grown skin (LBS from the nearest segments) and for a model's own
+/// mesh (LBS from its own weights), and the skin keeps the volume LBS loses
+/// at the two-armed structure's bent elbows.
+#[test]
+fn compare_reports_the_skin_against_linear_blend_skinning() {
+    let keys = [
+        "frames",
+        "vertices",
+        "lbs_volume_ratio_min",
+        "lbs_volume_ratio_max",
+        "fauna_volume_ratio_min",
+        "fauna_volume_ratio_max",
+        "deviation_mean",
+        "deviation_max",
+        "nan_count",
+        "lbs_frame_ms",
+        "fauna_frame_ms",
+    ];
+    let run = |args: &[&str]| {
+        let out = fauna(args);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let text = String::from_utf8(out.stdout).unwrap();
+        assert_eq!(text.trim().lines().count(), 1, "one object: {text}");
+        let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+        for k in keys {
+            assert!(v.get(k).is_some(), "{k} in {v}");
+        }
+        assert_eq!(v["nan_count"], 0);
+        v
+    };
+    let grown = run(&["compare", TWO_ARMED, "--frames", "90", "--json"]);
+    assert_eq!(grown["skin"], "grown");
+    let (lbs, skin) = (
+        grown["lbs_volume_ratio_min"].as_f64().unwrap(),
+        grown["fauna_volume_ratio_min"].as_f64().unwrap(),
+    );
+    assert!(lbs < 0.95, "LBS collapses at the elbows: {lbs}");
+    assert!(
+        skin > lbs + 0.05,
+        "the skin keeps its volume: {skin} vs {lbs}"
+    );
+    let model = run(&[
+        "compare",
+        "assets/models/Husky.gltf",
+        "--scale",
+        "0.3",
+        "--clip",
+        "Walk",
+        "--json",
+    ]);
+    assert_eq!(model["skin"], "model");
+    // Welded: fewer points than the file's split vertices, the same surface.
+    let points = model["vertices"].as_u64().unwrap();
+    assert!((500..2000).contains(&points), "{points}");
+    assert!(model["deviation_mean"].as_f64().unwrap() < 0.01);
+    let out = fauna(&["compare", TWO_ARMED, "--clip", "nope"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no clip \"nope\""));
+}

@@ -1,8 +1,10 @@
 //! glTF in and out (feature `gltf`): build an animal from a rigged glTF
-//! model ([`import`]), and bake an animal's relaxed skin over a clip into a
+//! model ([`import`]), bind the model's own mesh to it as the skin
+//! ([`bind`]), and bake an animal's relaxed skin over a clip into a
 //! glTF binary that any glTF viewer, and Bevy's own loader, plays
 //! ([`export`]).
 
+pub mod bind;
 pub mod export;
 pub mod import;
 pub mod model;

@@ -8,13 +8,18 @@
 //!    relax with the edge and anchor springs (§3.8); or play a baked clip.
 //! 4. [`mesh`]: the Bevy mesh the state is written into.
 //!
-//! Beside the pipeline: [`bake`] (the skin saved so it loads without
-//! growing) and [`coat`] (solid-texture colour). Plain data and functions;
+//! Beside the pipeline: [`bind`] (a model's own mesh as the skin instead of
+//! a grown one: welded, anchored by its skin weights), [`bake`] (the skin
+//! saved so it loads without growing), [`coat`] (solid-texture colour) and
+//! [`lbs`] (linear-blend skinning, the baseline measured against). Plain data and functions;
 //! no Bevy `App` needed.
 
 pub mod bake;
+pub mod bind;
 pub mod coat;
+pub mod compare;
 pub mod grow;
+pub mod lbs;
 pub mod mesh;
 pub mod modify;
 pub mod motion;
@@ -153,6 +158,13 @@ pub struct Skin {
     /// Per half-edge: the index of the same edge seen from its other end
     /// (derived from the adjacency).
     pub reverse: Vec<u32>,
+    /// Compressed edges push back, as with [`RelaxSettings::wrinkles`], for
+    /// this skin whatever the settings: set for a model's own mesh
+    /// ([`bind`]), whose few long edges otherwise let relaxation shrink it
+    /// (measured on the husky's walk: 0.932 of its volume at worst, against
+    /// 0.943 with pushing and 0.942 under LBS). Grown skins keep the paper's
+    /// pull-only edges. Not kept in bake files (they hold grown skins).
+    pub compressed_edges_push: bool,
 }
 
 impl Skin {

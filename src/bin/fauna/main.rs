@@ -7,6 +7,7 @@ mod out;
 
 mod animate;
 mod bake;
+mod compare;
 mod explicit;
 mod export;
 mod import;
@@ -38,6 +39,8 @@ enum Command {
     Animate(animate::Args),
     /// Random poses over every animal, checked every frame for NaN.
     Soak(soak::Args),
+    /// The skin against linear-blend skinning, same mesh, same clip.
+    Compare(compare::Args),
     /// Makes an animal from a rigged glTF model.
     Import(import::Args),
     /// Bakes the relaxed skin over a clip into glTF and/or OBJ files.
@@ -64,6 +67,7 @@ fn main() -> ExitCode {
         Command::Bake(a) => bake::run(a),
         Command::Animate(a) => animate::run(a),
         Command::Soak(a) => soak::run(a),
+        Command::Compare(a) => compare::run(a),
         Command::Import(a) => import::run(a),
         Command::Export(a) => export::run(a),
         Command::Explicit(a) => explicit::run(a),

@@ -402,7 +402,7 @@ impl SkinState {
             };
         }
         // Compressed springs push nothing: their factor is clamped at 0.
-        let floor = if settings.wrinkles {
+        let floor = if settings.wrinkles || skin.compressed_edges_push {
             f32::NEG_INFINITY
         } else {
             0.0

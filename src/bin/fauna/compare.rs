@@ -1,0 +1,158 @@
+//! `fauna compare`: the skin against linear-blend skinning on the same mesh
+//! and the same clip, in one run.
+
+use crate::{load_skinned, number};
+use bevy_fauna::animation::JointClip;
+use bevy_fauna::skin::RelaxSettings;
+use bevy_fauna::skin::compare::compare;
+use bevy_fauna::skin::lbs::LinearBlend;
+use serde_json::json;
+use std::path::Path;
+
+/// Runs a clip through the skin and through linear-blend skinning of the
+/// same points: volume, deviation, NaN and frame cost of each. A glTF model
+/// is imported and its own mesh bound as the skin, with its own weights for
+/// LBS; a spec's grown skin gets LBS weights from the four nearest segments.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The animal's spec file, or a rigged glTF model (.gltf, .glb).
+    #[arg(value_name = "SPEC.animal.ron|MODEL")]
+    pub spec: String,
+    /// The clip (default: the animal's first; a sweep when it has none).
+    #[arg(long, value_name = "NAME")]
+    pub clip: Option<String>,
+    /// Frames to run at 60 per second (default: the clip's length).
+    #[arg(long, value_name = "N")]
+    pub frames: Option<String>,
+    /// Relaxation iterations per frame.
+    #[arg(long, value_name = "K")]
+    pub iterations: Option<String>,
+    /// A model's scale to metres (glTF only).
+    #[arg(long, value_name = "S")]
+    pub scale: Option<String>,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Runs the command.
+pub fn run(args: &Args) -> Result<(), String> {
+    let spec = args.spec.as_str();
+    let is_model = [".glb", ".gltf"]
+        .iter()
+        .any(|e| spec.to_ascii_lowercase().ends_with(e));
+    let (anatomy, skin, mut lbs, clips, kind) = if is_model {
+        use bevy_fauna::gltf::{ImportOptions, Model, bind::bind_model};
+        let scale: f32 = number("--scale", args.scale.as_deref(), 1.0)?;
+        if !(scale.is_finite() && scale > 0.0) {
+            return Err(format!("--scale must be positive, got {scale}"));
+        }
+        let mut model = Model::read(Path::new(spec)).map_err(|e| format!("{spec}: {e}"))?;
+        model.scale(scale);
+        let name = Path::new(spec)
+            .file_stem()
+            .map_or("model".into(), |s| s.to_string_lossy().to_lowercase());
+        let b = bind_model(
+            &model,
+            &name,
+            &ImportOptions {
+                scale,
+                ..Default::default()
+            },
+        )
+        .map_err(|e| format!("{spec}: {e}"))?;
+        let lbs = LinearBlend::new(
+            &b.anatomy,
+            &b.bound.skin.rest_positions,
+            &b.bound.point_weights,
+        );
+        (b.anatomy, b.bound.skin, lbs, b.clips, "model")
+    } else {
+        let (parts, anatomy, skin) = load_skinned(spec)?;
+        let clips = parts.joint_clips(&anatomy).map_err(|e| e.to_string())?;
+        let lbs = LinearBlend::nearest_segments(&anatomy, &skin.rest_positions);
+        (anatomy, skin, lbs, clips, "grown")
+    };
+    let clip = match &args.clip {
+        Some(name) => clips
+            .iter()
+            .find(|c| &c.name == name)
+            .cloned()
+            .ok_or_else(|| {
+                let names: Vec<&str> = clips.iter().map(|c| c.name.as_str()).collect();
+                format!("{spec}: no clip {name:?} (it has {})", names.join(", "))
+            })?,
+        None => clips
+            .first()
+            .cloned()
+            .unwrap_or_else(|| JointClip::sweep(&anatomy, 60.0, 0.5)),
+    };
+    let fps = 60.0;
+    let frames: usize = number(
+        "--frames",
+        args.frames.as_deref(),
+        ((clip.duration * fps).round() as usize).max(1),
+    )?;
+    let settings = RelaxSettings {
+        iterations: number(
+            "--iterations",
+            args.iterations.as_deref(),
+            RelaxSettings::default().iterations,
+        )?,
+        ..Default::default()
+    };
+    let c = compare(&anatomy, &skin, &mut lbs, &clip, frames, fps, &settings);
+    if args.json {
+        out!(
+            "{}",
+            json!({
+                "animal": anatomy.name,
+                "skin": kind,
+                "clip": clip.name,
+                "frames": c.frames,
+                "vertices": c.vertices,
+                "iterations": settings.iterations,
+                "lbs_volume_ratio_min": c.lbs_volume_ratio.0,
+                "lbs_volume_ratio_max": c.lbs_volume_ratio.1,
+                "fauna_volume_ratio_min": c.fauna_volume_ratio.0,
+                "fauna_volume_ratio_max": c.fauna_volume_ratio.1,
+                "deviation_mean": c.deviation.0,
+                "deviation_max": c.deviation.1,
+                "nan_count": c.nan_count,
+                "lbs_frame_ms": c.lbs_frame_ms,
+                "fauna_frame_ms": c.fauna_frame_ms,
+            })
+        );
+    } else {
+        out!(
+            "{} ({kind} skin, {} points): clip {:?}, {} frames, {} iterations",
+            anatomy.name,
+            c.vertices,
+            clip.name,
+            c.frames,
+            settings.iterations
+        );
+        out!(
+            "  volume / rest     LBS {:.3} .. {:.3}   fauna {:.3} .. {:.3}",
+            c.lbs_volume_ratio.0,
+            c.lbs_volume_ratio.1,
+            c.fauna_volume_ratio.0,
+            c.fauna_volume_ratio.1
+        );
+        out!(
+            "  fauna from LBS    mean {:.4}, max {:.4} of the diagonal",
+            c.deviation.0,
+            c.deviation.1
+        );
+        out!(
+            "  frame (median)    LBS {:.3} ms, fauna {:.3} ms",
+            c.lbs_frame_ms,
+            c.fauna_frame_ms
+        );
+        out!("  NaN               {}", c.nan_count);
+    }
+    if c.nan_count > 0 {
+        return Err(format!("{} non-finite coordinates", c.nan_count));
+    }
+    Ok(())
+}

@@ -1,0 +1,108 @@
+//! A rigged model's own mesh as the skin of the animal imported from it:
+//! the import's anatomy and clips, built in memory, and the model's
+//! triangles bound to that anatomy by their own skin weights
+//! ([`crate::skin::bind`]).
+
+use super::GltfError;
+use super::import::{ImportOptions, import};
+use super::model::Model;
+use crate::anatomy::Anatomy;
+use crate::animation::JointClip;
+use crate::parts::load::AnimalParts;
+use crate::skin::bind::{BindMesh, BoundSkin, bind};
+use crate::skin::lbs::SegmentWeights;
+use std::collections::HashMap;
+
+/// The anchor springs of a model's own mesh are this many times the skin
+/// file's `anchor_stiffness` (§3.7 lets the user set `k`). A model's few,
+/// long edges carry a joint's bend far along the surface; stiffer anchors
+/// keep it where the anatomy is. Measured on the husky (the deepest bends:
+/// Gallop_Jump): 0.828 of the rest volume at worst with 1×, 0.849 with 3×,
+/// against 0.837 under linear-blend skinning; the mean distance from LBS
+/// stays 0.2 % of the diagonal.
+pub const BOUND_ANCHOR_STIFFNESS: f32 = 3.0;
+
+/// An animal imported from a model, with the model's mesh as its skin.
+#[derive(Clone, Debug)]
+pub struct BoundModel {
+    /// The imported part files, parsed.
+    pub parts: AnimalParts,
+    /// The anatomy.
+    pub anatomy: Anatomy,
+    /// The model's mesh bound to it.
+    pub bound: BoundSkin,
+    /// The model's clips as joint clips.
+    pub clips: Vec<JointClip>,
+}
+
+/// Imports `model` (already in metres) as `name` and binds its mesh.
+pub fn bind_model(
+    model: &Model,
+    name: &str,
+    options: &ImportOptions,
+) -> Result<BoundModel, GltfError> {
+    let imported = import(model, name, options)?;
+    let files: HashMap<String, String> = imported.files.into_iter().collect();
+    let spec = format!("{name}.animal.ron");
+    let parts = AnimalParts::read_with(&spec, |p| {
+        files
+            .get(p)
+            .map(|t| t.clone().into_bytes())
+            .ok_or_else(|| format!("{p}: not among the imported files"))
+    })?;
+    let anatomy = Anatomy::try_from(&parts)?;
+    let clips = parts.joint_clips(&anatomy)?;
+    let weights = segment_weights(model, &anatomy);
+    let mesh = BindMesh {
+        positions: model.positions.clone(),
+        triangles: model.triangles.clone(),
+        weights,
+    };
+    let params = parts
+        .skin
+        .as_ref()
+        .map(|s| s.value.params.clone())
+        .unwrap_or_default();
+    let bound = bind(
+        &anatomy,
+        &mesh,
+        params.edge_stiffness,
+        params.anchor_stiffness * BOUND_ANCHOR_STIFFNESS,
+    )
+    .map_err(|e| GltfError::Invalid(format!("the mesh cannot be bound: {e}")))?;
+    Ok(BoundModel {
+        parts,
+        anatomy,
+        bound,
+        clips,
+    })
+}
+
+/// The model's skin weights by segment: a joint is the segment of its name;
+/// a dropped joint's weight goes to its nearest ancestor that is one.
+pub fn segment_weights(model: &Model, anatomy: &Anatomy) -> Vec<SegmentWeights> {
+    let segment_of_joint: Vec<u32> = model
+        .joints
+        .iter()
+        .map(|&node| {
+            let mut at = Some(node);
+            while let Some(n) = at {
+                if let Some(s) = anatomy.tree.find(&model.nodes[n].name) {
+                    return s.0;
+                }
+                at = model.nodes[n].parent;
+            }
+            anatomy.tree.root().0
+        })
+        .collect();
+    model
+        .weights
+        .iter()
+        .map(|w| {
+            w.map(|(j, x)| match segment_of_joint.get(j as usize) {
+                Some(&s) => (s, x),
+                None => (0, 0.0),
+            })
+        })
+        .collect()
+}

@@ -1,0 +1,227 @@
+//! A model's own mesh as the skin (§3.6 and §3.8 applied to any mesh with
+//! edges; only §3.5's growth is specific to grown skins).
+//!
+//! The mesh is welded first: vertices a file splits at UV or normal seams,
+//! or across primitives, become one skin point, so relaxation can never open
+//! a seam; [`BoundSkin::vertex_point`] draws the model's split vertices from
+//! the points. Each point is anchored (Newton closest point, eq. 5–15) to the
+//! nearest ellipsoid of the segment that carries most of its skin weight
+//! (its bones and stuffing, and the muscles that start or end on it): the
+//! nearest overall would snap belly points to a thigh, and the nearest among
+//! every weighted segment ties a point weighted 60/40 to the lesser segment,
+//! which strays furthest from the blend the artist painted (husky walk:
+//! 5.5 % of the diagonal at worst, against 3.9 %). Springs are the mesh's
+//! edges with their rest lengths; compressed edges push back
+//! ([`Skin::compressed_edges_push`]).
+//!
+//! Deviations from the grown skin's anchoring: points inside an ellipsoid
+//! are not pushed out (that would move the artist's surface); their virtual
+//! anchor is where they are, inside, and reprojection carries them as it
+//! carries any point.
+
+#[cfg(test)]
+mod tests;
+
+use super::Skin;
+use super::grow::anchor::anchor_point;
+use super::lbs::SegmentWeights;
+use crate::anatomy::{Anatomy, AnatomyState, Tissue};
+use bevy::math::{IVec3, Vec3};
+use std::collections::HashMap;
+
+/// A mesh to bind: the model's vertices in the animal frame at rest, its
+/// triangles, and per vertex up to four (segment index, weight) pairs.
+#[derive(Clone, Debug, Default)]
+pub struct BindMesh {
+    /// Vertex positions (animal frame, rest pose, metres).
+    pub positions: Vec<Vec3>,
+    /// Counter-clockwise triangles over `positions`.
+    pub triangles: Vec<[u32; 3]>,
+    /// Per vertex: its segments and skin weights.
+    pub weights: Vec<SegmentWeights>,
+}
+
+/// A bound skin: the [`Skin`] over the welded points, and how the model's
+/// own vertices map onto it.
+#[derive(Clone, Debug, Default)]
+pub struct BoundSkin {
+    /// The skin (its points are the welded vertices).
+    pub skin: Skin,
+    /// Per model vertex: its skin point.
+    pub vertex_point: Vec<u32>,
+    /// Per skin point: the weights of its first vertex (for LBS on the
+    /// same points).
+    pub point_weights: Vec<SegmentWeights>,
+}
+
+/// Why a mesh cannot be bound.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum BindError {
+    /// The mesh has no triangle.
+    #[error("the mesh has no triangles")]
+    NoTriangles,
+    /// A triangle names a vertex that does not exist.
+    #[error("triangle {0} names vertex {1}, but the mesh has {2}")]
+    BadIndex(usize, u32, usize),
+    /// A vertex is not finite.
+    #[error("vertex {0} is not finite")]
+    NotFinite(usize),
+    /// The vertex and weight counts differ.
+    #[error("{0} vertices but {1} weights")]
+    WeightCount(usize, usize),
+    /// The anatomy has no ellipsoid to anchor to.
+    #[error("the anatomy has no ellipsoids")]
+    NoEllipsoids,
+}
+
+/// Weld tolerance, relative to the mesh's bounding-box diagonal: vertices
+/// closer than this are one point (seams are exact copies in practice).
+pub const WELD_TOLERANCE: f32 = 1e-6;
+
+/// Welds coincident vertices: the distinct points and, per vertex, its
+/// point. Points keep the order of their first vertex.
+pub fn weld(positions: &[Vec3], tolerance: f32) -> (Vec<Vec3>, Vec<u32>) {
+    let cell = tolerance.max(f32::MIN_POSITIVE) * 4.0;
+    let key = |p: Vec3| (p / cell).floor().as_ivec3();
+    let mut grid: HashMap<IVec3, Vec<u32>> = HashMap::new();
+    let mut points: Vec<Vec3> = Vec::new();
+    let mut map = Vec::with_capacity(positions.len());
+    for &p in positions {
+        let k = key(p);
+        let mut found = None;
+        'search: for dx in -1..=1 {
+            for dy in -1..=1 {
+                for dz in -1..=1 {
+                    if let Some(list) = grid.get(&(k + IVec3::new(dx, dy, dz)))
+                        && let Some(&i) = list
+                            .iter()
+                            .find(|&&i| points[i as usize].distance(p) <= tolerance)
+                    {
+                        found = Some(i);
+                        break 'search;
+                    }
+                }
+            }
+        }
+        let i = found.unwrap_or_else(|| {
+            let i = points.len() as u32;
+            points.push(p);
+            grid.entry(k).or_default().push(i);
+            i
+        });
+        map.push(i);
+    }
+    (points, map)
+}
+
+/// Binds `mesh` to `anatomy` in its rest pose, with every edge at
+/// `edge_stiffness` and every anchor at `anchor_stiffness`.
+pub fn bind(
+    anatomy: &Anatomy,
+    mesh: &BindMesh,
+    edge_stiffness: f32,
+    anchor_stiffness: f32,
+) -> Result<BoundSkin, BindError> {
+    let n = mesh.positions.len();
+    if mesh.triangles.is_empty() {
+        return Err(BindError::NoTriangles);
+    }
+    if mesh.weights.len() != n {
+        return Err(BindError::WeightCount(n, mesh.weights.len()));
+    }
+    if let Some(v) = mesh.positions.iter().position(|p| !p.is_finite()) {
+        return Err(BindError::NotFinite(v));
+    }
+    for (t, tri) in mesh.triangles.iter().enumerate() {
+        if let Some(&v) = tri.iter().find(|&&v| v as usize >= n) {
+            return Err(BindError::BadIndex(t, v, n));
+        }
+    }
+    let state = AnatomyState::new(anatomy, &anatomy.rest_pose());
+    if state.ellipsoids.is_empty() {
+        return Err(BindError::NoEllipsoids);
+    }
+    let (lo, hi) = super::point_bounds(&mesh.positions);
+    let (points, vertex_point) = weld(&mesh.positions, WELD_TOLERANCE * (hi - lo).length());
+    // Triangles over the points; one that a weld collapsed is dropped.
+    let triangles: Vec<[u32; 3]> = mesh
+        .triangles
+        .iter()
+        .map(|t| t.map(|v| vertex_point[v as usize]))
+        .filter(|[a, b, c]| a != b && b != c && a != c)
+        .collect();
+    let mut point_weights = vec![[(0u32, 0.0f32); 4]; points.len()];
+    let mut seen = vec![false; points.len()];
+    for (v, &p) in vertex_point.iter().enumerate() {
+        if !std::mem::replace(&mut seen[p as usize], true) {
+            point_weights[p as usize] = mesh.weights[v];
+        }
+    }
+    // Which ellipsoids belong to each segment: its bones and stuffing, and
+    // the muscles that start or end on it.
+    let tags = anatomy.ellipsoid_tags();
+    let mut of_segment: Vec<Vec<u32>> = vec![Vec::new(); anatomy.tree.len()];
+    for (i, t) in tags.iter().enumerate() {
+        of_segment[t.segment.index()].push(i as u32);
+        if matches!(t.tissue, Tissue::Muscle | Tissue::Tendon) {
+            let ins = anatomy.muscles[t.component as usize].insertion_segment;
+            if ins != t.segment {
+                of_segment[ins.index()].push(i as u32);
+            }
+        }
+    }
+    let all: Vec<u32> = (0..tags.len() as u32).collect();
+    let mut skin = Skin {
+        rest_positions: points.clone(),
+        triangles,
+        anchor_stiffness: vec![anchor_stiffness; points.len()],
+        compressed_edges_push: true,
+        ..Default::default()
+    };
+    let mut candidates = Vec::new();
+    for (p, w) in points.iter().zip(&point_weights) {
+        candidates.clear();
+        let strongest = w.iter().map(|(_, x)| *x).fold(0.0f32, f32::max);
+        for &(s, x) in w {
+            if x > 0.0
+                && x >= strongest * (1.0 - 1e-6)
+                && let Some(list) = of_segment.get(s as usize)
+            {
+                candidates.extend_from_slice(list);
+            }
+        }
+        candidates.sort_unstable();
+        candidates.dedup();
+        let list = if candidates.is_empty() {
+            &all
+        } else {
+            &candidates
+        };
+        // No minimum distance: the artist's surface is not moved.
+        let (a, _) = anchor_point(&state.ellipsoids, list, *p, f32::NEG_INFINITY)
+            .ok_or(BindError::NoEllipsoids)?;
+        skin.ellipsoid.push(a.ellipsoid);
+        skin.anchor.push(a.anchor);
+        skin.virtual_anchor.push(a.point);
+        skin.anchor_length.push(a.length);
+    }
+    skin.rebuild_edges(edge_stiffness);
+    Ok(BoundSkin {
+        skin,
+        vertex_point,
+        point_weights,
+    })
+}
+
+impl BoundSkin {
+    /// The model's vertices from the skin's points (`out` resized): seams
+    /// stay closed because split vertices share one point.
+    pub fn vertices(&self, points: &[Vec3], out: &mut Vec<Vec3>) {
+        out.clear();
+        out.extend(
+            self.vertex_point
+                .iter()
+                .map(|&p| points.get(p as usize).copied().unwrap_or(Vec3::ZERO)),
+        );
+    }
+}

@@ -1,0 +1,245 @@
+use super::*;
+use crate::anatomy::{Pose, SegmentId};
+use crate::skin::grow::topology::Topology;
+use crate::skin::lbs::LinearBlend;
+use crate::skin::{RelaxSettings, SkinState};
+use crate::test_util::two_armed;
+use bevy::math::Quat;
+
+/// A cube as files give it: 24 vertices (each face its own four, split
+/// for normals), 12 triangles, wound outward.
+fn split_cube() -> (Vec<Vec3>, Vec<[u32; 3]>) {
+    let mut positions = Vec::new();
+    let mut triangles = Vec::new();
+    for axis in 0..3 {
+        for sign in [-1.0f32, 1.0] {
+            let n = Vec3::from_array(std::array::from_fn(|k| if k == axis { sign } else { 0.0 }));
+            let u = Vec3::from_array(std::array::from_fn(|k| {
+                if k == (axis + 1) % 3 { 1.0 } else { 0.0 }
+            }));
+            let v = n.cross(u);
+            let base = positions.len() as u32;
+            for (a, b) in [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)] {
+                positions.push((n + u * a + v * b) * 0.5);
+            }
+            triangles.push([base, base + 1, base + 2]);
+            triangles.push([base, base + 2, base + 3]);
+        }
+    }
+    (positions, triangles)
+}
+
+#[test]
+fn welding_closes_split_seams() {
+    let (positions, triangles) = split_cube();
+    assert!(
+        !Topology::of(&triangles).is_closed_manifold(),
+        "split: open"
+    );
+    let (points, map) = weld(&positions, 1e-6);
+    assert_eq!(points.len(), 8);
+    assert_eq!(map.len(), 24);
+    let welded: Vec<[u32; 3]> = triangles
+        .iter()
+        .map(|t| t.map(|v| map[v as usize]))
+        .collect();
+    let t = Topology::of(&welded);
+    assert!(t.is_closed_manifold(), "{t:?}");
+    assert_eq!(t.euler(points.len(), welded.len()), 2);
+    // Each split vertex maps to a point at its own position.
+    for (v, &p) in map.iter().enumerate() {
+        assert_eq!(points[p as usize], positions[v]);
+    }
+    // Points farther apart than the tolerance stay apart.
+    let (points, _) = weld(&[Vec3::ZERO, Vec3::X * 1e-3], 1e-6);
+    assert_eq!(points.len(), 2);
+}
+
+/// A closed tube around the two-armed structure's left arm (shoulder to
+/// wrist, capped), with LBS weights blending the upper and lower arm over
+/// 20 % of the upper arm's length either side of the elbow.
+fn arm_tube(a: &Anatomy) -> (BindMesh, SegmentId, SegmentId) {
+    let upper = a.tree.find("l_upper_arm").unwrap();
+    let lower = a.tree.find("l_lower_arm").unwrap();
+    let shoulder = Vec3::from(a.tree.get(upper).rest_world.translation);
+    let elbow = Vec3::from(a.tree.get(lower).rest_world.translation);
+    let l = a.tree.get(lower);
+    let wrist = Vec3::from(l.rest_world.transform_point(Vec3::Z * l.length));
+    let state = AnatomyState::new(a, &a.rest_pose());
+    let tags = a.ellipsoid_tags();
+    // Radius: clear of every arm ellipsoid.
+    let axis = (wrist - shoulder).normalize();
+    let radius = tags
+        .iter()
+        .zip(&state.ellipsoids)
+        .filter(|(t, _)| t.segment == upper || t.segment == lower)
+        .map(|(_, e)| {
+            let c = Vec3::from(e.to_world.translation) - shoulder;
+            (c - axis * c.dot(axis)).length() + e.axes.max_element()
+        })
+        .fold(0.0f32, f32::max)
+        * 1.05;
+    let side = axis.any_orthonormal_vector();
+    let up = axis.cross(side);
+    let (rings, around) = (48usize, 24usize);
+    let (l1, total) = ((elbow - shoulder).length(), (wrist - shoulder).length());
+    let blend = 0.2 * l1;
+    let mut mesh = BindMesh::default();
+    let weight = |s: f32| {
+        let t = ((s - (l1 - blend)) / (2.0 * blend)).clamp(0.0, 1.0);
+        let w = t * t * (3.0 - 2.0 * t);
+        [(upper.0, 1.0 - w), (lower.0, w), (0, 0.0), (0, 0.0)]
+    };
+    for r in 0..=rings {
+        let s = total * r as f32 / rings as f32;
+        for k in 0..around {
+            let phi = std::f32::consts::TAU * k as f32 / around as f32;
+            mesh.positions
+                .push(shoulder + axis * s + (side * phi.cos() + up * phi.sin()) * radius);
+            mesh.weights.push(weight(s));
+        }
+    }
+    let ring = |r: usize, k: usize| (r * around + k % around) as u32;
+    for r in 0..rings {
+        for k in 0..around {
+            let (a0, a1, b0, b1) = (
+                ring(r, k),
+                ring(r, k + 1),
+                ring(r + 1, k),
+                ring(r + 1, k + 1),
+            );
+            mesh.triangles.push([a0, a1, b1]);
+            mesh.triangles.push([a0, b1, b0]);
+        }
+    }
+    for (r, s) in [(0, 0.0), (rings, total)] {
+        let c = mesh.positions.len() as u32;
+        mesh.positions.push(shoulder + axis * s);
+        mesh.weights.push(weight(s));
+        for k in 0..around {
+            let (a0, a1) = (ring(r, k), ring(r, k + 1));
+            mesh.triangles
+                .push(if r == 0 { [c, a1, a0] } else { [c, a0, a1] });
+        }
+    }
+    (mesh, upper, lower)
+}
+
+#[test]
+fn anchoring_follows_the_skin_weights() {
+    let a = two_armed();
+    let (mesh, upper, lower) = arm_tube(&a);
+    let bound = bind(&a, &mesh, 1.0, 1.0).unwrap();
+    let tags = a.ellipsoid_tags();
+    let segments_of = |e: u32| {
+        let t = tags[e as usize];
+        let mut s = vec![t.segment];
+        if matches!(t.tissue, Tissue::Muscle | Tissue::Tendon) {
+            s.push(a.muscles[t.component as usize].insertion_segment);
+        }
+        s
+    };
+    for (p, w) in bound.point_weights.iter().enumerate() {
+        let owners = segments_of(bound.skin.ellipsoid[p]);
+        let strongest = w.iter().map(|(_, x)| *x).fold(0.0f32, f32::max);
+        let dominant: Vec<SegmentId> = w
+            .iter()
+            .filter(|(_, x)| *x > 0.0 && *x >= strongest * (1.0 - 1e-6))
+            .map(|(s, _)| SegmentId(*s))
+            .collect();
+        assert!(
+            owners.iter().any(|o| dominant.contains(o)),
+            "point {p} anchored to {owners:?}, weighted most to {dominant:?}"
+        );
+    }
+    // The same mesh weighted to the body alone anchors to the body's
+    // ellipsoids, although the arm's are nearer.
+    let body = a.tree.root();
+    let mut on_body = mesh.clone();
+    on_body.weights = vec![[(body.0, 1.0), (0, 0.0), (0, 0.0), (0, 0.0)]; mesh.positions.len()];
+    let b = bind(&a, &on_body, 1.0, 1.0).unwrap();
+    assert!(
+        b.skin
+            .ellipsoid
+            .iter()
+            .all(|&e| segments_of(e).contains(&body))
+    );
+    assert!(
+        bound
+            .skin
+            .ellipsoid
+            .iter()
+            .any(|&e| !segments_of(e).contains(&body))
+    );
+    let _ = (upper, lower);
+}
+
+#[test]
+fn bad_meshes_are_errors() {
+    let a = two_armed();
+    let (mesh, _, _) = arm_tube(&a);
+    let mut m = mesh.clone();
+    m.triangles.clear();
+    assert_eq!(bind(&a, &m, 1.0, 1.0).unwrap_err(), BindError::NoTriangles);
+    let mut m = mesh.clone();
+    m.triangles[3][1] = 1_000_000;
+    assert!(matches!(
+        bind(&a, &m, 1.0, 1.0),
+        Err(BindError::BadIndex(3, 1_000_000, _))
+    ));
+    let mut m = mesh.clone();
+    m.positions[5].x = f32::NAN;
+    assert_eq!(bind(&a, &m, 1.0, 1.0).unwrap_err(), BindError::NotFinite(5));
+    let mut m = mesh;
+    m.weights.pop();
+    assert!(matches!(
+        bind(&a, &m, 1.0, 1.0),
+        Err(BindError::WeightCount(_, _))
+    ));
+}
+
+/// The elbow bent to 120° in 60 frames: linear-blend skinning of the tube
+/// loses volume at the joint; the same tube bound as a skin loses less, and
+/// follows the arm (its points stay near LBS's on average).
+#[test]
+fn a_bent_elbow_keeps_more_volume_than_linear_blend_skinning() {
+    let a = two_armed();
+    let (mesh, _, lower) = arm_tube(&a);
+    let bound = bind(&a, &mesh, 1.0, 1.0).unwrap();
+    let skin = &bound.skin;
+    assert!(Topology::of(&skin.triangles).is_closed_manifold());
+    let rest_volume = skin.enclosed_volume(&skin.rest_positions);
+    assert!(rest_volume > 0.0);
+    let mut lbs = LinearBlend::new(&a, &skin.rest_positions, &bound.point_weights);
+    let mut sim = SkinState::new(skin, &a);
+    let mut state = AnatomyState::default();
+    let mut pose: Pose = a.rest_pose();
+    let mut lbs_points = Vec::new();
+    let (mut lbs_min, mut fauna_min) = (f32::INFINITY, f32::INFINITY);
+    let (lo, hi) = crate::skin::point_bounds(&skin.rest_positions);
+    let diagonal = (hi - lo).length();
+    let mut deviation = 0.0f32;
+    let settings = RelaxSettings::default();
+    for f in 0..=60 {
+        let angle = (120.0f32 * f as f32 / 60.0).to_radians();
+        pose.set(lower, Quat::from_rotation_x(angle));
+        state.update(&a, &pose);
+        sim.step(skin, &state.ellipsoids, &settings);
+        lbs.pose(&state.frames, &mut lbs_points);
+        assert_eq!(sim.nan_count(), 0);
+        lbs_min = lbs_min.min(skin.enclosed_volume(&lbs_points) / rest_volume);
+        fauna_min = fauna_min.min(skin.enclosed_volume(&sim.positions) / rest_volume);
+        let mean = sim
+            .positions
+            .iter()
+            .zip(&lbs_points)
+            .map(|(p, q)| p.distance(*q))
+            .sum::<f32>()
+            / skin.len() as f32;
+        deviation = deviation.max(mean / diagonal);
+    }
+    eprintln!("volume min: LBS {lbs_min:.4}, fauna {fauna_min:.4}; mean deviation {deviation:.4}");
+    assert!(lbs_min < 0.99, "LBS collapses at the bent elbow: {lbs_min}");
+    assert!(fauna_min > lbs_min, "fauna {fauna_min} vs LBS {lbs_min}");
+    assert!(deviation < 0.05, "follows the arm: {deviation}");
+}

@@ -1,0 +1,99 @@
+//! The skin against linear-blend skinning on the same points and the same
+//! clip, in one run: volume kept, how far the skin strays from LBS, NaN, and
+//! the cost of a frame of each (what `fauna compare` prints).
+
+use super::lbs::LinearBlend;
+use super::{RelaxSettings, Skin, SkinState};
+use crate::anatomy::{Anatomy, AnatomyState};
+use crate::animation::JointClip;
+use bevy::math::Vec3;
+use bevy::platform::time::Instant;
+
+/// Figures of one comparison.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Comparison {
+    /// Frames run.
+    pub frames: usize,
+    /// Skin points.
+    pub vertices: usize,
+    /// Enclosed volume over rest volume under LBS, smallest and largest.
+    pub lbs_volume_ratio: (f32, f32),
+    /// The same for the skin (reprojected and relaxed).
+    pub fauna_volume_ratio: (f32, f32),
+    /// Per point and frame, the skin's distance from LBS's point, over the
+    /// rest bounding-box diagonal: mean and largest.
+    pub deviation: (f32, f32),
+    /// Non-finite coordinates seen (skin and LBS).
+    pub nan_count: usize,
+    /// Median milliseconds per frame of the LBS pass.
+    pub lbs_frame_ms: f64,
+    /// Median milliseconds per frame of the skin (reproject, relax, store,
+    /// normals).
+    pub fauna_frame_ms: f64,
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied().unwrap_or(0.0)
+}
+
+/// Runs `clip` for `frames` frames at `fps` through both.
+pub fn compare(
+    anatomy: &Anatomy,
+    skin: &Skin,
+    lbs: &mut LinearBlend,
+    clip: &JointClip,
+    frames: usize,
+    fps: f32,
+    settings: &RelaxSettings,
+) -> Comparison {
+    let (lo, hi) = super::point_bounds(&skin.rest_positions);
+    let diagonal = (hi - lo).length().max(1e-9);
+    let rest_volume = skin.enclosed_volume(&skin.rest_positions);
+    let ratio = |p: &[Vec3]| {
+        if rest_volume.abs() > 0.0 {
+            skin.enclosed_volume(p) / rest_volume
+        } else {
+            1.0
+        }
+    };
+    let mut out = Comparison {
+        frames,
+        vertices: skin.len(),
+        lbs_volume_ratio: (f32::INFINITY, f32::NEG_INFINITY),
+        fauna_volume_ratio: (f32::INFINITY, f32::NEG_INFINITY),
+        ..Default::default()
+    };
+    let mut pose = anatomy.rest_pose();
+    let mut state = AnatomyState::default();
+    let mut sim = SkinState::new(skin, anatomy);
+    let mut lbs_points = Vec::with_capacity(skin.len());
+    let (mut lbs_ms, mut fauna_ms) = (Vec::new(), Vec::new());
+    let mut sum = 0.0f64;
+    for f in 0..frames {
+        clip.sample(f as f32 / fps, &mut pose);
+        state.update(anatomy, &pose);
+        let t = Instant::now();
+        lbs.pose(&state.frames, &mut lbs_points);
+        lbs_ms.push(t.elapsed().as_secs_f64() * 1e3);
+        let t = Instant::now();
+        sim.step(skin, &state.ellipsoids, settings);
+        fauna_ms.push(t.elapsed().as_secs_f64() * 1e3);
+        out.nan_count += sim.nan_count() + lbs_points.iter().filter(|p| !p.is_finite()).count();
+        let (l, s) = (ratio(&lbs_points), ratio(&sim.positions));
+        out.lbs_volume_ratio = (out.lbs_volume_ratio.0.min(l), out.lbs_volume_ratio.1.max(l));
+        out.fauna_volume_ratio = (
+            out.fauna_volume_ratio.0.min(s),
+            out.fauna_volume_ratio.1.max(s),
+        );
+        for (p, q) in sim.positions.iter().zip(&lbs_points) {
+            let d = p.distance(*q) / diagonal;
+            sum += d as f64;
+            out.deviation.1 = out.deviation.1.max(d);
+        }
+    }
+    out.deviation.0 = (sum / (frames * skin.len()).max(1) as f64) as f32;
+    out.lbs_frame_ms = median(lbs_ms);
+    out.fauna_frame_ms = median(fauna_ms);
+    out
+}
