@@ -564,3 +564,136 @@ fn segments_parts_and_skin_are_relationships_of_the_animal() {
     world.entity_mut(skin).despawn();
     assert!(world.get::<RigSkin>(e).is_none());
 }
+
+/// A temporary asset folder holding the CC0 husky and a spec that names it.
+fn model_assets(tag: &str, spec: &str) -> PathBuf {
+    let root = std::env::temp_dir().join(format!("fauna-model-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(root.join("models")).unwrap();
+    std::fs::create_dir_all(root.join("animals")).unwrap();
+    std::fs::copy(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/Husky.gltf"),
+        root.join("models/Husky.gltf"),
+    )
+    .unwrap();
+    std::fs::write(root.join("animals/husky.animal.ron"), spec).unwrap();
+    root
+}
+
+fn mesh_of(app: &App, animal: Entity) -> Mesh {
+    let skin = app.world().get::<RigSkin>(animal).unwrap().entity();
+    let motion = app.world().get::<SkinMotion>(skin).unwrap();
+    app.world()
+        .resource::<Assets<Mesh>>()
+        .get(&motion.mesh)
+        .unwrap()
+        .clone()
+}
+
+fn positions_of(mesh: &Mesh) -> Vec<Vec3> {
+    match mesh.attribute(Mesh::ATTRIBUTE_POSITION) {
+        Some(VertexAttributeValues::Float32x3(p)) => p.iter().map(|p| Vec3::from(*p)).collect(),
+        _ => panic!("positions"),
+    }
+}
+
+/// One step from a spec naming a model: the animal is imported in the
+/// loader, its skin is the model's own mesh drawn through the model's own
+/// (split) vertices with its colours, the seams stay closed while it moves,
+/// and editing the spec reloads it.
+#[test]
+fn a_spec_naming_a_model_spawns_it_with_its_own_mesh() {
+    let spec = "(name: \"husky\", model: \"../models/Husky.gltf\", scale: 0.3)";
+    let root = model_assets("spawn", spec);
+    let mut app = app_with_root(&root, true);
+    let handle = app
+        .world()
+        .resource::<AssetServer>()
+        .load("animals/husky.animal.ron");
+    let e = app.world_mut().spawn(Animal(handle)).id();
+    tick_until(&mut app, |app| {
+        assert!(load_error(app, e).is_none(), "{:?}", load_error(app, e));
+        app.world().get::<RigSkin>(e).is_some()
+    });
+    tick_app(&mut app, 2);
+    let model = bevy_fauna::gltf::Model::read(&root.join("models/Husky.gltf")).unwrap();
+    let skin = app.world().get::<RigSkin>(e).unwrap().entity();
+    let v = app.world().get::<SkinVertices>(skin).unwrap().clone();
+    let drawing = v
+        .drawing
+        .clone()
+        .expect("drawn through the model's vertices");
+    assert_eq!(drawing.vertex_point.len(), model.positions.len());
+    assert!(v.skin.len() < model.positions.len(), "seams welded");
+    let mesh = mesh_of(&app, e);
+    assert_eq!(mesh.count_vertices(), model.positions.len());
+    assert!(
+        mesh.attribute(Mesh::ATTRIBUTE_COLOR).is_some(),
+        "the model's colours"
+    );
+    // Bend every joint; split vertices of one point stay together.
+    let rig = app.world().get::<AnimalRig>(e).unwrap().clone();
+    let mut pose = rig.anatomy.rest_pose();
+    for j in rig.anatomy.tree.joints() {
+        pose.set(j, Quat::from_rotation_x(0.6));
+    }
+    app.world_mut().entity_mut(e).insert(AnimalPose(pose));
+    tick_app(&mut app, 5);
+    let moved = positions_of(&mesh_of(&app, e));
+    assert!(moved.iter().all(|p| p.is_finite()));
+    let mut at_point: Vec<Option<Vec3>> = vec![None; v.skin.len()];
+    for (vertex, &p) in drawing.vertex_point.iter().enumerate() {
+        let here = moved[vertex];
+        match at_point[p as usize] {
+            Some(first) => assert_eq!(first, here, "seam at point {p} opened"),
+            None => at_point[p as usize] = Some(here),
+        }
+    }
+    let rest = positions_of(&mesh);
+    assert!(
+        moved.iter().zip(&rest).any(|(a, b)| a.distance(*b) > 0.01),
+        "the skin follows the pose"
+    );
+    // Hot reload of the spec: twice the scale, twice the size.
+    let extent = |p: &[Vec3]| {
+        let (lo, hi) = bevy_fauna::skin::point_bounds(p);
+        (hi - lo).max_element()
+    };
+    let before = extent(&rest);
+    std::thread::sleep(Duration::from_millis(300));
+    std::fs::write(
+        root.join("animals/husky.animal.ron"),
+        spec.replace("0.3", "0.6"),
+    )
+    .unwrap();
+    tick_until(&mut app, |app| {
+        extent(&positions_of(&mesh_of(app, e))) > 1.5 * before
+    });
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+/// A spec naming a model that is not there: the error names the model.
+#[test]
+fn a_spec_naming_a_missing_model_is_a_located_error() {
+    let root = model_assets(
+        "missing",
+        "(name: \"husky\", model: \"../models/Wolf.glb\")",
+    );
+    let mut app = app_with_root(&root, false);
+    let handle = app
+        .world()
+        .resource::<AssetServer>()
+        .load("animals/husky.animal.ron");
+    let e = app.world_mut().spawn(Animal(handle)).id();
+    tick_until(&mut app, |app| load_error(app, e).is_some());
+    let err = load_error(&app, e).unwrap();
+    assert!(
+        err.contains("models/Wolf.glb") && err.contains("cannot read"),
+        "{err}"
+    );
+    assert!(
+        err.contains("husky.animal.ron:1:"),
+        "located in the spec: {err}"
+    );
+    let _ = std::fs::remove_dir_all(&root);
+}

@@ -46,6 +46,9 @@ pub struct AnimalAsset {
     pub graph: Handle<AnimationGraph>,
     /// The skin's colouring, if the skin file gives one.
     pub coat: Option<crate::skin::coat::Coat>,
+    /// How the skin is drawn through a model's own vertices, when the skin
+    /// is the model's mesh (a spec naming a `model:`).
+    pub drawing: Option<Arc<crate::skin::mesh::Drawing>>,
 }
 
 impl AnimalAsset {
@@ -99,6 +102,9 @@ impl AssetLoader for AnimalAssetLoader {
                 path: spec_path.clone(),
                 message: e.to_string(),
             })?;
+        if crate::parts::ModelSpecFile::is_model_spec(&String::from_utf8_lossy(&bytes)) {
+            return self.load_model_spec(&spec_path, bytes, load_context).await;
+        }
         let mut src = ContextSource {
             context: load_context,
             source,
@@ -109,35 +115,8 @@ impl AssetLoader for AnimalAssetLoader {
         let anatomy = Anatomy::try_from(&parts)?;
         let skin = self.skin(&anatomy, &parts)?;
         let clips = parts.joint_clips(&anatomy)?;
-        let targets = segment_target_ids(&anatomy.tree);
-        let handles: Vec<Handle<AnimationClip>> = clips
-            .iter()
-            .map(|c| {
-                load_context.add_labeled_asset(
-                    format!("clip/{}", c.name),
-                    c.to_animation_clip(&anatomy.tree, &targets, 60.0),
-                )
-            })
-            .collect();
-        let (graph, nodes) = AnimationGraph::from_clips(handles.iter().cloned());
-        let graph = load_context.add_labeled_asset("graph".to_string(), graph);
-        Ok(AnimalAsset {
-            anatomy: Arc::new(anatomy),
-            skin,
-            clips: clips
-                .into_iter()
-                .zip(handles)
-                .zip(nodes)
-                .map(|((joints, clip), node)| AnimalClip {
-                    name: joints.name.clone(),
-                    joints: Arc::new(joints),
-                    clip,
-                    node,
-                })
-                .collect(),
-            graph,
-            coat: parts.skin.as_ref().and_then(|s| s.value.coat.clone()),
-        })
+        let coat = parts.skin.as_ref().and_then(|s| s.value.coat.clone());
+        Ok(finish(load_context, anatomy, skin, clips, coat, None))
     }
 
     fn extensions(&self) -> &[&str] {
@@ -169,7 +148,166 @@ impl PartSource for ContextSource<'_, '_> {
     }
 }
 
+/// The asset from its parts: the clips as labeled Bevy clips and a graph.
+fn finish(
+    load_context: &mut LoadContext<'_>,
+    anatomy: Anatomy,
+    skin: Option<Arc<Skin>>,
+    clips: Vec<JointClip>,
+    coat: Option<crate::skin::coat::Coat>,
+    drawing: Option<Arc<crate::skin::mesh::Drawing>>,
+) -> AnimalAsset {
+    let targets = segment_target_ids(&anatomy.tree);
+    let handles: Vec<Handle<AnimationClip>> = clips
+        .iter()
+        .map(|c| {
+            load_context.add_labeled_asset(
+                format!("clip/{}", c.name),
+                c.to_animation_clip(&anatomy.tree, &targets, 60.0),
+            )
+        })
+        .collect();
+    let (graph, nodes) = AnimationGraph::from_clips(handles.iter().cloned());
+    let graph = load_context.add_labeled_asset("graph".to_string(), graph);
+    AnimalAsset {
+        anatomy: Arc::new(anatomy),
+        skin,
+        clips: clips
+            .into_iter()
+            .zip(handles)
+            .zip(nodes)
+            .map(|((joints, clip), node)| AnimalClip {
+                name: joints.name.clone(),
+                joints: Arc::new(joints),
+                clip,
+                node,
+            })
+            .collect(),
+        graph,
+        coat,
+        drawing,
+    }
+}
+
 impl AnimalAssetLoader {
+    /// A spec naming a `model:`: the model read through the load context
+    /// (so editing it reloads the animal), imported and its mesh bound as
+    /// the skin, or a skin grown over the imported anatomy.
+    #[cfg(feature = "gltf")]
+    async fn load_model_spec(
+        &self,
+        spec_path: &str,
+        bytes: Vec<u8>,
+        load_context: &mut LoadContext<'_>,
+    ) -> Result<AnimalAsset, AnimalAssetLoaderError> {
+        use crate::gltf::{ImportOptions, Model, bind::bind_model};
+        use crate::parts::{ModelSpecFile, Problem, SkinSource, load::Part, load::resolve};
+        let text = String::from_utf8(bytes).map_err(|e| FaunaError::Invalid {
+            location: crate::parts::SourceLocation::file(spec_path),
+            problem: Problem::Other(format!("not UTF-8: {e}")),
+        })?;
+        let spec: Part<ModelSpecFile> = Part::parse(spec_path, text)?;
+        let invalid = |problem: String| -> AnimalAssetLoaderError {
+            FaunaError::Invalid {
+                location: crate::parts::SourceLocation::find(&spec.path, &spec.text, "model:"),
+                problem: Problem::Other(problem),
+            }
+            .into()
+        };
+        let scale = spec.value.scale;
+        if !(scale.is_finite() && scale > 0.0 && scale <= crate::parts::MAX_COORDINATE) {
+            return Err(FaunaError::Invalid {
+                location: crate::parts::SourceLocation::find(&spec.path, &spec.text, "scale:"),
+                problem: Problem::Other(format!("scale must be positive, got {scale}")),
+            }
+            .into());
+        }
+        let model_path = resolve(spec_path, &spec.value.model);
+        let source = load_context.path().source().clone_owned();
+        let read = |p: &str| AssetPath::from(p.to_string()).with_source(source.clone());
+        let model_bytes = load_context
+            .read_asset_bytes(read(&model_path))
+            .await
+            .map_err(|e| invalid(format!("{model_path}: cannot read: {e}")))?;
+        let mut external = HashMap::new();
+        for uri in Model::external_buffers(&model_bytes)
+            .map_err(|e| invalid(format!("{model_path}: {e}")))?
+        {
+            let p = resolve(&model_path, &uri);
+            let b = load_context
+                .read_asset_bytes(read(&p))
+                .await
+                .map_err(|e| invalid(format!("{p}: cannot read: {e}")))?;
+            external.insert(uri, b);
+        }
+        let mut model = Model::from_slice_with(&model_bytes, &mut |uri| {
+            external
+                .remove(uri)
+                .ok_or_else(|| crate::gltf::GltfError::Io(format!("{uri}: not read")))
+        })
+        .map_err(|e| invalid(format!("{model_path}: {e}")))?;
+        model.scale(scale);
+        let (lo, hi) = crate::skin::point_bounds(&model.positions);
+        let span = (hi - lo).max_element();
+        if let Some(unit) = crate::gltf::likely_unit(span) {
+            bevy::log::warn!(
+                "{spec_path}: the model spans {span:.0} units after scale {scale}: it is probably in {unit}; set `scale:` to convert to metres"
+            );
+        }
+        let name = spec.value.name.clone();
+        let bound = bind_model(
+            &model,
+            &name,
+            &ImportOptions {
+                scale,
+                ..Default::default()
+            },
+        )
+        .map_err(|e| invalid(format!("{model_path}: {e}")))?;
+        let (skin, drawing) = match spec.value.skin {
+            SkinSource::Model => {
+                let drawing = crate::skin::mesh::Drawing {
+                    vertex_point: bound.bound.vertex_point.clone(),
+                    triangles: model.triangles.clone(),
+                    colors: model.colors.iter().map(|c| [c.x, c.y, c.z, 1.0]).collect(),
+                    uvs: Vec::new(),
+                    points: bound.bound.skin.len(),
+                };
+                (Some(Arc::new(bound.bound.skin)), Some(Arc::new(drawing)))
+            }
+            SkinSource::Grown => (self.skin(&bound.anatomy, &bound.parts)?, None),
+        };
+        let coat = match spec.value.skin {
+            SkinSource::Model => None,
+            SkinSource::Grown => bound.parts.skin.as_ref().and_then(|s| s.value.coat.clone()),
+        };
+        Ok(finish(
+            load_context,
+            bound.anatomy,
+            skin,
+            bound.clips,
+            coat,
+            drawing,
+        ))
+    }
+
+    /// Without the `gltf` feature a model spec is an error naming it.
+    #[cfg(not(feature = "gltf"))]
+    async fn load_model_spec(
+        &self,
+        spec_path: &str,
+        _bytes: Vec<u8>,
+        _load_context: &mut LoadContext<'_>,
+    ) -> Result<AnimalAsset, AnimalAssetLoaderError> {
+        Err(FaunaError::Invalid {
+            location: crate::parts::SourceLocation::file(spec_path),
+            problem: crate::parts::Problem::Other(
+                "the spec names a model: build bevy_fauna with the `gltf` feature".into(),
+            ),
+        }
+        .into())
+    }
+
     fn skin(
         &self,
         anatomy: &Anatomy,

@@ -25,3 +25,14 @@ pub enum GltfError {
     #[error(transparent)]
     Animal(#[from] crate::parts::FaunaError),
 }
+
+/// The unit a model that spans `span` units probably is in, when that is
+/// not metres: animals span 0.05 to 20 m, so 150 units is centimetres.
+pub fn likely_unit(span: f32) -> Option<&'static str> {
+    match span {
+        s if s > 2000.0 => Some("millimetres"),
+        s if s > 40.0 => Some("centimetres"),
+        s if s > 0.0 && s < 0.01 => Some("kilometres or a scaled-down export"),
+        _ => None,
+    }
+}

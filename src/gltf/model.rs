@@ -90,7 +90,7 @@ pub struct Model {
 fn decode_buffers(
     doc: &gltf::Document,
     blob: Option<&[u8]>,
-    dir: &Path,
+    external: &mut dyn FnMut(&str) -> Result<Vec<u8>, GltfError>,
 ) -> Result<Vec<Vec<u8>>, GltfError> {
     let mut out = Vec::new();
     for buffer in doc.buffers() {
@@ -112,9 +112,7 @@ fn decode_buffers(
                             GltfError::Invalid(format!("buffer {}: {e}", buffer.index()))
                         })?
                 } else {
-                    let path = dir.join(uri);
-                    std::fs::read(&path)
-                        .map_err(|e| GltfError::Io(format!("{}: {e}", path.display())))?
+                    external(uri)?
                 }
             }
         };
@@ -143,9 +141,37 @@ impl Model {
     /// Reads a model from the bytes of a `.gltf` or `.glb` file; external
     /// buffers are read relative to `dir`.
     pub fn from_slice(bytes: &[u8], dir: &Path) -> Result<Self, GltfError> {
+        Self::from_slice_with(bytes, &mut |uri| {
+            let path = dir.join(uri);
+            std::fs::read(&path).map_err(|e| GltfError::Io(format!("{}: {e}", path.display())))
+        })
+    }
+
+    /// The external buffer files (`uri`s that are not data URIs) a `.gltf`
+    /// names, for readers that fetch them first (the asset loader).
+    pub fn external_buffers(bytes: &[u8]) -> Result<Vec<String>, GltfError> {
+        let gltf = gltf::Gltf::from_slice(bytes).map_err(|e| GltfError::Invalid(e.to_string()))?;
+        Ok(gltf
+            .document
+            .buffers()
+            .filter_map(|b| match b.source() {
+                gltf::buffer::Source::Uri(uri) if !uri.starts_with("data:") => {
+                    Some(uri.to_string())
+                }
+                _ => None,
+            })
+            .collect())
+    }
+
+    /// Reads a model from its bytes, with `external` giving the bytes of each
+    /// external buffer by its `uri`.
+    pub fn from_slice_with(
+        bytes: &[u8],
+        external: &mut dyn FnMut(&str) -> Result<Vec<u8>, GltfError>,
+    ) -> Result<Self, GltfError> {
         let gltf = gltf::Gltf::from_slice(bytes).map_err(|e| GltfError::Invalid(e.to_string()))?;
         let doc = &gltf.document;
-        let buffers = decode_buffers(doc, gltf.blob.as_deref(), dir)?;
+        let buffers = decode_buffers(doc, gltf.blob.as_deref(), external)?;
         let get = |b: gltf::Buffer| buffers.get(b.index()).map(|d| d.as_slice());
 
         let mut nodes: Vec<Node> = doc

@@ -77,6 +77,68 @@ pub struct SpecFile {
     pub clips: Vec<String>,
 }
 
+/// A spec that makes the animal from a rigged glTF model in one step (the
+/// asset loader imports it, as `fauna import` would, and binds the model's
+/// own mesh as the skin):
+///
+/// ```ron
+/// (name: "husky", model: "../../models/Husky.gltf", scale: 0.3)
+/// ```
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelSpecFile {
+    /// Display name of the animal.
+    pub name: String,
+    /// The model (`.gltf` or `.glb`), relative to this file.
+    pub model: String,
+    /// The model's units to metres (0.01 for centimetres); default 1.
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub scale: f32,
+    /// Which skin: the model's own mesh (default) or one grown over the
+    /// imported anatomy.
+    #[serde(default, skip_serializing_if = "SkinSource::is_model")]
+    pub skin: SkinSource,
+}
+
+/// Where an animal made from a model gets its skin.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum SkinSource {
+    /// The model's own mesh, bound to the anatomy (its look, its UV seams).
+    #[default]
+    Model,
+    /// A skin grown over the imported anatomy (the paper's way).
+    Grown,
+}
+
+impl SkinSource {
+    fn is_model(&self) -> bool {
+        *self == SkinSource::Model
+    }
+}
+
+fn one() -> f32 {
+    1.0
+}
+
+fn is_one(v: &f32) -> bool {
+    *v == 1.0
+}
+
+impl ModelSpecFile {
+    /// Whether `text` is a model spec rather than a part-file spec (it
+    /// names a `model:`), judged before parsing so errors come from the
+    /// right form.
+    pub fn is_model_spec(text: &str) -> bool {
+        text.lines()
+            .map(|l| l.split("//").next().unwrap_or_default())
+            .any(|l| {
+                l.trim_start().starts_with("model:")
+                    || l.contains(", model:")
+                    || l.contains("(model:")
+            })
+    }
+}
+
 inheriting_file! {
 /// The tree file: named segments and their parents. Exactly one segment (the
 /// root) has no parent.

@@ -207,6 +207,10 @@ pub struct SkinVertices {
     /// The skin (shared with the asset until edited).
     #[reflect(ignore)]
     pub skin: Arc<Skin>,
+    /// How it is drawn through a model's own vertices (a bound skin); `None`
+    /// draws one vertex per point.
+    #[reflect(ignore)]
+    pub drawing: Option<Arc<crate::skin::mesh::Drawing>>,
 }
 
 /// The skin's moving state (derived): present positions, local positions in

@@ -93,10 +93,10 @@ fn compute_normals(mut skins: Query<(&SkinVertices, &mut SkinMotion), Without<Ba
 }
 
 /// Positions and normals copied into the mesh's own buffers.
-fn write_meshes(skins: Query<&SkinMotion>, mut meshes: ResMut<Assets<Mesh>>) {
-    for m in &skins {
+fn write_meshes(skins: Query<(&SkinVertices, &SkinMotion)>, mut meshes: ResMut<Assets<Mesh>>) {
+    for (v, m) in &skins {
         if let Some(mut mesh) = meshes.get_mut(&m.mesh) {
-            write_state(&mut mesh, &m.state);
+            write_state(&mut mesh, &m.state, v.drawing.as_deref());
         }
     }
 }

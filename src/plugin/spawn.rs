@@ -6,7 +6,7 @@ use crate::anatomy::{Anatomy, SegmentId};
 use crate::animation::segment_target_ids;
 use crate::asset::{AnimalAsset, AnimalAssetLoader};
 use crate::skin::SkinState;
-use crate::skin::mesh::skin_mesh;
+use crate::skin::mesh::{drawn_mesh, skin_mesh};
 use bevy::animation::graph::AnimationGraphHandle;
 use bevy::animation::{AnimatedBy, AnimationPlayer};
 use bevy::app::{App, Plugin, PreUpdate};
@@ -181,14 +181,23 @@ impl Spawner<'_, '_> {
         spawn_parts(&mut self.commands, e, &anatomy, &segments);
         if let Some(skin) = asset.skin.as_ref() {
             let state = SkinState::new(skin, &anatomy);
-            let mesh = self
-                .meshes
-                .add(skin_mesh(skin, &state, asset.coat.as_ref()));
+            // A drawing made for another skin (the editor regrew it) is
+            // dropped: the grown skin draws itself.
+            let drawing = asset.drawing.clone().filter(|d| d.fits(skin));
+            let mesh = self.meshes.add(match &drawing {
+                Some(d) => drawn_mesh(d, &state),
+                None => skin_mesh(skin, &state, asset.coat.as_ref()),
+            });
+            let coated =
+                asset.coat.is_some() || drawing.as_ref().is_some_and(|d| !d.colors.is_empty());
             #[cfg_attr(not(feature = "render"), allow(unused_mut))]
             let mut entity = self.commands.spawn((
                 Name::new("skin"),
                 SkinOf(e),
-                SkinVertices { skin: skin.clone() },
+                SkinVertices {
+                    skin: skin.clone(),
+                    drawing,
+                },
                 SkinMotion {
                     state,
                     mesh: mesh.clone(),
@@ -201,7 +210,7 @@ impl Spawner<'_, '_> {
             #[cfg(feature = "render")]
             if let Some(materials) = self.materials.as_deref_mut() {
                 entity.insert(bevy::pbr::MeshMaterial3d(
-                    materials.add(default_material(asset.coat.is_some())),
+                    materials.add(default_material(coated)),
                 ));
             }
         }
