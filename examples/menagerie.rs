@@ -10,7 +10,9 @@
 //! start (`skin,wireframe,bones,muscles,stuffing,anchors`, `anatomy`, `all`);
 //! `--screenshot PATH` save the window after `--frames N` frames and exit;
 //! `--yaw DEGREES` camera angle; `--size WxH` window size; `--clip NAME` play
-//! that clip instead of the first (`--clip rest`: hold the rest pose).
+//! that clip instead of the first (`--clip rest`: hold the rest pose);
+//! `--skin grown` grown skins for the husky and horse (default: their own
+//! meshes, from `assets/models/<name>.animal.ron`).
 //!
 //! Keys: 1 skin, 2 wireframe, 3 bones and tendons, 4 muscles, 5 stuffing,
 //! 6 anchor vectors; Up/Down relaxation iterations; C collision; Space
@@ -23,6 +25,7 @@ use bevy_fauna::debug::DisplayLayers;
 mod common;
 use bevy_fauna::prelude::*;
 use common::{Capture, Orbit, capture, orbit_camera, spawn_stage};
+use std::path::Path;
 
 /// The repository's assets, wherever the example is run from.
 const ASSETS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/assets");
@@ -36,6 +39,9 @@ struct Options {
     yaw: Option<f32>,
     size: (u32, u32),
     clip: Option<String>,
+    /// Grown skins for the animals made from models (default: their own
+    /// meshes).
+    grown: bool,
 }
 
 fn options() -> Result<Options, String> {
@@ -50,6 +56,13 @@ fn options() -> Result<Options, String> {
         match a.as_str() {
             "--only" => o.only = Some(value()?),
             "--clip" => o.clip = Some(value()?),
+            "--skin" => {
+                o.grown = match value()?.as_str() {
+                    "grown" => true,
+                    "model" => false,
+                    other => return Err(format!("--skin takes model or grown, got {other:?}")),
+                }
+            }
             "--screenshot" => o.screenshot = Some(value()?),
             "--frames" => o.frames = value()?.parse().map_err(|_| "--frames takes a number")?,
             "--layers" => o.layers = Some(DisplayLayers::parse(&value()?)?),
@@ -131,24 +144,32 @@ struct Playing;
 #[derive(Component)]
 struct Slot(usize);
 
-fn animal_specs(only: Option<&str>) -> Vec<String> {
-    let mut out: Vec<String> = std::fs::read_dir(format!("{ASSETS}/animals"))
+/// Every animal's spec, by name; an animal made from a model
+/// (`models/<name>.animal.ron`) is loaded from the model with its own mesh
+/// unless `grown`.
+fn animal_specs(only: Option<&str>, grown: bool) -> Vec<String> {
+    let mut out: Vec<(String, String)> = std::fs::read_dir(format!("{ASSETS}/animals"))
         .map(|d| {
             d.filter_map(|e| e.ok())
                 .filter_map(|e| {
                     let name = e.file_name().to_string_lossy().into_owned();
                     let spec = e.path().join(format!("{name}.animal.ron"));
-                    spec.exists()
-                        .then(|| format!("animals/{name}/{name}.animal.ron"))
+                    let model = format!("{ASSETS}/models/{name}.animal.ron");
+                    let path = if !grown && Path::new(&model).exists() {
+                        format!("models/{name}.animal.ron")
+                    } else {
+                        format!("animals/{name}/{name}.animal.ron")
+                    };
+                    spec.exists().then_some((name, path))
                 })
                 .collect()
         })
         .unwrap_or_default();
     out.sort();
     if let Some(only) = only {
-        out.retain(|s| s.starts_with(&format!("animals/{only}/")));
+        out.retain(|(name, _)| name == only);
     }
-    out
+    out.into_iter().map(|(_, path)| path).collect()
 }
 
 fn setup(
@@ -158,7 +179,7 @@ fn setup(
     mut meshes: ResMut<Assets<Mesh>>,
     mut materials: ResMut<Assets<StandardMaterial>>,
 ) {
-    let specs = animal_specs(options.only.as_deref());
+    let specs = animal_specs(options.only.as_deref(), options.grown);
     if specs.is_empty() {
         error!(
             "no animals found under assets/animals (only: {:?})",
