@@ -112,18 +112,34 @@ fn mutate(rng: &mut Rng, bytes: &[u8]) -> Vec<u8> {
 fn mutated_part_files_give_errors_not_panics() {
     let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
     let mut errors = 0;
-    for animal in ["two_armed", "cat", "toad"] {
+    let mut skinned = 0;
+    let animals = shipped_animals();
+    assert_eq!(animals.len(), 8, "{animals:?}");
+    let rounds = 1200 / animals.len();
+    for animal in &animals {
         let original = files(animal);
         let spec = format!("animals/{animal}/{animal}.animal.ron");
-        let targets: Vec<String> = original
-            .keys()
-            .filter(|k| {
-                k.starts_with(&format!("animals/{animal}/"))
-                    || (animal == "toad" && k.contains("/cat/"))
+        // Its own files, and those of the animals it is made from
+        // (`base: "../cat/..."`).
+        let own = format!("animals/{animal}/");
+        let bases: Vec<String> = original
+            .iter()
+            .filter(|(k, _)| k.starts_with(&own))
+            .flat_map(|(_, text)| {
+                String::from_utf8_lossy(text)
+                    .split("\"../")
+                    .skip(1)
+                    .filter_map(|r| r.split('/').next().map(|d| format!("animals/{d}/")))
+                    .collect::<Vec<_>>()
             })
+            .collect();
+        let mut targets: Vec<String> = original
+            .keys()
+            .filter(|k| k.starts_with(&own) || bases.iter().any(|b| k.starts_with(b)))
             .cloned()
             .collect();
-        for round in 0..400 {
+        targets.sort();
+        for round in 0..rounds {
             let mut files = original.clone();
             let target = &targets[rng.below(targets.len())];
             let mutated = mutate(&mut rng, &files[target]);
@@ -143,7 +159,25 @@ fn mutated_part_files_give_errors_not_panics() {
                     assert!(!e.path().is_empty());
                 }
                 Ok(Ok((anatomy, _))) => {
-                    // Accepted input must still be sane.
+                    // Accepted input must still be sane, and skin: a coarse
+                    // skin (24 cells) grows, or fails with an error, and a
+                    // frame of motion on it stays finite.
+                    let params = bevy_fauna::skin::SkinParams {
+                        resolution: 24,
+                        ..Default::default()
+                    };
+                    if let Ok((skin, _)) = bevy_fauna::skin::grow(&anatomy, &params) {
+                        let state =
+                            bevy_fauna::anatomy::AnatomyState::new(&anatomy, &anatomy.rest_pose());
+                        let mut sim = bevy_fauna::skin::SkinState::new(&skin, &anatomy);
+                        sim.step(&skin, &state.ellipsoids, &Default::default());
+                        assert_eq!(
+                            sim.nan_count(),
+                            0,
+                            "{animal} round {round}: NaN in the skin"
+                        );
+                        skinned += 1;
+                    }
                     let state =
                         bevy_fauna::anatomy::AnatomyState::new(&anatomy, &anatomy.rest_pose());
                     for (i, e) in state.ellipsoids.iter().enumerate() {
@@ -162,6 +196,23 @@ fn mutated_part_files_give_errors_not_panics() {
         }
     }
     assert!(errors > 300, "mutations found only {errors} errors");
+    assert!(skinned > 100, "only {skinned} accepted inputs were skinned");
+}
+
+/// Every shipped animal (a folder under assets/animals with its spec).
+fn shipped_animals() -> Vec<String> {
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/animals");
+    let mut out: Vec<String> = std::fs::read_dir(root)
+        .unwrap()
+        .map(|d| d.unwrap().path())
+        .filter(|d| {
+            let name = d.file_name().unwrap().to_string_lossy().into_owned();
+            d.join(format!("{name}.animal.ron")).exists()
+        })
+        .map(|d| d.file_name().unwrap().to_string_lossy().into_owned())
+        .collect();
+    out.sort();
+    out
 }
 
 /// Reads an animal's parts from files held in memory.
@@ -239,6 +290,18 @@ fn every_broken_file_in_the_corpus_gives_its_error() {
             }
         }
     }
-    assert!(count >= 25, "the corpus has only {count} files");
+    // Every file of the folder ran, as many as the README says there are.
+    let readme =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md")).unwrap();
+    let claimed: usize = readme
+        .split("is a corpus of ")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .expect("README: `is a corpus of N broken part files`");
+    assert_eq!(
+        count, claimed,
+        "README says {claimed} broken files, the folder has {count}"
+    );
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }

@@ -39,15 +39,13 @@ fn inspect_json_is_one_object_with_the_counts() {
     assert_eq!(skin["filter_iterations"], 7);
     assert_eq!(skin["resolution"].as_array().unwrap().len(), 3);
     assert!(skin["max_closest_point_error"].as_f64().unwrap() < 1e-4);
-    for k in [
-        "build_ms",
-        "voxelize_ms",
-        "filter_ms",
-        "extract_ms",
-        "anchor_ms",
-    ] {
-        assert!(skin[k].as_f64().unwrap() >= 0.0, "{k}");
-    }
+    // The stage times are all there and add up to no more than the whole.
+    let stages: f64 = ["voxelize_ms", "filter_ms", "extract_ms", "anchor_ms"]
+        .iter()
+        .map(|k| skin[*k].as_f64().unwrap_or_else(|| panic!("{k}")))
+        .sum();
+    let total = skin["build_ms"].as_f64().unwrap();
+    assert!(stages <= total * 1.001 + 1e-6, "{stages} > {total}");
     let (v, e, f) = (
         skin["vertices"].as_i64().unwrap(),
         skin["edges"].as_i64().unwrap(),
@@ -101,8 +99,17 @@ fn bake_writes_the_skin_and_names_it() {
 #[test]
 fn inspect_without_json_is_readable() {
     let out = fauna(&["inspect", TWO_ARMED]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let text = String::from_utf8(out.stdout).unwrap();
     assert!(text.contains("muscles") && text.contains("24"), "{text}");
+    assert!(
+        text.contains("(closed)"),
+        "the skin is reported closed: {text}"
+    );
 }
 
 #[test]
@@ -246,7 +253,7 @@ fn check_soak(v: &serde_json::Value, frames: u64, animals: usize) {
     assert_eq!(v["frames"], frames);
     assert_eq!(v["nan_count"], 0);
     let list = v["animals"].as_array().unwrap();
-    assert!(list.len() >= animals, "{v}");
+    assert_eq!(list.len(), animals, "{v}");
     for a in list {
         let d = a["max_dist_to_virtual_anchor"].as_f64().unwrap();
         assert!(d < 0.2, "{a}");
@@ -268,7 +275,17 @@ fn soak_animates_random_poses_and_reports_memory() {
 fn soak_million_frames() {
     let v = soak_json(&["--frames", "1000000"]);
     println!("{v}");
-    check_soak(&v, 1_000_000, 6);
+    // Every shipped animal (the README says all eight).
+    let shipped = std::fs::read_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/assets/animals"))
+        .unwrap()
+        .filter(|d| {
+            let d = d.as_ref().unwrap().path();
+            let name = d.file_name().unwrap().to_string_lossy().into_owned();
+            d.join(format!("{name}.animal.ron")).exists()
+        })
+        .count();
+    assert_eq!(shipped, 8);
+    check_soak(&v, 1_000_000, shipped);
     // Memory flat: nothing grows with the frame count.
     let start = v["rss_start_kib"].as_u64().unwrap() as i64;
     let end = v["rss_end_kib"].as_u64().unwrap() as i64;

@@ -32,7 +32,22 @@ fn animals() -> Vec<(String, AnimalParts)> {
 #[test]
 fn every_animal_moves_through_its_clips() {
     let all = animals();
-    assert!(all.len() >= 2, "found {}", all.len());
+    // The README's menagerie table: eight animals.
+    let names: Vec<&str> = all.iter().map(|(n, _)| n.as_str()).collect();
+    assert_eq!(
+        names,
+        [
+            "bird",
+            "cat",
+            "horse",
+            "human",
+            "husky",
+            "lizard",
+            "toad",
+            "two_armed"
+        ],
+        "the shipped animals"
+    );
     for (name, parts) in all {
         let anatomy = Anatomy::try_from(&parts).unwrap_or_else(|e| panic!("{e}"));
         let (drift, span) = sweep_muscles(&anatomy);

@@ -220,12 +220,22 @@ fn anchor_length_and_rest_point_edits() {
         assert!((skin.rest_length[h] - l).abs() < 1e-6);
     }
     skin.set_anchor_stiffness(&points, 0.1);
+    let before = skin.edge_stiffness.clone();
     skin.set_edge_stiffness_among(&points, 0.3);
     assert!(
         points
             .iter()
             .all(|&p| skin.anchor_stiffness[p as usize] == 0.1)
     );
+    // Exactly the half-edges with both ends among the points changed.
+    for v in 0..skin.len() {
+        for h in skin.adjacency.range(v) {
+            let n = skin.adjacency.neighbors[h];
+            let both = points.contains(&(v as u32)) && points.contains(&n);
+            let want = if both { 0.3 } else { before[h] };
+            assert_eq!(skin.edge_stiffness[h], want, "half-edge {h}");
+        }
+    }
 }
 
 #[test]
