@@ -195,7 +195,39 @@ fn animate_json_reports_a_healthy_skin() {
     );
     assert!(lo > 0.8 && hi < 1.2 && lo <= hi, "{lo} {hi}");
     assert!(v["frame_ms_median"].as_f64().unwrap() > 0.0);
+    assert!(
+        v["lbs_frame_ms_median"].as_f64().unwrap() > 0.0,
+        "the baseline, same run"
+    );
     assert!(v["relax_residual_last"].as_f64().unwrap() < 1e-2);
+    // --sleep reaches the relaxation: on a held pose the default lets the
+    // whole skin sleep; 0 relaxes every point every frame.
+    let clip = std::env::temp_dir().join(format!("fauna-hold-{}.clip.ron", std::process::id()));
+    std::fs::write(
+        &clip,
+        "(name: \"hold\", looping: false, keys: [\
+         (time: 0.0, joints: {\"l_lower_arm\": (30.0, 0.0, 0.0)}),\
+         (time: 1.0, joints: {\"l_lower_arm\": (30.0, 0.0, 0.0)})])",
+    )
+    .unwrap();
+    let awake = |sleep: Option<&str>| {
+        let mut args = vec!["animate", TWO_ARMED, "--clip", clip.to_str().unwrap()];
+        args.extend(["--frames", "60", "--json"]);
+        if let Some(s) = sleep {
+            args.extend(["--sleep", s]);
+        }
+        let out = fauna(&args);
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        (
+            v["awake_last"].as_u64().unwrap(),
+            v["vertices"].as_u64().unwrap(),
+        )
+    };
+    let (none, n) = awake(None);
+    assert_eq!(none, 0, "held still, all of it sleeps");
+    let (all, _) = awake(Some("0"));
+    assert_eq!(all, n, "--sleep 0: every point relaxes");
+    let _ = std::fs::remove_file(&clip);
 }
 
 #[test]

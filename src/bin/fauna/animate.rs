@@ -94,6 +94,11 @@ pub fn run(args: &Args) -> Result<(), String> {
     let mut state = AnatomyState::default();
     let mut sim = SkinState::new(&skin, &a);
     let mut times = Vec::with_capacity(frames);
+    // The baseline in the same run: LBS of the same points (four nearest
+    // segments).
+    let mut lbs = bevy_fauna::skin::lbs::LinearBlend::nearest_segments(&a, &skin.rest_positions);
+    let mut lbs_points = Vec::with_capacity(skin.len());
+    let mut lbs_times = Vec::with_capacity(frames);
     let (mut max_dist, mut nan, mut vmin, mut vmax, mut residual) =
         (0.0f32, 0usize, f32::INFINITY, f32::NEG_INFINITY, 0.0f32);
     for f in 0..frames {
@@ -102,6 +107,9 @@ pub fn run(args: &Args) -> Result<(), String> {
         state.update(&a, &pose);
         residual = sim.step(&skin, &state.ellipsoids, &settings);
         times.push(t.elapsed().as_secs_f64() * 1e3);
+        let t = Instant::now();
+        lbs.pose(&state.frames, &mut lbs_points);
+        lbs_times.push(t.elapsed().as_secs_f64() * 1e3);
         max_dist = max_dist.max(sim.max_distance_to_virtual_anchor() / diagonal);
         nan += sim.nan_count();
         let ratio = skin.enclosed_volume(&sim.positions) / rest_volume;
@@ -115,6 +123,8 @@ pub fn run(args: &Args) -> Result<(), String> {
     }
     times.sort_by(f64::total_cmp);
     let median = times.get(times.len() / 2).copied().unwrap_or(0.0);
+    lbs_times.sort_by(f64::total_cmp);
+    let lbs_median = lbs_times.get(lbs_times.len() / 2).copied().unwrap_or(0.0);
     if args.json {
         out!(
             "{}",
@@ -125,11 +135,13 @@ pub fn run(args: &Args) -> Result<(), String> {
                 "iterations": settings.iterations,
                 "collide": settings.collide,
                 "frame_ms_median": median,
+                "lbs_frame_ms_median": lbs_median,
                 "max_dist_to_virtual_anchor": max_dist,
                 "nan_count": nan,
                 "volume_ratio_min": vmin,
                 "volume_ratio_max": vmax,
                 "relax_residual_last": residual,
+                "awake_last": sim.awake_count(),
             })
         );
     } else {
@@ -141,7 +153,9 @@ pub fn run(args: &Args) -> Result<(), String> {
             settings.iterations,
             if settings.collide { ", collision" } else { "" }
         );
-        out!("  frame time (median)           {median:.3} ms");
+        out!(
+            "  frame time (median)           {median:.3} ms (LBS of the same points {lbs_median:.3} ms)"
+        );
         out!("  max distance to virtual anchor {max_dist:.4} of the diagonal");
         out!("  enclosed volume / rest         {vmin:.3} .. {vmax:.3}");
         out!("  last relaxation residual       {residual:.2e}");

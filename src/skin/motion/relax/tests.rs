@@ -356,16 +356,29 @@ fn sleeping_skips_still_skin_and_changes_nothing_visible() {
         skin.len(),
         some.awake_count()
     );
-    // The right arm, trunk and head do not move relative to each other.
+    // The right arm, trunk and head do not move relative to each other:
+    // about 60 % of the skin sleeps (README), at least 55 % in every frame.
     assert!(
-        awake_max < skin.len() * 3 / 4,
+        awake_max * 100 <= skin.len() * 45,
         "{awake_max} of {} points relaxed while one elbow bent",
         skin.len()
     );
     assert!(worst < 1e-4 * diag, "sleeping moved the skin by {worst}");
-    assert!(
-        some.awake_count() < skin.len() / 20,
-        "{} points still awake after holding still",
-        some.awake_count()
+    // Held still, all of it sleeps.
+    assert_eq!(
+        some.awake_count(),
+        0,
+        "points still awake after holding still"
     );
+    // Collision turns sleeping off: every point relaxes every frame.
+    let colliding = RelaxSettings {
+        collide: true,
+        ..Default::default()
+    };
+    let mut c = SkinState::new(&skin, &a);
+    for _ in 0..30 {
+        let state = AnatomyState::new(&a, &pose);
+        c.step(&skin, &state.ellipsoids, &colliding);
+        assert_eq!(c.awake_count(), skin.len());
+    }
 }
