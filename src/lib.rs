@@ -64,6 +64,47 @@ pub(crate) mod test_util {
         }
     }
 
+    /// Independent reference: nearest point on a (θ, φ) grid of the surface,
+    /// refined by zooming the grid around the best sample (`n` steps in θ and
+    /// φ): no Newton iteration, no bisection.
+    pub fn brute_force_distance(axes: bevy::math::DVec3, p: bevy::math::DVec3, n: usize) -> f64 {
+        let surf = |t: f64, f: f64| {
+            bevy::math::DVec3::new(t.sin() * f.cos(), t.sin() * f.sin(), t.cos()) * axes
+        };
+        let (mut t0, mut f0) = (0.0, 0.0);
+        let mut best = f64::INFINITY;
+        for i in 0..=n {
+            for j in 0..n {
+                let (t, f) = (
+                    std::f64::consts::PI * i as f64 / n as f64,
+                    std::f64::consts::TAU * j as f64 / n as f64,
+                );
+                let d = (surf(t, f) - p).length();
+                if d < best {
+                    best = d;
+                    (t0, f0) = (t, f);
+                }
+            }
+        }
+        let mut span = std::f64::consts::PI / n as f64 * 2.0;
+        for _ in 0..30 {
+            let (mut bt, mut bf) = (t0, f0);
+            for i in -10..=10 {
+                for j in -10..=10 {
+                    let (t, f) = (t0 + span * i as f64 / 10.0, f0 + span * j as f64 / 10.0);
+                    let d = (surf(t, f) - p).length();
+                    if d < best {
+                        best = d;
+                        (bt, bf) = (t, f);
+                    }
+                }
+            }
+            (t0, f0) = (bt, bf);
+            span *= 0.5;
+        }
+        best
+    }
+
     /// The paper's two-armed structure (§4.1), loaded from its part files:
     /// the fixture of the model's unit tests (tests may load through the
     /// formats; library code below them may not).

@@ -216,6 +216,14 @@ fn check_random_animal(
     };
     reached.skinned += skin.is_some() as usize;
     let mut sim = skin.as_ref().map(|s| SkinState::new(s, &anatomy));
+    // The default relaxation (no collision, every point relaxing) on the
+    // same poses: its residual must fall within every frame (README: it
+    // converges without oscillating).
+    let mut plain = skin.as_ref().map(|s| SkinState::new(s, &anatomy));
+    let plain_settings = RelaxSettings {
+        sleep: 0.0,
+        ..RelaxSettings::default()
+    };
     let settings = RelaxSettings {
         collide: true,
         ..RelaxSettings::default()
@@ -238,6 +246,19 @@ fn check_random_animal(
         if let (Some(skin), Some(sim)) = (&skin, &mut sim) {
             sim.step(skin, &state.ellipsoids, &settings);
             prop_assert_eq!(sim.nan_count(), 0);
+        }
+        if let (Some(skin), Some(plain)) = (&skin, &mut plain) {
+            plain.step(skin, &state.ellipsoids, &plain_settings);
+            prop_assert_eq!(plain.nan_count(), 0);
+            // Below the resolution of f32 coordinates the residual is noise.
+            let (lo, hi) = bevy_fauna::skin::point_bounds(&skin.rest_positions);
+            let noise = 4.0 * f32::EPSILON * (hi - lo).length();
+            let r = &plain.residuals;
+            prop_assert!(
+                r.windows(2).all(|w| w[1] <= w[0] * (1.0 + 1e-4) + noise),
+                "the residual rose within a frame: {:?}",
+                r
+            );
         }
     }
     Ok(())

@@ -52,15 +52,28 @@ fn anchors_are_the_nearest_ellipsoid() {
     let a = two_armed();
     let (skin, _) = grow(&a, &paper_params()).unwrap();
     let state = AnatomyState::new(&a, &a.rest_pose());
-    for v in (0..skin.len()).step_by(37) {
+    for v in 0..skin.len() {
         let p = skin.rest_positions[v];
         let best = state
             .ellipsoids
             .iter()
             .map(|e| grow::anchor::nearest_on(e, p).0)
             .fold(f32::INFINITY, f32::min);
-        let chosen = grow::anchor::nearest_on(&state.ellipsoids[skin.ellipsoid[v] as usize], p).0;
+        let e = &state.ellipsoids[skin.ellipsoid[v] as usize];
+        let chosen = grow::anchor::nearest_on(e, p).0;
         assert!(chosen <= best + 1e-5, "point {v}: {chosen} vs {best}");
+        // The stored anchor against an independent reference (a zoomed
+        // surface grid: no Newton, no bisection, an upper bound of the true
+        // distance): at least as near, within 1e-4 of the smallest axis.
+        let local = bevy::math::DVec3::from(Vec3::from(e.to_local.transform_point(p)));
+        let axes = e.axes.as_dvec3();
+        let anchor = Vec3::from(e.param_to_world(bevy::math::Vec3A::from(skin.anchor[v])));
+        let d = (anchor - p).length() as f64;
+        let reference = crate::test_util::brute_force_distance(axes, local, 64);
+        assert!(
+            d <= reference + 1e-4 * axes.min_element(),
+            "point {v}: anchor {d} vs reference {reference}"
+        );
     }
 }
 

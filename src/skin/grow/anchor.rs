@@ -133,6 +133,36 @@ impl EllipsoidIndex {
             .clamp(IVec3::ZERO, self.dims - 1)
     }
 
+    /// Adds to `out` every ellipsoid that may lie within `radius` of `p`
+    /// (its box overlaps the cube around `p`, and its lower bound is below
+    /// `radius`) and is not in it yet; returns whether any was added.
+    pub fn near(
+        &self,
+        ellipsoids: &[PlacedEllipsoid],
+        p: Vec3,
+        radius: f32,
+        out: &mut Vec<u32>,
+    ) -> bool {
+        if !(radius.is_finite() && p.is_finite()) {
+            return false;
+        }
+        let (a, b) = (self.cell(p - radius), self.cell(p + radius));
+        let before = out.len();
+        for z in a.z..=b.z {
+            for y in a.y..=b.y {
+                for x in a.x..=b.x {
+                    let k = (x + self.dims.x * (y + self.dims.y * z)) as usize;
+                    for &i in &self.lists[k] {
+                        if !out.contains(&i) && lower_bound(&ellipsoids[i as usize], p) < radius {
+                            out.push(i);
+                        }
+                    }
+                }
+            }
+        }
+        out.len() > before
+    }
+
     /// Adds to `out` every ellipsoid that contains `p` and is not in it yet.
     pub fn containing(&self, ellipsoids: &[PlacedEllipsoid], p: Vec3, out: &mut Vec<u32>) {
         let c = self.cell(p);

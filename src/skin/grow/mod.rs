@@ -112,8 +112,16 @@ pub fn grow(anatomy: &Anatomy, params: &SkinParams) -> Result<(Skin, SkinStats),
             candidates(&volume, at, &mut cand);
             index.containing(&state.ellipsoids, at, &mut cand);
             let list = if cand.is_empty() { &all } else { &cand };
-            let (a, moved) = anchor_point(&state.ellipsoids, list, at, params.min_anchor_distance)
-                .expect("an anatomy with a surface has ellipsoids");
+            let (mut a, mut moved) =
+                anchor_point(&state.ellipsoids, list, at, params.min_anchor_distance)
+                    .expect("an anatomy with a surface has ellipsoids");
+            // The samples' claims miss an ellipsoid hidden under denser
+            // tissue: any ellipsoid nearer than the anchor found has its box
+            // within that distance, so one more pass with those is exact.
+            if !cand.is_empty() && index.near(&state.ellipsoids, at, a.length, &mut cand) {
+                (a, moved) = anchor_point(&state.ellipsoids, &cand, at, params.min_anchor_distance)
+                    .expect("an anatomy with a surface has ellipsoids");
+            }
             let again = a.pushed;
             at = moved;
             anchoring = Some(a);

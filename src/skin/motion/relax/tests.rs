@@ -123,8 +123,11 @@ fn literal_sum_overshoots_which_is_why_it_is_not_the_default() {
         .windows(2)
         .filter(|w| w[1] > w[0] * 1.001)
         .count();
+    // The literal sum overshoots: its residual rises (here every iteration:
+    // each point is pushed past its rest by several springs at once), while
+    // the normalised one falls every iteration.
     assert!(
-        rises > 0 || literal.residuals.last() > normal.residuals.last(),
+        rises > 0 && normal.residuals.windows(2).all(|w| w[1] <= w[0]),
         "literal {:?} normalized {:?}",
         literal.residuals,
         normal.residuals
