@@ -123,3 +123,75 @@ fn values_exactly_at_the_threshold() {
     }
     assert_closed(&extract(&g, 1.0));
 }
+
+/// Every pair of face-sharing cells: all 4,096 inside/outside patterns of
+/// the 12 corners of two cubes side by side. The surface is closed and
+/// consistently oriented in every one, so neighbouring cells agree on the
+/// segments of their shared face (and the border closes them).
+#[test]
+fn every_pair_of_adjacent_cells_shares_its_face_segments() {
+    let mut surfaces = 0;
+    for mask in 0u32..(1 << 12) {
+        let mut g = Grid::zeros(UVec3::new(3, 2, 2), Vec3::ZERO, 1.0);
+        for (i, v) in g.values.iter_mut().enumerate() {
+            *v = ((mask >> i) & 1) as f32;
+        }
+        let mesh = extract(&g, 0.5);
+        if mask != 0 {
+            assert!(!mesh.triangles.is_empty(), "case {mask:012b}: no surface");
+            let t = Topology::of(&mesh.triangles);
+            assert!(t.is_closed_manifold(), "case {mask:012b}: {t:?}");
+            surfaces += 1;
+        } else {
+            assert!(mesh.triangles.is_empty());
+        }
+    }
+    assert_eq!(surfaces, 4095);
+}
+
+/// Random fields over many seeds and sizes are closed and orientable.
+#[test]
+fn noise_fields_over_many_seeds_are_watertight() {
+    for seed in 0..32u64 {
+        let mut rng = Rng(100 + seed);
+        let n = [5, 8, 11][seed as usize % 3];
+        let mut g = Grid::zeros(UVec3::splat(n), Vec3::ZERO, 1.0);
+        for v in &mut g.values {
+            *v = rng.range(0.0, 1.0) as f32;
+        }
+        let mesh = extract(&g, rng.range(0.2, 0.8) as f32);
+        let t = assert_closed(&mesh);
+        assert_eq!(
+            t.euler(mesh.positions.len(), mesh.triangles.len()) % 2,
+            0,
+            "seed {seed}"
+        );
+    }
+}
+
+/// The topology check finds what it is for: an open mesh, a non-manifold
+/// edge, a flipped triangle, a degenerate one.
+#[test]
+fn topology_finds_open_nonmanifold_flipped_and_degenerate_meshes() {
+    // A closed, consistently oriented tetrahedron.
+    let tet = vec![[0, 2, 1], [0, 1, 3], [1, 2, 3], [2, 0, 3]];
+    assert!(Topology::of(&tet).is_closed_manifold());
+    let open = &tet[..3];
+    let t = Topology::of(open);
+    assert!(!t.is_closed_manifold() && t.boundary_edges == 3, "{t:?}");
+    let mut fin = tet.clone();
+    fin.push([0, 1, 4]); // a third triangle on edge 0–1
+    let t = Topology::of(&fin);
+    assert!(t.nonmanifold_edges >= 1, "{t:?}");
+    let mut flipped = tet.clone();
+    flipped[2] = [1, 3, 2];
+    let t = Topology::of(&flipped);
+    assert!(t.misoriented_edges > 0 && !t.is_closed_manifold(), "{t:?}");
+    let mut degenerate = tet;
+    degenerate.push([0, 0, 1]);
+    let t = Topology::of(&degenerate);
+    assert!(
+        t.degenerate_triangles == 1 && !t.is_closed_manifold(),
+        "{t:?}"
+    );
+}
