@@ -81,13 +81,13 @@ const CHILD: &str = "FAUNA_SAVE_CHILD";
 const LEN: usize = 2_000_000;
 
 /// Run by the test below in a child process: saves two versions in turn
-/// until killed.
+/// until killed. Not a test of its own: run alone it fails, saying so.
 #[test]
-#[ignore = "a helper the kill test runs in a child process"]
+#[ignore = "a helper the kill test runs in a child process; fails when run alone"]
 fn save_forever() {
-    let Ok(path) = std::env::var(CHILD) else {
-        return;
-    };
+    let path = std::env::var(CHILD).unwrap_or_else(|_| {
+        panic!("a helper, not a test: killing_a_process_while_it_saves_leaves_a_whole_file runs it with {CHILD} set")
+    });
     let versions = [version(0x33, LEN), version(0x44, LEN)];
     for i in 0.. {
         write_atomic(Path::new(&path), &versions[i % 2]).unwrap();
@@ -101,6 +101,10 @@ fn killing_a_process_while_it_saves_leaves_a_whole_file() {
     let versions = [version(0x33, LEN), version(0x44, LEN)];
     write_atomic(&path, &versions[0]).unwrap();
     let exe = std::env::current_exe().unwrap();
+    // Evidence that the child really saved (else every kill could land
+    // before its first write and the test would prove nothing): the second
+    // version on disk in some round, and the backup a save makes.
+    let mut saw_second = 0;
     for round in 0..12u64 {
         let mut child = std::process::Command::new(&exe)
             .args(["--exact", "save_forever", "--ignored", "--nocapture"])
@@ -119,6 +123,15 @@ fn killing_a_process_while_it_saves_leaves_a_whole_file() {
             "round {round}: the file is {} bytes and neither version",
             on_disk.len()
         );
+        saw_second += (on_disk == versions[1]) as usize;
     }
+    assert!(
+        saw_second > 0,
+        "no round found the child's second save on disk"
+    );
+    assert!(
+        dir.join("cat.skin.ron.bak").exists(),
+        "no save made a backup"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
