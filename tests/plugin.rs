@@ -697,3 +697,74 @@ fn a_spec_naming_a_missing_model_is_a_located_error() {
     );
     let _ = std::fs::remove_dir_all(&root);
 }
+
+/// The real path, frame by frame: the wave clip played by Bevy's
+/// `AnimationPlayer` through `to_animation_clip`, then the scheduled
+/// systems. Each frame the segment transforms equal `JointClip::sample` at
+/// the player's time (through the loop's wrap), and the mesh equals the
+/// bake of the same clip at that time.
+#[test]
+fn the_animation_player_path_matches_the_sampled_clip_and_the_bake() {
+    use bevy_fauna::skin::motion::playback::bake_clip;
+    let mut app = app();
+    let e = spawn(&mut app);
+    let handle = app.world().get::<Animal>(e).unwrap().0.clone();
+    let asset = app
+        .world()
+        .resource::<Assets<AnimalAsset>>()
+        .get(&handle)
+        .unwrap()
+        .clone();
+    let wave = asset.clip("wave").unwrap();
+    let (clip, node) = (wave.joints.clone(), wave.node);
+    let settings = app.world().resource::<FaunaSettings>().relax.clone();
+    let skin = asset.skin.clone().unwrap();
+    let baked = bake_clip(&asset.anatomy, &skin, &clip, 60.0, &settings);
+    let (lo, hi) = bevy_fauna::skin::point_bounds(&skin.rest_positions);
+    let diagonal = (hi - lo).length();
+    app.world_mut()
+        .get_mut::<AnimationPlayer>(e)
+        .unwrap()
+        .play(node)
+        .repeat();
+    let tree = &asset.anatomy.tree;
+    let segments = app.world().get::<RigSegments>(e).unwrap().to_vec();
+    let (mut worst_joint, mut worst_mesh, mut wrapped) = (0.0f32, 0.0f32, false);
+    let mut pose = asset.anatomy.rest_pose();
+    for _ in 0..150 {
+        app.update();
+        let player = app.world().get::<AnimationPlayer>(e).unwrap();
+        let t = player.animation(node).unwrap().seek_time();
+        wrapped |= t < 0.5 && player.animation(node).unwrap().completions() > 0;
+        clip.sample(t, &mut pose);
+        for (i, &s) in segments.iter().enumerate() {
+            let id = SegmentId(i as u32);
+            let want = tree.local_frame(id, pose.get(id));
+            let have = app.world().get::<Transform>(s).unwrap();
+            worst_joint = worst_joint.max(have.rotation.angle_between(want.rotation));
+        }
+        // The bake's frame for this time, while the first pass lasts (the
+        // bake is one pass from rest; the player's second pass, and its last
+        // instant, which shows frame 0's pose, start from the end of the
+        // first).
+        if !wrapped && t < clip.duration - 0.5 / 60.0 {
+            let f = baked.frame_at(t);
+            let mesh = mesh_positions(&app, e);
+            let d = mesh
+                .iter()
+                .zip(baked.frame(f).0)
+                .map(|(a, b)| a.distance(*b))
+                .fold(0.0f32, f32::max);
+            worst_mesh = worst_mesh.max(d / diagonal);
+        }
+    }
+    assert!(wrapped, "the clip looped within the run");
+    assert!(
+        worst_joint < 1e-3,
+        "Bevy's clip against JointClip::sample: {worst_joint} rad"
+    );
+    assert!(
+        worst_mesh < 1e-5,
+        "the live mesh against the bake: {worst_mesh}"
+    );
+}

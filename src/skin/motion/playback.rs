@@ -27,13 +27,16 @@ impl BakedClip {
         self.positions.len().checked_div(self.vertices).unwrap_or(0)
     }
 
-    /// The frame index shown at time `t`.
+    /// The frame index shown at time `t`. A time within a thousandth of a
+    /// frame below a frame's start is that frame: a clock summing f32 frame
+    /// times lands just short of exact multiples (0.75 s read as 44.9999
+    /// frames), and flooring would show the previous frame.
     pub fn frame_at(&self, t: f32) -> usize {
         let n = self.frames();
         if n == 0 {
             return 0;
         }
-        let f = (t * self.fps).floor().max(0.0) as usize;
+        let f = (t * self.fps + 1e-3).floor().max(0.0) as usize;
         if self.looping { f % n } else { f.min(n - 1) }
     }
 
