@@ -266,14 +266,11 @@ fn hot_reload_updates_the_live_animal_and_survives_a_broken_file() {
     let grown = hand_axes(&app, e);
     assert!((grown - Vec3::new(0.1, 0.05, 0.15)).length() < 1e-5);
 
-    // A broken edit: logged, and the animal stays as it was.
+    // A broken edit: logged (waited for: the error arrives, so the edit
+    // was processed), and the animal stays as it was.
     std::thread::sleep(Duration::from_millis(300));
     std::fs::write(&stuffing, "(stuffings: [(name: \"x\", segment: \"tail\"").unwrap();
-    let start = std::time::Instant::now();
-    while start.elapsed() < Duration::from_secs(2) {
-        app.update();
-        std::thread::sleep(Duration::from_millis(5));
-    }
+    tick_until(&mut app, |app| load_error(app, e).is_some());
     assert_eq!(hand_axes(&app, e), grown);
     assert!(mesh_positions(&app, e).iter().all(|p| p.is_finite()));
 
@@ -305,19 +302,33 @@ fn hot_reload_faults_keep_the_last_good_animal() {
     let stuffing = root.join("animals/two_armed/two_armed.stuffing.ron");
     let text = std::fs::read_to_string(&stuffing).unwrap();
     let good = hand_axes(&app, e);
+    // Settled at rest first (the first frames relax the grown skin by
+    // 1e-4 m), so "where it was" is a fixed place.
+    tick_app(&mut app, 120);
     let mesh = mesh_positions(&app, e);
-    tick_app(&mut app, 5);
     std::thread::sleep(Duration::from_millis(300));
+    let skin = app.world().get::<RigSkin>(e).unwrap().entity();
     let unchanged = |app: &App| {
         assert_eq!(hand_axes(app, e), good);
+        // Not rebuilt: the same skin entity, its mesh where it was (the
+        // animal stands at rest; relaxation still creeps by 1e-5 m).
+        assert_eq!(app.world().get::<RigSkin>(e).unwrap().entity(), skin);
         let now = mesh_positions(app, e);
         assert_eq!(now.len(), mesh.len());
-        assert!(now.iter().all(|p| p.is_finite()));
+        let moved = now
+            .iter()
+            .zip(&mesh)
+            .map(|(a, b)| a.distance(*b))
+            .fold(0.0f32, f32::max);
+        assert!(moved < 1e-3, "the skin moved by {moved}");
     };
 
-    // Deleted: nothing to load; the animal stays.
+    // Deleted: Bevy's watcher reloads nothing on a deletion, so there is
+    // no error and the animal stays as it was (README says so) until the
+    // file comes back. Nothing arrives to wait for: a fixed wait.
     std::fs::remove_file(&stuffing).unwrap();
-    tick_for(&mut app, 1.0);
+    tick_for(&mut app, 2.0);
+    assert!(load_error(&app, e).is_none());
     unchanged(&app);
 
     // Half-written: an error naming the file, the animal as it was.
