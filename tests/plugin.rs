@@ -188,13 +188,7 @@ fn baked_playback_reproduces_the_relaxed_frames() {
     use bevy_fauna::skin::motion::playback::bake_clip;
     let mut app = app();
     let e = spawn(&mut app);
-    let handle = app.world().get::<Animal>(e).unwrap().0.clone();
-    let asset = app
-        .world()
-        .resource::<Assets<AnimalAsset>>()
-        .get(&handle)
-        .unwrap()
-        .clone();
+    let asset = asset_of(&app, e);
     let settings = app.world().resource::<FaunaSettings>().relax.clone();
     let clip = asset.clip("wave").unwrap().joints.clone();
     let skin = asset.skin.clone().unwrap();
@@ -219,6 +213,16 @@ fn baked_playback_reproduces_the_relaxed_frames() {
     let t = app.world().get::<BakedPlayback>(skin_entity).unwrap().time;
     let f = baked.frame_at(t);
     assert_eq!(mesh_positions(&app, e), baked.frame(f).0);
+}
+
+/// The animal's loaded asset.
+fn asset_of(app: &App, e: Entity) -> AnimalAsset {
+    let handle = app.world().get::<Animal>(e).unwrap().0.clone();
+    app.world()
+        .resource::<Assets<AnimalAsset>>()
+        .get(&handle)
+        .unwrap()
+        .clone()
 }
 
 fn copy_dir(from: &Path, to: &Path) {
@@ -719,13 +723,7 @@ fn the_animation_player_path_matches_the_sampled_clip_and_the_bake() {
     use bevy_fauna::skin::motion::playback::bake_clip;
     let mut app = app();
     let e = spawn(&mut app);
-    let handle = app.world().get::<Animal>(e).unwrap().0.clone();
-    let asset = app
-        .world()
-        .resource::<Assets<AnimalAsset>>()
-        .get(&handle)
-        .unwrap()
-        .clone();
+    let asset = asset_of(&app, e);
     let wave = asset.clip("wave").unwrap();
     let (clip, node) = (wave.joints.clone(), wave.node);
     let settings = app.world().resource::<FaunaSettings>().relax.clone();
