@@ -516,4 +516,52 @@ fn a_rig_from_another_source_imports_too() {
             );
         }
     }
+    // Its own mesh as the skin (`--skin model`): welded closed, every point
+    // anchored to its own joint's segment (rigid weights), and a clip
+    // through it keeps seams shut and stays finite.
+    let bound = bevy_fauna::gltf::bind::bind_model(
+        &model,
+        "rigid_cat",
+        &bevy_fauna::gltf::ImportOptions::default(),
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let skin = &bound.bound.skin;
+    assert!(Topology::of(&skin.triangles).is_closed_manifold());
+    assert_eq!(bound.bound.vertex_point.len(), model.positions.len());
+    let tags = bound.anatomy.ellipsoid_tags();
+    for (p, w) in bound.bound.point_weights.iter().enumerate() {
+        let t = tags[skin.ellipsoid[p] as usize];
+        let mut owners = vec![t.segment.0];
+        if matches!(
+            t.tissue,
+            bevy_fauna::anatomy::Tissue::Muscle | bevy_fauna::anatomy::Tissue::Tendon
+        ) {
+            owners.push(
+                bound.anatomy.muscles[t.component as usize]
+                    .insertion_segment
+                    .0,
+            );
+        }
+        assert!(
+            owners.contains(&w[0].0),
+            "point {p}: {owners:?} vs {:?}",
+            w[0]
+        );
+    }
+    let mut lbs = bevy_fauna::skin::lbs::LinearBlend::new(
+        &bound.anatomy,
+        &skin.rest_positions,
+        &bound.bound.point_weights,
+    );
+    let c = bevy_fauna::skin::compare::compare(
+        &bound.anatomy,
+        skin,
+        &mut lbs,
+        &bound.clips[0],
+        60,
+        60.0,
+        &RelaxSettings::default(),
+    );
+    assert_eq!(c.nan_count, 0);
+    assert!(c.deviation.0 < 0.01, "follows the rig: {:?}", c.deviation);
 }

@@ -777,3 +777,44 @@ fn the_animation_player_path_matches_the_sampled_clip_and_the_bake() {
         "the live mesh against the bake: {worst_mesh}"
     );
 }
+
+/// Bad models give errors naming the file and what is wrong, and the app
+/// keeps running: a buffer file that is not there, a file that is not
+/// glTF, a glTF with no skinned mesh.
+#[test]
+fn bad_models_are_located_errors() {
+    let root = model_assets("bad", "(name: \"husky\", model: \"../models/broken.gltf\")");
+    let cases: [(&str, &[u8], &str); 3] = [
+        (
+            "broken.gltf",
+            br#"{"asset": {"version": "2.0"}, "buffers": [{"uri": "missing.bin", "byteLength": 12}]}"#,
+            "missing.bin: cannot read",
+        ),
+        ("broken.gltf", b"\x00\x01 not json", "broken.gltf"),
+        (
+            "broken.gltf",
+            br#"{"asset": {"version": "2.0"}}"#,
+            "no skinned mesh",
+        ),
+    ];
+    for (file, bytes, expect) in cases {
+        std::fs::write(root.join("models").join(file), bytes).unwrap();
+        let mut app = app_with_root(&root, false);
+        let handle = app
+            .world()
+            .resource::<AssetServer>()
+            .load("animals/husky.animal.ron");
+        let e = app.world_mut().spawn(Animal(handle)).id();
+        tick_until(&mut app, |app| load_error(app, e).is_some());
+        let err = load_error(&app, e).unwrap();
+        assert!(err.contains(expect), "{expect:?} in {err}");
+        assert!(
+            err.contains("husky.animal.ron:1:"),
+            "located in the spec: {err}"
+        );
+        // The app keeps running.
+        tick_app(&mut app, 3);
+        assert!(app.world().get::<AnimalRig>(e).is_none());
+    }
+    let _ = std::fs::remove_dir_all(&root);
+}
