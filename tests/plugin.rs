@@ -646,6 +646,14 @@ fn a_spec_naming_a_model_spawns_it_with_its_own_mesh() {
         mesh.attribute(Mesh::ATTRIBUTE_COLOR).is_some(),
         "the model's colours"
     );
+    // The model's own texture coordinates, when it has them.
+    assert_eq!(
+        mesh.attribute(Mesh::ATTRIBUTE_UV_0).map(|a| a.len()),
+        (!model.uvs.is_empty()).then_some(model.positions.len()),
+        "UVs as the model has them ({} of {})",
+        model.uvs.len(),
+        model.positions.len()
+    );
     // Bend every joint; split vertices of one point stay together.
     let rig = app.world().get::<AnimalRig>(e).unwrap().clone();
     let mut pose = rig.anatomy.rest_pose();

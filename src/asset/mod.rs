@@ -270,7 +270,7 @@ impl AnimalAssetLoader {
                     vertex_point: bound.bound.vertex_point.clone(),
                     triangles: model.triangles.clone(),
                     colors: model.colors.iter().map(|c| [c.x, c.y, c.z, 1.0]).collect(),
-                    uvs: Vec::new(),
+                    uvs: model.uvs.clone(),
                     points: bound.bound.skin.len(),
                 };
                 (Some(Arc::new(bound.bound.skin)), Some(Arc::new(drawing)))

@@ -83,6 +83,9 @@ pub struct Model {
     pub triangles: Vec<[u32; 3]>,
     /// Per vertex: its material's base colour (linear RGB).
     pub colors: Vec<Vec3>,
+    /// Per vertex: its texture coordinates (`TEXCOORD_0`; zero where a
+    /// primitive has none); empty when no primitive has them.
+    pub uvs: Vec<[f32; 2]>,
     /// The animations.
     pub animations: Vec<Animation>,
 }
@@ -239,8 +242,10 @@ impl Model {
             weights: Vec::new(),
             triangles: Vec::new(),
             colors: Vec::new(),
+            uvs: Vec::new(),
             animations: Vec::new(),
         };
+        let mut any_uvs = false;
         // The mesh in the rest pose: linear blend skinning with the rest
         // joint matrices (world × inverse bind), as a glTF viewer shows it.
         let world = model.world_transforms(&model.rest_locals());
@@ -281,6 +286,19 @@ impl Model {
                 ));
             }
             let color = prim.material().pbr_metallic_roughness().base_color_factor();
+            let uvs: Vec<[f32; 2]> = match reader.read_tex_coords(0) {
+                Some(t) => t.into_f32().collect(),
+                None => Vec::new(),
+            };
+            any_uvs |= uvs.len() == pos.len();
+            for k in 0..pos.len() {
+                model.uvs.push(
+                    uvs.get(k)
+                        .copied()
+                        .filter(|u| u.iter().all(|x| x.is_finite()))
+                        .unwrap_or([0.0; 2]),
+                );
+            }
             let base = model.positions.len() as u32;
             for ((p, j), w) in pos.iter().zip(&js).zip(&ws) {
                 let mut m = Mat4::ZERO;
@@ -321,6 +339,9 @@ impl Model {
                         .push([base + t[0], base + t[1], base + t[2]]);
                 }
             }
+        }
+        if !any_uvs {
+            model.uvs.clear();
         }
         if model.positions.is_empty() {
             return Err(GltfError::Invalid(

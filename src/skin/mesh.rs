@@ -125,3 +125,67 @@ pub fn write_state(mesh: &mut Mesh, state: &SkinState, drawing: Option<&Drawing>
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::skin::bind::{BindMesh, bind};
+    use crate::test_util::two_armed;
+
+    /// A drawing carries the model's UVs and colours per drawn vertex, and
+    /// every frame writes each split vertex from its point.
+    #[test]
+    fn a_drawing_draws_split_vertices_from_their_points() {
+        let a = two_armed();
+        // A tetrahedron around the body, its first corner split in two (a
+        // UV seam): 5 vertices, 4 points.
+        let c = Vec3::from(a.tree.get(a.tree.root()).rest_world.translation);
+        let corners = [Vec3::X, Vec3::Y, Vec3::Z, -Vec3::ONE].map(|v| c + v * 0.3);
+        let positions = vec![corners[0], corners[1], corners[2], corners[3], corners[0]];
+        let triangles = vec![[0, 2, 1], [4, 1, 3], [1, 2, 3], [2, 0, 3]];
+        let root = a.tree.root().0;
+        let mesh = BindMesh {
+            positions,
+            triangles: triangles.clone(),
+            weights: vec![[(root, 1.0), (0, 0.0), (0, 0.0), (0, 0.0)]; 5],
+        };
+        let bound = bind(&a, &mesh, 1.0, 1.0).unwrap();
+        assert_eq!(bound.skin.len(), 4);
+        let drawing = Drawing {
+            vertex_point: bound.vertex_point.clone(),
+            triangles,
+            colors: vec![[1.0, 0.0, 0.0, 1.0]; 5],
+            uvs: (0..5).map(|i| [i as f32 * 0.25, 1.0]).collect(),
+            points: bound.skin.len(),
+        };
+        assert!(drawing.fits(&bound.skin));
+        let mut state = SkinState::new(&bound.skin, &a);
+        let mut m = drawn_mesh(&drawing, &state);
+        assert_eq!(m.count_vertices(), 5);
+        match m.attribute(Mesh::ATTRIBUTE_UV_0) {
+            Some(VertexAttributeValues::Float32x2(uv)) => assert_eq!(uv[4], [1.0, 1.0]),
+            other => panic!("{other:?}"),
+        }
+        assert!(m.attribute(Mesh::ATTRIBUTE_COLOR).is_some());
+        // Move the points; both copies of the split corner follow it.
+        for p in &mut state.positions {
+            *p += Vec3::X;
+        }
+        write_state(&mut m, &state, Some(&drawing));
+        match m.attribute(Mesh::ATTRIBUTE_POSITION) {
+            Some(VertexAttributeValues::Float32x3(p)) => {
+                assert_eq!(p[0], p[4], "the seam stays shut");
+                assert_eq!(Vec3::from(p[0]), corners[0] + Vec3::X);
+            }
+            other => panic!("{other:?}"),
+        }
+        // A drawing made for another skin does not fit it.
+        assert!(
+            !Drawing {
+                points: 3,
+                ..drawing
+            }
+            .fits(&bound.skin)
+        );
+    }
+}
