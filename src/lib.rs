@@ -33,8 +33,9 @@ pub mod prelude {
     pub use crate::anatomy::{Anatomy, AnatomyState, Pose, SegmentId, Tissue};
     pub use crate::asset::AnimalAsset;
     pub use crate::components::{
-        Animal, AnimalLoadError, AnimalPose, AnimalRelax, AnimalRig, BakedPlayback, PartOf,
-        RigParts, RigSegments, RigSkin, RigState, SegmentOf, SkinMotion, SkinOf, SkinVertices,
+        Animal, AnimalLoadError, AnimalLoadFailed, AnimalPose, AnimalReady, AnimalRelax,
+        AnimalReloaded, AnimalRig, BakedPlayback, PartOf, RigParts, RigSegments, RigSkin, RigState,
+        SegmentOf, SkinMotion, SkinOf, SkinVertices,
     };
     pub use crate::ellipsoid::{Ellipsoid, PlacedEllipsoid};
     pub use crate::parts::FaunaError;

@@ -826,3 +826,61 @@ fn bad_models_are_located_errors() {
     }
     let _ = std::fs::remove_dir_all(&root);
 }
+
+/// The lifecycle events, observed on the animal: ready once, when its
+/// bounds are known; reloaded after an edit; load failed, with the located
+/// message, after a broken edit (and ready never again).
+#[test]
+fn lifecycle_events_reach_observers() {
+    use std::sync::{Arc, Mutex};
+    let root = temp_assets("events");
+    let mut app = app_with_root(&root, true);
+    let log: Arc<Mutex<Vec<String>>> = Arc::default();
+    let handle = app.world().resource::<AssetServer>().load(SPEC);
+    let e = app.world_mut().spawn(Animal(handle)).id();
+    let (l1, l2, l3) = (log.clone(), log.clone(), log.clone());
+    app.world_mut()
+        .entity_mut(e)
+        .observe(move |ev: On<AnimalReady>, rigs: Query<&RigState>| {
+            // Its bounds are known when it says it is ready.
+            let (lo, hi) = rigs.get(ev.entity).unwrap().present.bounds();
+            assert!(lo.is_finite() && hi.is_finite());
+            l1.lock().unwrap().push("ready".into());
+        })
+        .observe(move |_: On<AnimalReloaded>| l2.lock().unwrap().push("reloaded".into()))
+        .observe(move |ev: On<AnimalLoadFailed>| {
+            l3.lock().unwrap().push(format!("failed {}", ev.message));
+        });
+    let count = |log: &Mutex<Vec<String>>, what: &str| {
+        log.lock()
+            .unwrap()
+            .iter()
+            .filter(|l| l.starts_with(what))
+            .count()
+    };
+    tick_until(&mut app, |_| count(&log, "ready") == 1);
+    tick_app(&mut app, 10);
+    assert_eq!(*log.lock().unwrap(), vec!["ready".to_string()]);
+    let stuffing = root.join("animals/two_armed/two_armed.stuffing.ron");
+    let text = std::fs::read_to_string(&stuffing).unwrap();
+    std::thread::sleep(Duration::from_millis(300));
+    std::fs::write(
+        &stuffing,
+        text.replace("(0.08, 0.045, 0.13)", "(0.1, 0.05, 0.15)"),
+    )
+    .unwrap();
+    tick_until(&mut app, |_| count(&log, "reloaded") >= 1);
+    std::thread::sleep(Duration::from_millis(300));
+    std::fs::write(&stuffing, &text[..text.len() / 2]).unwrap();
+    // (The watcher may see the write twice: at least one failure.)
+    tick_until(&mut app, |_| count(&log, "failed") >= 1);
+    let log = log.lock().unwrap().clone();
+    assert_eq!(log.iter().filter(|l| *l == "ready").count(), 1, "{log:?}");
+    let failed = log.iter().find(|l| l.starts_with("failed")).unwrap();
+    assert!(failed.contains("two_armed.stuffing.ron:"), "{failed}");
+    assert_eq!(
+        load_error(&app, e).as_deref(),
+        failed.strip_prefix("failed ")
+    );
+    let _ = std::fs::remove_dir_all(&root);
+}

@@ -248,3 +248,34 @@ impl BakedPlayback {
         }
     }
 }
+
+/// Triggered on an animal once it is ready: built, and its ellipsoids and
+/// skin placed for the first time (its bounds are known). Observe it with
+/// `commands.entity(animal).observe(...)` or `app.add_observer(...)`.
+#[derive(EntityEvent, Clone, Debug, PartialEq, Eq)]
+pub struct AnimalReady {
+    /// The animal.
+    pub entity: Entity,
+}
+
+/// Triggered on an animal rebuilt after its asset was reloaded (an edited
+/// part file, spec or model).
+#[derive(EntityEvent, Clone, Debug, PartialEq, Eq)]
+pub struct AnimalReloaded {
+    /// The animal.
+    pub entity: Entity,
+}
+
+/// Triggered on an animal whose asset failed to load or reload, with the
+/// located message (also kept in its [`AnimalLoadError`]).
+#[derive(EntityEvent, Clone, Debug, PartialEq, Eq)]
+pub struct AnimalLoadFailed {
+    /// The animal.
+    pub entity: Entity,
+    /// `file:line:col: problem`.
+    pub message: String,
+}
+
+/// Marks an animal whose [`AnimalReady`] was triggered.
+#[derive(Component, Clone, Copy, Debug, Default)]
+pub(crate) struct ReadyAnnounced;

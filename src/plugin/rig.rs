@@ -29,7 +29,8 @@ impl Plugin for FaunaRigPlugin {
                 (place_ellipsoids, present_ellipsoids)
                     .chain()
                     .in_set(FaunaStep::Ellipsoids),
-            );
+            )
+            .add_systems(s, announce_ready.in_set(super::FaunaSystems::Last));
     }
 }
 
@@ -112,4 +113,18 @@ fn present_ellipsoids(mut parts: Query<(&PartOf, &mut PresentEllipsoids)>, rigs:
             }
         }
     });
+}
+
+/// Triggers [`AnimalReady`] once per animal, in the first frame its
+/// ellipsoids are placed (the skin has moved with them by then).
+fn announce_ready(
+    mut commands: Commands,
+    rigs: Query<(Entity, &RigState), (With<AnimalRig>, Without<ReadyAnnounced>)>,
+) {
+    for (e, state) in &rigs {
+        if state.placed_ellipsoids().is_some() {
+            commands.entity(e).insert(ReadyAnnounced);
+            commands.trigger(AnimalReady { entity: e });
+        }
+    }
 }

@@ -72,9 +72,9 @@ fn record_load_errors(
     for failure in failures.read() {
         for (e, animal) in &animals {
             if animal.0.id() == failure.id {
-                commands
-                    .entity(e)
-                    .insert(AnimalLoadError(failure.error.to_string()));
+                let message = failure.error.to_string();
+                commands.entity(e).insert(AnimalLoadError(message.clone()));
+                commands.trigger(AnimalLoadFailed { entity: e, message });
             }
         }
     }
@@ -136,6 +136,7 @@ fn spawn_animals(
                 spawner.commands.entity(skin.entity()).despawn();
             }
             spawner.build(e, id, asset, pose, players.contains(e));
+            spawner.commands.trigger(AnimalReloaded { entity: e });
         }
     }
 }
