@@ -115,11 +115,11 @@ fn present_ellipsoids(mut parts: Query<(&PartOf, &mut PresentEllipsoids)>, rigs:
     });
 }
 
-/// Triggers [`AnimalReady`] once per animal, in the first frame its
-/// ellipsoids are placed (the skin has moved with them by then).
 /// Built animals not yet announced.
 type NotAnnounced = (With<AnimalRig>, Without<ReadyAnnounced>);
 
+/// Triggers [`AnimalReady`] once per animal, in the first frame its
+/// ellipsoids are placed (the skin has moved with them by then).
 fn announce_ready(mut commands: Commands, rigs: Query<(Entity, &RigState), NotAnnounced>) {
     for (e, state) in &rigs {
         if state.placed_ellipsoids().is_some() {
