@@ -884,3 +884,25 @@ fn lifecycle_events_reach_observers() {
     );
     let _ = std::fs::remove_dir_all(&root);
 }
+
+/// Despawning an animal removes every entity it made (segments, parts, the
+/// skin) and the skin's mesh asset: the counts are back where they were.
+#[test]
+fn despawning_an_animal_removes_what_it_made() {
+    let mut app = app();
+    tick_app(&mut app, 2);
+    let entities = |app: &mut App| app.world_mut().query::<Entity>().iter(app.world()).count();
+    let meshes = |app: &App| app.world().resource::<Assets<Mesh>>().len();
+    let (entities_before, meshes_before) = (entities(&mut app), meshes(&app));
+    let e = spawn(&mut app);
+    assert!(entities(&mut app) > entities_before + 30);
+    assert_eq!(meshes(&app), meshes_before + 1, "the skin's mesh");
+    app.world_mut().entity_mut(e).despawn();
+    tick_app(&mut app, 3);
+    assert_eq!(
+        entities(&mut app),
+        entities_before,
+        "every entity it made is gone"
+    );
+    assert_eq!(meshes(&app), meshes_before, "its mesh is gone");
+}
