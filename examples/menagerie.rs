@@ -119,6 +119,8 @@ fn main() {
         })
         .insert_resource(options)
         .insert_resource(ClearColor(Color::srgb(0.62, 0.7, 0.78)))
+        .init_resource::<Relayout>()
+        .add_observer(|_: On<AnimalReady>, mut relayout: ResMut<Relayout>| relayout.0 = true)
         .add_systems(Startup, setup)
         .add_systems(
             Update,
@@ -250,24 +252,20 @@ fn play_first_clip(
 
 /// Whenever an animal is built, lays the herd out in a row (in spawn order,
 /// each beside the last with a small gap) and aims the camera at it.
+/// Set when an animal said it is ready: the herd is laid out again.
+#[derive(Resource, Default)]
+struct Relayout(bool);
+
 fn frame_herd(
     mut animals: Query<(&Slot, &RigState, &mut Transform)>,
     mut orbit: Query<&mut Orbit>,
-    mut laid: Local<usize>,
+    mut relayout: ResMut<Relayout>,
 ) {
-    // Again whenever one more animal has its first placed ellipsoids (its
-    // bounds are unknown in the frame it is built).
-    let ready = animals
-        .iter()
-        .filter(|(_, rig, _)| {
-            let (lo, hi) = rig.present.bounds();
-            lo.is_finite() && hi.is_finite()
-        })
-        .count();
-    if ready == *laid {
+    // Again whenever one more animal is ready (`AnimalReady`: its bounds
+    // are known).
+    if !std::mem::take(&mut relayout.0) {
         return;
     }
-    *laid = ready;
     let mut row: Vec<(usize, Vec3, Vec3, Mut<Transform>)> = animals
         .iter_mut()
         .filter_map(|(slot, rig, t)| {

@@ -10,7 +10,7 @@
 //!
 //! Add [`FaunaEditorPlugin`] after `FaunaPlugins::default().with_debug_layers()`,
 //! and insert an [`Editor`] naming the animal's spec; the `editor` example
-//! does. [`picking`] handles clicks in the 3D view, [`panel`] the window.
+//! does. [`picking`] handles clicks in the 3D view, `panel` the window.
 
 mod panel;
 pub mod picking;

@@ -1,6 +1,6 @@
 //! The skin (paper §3.4–3.8), read as a pipeline:
 //!
-//! 1. [`grow`]: the rest skin from the anatomy (§3.5–3.6): voxelize,
+//! 1. [`grow`](mod@grow): the rest skin from the anatomy (§3.5–3.6): voxelize,
 //!    filter, extract the isosurface, build the edges, anchor every point.
 //! 2. [`modify`]: the user's settings over it (§3.7): per-segment spring
 //!    constants, moved points, brush strokes.

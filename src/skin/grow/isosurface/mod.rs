@@ -1,5 +1,5 @@
 //! Isosurface extraction by marching cubes (Lorensen & Cline, the paper's
-//! [LC87]) with shared vertices, watertight for every input field.
+//! \[LC87\]) with shared vertices, watertight for every input field.
 //!
 //! The 256-case table is not typed in: it is derived once from a rule on
 //! the cube faces. On each face, seen from outside the cube and walked
