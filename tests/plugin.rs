@@ -580,6 +580,12 @@ fn segments_parts_and_skin_are_relationships_of_the_animal() {
     assert!(world.get::<RigSkin>(e).is_none());
 }
 
+/// Spawns the animal of the spec at `path` (loading, not waiting).
+fn spawn_spec(app: &mut App, path: &str) -> Entity {
+    let handle = app.world().resource::<AssetServer>().load(path.to_string());
+    app.world_mut().spawn(Animal(handle)).id()
+}
+
 /// A temporary asset folder holding the CC0 husky and a spec that names it.
 fn model_assets(tag: &str, spec: &str) -> PathBuf {
     let root = std::env::temp_dir().join(format!("fauna-model-{tag}-{}", std::process::id()));
@@ -621,11 +627,7 @@ fn a_spec_naming_a_model_spawns_it_with_its_own_mesh() {
     let spec = "(name: \"husky\", model: \"../models/Husky.gltf\", scale: 0.3)";
     let root = model_assets("spawn", spec);
     let mut app = app_with_root(&root, true);
-    let handle = app
-        .world()
-        .resource::<AssetServer>()
-        .load("animals/husky.animal.ron");
-    let e = app.world_mut().spawn(Animal(handle)).id();
+    let e = spawn_spec(&mut app, "animals/husky.animal.ron");
     tick_until(&mut app, |app| {
         assert!(load_error(app, e).is_none(), "{:?}", load_error(app, e));
         app.world().get::<RigSkin>(e).is_some()
@@ -703,11 +705,7 @@ fn a_spec_naming_a_missing_model_is_a_located_error() {
         "(name: \"husky\", model: \"../models/Wolf.glb\")",
     );
     let mut app = app_with_root(&root, false);
-    let handle = app
-        .world()
-        .resource::<AssetServer>()
-        .load("animals/husky.animal.ron");
-    let e = app.world_mut().spawn(Animal(handle)).id();
+    let e = spawn_spec(&mut app, "animals/husky.animal.ron");
     tick_until(&mut app, |app| load_error(app, e).is_some());
     let err = load_error(&app, e).unwrap();
     assert!(
@@ -808,11 +806,7 @@ fn bad_models_are_located_errors() {
     for (file, bytes, expect) in cases {
         std::fs::write(root.join("models").join(file), bytes).unwrap();
         let mut app = app_with_root(&root, false);
-        let handle = app
-            .world()
-            .resource::<AssetServer>()
-            .load("animals/husky.animal.ron");
-        let e = app.world_mut().spawn(Animal(handle)).id();
+        let e = spawn_spec(&mut app, "animals/husky.animal.ron");
         tick_until(&mut app, |app| load_error(app, e).is_some());
         let err = load_error(&app, e).unwrap();
         assert!(err.contains(expect), "{expect:?} in {err}");
