@@ -121,10 +121,8 @@ pub fn run(args: &Args) -> Result<(), String> {
                 .map_err(|e| format!("{}: {e}", path.display()))?;
         }
     }
-    times.sort_by(f64::total_cmp);
-    let median = times.get(times.len() / 2).copied().unwrap_or(0.0);
-    lbs_times.sort_by(f64::total_cmp);
-    let lbs_median = lbs_times.get(lbs_times.len() / 2).copied().unwrap_or(0.0);
+    use bevy_fauna::skin::compare::median;
+    let (median, lbs_median) = (median(times), median(lbs_times));
     if args.json {
         out!(
             "{}",
