@@ -216,5 +216,66 @@ fn herd_of(
     });
 }
 
-criterion_group!(benches, frame, herd);
+/// A model's own mesh as the skin (the husky, 962 points): the stages and
+/// the LBS pass over the same points with the model's own weights.
+#[cfg(feature = "gltf")]
+fn model(c: &mut Criterion) {
+    use bevy_fauna::gltf::{ImportOptions, Model, bind::bind_model};
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/models/Husky.gltf");
+    let mut model = Model::read(std::path::Path::new(path)).expect("model");
+    model.scale(0.3);
+    let options = ImportOptions {
+        scale: 0.3,
+        ..Default::default()
+    };
+    let bound = bind_model(&model, "husky", &options).expect("bound");
+    let (anatomy, skin) = (&bound.anatomy, &bound.bound.skin);
+    let clip = bound
+        .clips
+        .iter()
+        .find(|c| c.name == "Gallop_Jump")
+        .expect("clip");
+    let n = skin.len();
+    let mut group = c.benchmark_group("model");
+    let mut pose = Pose::rest(&anatomy.tree);
+    clip.sample(0.4, &mut pose);
+    let state = AnatomyState::new(anatomy, &pose);
+    let e = &state.ellipsoids;
+    let settings = RelaxSettings {
+        iterations: 1,
+        sleep: 0.0,
+        ..Default::default()
+    };
+    let mut sim = SkinState::new(skin, anatomy);
+    group.bench_function(format!("husky_{n}v_stage_reproject"), |b| {
+        b.iter(|| sim.reproject(skin, e))
+    });
+    group.bench_function(format!("husky_{n}v_stage_relax_1it"), |b| {
+        b.iter(|| black_box(sim.relax(skin, e, &settings)))
+    });
+    group.bench_function(format!("husky_{n}v_stage_store"), |b| {
+        b.iter(|| sim.store_local(skin, e))
+    });
+    group.bench_function(format!("husky_{n}v_stage_normals"), |b| {
+        b.iter(|| sim.compute_normals(skin))
+    });
+    let settings = RelaxSettings::default();
+    group.bench_function(format!("husky_{n}v_step_default"), |b| {
+        b.iter(|| black_box(sim.step(skin, e, &settings)))
+    });
+    let mut lbs = LinearBlend::new(anatomy, &skin.rest_positions, &bound.bound.point_weights);
+    let mut out = Vec::new();
+    group.bench_function(format!("husky_{n}v_lbs"), |b| {
+        b.iter(|| {
+            lbs.pose(&state.frames, &mut out);
+            black_box(&out);
+        })
+    });
+    group.finish();
+}
+
+#[cfg(not(feature = "gltf"))]
+fn model(_: &mut Criterion) {}
+
+criterion_group!(benches, frame, herd, model);
 criterion_main!(benches);

@@ -110,3 +110,68 @@ fn every_animal_moves_through_its_clips() {
         }
     }
 }
+
+/// The default relaxation (four Chebyshev-accelerated iterations) ends at
+/// least as close to the converged skin as five plain Jacobi iterations do
+/// (mean distance over every point and frame; no point much further off),
+/// on every animal in extreme poses (every joint swept through ±90°, frames
+/// taken far apart so each frame starts far from its answer), and its
+/// residual falls within every frame (no oscillation).
+#[test]
+fn default_relaxation_is_at_least_as_converged_as_five_jacobi_iterations() {
+    for (name, parts) in animals() {
+        let anatomy = Anatomy::try_from(&parts).unwrap();
+        let (skin, _) = load_or_grow(&anatomy, &parts).unwrap().unwrap();
+        let clip = bevy_fauna::animation::JointClip::sweep(&anatomy, 60.0, 0.5);
+        let (lo, hi) = bevy_fauna::skin::point_bounds(&skin.rest_positions);
+        let diagonal = (hi - lo).length();
+        let default = RelaxSettings::default();
+        assert!(default.chebyshev && default.iterations == 4);
+        let jacobi = RelaxSettings {
+            iterations: 5,
+            chebyshev: false,
+            ..Default::default()
+        };
+        let converged = RelaxSettings {
+            iterations: 60,
+            ..Default::default()
+        };
+        let runs = [&default, &jacobi, &converged];
+        let mut states: Vec<SkinState> = runs
+            .iter()
+            .map(|_| SkinState::new(&skin, &anatomy))
+            .collect();
+        let mut pose = anatomy.rest_pose();
+        let mut state = AnatomyState::default();
+        // (max, sum) of the distance from the converged skin.
+        let mut off = [(0.0f32, 0.0f64); 2];
+        let frames = 10;
+        for f in 0..frames {
+            clip.sample(clip.duration * (f as f32 + 0.5) / frames as f32, &mut pose);
+            state.update(&anatomy, &pose);
+            for (s, settings) in states.iter_mut().zip(runs) {
+                s.step(&skin, &state.ellipsoids, settings);
+            }
+            let r = &states[0].residuals;
+            assert!(
+                r.windows(2).all(|w| w[1] <= w[0] * 1.001 + 1e-7),
+                "{name} frame {f}: the residual rises {r:?}"
+            );
+            for (o, s) in off.iter_mut().zip(&states) {
+                for (p, q) in s.positions.iter().zip(&states[2].positions) {
+                    let d = p.distance(*q) / diagonal;
+                    o.0 = o.0.max(d);
+                    o.1 += d as f64;
+                }
+            }
+        }
+        let [(cheb_max, cheb_sum), (jac_max, jac_sum)] = off;
+        assert!(
+            cheb_sum <= jac_sum && cheb_max <= 1.25 * jac_max,
+            "{name}: default max {cheb_max} sum {cheb_sum}, 5 Jacobi max {jac_max} sum {jac_sum}"
+        );
+        println!(
+            "{name}: default max {cheb_max} sum {cheb_sum}, 5 Jacobi max {jac_max} sum {jac_sum}"
+        );
+    }
+}

@@ -200,7 +200,7 @@ impl AnimalAssetLoader {
         bytes: Vec<u8>,
         load_context: &mut LoadContext<'_>,
     ) -> Result<AnimalAsset, AnimalAssetLoaderError> {
-        use crate::gltf::{ImportOptions, Model, bind::bind_model};
+        use crate::gltf::Model;
         use crate::parts::{ModelSpecFile, Problem, SkinSource, load::Part, load::resolve};
         let text = String::from_utf8(bytes).map_err(|e| FaunaError::Invalid {
             location: crate::parts::SourceLocation::file(spec_path),
@@ -240,30 +240,17 @@ impl AnimalAssetLoader {
                 .map_err(|e| invalid(format!("{p}: cannot read: {e}")))?;
             external.insert(uri, b);
         }
-        let mut model = Model::from_slice_with(&model_bytes, &mut |uri| {
+        let model = Model::from_slice_with(&model_bytes, &mut |uri| {
             external
                 .remove(uri)
                 .ok_or_else(|| crate::gltf::GltfError::Io(format!("{uri}: not read")))
         })
         .map_err(|e| invalid(format!("{model_path}: {e}")))?;
-        model.scale(scale);
-        let (lo, hi) = crate::skin::point_bounds(&model.positions);
-        let span = (hi - lo).max_element();
-        if let Some(unit) = crate::gltf::likely_unit(span) {
-            bevy::log::warn!(
-                "{spec_path}: the model spans {span:.0} units after scale {scale}: it is probably in {unit}; set `scale:` to convert to metres"
-            );
+        let (model, bound, warning) = crate::gltf::bind::bind_spec(&spec.value, model)
+            .map_err(|e| invalid(format!("{model_path}: {e}")))?;
+        if let Some(w) = warning {
+            bevy::log::warn!("{spec_path}: {w}");
         }
-        let name = spec.value.name.clone();
-        let bound = bind_model(
-            &model,
-            &name,
-            &ImportOptions {
-                scale,
-                ..Default::default()
-            },
-        )
-        .map_err(|e| invalid(format!("{model_path}: {e}")))?;
         let (skin, drawing) = match spec.value.skin {
             SkinSource::Model => {
                 let drawing = crate::skin::mesh::Drawing {

@@ -78,6 +78,33 @@ pub fn bind_model(
     })
 }
 
+/// The animal a model spec names, from the model as read: scaled to
+/// metres, imported and bound. Also the warning to give when the scaled
+/// model's span says it is in another unit ([`super::likely_unit`]).
+pub fn bind_spec(
+    spec: &crate::parts::ModelSpecFile,
+    mut model: Model,
+) -> Result<(Model, BoundModel, Option<String>), GltfError> {
+    let scale = spec.scale;
+    model.scale(scale);
+    let (lo, hi) = crate::skin::point_bounds(&model.positions);
+    let span = (hi - lo).max_element();
+    let warning = super::likely_unit(span).map(|unit| {
+        format!(
+            "the model spans {span:.0} units after scale {scale}: it is probably in {unit}; set `scale:` to convert to metres"
+        )
+    });
+    let bound = bind_model(
+        &model,
+        &spec.name,
+        &ImportOptions {
+            scale,
+            ..Default::default()
+        },
+    )?;
+    Ok((model, bound, warning))
+}
+
 /// The model's skin weights by segment: a joint is the segment of its name;
 /// a dropped joint's weight goes to its nearest ancestor that is one.
 pub fn segment_weights(model: &Model, anatomy: &Anatomy) -> Vec<SegmentWeights> {

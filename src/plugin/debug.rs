@@ -299,7 +299,7 @@ fn draw_lines(
                 gizmos.line(to_world(p[i]), to_world(anchor), Color::srgb(0.1, 0.3, 1.0));
                 gizmos.line(
                     to_world(p[i]),
-                    to_world(virtual_anchors[i]),
+                    to_world(virtual_anchors[i].into()),
                     Color::srgb(1.0, 0.1, 0.1),
                 );
             }

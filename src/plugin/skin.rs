@@ -104,5 +104,8 @@ fn write_meshes(skins: Query<(&SkinVertices, &SkinMotion)>, mut meshes: ResMut<A
 /// Shared-ownership helper for code that edits an animal's skin: the
 /// asset's copy is shared, so the first edit clones it.
 pub fn skin_mut(v: &mut SkinVertices) -> &mut crate::skin::Skin {
-    std::sync::Arc::make_mut(&mut v.skin)
+    let skin = std::sync::Arc::make_mut(&mut v.skin);
+    // The caller edits it: what relaxation derived from it is stale.
+    skin.changed();
+    skin
 }

@@ -187,5 +187,6 @@ pub fn decode(bytes: &[u8], ellipsoids: usize) -> Result<(Skin, u64), String> {
         ));
     }
     skin.edge_stiffness = k;
+    skin.changed();
     Ok((skin, hash))
 }

@@ -25,11 +25,15 @@ pub struct Comparison {
     pub deviation: (f32, f32),
     /// Non-finite coordinates seen (skin and LBS).
     pub nan_count: usize,
-    /// Median milliseconds per frame of the LBS pass.
+    /// Median milliseconds per frame of the LBS pass (positions and
+    /// normals, matrices blended per point as a skinning shader does).
     pub lbs_frame_ms: f64,
     /// Median milliseconds per frame of the skin (reproject, relax, store,
     /// normals).
     pub fauna_frame_ms: f64,
+    /// Median milliseconds per frame of the anatomy both read: segment
+    /// frames (all LBS needs), muscles reshaped and every ellipsoid placed.
+    pub anatomy_frame_ms: f64,
 }
 
 /// The median of `v` (the upper one of an even count; 0 when empty).
@@ -68,19 +72,30 @@ pub fn compare(
     let mut pose = anatomy.rest_pose();
     let mut state = AnatomyState::default();
     let mut sim = SkinState::new(skin, anatomy);
+    // Both produce positions and normals.
+    if lbs.rest_normals.len() != skin.len() {
+        lbs.rest_normals = sim.normals.clone();
+    }
     let mut lbs_points = Vec::with_capacity(skin.len());
-    let (mut lbs_ms, mut fauna_ms) = (Vec::new(), Vec::new());
+    let (mut lbs_ms, mut fauna_ms, mut anatomy_ms) = (Vec::new(), Vec::new(), Vec::new());
     let mut sum = 0.0f64;
     for f in 0..frames {
         clip.sample(f as f32 / fps, &mut pose);
+        let t = Instant::now();
         state.update(anatomy, &pose);
+        anatomy_ms.push(t.elapsed().as_secs_f64() * 1e3);
         let t = Instant::now();
         lbs.pose(&state.frames, &mut lbs_points);
         lbs_ms.push(t.elapsed().as_secs_f64() * 1e3);
         let t = Instant::now();
         sim.step(skin, &state.ellipsoids, settings);
         fauna_ms.push(t.elapsed().as_secs_f64() * 1e3);
-        out.nan_count += sim.nan_count() + lbs_points.iter().filter(|p| !p.is_finite()).count();
+        out.nan_count += sim.nan_count()
+            + lbs_points
+                .iter()
+                .chain(&lbs.normals)
+                .filter(|p| !p.is_finite())
+                .count();
         let (l, s) = (ratio(&lbs_points), ratio(&sim.positions));
         out.lbs_volume_ratio = (out.lbs_volume_ratio.0.min(l), out.lbs_volume_ratio.1.max(l));
         out.fauna_volume_ratio = (
@@ -96,5 +111,6 @@ pub fn compare(
     out.deviation.0 = (sum / (frames * skin.len()).max(1) as f64) as f32;
     out.lbs_frame_ms = median(lbs_ms);
     out.fauna_frame_ms = median(fauna_ms);
+    out.anatomy_frame_ms = median(anatomy_ms);
     out
 }

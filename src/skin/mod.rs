@@ -28,7 +28,7 @@ pub mod motion;
 mod tests;
 
 pub use grow::{SkinStats, diagnose, grow};
-pub use motion::relax::{RelaxSettings, SkinState, SpringSum};
+pub use motion::relax::{RelaxSettings, SkinState, SpringSum, SpringTable};
 
 use bevy::math::Vec3;
 use bevy::reflect::Reflect;
@@ -165,6 +165,31 @@ pub struct Skin {
     /// 0.943 with pushing and 0.942 under LBS). Grown skins keep the paper's
     /// pull-only edges. Not kept in bake files (they hold grown skins).
     pub compressed_edges_push: bool,
+    /// What relaxation derives from the fields above, built on first use
+    /// and shared by every animal wearing this skin.
+    #[reflect(ignore)]
+    derived: Derived,
+}
+
+/// A skin's [`SpringTable`], built once: equal whatever it holds (it is
+/// derived), dropped by [`Skin::changed`].
+#[derive(Clone, Default)]
+struct Derived(std::sync::OnceLock<SpringTable>);
+
+impl PartialEq for Derived {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+
+impl std::fmt::Debug for Derived {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(if self.0.get().is_some() {
+            "Derived(built)"
+        } else {
+            "Derived(not built)"
+        })
+    }
 }
 
 impl Skin {
@@ -178,9 +203,22 @@ impl Skin {
         self.rest_positions.is_empty()
     }
 
+    /// What relaxation reads from this skin, built on first use.
+    pub fn spring_table(&self) -> &SpringTable {
+        self.derived.0.get_or_init(|| SpringTable::new(self))
+    }
+
+    /// Call after changing the skin's arrays directly (every method here
+    /// that edits the skin does): relaxation reads constants derived from
+    /// them, built once per skin.
+    pub fn changed(&mut self) {
+        self.derived = Derived::default();
+    }
+
     /// Recomputes the edges and rest lengths from the triangles and rest
     /// positions, with every edge at stiffness `k`.
     pub fn rebuild_edges(&mut self, k: f32) -> Topology {
+        self.changed();
         let topology = Topology::of(&self.triangles);
         self.adjacency = Adjacency::new(self.len(), &topology.edges);
         self.rest_length = Vec::with_capacity(self.adjacency.neighbors.len());

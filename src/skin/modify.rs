@@ -35,11 +35,13 @@ pub struct SkinBrush {
 impl Skin {
     /// Sets `k` of every skin–skin edge.
     pub fn set_edge_stiffness_all(&mut self, k: f32) {
+        self.changed();
         self.edge_stiffness.iter_mut().for_each(|e| *e = k);
     }
 
     /// Sets `k` of the edges between two points of `points`.
     pub fn set_edge_stiffness_among(&mut self, points: &[u32], k: f32) {
+        self.changed();
         let mut selected = vec![false; self.len()];
         for &p in points {
             if let Some(s) = selected.get_mut(p as usize) {
@@ -60,11 +62,13 @@ impl Skin {
 
     /// Sets `k` of the virtual-anchor edge of every point.
     pub fn set_anchor_stiffness_all(&mut self, k: f32) {
+        self.changed();
         self.anchor_stiffness.iter_mut().for_each(|a| *a = k);
     }
 
     /// Sets `k` of the virtual-anchor edges of `points`.
     pub fn set_anchor_stiffness(&mut self, points: &[u32], k: f32) {
+        self.changed();
         for &p in points {
             if let Some(a) = self.anchor_stiffness.get_mut(p as usize) {
                 *a = k;
@@ -84,6 +88,7 @@ impl Skin {
     /// anchor (and rest position) moves along the line from its anchor, so
     /// skin sits closer to or farther from the tissue below (§3.7).
     pub fn set_anchor_length(&mut self, anatomy: &Anatomy, points: &[u32], length: f32) {
+        self.changed();
         self.set_anchor_length_with(anatomy, points, |_| length);
     }
 
@@ -95,6 +100,7 @@ impl Skin {
         points: &[u32],
         length: impl Fn(f32) -> f32,
     ) {
+        self.changed();
         let rest = AnatomyState::new(anatomy, &anatomy.rest_pose());
         for &p in points {
             let p = p as usize;
@@ -140,6 +146,7 @@ impl Skin {
     /// it covers. Rest positions move last, so an anchor length and an
     /// offset in one stroke compose.
     pub fn paint(&mut self, anatomy: &Anatomy, brush: &SkinBrush) {
+        self.changed();
         let points = self.brush_points(Vec3::from(brush.center), brush.radius);
         if let Some(k) = brush.anchor_stiffness {
             self.set_anchor_stiffness(&points, k);
@@ -158,6 +165,7 @@ impl Skin {
     /// Moves the rest positions (virtual anchors) of `points` by `offset`
     /// (e.g. the cat's raised ear tips, §4.2).
     pub fn offset_rest_points(&mut self, anatomy: &Anatomy, points: &[u32], offset: Vec3) {
+        self.changed();
         let rest = AnatomyState::new(anatomy, &anatomy.rest_pose());
         for &p in points {
             if (p as usize) < self.len() {
@@ -169,6 +177,7 @@ impl Skin {
     }
 
     fn move_rest_point(&mut self, rest: &AnatomyState, p: usize, to: Vec3) {
+        self.changed();
         if !to.is_finite() {
             return;
         }
@@ -181,6 +190,7 @@ impl Skin {
 
     /// Recomputes the rest lengths of the edges at `points` (both halves).
     fn refresh_rest_lengths(&mut self, points: &[u32]) {
+        self.changed();
         for &p in points {
             let p = p as usize;
             if p >= self.len() {

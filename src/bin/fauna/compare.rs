@@ -1,7 +1,7 @@
 //! `fauna compare`: the skin against linear-blend skinning on the same mesh
 //! and the same clip, in one run.
 
-use crate::{load_skinned, number};
+use crate::{load_animal, number};
 use bevy_fauna::animation::JointClip;
 use bevy_fauna::skin::RelaxSettings;
 use bevy_fauna::skin::compare::compare;
@@ -12,7 +12,8 @@ use std::path::Path;
 /// Runs a clip through the skin and through linear-blend skinning of the
 /// same points: volume, deviation, NaN and frame cost of each. A glTF model
 /// is imported and its own mesh bound as the skin, with its own weights for
-/// LBS; a spec's grown skin gets LBS weights from the four nearest segments.
+/// LBS (likewise a spec naming a model); a grown skin gets LBS weights from
+/// the four nearest segments.
 #[derive(clap::Args)]
 pub struct Args {
     /// The animal's spec file, or a rigged glTF model (.gltf, .glb).
@@ -68,10 +69,19 @@ pub fn run(args: &Args) -> Result<(), String> {
         );
         (b.anatomy, b.bound.skin, lbs, b.clips, "model")
     } else {
-        let (parts, anatomy, skin) = load_skinned(spec)?;
-        let clips = parts.joint_clips(&anatomy).map_err(|e| e.to_string())?;
-        let lbs = LinearBlend::nearest_segments(&anatomy, &skin.rest_positions);
-        (anatomy, skin, lbs, clips, "grown")
+        let l = load_animal(spec)?;
+        let clips = l.parts.joint_clips(&l.anatomy).map_err(|e| e.to_string())?;
+        let (lbs, kind) = match &l.weights {
+            Some(w) => (
+                LinearBlend::new(&l.anatomy, &l.skin.rest_positions, w),
+                "model",
+            ),
+            None => (
+                LinearBlend::nearest_segments(&l.anatomy, &l.skin.rest_positions),
+                "grown",
+            ),
+        };
+        (l.anatomy, l.skin, lbs, clips, kind)
     };
     let clip = match &args.clip {
         Some(name) => clips
@@ -121,6 +131,7 @@ pub fn run(args: &Args) -> Result<(), String> {
                 "nan_count": c.nan_count,
                 "lbs_frame_ms": c.lbs_frame_ms,
                 "fauna_frame_ms": c.fauna_frame_ms,
+                "anatomy_frame_ms": c.anatomy_frame_ms,
             })
         );
     } else {
@@ -145,9 +156,11 @@ pub fn run(args: &Args) -> Result<(), String> {
             c.deviation.1
         );
         out!(
-            "  frame (median)    LBS {:.3} ms, fauna {:.3} ms",
+            "  frame (median)    LBS {:.3} ms, fauna {:.3} ms ({:.1}x); anatomy {:.3} ms",
             c.lbs_frame_ms,
-            c.fauna_frame_ms
+            c.fauna_frame_ms,
+            c.fauna_frame_ms / c.lbs_frame_ms.max(1e-9),
+            c.anatomy_frame_ms
         );
         out!("  NaN               {}", c.nan_count);
     }

@@ -17,6 +17,8 @@ mod soak;
 use bevy_fauna::anatomy::Anatomy;
 use bevy_fauna::parts::load::AnimalParts;
 use bevy_fauna::parts::save::write_atomic;
+use bevy_fauna::skin::Skin;
+use bevy_fauna::skin::lbs::SegmentWeights;
 use clap::{Parser, Subcommand};
 use std::path::Path;
 use std::process::ExitCode;
@@ -81,22 +83,88 @@ fn main() -> ExitCode {
     }
 }
 
-/// The parts and anatomy of the animal at `spec`.
+/// The parts and anatomy of the animal at `spec` (a part-file spec, or one
+/// naming a model).
 pub(crate) fn load(spec: &str) -> Result<(AnimalParts, Anatomy), String> {
+    if let Some(text) = model_spec_text(spec) {
+        let loaded = load_model_spec(spec, text)?;
+        return Ok((loaded.parts, loaded.anatomy));
+    }
     let parts = AnimalParts::load(spec).map_err(|e| e.to_string())?;
     let anatomy = Anatomy::try_from(&parts).map_err(|e| e.to_string())?;
     Ok((parts, anatomy))
 }
 
-/// [`load`], and the animal's skin (baked or grown).
-pub(crate) fn load_skinned(
-    spec: &str,
-) -> Result<(AnimalParts, Anatomy, bevy_fauna::skin::Skin), String> {
+/// An animal with its skin, as the asset loader would make it.
+pub(crate) struct Loaded {
+    pub parts: AnimalParts,
+    pub anatomy: Anatomy,
+    pub skin: Skin,
+    /// A model's own skin weights per skin point (its own mesh as the
+    /// skin); `None` for a grown skin.
+    pub weights: Option<Vec<SegmentWeights>>,
+}
+
+/// The text of `spec` when it is a spec naming a model.
+fn model_spec_text(spec: &str) -> Option<String> {
+    let text = std::fs::read_to_string(spec).ok()?;
+    bevy_fauna::parts::ModelSpecFile::is_model_spec(&text).then_some(text)
+}
+
+/// A spec naming a model: the model read beside it, imported, and its mesh
+/// bound as the skin (or a skin grown, with `skin: Grown`).
+fn load_model_spec(spec: &str, text: String) -> Result<Loaded, String> {
+    use bevy_fauna::gltf::{Model, bind::bind_spec};
+    use bevy_fauna::parts::{ModelSpecFile, SkinSource, load::Part, load::resolve};
+    let part: Part<ModelSpecFile> = Part::parse(spec, text).map_err(|e| e.to_string())?;
+    let path = resolve(spec, &part.value.model);
+    let model = Model::read(Path::new(&path)).map_err(|e| format!("{path}: {e}"))?;
+    let (_, b, warning) = bind_spec(&part.value, model).map_err(|e| format!("{path}: {e}"))?;
+    if let Some(w) = warning {
+        eprintln!("fauna: warning: {spec}: {w}");
+    }
+    match part.value.skin {
+        SkinSource::Model => Ok(Loaded {
+            parts: b.parts,
+            anatomy: b.anatomy,
+            skin: b.bound.skin,
+            weights: Some(b.bound.point_weights),
+        }),
+        SkinSource::Grown => {
+            let (skin, _) = bevy_fauna::parts::convert::load_or_grow(&b.anatomy, &b.parts)
+                .map_err(|e| e.to_string())?
+                .ok_or_else(|| format!("{spec}: the import names no skin file"))?;
+            Ok(Loaded {
+                parts: b.parts,
+                anatomy: b.anatomy,
+                skin,
+                weights: None,
+            })
+        }
+    }
+}
+
+/// The animal at `spec` and its skin (baked, grown, or a model's own mesh).
+pub(crate) fn load_animal(spec: &str) -> Result<Loaded, String> {
+    if let Some(text) = model_spec_text(spec) {
+        return load_model_spec(spec, text);
+    }
     let (parts, anatomy) = load(spec)?;
     let (skin, _) = bevy_fauna::parts::convert::load_or_grow(&anatomy, &parts)
         .map_err(|e| e.to_string())?
         .ok_or_else(|| format!("{spec}: the spec names no skin file"))?;
-    Ok((parts, anatomy, skin))
+    Ok(Loaded {
+        parts,
+        anatomy,
+        skin,
+        weights: None,
+    })
+}
+
+/// [`load_animal`] without the weights.
+pub(crate) fn load_skinned(spec: &str) -> Result<(AnimalParts, Anatomy, Skin), String> {
+    let l = load_animal(spec)?;
+    Ok((l.parts, l.anatomy, l.skin))
 }
 
 /// The number given for `flag` (as typed: errors say "--frames takes a

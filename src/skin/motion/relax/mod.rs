@@ -2,6 +2,7 @@
 //! from its ellipsoid's new frame, relax it against its neighbours and its
 //! virtual anchor (eq. 16–17), store it back in the ellipsoid frame.
 
+mod simd;
 mod sleep;
 #[cfg(test)]
 mod tests;
@@ -30,8 +31,10 @@ pub enum SpringSum {
 /// Relaxation settings.
 #[derive(Clone, Debug, PartialEq, Reflect)]
 pub struct RelaxSettings {
-    /// Iterations per frame; "movement ... is not visible ... after about
-    /// five iterations" (§3.8).
+    /// Iterations per frame. The paper found "movement ... is not visible
+    /// ... after about five iterations" (§3.8) of plain Jacobi; four with
+    /// [`Self::chebyshev`] (the default) end closer to the converged skin
+    /// than five plain ones (see [`CHEBYSHEV_MARGIN`]).
     pub iterations: u32,
     /// How displacements combine (see [`SpringSum`]).
     pub sum: SpringSum,
@@ -49,33 +52,78 @@ pub struct RelaxSettings {
     /// parts of an animal then cost only their reprojection. Off while
     /// `collide` is on (a neighbouring segment may move into sleeping skin).
     pub sleep: f32,
+    /// Compute the spring forces eight at a time with AVX2 and FMA where
+    /// the CPU has them (detected at run time; same forces to rounding).
+    /// Off takes the portable loop everywhere, for comparison.
+    pub simd: bool,
+    /// Chebyshev semi-iterative acceleration of the Jacobi sweeps (Wang
+    /// 2015, "A Chebyshev semi-iterative approach for accelerating
+    /// projective and position-based dynamics"): a deviation from §3.8 like
+    /// the normalised sum. Iterate `k + 1` is
+    /// `ω_{k+1} (Jacobi(q_k) − q_{k−1}) + q_{k−1}` with `ω_1 = 1`,
+    /// `ω_2 = 2 / (2 − ρ²)`, `ω_{k+1} = 4 / (4 − ρ² ω_k)`, `ρ` the bound of
+    /// [`SpringTable`] on the iteration's spectral radius: the same fixed
+    /// point, reached in fewer iterations. Where an extrapolation overshoots
+    /// (the residual would rise; the springs are not linear) the sequence
+    /// restarts from the plain step, so the residual falls within every
+    /// frame. Only with the normalised sum and without `collide`; off is
+    /// the plain Jacobi form.
+    pub chebyshev: bool,
 }
 
 impl Default for RelaxSettings {
     fn default() -> Self {
         Self {
-            iterations: 5,
+            iterations: 4,
             sum: SpringSum::Normalized,
             wrinkles: false,
             collide: false,
             sleep: 1e-6,
+            simd: true,
+            chebyshev: true,
         }
     }
 }
 
-/// The skin–skin springs of a skin, each once (lower end first), in the
-/// order of its adjacency: their ends and the half-edges holding each end's
-/// constant and the rest length, so the loop reads them nearly in order.
+/// The Chebyshev weights are made from this share of the spectral-radius
+/// bound ([`SpringTable`]): springs pull only when stretched, so the
+/// linearised bound overshoots on some skins (the cat's points strayed
+/// further from the converged skin with the full bound than with plain
+/// Jacobi); at 0.9 of it, four accelerated iterations end closer to the
+/// converged skin than five plain ones (mean distance) on every menagerie
+/// animal swept through extreme poses (tested: 7–30 % closer).
+pub const CHEBYSHEV_MARGIN: f32 = 0.9;
+
+/// What relaxation reads from a skin and never changes while it moves:
+/// every skin–skin spring once (lower end first, in the order of the
+/// adjacency, with both ends' constants and the rest length packed so the
+/// loop reads them in order), each point's `1 / Σk`, and the ellipsoids the
+/// points are anchored to. Built once per skin ([`Skin::changed`] drops it
+/// after an edit) and shared by every animal wearing the skin.
 #[derive(Clone, Debug, Default, PartialEq)]
-struct Springs {
+pub struct SpringTable {
     /// Per point, where its springs (to higher points) start; `n + 1`.
     first: Vec<u32>,
-    ends: Vec<[u32; 2]>,
-    /// `[h, back]`: the half-edge from the lower end, and its reverse.
-    halves: Vec<[u32; 2]>,
-    /// This frame's constants, packed for the loop.
-    packed: Vec<Spring>,
-    /// The skin's vertex and half-edge counts they were made for.
+    springs: Vec<Spring>,
+    /// Per point, 1 / the total `k` of its springs and its virtual anchor
+    /// (0 when that is 0): what [`SpringSum::Normalized`] multiplies by.
+    inv_ksum: Vec<f32>,
+    /// The ellipsoids points are anchored to, ascending (a model's anatomy
+    /// has hundreds no point uses; their frames are never built).
+    anchors: Vec<u32>,
+    /// Per point, its ellipsoid's index in `anchors`.
+    slot: Vec<u32>,
+    /// The springs eight to a register.
+    lanes: simd::Lanes,
+    /// Every triangle names points of the skin.
+    triangles_valid: bool,
+    /// A bound on the spectral radius of the (normalised) Jacobi
+    /// iteration: the largest share of a point's total `k` held by its
+    /// skin–skin springs, `max Σk_edges / (Σk_edges + k_anchor)`
+    /// (Gershgorin: every eigenvalue of the linearised step lies within
+    /// it). What the Chebyshev weights are made from.
+    rho: f32,
+    /// The skin's vertex and half-edge counts it was made for.
     made_for: (usize, usize),
 }
 
@@ -89,45 +137,104 @@ struct Spring {
     k_other: f32,
 }
 
-impl Springs {
-    fn new(skin: &Skin) -> Self {
-        let mut s = Self {
-            made_for: (skin.len(), skin.adjacency.neighbors.len()),
+impl SpringTable {
+    /// The table of `skin` as it is now.
+    pub fn new(skin: &Skin) -> Self {
+        let n = skin.len();
+        let (k, rest) = (&skin.edge_stiffness, &skin.rest_length);
+        let mut t = Self {
+            made_for: (n, skin.adjacency.neighbors.len()),
             ..Default::default()
         };
-        for i in 0..skin.len() {
-            s.first.push(s.ends.len() as u32);
+        let mut ksum: Vec<f32> = (0..n)
+            .map(|i| skin.anchor_stiffness.get(i).copied().unwrap_or(0.0))
+            .collect();
+        for i in 0..n {
+            t.first.push(t.springs.len() as u32);
             for h in skin.adjacency.range(i) {
                 let j = skin.adjacency.neighbors[h];
                 if (j as usize) > i {
-                    s.ends.push([i as u32, j]);
-                    s.halves.push([h as u32, skin.reverse[h]]);
+                    let back = skin.reverse[h] as usize;
+                    let s = Spring {
+                        other: j,
+                        rest: rest[h],
+                        k: k[h],
+                        k_other: k[back],
+                    };
+                    ksum[i] += s.k;
+                    ksum[j as usize] += s.k_other;
+                    t.springs.push(s);
                 }
             }
         }
-        s.first.push(s.ends.len() as u32);
-        s
+        t.first.push(t.springs.len() as u32);
+        t.inv_ksum = ksum
+            .iter()
+            .map(|&k| if k > 0.0 { 1.0 / k } else { 0.0 })
+            .collect();
+        t.rho = ksum
+            .iter()
+            .zip(&skin.anchor_stiffness)
+            .map(|(&total, &anchor)| {
+                if total > 0.0 {
+                    ((total - anchor) / total).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                }
+            })
+            .fold(0.0, f32::max);
+        t.anchors = skin.ellipsoid.clone();
+        t.anchors.sort_unstable();
+        t.anchors.dedup();
+        t.slot = skin
+            .ellipsoid
+            .iter()
+            .map(|e| t.anchors.binary_search(e).unwrap_or(0) as u32)
+            .collect();
+        t.lanes = simd::Lanes::new(&t.first, &t.springs, &skin.rest_positions);
+        t.triangles_valid = skin.triangles.iter().flatten().all(|&v| (v as usize) < n);
+        t
     }
 
-    /// Reads this frame's constants and rest lengths from the skin.
-    fn pack(&mut self, skin: &Skin) {
-        let (k, rest) = (&skin.edge_stiffness, &skin.rest_length);
-        self.packed.clear();
-        self.packed.extend(
-            self.ends
-                .iter()
-                .zip(&self.halves)
-                .map(|(&[_, b], &[h, back])| Spring {
-                    other: b,
-                    rest: rest[h as usize],
-                    k: k[h as usize],
-                    k_other: k[back as usize],
-                }),
-        );
-    }
-
-    fn fits(&self, skin: &Skin) -> bool {
+    /// Whether it was made for a skin of this shape (an edit that forgot
+    /// [`Skin::changed`] and changed the counts is caught here).
+    pub fn fits(&self, skin: &Skin) -> bool {
         self.made_for == (skin.len(), skin.adjacency.neighbors.len())
+            && self.slot.len() == skin.ellipsoid.len()
+    }
+
+    /// The ellipsoids the skin's points are anchored to, ascending.
+    pub fn anchor_ellipsoids(&self) -> &[u32] {
+        &self.anchors
+    }
+}
+
+/// `1 / sqrt(x)` for `x > 0`: the hardware estimate refined by one Newton
+/// step where there is one (relative error about 2e-7 against the exact
+/// form, tested), else the exact form. Saves a square root and a divide on
+/// every spring.
+#[inline(always)]
+fn inv_sqrt(x: f32) -> f32 {
+    #[cfg(any(
+        target_arch = "x86_64",
+        all(target_arch = "x86", target_feature = "sse")
+    ))]
+    {
+        #[cfg(target_arch = "x86")]
+        use std::arch::x86::{_mm_cvtss_f32, _mm_rsqrt_ss, _mm_set_ss};
+        #[cfg(target_arch = "x86_64")]
+        use std::arch::x86_64::{_mm_cvtss_f32, _mm_rsqrt_ss, _mm_set_ss};
+        // SAFETY: SSE is part of every x86_64 target (and required above
+        // for x86).
+        let y = unsafe { _mm_cvtss_f32(_mm_rsqrt_ss(_mm_set_ss(x))) };
+        y * (1.5 - 0.5 * x * y * y)
+    }
+    #[cfg(not(any(
+        target_arch = "x86_64",
+        all(target_arch = "x86", target_feature = "sse")
+    )))]
+    {
+        1.0 / x.sqrt()
     }
 }
 
@@ -140,7 +247,7 @@ struct Sweep<'a> {
     acc: &'a mut [Vec3A],
     ksum: &'a [f32],
     virtual_world: &'a [Vec3A],
-    springs: &'a Springs,
+    springs: &'a SpringTable,
     anchor_k: &'a [f32],
     rest_positions: &'a [Vec3],
     reach: &'a [u32],
@@ -149,6 +256,9 @@ struct Sweep<'a> {
     iterations: u32,
     /// On the last iteration, the squared step below which a point settles.
     settle: Option<f32>,
+    /// Every spring's force (without `k`), computed beforehand (the SIMD
+    /// path), or empty.
+    forces: &'a [Vec3A],
 }
 
 impl Sweep<'_> {
@@ -156,9 +266,9 @@ impl Sweep<'_> {
     /// their reactions left at those points; by the time the pass reaches a
     /// point, every spring to a lower point has left its share, so the point
     /// steps at once (eq. 17). Returns the summed squared steps.
-    fn run<const REACH: bool, const SETTLE: bool>(&mut self) -> f32 {
+    fn run<const REACH: bool, const SETTLE: bool, const FORCES: bool>(&mut self) -> f32 {
         let (positions, acc, next) = (self.positions, &mut *self.acc, &mut *self.next);
-        let (packed, first) = (&self.springs.packed[..], &self.springs.first[..]);
+        let (packed, first) = (&self.springs.springs[..], &self.springs.first[..]);
         let floor = self.floor;
         let mut sq = 0.0f32;
         for i in 0..positions.len() {
@@ -170,13 +280,25 @@ impl Sweep<'_> {
                 continue;
             }
             let mut sum = std::mem::take(&mut acc[i]);
-            for s in &packed[first[i] as usize..first[i + 1] as usize] {
+            let range = first[i] as usize..first[i + 1] as usize;
+            for (j, s) in range.clone().zip(&packed[range]) {
                 let b = s.other as usize;
+                if FORCES {
+                    // SAFETY: the table fits the skin (checked by the
+                    // caller), so `b` is a point, and `forces` holds every
+                    // spring (the SIMD pass filled it).
+                    unsafe {
+                        let f = *self.forces.get_unchecked(j);
+                        sum += s.k * f;
+                        *acc.get_unchecked_mut(b) -= s.k_other * f;
+                    }
+                    continue;
+                }
                 let d = positions[b] - p;
                 let lp2 = d.length_squared();
                 let f = if lp2 > s.rest * s.rest * 1e-12 {
-                    let lp = lp2.sqrt();
-                    let c = (lp - s.rest) / lp; // eq. 16, without k
+                    // eq. 16 without k: (l_p − l_r) / l_p.
+                    let c = 1.0 - s.rest * inv_sqrt(lp2);
                     // `max` without its NaN case: lp > 0 here.
                     (if c > floor { c } else { floor }) * d
                 } else if s.rest > 0.0 {
@@ -212,6 +334,15 @@ impl Sweep<'_> {
     }
 }
 
+/// What every sweep of one frame's relaxation shares.
+struct Pass<'a> {
+    table: &'a SpringTable,
+    floor: f32,
+    sleeping: bool,
+    all_awake: bool,
+    iterations: u32,
+}
+
 /// The moving state of one skin: where every point is now, in the animal
 /// frame and in its anchor ellipsoid's frame (parameterised by the axes).
 /// Buffers are reused from frame to frame: stepping allocates nothing.
@@ -228,18 +359,13 @@ pub struct SkinState {
     /// last frame.
     pub residuals: Vec<f32>,
     /// Virtual anchors in the animal frame for the present pose.
-    virtual_world: Vec<Vec3>,
-    /// Each skin–skin spring once, from the skin's adjacency (fixed for a
-    /// skin: edits change constants and lengths, never the edges).
     #[reflect(ignore)]
-    springs: Springs,
+    virtual_world: Vec<Vec3A>,
     /// Positions while relaxing (16-byte lanes), and the next iterate.
     #[reflect(ignore)]
     work: Vec<Vec3A>,
     #[reflect(ignore)]
     next: Vec<Vec3A>,
-    #[reflect(ignore)]
-    virtual_work: Vec<Vec3A>,
     /// Per segment, the ellipsoids of it and its neighbours (collision).
     nearby: Vec<Vec<u32>>,
     /// Per ellipsoid, the segment it moves with.
@@ -247,18 +373,28 @@ pub struct SkinState {
     /// Which points sleep this frame.
     #[reflect(ignore)]
     sleep: sleep::Sleep,
-    /// Per point, the total k of its springs (this frame).
+    /// Per point, 1 (the literal sum's factor).
     #[reflect(ignore)]
-    ksum: Vec<f32>,
+    ones: Vec<f32>,
+    /// The iterate before the present one, and the plain Jacobi step that
+    /// the present one was extrapolated from (Chebyshev).
+    #[reflect(ignore)]
+    older: Vec<Vec3A>,
+    #[reflect(ignore)]
+    plain: Vec<Vec3A>,
+    /// Per spring, this iteration's force (the SIMD path).
+    #[reflect(ignore)]
+    forces: Vec<Vec3A>,
     /// Points relaxed in the last frame.
     awake: usize,
     /// Per point, the summed spring displacements of one iteration.
     #[reflect(ignore)]
     acc: Vec<Vec3A>,
-    /// Per ellipsoid, parameterised → animal frame (this frame).
+    /// Per anchor ellipsoid ([`SpringTable::anchor_ellipsoids`]),
+    /// parameterised → animal frame (this frame).
     #[reflect(ignore)]
     to_world: Vec<Affine3A>,
-    /// Per ellipsoid, animal frame → parameterised (this frame).
+    /// Per anchor ellipsoid, animal frame → parameterised (this frame).
     #[reflect(ignore)]
     to_param: Vec<Affine3A>,
 }
@@ -289,17 +425,18 @@ impl SkinState {
             local: skin.virtual_anchor.clone(),
             normals: vec![Vec3::Y; n],
             residuals: Vec::new(),
-            virtual_world: vec![Vec3::ZERO; n],
-            springs: Springs::new(skin),
+            virtual_world: vec![Vec3A::ZERO; n],
             sleep: sleep::Sleep::new(skin, anatomy),
             work: Vec::new(),
             next: Vec::new(),
-            virtual_work: Vec::new(),
             nearby,
             ellipsoid_segment: tags.iter().map(|t| t.segment).collect(),
             to_world: Vec::new(),
             to_param: Vec::new(),
-            ksum: Vec::new(),
+            ones: Vec::new(),
+            forces: Vec::new(),
+            older: Vec::new(),
+            plain: Vec::new(),
             awake: n,
             acc: Vec::new(),
         };
@@ -310,20 +447,35 @@ impl SkinState {
     /// Step 4 (§3.8): each point's last local position mapped to the animal
     /// frame with its ellipsoid's new matrix; virtual anchors likewise.
     pub fn reproject(&mut self, skin: &Skin, ellipsoids: &[PlacedEllipsoid]) {
-        // One affine map per ellipsoid (axes folded in): 9 multiply-adds a
-        // point instead of a scale and a quaternion rotation.
+        let built;
+        let table = match skin.spring_table() {
+            t if t.fits(skin) => t,
+            _ => {
+                built = SpringTable::new(skin);
+                &built
+            }
+        };
+        // One affine map per anchor ellipsoid (axes folded in): 9
+        // multiply-adds a point instead of a scale and a quaternion
+        // rotation, and no map for ellipsoids no point uses.
         self.to_world.clear();
-        self.to_world.extend(ellipsoids.iter().map(|e| {
+        self.to_world.extend(table.anchors.iter().map(|&e| {
+            let e = &ellipsoids[e as usize];
             Affine3A::from_scale_rotation_translation(
                 e.axes,
                 e.to_world.rotation,
                 e.to_world.translation.into(),
             )
         }));
-        for i in 0..skin.len() {
-            let m = &self.to_world[skin.ellipsoid[i] as usize];
-            self.positions[i] = m.transform_point3(self.local[i]);
-            self.virtual_world[i] = m.transform_point3(skin.virtual_anchor[i]);
+        let n = skin.len();
+        self.virtual_world.resize(n, Vec3A::ZERO);
+        let (to_world, slot) = (&self.to_world[..], &table.slot[..]);
+        let (local, virtual_anchor) = (&self.local[..n], &skin.virtual_anchor[..n]);
+        let (virtual_world, positions) = (&mut self.virtual_world[..n], &mut self.positions[..n]);
+        for i in 0..n {
+            let m = &to_world[slot[i] as usize];
+            positions[i] = m.transform_point3(local[i]);
+            virtual_world[i] = m.transform_point3a(virtual_anchor[i].into());
         }
         self.sleep.observe(ellipsoids);
     }
@@ -376,30 +528,17 @@ impl SkinState {
             self.residuals.resize(iterations as usize, 0.0);
             return 0.0;
         }
-        if !self.springs.fits(skin) {
-            self.springs = Springs::new(skin);
-        }
-        // Taken out for the loop (collision borrows the state mutably).
-        let mut springs = std::mem::take(&mut self.springs);
-        springs.pack(skin);
-        // Per point, what its summed displacement is multiplied by: 1 / the
-        // total k of its springs (fixed within a frame), or 1 (literal).
-        self.ksum.clear();
-        self.ksum.extend_from_slice(&skin.anchor_stiffness);
-        // Slices held locally: the compiler cannot tell that writes through
-        // one vector leave the others' pointers alone, and would reload
-        // them on every spring.
-        let ksum = &mut self.ksum[..];
-        for (&[a, b], s) in springs.ends.iter().zip(&springs.packed) {
-            ksum[a as usize] += s.k;
-            ksum[b as usize] += s.k_other;
-        }
-        for k in ksum.iter_mut() {
-            *k = match settings.sum {
-                SpringSum::Normalized if *k > 0.0 => 1.0 / *k,
-                SpringSum::Normalized => 0.0,
-                SpringSum::Literal => 1.0,
-            };
+        let built;
+        let table = match skin.spring_table() {
+            t if t.fits(skin) => t,
+            _ => {
+                built = SpringTable::new(skin);
+                &built
+            }
+        };
+        if settings.sum == SpringSum::Literal {
+            self.ones.clear();
+            self.ones.resize(n, 1.0);
         }
         // Compressed springs push nothing: their factor is clamped at 0.
         let floor = if settings.wrinkles || skin.compressed_edges_push {
@@ -410,38 +549,67 @@ impl SkinState {
         self.work.clear();
         self.work
             .extend(self.positions.iter().map(|&p| Vec3A::from(p)));
-        self.virtual_work.clear();
-        self.virtual_work
-            .extend(self.virtual_world.iter().map(|&p| Vec3A::from(p)));
         self.next.resize(n, Vec3A::ZERO);
         self.acc.clear();
         self.acc.resize(n, Vec3A::ZERO);
         let settle = settings.sleep * settings.sleep;
         let mut last = 0.0;
+        let rho = table.rho * CHEBYSHEV_MARGIN;
+        let chebyshev = settings.chebyshev
+            && settings.sum == SpringSum::Normalized
+            && !settings.collide
+            && rho > 0.0
+            && rho < 0.999;
+        let mut omega = 1.0f32;
+        // Place in the Chebyshev sequence (0: a plain step next).
+        let mut order = 0;
+        if chebyshev {
+            self.older.clear();
+            self.older.extend_from_slice(&self.work);
+            self.plain.clear();
+            self.plain.extend_from_slice(&self.work);
+        }
+        let pass = Pass {
+            table,
+            floor,
+            sleeping,
+            all_awake,
+            iterations,
+        };
         for iteration in 0..iterations {
-            let last_iteration = iteration + 1 == iterations;
-            let mut sweep = Sweep {
-                positions: &self.work,
-                next: &mut self.next,
-                acc: &mut self.acc,
-                ksum: &self.ksum,
-                virtual_world: &self.virtual_work,
-                springs: &springs,
-                anchor_k: &skin.anchor_stiffness,
-                rest_positions: &skin.rest_positions,
-                reach: &self.sleep.reach,
-                settled: &mut self.sleep.settled,
-                floor,
-                iterations,
-                settle: last_iteration.then_some(settle),
-            };
-            // Copies of the loop without the tests they do not need.
-            let sq = match (sleeping, all_awake) {
-                (true, false) => sweep.run::<true, true>(),
-                (true, true) => sweep.run::<false, true>(),
-                (false, _) => sweep.run::<false, false>(),
-            };
-            std::mem::swap(&mut self.work, &mut self.next);
+            let settle = (iteration + 1 == iterations).then_some(settle);
+            let mut sq = self.sweep(skin, settings, &pass, settle);
+            let r = (sq / n.max(1) as f32).sqrt();
+            if chebyshev && order > 1 && r > last * 1.001 + 1e-9 {
+                // The last extrapolation overshot (the springs are not
+                // linear): step from its plain Jacobi iterate instead and
+                // restart the sequence, so the residual never rises.
+                std::mem::swap(&mut self.work, &mut self.plain);
+                order = 0;
+                sq = self.sweep(skin, settings, &pass, settle);
+            }
+            if chebyshev {
+                // q_{k+1} = ω (Jacobi(q_k) − q_{k−1}) + q_{k−1}, written
+                // over q_{k−1}.
+                omega = match order {
+                    0 => 1.0,
+                    1 => 2.0 / (2.0 - rho * rho),
+                    _ => 4.0 / (4.0 - rho * rho * omega),
+                };
+                order += 1;
+                if omega == 1.0 {
+                    self.older.copy_from_slice(&self.next);
+                } else {
+                    for (old, q) in self.older.iter_mut().zip(&self.next) {
+                        *old = omega * (*q - *old) + *old;
+                    }
+                }
+                // work: q_{k+1}; older: q_k; plain: Jacobi(q_k).
+                std::mem::swap(&mut self.older, &mut self.work);
+                std::mem::swap(&mut self.plain, &mut self.next);
+            } else {
+                std::mem::swap(&mut self.work, &mut self.next);
+            }
             if settings.collide {
                 self.collide(skin, ellipsoids);
             }
@@ -451,8 +619,55 @@ impl SkinState {
         for (p, w) in self.positions.iter_mut().zip(&self.work) {
             *p = Vec3::from(*w);
         }
-        self.springs = springs;
         last
+    }
+
+    /// One Jacobi sweep from `work` into `next`: the summed squared steps.
+    fn sweep(
+        &mut self,
+        skin: &Skin,
+        settings: &RelaxSettings,
+        pass: &Pass,
+        settle: Option<f32>,
+    ) -> f32 {
+        let table = pass.table;
+        let mut sweep = Sweep {
+            positions: &self.work,
+            next: &mut self.next,
+            acc: &mut self.acc,
+            ksum: match settings.sum {
+                SpringSum::Normalized => &table.inv_ksum,
+                SpringSum::Literal => &self.ones,
+            },
+            virtual_world: &self.virtual_world,
+            springs: table,
+            anchor_k: &skin.anchor_stiffness,
+            rest_positions: &skin.rest_positions,
+            reach: &self.sleep.reach,
+            settled: &mut self.sleep.settled,
+            floor: pass.floor,
+            iterations: pass.iterations,
+            settle,
+            forces: &[],
+        };
+        // Every point awake: the forces eight at a time where the CPU can
+        // (sleeping skin skips springs the SIMD pass would compute).
+        let simd = pass.all_awake
+            && settings.simd
+            && table
+                .lanes
+                .forces(sweep.positions, pass.floor, &mut self.forces);
+        if simd {
+            sweep.forces = &self.forces;
+        }
+        // Copies of the loop without the tests they do not need.
+        match (pass.sleeping, pass.all_awake, simd) {
+            (true, false, _) => sweep.run::<true, true, false>(),
+            (true, true, false) => sweep.run::<false, true, false>(),
+            (true, true, true) => sweep.run::<false, true, true>(),
+            (false, _, false) => sweep.run::<false, false, false>(),
+            (false, _, true) => sweep.run::<false, false, true>(),
+        }
     }
 
     /// Pushes points out of the ellipsoids of their anchor's segment and its
@@ -476,8 +691,17 @@ impl SkinState {
     /// Step 6 (§3.8): each point's new position stored back in its ellipsoid
     /// frame, parameterised.
     pub fn store_local(&mut self, skin: &Skin, ellipsoids: &[PlacedEllipsoid]) {
+        let built;
+        let table = match skin.spring_table() {
+            t if t.fits(skin) => t,
+            _ => {
+                built = SpringTable::new(skin);
+                &built
+            }
+        };
         self.to_param.clear();
-        self.to_param.extend(ellipsoids.iter().map(|e| {
+        self.to_param.extend(table.anchors.iter().map(|&e| {
+            let e = &ellipsoids[e as usize];
             // diag(1/axes) · (the isometry's inverse).
             let inv = e.to_local;
             let r = bevy::math::Mat3A::from_quat(inv.rotation);
@@ -485,10 +709,13 @@ impl SkinState {
             let m = bevy::math::Mat3A::from_cols(r.x_axis * s, r.y_axis * s, r.z_axis * s);
             Affine3A::from_mat3_translation(m.into(), (inv.translation * s).into())
         }));
-        for i in 0..skin.len() {
-            let q = self.to_param[skin.ellipsoid[i] as usize].transform_point3(self.positions[i]);
+        let n = skin.len();
+        let (to_param, slot) = (&self.to_param[..], &table.slot[..]);
+        let (local, positions) = (&mut self.local[..n], &self.positions[..n]);
+        for i in 0..n {
+            let q = to_param[slot[i] as usize].transform_point3(positions[i]);
             if q.is_finite() {
-                self.local[i] = q;
+                local[i] = q;
             }
         }
     }
@@ -496,21 +723,47 @@ impl SkinState {
     /// Step 7: area-weighted vertex normals. A vertex whose triangles have
     /// no area keeps its previous normal.
     pub fn compute_normals(&mut self, skin: &Skin) {
+        let n = skin.len();
+        // Aligned 16-byte lanes: one load a corner instead of three.
+        self.work.clear();
+        self.work
+            .extend(self.positions.iter().map(|&p| Vec3A::from(p)));
         self.acc.clear();
-        self.acc.resize(skin.len(), Vec3A::ZERO);
-        let (acc, positions) = (&mut self.acc[..], &self.positions[..]);
-        for t in &skin.triangles {
-            let [a, b, c] = t.map(|i| i as usize);
-            let pa = Vec3A::from(positions[a]);
-            let n = (Vec3A::from(positions[b]) - pa).cross(Vec3A::from(positions[c]) - pa);
-            acc[a] += n;
-            acc[b] += n;
-            acc[c] += n;
+        self.acc.resize(n, Vec3A::ZERO);
+        let (acc, positions) = (&mut self.acc[..], &self.work[..]);
+        let table = skin.spring_table();
+        if table.fits(skin) && table.triangles_valid {
+            for t in &skin.triangles {
+                let [a, b, c] = t.map(|i| i as usize);
+                // SAFETY: every index is below `n` (checked once per skin,
+                // `triangles_valid`), and both slices hold `n` points.
+                unsafe {
+                    let pa = *positions.get_unchecked(a);
+                    let e =
+                        (*positions.get_unchecked(b) - pa).cross(*positions.get_unchecked(c) - pa);
+                    *acc.get_unchecked_mut(a) += e;
+                    *acc.get_unchecked_mut(b) += e;
+                    *acc.get_unchecked_mut(c) += e;
+                }
+            }
+        } else {
+            for t in &skin.triangles {
+                let [a, b, c] = t.map(|i| i as usize);
+                if a.max(b).max(c) >= n {
+                    continue;
+                }
+                let pa = positions[a];
+                let e = (positions[b] - pa).cross(positions[c] - pa);
+                acc[a] += e;
+                acc[b] += e;
+                acc[c] += e;
+            }
         }
         for (n, acc) in self.normals.iter_mut().zip(acc.iter()) {
-            let m = acc.normalize_or_zero();
-            if m != Vec3A::ZERO && m.is_finite() {
-                *n = m.into();
+            let l2 = acc.length_squared();
+            // Normal range only: the estimate of a subnormal is infinite.
+            if l2 >= f32::MIN_POSITIVE && l2.is_finite() {
+                *n = (*acc * inv_sqrt(l2)).into();
             }
         }
     }
@@ -534,12 +787,12 @@ impl SkinState {
         self.positions
             .iter()
             .zip(&self.virtual_world)
-            .map(|(p, v)| (*p - *v).length())
+            .map(|(p, v)| (Vec3A::from(*p) - *v).length())
             .fold(0.0, f32::max)
     }
 
     /// Virtual anchors in the animal frame, as of the last reprojection.
-    pub fn virtual_anchors_world(&self) -> &[Vec3] {
+    pub fn virtual_anchors_world(&self) -> &[Vec3A] {
         &self.virtual_world
     }
 

@@ -55,8 +55,12 @@ pub(super) struct Sleep {
     /// `(point, ellipsoid)`: each point with a neighbour on another
     /// ellipsoid, once per such ellipsoid.
     border: Vec<[u32; 2]>,
-    /// Per ellipsoid, last frame's placement, the motion since (new · old⁻¹)
-    /// and whether its axes changed.
+    /// The ellipsoids whose motion is read: those points are anchored to,
+    /// and each segment's reference (a model's anatomy has hundreds more).
+    watched: Vec<u32>,
+    /// Per watched ellipsoid, last frame's placement; per ellipsoid, the
+    /// motion since (new · old⁻¹) and whether its axes changed (watched
+    /// ones only).
     prev: Vec<PlacedEllipsoid>,
     motion: Vec<Motion>,
     reshaped: Vec<bool>,
@@ -81,7 +85,7 @@ impl Sleep {
             .iter()
             .map(|t| matches!(t.tissue, Tissue::Bone | Tissue::Stuffing))
             .collect();
-        let segment_ref = (0..tree.len())
+        let segment_ref: Vec<Option<u32>> = (0..tree.len())
             .map(|s| {
                 (0..tags.len())
                     .find(|&e| rigid[e] && tags[e].segment.index() == s)
@@ -99,7 +103,12 @@ impl Sleep {
                 }
             }
         }
+        let mut watched: Vec<u32> = skin.ellipsoid.clone();
+        watched.extend(segment_ref.iter().flatten());
+        watched.sort_unstable();
+        watched.dedup();
         Self {
+            watched,
             segment_parent: tree
                 .segments()
                 .iter()
@@ -119,18 +128,19 @@ impl Sleep {
     /// and which moved together.
     pub(super) fn observe(&mut self, ellipsoids: &[PlacedEllipsoid]) {
         let e_count = self.ellipsoid_segment.len();
-        self.observed = self.prev.len() == e_count && ellipsoids.len() == e_count;
+        self.observed = self.prev.len() == self.watched.len() && ellipsoids.len() == e_count;
         if self.observed {
-            self.motion.clear();
-            self.reshaped.clear();
-            for (new, old) in ellipsoids.iter().zip(&self.prev) {
+            self.motion.resize(e_count, Motion::default());
+            self.reshaped.resize(e_count, false);
+            for (&e, old) in self.watched.iter().zip(&self.prev) {
+                let new = &ellipsoids[e as usize];
                 let rotation = new.to_world.rotation * old.to_world.rotation.inverse();
-                self.motion.push(Motion {
+                self.motion[e as usize] = Motion {
                     rotation,
                     translation: new.to_world.translation - rotation * old.to_world.translation,
-                });
+                };
                 let change = (new.axes - old.axes).abs() / old.axes.max(Vec3::splat(1e-9));
-                self.reshaped.push(change.max_element() > SAME_MOTION);
+                self.reshaped[e as usize] = change.max_element() > SAME_MOTION;
             }
             let same = |a: &Motion, b: &Motion| a.same(b);
             // Segments moving as their parent join its body (parents come
@@ -145,25 +155,29 @@ impl Sleep {
                     seg_body[s] = seg_body[p as usize];
                 }
             }
-            self.body.clear();
-            self.deforming.clear();
-            for e in 0..e_count {
+            self.body.resize(e_count, 0);
+            self.deforming.resize(e_count, false);
+            for &e in &self.watched {
+                let e = e as usize;
                 let s = self.ellipsoid_segment[e] as usize;
                 let with_segment = self.rigid[e]
                     || (!self.reshaped[e]
                         && self.segment_ref[s]
                             .is_some_and(|r| same(&self.motion[e], &self.motion[r as usize])));
-                self.body.push(if with_segment {
+                self.body[e] = if with_segment {
                     seg_body[s]
                 } else {
                     (n_seg + e) as u32
-                });
+                };
                 // Not with its segment: a muscle reshaping as its joint moves.
-                self.deforming.push(!with_segment);
+                self.deforming[e] = !with_segment;
             }
         }
         self.prev.clear();
-        self.prev.extend_from_slice(ellipsoids);
+        if ellipsoids.len() == e_count {
+            self.prev
+                .extend(self.watched.iter().map(|&e| ellipsoids[e as usize]));
+        }
     }
 
     /// Finds the seeds and every point's reach from them, up to

@@ -213,7 +213,8 @@ fn anchor_length_and_rest_point_edits() {
     let state = AnatomyState::new(&a, &a.rest_pose());
     s.reproject(&skin, &state.ellipsoids);
     assert!(
-        (s.virtual_anchors_world()[tip as usize] - skin.rest_positions[tip as usize]).length()
+        (Vec3::from(s.virtual_anchors_world()[tip as usize]) - skin.rest_positions[tip as usize])
+            .length()
             < 1e-4
     );
     // Rest lengths follow the moved point.
@@ -264,7 +265,7 @@ fn stored_local_positions_map_back_to_the_world_positions() {
         let back = Vec3::from(e.param_to_world(Vec3A::from(s.local[i])));
         assert!((back - s.positions[i]).length() < 1e-4, "point {i}");
         let va = Vec3::from(e.param_to_world(Vec3A::from(skin.virtual_anchor[i])));
-        assert!((va - s.virtual_anchors_world()[i]).length() < 1e-4);
+        assert!((va - Vec3::from(s.virtual_anchors_world()[i])).length() < 1e-4);
     }
 }
 
@@ -302,7 +303,12 @@ fn the_edge_wise_sweep_matches_the_point_wise_equations() {
     let state = AnatomyState::new(&a, &bent(&a));
     let mut s = SkinState::new(&skin, &a);
     s.reproject(&skin, &state.ellipsoids);
-    let want = reference_iteration(&skin, &s.positions, s.virtual_anchors_world());
+    let virtual_world: Vec<Vec3> = s
+        .virtual_anchors_world()
+        .iter()
+        .map(|&v| v.into())
+        .collect();
+    let want = reference_iteration(&skin, &s.positions, &virtual_world);
     s.relax(
         &skin,
         &state.ellipsoids,
@@ -384,4 +390,130 @@ fn sleeping_skips_still_skin_and_changes_nothing_visible() {
         c.step(&skin, &state.ellipsoids, &colliding);
         assert_eq!(c.awake_count(), skin.len());
     }
+}
+
+#[test]
+fn inv_sqrt_matches_the_exact_form() {
+    let mut rng = Rng(7);
+    let mut worst = 0.0f32;
+    for _ in 0..20_000 {
+        // Squared lengths from 1e-12 to 1e6 m².
+        let x = 10f32.powf(rng.range(-12.0, 6.0) as f32);
+        let exact = 1.0 / x.sqrt();
+        worst = worst.max(((inv_sqrt(x) - exact) / exact).abs());
+    }
+    assert!(worst < 1e-6, "relative error {worst}");
+}
+
+#[test]
+fn simd_forces_match_the_portable_ones() {
+    let (a, skin) = setup();
+    let table = SpringTable::new(&skin);
+    let state = AnatomyState::new(&a, &bent(&a));
+    let mut s = SkinState::new(&skin, &a);
+    s.reproject(&skin, &state.ellipsoids);
+    let mut positions: Vec<Vec3A> = s.positions.iter().map(|&p| p.into()).collect();
+    // Two coincident points: the push along the rest direction.
+    let b = table.springs[0].other as usize;
+    positions[b] = positions[0];
+    for floor in [0.0, f32::NEG_INFINITY] {
+        let want = table.lanes.forces_portable(&positions, floor);
+        let mut got = Vec::new();
+        if !table.lanes.forces(&positions, floor, &mut got) {
+            // No AVX2 here: nothing to compare.
+            return;
+        }
+        assert_eq!(got.len(), want.len());
+        let scale = diagonal(&skin);
+        for (j, (g, w)) in got.iter().zip(&want).enumerate() {
+            assert!(
+                (*g - *w).length() <= 1e-6 * scale,
+                "spring {j}: {g} vs {w} (floor {floor})"
+            );
+        }
+        assert_ne!(want[0], Vec3A::ZERO, "the coincident spring pushes");
+    }
+}
+
+#[test]
+fn simd_and_portable_relaxation_agree_over_a_clip() {
+    let (a, skin) = setup();
+    let clip = crate::animation::JointClip::sweep(&a, 60.0, 0.25);
+    let scale = diagonal(&skin);
+    let (mut fast, mut portable) = (SkinState::new(&skin, &a), SkinState::new(&skin, &a));
+    let on = RelaxSettings {
+        sleep: 0.0,
+        ..Default::default()
+    };
+    let off = RelaxSettings {
+        simd: false,
+        ..on.clone()
+    };
+    let mut pose = a.rest_pose();
+    let mut state = AnatomyState::default();
+    let mut worst = 0.0f32;
+    for f in 0..120 {
+        clip.sample(f as f32 / 60.0, &mut pose);
+        state.update(&a, &pose);
+        fast.step(&skin, &state.ellipsoids, &on);
+        portable.step(&skin, &state.ellipsoids, &off);
+        for (p, q) in fast.positions.iter().zip(&portable.positions) {
+            worst = worst.max(p.distance(*q));
+        }
+    }
+    assert!(worst <= 1e-5 * scale, "paths differ by {worst} m");
+}
+
+#[test]
+fn chebyshev_reaches_the_fixed_point_sooner() {
+    let (a, skin) = setup();
+    let state = AnatomyState::new(&a, &bent(&a));
+    let run = |iterations, chebyshev| {
+        let mut s = SkinState::new(&skin, &a);
+        let settings = RelaxSettings {
+            iterations,
+            chebyshev,
+            sleep: 0.0,
+            ..Default::default()
+        };
+        s.step(&skin, &state.ellipsoids, &settings);
+        s
+    };
+    let converged = run(400, false);
+    let off = |s: &SkinState| {
+        s.positions
+            .iter()
+            .zip(&converged.positions)
+            .map(|(p, q)| p.distance(*q))
+            .sum::<f32>()
+    };
+    let (cheb, plain) = (run(8, true), run(8, false));
+    // Same fixed point: many accelerated iterations end where plain ones do.
+    let long = run(400, true);
+    assert!(off(&long) <= 1e-4 * diagonal(&skin) * skin.len() as f32);
+    assert!(
+        off(&cheb) < 0.8 * off(&plain),
+        "Chebyshev {} vs plain {}",
+        off(&cheb),
+        off(&plain)
+    );
+    assert!(
+        cheb.residuals
+            .windows(2)
+            .all(|w| w[1] <= w[0] * 1.001 + 1e-7),
+        "{:?}",
+        cheb.residuals
+    );
+}
+
+#[test]
+fn an_edit_rebuilds_what_relaxation_derived_from_the_skin() {
+    let (_, mut skin) = setup();
+    let before = skin.spring_table().clone();
+    // The same skin gives the same table, built once.
+    assert!(std::ptr::eq(skin.spring_table(), skin.spring_table()));
+    skin.set_edge_stiffness_all(5.0);
+    let after = skin.spring_table();
+    assert_ne!(&before, after, "an edit through a method drops the table");
+    assert_eq!(after, &SpringTable::new(&skin));
 }
