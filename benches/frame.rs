@@ -33,7 +33,14 @@ fn frame(c: &mut Criterion) {
         };
         let (skin, _) = grow(&anatomy, &params).expect("skin");
         println!("two_armed at {resolution}: {} vertices", skin.len());
-        for (iterations, sleep) in [(1, true), (5, true), (5, false)] {
+        // The default (4 Chebyshev iterations), without sleeping, one
+        // iteration, and the paper's 5 plain Jacobi iterations.
+        for (iterations, sleep, chebyshev) in [
+            (1, true, true),
+            (4, true, true),
+            (4, false, true),
+            (5, true, false),
+        ] {
             let settings = RelaxSettings {
                 iterations,
                 sleep: if sleep {
@@ -41,9 +48,14 @@ fn frame(c: &mut Criterion) {
                 } else {
                     0.0
                 },
+                chebyshev,
                 ..Default::default()
             };
-            let tag = if sleep { "" } else { "_nosleep" };
+            let tag = match (sleep, chebyshev) {
+                (_, false) => "_jacobi",
+                (false, _) => "_nosleep",
+                _ => "",
+            };
             let mut pose = Pose::rest(&anatomy.tree);
             let mut state = AnatomyState::default();
             let mut sim = SkinState::new(&skin, &anatomy);
@@ -100,7 +112,7 @@ fn frame(c: &mut Criterion) {
             sim.step(&skin, e, &settings);
         }
         println!("held still: {} of {n} points awake", sim.awake_count());
-        group.bench_function(format!("two_armed_{n}v_5it_held_still"), |b| {
+        group.bench_function(format!("two_armed_{n}v_4it_held_still"), |b| {
             b.iter(|| black_box(sim.step(&skin, e, &settings)))
         });
         let mut lbs = LinearBlend::nearest_segments(&anatomy, &skin.rest_positions);
@@ -211,7 +223,7 @@ fn herd_of(
         let mut player = app.world_mut().get_mut::<AnimationPlayer>(*e).unwrap();
         player.play(node).repeat().seek_to(i as f32 * 0.02);
     }
-    group.bench_function(format!("app_update_100_two_armed_{vertices}v_5it"), |b| {
+    group.bench_function(format!("app_update_100_two_armed_{vertices}v_4it"), |b| {
         b.iter(|| app.update())
     });
 }

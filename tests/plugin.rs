@@ -900,3 +900,231 @@ fn despawning_an_animal_removes_what_it_made() {
     );
     assert_eq!(meshes(&app), meshes_before, "its mesh is gone");
 }
+
+/// A 2×2 RGBA PNG (red, green / red, green).
+const TINY_PNG: &str = "iVBORw0KGgoAAAANSUhEUgAAAAIAAAACCAYAAABytg0kAAAAEElEQVR4nGP4z8DwHwohFABFzAf5Zsv/OQAAAABJRU5ErkJggg==";
+
+/// A small rigged, textured model: a closed tube of two joints (body, arm)
+/// with UVs split along a seam, one material whose base colour is `image`
+/// (a glTF image object), and one clip bending the arm.
+fn textured_tube_gltf(image: serde_json::Value) -> String {
+    use base64::Engine as _;
+    use serde_json::json;
+    let (rings, around) = (8usize, 12usize);
+    let mut positions: Vec<[f32; 3]> = Vec::new();
+    let mut uvs: Vec<[f32; 2]> = Vec::new();
+    let mut weights: Vec<[f32; 4]> = Vec::new();
+    let at = |i: usize, j: usize| (i * (around + 1) + j) as u32;
+    for i in 0..=rings {
+        let y = i as f32 / rings as f32;
+        let w = ((y - 0.35) / 0.3).clamp(0.0, 1.0);
+        for j in 0..=around {
+            // Column `around` repeats column 0 with u = 1: a UV seam.
+            let t = j as f32 / around as f32 * std::f32::consts::TAU;
+            positions.push([0.1 * t.cos(), y, 0.1 * t.sin()]);
+            uvs.push([j as f32 / around as f32, y]);
+            weights.push([1.0 - w, w, 0.0, 0.0]);
+        }
+    }
+    let mut tris: Vec<[u32; 3]> = Vec::new();
+    for i in 0..rings {
+        for j in 0..around {
+            let (a, b, c, d) = (at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1));
+            tris.push([a, b, c]);
+            tris.push([a, c, d]);
+        }
+    }
+    for (y, ring, flip) in [(0.0, 0, false), (1.0, rings, true)] {
+        let c = positions.len() as u32;
+        positions.push([0.0, y, 0.0]);
+        uvs.push([0.5, 0.5]);
+        weights.push(if y < 0.5 {
+            [1.0, 0.0, 0.0, 0.0]
+        } else {
+            [0.0, 1.0, 0.0, 0.0]
+        });
+        for j in 0..around {
+            let (p, q) = (at(ring, j), at(ring, (j + 1) % around));
+            tris.push(if flip { [c, q, p] } else { [c, p, q] });
+        }
+    }
+    let n = positions.len();
+    let mut bin: Vec<u8> = Vec::new();
+    let mut views = Vec::new();
+    let mut push = |bytes: Vec<u8>| {
+        views.push(json!({"buffer": 0, "byteOffset": bin.len(), "byteLength": bytes.len()}));
+        bin.extend(bytes);
+        views.len() - 1
+    };
+    let f32s = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
+    let pos = push(f32s(&positions.concat()));
+    let uv = push(f32s(&uvs.concat()));
+    let joints = push(
+        (0..n)
+            .flat_map(|_| [0u16, 1, 0, 0])
+            .flat_map(|x| x.to_le_bytes())
+            .collect(),
+    );
+    let wts = push(f32s(&weights.concat()));
+    let idx = push(tris.concat().iter().flat_map(|x| x.to_le_bytes()).collect());
+    let ibm = push(f32s(
+        &[
+            Mat4::IDENTITY,
+            Mat4::from_translation(Vec3::new(0.0, -0.5, 0.0)),
+        ]
+        .iter()
+        .flat_map(|m| m.to_cols_array())
+        .collect::<Vec<f32>>(),
+    ));
+    let times = push(f32s(&[0.0, 1.0]));
+    let rots = push(f32s(
+        &[Quat::IDENTITY, Quat::from_rotation_x(1.2)]
+            .iter()
+            .flat_map(|q| q.to_array())
+            .collect::<Vec<f32>>(),
+    ));
+    let uri = format!(
+        "data:application/octet-stream;base64,{}",
+        base64::engine::general_purpose::STANDARD.encode(&bin)
+    );
+    json!({
+        "asset": {"version": "2.0"},
+        "scene": 0,
+        "scenes": [{"nodes": [0, 3]}],
+        "nodes": [
+            {"name": "Armature", "children": [1]},
+            {"name": "body", "children": [2]},
+            {"name": "arm", "translation": [0.0, 0.5, 0.0]},
+            {"name": "Tube", "mesh": 0, "skin": 0}
+        ],
+        "skins": [{"joints": [1, 2], "inverseBindMatrices": 5}],
+        "meshes": [{"primitives": [{
+            "attributes": {"POSITION": 0, "TEXCOORD_0": 1, "JOINTS_0": 2, "WEIGHTS_0": 3},
+            "indices": 4, "material": 0
+        }]}],
+        "materials": [{"name": "tube", "pbrMetallicRoughness": {
+            "baseColorTexture": {"index": 0}, "metallicFactor": 0.0, "roughnessFactor": 0.7
+        }}],
+        "textures": [{"source": 0}],
+        "images": [image],
+        "animations": [{"name": "bend", "channels": [{"sampler": 0, "target": {"node": 2, "path": "rotation"}}],
+            "samplers": [{"input": 6, "output": 7}]}],
+        "accessors": [
+            {"bufferView": pos, "componentType": 5126, "count": n, "type": "VEC3",
+             "min": [-0.1, 0.0, -0.1], "max": [0.1, 1.0, 0.1]},
+            {"bufferView": uv, "componentType": 5126, "count": n, "type": "VEC2"},
+            {"bufferView": joints, "componentType": 5123, "count": n, "type": "VEC4"},
+            {"bufferView": wts, "componentType": 5126, "count": n, "type": "VEC4"},
+            {"bufferView": idx, "componentType": 5125, "count": tris.len() * 3, "type": "SCALAR"},
+            {"bufferView": ibm, "componentType": 5126, "count": 2, "type": "MAT4"},
+            {"bufferView": times, "componentType": 5126, "count": 2, "type": "SCALAR", "min": [0.0], "max": [1.0]},
+            {"bufferView": rots, "componentType": 5126, "count": 2, "type": "VEC4"}
+        ],
+        "bufferViews": views,
+        "buffers": [{"uri": uri, "byteLength": bin.len()}]
+    })
+    .to_string()
+}
+
+/// A textured model's own look: its one material on the skin, its texture
+/// decoded by Bevy's image support (a file beside it, or embedded), its UVs
+/// on the mesh; a missing texture file is an error naming it.
+#[test]
+fn a_textured_model_wears_its_own_material_and_texture() {
+    use base64::Engine as _;
+    use bevy::pbr::{MeshMaterial3d, StandardMaterial};
+    let root = std::env::temp_dir().join(format!("fauna-textured-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(root.join("models")).unwrap();
+    let png = base64::engine::general_purpose::STANDARD
+        .decode(TINY_PNG)
+        .unwrap();
+    std::fs::write(root.join("models/tube.png"), &png).unwrap();
+    let spec = "(name: \"tube\", model: \"tube.gltf\")";
+    std::fs::write(root.join("models/tube.animal.ron"), spec).unwrap();
+    let cases = [
+        serde_json::json!({"uri": "tube.png"}),
+        serde_json::json!({"uri": format!("data:image/png;base64,{TINY_PNG}")}),
+    ];
+    // Headless: the asset types of a look, as Bevy's image and PBR plugins
+    // would register them.
+    let app_with_look = |root: &Path| {
+        let mut app = App::new();
+        app.add_plugins((
+            MinimalPlugins,
+            AssetPlugin {
+                file_path: root.to_string_lossy().into_owned(),
+                ..Default::default()
+            },
+        ));
+        app.init_asset::<Image>()
+            .init_asset::<StandardMaterial>()
+            .add_plugins((TransformPlugin, AnimationPlugin, FaunaPlugins::default()));
+        app
+    };
+    for image in cases {
+        std::fs::write(
+            root.join("models/tube.gltf"),
+            textured_tube_gltf(image.clone()),
+        )
+        .unwrap();
+        let mut app = app_with_look(&root);
+        let e = spawn_spec(&mut app, "models/tube.animal.ron");
+        tick_until(&mut app, |app| {
+            assert!(
+                load_error(app, e).is_none(),
+                "{image}: {:?}",
+                load_error(app, e)
+            );
+            app.world().get::<RigSkin>(e).is_some()
+        });
+        let skin = app.world().get::<RigSkin>(e).unwrap().entity();
+        let material = app
+            .world()
+            .get::<MeshMaterial3d<StandardMaterial>>(skin)
+            .expect("a material on the skin");
+        let material = app
+            .world()
+            .resource::<Assets<StandardMaterial>>()
+            .get(&material.0)
+            .expect("the model's material is loaded")
+            .clone();
+        assert!((material.perceptual_roughness - 0.7).abs() < 1e-6);
+        assert_eq!(material.metallic, 0.0);
+        let texture = material.base_color_texture.expect("its texture");
+        let image_asset = app
+            .world()
+            .resource::<Assets<Image>>()
+            .get(&texture)
+            .expect("decoded");
+        assert_eq!(image_asset.size(), UVec2::new(2, 2), "{image}");
+        let mesh = mesh_of(&app, e);
+        assert_eq!(
+            mesh.attribute(Mesh::ATTRIBUTE_UV_0).map(|a| a.len()),
+            Some(mesh.count_vertices()),
+            "the model's UVs"
+        );
+        assert!(
+            mesh.attribute(Mesh::ATTRIBUTE_COLOR).is_none(),
+            "the material gives the colour, not the vertices too"
+        );
+        // The seam's split vertices are one point each.
+        let v = app.world().get::<SkinVertices>(skin).unwrap();
+        assert!(v.skin.len() < mesh.count_vertices());
+    }
+    // A texture file that is not there: a located error naming it.
+    std::fs::remove_file(root.join("models/tube.png")).unwrap();
+    std::fs::write(
+        root.join("models/tube.gltf"),
+        textured_tube_gltf(serde_json::json!({"uri": "tube.png"})),
+    )
+    .unwrap();
+    let mut app = app_with_look(&root);
+    let e = spawn_spec(&mut app, "models/tube.animal.ron");
+    tick_until(&mut app, |app| load_error(app, e).is_some());
+    let err = load_error(&app, e).unwrap();
+    assert!(err.contains("tube.png: cannot read"), "{err}");
+    assert!(err.contains("tube.animal.ron:1:"), "{err}");
+    tick_app(&mut app, 3);
+    let _ = std::fs::remove_dir_all(&root);
+}

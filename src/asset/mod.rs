@@ -4,6 +4,9 @@
 //! context). Every part file is a loader dependency, so editing any of them
 //! reloads the animal when Bevy's `file_watcher` is on.
 
+#[cfg(all(feature = "render", feature = "gltf"))]
+mod look;
+
 use crate::anatomy::Anatomy;
 use crate::animation::{JointClip, segment_target_ids};
 use crate::parts::FaunaError;
@@ -49,6 +52,11 @@ pub struct AnimalAsset {
     /// How the skin is drawn through a model's own vertices, when the skin
     /// is the model's mesh (a spec naming a `model:`).
     pub drawing: Option<Arc<crate::skin::mesh::Drawing>>,
+    /// The model's own material for its skin, when its skinned mesh has one
+    /// material: colour, metallic/roughness, emissive, and its textures
+    /// decoded by Bevy's image support (labeled assets of this one).
+    #[cfg(feature = "render")]
+    pub material: Option<Handle<bevy::pbr::StandardMaterial>>,
 }
 
 impl AnimalAsset {
@@ -66,6 +74,11 @@ impl AnimalAsset {
 #[derive(Default, TypePath)]
 pub struct AnimalAssetLoader {
     cache: Arc<Mutex<HashMap<u64, Arc<Skin>>>>,
+    /// Whether the app has the asset types of a model's own look (`Image`,
+    /// `StandardMaterial`): without them (a headless app) a model keeps
+    /// its vertex colours, since labeled assets of an unknown type cannot
+    /// be made.
+    pub(crate) look: Arc<std::sync::atomic::AtomicBool>,
 }
 
 /// Why an animal could not be loaded.
@@ -186,6 +199,8 @@ fn finish(
         graph,
         coat,
         drawing,
+        #[cfg(feature = "render")]
+        material: None,
     }
 }
 
@@ -251,12 +266,32 @@ impl AnimalAssetLoader {
         if let Some(w) = warning {
             bevy::log::warn!("{spec_path}: {w}");
         }
+        // One material: the skin wears it (its textures, its factors);
+        // several: each vertex keeps its material's colour.
+        #[cfg(feature = "render")]
+        let look = self.look.load(std::sync::atomic::Ordering::Relaxed);
+        #[cfg(feature = "render")]
+        let material = match (spec.value.skin, model.materials.as_slice()) {
+            (SkinSource::Model, [m]) if look => Some(
+                look::material(load_context, &model_path, &model, m)
+                    .await
+                    .map_err(invalid)?,
+            ),
+            _ => None,
+        };
+        #[cfg(not(feature = "render"))]
+        let material: Option<()> = None;
         let (skin, drawing) = match spec.value.skin {
             SkinSource::Model => {
                 let drawing = crate::skin::mesh::Drawing {
                     vertex_point: bound.bound.vertex_point.clone(),
                     triangles: model.triangles.clone(),
-                    colors: model.colors.iter().map(|c| [c.x, c.y, c.z, 1.0]).collect(),
+                    // The material's factor is the colour: not twice.
+                    colors: if material.is_some() {
+                        Vec::new()
+                    } else {
+                        model.colors.iter().map(|c| [c.x, c.y, c.z, 1.0]).collect()
+                    },
                     uvs: model.uvs.clone(),
                     points: bound.bound.skin.len(),
                 };
@@ -268,14 +303,22 @@ impl AnimalAssetLoader {
             SkinSource::Model => None,
             SkinSource::Grown => bound.parts.skin.as_ref().and_then(|s| s.value.coat.clone()),
         };
-        Ok(finish(
+        #[cfg_attr(not(feature = "render"), allow(unused_mut))]
+        let mut asset = finish(
             load_context,
             bound.anatomy,
             skin,
             bound.clips,
             coat,
             drawing,
-        ))
+        );
+        #[cfg(feature = "render")]
+        {
+            asset.material = material;
+        }
+        #[cfg(not(feature = "render"))]
+        let _ = material;
+        Ok(asset)
     }
 
     /// Without the `gltf` feature a model spec is an error naming it.

@@ -10,7 +10,7 @@ pub mod import;
 pub mod model;
 
 pub use import::{ImportOptions, ImportReport, import_gltf};
-pub use model::Model;
+pub use model::{Model, ModelImage, ModelMaterial};
 
 /// What can go wrong reading or writing glTF.
 #[derive(Debug, thiserror::Error)]

@@ -66,6 +66,47 @@ pub struct Animation {
     pub duration: f32,
 }
 
+/// A material of the model's skinned mesh (glTF's metallic-roughness
+/// model); textures name entries of [`Model::images`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct ModelMaterial {
+    /// Its name in the file (`material<i>` when it has none).
+    pub name: String,
+    /// Base colour factor, linear RGBA.
+    pub base_color: [f32; 4],
+    /// Base colour texture (sRGB).
+    pub base_color_texture: Option<usize>,
+    /// Metallic and roughness factors.
+    pub metallic: f32,
+    /// See `metallic`.
+    pub roughness: f32,
+    /// Metallic (blue) and roughness (green) texture (linear).
+    pub metallic_roughness_texture: Option<usize>,
+    /// Tangent-space normal map (linear).
+    pub normal_texture: Option<usize>,
+    /// Emissive factor, linear RGB.
+    pub emissive: [f32; 3],
+    /// Both faces drawn.
+    pub double_sided: bool,
+    /// Alpha-blended (`BLEND`) rather than opaque.
+    pub blend: bool,
+}
+
+/// An image a material uses: a file beside the model, or bytes the model
+/// carries (a buffer view or a `data:` URI).
+#[derive(Clone, Debug, PartialEq)]
+pub enum ModelImage {
+    /// A file, by its URI relative to the model.
+    File(String),
+    /// Encoded image bytes and their MIME type (may be empty).
+    Embedded {
+        /// The encoded bytes (PNG, JPEG, ...).
+        bytes: Vec<u8>,
+        /// e.g. `image/png`.
+        mime: String,
+    },
+}
+
 /// A rigged model.
 #[derive(Clone, Debug)]
 pub struct Model {
@@ -88,6 +129,69 @@ pub struct Model {
     pub uvs: Vec<[f32; 2]>,
     /// The animations.
     pub animations: Vec<Animation>,
+    /// The materials of the skinned primitives, in order of first use.
+    pub materials: Vec<ModelMaterial>,
+    /// Every image of the file (textures name them by index).
+    pub images: Vec<ModelImage>,
+}
+
+/// A material as the model's mesh uses it.
+fn read_material(m: &gltf::Material) -> ModelMaterial {
+    let pbr = m.pbr_metallic_roughness();
+    ModelMaterial {
+        name: m.name().map_or_else(
+            || format!("material{}", m.index().unwrap_or(0)),
+            str::to_string,
+        ),
+        base_color: pbr.base_color_factor(),
+        base_color_texture: pbr
+            .base_color_texture()
+            .map(|t| t.texture().source().index()),
+        metallic: pbr.metallic_factor(),
+        roughness: pbr.roughness_factor(),
+        metallic_roughness_texture: pbr
+            .metallic_roughness_texture()
+            .map(|t| t.texture().source().index()),
+        normal_texture: m.normal_texture().map(|t| t.texture().source().index()),
+        emissive: m.emissive_factor(),
+        double_sided: m.double_sided(),
+        blend: m.alpha_mode() == gltf::material::AlphaMode::Blend,
+    }
+}
+
+/// Where an image's bytes are: a file, a buffer view, or a `data:` URI.
+fn read_image(image: &gltf::Image, buffers: &[Vec<u8>]) -> Result<ModelImage, GltfError> {
+    let bad = |what: String| GltfError::Invalid(format!("image {}: {what}", image.index()));
+    match image.source() {
+        gltf::image::Source::View { view, mime_type } => {
+            let data = buffers
+                .get(view.buffer().index())
+                .ok_or_else(|| bad("its buffer is missing".into()))?;
+            let range = view.offset()..view.offset() + view.length();
+            let bytes = data
+                .get(range)
+                .ok_or_else(|| bad("its view runs past its buffer".into()))?;
+            Ok(ModelImage::Embedded {
+                bytes: bytes.to_vec(),
+                mime: mime_type.to_string(),
+            })
+        }
+        gltf::image::Source::Uri { uri, mime_type } => match uri.strip_prefix("data:") {
+            Some(rest) => {
+                let (mime, b64) = rest
+                    .split_once(";base64,")
+                    .ok_or_else(|| bad("a data URI that is not base64".into()))?;
+                let bytes = base64::engine::general_purpose::STANDARD
+                    .decode(b64)
+                    .map_err(|e| bad(e.to_string()))?;
+                Ok(ModelImage::Embedded {
+                    bytes,
+                    mime: mime_type.unwrap_or(mime).to_string(),
+                })
+            }
+            None => Ok(ModelImage::File(uri.to_string())),
+        },
+    }
 }
 
 fn decode_buffers(
@@ -244,6 +348,11 @@ impl Model {
             colors: Vec::new(),
             uvs: Vec::new(),
             animations: Vec::new(),
+            materials: Vec::new(),
+            images: doc
+                .images()
+                .map(|image| read_image(&image, &buffers))
+                .collect::<Result<_, _>>()?,
         };
         let mut any_uvs = false;
         // The mesh in the rest pose: linear blend skinning with the rest
@@ -286,6 +395,10 @@ impl Model {
                 ));
             }
             let color = prim.material().pbr_metallic_roughness().base_color_factor();
+            let material = read_material(&prim.material());
+            if !model.materials.contains(&material) {
+                model.materials.push(material);
+            }
             let uvs: Vec<[f32; 2]> = match reader.read_tex_coords(0) {
                 Some(t) => t.into_f32().collect(),
                 None => Vec::new(),

@@ -38,8 +38,11 @@ impl Plugin for FaunaAssetPlugin {
                 app.init_asset::<AnimationGraph>();
             }
         }
+        let loader = AnimalAssetLoader::default();
+        app.insert_resource(LookTypes(loader.look.clone()));
+        LookTypes::update(app);
         app.init_asset::<AnimalAsset>()
-            .init_asset_loader::<AnimalAssetLoader>()
+            .register_asset_loader(loader)
             .register_type::<Animal>()
             .register_type::<AnimalPose>()
             .register_type::<AnimalRelax>()
@@ -60,6 +63,37 @@ impl Plugin for FaunaAssetPlugin {
             .register_type::<BakedPlayback>()
             .register_type::<AnimalLoadError>()
             .add_systems(PreUpdate, (record_load_errors, spawn_animals).chain());
+    }
+
+    /// A model's own material and textures are labeled assets of the
+    /// animal, made only when the app has their asset types (Bevy's image
+    /// and PBR plugins, or `init_asset::<Image>()` and
+    /// `init_asset::<StandardMaterial>()` in a headless app): checked when
+    /// this plugin is built and again once every plugin is.
+    fn finish(&self, app: &mut App) {
+        LookTypes::update(app);
+    }
+}
+
+/// The loader's switch for a model's own look (see
+/// [`FaunaAssetPlugin::finish`]).
+#[derive(Resource)]
+struct LookTypes(std::sync::Arc<std::sync::atomic::AtomicBool>);
+
+impl LookTypes {
+    fn update(app: &App) {
+        #[cfg(feature = "render")]
+        let present = app
+            .world()
+            .contains_resource::<Assets<bevy::image::Image>>()
+            && app
+                .world()
+                .contains_resource::<Assets<bevy::pbr::StandardMaterial>>();
+        #[cfg(not(feature = "render"))]
+        let present = false;
+        if let Some(l) = app.world().get_resource::<LookTypes>() {
+            l.0.store(present, std::sync::atomic::Ordering::Relaxed);
+        }
     }
 }
 
@@ -191,6 +225,8 @@ impl Spawner<'_, '_> {
             });
             let coated =
                 asset.coat.is_some() || drawing.as_ref().is_some_and(|d| !d.colors.is_empty());
+            #[cfg(feature = "render")]
+            let own_material = asset.material.clone().filter(|_| drawing.is_some());
             #[cfg_attr(not(feature = "render"), allow(unused_mut))]
             let mut entity = self.commands.spawn((
                 Name::new("skin"),
@@ -209,7 +245,10 @@ impl Spawner<'_, '_> {
                 ChildOf(e),
             ));
             #[cfg(feature = "render")]
-            if let Some(materials) = self.materials.as_deref_mut() {
+            if let Some(own) = own_material {
+                // The model's own material, shared by every animal of it.
+                entity.insert(bevy::pbr::MeshMaterial3d(own));
+            } else if let Some(materials) = self.materials.as_deref_mut() {
                 entity.insert(bevy::pbr::MeshMaterial3d(
                     materials.add(default_material(coated)),
                 ));
