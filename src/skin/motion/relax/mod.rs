@@ -86,13 +86,16 @@ impl Default for RelaxSettings {
 }
 
 /// The Chebyshev weights are made from this share of the spectral-radius
-/// bound ([`SpringTable`]): springs pull only when stretched, so the
-/// linearised bound overshoots on some skins (the cat's points strayed
-/// further from the converged skin with the full bound than with plain
-/// Jacobi); at 0.9 of it, four accelerated iterations end closer to the
-/// converged skin than five plain ones (mean distance) on every menagerie
-/// animal swept through extreme poses (tested: 7–30 % closer).
-pub const CHEBYSHEV_MARGIN: f32 = 0.9;
+/// bound ([`SpringTable`]). Springs pull only when stretched, so the
+/// linearised bound overshoots: with all of it the cat's points strayed
+/// further from the converged skin than under plain Jacobi, and at 0.9 the
+/// first extrapolation made the residual rise in nearly every frame (the
+/// safeguard then spends a sweep). At 0.7 it almost never rises, and four
+/// accelerated iterations end closer to the converged skin than five plain
+/// ones on average over every menagerie animal swept through extreme
+/// poses (tested; 120 frames of the sweep in release: 5–20 % closer on
+/// average and at the furthest point), for four fifths of the sweeps.
+pub const CHEBYSHEV_MARGIN: f32 = 0.7;
 
 /// What relaxation reads from a skin and never changes while it moves:
 /// every skin–skin spring once (lower end first, in the order of the
