@@ -906,8 +906,9 @@ const TINY_PNG: &str = "iVBORw0KGgoAAAANSUhEUgAAAAIAAAACCAYAAABytg0kAAAAEElEQVR4
 
 /// A small rigged, textured model: a closed tube of two joints (body, arm)
 /// with UVs split along a seam, one material whose base colour is `image`
-/// (a glTF image object), and one clip bending the arm.
-fn textured_tube_gltf(image: serde_json::Value) -> String {
+/// (a glTF image object), and one clip bending the arm; with `eye`, an
+/// unskinned tetrahedron (mesh node under the arm joint) in that material.
+fn textured_tube_gltf(image: serde_json::Value, eye: bool) -> String {
     use base64::Engine as _;
     use serde_json::json;
     let (rings, around) = (8usize, 12usize);
@@ -977,6 +978,20 @@ fn textured_tube_gltf(image: serde_json::Value) -> String {
         .collect::<Vec<f32>>(),
     ));
     let times = push(f32s(&[0.0, 1.0]));
+    let eye_positions: Vec<f32> = [
+        [0.0, 0.0, 0.0],
+        [0.03, 0.0, 0.0],
+        [0.0, 0.03, 0.0],
+        [0.0, 0.0, 0.03],
+    ]
+    .concat();
+    let eye_pos = push(f32s(&eye_positions));
+    let eye_idx = push(
+        [0u32, 2, 1, 0, 1, 3, 1, 2, 3, 2, 0, 3]
+            .iter()
+            .flat_map(|x| x.to_le_bytes())
+            .collect(),
+    );
     let rots = push(f32s(
         &[Quat::IDENTITY, Quat::from_rotation_x(1.2)]
             .iter()
@@ -987,6 +1002,10 @@ fn textured_tube_gltf(image: serde_json::Value) -> String {
         "data:application/octet-stream;base64,{}",
         base64::engine::general_purpose::STANDARD.encode(&bin)
     );
+    let mut arm = json!({"name": "arm", "translation": [0.0, 0.5, 0.0]});
+    if eye {
+        arm["children"] = json!([4]);
+    }
     json!({
         "asset": {"version": "2.0"},
         "scene": 0,
@@ -994,14 +1013,15 @@ fn textured_tube_gltf(image: serde_json::Value) -> String {
         "nodes": [
             {"name": "Armature", "children": [1]},
             {"name": "body", "children": [2]},
-            {"name": "arm", "translation": [0.0, 0.5, 0.0]},
-            {"name": "Tube", "mesh": 0, "skin": 0}
+            arm,
+            {"name": "Tube", "mesh": 0, "skin": 0},
+            {"name": "eye", "mesh": 1, "translation": [0.12, 0.2, 0.0]}
         ],
         "skins": [{"joints": [1, 2], "inverseBindMatrices": 5}],
         "meshes": [{"primitives": [{
             "attributes": {"POSITION": 0, "TEXCOORD_0": 1, "JOINTS_0": 2, "WEIGHTS_0": 3},
             "indices": 4, "material": 0
-        }]}],
+        }]}, {"primitives": [{"attributes": {"POSITION": 8}, "indices": 9, "material": 0}]}],
         "materials": [{"name": "tube", "pbrMetallicRoughness": {
             "baseColorTexture": {"index": 0}, "metallicFactor": 0.0, "roughnessFactor": 0.7
         }}],
@@ -1018,7 +1038,10 @@ fn textured_tube_gltf(image: serde_json::Value) -> String {
             {"bufferView": idx, "componentType": 5125, "count": tris.len() * 3, "type": "SCALAR"},
             {"bufferView": ibm, "componentType": 5126, "count": 2, "type": "MAT4"},
             {"bufferView": times, "componentType": 5126, "count": 2, "type": "SCALAR", "min": [0.0], "max": [1.0]},
-            {"bufferView": rots, "componentType": 5126, "count": 2, "type": "VEC4"}
+            {"bufferView": rots, "componentType": 5126, "count": 2, "type": "VEC4"},
+            {"bufferView": eye_pos, "componentType": 5126, "count": 4, "type": "VEC3",
+             "min": [0.0, 0.0, 0.0], "max": [0.03, 0.03, 0.03]},
+            {"bufferView": eye_idx, "componentType": 5125, "count": 12, "type": "SCALAR"}
         ],
         "bufferViews": views,
         "buffers": [{"uri": uri, "byteLength": bin.len()}]
@@ -1065,7 +1088,7 @@ fn a_textured_model_wears_its_own_material_and_texture() {
     for image in cases {
         std::fs::write(
             root.join("models/tube.gltf"),
-            textured_tube_gltf(image.clone()),
+            textured_tube_gltf(image.clone(), false),
         )
         .unwrap();
         let mut app = app_with_look(&root);
@@ -1116,7 +1139,7 @@ fn a_textured_model_wears_its_own_material_and_texture() {
     std::fs::remove_file(root.join("models/tube.png")).unwrap();
     std::fs::write(
         root.join("models/tube.gltf"),
-        textured_tube_gltf(serde_json::json!({"uri": "tube.png"})),
+        textured_tube_gltf(serde_json::json!({"uri": "tube.png"}), false),
     )
     .unwrap();
     let mut app = app_with_look(&root);
@@ -1127,4 +1150,50 @@ fn a_textured_model_wears_its_own_material_and_texture() {
     assert!(err.contains("tube.animal.ron:1:"), "{err}");
     tick_app(&mut app, 3);
     let _ = std::fs::remove_dir_all(&root);
+}
+
+/// A mesh node under a joint with no skin of its own (an eye) is read as
+/// a rigid part of the model and carried by that joint as one body.
+#[test]
+fn a_model_part_with_no_skin_weight_is_carried_rigidly() {
+    use bevy_fauna::gltf::{ImportOptions, Model, bind::bind_model};
+    let text = textured_tube_gltf(
+        serde_json::json!({"uri": format!("data:image/png;base64,{TINY_PNG}")}),
+        true,
+    );
+    let model = Model::from_slice(text.as_bytes(), Path::new(".")).unwrap();
+    let eye: Vec<usize> = (0..model.positions.len())
+        .filter(|&v| model.rigid[v])
+        .collect();
+    assert_eq!(eye.len(), 4, "the eye's four vertices");
+    assert_eq!(model.materials.len(), 1, "one material for tube and eye");
+    // At rest the eye sits where its node puts it (under the arm joint).
+    assert!(model.positions[eye[0]].distance(Vec3::new(0.12, 0.7, 0.0)) < 1e-5);
+    let b = bind_model(&model, "tube", &ImportOptions::default()).unwrap();
+    let skin = &b.bound.skin;
+    let points: Vec<usize> = eye
+        .iter()
+        .map(|&v| b.bound.vertex_point[v] as usize)
+        .collect();
+    let clip = &b.clips[0];
+    let mut pose = b.anatomy.rest_pose();
+    let mut state = bevy_fauna::anatomy::AnatomyState::default();
+    let mut sim = bevy_fauna::skin::SkinState::new(skin, &b.anatomy);
+    for f in 0..60 {
+        clip.sample(f as f32 / 60.0, &mut pose);
+        state.update(&b.anatomy, &pose);
+        sim.step(
+            skin,
+            &state.ellipsoids,
+            &bevy_fauna::skin::RelaxSettings::default(),
+        );
+        for (i, &p) in points.iter().enumerate() {
+            for &q in &points[i + 1..] {
+                let rest = skin.rest_positions[p].distance(skin.rest_positions[q]);
+                let now = sim.positions[p].distance(sim.positions[q]);
+                assert!((rest - now).abs() < 1e-5, "frame {f}: {rest} vs {now}");
+            }
+        }
+    }
+    assert!(sim.positions[points[0]].distance(skin.rest_positions[points[0]]) > 0.05);
 }

@@ -57,6 +57,7 @@ pub fn bind_model(
         positions: model.positions.clone(),
         triangles: model.triangles.clone(),
         weights,
+        rigid: model.rigid.clone(),
     };
     let params = parts
         .skin

@@ -131,6 +131,10 @@ pub struct Model {
     pub animations: Vec<Animation>,
     /// The materials of the skinned primitives, in order of first use.
     pub materials: Vec<ModelMaterial>,
+    /// Per vertex: carried rigidly by its one joint rather than blended (a
+    /// part with no skin weight: a mesh node under a joint, such as eyes or
+    /// a collar, or a skinned vertex whose weights are all zero).
+    pub rigid: Vec<bool>,
     /// Every image of the file (textures name them by index).
     pub images: Vec<ModelImage>,
 }
@@ -349,6 +353,7 @@ impl Model {
             uvs: Vec::new(),
             animations: Vec::new(),
             materials: Vec::new(),
+            rigid: Vec::new(),
             images: doc
                 .images()
                 .map(|image| read_image(&image, &buffers))
@@ -438,6 +443,7 @@ impl Model {
                 }
                 model.positions.push(q);
                 model.weights.push(entry);
+                model.rigid.push(total <= 0.0);
                 model.colors.push(Vec3::new(color[0], color[1], color[2]));
             }
             let n = pos.len() as u32;
@@ -450,6 +456,76 @@ impl Model {
                     model
                         .triangles
                         .push([base + t[0], base + t[1], base + t[2]]);
+                }
+            }
+        }
+        // Unskinned meshes under a joint (eyes, a collar): carried rigidly
+        // by that joint.
+        for node in doc.nodes() {
+            if node.skin().is_some() || node.index() == skinned.index() {
+                continue;
+            }
+            let Some(mesh) = node.mesh() else { continue };
+            let mut at = Some(node.index());
+            let joint = loop {
+                match at {
+                    Some(i) => match model.joints.iter().position(|&j| j == i) {
+                        Some(j) => break Some(j),
+                        None => at = model.nodes[i].parent,
+                    },
+                    None => break None,
+                }
+            };
+            let Some(joint) = joint else { continue };
+            let to_world = world[node.index()];
+            for prim in mesh.primitives() {
+                if prim.mode() != gltf::mesh::Mode::Triangles {
+                    continue;
+                }
+                let reader = prim.reader(get);
+                let Some(pos) = reader.read_positions() else {
+                    continue;
+                };
+                let pos: Vec<Vec3> = pos
+                    .map(|p| to_world.transform_point3(Vec3::from(p)))
+                    .collect();
+                if pos.iter().any(|p| !p.is_finite()) {
+                    return Err(GltfError::Invalid(format!(
+                        "mesh node {:?} has a non-finite vertex",
+                        model.nodes[node.index()].name
+                    )));
+                }
+                let color = prim.material().pbr_metallic_roughness().base_color_factor();
+                let material = read_material(&prim.material());
+                if !model.materials.contains(&material) {
+                    model.materials.push(material);
+                }
+                let uvs: Vec<[f32; 2]> = reader
+                    .read_tex_coords(0)
+                    .map(|t| t.into_f32().collect())
+                    .unwrap_or_default();
+                any_uvs |= uvs.len() == pos.len();
+                let base = model.positions.len() as u32;
+                let n = pos.len() as u32;
+                for (k, p) in pos.into_iter().enumerate() {
+                    model.positions.push(p);
+                    model
+                        .weights
+                        .push([(joint as u16, 1.0), (0, 0.0), (0, 0.0), (0, 0.0)]);
+                    model.rigid.push(true);
+                    model.colors.push(Vec3::new(color[0], color[1], color[2]));
+                    model.uvs.push(uvs.get(k).copied().unwrap_or([0.0; 2]));
+                }
+                let idx: Vec<u32> = match reader.read_indices() {
+                    Some(i) => i.into_u32().collect(),
+                    None => (0..n).collect(),
+                };
+                for t in idx.chunks_exact(3) {
+                    if t.iter().all(|&i| i < n) {
+                        model
+                            .triangles
+                            .push([base + t[0], base + t[1], base + t[2]]);
+                    }
                 }
             }
         }

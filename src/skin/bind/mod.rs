@@ -18,6 +18,12 @@
 //! are not pushed out (that would move the artist's surface); their virtual
 //! anchor is where they are, inside, and reprojection carries them as it
 //! carries any point.
+//!
+//! Rigid parts ([`BindMesh::rigid`]: eyes, a collar, anything with no skin
+//! weight) are anchored to a bone or stuffing ellipsoid of their segment
+//! (those never change shape) and have no springs: relaxation then leaves
+//! each of their points exactly on its virtual anchor, so the part moves
+//! as one body with its segment.
 
 #[cfg(test)]
 mod tests;
@@ -39,6 +45,9 @@ pub struct BindMesh {
     pub triangles: Vec<[u32; 3]>,
     /// Per vertex: its segments and skin weights.
     pub weights: Vec<SegmentWeights>,
+    /// Per vertex: carried rigidly by its strongest segment instead of
+    /// relaxed (parts with no skin weight: eyes, a collar). Empty: none.
+    pub rigid: Vec<bool>,
 }
 
 /// A bound skin: the [`Skin`] over the welded points, and how the model's
@@ -152,17 +161,27 @@ pub fn bind(
         .collect();
     let mut point_weights = vec![[(0u32, 0.0f32); 4]; points.len()];
     let mut seen = vec![false; points.len()];
+    // A point is rigid when every vertex welded into it is.
+    let mut rigid = vec![!mesh.rigid.is_empty(); points.len()];
     for (v, &p) in vertex_point.iter().enumerate() {
         if !std::mem::replace(&mut seen[p as usize], true) {
             point_weights[p as usize] = mesh.weights[v];
+        }
+        if !mesh.rigid.get(v).copied().unwrap_or(false) {
+            rigid[p as usize] = false;
         }
     }
     // Which ellipsoids belong to each segment: its bones and stuffing, and
     // the muscles that start or end on it.
     let tags = anatomy.ellipsoid_tags();
     let mut of_segment: Vec<Vec<u32>> = vec![Vec::new(); anatomy.tree.len()];
+    // Its bones and stuffing only: what a rigid part may ride on.
+    let mut rigid_of_segment: Vec<Vec<u32>> = vec![Vec::new(); anatomy.tree.len()];
     for (i, t) in tags.iter().enumerate() {
         of_segment[t.segment.index()].push(i as u32);
+        if matches!(t.tissue, Tissue::Bone | Tissue::Stuffing) {
+            rigid_of_segment[t.segment.index()].push(i as u32);
+        }
         if matches!(t.tissue, Tissue::Muscle | Tissue::Tendon) {
             let ins = anatomy.muscles[t.component as usize].insertion_segment;
             if ins != t.segment {
@@ -171,6 +190,7 @@ pub fn bind(
         }
     }
     let all: Vec<u32> = (0..tags.len() as u32).collect();
+    let all_rigid: Vec<u32> = rigid_of_segment.iter().flatten().copied().collect();
     let mut skin = Skin {
         rest_positions: points.clone(),
         triangles,
@@ -179,23 +199,28 @@ pub fn bind(
         ..Default::default()
     };
     let mut candidates = Vec::new();
-    for (p, w) in points.iter().zip(&point_weights) {
+    for ((p, w), &rigid) in points.iter().zip(&point_weights).zip(&rigid) {
         candidates.clear();
         let strongest = w.iter().map(|(_, x)| *x).fold(0.0f32, f32::max);
+        let segments = if rigid {
+            &rigid_of_segment
+        } else {
+            &of_segment
+        };
         for &(s, x) in w {
             if x > 0.0
                 && x >= strongest * (1.0 - 1e-6)
-                && let Some(list) = of_segment.get(s as usize)
+                && let Some(list) = segments.get(s as usize)
             {
                 candidates.extend_from_slice(list);
             }
         }
         candidates.sort_unstable();
         candidates.dedup();
-        let list = if candidates.is_empty() {
-            &all
-        } else {
-            &candidates
+        let list = match (candidates.is_empty(), rigid && !all_rigid.is_empty()) {
+            (false, _) => &candidates,
+            (true, true) => &all_rigid,
+            (true, false) => &all,
         };
         // No minimum distance: the artist's surface is not moved.
         let (a, _) = anchor_point(&state.ellipsoids, list, *p, f32::NEG_INFINITY)
@@ -206,6 +231,16 @@ pub fn bind(
         skin.anchor_length.push(a.length);
     }
     skin.rebuild_edges(edge_stiffness);
+    // No springs on a rigid part: each of its points rests on its anchor.
+    for v in 0..skin.len() {
+        for h in skin.adjacency.range(v) {
+            let other = skin.adjacency.neighbors[h] as usize;
+            if rigid[v] || rigid[other] {
+                skin.edge_stiffness[h] = 0.0;
+            }
+        }
+    }
+    skin.changed();
     Ok(BoundSkin {
         skin,
         vertex_point,

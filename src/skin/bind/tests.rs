@@ -243,3 +243,73 @@ fn a_bent_elbow_keeps_more_volume_than_linear_blend_skinning() {
     assert!(fauna_min > lbs_min, "fauna {fauna_min} vs LBS {lbs_min}");
     assert!(deviation < 0.05, "follows the arm: {deviation}");
 }
+
+/// A part with no skin weight (an "eye": a small tetrahedron off the
+/// lower arm, marked rigid) rides on a bone of its segment with no springs:
+/// bent and relaxed, its points keep their distances exactly and sit on
+/// their virtual anchors; the tube around it still relaxes.
+#[test]
+fn rigid_parts_move_as_one_body_with_their_segment() {
+    let a = two_armed();
+    let (mut mesh, _, lower) = arm_tube(&a);
+    let n = mesh.positions.len();
+    mesh.rigid = vec![false; n];
+    let l = a.tree.get(lower);
+    let c = Vec3::from(l.rest_world.transform_point(Vec3::Z * l.length * 0.5)) + Vec3::Y * 0.4;
+    for v in [Vec3::X, Vec3::Y, Vec3::Z, -Vec3::ONE] {
+        mesh.positions.push(c + v * 0.02);
+        mesh.weights
+            .push([(lower.0, 1.0), (0, 0.0), (0, 0.0), (0, 0.0)]);
+        mesh.rigid.push(true);
+    }
+    let e = n as u32;
+    mesh.triangles.extend([
+        [e, e + 2, e + 1],
+        [e, e + 1, e + 3],
+        [e + 1, e + 2, e + 3],
+        [e + 2, e, e + 3],
+    ]);
+    let bound = bind(&a, &mesh, 1.0, 1.0).unwrap();
+    let skin = &bound.skin;
+    let eye: Vec<usize> = (n..n + 4).map(|v| bound.vertex_point[v] as usize).collect();
+    let tags = a.ellipsoid_tags();
+    for &p in &eye {
+        let t = &tags[skin.ellipsoid[p] as usize];
+        assert_eq!(t.segment, lower, "on its own segment");
+        assert!(
+            matches!(t.tissue, Tissue::Bone | Tissue::Stuffing),
+            "{:?}",
+            t.tissue
+        );
+        assert!(
+            skin.adjacency
+                .range(p)
+                .all(|h| skin.edge_stiffness[h] == 0.0)
+        );
+    }
+    let mut pose = a.rest_pose();
+    pose.set(lower, Quat::from_rotation_x(1.3));
+    let state = AnatomyState::new(&a, &pose);
+    let mut sim = SkinState::new(skin, &a);
+    for _ in 0..3 {
+        sim.step(skin, &state.ellipsoids, &RelaxSettings::default());
+    }
+    let virtual_anchors = sim.virtual_anchors_world();
+    for (i, &p) in eye.iter().enumerate() {
+        assert!(sim.positions[p].distance(virtual_anchors[p].into()) < 1e-6);
+        for &q in &eye[i + 1..] {
+            let rest = skin.rest_positions[p].distance(skin.rest_positions[q]);
+            let now = sim.positions[p].distance(sim.positions[q]);
+            assert!((rest - now).abs() < 1e-5, "{rest} vs {now}");
+        }
+    }
+    assert!(
+        sim.positions[eye[0]].distance(skin.rest_positions[eye[0]]) > 0.05,
+        "the eye moved with the forearm"
+    );
+    // The tube's points relaxed: some are off their virtual anchors.
+    assert!((0..n).any(|v| {
+        let p = bound.vertex_point[v] as usize;
+        sim.positions[p].distance(virtual_anchors[p].into()) > 1e-4
+    }));
+}
