@@ -207,11 +207,8 @@ pub fn bind(
         } else {
             &of_segment
         };
-        for &(s, x) in w {
-            if x > 0.0
-                && x >= strongest * (1.0 - 1e-6)
-                && let Some(list) = segments.get(s as usize)
-            {
+        for s in anchor_segments(anatomy, w, strongest) {
+            if let Some(list) = segments.get(s as usize) {
                 candidates.extend_from_slice(list);
             }
         }
@@ -246,6 +243,57 @@ pub fn bind(
         vertex_point,
         point_weights,
     })
+}
+
+/// The segments a point weighted `w` is anchored among: the one with most
+/// of its weight; when none has half, those carrying the most weight with
+/// their tree neighbours (own, parent's and children's weights summed), the
+/// own weight breaking ties. A point weighted
+/// 0.37 to a thigh and 0.30 each to two spine segments belongs to the
+/// spine, which carries most of it, not to the thigh (husky, the deepest
+/// bends: 6.5 % of the diagonal from LBS at worst with the strongest single
+/// segment).
+fn anchor_segments(anatomy: &Anatomy, w: &SegmentWeights, strongest: f32) -> Vec<u32> {
+    let tree = &anatomy.tree;
+    let weight_of = |s: u32| -> f32 {
+        w.iter()
+            .filter(|(t, x)| *t == s && *x > 0.0)
+            .map(|(_, x)| x)
+            .sum()
+    };
+    let neighbourhood = |s: u32| -> f32 {
+        let seg = tree.get(crate::anatomy::SegmentId(s));
+        weight_of(s)
+            + seg.parent.map_or(0.0, |p| weight_of(p.0))
+            + seg.children.iter().map(|c| weight_of(c.0)).sum::<f32>()
+    };
+    let weighted: Vec<u32> = w
+        .iter()
+        .filter(|(s, x)| *x > 0.0 && (*s as usize) < tree.len())
+        .map(|(s, _)| *s)
+        .collect();
+    // A segment with most of the weight is the point's own.
+    let majority = strongest >= 0.5;
+    let score = |s: u32| {
+        if majority {
+            (weight_of(s), 0.0)
+        } else {
+            (neighbourhood(s), weight_of(s))
+        }
+    };
+    let best = weighted
+        .iter()
+        .map(|&s| score(s))
+        .fold((0.0f32, 0.0f32), |a, b| if b > a { b } else { a });
+    let mut out: Vec<u32> = weighted
+        .into_iter()
+        .filter(|&s| {
+            let (n, own) = score(s);
+            n >= best.0 * (1.0 - 1e-6) && own >= best.1 * (1.0 - 1e-6)
+        })
+        .collect();
+    out.dedup();
+    out
 }
 
 impl BoundSkin {
