@@ -549,7 +549,51 @@ fn compare_reports_the_skin_against_linear_blend_skinning() {
     let points = model["vertices"].as_u64().unwrap();
     assert!((500..2000).contains(&points), "{points}");
     assert!(model["deviation_mean"].as_f64().unwrap() < 0.01);
-    let out = fauna(&["compare", TWO_ARMED, "--clip", "nope"]);
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("no clip \"nope\""));
+    // A spec naming the model gives the same animal as the model itself.
+    let spec = run(&[
+        "compare",
+        "assets/models/husky.animal.ron",
+        "--clip",
+        "Walk",
+        "--json",
+    ]);
+    assert_eq!(spec["skin"], "model");
+    assert_eq!(spec["vertices"], model["vertices"]);
+    assert_eq!(spec["deviation_max"], model["deviation_max"]);
+    // The joint-collapse figure: the elbow bent 120°.
+    let bent = run(&[
+        "compare",
+        TWO_ARMED,
+        "--joint",
+        "l_lower_arm",
+        "--bend",
+        "120",
+        "--frames",
+        "90",
+        "--json",
+    ]);
+    let (l, f) = (
+        bent["joint_volume_ratio_lbs"].as_f64().unwrap(),
+        bent["joint_volume_ratio_fauna"].as_f64().unwrap(),
+    );
+    assert!(f > l + 0.1, "local volume at the elbow: LBS {l}, fauna {f}");
+    for (args, expect) in [
+        (
+            &["compare", TWO_ARMED, "--clip", "nope"][..],
+            "no clip \"nope\"",
+        ),
+        (
+            &["compare", TWO_ARMED, "--bend", "90"][..],
+            "--bend needs --joint",
+        ),
+        (
+            &["compare", TWO_ARMED, "--joint", "tail"][..],
+            "no segment \"tail\"",
+        ),
+    ] {
+        let out = fauna(args);
+        assert!(!out.status.success());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(expect), "{expect:?} in {err}");
+    }
 }

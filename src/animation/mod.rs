@@ -70,6 +70,24 @@ impl JointClip {
         }
     }
 
+    /// One joint bent `degrees` about its X axis over a second from rest,
+    /// then held for a second (not looping).
+    pub fn bend(segment: SegmentId, degrees: f32) -> JointClip {
+        JointClip {
+            name: format!("bend {degrees}"),
+            duration: 2.0,
+            looping: false,
+            channels: vec![Channel {
+                segment,
+                keys: vec![
+                    (0.0, Vec3::ZERO),
+                    (1.0, Vec3::X * degrees),
+                    (2.0, Vec3::X * degrees),
+                ],
+            }],
+        }
+    }
+
     /// The joint state at time `t` into `pose` (joints without a channel
     /// are left alone). Looping clips wrap `t`; others clamp it.
     pub fn sample(&self, t: f32, pose: &mut Pose) {

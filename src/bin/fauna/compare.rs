@@ -4,7 +4,7 @@
 use crate::{load_animal, number};
 use bevy_fauna::animation::JointClip;
 use bevy_fauna::skin::RelaxSettings;
-use bevy_fauna::skin::compare::compare;
+use bevy_fauna::skin::compare::{JointVolume, compare_at_joint};
 use bevy_fauna::skin::lbs::LinearBlend;
 use serde_json::json;
 use std::path::Path;
@@ -31,6 +31,14 @@ pub struct Args {
     /// A model's scale to metres (glTF only).
     #[arg(long, value_name = "S")]
     pub scale: Option<String>,
+    /// Also report the local volume at this segment's joint (the skin within
+    /// one segment length of it), LBS against the skin.
+    #[arg(long, value_name = "SEGMENT")]
+    pub joint: Option<String>,
+    /// Instead of a clip: bend the `--joint` this many degrees about its X
+    /// axis over a second, then hold it.
+    #[arg(long, value_name = "DEG")]
+    pub bend: Option<String>,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -83,19 +91,36 @@ pub fn run(args: &Args) -> Result<(), String> {
         };
         (l.anatomy, l.skin, lbs, clips, kind)
     };
-    let clip = match &args.clip {
-        Some(name) => clips
-            .iter()
-            .find(|c| &c.name == name)
-            .cloned()
-            .ok_or_else(|| {
-                let names: Vec<&str> = clips.iter().map(|c| c.name.as_str()).collect();
-                format!("{spec}: no clip {name:?} (it has {})", names.join(", "))
-            })?,
-        None => clips
-            .first()
-            .cloned()
-            .unwrap_or_else(|| JointClip::sweep(&anatomy, 60.0, 0.5)),
+    let joint = match &args.joint {
+        Some(name) => Some(
+            anatomy
+                .tree
+                .find(name)
+                .ok_or_else(|| format!("{spec}: no segment {name:?} (--joint names a segment)"))?,
+        ),
+        None => None,
+    };
+    let bend: Option<f32> = match &args.bend {
+        Some(v) => Some(number("--bend", Some(v), 0.0)?),
+        None => None,
+    };
+    let clip = match (&args.clip, bend) {
+        (Some(_), Some(_)) => return Err("--clip and --bend exclude each other".into()),
+        (None, Some(degrees)) => JointClip::bend(joint.ok_or("--bend needs --joint")?, degrees),
+        (clip, None) => match clip {
+            Some(name) => clips
+                .iter()
+                .find(|c| &c.name == name)
+                .cloned()
+                .ok_or_else(|| {
+                    let names: Vec<&str> = clips.iter().map(|c| c.name.as_str()).collect();
+                    format!("{spec}: no clip {name:?} (it has {})", names.join(", "))
+                })?,
+            None => clips
+                .first()
+                .cloned()
+                .unwrap_or_else(|| JointClip::sweep(&anatomy, 60.0, 0.5)),
+        },
     };
     let fps = 60.0;
     let frames: usize = number(
@@ -111,7 +136,18 @@ pub fn run(args: &Args) -> Result<(), String> {
         )?,
         ..Default::default()
     };
-    let c = compare(&anatomy, &skin, &mut lbs, &clip, frames, fps, &settings);
+    let watched = joint.map(|j| JointVolume::new(&anatomy, &skin, j));
+    let c = compare_at_joint(
+        &anatomy,
+        &skin,
+        &mut lbs,
+        &clip,
+        frames,
+        fps,
+        &settings,
+        watched.as_ref(),
+    );
+    let (joint_lbs, joint_fauna) = c.joint_volume_ratio.unzip();
     if args.json {
         out!(
             "{}",
@@ -132,6 +168,9 @@ pub fn run(args: &Args) -> Result<(), String> {
                 "lbs_frame_ms": c.lbs_frame_ms,
                 "fauna_frame_ms": c.fauna_frame_ms,
                 "anatomy_frame_ms": c.anatomy_frame_ms,
+                "joint": args.joint,
+                "joint_volume_ratio_lbs": joint_lbs,
+                "joint_volume_ratio_fauna": joint_fauna,
             })
         );
     } else {
@@ -162,6 +201,9 @@ pub fn run(args: &Args) -> Result<(), String> {
             c.fauna_frame_ms / c.lbs_frame_ms.max(1e-9),
             c.anatomy_frame_ms
         );
+        if let (Some(name), Some((l, f))) = (&args.joint, c.joint_volume_ratio) {
+            out!("  at joint {name:<8} local volume / rest, worst: LBS {l:.3}, fauna {f:.3}");
+        }
         out!("  NaN               {}", c.nan_count);
     }
     if c.nan_count > 0 {
