@@ -228,7 +228,8 @@ fn herd_of(
     });
 }
 
-/// A model's own mesh as the skin (the husky, 962 points): the stages and
+/// A model's own mesh as the skin (the husky, subdivided once as a spec
+/// does by default): the stages and
 /// the LBS pass over the same points with the model's own weights.
 #[cfg(feature = "gltf")]
 fn model(c: &mut Criterion) {
@@ -240,7 +241,13 @@ fn model(c: &mut Criterion) {
         scale: 0.3,
         ..Default::default()
     };
-    let bound = bind_model(&model, "husky", &options).expect("bound");
+    let bound = bind_model(
+        &model,
+        "husky",
+        &options,
+        bevy_fauna::parts::DEFAULT_SUBDIVISION,
+    )
+    .expect("bound");
     let (anatomy, skin) = (&bound.anatomy, &bound.bound.skin);
     let clip = bound
         .clips

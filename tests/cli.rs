@@ -535,19 +535,31 @@ fn compare_reports_the_skin_against_linear_blend_skinning() {
         skin > lbs + 0.05,
         "the skin keeps its volume: {skin} vs {lbs}"
     );
-    let model = run(&[
-        "compare",
-        "assets/models/Husky.gltf",
-        "--scale",
-        "0.3",
-        "--clip",
-        "Walk",
-        "--json",
-    ]);
-    assert_eq!(model["skin"], "model");
+    let compare_model = |subdivision: &str| {
+        run(&[
+            "compare",
+            "assets/models/Husky.gltf",
+            "--scale",
+            "0.3",
+            "--clip",
+            "Walk",
+            "--subdivision",
+            subdivision,
+            "--json",
+        ])
+    };
+    let plain = compare_model("0");
+    assert_eq!(plain["skin"], "model");
     // Welded: fewer points than the file's split vertices, the same surface.
-    let points = model["vertices"].as_u64().unwrap();
+    let points = plain["vertices"].as_u64().unwrap();
     assert!((500..2000).contains(&points), "{points}");
+    // Subdivided once (the default): a point per old point and per edge.
+    let model = compare_model("1");
+    let finer = model["vertices"].as_u64().unwrap();
+    assert!(
+        (3 * points..5 * points).contains(&finer),
+        "{finer} from {points}"
+    );
     assert!(model["deviation_mean"].as_f64().unwrap() < 0.01);
     // A spec naming the model gives the same animal as the model itself.
     let spec = run(&[

@@ -523,6 +523,7 @@ fn a_rig_from_another_source_imports_too() {
         &model,
         "rigid_cat",
         &bevy_fauna::gltf::ImportOptions::default(),
+        0,
     )
     .unwrap_or_else(|e| panic!("{e}"));
     let skin = &bound.bound.skin;

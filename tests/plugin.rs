@@ -640,10 +640,26 @@ fn a_spec_naming_a_model_spawns_it_with_its_own_mesh() {
         .drawing
         .clone()
         .expect("drawn through the model's vertices");
-    assert_eq!(drawing.vertex_point.len(), model.positions.len());
-    assert!(v.skin.len() < model.positions.len(), "seams welded");
+    // Subdivided once (the default): the model's own vertices first, then
+    // one per drawn edge; about four points per welded one.
+    let welded = {
+        let (lo, hi) = bevy_fauna::skin::point_bounds(&model.positions);
+        bevy_fauna::skin::bind::weld(
+            &model.positions,
+            bevy_fauna::skin::bind::WELD_TOLERANCE * (hi - lo).length(),
+        )
+        .0
+        .len()
+    };
+    assert!(drawing.vertex_point.len() > model.positions.len());
+    assert!(
+        (3 * welded..5 * welded).contains(&v.skin.len()),
+        "{} points from {welded}",
+        v.skin.len()
+    );
+    assert!(v.skin.len() < drawing.vertex_point.len(), "seams welded");
     let mesh = mesh_of(&app, e);
-    assert_eq!(mesh.count_vertices(), model.positions.len());
+    assert_eq!(mesh.count_vertices(), drawing.vertex_point.len());
     assert!(
         mesh.attribute(Mesh::ATTRIBUTE_COLOR).is_some(),
         "the model's colours"
@@ -651,7 +667,7 @@ fn a_spec_naming_a_model_spawns_it_with_its_own_mesh() {
     // The model's own texture coordinates, when it has them.
     assert_eq!(
         mesh.attribute(Mesh::ATTRIBUTE_UV_0).map(|a| a.len()),
-        (!model.uvs.is_empty()).then_some(model.positions.len()),
+        (!model.uvs.is_empty()).then_some(drawing.vertex_point.len()),
         "UVs as the model has them ({} of {})",
         model.uvs.len(),
         model.positions.len()
@@ -1169,7 +1185,8 @@ fn a_model_part_with_no_skin_weight_is_carried_rigidly() {
     assert_eq!(model.materials.len(), 1, "one material for tube and eye");
     // At rest the eye sits where its node puts it (under the arm joint).
     assert!(model.positions[eye[0]].distance(Vec3::new(0.12, 0.7, 0.0)) < 1e-5);
-    let b = bind_model(&model, "tube", &ImportOptions::default()).unwrap();
+    // Subdivided once: the eye's new points are rigid too.
+    let b = bind_model(&model, "tube", &ImportOptions::default(), 1).unwrap();
     let skin = &b.bound.skin;
     let points: Vec<usize> = eye
         .iter()

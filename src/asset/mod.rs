@@ -237,6 +237,21 @@ impl AnimalAssetLoader {
             }
             .into());
         }
+        if spec.value.subdivision > crate::skin::bind::MAX_SUBDIVISION {
+            return Err(FaunaError::Invalid {
+                location: crate::parts::SourceLocation::find(
+                    &spec.path,
+                    &spec.text,
+                    "subdivision:",
+                ),
+                problem: Problem::Other(format!(
+                    "subdivision must be at most {}, got {}",
+                    crate::skin::bind::MAX_SUBDIVISION,
+                    spec.value.subdivision
+                )),
+            }
+            .into());
+        }
         let model_path = resolve(spec_path, &spec.value.model);
         let source = load_context.path().source().clone_owned();
         let read = |p: &str| AssetPath::from(p.to_string()).with_source(source.clone());
@@ -285,14 +300,14 @@ impl AnimalAssetLoader {
             SkinSource::Model => {
                 let drawing = crate::skin::mesh::Drawing {
                     vertex_point: bound.bound.vertex_point.clone(),
-                    triangles: model.triangles.clone(),
+                    triangles: bound.bound.drawn_triangles.clone(),
                     // The material's factor is the colour: not twice.
                     colors: if material.is_some() {
                         Vec::new()
                     } else {
-                        model.colors.iter().map(|c| [c.x, c.y, c.z, 1.0]).collect()
+                        bound.bound.colors.clone()
                     },
-                    uvs: model.uvs.clone(),
+                    uvs: bound.bound.uvs.clone(),
                     points: bound.bound.skin.len(),
                 };
                 (Some(Arc::new(bound.bound.skin)), Some(Arc::new(drawing)))

@@ -35,11 +35,13 @@ pub struct BoundModel {
     pub clips: Vec<JointClip>,
 }
 
-/// Imports `model` (already in metres) as `name` and binds its mesh.
+/// Imports `model` (already in metres) as `name` and binds its mesh,
+/// subdivided `subdivision` times.
 pub fn bind_model(
     model: &Model,
     name: &str,
     options: &ImportOptions,
+    subdivision: u32,
 ) -> Result<BoundModel, GltfError> {
     let imported = import(model, name, options)?;
     let files: HashMap<String, String> = imported.files.into_iter().collect();
@@ -58,6 +60,9 @@ pub fn bind_model(
         triangles: model.triangles.clone(),
         weights,
         rigid: model.rigid.clone(),
+        uvs: model.uvs.clone(),
+        colors: model.colors.iter().map(|c| [c.x, c.y, c.z, 1.0]).collect(),
+        subdivision,
     };
     let params = parts
         .skin
@@ -102,6 +107,7 @@ pub fn bind_spec(
             scale,
             ..Default::default()
         },
+        spec.subdivision,
     )?;
     Ok((model, bound, warning))
 }

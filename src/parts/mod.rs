@@ -98,6 +98,18 @@ pub struct ModelSpecFile {
     /// imported anatomy.
     #[serde(default, skip_serializing_if = "SkinSource::is_model")]
     pub skin: SkinSource,
+    /// Levels of smooth (Loop) subdivision of the model's own mesh, each
+    /// turning every triangle into four, so a low-poly model bulges as a
+    /// curve (0–3).
+    #[serde(default = "default_subdivision")]
+    pub subdivision: u32,
+}
+
+/// A model's own mesh subdivided once by default.
+pub const DEFAULT_SUBDIVISION: u32 = 1;
+
+fn default_subdivision() -> u32 {
+    DEFAULT_SUBDIVISION
 }
 
 /// Where an animal made from a model gets its skin.

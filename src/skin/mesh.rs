@@ -148,7 +148,7 @@ mod tests {
             positions,
             triangles: triangles.clone(),
             weights: vec![[(root, 1.0), (0, 0.0), (0, 0.0), (0, 0.0)]; 5],
-            rigid: Vec::new(),
+            ..Default::default()
         };
         let bound = bind(&a, &mesh, 1.0, 1.0).unwrap();
         assert_eq!(bound.skin.len(), 4);

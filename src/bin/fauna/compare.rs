@@ -31,6 +31,10 @@ pub struct Args {
     /// A model's scale to metres (glTF only).
     #[arg(long, value_name = "S")]
     pub scale: Option<String>,
+    /// Levels of Loop subdivision of a model's own mesh (glTF only; a spec
+    /// says its own).
+    #[arg(long, value_name = "N")]
+    pub subdivision: Option<String>,
     /// Also report the local volume at this segment's joint (the skin within
     /// one segment length of it), LBS against the skin.
     #[arg(long, value_name = "SEGMENT")]
@@ -61,6 +65,17 @@ pub fn run(args: &Args) -> Result<(), String> {
         let name = Path::new(spec)
             .file_stem()
             .map_or("model".into(), |s| s.to_string_lossy().to_lowercase());
+        let subdivision: u32 = number(
+            "--subdivision",
+            args.subdivision.as_deref(),
+            bevy_fauna::parts::DEFAULT_SUBDIVISION,
+        )?;
+        if subdivision > bevy_fauna::skin::bind::MAX_SUBDIVISION {
+            return Err(format!(
+                "--subdivision must be at most {}, got {subdivision}",
+                bevy_fauna::skin::bind::MAX_SUBDIVISION
+            ));
+        }
         let b = bind_model(
             &model,
             &name,
@@ -68,6 +83,7 @@ pub fn run(args: &Args) -> Result<(), String> {
                 scale,
                 ..Default::default()
             },
+            subdivision,
         )
         .map_err(|e| format!("{spec}: {e}"))?;
         let lbs = LinearBlend::new(

@@ -25,6 +25,7 @@
 //! each of their points exactly on its virtual anchor, so the part moves
 //! as one body with its segment.
 
+pub mod subdivide;
 #[cfg(test)]
 mod tests;
 
@@ -48,7 +49,19 @@ pub struct BindMesh {
     /// Per vertex: carried rigidly by its strongest segment instead of
     /// relaxed (parts with no skin weight: eyes, a collar). Empty: none.
     pub rigid: Vec<bool>,
+    /// Per vertex: texture coordinates, carried to the drawn vertices
+    /// (empty: none).
+    pub uvs: Vec<[f32; 2]>,
+    /// Per vertex: colour (empty: none).
+    pub colors: Vec<[f32; 4]>,
+    /// Levels of Loop subdivision of the welded surface (each turns every
+    /// triangle into four; at most [`MAX_SUBDIVISION`]).
+    pub subdivision: u32,
 }
+
+/// The most subdivision levels [`bind`] applies (each multiplies the
+/// points by about four).
+pub const MAX_SUBDIVISION: u32 = 3;
 
 /// A bound skin: the [`Skin`] over the welded points, and how the model's
 /// own vertices map onto it.
@@ -56,8 +69,15 @@ pub struct BindMesh {
 pub struct BoundSkin {
     /// The skin (its points are the welded vertices).
     pub skin: Skin,
-    /// Per model vertex: its skin point.
+    /// Per drawn vertex (the model's own, then those subdivision made): its
+    /// skin point.
     pub vertex_point: Vec<u32>,
+    /// Triangles over the drawn vertices.
+    pub drawn_triangles: Vec<[u32; 3]>,
+    /// Per drawn vertex: texture coordinates (empty when the mesh has none).
+    pub uvs: Vec<[f32; 2]>,
+    /// Per drawn vertex: colour (empty when the mesh has none).
+    pub colors: Vec<[f32; 4]>,
     /// Per skin point: the weights of its first vertex (for LBS on the
     /// same points).
     pub point_weights: Vec<SegmentWeights>,
@@ -152,13 +172,6 @@ pub fn bind(
     }
     let (lo, hi) = super::point_bounds(&mesh.positions);
     let (points, vertex_point) = weld(&mesh.positions, WELD_TOLERANCE * (hi - lo).length());
-    // Triangles over the points; one that a weld collapsed is dropped.
-    let triangles: Vec<[u32; 3]> = mesh
-        .triangles
-        .iter()
-        .map(|t| t.map(|v| vertex_point[v as usize]))
-        .filter(|[a, b, c]| a != b && b != c && a != c)
-        .collect();
     let mut point_weights = vec![[(0u32, 0.0f32); 4]; points.len()];
     let mut seen = vec![false; points.len()];
     // A point is rigid when every vertex welded into it is.
@@ -171,6 +184,33 @@ pub fn bind(
             rigid[p as usize] = false;
         }
     }
+    let mut surface = subdivide::Surface {
+        points,
+        weights: point_weights,
+        rigid,
+        vertex_point,
+        uvs: mesh.uvs.clone(),
+        colors: mesh.colors.clone(),
+        triangles: mesh.triangles.clone(),
+    };
+    for _ in 0..mesh.subdivision.min(MAX_SUBDIVISION) {
+        surface = surface.subdivide();
+    }
+    let subdivide::Surface {
+        points,
+        weights: point_weights,
+        rigid,
+        vertex_point,
+        uvs,
+        colors,
+        triangles: drawn_triangles,
+    } = surface;
+    // Triangles over the points; one that a weld collapsed is dropped.
+    let triangles: Vec<[u32; 3]> = drawn_triangles
+        .iter()
+        .map(|t| t.map(|v| vertex_point[v as usize]))
+        .filter(|[a, b, c]| a != b && b != c && a != c)
+        .collect();
     // Which ellipsoids belong to each segment: its bones and stuffing, and
     // the muscles that start or end on it.
     let tags = anatomy.ellipsoid_tags();
@@ -241,6 +281,9 @@ pub fn bind(
     Ok(BoundSkin {
         skin,
         vertex_point,
+        drawn_triangles,
+        uvs,
+        colors,
         point_weights,
     })
 }

@@ -313,3 +313,80 @@ fn rigid_parts_move_as_one_body_with_their_segment() {
         sim.positions[p].distance(virtual_anchors[p].into()) > 1e-4
     }));
 }
+
+/// One level of Loop subdivision of the split cube: a point per old point
+/// and per edge, four triangles for one, still closed and genus 0; drawn
+/// vertices keep their face's own UVs (a midpoint per drawn edge), and
+/// split vertices of one point stay one point; weights still sum to one;
+/// the smooth surface lies inside the cube (Loop's stencils are convex).
+#[test]
+fn loop_subdivision_keeps_seams_closed_and_carries_uvs() {
+    use super::subdivide::Surface;
+    let (positions, triangles) = split_cube();
+    let (points, vertex_point) = weld(&positions, 1e-6);
+    let uvs: Vec<[f32; 2]> = (0..24)
+        .map(|v| [(v % 4) as f32 / 3.0, (v / 4) as f32 / 5.0])
+        .collect();
+    let surface = Surface {
+        weights: (0..points.len())
+            .map(|p| {
+                [
+                    (0, 0.25 * (p % 4) as f32),
+                    (1, 1.0 - 0.25 * (p % 4) as f32),
+                    (0, 0.0),
+                    (0, 0.0),
+                ]
+            })
+            .collect(),
+        rigid: vec![false; points.len()],
+        points,
+        vertex_point,
+        uvs: uvs.clone(),
+        colors: Vec::new(),
+        triangles: triangles.clone(),
+    };
+    let fine = surface.subdivide();
+    assert_eq!(fine.points.len(), 8 + 18);
+    assert_eq!(fine.triangles.len(), 48);
+    // 24 own vertices and a midpoint per drawn edge (5 per face).
+    assert_eq!(fine.vertex_point.len(), 24 + 30);
+    assert_eq!(fine.uvs.len(), fine.vertex_point.len());
+    assert_eq!(
+        &fine.uvs[..24],
+        &uvs[..],
+        "old drawn vertices keep their UVs"
+    );
+    let welded: Vec<[u32; 3]> = fine
+        .triangles
+        .iter()
+        .map(|t| t.map(|v| fine.vertex_point[v as usize]))
+        .collect();
+    let t = Topology::of(&welded);
+    assert!(t.is_closed_manifold(), "{t:?}");
+    assert_eq!(t.euler(fine.points.len(), welded.len()), 2);
+    for w in &fine.weights {
+        let sum: f32 = w.iter().map(|(_, x)| x).sum();
+        assert!((sum - 1.0).abs() < 1e-5, "{w:?}");
+    }
+    for p in &fine.points {
+        assert!(p.abs().max_element() <= 0.5 + 1e-6, "{p}");
+    }
+    // Corners are pulled in, edge points too: smoother than the cube.
+    assert!(fine.points[0].length() < Vec3::splat(0.5).length() - 0.05);
+    // Bound with two levels: the seams still close while it moves.
+    let a = two_armed();
+    let root = a.tree.root().0;
+    let c = Vec3::from(a.tree.get(a.tree.root()).rest_world.translation);
+    let mesh = BindMesh {
+        positions: positions.iter().map(|p| c + *p * 0.8).collect(),
+        triangles,
+        weights: vec![[(root, 1.0), (0, 0.0), (0, 0.0), (0, 0.0)]; 24],
+        uvs,
+        subdivision: 2,
+        ..Default::default()
+    };
+    let bound = bind(&a, &mesh, 1.0, 1.0).unwrap();
+    assert_eq!(bound.skin.len(), 8 + 18 + 48 * 3 / 2);
+    assert_eq!(bound.uvs.len(), bound.vertex_point.len());
+    assert!(Topology::of(&bound.skin.triangles).is_closed_manifold());
+}
