@@ -118,6 +118,9 @@ pub struct SpringTable {
     slot: Vec<u32>,
     /// The springs eight to a register.
     lanes: simd::Lanes,
+    /// Below this RMS step (4 f32 epsilons of the rest bounding-box
+    /// diagonal) a residual is rounding noise.
+    noise: f32,
     /// Every triangle names points of the skin.
     triangles_valid: bool,
     /// A bound on the spectral radius of the (normalised) Jacobi
@@ -195,6 +198,12 @@ impl SpringTable {
             .map(|e| t.anchors.binary_search(e).unwrap_or(0) as u32)
             .collect();
         t.lanes = simd::Lanes::new(&t.first, &t.springs, &skin.rest_positions);
+        let (lo, hi) = crate::skin::point_bounds(&skin.rest_positions);
+        t.noise = if n > 0 {
+            4.0 * f32::EPSILON * (hi - lo).length()
+        } else {
+            0.0
+        };
         t.triangles_valid = skin.triangles.iter().flatten().all(|&v| (v as usize) < n);
         t
     }
@@ -583,7 +592,8 @@ impl SkinState {
             let settle = (iteration + 1 == iterations).then_some(settle);
             let mut sq = self.sweep(skin, settings, &pass, settle);
             let r = (sq / n.max(1) as f32).sqrt();
-            if chebyshev && order > 1 && r > last * 1.001 + 1e-9 {
+            // Any rise above rounding noise: falls within every frame.
+            if chebyshev && order > 1 && r > last + table.noise {
                 // The last extrapolation overshot (the springs are not
                 // linear): step from its plain Jacobi iterate instead and
                 // restart the sequence, so the residual never rises.
