@@ -139,6 +139,26 @@ pub struct Model {
     pub images: Vec<ModelImage>,
 }
 
+/// A primitive's triangles (its indices, or its vertices in threes),
+/// offset by `base`; a triangle naming a vertex past `count` is dropped.
+fn push_triangles(
+    out: &mut Vec<[u32; 3]>,
+    indices: Option<gltf::mesh::util::ReadIndices<'_>>,
+    base: u32,
+    count: usize,
+) {
+    let n = count as u32;
+    let idx: Vec<u32> = match indices {
+        Some(i) => i.into_u32().collect(),
+        None => (0..n).collect(),
+    };
+    for t in idx.chunks_exact(3) {
+        if t.iter().all(|&i| i < n) {
+            out.push([base + t[0], base + t[1], base + t[2]]);
+        }
+    }
+}
+
 /// A material as the model's mesh uses it.
 fn read_material(m: &gltf::Material) -> ModelMaterial {
     let pbr = m.pbr_metallic_roughness();
@@ -446,18 +466,7 @@ impl Model {
                 model.rigid.push(total <= 0.0);
                 model.colors.push(Vec3::new(color[0], color[1], color[2]));
             }
-            let n = pos.len() as u32;
-            let idx: Vec<u32> = match reader.read_indices() {
-                Some(i) => i.into_u32().collect(),
-                None => (0..n).collect(),
-            };
-            for t in idx.chunks_exact(3) {
-                if t.iter().all(|&i| i < n) {
-                    model
-                        .triangles
-                        .push([base + t[0], base + t[1], base + t[2]]);
-                }
-            }
+            push_triangles(&mut model.triangles, reader.read_indices(), base, pos.len());
         }
         // Unskinned meshes under a joint (eyes, a collar): carried rigidly
         // by that joint.
@@ -516,17 +525,12 @@ impl Model {
                     model.colors.push(Vec3::new(color[0], color[1], color[2]));
                     model.uvs.push(uvs.get(k).copied().unwrap_or([0.0; 2]));
                 }
-                let idx: Vec<u32> = match reader.read_indices() {
-                    Some(i) => i.into_u32().collect(),
-                    None => (0..n).collect(),
-                };
-                for t in idx.chunks_exact(3) {
-                    if t.iter().all(|&i| i < n) {
-                        model
-                            .triangles
-                            .push([base + t[0], base + t[1], base + t[2]]);
-                    }
-                }
+                push_triangles(
+                    &mut model.triangles,
+                    reader.read_indices(),
+                    base,
+                    n as usize,
+                );
             }
         }
         if !any_uvs {

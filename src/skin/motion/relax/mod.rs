@@ -215,6 +215,15 @@ impl SpringTable {
             && self.slot.len() == skin.ellipsoid.len()
     }
 
+    /// The skin's own table, or (after an edit that changed the counts and
+    /// forgot [`Skin::changed`]) a fresh one.
+    fn of(skin: &Skin) -> std::borrow::Cow<'_, SpringTable> {
+        match skin.spring_table() {
+            t if t.fits(skin) => std::borrow::Cow::Borrowed(t),
+            _ => std::borrow::Cow::Owned(SpringTable::new(skin)),
+        }
+    }
+
     /// The ellipsoids the skin's points are anchored to, ascending.
     pub fn anchor_ellipsoids(&self) -> &[u32] {
         &self.anchors
@@ -459,14 +468,8 @@ impl SkinState {
     /// Step 4 (§3.8): each point's last local position mapped to the animal
     /// frame with its ellipsoid's new matrix; virtual anchors likewise.
     pub fn reproject(&mut self, skin: &Skin, ellipsoids: &[PlacedEllipsoid]) {
-        let built;
-        let table = match skin.spring_table() {
-            t if t.fits(skin) => t,
-            _ => {
-                built = SpringTable::new(skin);
-                &built
-            }
-        };
+        let table = SpringTable::of(skin);
+        let table = &*table;
         // One affine map per anchor ellipsoid (axes folded in): 9
         // multiply-adds a point instead of a scale and a quaternion
         // rotation, and no map for ellipsoids no point uses.
@@ -540,14 +543,8 @@ impl SkinState {
             self.residuals.resize(iterations as usize, 0.0);
             return 0.0;
         }
-        let built;
-        let table = match skin.spring_table() {
-            t if t.fits(skin) => t,
-            _ => {
-                built = SpringTable::new(skin);
-                &built
-            }
-        };
+        let table = SpringTable::of(skin);
+        let table = &*table;
         if settings.sum == SpringSum::Literal {
             self.ones.clear();
             self.ones.resize(n, 1.0);
@@ -704,14 +701,8 @@ impl SkinState {
     /// Step 6 (§3.8): each point's new position stored back in its ellipsoid
     /// frame, parameterised.
     pub fn store_local(&mut self, skin: &Skin, ellipsoids: &[PlacedEllipsoid]) {
-        let built;
-        let table = match skin.spring_table() {
-            t if t.fits(skin) => t,
-            _ => {
-                built = SpringTable::new(skin);
-                &built
-            }
-        };
+        let table = SpringTable::of(skin);
+        let table = &*table;
         self.to_param.clear();
         self.to_param.extend(table.anchors.iter().map(|&e| {
             let e = &ellipsoids[e as usize];
