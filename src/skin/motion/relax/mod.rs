@@ -575,8 +575,8 @@ impl SkinState {
         if chebyshev {
             self.older.clear();
             self.older.extend_from_slice(&self.work);
-            self.plain.clear();
-            self.plain.extend_from_slice(&self.work);
+            // Only read after two steps have written it: sized, not copied.
+            self.plain.resize(n, Vec3A::ZERO);
         }
         let pass = Pass {
             table,
