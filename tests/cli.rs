@@ -338,6 +338,8 @@ fn import_writes_an_animal_that_inspects_clean() {
         out_dir.to_str().unwrap(),
         "--name",
         "dog",
+        "--skin",
+        "grown",
         "--json",
     ]);
     assert!(
@@ -347,6 +349,7 @@ fn import_writes_an_animal_that_inspects_clean() {
     );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["name"], "dog");
+    assert_eq!(v["skin"], "grown");
     assert_eq!(v["closed"], true);
     assert!(v["silhouette_error"].as_f64().unwrap() < 0.025, "{v}");
     assert!(v["clips"].as_array().unwrap().iter().any(|c| c == "Gallop"));
@@ -377,6 +380,102 @@ fn import_writes_an_animal_that_inspects_clean() {
     let out = fauna(&["import", TWO_ARMED, "--out", out_dir.to_str().unwrap()]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("two_armed.animal.ron"));
+    let _ = std::fs::remove_dir_all(&out_dir);
+}
+
+/// `fauna import --skin model` (the default): part files for editing,
+/// whose spec names the model; every command takes them, with the model's
+/// own (welded) mesh as the skin.
+#[test]
+fn import_with_the_models_own_mesh_writes_part_files_naming_it() {
+    let out_dir = std::env::temp_dir().join(format!("fauna-import-model-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out_dir);
+    let out = fauna(&[
+        "import",
+        "assets/models/Husky.gltf",
+        "--out",
+        out_dir.to_str().unwrap(),
+        "--name",
+        "dog",
+        "--scale",
+        "0.3",
+        "--subdivision",
+        "0",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["skin"], "model");
+    // The model's own surface: its vertices are the skin's points.
+    assert!(v["silhouette_error"].as_f64().unwrap() < 1e-4, "{v}");
+    let points = v["vertices"].as_u64().unwrap();
+    assert!((800..1200).contains(&points), "{v}");
+    let spec = out_dir.join("dog.animal.ron");
+    let text = std::fs::read_to_string(&spec).unwrap();
+    assert!(
+        text.contains("model:") && text.contains("Husky.gltf"),
+        "{text}"
+    );
+    let spec = spec.to_str().unwrap();
+    let out = fauna(&[
+        "compare", spec, "--clip", "Gallop", "--frames", "12", "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let c: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(c["vertices"], points, "{c}");
+    assert_eq!(c["nan_count"], 0);
+    assert!(c["deviation_mean"].as_f64().unwrap() < 0.01, "{c}");
+    // A model with no animation: compare says what to do instead.
+    let mut doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string("assets/models/Husky.gltf").unwrap())
+            .unwrap();
+    doc.as_object_mut().unwrap().remove("animations");
+    let still = out_dir.join("still.gltf");
+    std::fs::write(&still, doc.to_string()).unwrap();
+    let out = fauna(&["compare", still.to_str().unwrap(), "--json"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("still.gltf") && err.contains("no animation") && err.contains("--bend"),
+        "{err}"
+    );
+    // Nothing to bake: a clear error.
+    let out = fauna(&["bake", spec]);
+    assert!(!out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("the model's own mesh"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // Bad flags name themselves.
+    for (flag, value, says) in [
+        ("--skin", "fur", "--skin takes model or grown"),
+        (
+            "--subdivision",
+            "9",
+            "--subdivision: subdivision must be at most 3",
+        ),
+    ] {
+        let out = fauna(&[
+            "import",
+            "assets/models/Husky.gltf",
+            "--out",
+            out_dir.to_str().unwrap(),
+            flag,
+            value,
+        ]);
+        assert!(!out.status.success());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(says), "{err}");
+    }
     let _ = std::fs::remove_dir_all(&out_dir);
 }
 

@@ -1214,3 +1214,134 @@ fn a_model_part_with_no_skin_weight_is_carried_rigidly() {
     }
     assert!(sim.positions[points[0]].distance(skin.rest_positions[points[0]]) > 0.05);
 }
+
+/// What `fauna import --skin model` writes: part files for editing whose
+/// spec names the model. The loader binds the model's mesh to the part
+/// files' anatomy, drawn through the model's own vertices; editing the
+/// model reloads the animal with the new mesh.
+#[test]
+fn part_files_naming_a_model_wear_its_mesh_and_reload_with_it() {
+    use bevy_fauna::gltf::{ImportOptions, import_gltf};
+    let root = std::env::temp_dir().join(format!("fauna-parts-model-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(root.join("models")).unwrap();
+    let image = serde_json::json!({"uri": format!("data:image/png;base64,{TINY_PNG}")});
+    let model_path = root.join("models/tube.gltf");
+    std::fs::write(&model_path, textured_tube_gltf(image.clone(), false)).unwrap();
+    let options = ImportOptions {
+        skin: bevy_fauna::parts::SkinSource::Model,
+        subdivision: 0,
+        ..Default::default()
+    };
+    let report = import_gltf(&model_path, &root.join("animals"), &options).unwrap();
+    let spec = std::fs::read_to_string(&report.files[0]).unwrap();
+    assert!(spec.contains("\"../models/tube.gltf\""), "{spec}");
+    assert!(spec.contains("tree:"), "part files, for editing: {spec}");
+    let mut app = app_with_root(&root, true);
+    app.add_plugins(bevy_fauna::edit::FaunaEditPlugin);
+    let e = spawn_spec(&mut app, "animals/tube.animal.ron");
+    tick_until(&mut app, |app| {
+        assert!(load_error(app, e).is_none(), "{:?}", load_error(app, e));
+        app.world().get::<RigSkin>(e).is_some()
+    });
+    let model = bevy_fauna::gltf::Model::read(&model_path).unwrap();
+    let skin_points = |app: &App| {
+        let skin = app.world().get::<RigSkin>(e).unwrap().entity();
+        let v = app.world().get::<SkinVertices>(skin).unwrap();
+        let drawn = v.drawing.as_ref().map(|d| d.vertex_point.len());
+        (v.skin.len(), drawn)
+    };
+    let (points, drawn) = skin_points(&app);
+    assert_eq!(drawn, Some(model.positions.len()), "the model's vertices");
+    assert!(points < model.positions.len(), "its seam welded");
+    assert_eq!(mesh_of(&app, e).count_vertices(), model.positions.len());
+    // Edited: a new muscle moves the anchors' ellipsoids, and the model's
+    // mesh is bound again (not a skin grown in its place).
+    {
+        use bevy_fauna::edit::{Edit, Editor};
+        use bevy_fauna::parts::{Attachment, MuscleEntry, MuscleShape};
+        app.insert_resource(Editor::new(report.files[0].to_string_lossy(), e));
+        tick_until(&mut app, |app| {
+            app.world().resource::<Editor>().document.is_some()
+        });
+        let muscles = |app: &App| {
+            app.world()
+                .get::<AnimalRig>(e)
+                .unwrap()
+                .anatomy
+                .muscles
+                .len()
+        };
+        let before = muscles(&app);
+        app.world_mut()
+            .resource_mut::<Editor>()
+            .apply(Edit::AddMuscle(MuscleEntry {
+                name: "flexor".into(),
+                origin: Attachment {
+                    segment: "body".into(),
+                    point: (0.05, 0.2, 0.0),
+                },
+                insertion: Attachment {
+                    segment: "arm".into(),
+                    point: (0.05, 0.1, 0.0),
+                },
+                shape: MuscleShape::default(),
+            }));
+        tick_until(&mut app, |app| {
+            muscles(app) == before + 1
+                && !app.world().resource::<Editor>().is_regrowing()
+                && app.world().get::<RigSkin>(e).is_some()
+        });
+        tick_app(&mut app, 2);
+        assert_eq!(skin_points(&app), (points, Some(model.positions.len())));
+        app.world_mut().remove_resource::<Editor>();
+    }
+    // The model gains an eye: the animal reloads with four more points.
+    std::thread::sleep(Duration::from_millis(300));
+    std::fs::write(&model_path, textured_tube_gltf(image, true)).unwrap();
+    tick_until(&mut app, |app| skin_points(app).0 == points + 4);
+    assert!(load_error(&app, e).is_none());
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+/// A model whose skinned mesh is drawn as lines is a located error that
+/// says why; one with no animation still loads (posed by the game), with
+/// no clips.
+#[test]
+fn a_model_of_lines_is_an_error_and_one_without_clips_loads() {
+    let root = std::env::temp_dir().join(format!("fauna-modes-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(root.join("models")).unwrap();
+    std::fs::write(
+        root.join("models/tube.animal.ron"),
+        "(name: \"tube\", model: \"tube.gltf\")",
+    )
+    .unwrap();
+    let image = serde_json::json!({"uri": format!("data:image/png;base64,{TINY_PNG}")});
+    let mut doc: serde_json::Value =
+        serde_json::from_str(&textured_tube_gltf(image, false)).unwrap();
+    doc["meshes"][0]["primitives"][0]["mode"] = serde_json::json!(1);
+    std::fs::write(root.join("models/tube.gltf"), doc.to_string()).unwrap();
+    let mut app = app_with_root(&root, false);
+    let e = spawn_spec(&mut app, "models/tube.animal.ron");
+    tick_until(&mut app, |app| load_error(app, e).is_some());
+    let err = load_error(&app, e).unwrap();
+    assert!(
+        err.contains("tube.gltf") && err.contains("Lines") && err.contains("only a triangle mesh"),
+        "{err}"
+    );
+    assert!(err.contains("tube.animal.ron:1:"), "{err}");
+    tick_app(&mut app, 3);
+    // Triangles again, and no animation.
+    doc["meshes"][0]["primitives"][0]["mode"] = serde_json::json!(4);
+    doc.as_object_mut().unwrap().remove("animations");
+    std::fs::write(root.join("models/tube.gltf"), doc.to_string()).unwrap();
+    let mut app = app_with_root(&root, false);
+    let e = spawn_spec(&mut app, "models/tube.animal.ron");
+    tick_until(&mut app, |app| {
+        assert!(load_error(app, e).is_none(), "{:?}", load_error(app, e));
+        app.world().get::<RigSkin>(e).is_some()
+    });
+    assert!(asset_of(&app, e).clips.is_empty());
+    let _ = std::fs::remove_dir_all(&root);
+}

@@ -126,8 +126,30 @@ impl AssetLoader for AnimalAssetLoader {
         let parts = AnimalParts::read(&spec_path, &mut src).await?;
         let load_context = src.context;
         let anatomy = Anatomy::try_from(&parts)?;
-        let skin = self.skin(&anatomy, &parts)?;
         let clips = parts.joint_clips(&anatomy)?;
+        if let Some(model_skin) = &parts.spec.value.model {
+            #[cfg(feature = "gltf")]
+            {
+                let worn = self
+                    .model_skin(load_context, &parts, &anatomy, model_skin)
+                    .await?;
+                let skin = Some(worn.skin.clone());
+                return Ok(finish_worn(
+                    load_context,
+                    anatomy,
+                    skin,
+                    clips,
+                    None,
+                    Some(worn),
+                ));
+            }
+            #[cfg(not(feature = "gltf"))]
+            {
+                let _ = model_skin;
+                return Err(needs_gltf(&spec_path).into());
+            }
+        }
+        let skin = self.skin(&anatomy, &parts)?;
         let coat = parts.skin.as_ref().and_then(|s| s.value.coat.clone());
         Ok(finish(load_context, anatomy, skin, clips, coat, None))
     }
@@ -204,6 +226,84 @@ fn finish(
     }
 }
 
+/// A spec naming a model, read without the `gltf` feature.
+#[cfg(not(feature = "gltf"))]
+fn needs_gltf(spec_path: &str) -> FaunaError {
+    FaunaError::Invalid {
+        location: crate::parts::SourceLocation::file(spec_path),
+        problem: crate::parts::Problem::Other(
+            "the spec names a model: build bevy_fauna with the `gltf` feature".into(),
+        ),
+    }
+}
+
+/// A model's own mesh as a skin, with how it is drawn.
+#[cfg(feature = "gltf")]
+struct Worn {
+    skin: Arc<Skin>,
+    drawing: Arc<crate::skin::mesh::Drawing>,
+    #[cfg(feature = "render")]
+    material: Option<Handle<bevy::pbr::StandardMaterial>>,
+}
+
+/// [`finish`], drawn through a model's mesh when it wears one.
+#[cfg(feature = "gltf")]
+fn finish_worn(
+    load_context: &mut LoadContext<'_>,
+    anatomy: Anatomy,
+    skin: Option<Arc<Skin>>,
+    clips: Vec<JointClip>,
+    coat: Option<crate::skin::coat::Coat>,
+    worn: Option<Worn>,
+) -> AnimalAsset {
+    #[cfg_attr(not(feature = "render"), allow(unused_mut))]
+    let mut asset = finish(
+        load_context,
+        anatomy,
+        skin,
+        clips,
+        coat,
+        worn.as_ref().map(|w| w.drawing.clone()),
+    );
+    #[cfg(feature = "render")]
+    {
+        asset.material = worn.and_then(|w| w.material);
+    }
+    asset
+}
+
+/// A glTF model and the buffers it names, read through the load context
+/// (so editing any of them reloads the animal).
+#[cfg(feature = "gltf")]
+async fn read_model(
+    load_context: &mut LoadContext<'_>,
+    model_path: &str,
+) -> Result<crate::gltf::Model, String> {
+    use crate::gltf::Model;
+    use crate::parts::load::resolve;
+    let source = load_context.path().source().clone_owned();
+    let read = |p: &str| AssetPath::from(p.to_string()).with_source(source.clone());
+    let model_bytes = load_context
+        .read_asset_bytes(read(model_path))
+        .await
+        .map_err(|e| format!("{model_path}: cannot read: {e}"))?;
+    let mut external = HashMap::new();
+    for uri in Model::external_buffers(&model_bytes).map_err(|e| format!("{model_path}: {e}"))? {
+        let p = resolve(model_path, &uri);
+        let b = load_context
+            .read_asset_bytes(read(&p))
+            .await
+            .map_err(|e| format!("{p}: cannot read: {e}"))?;
+        external.insert(uri, b);
+    }
+    Model::from_slice_with(&model_bytes, &mut |uri| {
+        external
+            .remove(uri)
+            .ok_or_else(|| crate::gltf::GltfError::Io(format!("{uri}: not read")))
+    })
+    .map_err(|e| format!("{model_path}: {e}"))
+}
+
 impl AnimalAssetLoader {
     /// A spec naming a `model:`: the model read through the load context
     /// (so editing it reloads the animal), imported and its mesh bound as
@@ -215,7 +315,6 @@ impl AnimalAssetLoader {
         bytes: Vec<u8>,
         load_context: &mut LoadContext<'_>,
     ) -> Result<AnimalAsset, AnimalAssetLoaderError> {
-        use crate::gltf::Model;
         use crate::parts::{ModelSpecFile, Problem, SkinSource, load::Part, load::resolve};
         let text = String::from_utf8(bytes).map_err(|e| FaunaError::Invalid {
             location: crate::parts::SourceLocation::file(spec_path),
@@ -229,111 +328,127 @@ impl AnimalAssetLoader {
             }
             .into()
         };
-        let scale = spec.value.scale;
-        if !(scale.is_finite() && scale > 0.0 && scale <= crate::parts::MAX_COORDINATE) {
+        if let Err((field, problem)) =
+            crate::parts::check_model_numbers(spec.value.scale, spec.value.subdivision)
+        {
             return Err(FaunaError::Invalid {
-                location: crate::parts::SourceLocation::find(&spec.path, &spec.text, "scale:"),
-                problem: Problem::Other(format!("scale must be positive, got {scale}")),
-            }
-            .into());
-        }
-        if spec.value.subdivision > crate::skin::bind::MAX_SUBDIVISION {
-            return Err(FaunaError::Invalid {
-                location: crate::parts::SourceLocation::find(
-                    &spec.path,
-                    &spec.text,
-                    "subdivision:",
-                ),
-                problem: Problem::Other(format!(
-                    "subdivision must be at most {}, got {}",
-                    crate::skin::bind::MAX_SUBDIVISION,
-                    spec.value.subdivision
-                )),
+                location: crate::parts::SourceLocation::find(&spec.path, &spec.text, field),
+                problem: Problem::Other(problem),
             }
             .into());
         }
         let model_path = resolve(spec_path, &spec.value.model);
-        let source = load_context.path().source().clone_owned();
-        let read = |p: &str| AssetPath::from(p.to_string()).with_source(source.clone());
-        let model_bytes = load_context
-            .read_asset_bytes(read(&model_path))
+        let model = read_model(load_context, &model_path)
             .await
-            .map_err(|e| invalid(format!("{model_path}: cannot read: {e}")))?;
-        let mut external = HashMap::new();
-        for uri in Model::external_buffers(&model_bytes)
-            .map_err(|e| invalid(format!("{model_path}: {e}")))?
-        {
-            let p = resolve(&model_path, &uri);
-            let b = load_context
-                .read_asset_bytes(read(&p))
-                .await
-                .map_err(|e| invalid(format!("{p}: cannot read: {e}")))?;
-            external.insert(uri, b);
-        }
-        let model = Model::from_slice_with(&model_bytes, &mut |uri| {
-            external
-                .remove(uri)
-                .ok_or_else(|| crate::gltf::GltfError::Io(format!("{uri}: not read")))
-        })
-        .map_err(|e| invalid(format!("{model_path}: {e}")))?;
+            .map_err(&invalid)?;
         let (model, bound, warning) = crate::gltf::bind::bind_spec(&spec.value, model)
             .map_err(|e| invalid(format!("{model_path}: {e}")))?;
         if let Some(w) = warning {
             bevy::log::warn!("{spec_path}: {w}");
         }
-        // One material: the skin wears it (its textures, its factors);
-        // several: each vertex keeps its material's colour.
-        #[cfg(feature = "render")]
-        let look = self.look.load(std::sync::atomic::Ordering::Relaxed);
-        #[cfg(feature = "render")]
-        let material = match (spec.value.skin, model.materials.as_slice()) {
-            (SkinSource::Model, [m]) if look => Some(
-                look::material(load_context, &model_path, &model, m)
+        let worn = match spec.value.skin {
+            SkinSource::Model => Some(
+                self.worn(load_context, &model_path, &model, bound.bound)
                     .await
                     .map_err(invalid)?,
             ),
-            _ => None,
+            SkinSource::Grown => None,
         };
-        #[cfg(not(feature = "render"))]
-        let material: Option<()> = None;
-        let (skin, drawing) = match spec.value.skin {
-            SkinSource::Model => {
-                let drawing = crate::skin::mesh::Drawing {
-                    vertex_point: bound.bound.vertex_point.clone(),
-                    triangles: bound.bound.drawn_triangles.clone(),
-                    // The material's factor is the colour: not twice.
-                    colors: if material.is_some() {
-                        Vec::new()
-                    } else {
-                        bound.bound.colors.clone()
-                    },
-                    uvs: bound.bound.uvs.clone(),
-                    points: bound.bound.skin.len(),
-                };
-                (Some(Arc::new(bound.bound.skin)), Some(Arc::new(drawing)))
-            }
-            SkinSource::Grown => (self.skin(&bound.anatomy, &bound.parts)?, None),
+        let (skin, coat) = match &worn {
+            Some(w) => (Some(w.skin.clone()), None),
+            None => (
+                self.skin(&bound.anatomy, &bound.parts)?,
+                bound.parts.skin.as_ref().and_then(|s| s.value.coat.clone()),
+            ),
         };
-        let coat = match spec.value.skin {
-            SkinSource::Model => None,
-            SkinSource::Grown => bound.parts.skin.as_ref().and_then(|s| s.value.coat.clone()),
-        };
-        #[cfg_attr(not(feature = "render"), allow(unused_mut))]
-        let mut asset = finish(
+        Ok(finish_worn(
             load_context,
             bound.anatomy,
             skin,
             bound.clips,
             coat,
-            drawing,
-        );
-        #[cfg(feature = "render")]
+            worn,
+        ))
+    }
+
+    /// A part-file spec naming a `model:` (`fauna import --skin model`):
+    /// the model read through the load context and its mesh bound to the
+    /// anatomy of the part files.
+    #[cfg(feature = "gltf")]
+    async fn model_skin(
+        &self,
+        load_context: &mut LoadContext<'_>,
+        parts: &AnimalParts,
+        anatomy: &Anatomy,
+        model_skin: &crate::parts::ModelSkin,
+    ) -> Result<Worn, FaunaError> {
+        use crate::parts::{Problem, load::resolve};
+        let spec = &parts.spec;
+        let invalid = |problem: String| FaunaError::Invalid {
+            location: crate::parts::SourceLocation::find(&spec.path, &spec.text, "model:"),
+            problem: Problem::Other(problem),
+        };
+        if let Err((field, problem)) =
+            crate::parts::check_model_numbers(model_skin.scale, model_skin.subdivision)
         {
-            asset.material = material;
+            return Err(FaunaError::Invalid {
+                location: crate::parts::SourceLocation::find(&spec.path, &spec.text, field),
+                problem: Problem::Other(problem),
+            });
         }
+        let model_path = resolve(&spec.path, &model_skin.path);
+        let mut model = read_model(load_context, &model_path)
+            .await
+            .map_err(invalid)?;
+        model.scale(model_skin.scale);
+        let bound = crate::gltf::bind::bind_parts(&model, parts, anatomy, model_skin.subdivision)
+            .map_err(|e| invalid(format!("{model_path}: {e}")))?;
+        self.worn(load_context, &model_path, &model, bound)
+            .await
+            .map_err(invalid)
+    }
+
+    /// A model's bound mesh as the skin it wears: one material gives the
+    /// skin its look (its textures, its factors); several, each vertex
+    /// keeps its material's colour.
+    #[cfg(feature = "gltf")]
+    async fn worn(
+        &self,
+        #[cfg_attr(not(feature = "render"), allow(unused_variables))]
+        load_context: &mut LoadContext<'_>,
+        #[cfg_attr(not(feature = "render"), allow(unused_variables))] model_path: &str,
+        #[cfg_attr(not(feature = "render"), allow(unused_variables))] model: &crate::gltf::Model,
+        bound: crate::skin::bind::BoundSkin,
+    ) -> Result<Worn, String> {
+        #[cfg(feature = "render")]
+        let material = match model.materials.as_slice() {
+            [m] if self.look.load(std::sync::atomic::Ordering::Relaxed) => {
+                Some(look::material(load_context, model_path, model, m).await?)
+            }
+            _ => None,
+        };
+        #[cfg(feature = "render")]
+        let one_material = material.is_some();
         #[cfg(not(feature = "render"))]
-        let _ = material;
-        Ok(asset)
+        let one_material = false;
+        let drawing = crate::skin::mesh::Drawing {
+            vertex_point: bound.vertex_point,
+            triangles: bound.drawn_triangles,
+            // The material's factor is the colour: not twice.
+            colors: if one_material {
+                Vec::new()
+            } else {
+                bound.colors
+            },
+            uvs: bound.uvs,
+            points: bound.skin.len(),
+        };
+        Ok(Worn {
+            skin: Arc::new(bound.skin),
+            drawing: Arc::new(drawing),
+            #[cfg(feature = "render")]
+            material,
+        })
     }
 
     /// Without the `gltf` feature a model spec is an error naming it.
@@ -344,13 +459,7 @@ impl AnimalAssetLoader {
         _bytes: Vec<u8>,
         _load_context: &mut LoadContext<'_>,
     ) -> Result<AnimalAsset, AnimalAssetLoaderError> {
-        Err(FaunaError::Invalid {
-            location: crate::parts::SourceLocation::file(spec_path),
-            problem: crate::parts::Problem::Other(
-                "the spec names a model: build bevy_fauna with the `gltf` feature".into(),
-            ),
-        }
-        .into())
+        Err(needs_gltf(spec_path).into())
     }
 
     fn skin(

@@ -230,6 +230,8 @@ fn sync(
     };
     let anatomy = doc.anatomy.clone();
     let file = doc.skin_part();
+    let model = doc.parts.spec.value.model.clone();
+    let spec_path = doc.parts.spec.path.clone();
     let params = file.as_ref().map(|f| f.value.params.clone());
     let params_changed = params != editor.grown_with;
     let settings_changed = file.as_ref().map(|f| &f.value) != editor.applied.as_ref();
@@ -272,11 +274,45 @@ fn sync(
     editor.grown_with = params.clone();
     let params = file.value.params.clone();
     let task = AsyncComputeTaskPool::get().spawn(async move {
-        crate::skin::grow(&anatomy, &params)
-            .map(|(s, _)| s)
-            .map_err(|e| e.to_string())
+        match model {
+            // The model's own mesh is the skin: bound again, not grown.
+            Some(m) => rebind(&spec_path, &m, &anatomy, &params),
+            None => crate::skin::grow(&anatomy, &params)
+                .map(|(s, _)| s)
+                .map_err(|e| e.to_string()),
+        }
     });
     editor.regrow = Some((task, Instant::now()));
+}
+
+/// The model a part-file spec names, bound to the edited anatomy.
+#[cfg(feature = "gltf")]
+fn rebind(
+    spec_path: &str,
+    m: &crate::parts::ModelSkin,
+    anatomy: &crate::anatomy::Anatomy,
+    params: &crate::skin::SkinParams,
+) -> Result<Skin, String> {
+    let path = crate::parts::load::resolve(spec_path, &m.path);
+    let mut model = crate::gltf::Model::read(std::path::Path::new(&path))
+        .map_err(|e| format!("{path}: {e}"))?;
+    model.scale(m.scale);
+    crate::gltf::bind::bind_with(&model, anatomy, params, m.subdivision)
+        .map(|b| b.skin)
+        .map_err(|e| format!("{path}: {e}"))
+}
+
+/// Without glTF support a model cannot be bound again.
+#[cfg(not(feature = "gltf"))]
+fn rebind(
+    spec_path: &str,
+    _: &crate::parts::ModelSkin,
+    _: &crate::anatomy::Anatomy,
+    _: &crate::skin::SkinParams,
+) -> Result<Skin, String> {
+    Err(format!(
+        "{spec_path}: the skin is a model's mesh: build with the `gltf` feature to bind it again"
+    ))
 }
 
 fn poll_regrow(

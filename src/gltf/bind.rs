@@ -54,7 +54,56 @@ pub fn bind_model(
     })?;
     let anatomy = Anatomy::try_from(&parts)?;
     let clips = parts.joint_clips(&anatomy)?;
-    let weights = segment_weights(model, &anatomy);
+    let bound = bind_parts(model, &parts, &anatomy, subdivision)?;
+    Ok(BoundModel {
+        parts,
+        anatomy,
+        bound,
+        clips,
+    })
+}
+
+/// `model`'s mesh (in metres) bound to the anatomy of `parts` (its
+/// segments named like the model's joints, as `fauna import` names them),
+/// with the stiffness of their skin file, subdivided `subdivision` times.
+pub fn bind_parts(
+    model: &Model,
+    parts: &AnimalParts,
+    anatomy: &Anatomy,
+    subdivision: u32,
+) -> Result<BoundSkin, GltfError> {
+    let params = parts
+        .skin
+        .as_ref()
+        .map(|s| s.value.params.clone())
+        .unwrap_or_default();
+    let mut bound = bind_with(model, anatomy, &params, subdivision)?;
+    // The skin file's settings by segment, moves and brushes (§3.7), as
+    // on a grown skin.
+    if let Some(file) = &parts.skin {
+        file.value.apply(anatomy, &mut bound.skin, file)?;
+    }
+    Ok(bound)
+}
+
+/// [`bind_parts`] with the skin parameters given.
+pub fn bind_with(
+    model: &Model,
+    anatomy: &Anatomy,
+    params: &crate::skin::SkinParams,
+    subdivision: u32,
+) -> Result<BoundSkin, GltfError> {
+    if !model
+        .joints
+        .iter()
+        .any(|&n| anatomy.tree.find(&model.nodes[n].name).is_some())
+    {
+        return Err(GltfError::Invalid(format!(
+            "none of the model's joints names a segment of {} (the segments must keep the joints' names)",
+            anatomy.name
+        )));
+    }
+    let weights = segment_weights(model, anatomy);
     let mesh = BindMesh {
         positions: model.positions.clone(),
         triangles: model.triangles.clone(),
@@ -64,24 +113,13 @@ pub fn bind_model(
         colors: model.colors.iter().map(|c| [c.x, c.y, c.z, 1.0]).collect(),
         subdivision,
     };
-    let params = parts
-        .skin
-        .as_ref()
-        .map(|s| s.value.params.clone())
-        .unwrap_or_default();
-    let bound = bind(
-        &anatomy,
+    bind(
+        anatomy,
         &mesh,
         params.edge_stiffness,
         params.anchor_stiffness * BOUND_ANCHOR_STIFFNESS,
     )
-    .map_err(|e| GltfError::Invalid(format!("the mesh cannot be bound: {e}")))?;
-    Ok(BoundModel {
-        parts,
-        anatomy,
-        bound,
-        clips,
-    })
+    .map_err(|e| GltfError::Invalid(format!("the mesh cannot be bound: {e}")))
 }
 
 /// The animal a model spec names, from the model as read: scaled to

@@ -389,8 +389,10 @@ impl Model {
             .zip(&model.inverse_bind)
             .map(|(&j, ib)| Mat4::from(world[j]) * *ib)
             .collect();
+        let mut other_modes = Vec::new();
         for prim in skinned.mesh().unwrap().primitives() {
             if prim.mode() != gltf::mesh::Mode::Triangles {
+                other_modes.push(format!("{:?}", prim.mode()));
                 continue;
             }
             let reader = prim.reader(get);
@@ -537,9 +539,14 @@ impl Model {
             model.uvs.clear();
         }
         if model.positions.is_empty() {
-            return Err(GltfError::Invalid(
-                "the skinned mesh has no triangles".into(),
-            ));
+            return Err(GltfError::Invalid(if other_modes.is_empty() {
+                "the skinned mesh has no triangles".into()
+            } else {
+                format!(
+                    "the skinned mesh has no triangles (its primitives are {}: only a triangle mesh can be a skin)",
+                    other_modes.join(", ")
+                )
+            }));
         }
 
         for (ai, anim) in doc.animations().enumerate() {

@@ -75,6 +75,29 @@ pub struct SpecFile {
     /// Keyframe clips ([`crate::parts::clip::ClipFile`]).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub clips: Vec<String>,
+    /// The skin is this model's own mesh, bound to the anatomy of these
+    /// part files (what `fauna import --skin model` writes); the skin file,
+    /// if named, then only gives its springs' stiffness.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model: Option<ModelSkin>,
+}
+
+/// A model whose own mesh is the skin of a part-file animal:
+///
+/// ```ron
+/// model: (path: "../../models/Husky.gltf", scale: 0.3, subdivision: 1)
+/// ```
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelSkin {
+    /// The model (`.gltf` or `.glb`), relative to the spec file.
+    pub path: String,
+    /// The model's units to metres, as in [`ModelSpecFile::scale`].
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub scale: f32,
+    /// Levels of smooth subdivision, as in [`ModelSpecFile::subdivision`].
+    #[serde(default = "default_subdivision")]
+    pub subdivision: u32,
 }
 
 /// A spec that makes the animal from a rigged glTF model in one step (the
@@ -136,19 +159,41 @@ fn is_one(v: &f32) -> bool {
     *v == 1.0
 }
 
+/// Why a model's `scale` or `subdivision` cannot be used: the field's name
+/// and the problem.
+pub fn check_model_numbers(scale: f32, subdivision: u32) -> Result<(), (&'static str, String)> {
+    if !(scale.is_finite() && scale > 0.0 && scale <= MAX_COORDINATE) {
+        return Err(("scale:", format!("scale must be positive, got {scale}")));
+    }
+    let max = crate::skin::bind::MAX_SUBDIVISION;
+    if subdivision > max {
+        return Err((
+            "subdivision:",
+            format!("subdivision must be at most {max}, got {subdivision}"),
+        ));
+    }
+    Ok(())
+}
+
 impl ModelSpecFile {
     /// Whether `text` is a model spec rather than a part-file spec (it
-    /// names a `model:`), judged before parsing so errors come from the
-    /// right form.
+    /// names a `model:` and no `tree:`), judged before parsing so errors
+    /// come from the right form.
     pub fn is_model_spec(text: &str) -> bool {
-        text.lines()
-            .map(|l| l.split("//").next().unwrap_or_default())
-            .any(|l| {
-                l.trim_start().starts_with("model:")
-                    || l.contains(", model:")
-                    || l.contains("(model:")
-            })
+        names_field(text, "model") && !names_field(text, "tree")
     }
+}
+
+/// Whether `text` (RON, comments aside) names the field `field`.
+fn names_field(text: &str, field: &str) -> bool {
+    let key = format!("{field}:");
+    text.lines()
+        .map(|l| l.split("//").next().unwrap_or_default())
+        .any(|l| {
+            l.trim_start().starts_with(&key)
+                || l.contains(&format!(", {key}"))
+                || l.contains(&format!("({key}"))
+        })
 }
 
 inheriting_file! {

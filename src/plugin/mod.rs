@@ -41,6 +41,7 @@ use components::AnimalRelax;
 #[derive(Clone, Copy, Debug)]
 pub struct FaunaPlugins {
     schedule: Interned<dyn ScheduleLabel>,
+    #[cfg_attr(not(feature = "render"), allow(dead_code))]
     debug: bool,
 }
 

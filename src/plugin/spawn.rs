@@ -223,11 +223,12 @@ impl Spawner<'_, '_> {
                 Some(d) => drawn_mesh(d, &state),
                 None => skin_mesh(skin, &state, asset.coat.as_ref()),
             });
+            #[cfg(feature = "render")]
             let coated =
                 asset.coat.is_some() || drawing.as_ref().is_some_and(|d| !d.colors.is_empty());
             #[cfg(feature = "render")]
             let own_material = asset.material.clone().filter(|_| drawing.is_some());
-            #[cfg_attr(not(feature = "render"), allow(unused_mut))]
+            #[cfg_attr(not(feature = "render"), allow(unused_mut, unused_variables))]
             let mut entity = self.commands.spawn((
                 Name::new("skin"),
                 SkinOf(e),

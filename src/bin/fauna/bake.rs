@@ -19,6 +19,16 @@ pub struct Args {
 pub fn run(args: &Args) -> Result<(), String> {
     let spec = args.spec.as_str();
     let (parts, a) = load(spec)?;
+    if parts.spec.value.model.is_some() {
+        return Err(format!(
+            "{spec}: the skin is the model's own mesh: nothing to grow or bake"
+        ));
+    }
+    if crate::model_spec_text(spec).is_some() {
+        return Err(format!(
+            "{spec}: a spec naming a model is imported whenever it loads: bake the part files `fauna import --skin grown` writes"
+        ));
+    }
     let Some(file) = &parts.skin else {
         return Err(format!(
             "{spec}: the spec names no skin file (add `skin: \"{}.skin.ron\"`)",

@@ -132,6 +132,11 @@ pub fn run(args: &Args) -> Result<(), String> {
                     let names: Vec<&str> = clips.iter().map(|c| c.name.as_str()).collect();
                     format!("{spec}: no clip {name:?} (it has {})", names.join(", "))
                 })?,
+            None if clips.is_empty() && kind == "model" => {
+                return Err(format!(
+                    "{spec}: the model has no animation to compare on (bend a joint instead: --joint SEGMENT --bend DEGREES)"
+                ));
+            }
             None => clips
                 .first()
                 .cloned()

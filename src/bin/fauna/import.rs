@@ -24,6 +24,13 @@ pub struct Args {
     /// Scale to metres (0.01 for a model in centimetres).
     #[arg(long, value_name = "S")]
     pub scale: Option<String>,
+    /// Which skin the animal wears: `model` (the model's own mesh, named
+    /// by the spec; the default) or `grown` (grown over the anatomy).
+    #[arg(long, value_name = "model|grown", default_value = "model")]
+    pub skin: String,
+    /// Levels of smooth subdivision of the model's own mesh (0–3).
+    #[arg(long, value_name = "N")]
+    pub subdivision: Option<String>,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -42,8 +49,20 @@ pub fn run(args: &Args) -> Result<(), String> {
             ImportOptions::default().resolution,
         )?,
         scale: number("--scale", args.scale.as_deref(), 1.0)?,
+        skin: match args.skin.as_str() {
+            "model" => bevy_fauna::parts::SkinSource::Model,
+            "grown" => bevy_fauna::parts::SkinSource::Grown,
+            other => return Err(format!("--skin takes model or grown, got {other:?}")),
+        },
+        subdivision: number(
+            "--subdivision",
+            args.subdivision.as_deref(),
+            bevy_fauna::parts::DEFAULT_SUBDIVISION,
+        )?,
         ..Default::default()
     };
+    bevy_fauna::parts::check_model_numbers(options.scale, options.subdivision)
+        .map_err(|(field, problem)| format!("--{}: {problem}", field.trim_end_matches(':')))?;
     let report = import_gltf(Path::new(model), Path::new(out), &options)
         .map_err(|e| format!("{model}: {e}"))?;
     let spec = report
@@ -51,12 +70,24 @@ pub fn run(args: &Args) -> Result<(), String> {
         .first()
         .map(|p| p.display().to_string())
         .unwrap_or_default();
-    // Grow the skin to report how close it comes to the model.
+    // Load the skin as the spec makes it (grown, or the model's mesh
+    // bound) to report how close it comes to the model.
     let (_, _, skin) = load_skinned(&spec)?;
     let topology = bevy_fauna::skin::grow::topology::Topology::of(&skin.triangles);
     let mut source =
         bevy_fauna::gltf::Model::read(Path::new(model)).map_err(|e| format!("{model}: {e}"))?;
     source.scale(options.scale);
+    let (lo, hi) = bevy_fauna::skin::point_bounds(&source.positions);
+    let span = (hi - lo).max_element();
+    let warning = bevy_fauna::gltf::likely_unit(span).map(|unit| {
+        format!(
+            "{model}: the model spans {span:.0} units after scale {}: it is probably in {unit}; pass --scale to convert to metres",
+            options.scale
+        )
+    });
+    if let Some(w) = &warning {
+        eprintln!("fauna: warning: {w}");
+    }
     let silhouette = bevy_fauna::gltf::import::silhouette_error(&source, &skin.rest_positions);
     if args.json {
         out!(
@@ -64,6 +95,7 @@ pub fn run(args: &Args) -> Result<(), String> {
             json!({
                 "name": report.name,
                 "spec": spec,
+                "skin": args.skin,
                 "segments": report.segments.len(),
                 "dropped": report.dropped,
                 "reparented": report.reparented,
@@ -73,6 +105,7 @@ pub fn run(args: &Args) -> Result<(), String> {
                 "closed": topology.is_closed_manifold(),
                 "euler": topology.euler(skin.len(), skin.triangles.len()),
                 "silhouette_error": silhouette,
+                "warning": warning,
             })
         );
     } else {

@@ -150,6 +150,24 @@ pub(crate) fn load_animal(spec: &str) -> Result<Loaded, String> {
         return load_model_spec(spec, text);
     }
     let (parts, anatomy) = load(spec)?;
+    if let Some(m) = parts.spec.value.model.clone() {
+        // Part files whose skin is a model's own mesh.
+        use bevy_fauna::gltf::{Model, bind::bind_parts};
+        use bevy_fauna::parts::load::resolve;
+        bevy_fauna::parts::check_model_numbers(m.scale, m.subdivision)
+            .map_err(|(_, problem)| format!("{spec}: model: {problem}"))?;
+        let path = resolve(spec, &m.path);
+        let mut model = Model::read(Path::new(&path)).map_err(|e| format!("{path}: {e}"))?;
+        model.scale(m.scale);
+        let bound = bind_parts(&model, &parts, &anatomy, m.subdivision)
+            .map_err(|e| format!("{path}: {e}"))?;
+        return Ok(Loaded {
+            parts,
+            anatomy,
+            skin: bound.skin,
+            weights: Some(bound.point_weights),
+        });
+    }
     let (skin, _) = bevy_fauna::parts::convert::load_or_grow(&anatomy, &parts)
         .map_err(|e| e.to_string())?
         .ok_or_else(|| format!("{spec}: the spec names no skin file"))?;

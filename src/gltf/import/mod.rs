@@ -50,6 +50,12 @@ pub struct ImportOptions {
     pub max_stuffing_per_segment: usize,
     /// Uniform scale applied to the model first (its units to metres).
     pub scale: f32,
+    /// Which skin the written animal wears: a skin grown over the imported
+    /// anatomy, or the model's own mesh (the spec then names the model).
+    pub skin: crate::parts::SkinSource,
+    /// Levels of smooth subdivision of the model's own mesh (with
+    /// `skin: Model`).
+    pub subdivision: u32,
 }
 
 impl Default for ImportOptions {
@@ -60,6 +66,8 @@ impl Default for ImportOptions {
             fps: 30.0,
             max_stuffing_per_segment: 3,
             scale: 1.0,
+            skin: crate::parts::SkinSource::Grown,
+            subdivision: crate::parts::DEFAULT_SUBDIVISION,
         }
     }
 }
@@ -85,12 +93,14 @@ pub struct ImportReport {
 }
 
 /// The part files of an imported animal, as (file name, RON text).
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug)]
 pub struct ImportedAnimal {
     /// The report.
     pub report: ImportReport,
     /// File name → contents; the spec is `<name>.animal.ron`.
     pub files: Vec<(String, String)>,
+    /// The spec, as written first in `files`.
+    pub spec: SpecFile,
 }
 
 /// A joint total weight below this is none (a few stray weights).
@@ -175,8 +185,9 @@ pub fn import(
         stuffing: Some(stem("stuffing")),
         skin: Some(stem("skin")),
         clips: clip_names.clone(),
+        model: None,
     };
-    let header = "// Imported from a rigged glTF model by `fauna import`; edit freely.\n";
+    let header = HEADER;
     let mut files = vec![
         (
             format!("{name}.animal.ron"),
@@ -235,6 +246,7 @@ pub fn import(
             files: Vec::new(),
         },
         files,
+        spec,
     })
 }
 
@@ -266,9 +278,21 @@ pub fn import_gltf(
                 .unwrap_or_default(),
         )
     });
-    let imported = import(&model, &name, options)?;
+    let mut imported = import(&model, &name, options)?;
     std::fs::create_dir_all(out_dir)
         .map_err(|e| GltfError::Io(format!("{}: {e}", out_dir.display())))?;
+    if options.skin == crate::parts::SkinSource::Model {
+        // The spec names the model where it is, relative to itself.
+        let model_skin = crate::parts::ModelSkin {
+            path: relative_path(out_dir, path)
+                .to_string_lossy()
+                .replace('\\', "/"),
+            scale: options.scale,
+            subdivision: options.subdivision,
+        };
+        imported.spec.model = Some(model_skin);
+        imported.files[0].1 = format!("{HEADER}{}", to_ron(&imported.spec));
+    }
     let mut report = imported.report;
     for (file, text) in &imported.files {
         let p = out_dir.join(file);
@@ -277,6 +301,35 @@ pub fn import_gltf(
         report.files.push(p);
     }
     Ok(report)
+}
+
+/// The first line of every file `fauna import` writes.
+const HEADER: &str = "// Imported from a rigged glTF model by `fauna import`; edit freely.\n";
+
+/// `to` relative to the directory `from` (both made absolute first), or
+/// `to` absolute when they share no root.
+fn relative_path(from: &Path, to: &Path) -> PathBuf {
+    let absolute = |p: &Path| {
+        std::fs::canonicalize(p).unwrap_or_else(|_| {
+            std::env::current_dir()
+                .map(|d| d.join(p))
+                .unwrap_or_else(|_| p.to_path_buf())
+        })
+    };
+    let (from, to) = (absolute(from), absolute(to));
+    let (a, b): (Vec<_>, Vec<_>) = (from.components().collect(), to.components().collect());
+    let common = a.iter().zip(&b).take_while(|(x, y)| x == y).count();
+    if common == 0 {
+        return to;
+    }
+    let mut out = PathBuf::new();
+    for _ in common..a.len() {
+        out.push("..");
+    }
+    for c in &b[common..] {
+        out.push(c.as_os_str());
+    }
+    out
 }
 
 /// How close a skin is to the model it was imported from: the mean
