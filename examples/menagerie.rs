@@ -12,11 +12,13 @@
 //! `--yaw DEGREES` camera angle; `--size WxH` window size; `--clip NAME` play
 //! that clip instead of the first (`--clip rest`: hold the rest pose);
 //! `--skin grown` grown skins for the husky and horse (default: their own
-//! meshes, from `assets/models/<name>.animal.ron`).
+//! meshes, from `assets/models/<name>.animal.ron`); `--skinning lbs` the
+//! same meshes by linear-blend skinning (what a game engine does) instead
+//! of the anatomy; `--at SECONDS` hold the clip at that time.
 //!
 //! Keys: 1 skin, 2 wireframe, 3 bones and tendons, 4 muscles, 5 stuffing,
-//! 6 anchor vectors; Up/Down relaxation iterations; C collision; Space
-//! pause. Drag with the left mouse button to orbit, wheel to zoom.
+//! 6 anchor vectors; Up/Down relaxation iterations; C collision; L
+//! linear-blend skinning on/off; Space pause. Drag with the left mouse button to orbit, wheel to zoom.
 
 use bevy::prelude::*;
 use bevy_fauna::debug::DisplayLayers;
@@ -42,6 +44,10 @@ struct Options {
     /// Grown skins for the animals made from models (default: their own
     /// meshes).
     grown: bool,
+    /// Linear-blend skinning instead of the anatomy (the comparison).
+    lbs: bool,
+    /// Hold the clip at this time (seconds).
+    at: Option<f32>,
 }
 
 fn options() -> Result<Options, String> {
@@ -63,6 +69,16 @@ fn options() -> Result<Options, String> {
                     other => return Err(format!("--skin takes model or grown, got {other:?}")),
                 }
             }
+            "--skinning" => {
+                o.lbs = match value()?.as_str() {
+                    "lbs" => true,
+                    "anatomy" => false,
+                    other => {
+                        return Err(format!("--skinning takes anatomy or lbs, got {other:?}"));
+                    }
+                }
+            }
+            "--at" => o.at = Some(value()?.parse().map_err(|_| "--at takes seconds")?),
             "--screenshot" => o.screenshot = Some(value()?),
             "--frames" => o.frames = value()?.parse().map_err(|_| "--frames takes a number")?,
             "--layers" => o.layers = Some(DisplayLayers::parse(&value()?)?),
@@ -195,6 +211,11 @@ fn setup(
             Animal(assets.load(spec.clone())),
             Transform::from_xyz(x, 0.0, 0.0),
             Slot(i),
+            if options.lbs {
+                Skinning::LinearBlend
+            } else {
+                Skinning::Anatomy
+            },
         ));
     }
     commands.spawn((
@@ -244,7 +265,16 @@ fn play_first_clip(
             None => clips.first(),
         };
         if let Some(clip) = clip {
-            player.play(clip.node).repeat();
+            let active = player.play(clip.node);
+            match options.at {
+                // Held at one moment (for a still).
+                Some(t) => {
+                    active.seek_to(t).pause();
+                }
+                None => {
+                    active.repeat();
+                }
+            }
         }
         commands.entity(e).insert(Playing);
     }
@@ -298,7 +328,16 @@ fn keys(
     mut layers: ResMut<DisplayLayers>,
     mut settings: ResMut<FaunaSettings>,
     mut time: ResMut<Time<Virtual>>,
+    mut skinning: Query<&mut Skinning>,
 ) {
+    if input.just_pressed(KeyCode::KeyL) {
+        for mut s in &mut skinning {
+            *s = match *s {
+                Skinning::Anatomy => Skinning::LinearBlend,
+                Skinning::LinearBlend => Skinning::Anatomy,
+            };
+        }
+    }
     let l = &mut *layers;
     for (key, flag) in [
         (KeyCode::Digit1, &mut l.skin),
@@ -336,6 +375,7 @@ fn overlay(
     time: Res<Time<Real>>,
     layers: Res<DisplayLayers>,
     settings: Res<FaunaSettings>,
+    skinning: Query<&Skinning>,
     mut fps: Local<f32>,
 ) {
     let dt = time.delta_secs();
@@ -349,7 +389,7 @@ fn overlay(
     let on = |b: bool| if b { "on" } else { "off" };
     if let Ok(mut t) = text.single_mut() {
         t.0 = format!(
-            "{:.0} fps | [1] skin {} [2] wireframe {} [3] bones {} [4] muscles {} [5] stuffing {} [6] anchors {} | [up/down] iterations {} | [C] collision {}",
+            "{:.0} fps | [1] skin {} [2] wireframe {} [3] bones {} [4] muscles {} [5] stuffing {} [6] anchors {} | [up/down] iterations {} | [C] collision {} | [L] skinning: {}",
             *fps,
             on(layers.skin),
             on(layers.wireframe),
@@ -359,6 +399,11 @@ fn overlay(
             on(layers.anchors),
             settings.relax.iterations,
             on(settings.relax.collide),
+            if skinning.iter().any(|s| *s == Skinning::LinearBlend) {
+                "linear blend"
+            } else {
+                "anatomy"
+            },
         );
     }
 }

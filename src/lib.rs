@@ -35,7 +35,7 @@ pub mod prelude {
     pub use crate::components::{
         Animal, AnimalLoadError, AnimalLoadFailed, AnimalPose, AnimalReady, AnimalRelax,
         AnimalReloaded, AnimalRig, BakedPlayback, PartOf, RigParts, RigSegments, RigSkin, RigState,
-        SegmentOf, SkinMotion, SkinOf, SkinVertices,
+        SegmentOf, SkinMotion, SkinOf, SkinVertices, Skinning,
     };
     pub use crate::ellipsoid::{Ellipsoid, PlacedEllipsoid};
     pub use crate::parts::FaunaError;

@@ -566,3 +566,62 @@ fn a_rig_from_another_source_imports_too() {
     assert_eq!(c.nan_count, 0);
     assert!(c.deviation.0 < 0.01, "follows the rig: {:?}", c.deviation);
 }
+
+/// The husky and the horse with their own meshes (subdivided once, the
+/// default) on the clip with the deepest bends and on the walk: no NaN,
+/// at least LBS's volume, the skin following the animation (mean ≤ 1 % of
+/// the diagonal from LBS, every point within 5 %); and the reason for
+/// [`Skin::follow`]: riding one anchor rigidly, shared points stray
+/// further and the surface stretches more (the rump tears in the jump).
+#[test]
+fn the_models_own_meshes_follow_their_clips_within_the_targets() {
+    use bevy_fauna::skin::compare::compare;
+    use bevy_fauna::skin::lbs::LinearBlend;
+    for (file, scale) in [("Husky.gltf", 0.3), ("Horse.gltf", 0.45)] {
+        let mut m = model(file);
+        m.scale(scale);
+        let b = bevy_fauna::gltf::bind::bind_model(
+            &m,
+            "animal",
+            &bevy_fauna::gltf::ImportOptions {
+                scale,
+                ..Default::default()
+            },
+            bevy_fauna::parts::DEFAULT_SUBDIVISION,
+        )
+        .unwrap();
+        let skin = &b.bound.skin;
+        let settings = RelaxSettings::default();
+        for name in ["Gallop_Jump", "Walk"] {
+            let clip = b.clips.iter().find(|c| c.name == name).unwrap();
+            let frames = (clip.duration * 60.0).round() as usize;
+            let run = |skin: &bevy_fauna::skin::Skin| {
+                let mut lbs =
+                    LinearBlend::new(&b.anatomy, &skin.rest_positions, &b.bound.point_weights);
+                compare(&b.anatomy, skin, &mut lbs, clip, frames, 60.0, &settings)
+            };
+            let c = run(skin);
+            println!(
+                "{file} {name}: volume LBS {:.3} fauna {:.3}, from LBS {:.4} / {:.4}",
+                c.lbs_volume_ratio.0, c.fauna_volume_ratio.0, c.deviation.0, c.deviation.1
+            );
+            assert_eq!(c.nan_count, 0, "{file} {name}");
+            assert!(
+                c.fauna_volume_ratio.0 >= c.lbs_volume_ratio.0,
+                "{file} {name}: {c:?}"
+            );
+            assert!(c.deviation.0 <= 0.01, "{file} {name}: {c:?}");
+            assert!(c.deviation.1 <= 0.05, "{file} {name}: {c:?}");
+            if file == "Husky.gltf" && name == "Gallop_Jump" {
+                let mut rigid = skin.clone();
+                rigid.follow_first.clear();
+                rigid.follow.clear();
+                let r = run(&rigid);
+                assert!(
+                    r.deviation.1 > 0.05 && r.deviation.1 > 1.5 * c.deviation.1,
+                    "{r:?}"
+                );
+            }
+        }
+    }
+}

@@ -1345,3 +1345,92 @@ fn a_model_of_lines_is_an_error_and_one_without_clips_loads() {
     assert!(asset_of(&app, e).clips.is_empty());
     let _ = std::fs::remove_dir_all(&root);
 }
+
+/// `Skinning::LinearBlend` on an animal: its skin is the linear blend of
+/// the model's own weights over the same points (what the game had), and
+/// back to the anatomy when taken off.
+#[test]
+fn linear_blend_skinning_is_the_models_own_blend_and_can_be_switched() {
+    use bevy_fauna::prelude::Skinning;
+    let root = std::env::temp_dir().join(format!("fauna-lbs-mode-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(root.join("models")).unwrap();
+    std::fs::write(
+        root.join("models/tube.animal.ron"),
+        "(name: \"tube\", model: \"tube.gltf\", subdivision: 0)",
+    )
+    .unwrap();
+    let image = serde_json::json!({"uri": format!("data:image/png;base64,{TINY_PNG}")});
+    std::fs::write(
+        root.join("models/tube.gltf"),
+        textured_tube_gltf(image, false),
+    )
+    .unwrap();
+    let mut app = app_with_root(&root, false);
+    let e = spawn_spec(&mut app, "models/tube.animal.ron");
+    tick_until(&mut app, |app| {
+        assert!(load_error(app, e).is_none(), "{:?}", load_error(app, e));
+        app.world().get::<RigSkin>(e).is_some()
+    });
+    let rig = app.world().get::<AnimalRig>(e).unwrap().clone();
+    let arm = rig.anatomy.tree.find("arm").unwrap();
+    let mut pose = rig.anatomy.rest_pose();
+    pose.set(arm, Quat::from_rotation_x(1.6));
+    app.world_mut()
+        .entity_mut(e)
+        .insert((AnimalPose(pose.clone()), Skinning::LinearBlend));
+    tick_app(&mut app, 3);
+    let skin = app.world().get::<RigSkin>(e).unwrap().entity();
+    let v = app.world().get::<SkinVertices>(skin).unwrap().clone();
+    let weights = v.weights.clone().expect("the model's own weights");
+    let mut lbs =
+        bevy_fauna::skin::lbs::LinearBlend::new(&rig.anatomy, &v.skin.rest_positions, &weights);
+    let state = bevy_fauna::anatomy::AnatomyState::new(&rig.anatomy, &pose);
+    let mut expected = Vec::new();
+    lbs.pose(&state.frames, &mut expected);
+    let live = app
+        .world()
+        .get::<SkinMotion>(skin)
+        .unwrap()
+        .state
+        .positions
+        .clone();
+    let worst = live
+        .iter()
+        .zip(&expected)
+        .map(|(a, b)| a.distance(*b))
+        .fold(0.0f32, f32::max);
+    assert!(worst < 1e-5, "{worst} from the model's own blend");
+    // Mesh drawn from it.
+    let drawing = v.drawing.clone().unwrap();
+    let mesh = positions_of(&mesh_of(&app, e));
+    for (vertex, &p) in drawing.vertex_point.iter().enumerate() {
+        assert!(mesh[vertex].distance(live[p as usize]) < 1e-6);
+    }
+    // Back to the anatomy: relaxed over the ellipsoids, not the blend.
+    app.world_mut().entity_mut(e).insert(Skinning::Anatomy);
+    tick_app(&mut app, 5);
+    assert!(
+        app.world()
+            .get::<bevy_fauna::components::LinearBlendSkin>(skin)
+            .is_none()
+    );
+    let relaxed = app
+        .world()
+        .get::<SkinMotion>(skin)
+        .unwrap()
+        .state
+        .positions
+        .clone();
+    assert!(relaxed.iter().all(|p| p.is_finite()));
+    let apart = relaxed
+        .iter()
+        .zip(&expected)
+        .map(|(a, b)| a.distance(*b))
+        .fold(0.0f32, f32::max);
+    assert!(
+        apart > 1e-3,
+        "the anatomy moves the skin otherwise ({apart})"
+    );
+    let _ = std::fs::remove_dir_all(&root);
+}

@@ -52,6 +52,9 @@ pub struct AnimalAsset {
     /// How the skin is drawn through a model's own vertices, when the skin
     /// is the model's mesh (a spec naming a `model:`).
     pub drawing: Option<Arc<crate::skin::mesh::Drawing>>,
+    /// The model's own skin weights per skin point (a model's mesh as the
+    /// skin): what [`crate::components::Skinning::LinearBlend`] blends by.
+    pub weights: Option<Arc<Vec<crate::skin::lbs::SegmentWeights>>>,
     /// The model's own material for its skin, when its skinned mesh has one
     /// material: colour, metallic/roughness, emissive, and its textures
     /// decoded by Bevy's image support (labeled assets of this one).
@@ -221,6 +224,7 @@ fn finish(
         graph,
         coat,
         drawing,
+        weights: None,
         #[cfg(feature = "render")]
         material: None,
     }
@@ -242,6 +246,7 @@ fn needs_gltf(spec_path: &str) -> FaunaError {
 struct Worn {
     skin: Arc<Skin>,
     drawing: Arc<crate::skin::mesh::Drawing>,
+    weights: Arc<Vec<crate::skin::lbs::SegmentWeights>>,
     #[cfg(feature = "render")]
     material: Option<Handle<bevy::pbr::StandardMaterial>>,
 }
@@ -256,7 +261,6 @@ fn finish_worn(
     coat: Option<crate::skin::coat::Coat>,
     worn: Option<Worn>,
 ) -> AnimalAsset {
-    #[cfg_attr(not(feature = "render"), allow(unused_mut))]
     let mut asset = finish(
         load_context,
         anatomy,
@@ -265,6 +269,7 @@ fn finish_worn(
         coat,
         worn.as_ref().map(|w| w.drawing.clone()),
     );
+    asset.weights = worn.as_ref().map(|w| w.weights.clone());
     #[cfg(feature = "render")]
     {
         asset.material = worn.and_then(|w| w.material);
@@ -446,6 +451,7 @@ impl AnimalAssetLoader {
         Ok(Worn {
             skin: Arc::new(bound.skin),
             drawing: Arc::new(drawing),
+            weights: Arc::new(bound.point_weights),
             #[cfg(feature = "render")]
             material,
         })

@@ -54,6 +54,21 @@ pub struct AnimalPose(pub Pose);
 #[reflect(Component)]
 pub struct AnimalRelax(pub RelaxSettings);
 
+/// How an animal's skin follows its anatomy. Put it on the [`Animal`] (it
+/// may change at any time). `LinearBlend` is the comparison a game
+/// developer wants on screen: the same mesh skinned the way their engine
+/// already does, by the model's own joint weights (a grown skin: the four
+/// nearest segments, as `fauna compare` does), with no anatomy under it.
+#[derive(Component, Reflect, Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[reflect(Component)]
+pub enum Skinning {
+    /// Reprojected from the ellipsoids and relaxed (§3.8): the paper's way.
+    #[default]
+    Anatomy,
+    /// Linear-blend skinning of the same points (the baseline).
+    LinearBlend,
+}
+
 /// Built by the plugin on an [`Animal`] once its asset is ready (and again
 /// after a hot reload): the asset and its anatomy. Written only when the
 /// animal is (re)built, so `Changed<AnimalRig>` means "rebuilt"; the state
@@ -211,7 +226,16 @@ pub struct SkinVertices {
     /// draws one vertex per point.
     #[reflect(ignore)]
     pub drawing: Option<Arc<crate::skin::mesh::Drawing>>,
+    /// The model's own skin weights per point (a bound skin), for
+    /// [`Skinning::LinearBlend`].
+    #[reflect(ignore)]
+    pub weights: Option<Arc<Vec<crate::skin::lbs::SegmentWeights>>>,
 }
+
+/// On a skin entity while its animal has [`Skinning::LinearBlend`]: the
+/// blend over its rest points (derived, made when the mode is chosen).
+#[derive(Component, Clone, Debug)]
+pub struct LinearBlendSkin(pub crate::skin::lbs::LinearBlend);
 
 /// The skin's moving state (derived): present positions, local positions in
 /// the anchor ellipsoids, normals; and the mesh it writes.

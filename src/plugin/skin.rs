@@ -24,20 +24,82 @@ pub struct FaunaSkinPlugin {
 impl Plugin for FaunaSkinPlugin {
     fn build(&self, app: &mut App) {
         let s = self.schedule;
-        app.add_systems(s, reproject.in_set(FaunaStep::Reproject))
-            .add_systems(s, (relax, play_baked).in_set(FaunaStep::Relax))
-            .add_systems(s, store_local.in_set(FaunaStep::StoreLocal))
-            .add_systems(s, compute_normals.in_set(FaunaStep::Normals))
-            .add_systems(s, write_meshes.in_set(FaunaStep::WriteMesh));
+        app.add_systems(
+            s,
+            (choose_skinning, reproject)
+                .chain()
+                .in_set(FaunaStep::Reproject),
+        )
+        .add_systems(
+            s,
+            (relax, play_baked, linear_blend).in_set(FaunaStep::Relax),
+        )
+        .add_systems(s, store_local.in_set(FaunaStep::StoreLocal))
+        .add_systems(s, compute_normals.in_set(FaunaStep::Normals))
+        .add_systems(s, write_meshes.in_set(FaunaStep::WriteMesh));
     }
 }
 
-/// Skins that relax (not baked), with their animal.
+/// Skins that relax (not baked, not linear-blend skinned), with their
+/// animal.
 type Relaxing<'a> = (&'a SkinOf, &'a SkinVertices, &'a mut SkinMotion);
+
+/// Skins the anatomy moves.
+type Anatomical = (Without<BakedPlayback>, Without<LinearBlendSkin>);
+
+/// Gives a skin its [`LinearBlendSkin`] when its animal's [`Skinning`]
+/// asks for it, and takes it off when not.
+fn choose_skinning(
+    skins: Query<(Entity, &SkinOf, &SkinVertices, Has<LinearBlendSkin>)>,
+    animals: Query<(&AnimalRig, Option<&Skinning>)>,
+    mut commands: Commands,
+) {
+    for (e, of, v, blended) in &skins {
+        let Ok((rig, mode)) = animals.get(of.0) else {
+            continue;
+        };
+        let want = mode == Some(&Skinning::LinearBlend);
+        if want && !blended {
+            use crate::skin::lbs::LinearBlend;
+            let rest = &v.skin.rest_positions;
+            let lbs = match &v.weights {
+                Some(w) => LinearBlend::new(&rig.anatomy, rest, w),
+                None => LinearBlend::nearest_segments(&rig.anatomy, rest),
+            };
+            let normals = crate::skin::SkinState::new(&v.skin, &rig.anatomy).normals;
+            commands
+                .entity(e)
+                .insert(LinearBlendSkin(lbs.with_normals(&normals)));
+        } else if !want && blended {
+            commands.entity(e).remove::<LinearBlendSkin>();
+        }
+    }
+}
+
+/// Linear-blend skinning of the same points by the segment frames
+/// ([`Skinning::LinearBlend`]): positions and normals, no relaxation.
+fn linear_blend(
+    mut skins: Query<(&SkinOf, &mut LinearBlendSkin, &mut SkinMotion), Without<BakedPlayback>>,
+    rigs: Query<&RigState>,
+) {
+    skins.par_iter_mut().for_each(|(of, mut lbs, mut m)| {
+        let Ok(rig) = rigs.get(of.0) else {
+            return;
+        };
+        let (lbs, m) = (&mut lbs.0, &mut m.state);
+        if rig.present.frames.is_empty() || lbs.len() != m.positions.len() {
+            return;
+        }
+        lbs.pose(&rig.present.frames, &mut m.positions);
+        if lbs.normals.len() == m.normals.len() {
+            m.normals.copy_from_slice(&lbs.normals);
+        }
+    });
+}
 
 /// Maps each point's last local position to the animal frame by its
 /// ellipsoid's new matrix.
-fn reproject(mut skins: Query<Relaxing, Without<BakedPlayback>>, rigs: Query<&RigState>) {
+fn reproject(mut skins: Query<Relaxing, Anatomical>, rigs: Query<&RigState>) {
     skins.par_iter_mut().for_each(|(of, v, mut m)| {
         if let Some(ellipsoids) = rigs.get(of.0).ok().and_then(|r| r.placed_ellipsoids()) {
             m.state.reproject(&v.skin, ellipsoids);
@@ -47,7 +109,7 @@ fn reproject(mut skins: Query<Relaxing, Without<BakedPlayback>>, rigs: Query<&Ri
 
 /// Relaxes the springs (eq. 16–17) with the animal's settings.
 fn relax(
-    mut skins: Query<Relaxing, Without<BakedPlayback>>,
+    mut skins: Query<Relaxing, Anatomical>,
     rigs: Query<&RigState>,
     overrides: Query<&AnimalRelax>,
     settings: Res<FaunaSettings>,
@@ -77,7 +139,7 @@ fn play_baked(mut skins: Query<(&mut SkinMotion, &mut BakedPlayback)>, time: Res
 
 /// Stores the relaxed positions back in the ellipsoid frames: the state
 /// carried to the next frame.
-fn store_local(mut skins: Query<Relaxing, Without<BakedPlayback>>, rigs: Query<&RigState>) {
+fn store_local(mut skins: Query<Relaxing, Anatomical>, rigs: Query<&RigState>) {
     skins.par_iter_mut().for_each(|(of, v, mut m)| {
         if let Some(ellipsoids) = rigs.get(of.0).ok().and_then(|r| r.placed_ellipsoids()) {
             m.state.store_local(&v.skin, ellipsoids);
@@ -86,7 +148,7 @@ fn store_local(mut skins: Query<Relaxing, Without<BakedPlayback>>, rigs: Query<&
 }
 
 /// Vertex normals from the relaxed positions.
-fn compute_normals(mut skins: Query<(&SkinVertices, &mut SkinMotion), Without<BakedPlayback>>) {
+fn compute_normals(mut skins: Query<(&SkinVertices, &mut SkinMotion), Anatomical>) {
     skins.par_iter_mut().for_each(|(v, mut m)| {
         m.state.compute_normals(&v.skin);
     });

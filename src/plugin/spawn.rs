@@ -46,6 +46,7 @@ impl Plugin for FaunaAssetPlugin {
             .register_type::<Animal>()
             .register_type::<AnimalPose>()
             .register_type::<AnimalRelax>()
+            .register_type::<Skinning>()
             .register_type::<AnimalRig>()
             .register_type::<RigState>()
             .register_type::<SegmentOf>()
@@ -234,6 +235,7 @@ impl Spawner<'_, '_> {
                 SkinOf(e),
                 SkinVertices {
                     skin: skin.clone(),
+                    weights: asset.weights.clone().filter(|w| w.len() == skin.len()),
                     drawing,
                 },
                 SkinMotion {

@@ -165,6 +165,22 @@ pub struct Skin {
     /// 0.943 with pushing and 0.942 under LBS). Grown skins keep the paper's
     /// pull-only edges. Not kept in bake files (they hold grown skins).
     pub compressed_edges_push: bool,
+    /// Per point (CSR over [`Self::follow`]; empty for grown skins): where
+    /// its terms start. A model's own mesh ([`bind`]) carries the model's
+    /// skin weights, see [`Self::follow`].
+    #[reflect(ignore)]
+    pub follow_first: Vec<u32>,
+    /// Terms `(segment, β)` with `Σβ = 0`: each frame a point is reprojected
+    /// (§3.8) and then moved by `Σ β S_k r`, `S_k` segment `k`'s motion
+    /// from rest and `r` the point's rest position. This is a share of the
+    /// difference between the model's own blend of its segments (LBS) and
+    /// the motion of the point's anchor: a deviation from the paper for
+    /// bound meshes, whose points the artist shared between segments (a
+    /// rump weighted to thigh, tail and pelvis). Riding one segment rigidly
+    /// there, neighbours that ride others tear the surface apart when the
+    /// leg swings (the husky's jump); following the shares they do not.
+    #[reflect(ignore)]
+    pub follow: Vec<(u32, f32)>,
     /// What relaxation derives from the fields above, built on first use
     /// and shared by every animal wearing this skin.
     #[reflect(ignore)]

@@ -390,3 +390,43 @@ fn loop_subdivision_keeps_seams_closed_and_carries_uvs() {
     assert_eq!(bound.uvs.len(), bound.vertex_point.len());
     assert!(Topology::of(&bound.skin.triangles).is_closed_manifold());
 }
+
+/// Follow terms: a point owned by one segment has none; a shared one's
+/// sum to zero (an offset, not a motion of its own), and the share falls
+/// smoothly from 1 (shared) to 0 (owned).
+#[test]
+fn follow_terms_are_offsets_for_shared_points_only() {
+    use super::{FOLLOW_ABOVE, FOLLOW_BELOW, follow_share};
+    assert_eq!(follow_share(1.0), 0.0);
+    assert_eq!(follow_share(FOLLOW_ABOVE), 0.0);
+    assert_eq!(follow_share(FOLLOW_BELOW), 1.0);
+    assert_eq!(follow_share(0.3), 1.0);
+    let mut last = 1.0;
+    for i in 0..=20 {
+        let s = FOLLOW_BELOW + (FOLLOW_ABOVE - FOLLOW_BELOW) * i as f32 / 20.0;
+        let f = follow_share(s);
+        assert!(f <= last && (0.0..=1.0).contains(&f));
+        last = f;
+    }
+    let a = two_armed();
+    let (mesh, _, _) = arm_tube(&a);
+    let b = bind(&a, &mesh, 1.0, 1.0).unwrap();
+    let skin = &b.skin;
+    assert_eq!(skin.follow_first.len(), skin.len() + 1);
+    let mut shared = 0;
+    for (p, w) in b.point_weights.iter().enumerate() {
+        let terms = &skin.follow[skin.follow_first[p] as usize..skin.follow_first[p + 1] as usize];
+        let strongest = w.iter().map(|x| x.1).fold(0.0f32, f32::max);
+        let sum: f32 = terms.iter().map(|t| t.1).sum();
+        assert!(sum.abs() < 1e-5, "point {p}: {terms:?}");
+        if strongest >= FOLLOW_ABOVE {
+            assert!(
+                terms.is_empty(),
+                "point {p} owned by one segment: {terms:?}"
+            );
+        } else if !terms.is_empty() {
+            shared += 1;
+        }
+    }
+    assert!(shared > 0, "the tube's elbow points share two segments");
+}

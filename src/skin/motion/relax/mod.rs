@@ -418,6 +418,17 @@ pub struct SkinState {
     /// Per anchor ellipsoid, animal frame → parameterised (this frame).
     #[reflect(ignore)]
     to_param: Vec<Affine3A>,
+    /// Per segment, an ellipsoid rigid with it (a bone or stuffing) and its
+    /// rest animal → ellipsoid map: the segment's motion from rest, read
+    /// from the placed ellipsoids ([`Skin::follow`]).
+    #[reflect(ignore)]
+    follow_ref: Vec<Option<(u32, bevy::math::Isometry3d)>>,
+    /// Per segment, its motion from rest (this frame).
+    #[reflect(ignore)]
+    segment_motion: Vec<Affine3A>,
+    /// Per point, the [`Skin::follow`] offset of this frame (empty without).
+    #[reflect(ignore)]
+    offset: Vec<Vec3A>,
 }
 
 impl SkinState {
@@ -441,7 +452,24 @@ impl SkinState {
                     .collect()
             })
             .collect();
+        let rest = crate::anatomy::AnatomyState::new(anatomy, &anatomy.rest_pose());
+        let follow_ref = (0..tree.len())
+            .map(|s| {
+                tags.iter()
+                    .position(|t| {
+                        t.segment.index() == s
+                            && matches!(
+                                t.tissue,
+                                crate::anatomy::Tissue::Bone | crate::anatomy::Tissue::Stuffing
+                            )
+                    })
+                    .and_then(|e| rest.ellipsoids.get(e).map(|r| (e as u32, r.to_local)))
+            })
+            .collect();
         let mut state = Self {
+            follow_ref,
+            segment_motion: Vec::new(),
+            offset: Vec::new(),
             positions: skin.rest_positions.clone(),
             local: skin.virtual_anchor.clone(),
             normals: vec![Vec3::Y; n],
@@ -492,7 +520,51 @@ impl SkinState {
             positions[i] = m.transform_point3(local[i]);
             virtual_world[i] = m.transform_point3a(virtual_anchor[i].into());
         }
+        self.follow(skin, ellipsoids);
         self.sleep.observe(ellipsoids);
+    }
+
+    /// The model's own share of its segments' motion, added to the
+    /// reprojected points and virtual anchors ([`Skin::follow`]).
+    fn follow(&mut self, skin: &Skin, ellipsoids: &[PlacedEllipsoid]) {
+        let n = skin.len();
+        self.offset.clear();
+        if skin.follow_first.len() != n + 1 {
+            return;
+        }
+        self.segment_motion.clear();
+        self.segment_motion
+            .extend(self.follow_ref.iter().map(|r| match r {
+                Some((e, rest_local)) => match ellipsoids.get(*e as usize) {
+                    Some(e) => {
+                        let m = e.to_world * *rest_local;
+                        Affine3A::from_rotation_translation(m.rotation, m.translation.into())
+                    }
+                    None => Affine3A::IDENTITY,
+                },
+                None => Affine3A::IDENTITY,
+            }));
+        self.offset.resize(n, Vec3A::ZERO);
+        let (first, terms) = (&skin.follow_first, &skin.follow);
+        for i in 0..n {
+            let (a, b) = (first[i] as usize, first[i + 1] as usize);
+            if a == b {
+                continue;
+            }
+            let r = Vec3A::from(skin.rest_positions[i]);
+            let mut c = Vec3A::ZERO;
+            for &(k, beta) in terms.get(a..b).unwrap_or_default() {
+                if let Some(m) = self.segment_motion.get(k as usize) {
+                    c += beta * m.transform_point3a(r);
+                }
+            }
+            if !c.is_finite() {
+                continue;
+            }
+            self.offset[i] = c;
+            self.positions[i] += Vec3::from(c);
+            self.virtual_world[i] += c;
+        }
     }
 
     /// How many points relaxed in the last frame (the rest slept; see
@@ -716,8 +788,14 @@ impl SkinState {
         let n = skin.len();
         let (to_param, slot) = (&self.to_param[..], &table.slot[..]);
         let (local, positions) = (&mut self.local[..n], &self.positions[..n]);
+        let offset = &self.offset[..];
         for i in 0..n {
-            let q = to_param[slot[i] as usize].transform_point3(positions[i]);
+            // Without this frame's follow offset: re-added next frame.
+            let p = match offset.get(i) {
+                Some(c) => positions[i] - Vec3::from(*c),
+                None => positions[i],
+            };
+            let q = to_param[slot[i] as usize].transform_point3(p);
             if q.is_finite() {
                 local[i] = q;
             }
