@@ -226,6 +226,44 @@ fn herd_of(
     group.bench_function(format!("app_update_100_two_armed_{vertices}v_4it"), |b| {
         b.iter(|| app.update())
     });
+    // Level of detail: the herd spread over 100 m in front of one camera,
+    // a few near (full relaxation), most far (fewer iterations, or none).
+    use bevy::camera::{PerspectiveProjection, Projection};
+    for (i, e) in animals.iter().enumerate() {
+        let x = ((i % 5) as f32 - 2.0) * 2.0 * (1.0 + i as f32 / 20.0);
+        app.world_mut()
+            .entity_mut(*e)
+            .insert(Transform::from_xyz(x, 0.0, -3.0 - i as f32));
+    }
+    app.world_mut().spawn((
+        Transform::from_xyz(0.0, 1.5, 0.0).looking_at(Vec3::new(0.0, 0.5, -50.0), Vec3::Y),
+        Projection::Perspective(PerspectiveProjection::default()),
+    ));
+    app.world_mut().resource_mut::<FaunaSettings>().lod =
+        Some(bevy_fauna::detail::LevelOfDetail::default());
+    app.update();
+    app.update();
+    let levels: Vec<u32> = animals
+        .iter()
+        .filter_map(|e| {
+            let skin = app.world().get::<RigSkin>(*e)?.entity();
+            app.world()
+                .get::<bevy_fauna::detail::SkinDetail>(skin)
+                .map(|d| d.iterations)
+        })
+        .collect();
+    let count = |n: u32| levels.iter().filter(|&&l| l == n).count();
+    println!(
+        "level of detail over 100 m: {} at 4 iterations, {} at 2, {} at 1, {} at 0",
+        count(4),
+        count(2),
+        count(1),
+        count(0)
+    );
+    group.bench_function(
+        format!("app_update_100_two_armed_{vertices}v_lod_spread_100m"),
+        |b| b.iter(|| app.update()),
+    );
 }
 
 /// A model's own mesh as the skin (the husky, subdivided once as a spec

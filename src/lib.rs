@@ -26,7 +26,7 @@ pub mod editor;
 #[cfg(feature = "render")]
 pub use plugin::debug;
 pub use plugin::skin::skin_mut;
-pub use plugin::{FaunaPlugins, FaunaSettings, FaunaStep, FaunaSystems, components};
+pub use plugin::{FaunaPlugins, FaunaSettings, FaunaStep, FaunaSystems, components, detail};
 
 /// The types most users need.
 pub mod prelude {

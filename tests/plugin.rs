@@ -1434,3 +1434,114 @@ fn linear_blend_skinning_is_the_models_own_blend_and_can_be_switched() {
     );
     let _ = std::fs::remove_dir_all(&root);
 }
+
+/// Level of detail: near the camera the skin relaxes fully; far, it is
+/// only reprojected; the switch does not move the skin (the relaxed state
+/// is carried in the ellipsoid frames); unseen, its work stops, and the
+/// first frame it is seen again it is where a fully relaxed twin is.
+#[test]
+fn level_of_detail_follows_the_camera_without_popping() {
+    use bevy::camera::{PerspectiveProjection, Projection};
+    use bevy_fauna::detail::{AnimalLod, LevelOfDetail, SkinDetail};
+    let mut app = app();
+    app.world_mut().resource_mut::<FaunaSettings>().lod = Some(LevelOfDetail::default());
+    let e = spawn(&mut app);
+    // A twin that always relaxes fully, for reference.
+    let twin = {
+        let handle = app.world().resource::<AssetServer>().load(SPEC);
+        let t = app
+            .world_mut()
+            .spawn((Animal(handle), AnimalLod(None)))
+            .id();
+        tick_until(&mut app, |app| app.world().get::<RigSkin>(t).is_some());
+        t
+    };
+    let camera = app
+        .world_mut()
+        .spawn((
+            Transform::from_xyz(0.0, 1.0, 3.0).looking_at(Vec3::new(0.0, 1.0, 0.0), Vec3::Y),
+            Projection::Perspective(PerspectiveProjection::default()),
+        ))
+        .id();
+    let rig = app.world().get::<AnimalRig>(e).unwrap().clone();
+    let elbow = rig.anatomy.tree.find("l_lower_arm").unwrap();
+    let mut pose = rig.anatomy.rest_pose();
+    pose.set(elbow, Quat::from_rotation_x(1.2));
+    for a in [e, twin] {
+        app.world_mut()
+            .entity_mut(a)
+            .insert(AnimalPose(pose.clone()));
+    }
+    tick_app(&mut app, 40);
+    let skin = app.world().get::<RigSkin>(e).unwrap().entity();
+    let detail = |app: &App| *app.world().get::<SkinDetail>(skin).unwrap();
+    assert_eq!(
+        detail(&app),
+        SkinDetail {
+            iterations: 4,
+            seen: true
+        }
+    );
+    let positions = |app: &App, a: Entity| {
+        let s = app.world().get::<RigSkin>(a).unwrap().entity();
+        app.world()
+            .get::<SkinMotion>(s)
+            .unwrap()
+            .state
+            .positions
+            .clone()
+    };
+    let worst = |a: &[Vec3], b: &[Vec3]| {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| x.distance(*y))
+            .fold(0.0f32, f32::max)
+    };
+    // Far away: reprojection only, and the skin stays put.
+    let near = positions(&app, e);
+    app.world_mut()
+        .entity_mut(camera)
+        .insert(Transform::from_xyz(0.0, 1.0, 300.0).looking_at(Vec3::new(0.0, 1.0, 0.0), Vec3::Y));
+    tick_app(&mut app, 3);
+    assert_eq!(detail(&app).iterations, 0);
+    assert!(worst(&near, &positions(&app, e)) < 1e-4, "popped going far");
+    // Turned away: no work; the pose changes, the skin does not.
+    app.world_mut()
+        .entity_mut(camera)
+        .insert(Transform::from_xyz(0.0, 1.0, 3.0).looking_at(Vec3::new(0.0, 1.0, 10.0), Vec3::Y));
+    tick_app(&mut app, 2);
+    assert!(!detail(&app).seen);
+    let hidden = positions(&app, e);
+    pose.set(elbow, Quat::from_rotation_x(0.4));
+    for a in [e, twin] {
+        app.world_mut()
+            .entity_mut(a)
+            .insert(AnimalPose(pose.clone()));
+    }
+    tick_app(&mut app, 30);
+    assert_eq!(hidden, positions(&app, e), "unseen skins are not worked on");
+    // Seen again, near: caught up at once with the twin.
+    app.world_mut()
+        .entity_mut(camera)
+        .insert(Transform::from_xyz(0.0, 1.0, 3.0).looking_at(Vec3::new(0.0, 1.0, 0.0), Vec3::Y));
+    tick_app(&mut app, 2);
+    assert!(detail(&app).seen);
+    let (lo, hi) = bevy_fauna::skin::point_bounds(&hidden);
+    let diagonal = (hi - lo).length();
+    let first = worst(&positions(&app, e), &positions(&app, twin)) / diagonal;
+    assert!(
+        worst(&hidden, &positions(&app, e)) > 0.01,
+        "it moved to the new pose"
+    );
+    tick_app(&mut app, 10);
+    let later = worst(&positions(&app, e), &positions(&app, twin)) / diagonal;
+    println!("from the twin: {first:.5} of the diagonal when seen, {later:.6} ten frames on");
+    assert!(
+        first < 0.005,
+        "{first} of the diagonal from the fully relaxed twin"
+    );
+    assert!(
+        later < 0.2 * first && later < 5e-4,
+        "{later}: converges over a few frames"
+    );
+}

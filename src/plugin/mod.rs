@@ -13,6 +13,7 @@
 pub mod components;
 #[cfg(feature = "render")]
 pub mod debug;
+pub mod detail;
 pub mod rig;
 pub mod skin;
 pub mod spawn;
@@ -153,6 +154,10 @@ pub enum FaunaStep {
 pub struct FaunaSettings {
     /// Relaxation settings for animals without an [`AnimalRelax`].
     pub relax: RelaxSettings,
+    /// Level of detail by screen size for animals without an
+    /// [`detail::AnimalLod`] (`None`, the default: every animal relaxes
+    /// fully, seen or not).
+    pub lod: Option<detail::LevelOfDetail>,
 }
 
 impl FaunaSettings {
@@ -176,7 +181,9 @@ impl Plugin for FaunaSetsPlugin {
         use FaunaStep::*;
         let s = self.schedule;
         app.init_resource::<FaunaSettings>()
-            .register_type::<FaunaSettings>();
+            .register_type::<FaunaSettings>()
+            .register_type::<detail::AnimalLod>()
+            .register_type::<detail::SkinDetail>();
         app.configure_sets(
             s,
             (

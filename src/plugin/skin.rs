@@ -5,6 +5,7 @@
 //! [`SkinState`](crate::skin::SkinState) stages.
 
 use super::components::*;
+use super::detail::{SkinDetail, choose_detail};
 use super::{FaunaSettings, FaunaStep};
 use crate::skin::mesh::write_state;
 use bevy::app::{App, Plugin};
@@ -26,7 +27,7 @@ impl Plugin for FaunaSkinPlugin {
         let s = self.schedule;
         app.add_systems(
             s,
-            (choose_skinning, reproject)
+            (choose_skinning, choose_detail, reproject)
                 .chain()
                 .in_set(FaunaStep::Reproject),
         )
@@ -41,8 +42,18 @@ impl Plugin for FaunaSkinPlugin {
 }
 
 /// Skins that relax (not baked, not linear-blend skinned), with their
-/// animal.
-type Relaxing<'a> = (&'a SkinOf, &'a SkinVertices, &'a mut SkinMotion);
+/// animal and level of detail.
+type Relaxing<'a> = (
+    &'a SkinOf,
+    &'a SkinVertices,
+    &'a mut SkinMotion,
+    Option<&'a SkinDetail>,
+);
+
+/// Whether a skin's work is skipped this frame (no camera sees it).
+fn unseen(d: Option<&SkinDetail>) -> bool {
+    d.is_some_and(|d| !d.seen)
+}
 
 /// Skins the anatomy moves.
 type Anatomical = (Without<BakedPlayback>, Without<LinearBlendSkin>);
@@ -100,7 +111,10 @@ fn linear_blend(
 /// Maps each point's last local position to the animal frame by its
 /// ellipsoid's new matrix.
 fn reproject(mut skins: Query<Relaxing, Anatomical>, rigs: Query<&RigState>) {
-    skins.par_iter_mut().for_each(|(of, v, mut m)| {
+    skins.par_iter_mut().for_each(|(of, v, mut m, d)| {
+        if unseen(d) {
+            return;
+        }
         if let Some(ellipsoids) = rigs.get(of.0).ok().and_then(|r| r.placed_ellipsoids()) {
             m.state.reproject(&v.skin, ellipsoids);
         }
@@ -114,10 +128,25 @@ fn relax(
     overrides: Query<&AnimalRelax>,
     settings: Res<FaunaSettings>,
 ) {
-    skins.par_iter_mut().for_each(|(of, v, mut m)| {
+    skins.par_iter_mut().for_each(|(of, v, mut m, d)| {
+        if unseen(d) {
+            return;
+        }
         if let Some(ellipsoids) = rigs.get(of.0).ok().and_then(|r| r.placed_ellipsoids()) {
             let s = settings.relax_for(of.0, &overrides);
-            m.state.relax(&v.skin, ellipsoids, s);
+            match d {
+                // Fewer iterations at this level of detail.
+                Some(d) if d.iterations < s.iterations => {
+                    let s = crate::skin::RelaxSettings {
+                        iterations: d.iterations,
+                        ..s.clone()
+                    };
+                    m.state.relax(&v.skin, ellipsoids, &s);
+                }
+                _ => {
+                    m.state.relax(&v.skin, ellipsoids, s);
+                }
+            }
         }
     });
 }
@@ -140,7 +169,10 @@ fn play_baked(mut skins: Query<(&mut SkinMotion, &mut BakedPlayback)>, time: Res
 /// Stores the relaxed positions back in the ellipsoid frames: the state
 /// carried to the next frame.
 fn store_local(mut skins: Query<Relaxing, Anatomical>, rigs: Query<&RigState>) {
-    skins.par_iter_mut().for_each(|(of, v, mut m)| {
+    skins.par_iter_mut().for_each(|(of, v, mut m, d)| {
+        if unseen(d) {
+            return;
+        }
         if let Some(ellipsoids) = rigs.get(of.0).ok().and_then(|r| r.placed_ellipsoids()) {
             m.state.store_local(&v.skin, ellipsoids);
         }
@@ -148,15 +180,26 @@ fn store_local(mut skins: Query<Relaxing, Anatomical>, rigs: Query<&RigState>) {
 }
 
 /// Vertex normals from the relaxed positions.
-fn compute_normals(mut skins: Query<(&SkinVertices, &mut SkinMotion), Anatomical>) {
-    skins.par_iter_mut().for_each(|(v, mut m)| {
+fn compute_normals(
+    mut skins: Query<(&SkinVertices, &mut SkinMotion, Option<&SkinDetail>), Anatomical>,
+) {
+    skins.par_iter_mut().for_each(|(v, mut m, d)| {
+        if unseen(d) {
+            return;
+        }
         m.state.compute_normals(&v.skin);
     });
 }
 
 /// Positions and normals copied into the mesh's own buffers.
-fn write_meshes(skins: Query<(&SkinVertices, &SkinMotion)>, mut meshes: ResMut<Assets<Mesh>>) {
-    for (v, m) in &skins {
+fn write_meshes(
+    skins: Query<(&SkinVertices, &SkinMotion, Option<&SkinDetail>)>,
+    mut meshes: ResMut<Assets<Mesh>>,
+) {
+    for (v, m, d) in &skins {
+        if unseen(d) {
+            continue;
+        }
         if let Some(mut mesh) = meshes.get_mut(&m.mesh) {
             write_state(&mut mesh, &m.state, v.drawing.as_deref());
         }
