@@ -200,6 +200,23 @@ fn animate_json_reports_a_healthy_skin() {
         "the baseline, same run"
     );
     assert!(v["relax_residual_last"].as_f64().unwrap() < 1e-2);
+    assert!(v["herd_frame_ms_median"].is_null(), "no herd unless asked");
+    // A herd in a headless app, beside the one animal.
+    let out = fauna(&[
+        "animate", TWO_ARMED, "--frames", "8", "--herd", "4", "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let h: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(h["herd"], 4);
+    let herd = h["herd_frame_ms_median"].as_f64().unwrap();
+    assert!(herd > 0.0 && herd.is_finite(), "{h}");
+    let out = fauna(&["animate", TWO_ARMED, "--herd", "many"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--herd takes a number"));
     // --sleep reaches the relaxation: on a held pose the default lets the
     // whole skin sleep; 0 relaxes every point every frame.
     let clip = std::env::temp_dir().join(format!("fauna-hold-{}.clip.ron", std::process::id()));

@@ -1,7 +1,7 @@
 //! `fauna animate`: the motion run headless at 60 frames per second, with a
 //! report on the skin.
 
-use crate::{load_skinned, number, write_obj};
+use crate::{load_animal, number, write_obj};
 use serde_json::json;
 use std::path::PathBuf;
 
@@ -31,6 +31,10 @@ pub struct Args {
     /// Write one OBJ per frame into DIR.
     #[arg(long, value_name = "DIR")]
     pub export_obj: Option<String>,
+    /// Also run N copies in a headless Bevy app on all cores and report
+    /// its median frame (`herd_frame_ms_median`).
+    #[arg(long, value_name = "N")]
+    pub herd: Option<String>,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -45,7 +49,9 @@ pub fn run(args: &Args) -> Result<(), String> {
     use std::time::Instant;
 
     let spec = args.spec.as_str();
-    let (parts, a, skin) = load_skinned(spec)?;
+    let loaded = load_animal(spec)?;
+    let herd: usize = number("--herd", args.herd.as_deref(), 0)?;
+    let (parts, a, skin) = (loaded.parts, loaded.anatomy, loaded.skin);
     let clip = match args.clip.as_deref() {
         None => JointClip::sweep(&a, 60.0, 0.5),
         Some(name) => {
@@ -94,9 +100,14 @@ pub fn run(args: &Args) -> Result<(), String> {
     let mut state = AnatomyState::default();
     let mut sim = SkinState::new(&skin, &a);
     let mut times = Vec::with_capacity(frames);
-    // The baseline in the same run: LBS of the same points (four nearest
+    // The baseline in the same run: LBS of the same points, positions and
+    // normals (a model's own weights; a grown skin's four nearest
     // segments).
-    let mut lbs = bevy_fauna::skin::lbs::LinearBlend::nearest_segments(&a, &skin.rest_positions);
+    let mut lbs = match &loaded.weights {
+        Some(w) => bevy_fauna::skin::lbs::LinearBlend::new(&a, &skin.rest_positions, w),
+        None => bevy_fauna::skin::lbs::LinearBlend::nearest_segments(&a, &skin.rest_positions),
+    }
+    .with_normals(&sim.normals);
     let mut lbs_points = Vec::with_capacity(skin.len());
     let mut lbs_times = Vec::with_capacity(frames);
     let (mut max_dist, mut nan, mut vmin, mut vmax, mut residual) =
@@ -123,6 +134,11 @@ pub fn run(args: &Args) -> Result<(), String> {
     }
     use bevy_fauna::skin::compare::median;
     let (median, lbs_median) = (median(times), median(lbs_times));
+    let herd_median = if herd > 0 {
+        Some(herd_frame_ms(spec, herd, &clip, frames, &settings)?)
+    } else {
+        None
+    };
     if args.json {
         out!(
             "{}",
@@ -134,6 +150,8 @@ pub fn run(args: &Args) -> Result<(), String> {
                 "collide": settings.collide,
                 "frame_ms_median": median,
                 "lbs_frame_ms_median": lbs_median,
+                "herd": herd,
+                "herd_frame_ms_median": herd_median,
                 "max_dist_to_virtual_anchor": max_dist,
                 "nan_count": nan,
                 "volume_ratio_min": vmin,
@@ -154,6 +172,9 @@ pub fn run(args: &Args) -> Result<(), String> {
         out!(
             "  frame time (median)           {median:.3} ms (LBS of the same points {lbs_median:.3} ms)"
         );
+        if let Some(h) = herd_median {
+            out!("  herd of {herd} (headless app)  {h:.3} ms a frame (median)");
+        }
         out!("  max distance to virtual anchor {max_dist:.4} of the diagonal");
         out!("  enclosed volume / rest         {vmin:.3} .. {vmax:.3}");
         out!("  last relaxation residual       {residual:.2e}");
@@ -163,4 +184,84 @@ pub fn run(args: &Args) -> Result<(), String> {
         return Err(format!("{nan} non-finite coordinates"));
     }
     Ok(())
+}
+
+/// The median frame of a headless Bevy app (all cores) running `n` copies
+/// of the animal at `spec`, each posed by `clip` (offset in time a little
+/// from the last) with `settings`.
+fn herd_frame_ms(
+    spec: &str,
+    n: usize,
+    clip: &bevy_fauna::animation::JointClip,
+    frames: usize,
+    settings: &bevy_fauna::skin::RelaxSettings,
+) -> Result<f64, String> {
+    use bevy::prelude::*;
+    use bevy_fauna::prelude::*;
+    use std::time::{Duration, Instant};
+    let path = std::path::Path::new(spec);
+    let root = std::fs::canonicalize(path.parent().unwrap_or(std::path::Path::new(".")))
+        .map_err(|e| format!("{spec}: {e}"))?;
+    let file = path
+        .file_name()
+        .map(|f| f.to_string_lossy().into_owned())
+        .ok_or_else(|| format!("{spec}: not a file"))?;
+    let mut app = App::new();
+    // Bevy's default split gives the compute pool one thread on two
+    // cores; ask for enough that the herd uses every core.
+    let threads = std::thread::available_parallelism().map_or(2, |n| n.get());
+    app.add_plugins((
+        MinimalPlugins.set(bevy::app::TaskPoolPlugin {
+            task_pool_options: bevy::app::TaskPoolOptions::with_num_threads(2 * threads),
+        }),
+        bevy::asset::AssetPlugin {
+            file_path: root.to_string_lossy().into_owned(),
+            ..Default::default()
+        },
+        bevy::transform::TransformPlugin,
+        bevy::animation::AnimationPlugin,
+        FaunaPlugins::default(),
+    ))
+    .insert_resource(bevy::time::TimeUpdateStrategy::ManualDuration(
+        Duration::from_secs_f32(1.0 / 60.0),
+    ));
+    app.world_mut().resource_mut::<FaunaSettings>().relax = settings.clone();
+    let handle: Handle<AnimalAsset> = app.world().resource::<AssetServer>().load(file);
+    let animals: Vec<Entity> = (0..n)
+        .map(|i| {
+            let x = (i % 10) as f32 * 3.0;
+            let z = (i / 10) as f32 * 3.0;
+            app.world_mut()
+                .spawn((Animal(handle.clone()), Transform::from_xyz(x, 0.0, z)))
+                .id()
+        })
+        .collect();
+    let start = Instant::now();
+    while animals
+        .iter()
+        .any(|e| app.world().get::<AnimalRig>(*e).is_none())
+    {
+        if let Some(err) = app.world().get::<AnimalLoadError>(animals[0]) {
+            return Err(err.0.clone());
+        }
+        if start.elapsed() > Duration::from_secs(300) {
+            return Err(format!("{spec}: the herd did not load in 300 s"));
+        }
+        app.update();
+    }
+    let rig = app.world().get::<AnimalRig>(animals[0]).unwrap().clone();
+    let mut pose = rig.anatomy.rest_pose();
+    let mut times = Vec::with_capacity(frames);
+    for f in 0..frames {
+        for (i, e) in animals.iter().enumerate() {
+            clip.sample(f as f32 / 60.0 + i as f32 * 0.02, &mut pose);
+            app.world_mut()
+                .entity_mut(*e)
+                .insert(AnimalPose(pose.clone()));
+        }
+        let t = Instant::now();
+        app.update();
+        times.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    Ok(bevy_fauna::skin::compare::median(times))
 }
