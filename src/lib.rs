@@ -25,6 +25,8 @@ pub mod editor;
 
 #[cfg(feature = "render")]
 pub use plugin::debug;
+#[cfg(feature = "render")]
+pub use plugin::material;
 pub use plugin::skin::skin_mut;
 pub use plugin::{FaunaPlugins, FaunaSettings, FaunaStep, FaunaSystems, components, detail};
 
@@ -38,6 +40,8 @@ pub mod prelude {
         SegmentOf, SkinMotion, SkinOf, SkinVertices, Skinning,
     };
     pub use crate::ellipsoid::{Ellipsoid, PlacedEllipsoid};
+    #[cfg(feature = "render")]
+    pub use crate::material::{FaunaMaterialPlugin, SkinMaterial};
     pub use crate::parts::FaunaError;
     pub use crate::parts::load::AnimalParts;
     pub use crate::skin::{RelaxSettings, SpringSum};

@@ -1545,3 +1545,72 @@ fn level_of_detail_follows_the_camera_without_popping() {
         "{later}: converges over a few frames"
     );
 }
+
+/// The user's own material on the skin (`SkinMaterial<M>` on the animal,
+/// `FaunaMaterialPlugin::<M>`): on the skin entity instead of the default,
+/// and again on the new skin entity after a hot reload rebuilt it. With
+/// `default_material` off, a skin without one has no material at all.
+#[test]
+fn the_users_own_material_is_worn_and_survives_a_hot_reload() {
+    use bevy::pbr::{MeshMaterial3d, StandardMaterial};
+    let root = temp_assets("material");
+    let mut app = app_with_root(&root, true);
+    app.init_asset::<StandardMaterial>()
+        .add_plugins(FaunaMaterialPlugin::<StandardMaterial>::default());
+    let mine = app
+        .world_mut()
+        .resource_mut::<Assets<StandardMaterial>>()
+        .add(StandardMaterial {
+            unlit: true,
+            ..Default::default()
+        });
+    let handle = app.world().resource::<AssetServer>().load(SPEC);
+    let e = app
+        .world_mut()
+        .spawn((Animal(handle.clone()), SkinMaterial(mine.clone())))
+        .id();
+    let plain = app.world_mut().spawn(Animal(handle)).id();
+    tick_until(&mut app, |app| {
+        [e, plain]
+            .iter()
+            .all(|a| app.world().get::<RigSkin>(*a).is_some())
+    });
+    tick_app(&mut app, 2);
+    let worn = |app: &App, a: Entity| {
+        let skin = app.world().get::<RigSkin>(a).unwrap().entity();
+        app.world()
+            .get::<MeshMaterial3d<StandardMaterial>>(skin)
+            .map(|m| m.0.clone())
+    };
+    assert_eq!(worn(&app, e), Some(mine.clone()));
+    let default = worn(&app, plain).expect("the default material");
+    assert_ne!(default, mine);
+    // Hot reload: a new skin entity, the same material.
+    let first_skin = app.world().get::<RigSkin>(e).unwrap().entity();
+    let stuffing = root.join("animals/two_armed/two_armed.stuffing.ron");
+    let text = std::fs::read_to_string(&stuffing).unwrap();
+    tick_app(&mut app, 5);
+    std::thread::sleep(Duration::from_millis(300));
+    std::fs::write(
+        &stuffing,
+        text.replace("(0.08, 0.045, 0.13)", "(0.1, 0.05, 0.15)"),
+    )
+    .unwrap();
+    tick_until(&mut app, |app| {
+        app.world()
+            .get::<RigSkin>(e)
+            .is_some_and(|s| s.entity() != first_skin)
+    });
+    tick_app(&mut app, 2);
+    assert_eq!(worn(&app, e), Some(mine));
+    // No default material: the skin has none.
+    app.world_mut()
+        .resource_mut::<FaunaSettings>()
+        .default_material = false;
+    let handle = app.world().resource::<AssetServer>().load(SPEC);
+    let bare = app.world_mut().spawn(Animal(handle)).id();
+    tick_until(&mut app, |app| app.world().get::<RigSkin>(bare).is_some());
+    tick_app(&mut app, 2);
+    assert_eq!(worn(&app, bare), None);
+    let _ = std::fs::remove_dir_all(&root);
+}

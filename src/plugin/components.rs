@@ -54,6 +54,13 @@ pub struct AnimalPose(pub Pose);
 #[reflect(Component)]
 pub struct AnimalRelax(pub RelaxSettings);
 
+/// On an animal whose skin wears the user's own material (required by
+/// `SkinMaterial<M>`, feature `render`): the plugin adds no material of
+/// its own to the skin.
+#[derive(Component, Reflect, Clone, Copy, Debug, Default)]
+#[reflect(Component)]
+pub struct CustomSkinMaterial;
+
 /// How an animal's skin follows its anatomy. Put it on the [`Animal`] (it
 /// may change at any time). `LinearBlend` is the comparison a game
 /// developer wants on screen: the same mesh skinned the way their engine

@@ -14,6 +14,8 @@ pub mod components;
 #[cfg(feature = "render")]
 pub mod debug;
 pub mod detail;
+#[cfg(feature = "render")]
+pub mod material;
 pub mod rig;
 pub mod skin;
 pub mod spawn;
@@ -149,7 +151,7 @@ pub enum FaunaStep {
 }
 
 /// Global settings.
-#[derive(Resource, Reflect, Clone, Debug, Default)]
+#[derive(Resource, Reflect, Clone, Debug)]
 #[reflect(Resource)]
 pub struct FaunaSettings {
     /// Relaxation settings for animals without an [`AnimalRelax`].
@@ -158,6 +160,21 @@ pub struct FaunaSettings {
     /// [`detail::AnimalLod`] (`None`, the default: every animal relaxes
     /// fully, seen or not).
     pub lod: Option<detail::LevelOfDetail>,
+    /// Whether a skin with no material of its own (the model's, or the
+    /// user's `SkinMaterial`) gets the plugin's default `StandardMaterial`
+    /// (feature `render`; default true). Off, the skin has only its
+    /// `Mesh3d`, for a material the app adds itself.
+    pub default_material: bool,
+}
+
+impl Default for FaunaSettings {
+    fn default() -> Self {
+        Self {
+            relax: RelaxSettings::default(),
+            lod: None,
+            default_material: true,
+        }
+    }
 }
 
 impl FaunaSettings {

@@ -47,6 +47,7 @@ impl Plugin for FaunaAssetPlugin {
             .register_type::<AnimalPose>()
             .register_type::<AnimalRelax>()
             .register_type::<Skinning>()
+            .register_type::<CustomSkinMaterial>()
             .register_type::<AnimalRig>()
             .register_type::<RigState>()
             .register_type::<SegmentOf>()
@@ -121,6 +122,8 @@ fn record_load_errors(
 struct Spawner<'w, 's> {
     commands: Commands<'w, 's>,
     meshes: ResMut<'w, Assets<Mesh>>,
+    #[cfg_attr(not(feature = "render"), allow(dead_code))]
+    settings: Res<'w, super::FaunaSettings>,
     #[cfg(feature = "render")]
     materials: Option<ResMut<'w, Assets<bevy::pbr::StandardMaterial>>>,
 }
@@ -133,6 +136,7 @@ type Built<'a> = (
     Option<&'a AnimalPose>,
     Option<&'a RigSegments>,
     Option<&'a RigSkin>,
+    Has<CustomSkinMaterial>,
 );
 
 /// Builds (or, after a hot reload, rebuilds) the entities of every animal
@@ -141,7 +145,15 @@ fn spawn_animals(
     mut spawner: Spawner,
     mut events: MessageReader<AssetEvent<AnimalAsset>>,
     assets: Res<Assets<AnimalAsset>>,
-    new: Query<(Entity, &Animal, Option<&AnimalPose>), Without<AnimalRig>>,
+    new: Query<
+        (
+            Entity,
+            &Animal,
+            Option<&AnimalPose>,
+            Has<CustomSkinMaterial>,
+        ),
+        Without<AnimalRig>,
+    >,
     built: Query<Built>,
     players: Query<(), With<AnimationPlayer>>,
 ) {
@@ -152,12 +164,12 @@ fn spawn_animals(
             _ => None,
         })
         .collect();
-    for (e, animal, pose) in &new {
+    for (e, animal, pose, custom) in &new {
         if let Some(asset) = assets.get(&animal.0) {
-            spawner.build(e, animal.0.id(), asset, pose, players.contains(e));
+            spawner.build(e, animal.0.id(), asset, pose, players.contains(e), custom);
         }
     }
-    for (e, animal, rig, pose, segments, skin) in &built {
+    for (e, animal, rig, pose, segments, skin, custom) in &built {
         let id = animal.0.id();
         if (rig.asset != id || modified.contains(&id))
             && let Some(asset) = assets.get(id)
@@ -170,7 +182,7 @@ fn spawn_animals(
             if let Some(skin) = skin {
                 spawner.commands.entity(skin.entity()).despawn();
             }
-            spawner.build(e, id, asset, pose, players.contains(e));
+            spawner.build(e, id, asset, pose, players.contains(e), custom);
             spawner.commands.trigger(AnimalReloaded { entity: e });
         }
     }
@@ -185,6 +197,7 @@ impl Spawner<'_, '_> {
         asset: &AnimalAsset,
         pose: Option<&AnimalPose>,
         has_player: bool,
+        #[cfg_attr(not(feature = "render"), allow(unused_variables))] custom_material: bool,
     ) {
         let anatomy = asset.anatomy.clone();
         let tree = &anatomy.tree;
@@ -248,9 +261,13 @@ impl Spawner<'_, '_> {
                 ChildOf(e),
             ));
             #[cfg(feature = "render")]
-            if let Some(own) = own_material {
+            if custom_material {
+                // The user's own, put on by `FaunaMaterialPlugin`.
+            } else if let Some(own) = own_material {
                 // The model's own material, shared by every animal of it.
                 entity.insert(bevy::pbr::MeshMaterial3d(own));
+            } else if !self.settings.default_material {
+                // The app adds its own.
             } else if let Some(materials) = self.materials.as_deref_mut() {
                 entity.insert(bevy::pbr::MeshMaterial3d(
                     materials.add(default_material(coated)),
