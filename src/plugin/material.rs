@@ -34,10 +34,13 @@ impl<M: Material> Plugin for FaunaMaterialPlugin<M> {
     }
 }
 
+/// Animals whose skin entity or material changed.
+type Rewear<M> = Or<(Changed<SkinMaterial<M>>, Changed<RigSkin>)>;
+
 /// Whenever an animal's skin entity or its material changes: the material
 /// onto the skin, in place of the default one.
 fn wear<M: Material>(
-    animals: Query<(&SkinMaterial<M>, &RigSkin), Or<(Changed<SkinMaterial<M>>, Changed<RigSkin>)>>,
+    animals: Query<(&SkinMaterial<M>, &RigSkin), Rewear<M>>,
     mut commands: Commands,
 ) {
     for (material, skin) in &animals {

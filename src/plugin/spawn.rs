@@ -128,6 +128,14 @@ struct Spawner<'w, 's> {
     materials: Option<ResMut<'w, Assets<bevy::pbr::StandardMaterial>>>,
 }
 
+/// An animal not built yet.
+type Unbuilt<'a> = (
+    Entity,
+    &'a Animal,
+    Option<&'a AnimalPose>,
+    Has<CustomSkinMaterial>,
+);
+
 /// An animal already built, with what a rebuild tears down.
 type Built<'a> = (
     Entity,
@@ -145,15 +153,7 @@ fn spawn_animals(
     mut spawner: Spawner,
     mut events: MessageReader<AssetEvent<AnimalAsset>>,
     assets: Res<Assets<AnimalAsset>>,
-    new: Query<
-        (
-            Entity,
-            &Animal,
-            Option<&AnimalPose>,
-            Has<CustomSkinMaterial>,
-        ),
-        Without<AnimalRig>,
-    >,
+    new: Query<Unbuilt, Without<AnimalRig>>,
     built: Query<Built>,
     players: Query<(), With<AnimationPlayer>>,
 ) {
