@@ -1,5 +1,7 @@
 #![doc = include_str!("../README.md")]
 #![warn(missing_docs)]
+// docs.rs (nightly, `--cfg docsrs`): feature-gated items say which feature.
+#![cfg_attr(docsrs, feature(doc_cfg))]
 
 // Layers, bottom-up (README, "Layout"); a module uses only those above it
 // in this list, and `tests/layers.rs` checks it:

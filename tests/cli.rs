@@ -464,6 +464,16 @@ fn import_with_the_models_own_mesh_writes_part_files_naming_it() {
         err.contains("still.gltf") && err.contains("no animation") && err.contains("--bend"),
         "{err}"
     );
+    // A bad scale in the written spec: located in it.
+    let broken = out_dir.join("broken.animal.ron");
+    std::fs::write(&broken, text.replace("scale: 0.3", "scale: -1.0")).unwrap();
+    let out = fauna(&["animate", broken.to_str().unwrap(), "--frames", "2"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("broken.animal.ron:") && err.contains("scale must be positive"),
+        "{err}"
+    );
     // Nothing to bake: a clear error.
     let out = fauna(&["bake", spec]);
     assert!(!out.status.success());

@@ -549,3 +549,42 @@ fn load_or_grow_uses_a_current_bake_and_regrows_a_stale_one() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// A part-file spec may name a model whose mesh is the skin; it is still
+/// a part-file spec (it names a tree), not a model spec.
+#[test]
+fn a_part_file_spec_naming_a_model_parses_and_is_not_a_model_spec() {
+    use crate::parts::{ModelSkin, ModelSpecFile, SpecFile};
+    let text = r#"(name: "dog", tree: "dog.tree.ron", geometry: "dog.geometry.ron",
+        model: (path: "../models/Husky.gltf", scale: 0.3))"#;
+    assert!(!ModelSpecFile::is_model_spec(text));
+    assert!(ModelSpecFile::is_model_spec(
+        r#"(name: "dog", model: "Husky.gltf")"#
+    ));
+    let parse = |t: &str| {
+        crate::parts::load::Part::<SpecFile>::parse("dog.animal.ron", t.to_string())
+            .map(|p| p.value)
+    };
+    let spec = parse(text).unwrap();
+    assert_eq!(
+        spec.model,
+        Some(ModelSkin {
+            path: "../models/Husky.gltf".into(),
+            scale: 0.3,
+            subdivision: crate::parts::DEFAULT_SUBDIVISION,
+        })
+    );
+    // Written back and read again: the same.
+    let again = parse(&crate::parts::to_ron(&spec)).unwrap();
+    assert_eq!(again, spec);
+    // Unknown fields in it are located errors.
+    let bad = text.replace("scale: 0.3", "scael: 0.3");
+    let err = parse(&bad).unwrap_err().to_string();
+    assert!(err.contains("dog.animal.ron:2:"), "{err}");
+    assert!(crate::parts::check_model_numbers(0.0, 1).is_err());
+    assert_eq!(
+        crate::parts::check_model_numbers(1.0, 4).unwrap_err().0,
+        "subdivision:"
+    );
+    assert!(crate::parts::check_model_numbers(0.3, 3).is_ok());
+}

@@ -154,8 +154,16 @@ pub(crate) fn load_animal(spec: &str) -> Result<Loaded, String> {
         // Part files whose skin is a model's own mesh.
         use bevy_fauna::gltf::{Model, bind::bind_parts};
         use bevy_fauna::parts::load::resolve;
-        bevy_fauna::parts::check_model_numbers(m.scale, m.subdivision)
-            .map_err(|(_, problem)| format!("{spec}: model: {problem}"))?;
+        bevy_fauna::parts::check_model_numbers(m.scale, m.subdivision).map_err(
+            |(field, problem)| {
+                let s = &parts.spec;
+                bevy_fauna::parts::FaunaError::Invalid {
+                    location: bevy_fauna::parts::SourceLocation::find(&s.path, &s.text, field),
+                    problem: bevy_fauna::parts::Problem::Other(problem),
+                }
+                .to_string()
+            },
+        )?;
         let path = resolve(spec, &m.path);
         let mut model = Model::read(Path::new(&path)).map_err(|e| format!("{path}: {e}"))?;
         model.scale(m.scale);
