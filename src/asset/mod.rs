@@ -495,6 +495,8 @@ impl AnimalAssetLoader {
         }
         let skin = Arc::new(skin);
         if let Ok(mut c) = self.cache.lock() {
+            // Skins no asset uses any more (only the cache holds them) go.
+            c.retain(|_, s| Arc::strong_count(s) > 1);
             c.insert(hash, skin.clone());
         }
         Ok(Some(skin))
