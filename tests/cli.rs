@@ -474,6 +474,24 @@ fn import_with_the_models_own_mesh_writes_part_files_naming_it() {
         err.contains("broken.animal.ron:") && err.contains("scale must be positive"),
         "{err}"
     );
+    // The same in a spec naming the model.
+    let one_step = out_dir.join("one.animal.ron");
+    let model = std::fs::canonicalize("assets/models/Husky.gltf").unwrap();
+    std::fs::write(
+        &one_step,
+        format!(
+            "(name: \"one\", model: {:?}, scale: 0.0)",
+            model.to_str().unwrap()
+        ),
+    )
+    .unwrap();
+    let out = fauna(&["animate", one_step.to_str().unwrap(), "--frames", "2"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("one.animal.ron:1:") && err.contains("scale must be positive"),
+        "{err}"
+    );
     // Nothing to bake: a clear error.
     let out = fauna(&["bake", spec]);
     assert!(!out.status.success());

@@ -333,15 +333,7 @@ impl AnimalAssetLoader {
             }
             .into()
         };
-        if let Err((field, problem)) =
-            crate::parts::check_model_numbers(spec.value.scale, spec.value.subdivision)
-        {
-            return Err(FaunaError::Invalid {
-                location: crate::parts::SourceLocation::find(&spec.path, &spec.text, field),
-                problem: Problem::Other(problem),
-            }
-            .into());
-        }
+        crate::parts::check_model_numbers_in(&spec, spec.value.scale, spec.value.subdivision)?;
         let model_path = resolve(spec_path, &spec.value.model);
         let model = read_model(load_context, &model_path)
             .await
@@ -393,14 +385,7 @@ impl AnimalAssetLoader {
             location: crate::parts::SourceLocation::find(&spec.path, &spec.text, "model:"),
             problem: Problem::Other(problem),
         };
-        if let Err((field, problem)) =
-            crate::parts::check_model_numbers(model_skin.scale, model_skin.subdivision)
-        {
-            return Err(FaunaError::Invalid {
-                location: crate::parts::SourceLocation::find(&spec.path, &spec.text, field),
-                problem: Problem::Other(problem),
-            });
-        }
+        crate::parts::check_model_numbers_in(spec, model_skin.scale, model_skin.subdivision)?;
         let model_path = resolve(&spec.path, &model_skin.path);
         let mut model = read_model(load_context, &model_path)
             .await

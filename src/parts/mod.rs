@@ -175,6 +175,14 @@ pub fn check_model_numbers(scale: f32, subdivision: u32) -> Result<(), (&'static
     Ok(())
 }
 
+/// [`check_model_numbers`] as an error located in the spec giving them.
+pub fn check_model_numbers_in<T>(spec: &load::Part<T>, scale: f32, subdivision: u32) -> Result<()> {
+    check_model_numbers(scale, subdivision).map_err(|(field, problem)| FaunaError::Invalid {
+        location: SourceLocation::find(&spec.path, &spec.text, field),
+        problem: Problem::Other(problem),
+    })
+}
+
 impl ModelSpecFile {
     /// Whether `text` is a model spec rather than a part-file spec (it
     /// names a `model:` and no `tree:`), judged before parsing so errors

@@ -117,6 +117,8 @@ fn load_model_spec(spec: &str, text: String) -> Result<Loaded, String> {
     use bevy_fauna::gltf::{Model, bind::bind_spec};
     use bevy_fauna::parts::{ModelSpecFile, SkinSource, load::Part, load::resolve};
     let part: Part<ModelSpecFile> = Part::parse(spec, text).map_err(|e| e.to_string())?;
+    bevy_fauna::parts::check_model_numbers_in(&part, part.value.scale, part.value.subdivision)
+        .map_err(|e| e.to_string())?;
     let path = resolve(spec, &part.value.model);
     let model = Model::read(Path::new(&path)).map_err(|e| format!("{path}: {e}"))?;
     let (_, b, warning) = bind_spec(&part.value, model).map_err(|e| format!("{path}: {e}"))?;
@@ -154,16 +156,8 @@ pub(crate) fn load_animal(spec: &str) -> Result<Loaded, String> {
         // Part files whose skin is a model's own mesh.
         use bevy_fauna::gltf::{Model, bind::bind_parts};
         use bevy_fauna::parts::load::resolve;
-        bevy_fauna::parts::check_model_numbers(m.scale, m.subdivision).map_err(
-            |(field, problem)| {
-                let s = &parts.spec;
-                bevy_fauna::parts::FaunaError::Invalid {
-                    location: bevy_fauna::parts::SourceLocation::find(&s.path, &s.text, field),
-                    problem: bevy_fauna::parts::Problem::Other(problem),
-                }
-                .to_string()
-            },
-        )?;
+        bevy_fauna::parts::check_model_numbers_in(&parts.spec, m.scale, m.subdivision)
+            .map_err(|e| e.to_string())?;
         let path = resolve(spec, &m.path);
         let mut model = Model::read(Path::new(&path)).map_err(|e| format!("{path}: {e}"))?;
         model.scale(m.scale);
