@@ -1215,6 +1215,23 @@ fn a_model_part_with_no_skin_weight_is_carried_rigidly() {
     assert!(sim.positions[points[0]].distance(skin.rest_positions[points[0]]) > 0.05);
 }
 
+/// The tiny texture as a `data:` URI image of the tube's material.
+fn embedded_image() -> serde_json::Value {
+    serde_json::json!({"uri": format!("data:image/png;base64,{TINY_PNG}")})
+}
+
+/// A fresh temporary asset folder with `models/`, and `spec` (when given)
+/// as `models/tube.animal.ron`.
+fn tube_root(tag: &str, spec: Option<&str>) -> PathBuf {
+    let root = std::env::temp_dir().join(format!("fauna-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(root.join("models")).unwrap();
+    if let Some(spec) = spec {
+        std::fs::write(root.join("models/tube.animal.ron"), spec).unwrap();
+    }
+    root
+}
+
 /// What `fauna import --skin model` writes: part files for editing whose
 /// spec names the model. The loader binds the model's mesh to the part
 /// files' anatomy, drawn through the model's own vertices; editing the
@@ -1222,10 +1239,8 @@ fn a_model_part_with_no_skin_weight_is_carried_rigidly() {
 #[test]
 fn part_files_naming_a_model_wear_its_mesh_and_reload_with_it() {
     use bevy_fauna::gltf::{ImportOptions, import_gltf};
-    let root = std::env::temp_dir().join(format!("fauna-parts-model-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&root);
-    std::fs::create_dir_all(root.join("models")).unwrap();
-    let image = serde_json::json!({"uri": format!("data:image/png;base64,{TINY_PNG}")});
+    let root = tube_root("parts-model", None);
+    let image = embedded_image();
     let model_path = root.join("models/tube.gltf");
     std::fs::write(&model_path, textured_tube_gltf(image.clone(), false)).unwrap();
     let options = ImportOptions {
@@ -1309,17 +1324,9 @@ fn part_files_naming_a_model_wear_its_mesh_and_reload_with_it() {
 /// no clips.
 #[test]
 fn a_model_of_lines_is_an_error_and_one_without_clips_loads() {
-    let root = std::env::temp_dir().join(format!("fauna-modes-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&root);
-    std::fs::create_dir_all(root.join("models")).unwrap();
-    std::fs::write(
-        root.join("models/tube.animal.ron"),
-        "(name: \"tube\", model: \"tube.gltf\")",
-    )
-    .unwrap();
-    let image = serde_json::json!({"uri": format!("data:image/png;base64,{TINY_PNG}")});
+    let root = tube_root("modes", Some("(name: \"tube\", model: \"tube.gltf\")"));
     let mut doc: serde_json::Value =
-        serde_json::from_str(&textured_tube_gltf(image, false)).unwrap();
+        serde_json::from_str(&textured_tube_gltf(embedded_image(), false)).unwrap();
     doc["meshes"][0]["primitives"][0]["mode"] = serde_json::json!(1);
     std::fs::write(root.join("models/tube.gltf"), doc.to_string()).unwrap();
     let mut app = app_with_root(&root, false);
@@ -1352,18 +1359,13 @@ fn a_model_of_lines_is_an_error_and_one_without_clips_loads() {
 #[test]
 fn linear_blend_skinning_is_the_models_own_blend_and_can_be_switched() {
     use bevy_fauna::prelude::Skinning;
-    let root = std::env::temp_dir().join(format!("fauna-lbs-mode-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&root);
-    std::fs::create_dir_all(root.join("models")).unwrap();
-    std::fs::write(
-        root.join("models/tube.animal.ron"),
-        "(name: \"tube\", model: \"tube.gltf\", subdivision: 0)",
-    )
-    .unwrap();
-    let image = serde_json::json!({"uri": format!("data:image/png;base64,{TINY_PNG}")});
+    let root = tube_root(
+        "lbs-mode",
+        Some("(name: \"tube\", model: \"tube.gltf\", subdivision: 0)"),
+    );
     std::fs::write(
         root.join("models/tube.gltf"),
-        textured_tube_gltf(image, false),
+        textured_tube_gltf(embedded_image(), false),
     )
     .unwrap();
     let mut app = app_with_root(&root, false);
