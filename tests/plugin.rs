@@ -384,21 +384,33 @@ fn editor_app() -> (App, Entity) {
     (app, e)
 }
 
-/// A muscle the two-armed structure does not have.
-fn brachialis() -> bevy_fauna::parts::MuscleEntry {
+/// A muscle entry of default shape from `origin` to `insertion`, each a
+/// segment and a point in its frame.
+fn muscle_entry(
+    name: &str,
+    origin: (&str, bevy_fauna::parts::V3),
+    insertion: (&str, bevy_fauna::parts::V3),
+) -> bevy_fauna::parts::MuscleEntry {
     use bevy_fauna::parts::{Attachment, MuscleEntry, MuscleShape};
+    let at = |(segment, point): (&str, bevy_fauna::parts::V3)| Attachment {
+        segment: segment.into(),
+        point,
+    };
     MuscleEntry {
-        name: "l_brachialis".into(),
-        origin: Attachment {
-            segment: "l_upper_arm".into(),
-            point: (0.0, 0.03, 0.25),
-        },
-        insertion: Attachment {
-            segment: "l_lower_arm".into(),
-            point: (0.0, 0.02, 0.08),
-        },
+        name: name.into(),
+        origin: at(origin),
+        insertion: at(insertion),
         shape: MuscleShape::default(),
     }
+}
+
+/// A muscle the two-armed structure does not have.
+fn brachialis() -> bevy_fauna::parts::MuscleEntry {
+    muscle_entry(
+        "l_brachialis",
+        ("l_upper_arm", (0.0, 0.03, 0.25)),
+        ("l_lower_arm", (0.0, 0.02, 0.08)),
+    )
 }
 
 /// The editor without its window: an edit reaches the live animal, the skin
@@ -1274,7 +1286,6 @@ fn part_files_naming_a_model_wear_its_mesh_and_reload_with_it() {
     // mesh is bound again (not a skin grown in its place).
     {
         use bevy_fauna::edit::{Edit, Editor};
-        use bevy_fauna::parts::{Attachment, MuscleEntry, MuscleShape};
         app.insert_resource(Editor::new(report.files[0].to_string_lossy(), e));
         tick_until(&mut app, |app| {
             app.world().resource::<Editor>().document.is_some()
@@ -1290,18 +1301,11 @@ fn part_files_naming_a_model_wear_its_mesh_and_reload_with_it() {
         let before = muscles(&app);
         app.world_mut()
             .resource_mut::<Editor>()
-            .apply(Edit::AddMuscle(MuscleEntry {
-                name: "flexor".into(),
-                origin: Attachment {
-                    segment: "body".into(),
-                    point: (0.05, 0.2, 0.0),
-                },
-                insertion: Attachment {
-                    segment: "arm".into(),
-                    point: (0.05, 0.1, 0.0),
-                },
-                shape: MuscleShape::default(),
-            }));
+            .apply(Edit::AddMuscle(muscle_entry(
+                "flexor",
+                ("body", (0.05, 0.2, 0.0)),
+                ("arm", (0.05, 0.1, 0.0)),
+            )));
         tick_until(&mut app, |app| {
             muscles(app) == before + 1
                 && !app.world().resource::<Editor>().is_regrowing()

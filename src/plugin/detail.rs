@@ -99,10 +99,10 @@ pub struct SkinDetail {
 /// How large a sphere looks from each active camera: the largest fraction
 /// of a view's height it spans, and whether any view holds it. No camera:
 /// `None`.
-pub fn view_size(
+pub fn view_size<'a>(
     center: Vec3,
     radius: f32,
-    cameras: impl Iterator<Item = (GlobalTransform, Projection)>,
+    cameras: impl Iterator<Item = (&'a GlobalTransform, &'a Projection)>,
 ) -> Option<(f32, bool)> {
     let mut out: Option<(f32, bool)> = None;
     for (at, projection) in cameras {
@@ -110,7 +110,7 @@ pub fn view_size(
         let forward = at.forward().as_vec3();
         let to = center - eye;
         let distance = to.length();
-        let (fraction, seen) = match &projection {
+        let (fraction, seen) = match projection {
             Projection::Perspective(p) => {
                 let half = (p.fov * 0.5).max(1e-3);
                 let fraction = if distance > radius {
@@ -164,7 +164,7 @@ pub(crate) fn choose_detail(
         cameras
             .iter()
             .filter(|(_, _, c)| c.is_none_or(|c| c.is_active))
-            .map(|(t, p, _)| (*t, p.clone()))
+            .map(|(t, p, _)| (t, p))
     };
     for (skin, of, detail) in &skins {
         let Ok((rig, at, lod, relax)) = animals.get(of.0) else {
@@ -232,15 +232,14 @@ mod tests {
         });
         let eye = GlobalTransform::from(Transform::from_xyz(0.0, 0.0, 10.0));
         // Looking down −Z at a sphere of radius 1 ten away: tan 45° = 1.
-        let (f, seen) =
-            view_size(Vec3::ZERO, 1.0, [(eye, perspective.clone())].into_iter()).unwrap();
+        let (f, seen) = view_size(Vec3::ZERO, 1.0, [(&eye, &perspective)].into_iter()).unwrap();
         assert!((f - 0.1).abs() < 1e-5, "{f}");
         assert!(seen);
         // Behind the camera: not seen.
         let (_, seen) = view_size(
             Vec3::new(0.0, 0.0, 20.0),
             1.0,
-            [(eye, perspective.clone())].into_iter(),
+            [(&eye, &perspective)].into_iter(),
         )
         .unwrap();
         assert!(!seen);
@@ -248,12 +247,12 @@ mod tests {
         let (_, seen) = view_size(
             Vec3::new(11.0, 11.0, 0.0),
             1.0,
-            [(eye, perspective)].into_iter(),
+            [(&eye, &perspective)].into_iter(),
         )
         .unwrap();
         assert!(seen);
         let ortho = Projection::Orthographic(OrthographicProjection::default_3d());
-        let (f, _) = view_size(Vec3::ZERO, 1.0, [(eye, ortho)].into_iter()).unwrap();
+        let (f, _) = view_size(Vec3::ZERO, 1.0, [(&eye, &ortho)].into_iter()).unwrap();
         assert!(f.is_finite() && f > 0.0);
         assert!(view_size(Vec3::ZERO, 1.0, std::iter::empty()).is_none());
     }
