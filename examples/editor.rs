@@ -114,6 +114,7 @@ fn main() {
         .insert_resource(Capture {
             path: options.screenshot.clone(),
             frames: options.frames,
+            count: 1,
         })
         .insert_resource(options)
         .add_systems(Startup, setup)

@@ -14,13 +14,17 @@
 //! `--skin grown` grown skins for the husky and horse (default: their own
 //! meshes, from `assets/models/<name>.animal.ron`); `--skinning lbs` the
 //! same meshes by linear-blend skinning (what a game engine does) instead
-//! of the anatomy; `--at SECONDS` hold the clip at that time.
+//! of the anatomy; `--at SECONDS` hold the clip at that time; `--record N`
+//! save N frames in a row from `--frames` on (`PATH`'s name with `_000`,
+//! `_001`, ...); `--fps F` a fixed clock of F frames a second (for even
+//! recordings whatever the render rate; a recording hides the key list).
 //!
 //! Keys: 1 skin, 2 wireframe, 3 bones and tendons, 4 muscles, 5 stuffing,
 //! 6 anchor vectors; Up/Down relaxation iterations; C collision; L
 //! linear-blend skinning on/off; Space pause. Drag with the left mouse button to orbit, wheel to zoom.
 
 use bevy::prelude::*;
+use bevy::time::TimeUpdateStrategy;
 use bevy_fauna::debug::DisplayLayers;
 
 #[path = "common/mod.rs"]
@@ -48,11 +52,17 @@ struct Options {
     lbs: bool,
     /// Hold the clip at this time (seconds).
     at: Option<f32>,
+    /// Frames saved in a row from `--screenshot` on (`--record N`).
+    record: u32,
+    /// A fixed clock: every frame advances time by `1 / fps` (`--fps F`),
+    /// so a recording's frames are evenly spaced whatever the render rate.
+    fps: Option<f32>,
 }
 
 fn options() -> Result<Options, String> {
     let mut o = Options {
         frames: 300,
+        record: 1,
         size: (1280, 720),
         ..Default::default()
     };
@@ -80,6 +90,16 @@ fn options() -> Result<Options, String> {
             }
             "--at" => o.at = Some(value()?.parse().map_err(|_| "--at takes seconds")?),
             "--screenshot" => o.screenshot = Some(value()?),
+            "--record" => o.record = value()?.parse().map_err(|_| "--record takes a number")?,
+            "--fps" => {
+                let f: f32 = value()?
+                    .parse()
+                    .map_err(|_| "--fps takes frames a second")?;
+                if !(f.is_finite() && f > 0.0) {
+                    return Err("--fps takes a positive number".into());
+                }
+                o.fps = Some(f);
+            }
             "--frames" => o.frames = value()?.parse().map_err(|_| "--frames takes a number")?,
             "--layers" => o.layers = Some(DisplayLayers::parse(&value()?)?),
             "--yaw" => o.yaw = Some(value()?.parse().map_err(|_| "--yaw takes degrees")?),
@@ -106,6 +126,10 @@ fn main() {
         }
     };
     let layers = options.layers.clone().unwrap_or_default();
+    let clock = match options.fps {
+        Some(f) => TimeUpdateStrategy::ManualDuration(std::time::Duration::from_secs_f32(1.0 / f)),
+        None => TimeUpdateStrategy::Automatic,
+    };
     App::new()
         .add_plugins((
             DefaultPlugins
@@ -129,9 +153,11 @@ fn main() {
             FaunaPlugins::default().with_debug_layers(),
         ))
         .insert_resource(layers)
+        .insert_resource(clock)
         .insert_resource(Capture {
             path: options.screenshot.clone(),
             frames: options.frames,
+            count: options.record,
         })
         .insert_resource(options)
         .insert_resource(ClearColor(Color::srgb(0.62, 0.7, 0.78)))
@@ -229,8 +255,15 @@ fn setup(
         ),
     ));
     spawn_stage(&mut commands, &mut meshes, &mut materials);
+    // A recording shows the animal alone (no key list over it).
+    let shown = if options.record > 1 {
+        Visibility::Hidden
+    } else {
+        Visibility::Inherited
+    };
     commands.spawn((
         Text::new(""),
+        shown,
         TextFont {
             font_size: FontSize::Px(15.0),
             ..Default::default()

@@ -318,6 +318,44 @@ fn soak_animates_random_poses_and_reports_memory() {
     check_soak(&v, 300, 1);
 }
 
+/// Progress goes to stderr only (forced on here, since the test's stderr is
+/// not a terminal), `--json` stays one object on stdout, and `--quiet`
+/// silences it.
+#[test]
+fn progress_is_drawn_on_stderr_never_on_stdout_and_quiet_silences_it() {
+    let run = |quiet: bool| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_fauna"));
+        c.current_dir(env!("CARGO_MANIFEST_DIR"))
+            .env("FAUNA_PROGRESS", "always")
+            .args(["soak", TWO_ARMED, "--frames", "600", "--json"]);
+        if quiet {
+            c.arg("--quiet");
+        }
+        let out = c.output().unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+        check_soak(&v, 600, 1);
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    let drawn = run(false);
+    assert!(
+        drawn.contains("soak two_armed") && drawn.contains("/600"),
+        "{drawn:?}"
+    );
+    assert_eq!(run(true), "");
+    // Without the override the test's stderr (a pipe) gets none.
+    let out = fauna(&["soak", TWO_ARMED, "--frames", "50"]);
+    assert!(
+        out.stderr.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 /// The long run: `cargo test --release --features cli --test cli -- --ignored soak_million`.
 #[test]
 #[ignore = "the million-frame soak run, minutes in release"]

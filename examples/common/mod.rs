@@ -87,10 +87,28 @@ pub fn spawn_stage(
 pub struct Capture {
     pub path: Option<String>,
     pub frames: u32,
+    /// Consecutive frames to save (`--record N`; 1: one screenshot at
+    /// `path`, more: `NAME_000.png`, `NAME_001.png`, ... beside it).
+    pub count: u32,
 }
 
-/// Saves the window after `frames` frames and exits once the file is
-/// written (with an error if it never is).
+impl Capture {
+    /// Where frame `i` of the recording goes.
+    fn path_of(&self, path: &str, i: u32) -> String {
+        if self.count <= 1 {
+            return path.to_string();
+        }
+        let p = std::path::Path::new(path);
+        let stem = p.file_stem().and_then(|s| s.to_str()).unwrap_or("frame");
+        p.with_file_name(format!("{stem}_{i:03}.png"))
+            .to_string_lossy()
+            .into_owned()
+    }
+}
+
+/// Saves the window after `frames` frames (and the `count - 1` frames
+/// after it) and exits once the last file is written (with an error if it
+/// never is).
 pub fn capture(
     mut commands: Commands,
     capture: Res<Capture>,
@@ -101,16 +119,20 @@ pub fn capture(
         return;
     };
     *frame += 1;
-    if *frame == capture.frames {
+    let count = capture.count.max(1);
+    if (capture.frames..capture.frames + count).contains(&*frame) {
+        let at = capture.path_of(path, *frame - capture.frames);
         commands
             .spawn(bevy::render::view::screenshot::Screenshot::primary_window())
-            .observe(bevy::render::view::screenshot::save_to_disk(path.clone()));
+            .observe(bevy::render::view::screenshot::save_to_disk(at));
     }
-    if *frame > capture.frames + 30 && std::path::Path::new(path).exists() {
+    let last = capture.path_of(path, count - 1);
+    let end = capture.frames + count;
+    if *frame > end + 30 && std::path::Path::new(&last).exists() {
         exit.write(AppExit::Success);
     }
-    if *frame > capture.frames + 600 {
-        error!("screenshot {path} was not written");
+    if *frame > end + 600 {
+        error!("screenshot {last} was not written");
         exit.write(AppExit::error());
     }
 }

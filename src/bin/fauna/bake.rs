@@ -35,7 +35,10 @@ pub fn run(args: &Args) -> Result<(), String> {
             a.name
         ));
     };
-    let (skin, stats) = file.value.grow(&a, file).map_err(|e| e.to_string())?;
+    let progress = crate::progress::spinner(&format!("growing the skin of {spec}"));
+    let grown = file.value.grow(&a, file).map_err(|e| e.to_string());
+    progress.finish_and_clear();
+    let (skin, stats) = grown?;
     let rel = file
         .value
         .baked

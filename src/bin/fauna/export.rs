@@ -57,8 +57,10 @@ pub fn run(args: &Args) -> Result<(), String> {
         },
     };
     let coat = parts.skin.as_ref().and_then(|s| s.value.coat.clone());
-    let (bytes, baked) =
-        export_glb(&a, &skin, coat.as_ref(), clip, &options).map_err(|e| format!("{spec}: {e}"))?;
+    let progress = crate::progress::spinner(&format!("baking {name}"));
+    let exported = export_glb(&a, &skin, coat.as_ref(), clip, &options);
+    progress.finish_and_clear();
+    let (bytes, baked) = exported.map_err(|e| format!("{spec}: {e}"))?;
     if let Some(out) = glb {
         write_atomic(Path::new(out), &bytes).map_err(|e| format!("{out}: {e}"))?;
         out!(
@@ -70,12 +72,15 @@ pub fn run(args: &Args) -> Result<(), String> {
     }
     if let Some(dir) = obj {
         std::fs::create_dir_all(dir).map_err(|e| format!("{dir}: {e}"))?;
+        let progress = crate::progress::bar(baked.frames() as u64, "writing OBJ files");
         for f in 0..baked.frames() {
+            progress.inc(1);
             let (p, n) = baked.frame(f);
             let path = Path::new(dir).join(format!("{}_{f:05}.obj", a.name));
             write_obj(&path, p, n, &skin.triangles)
                 .map_err(|e| format!("{}: {e}", path.display()))?;
         }
+        progress.finish_and_clear();
         out!("{dir}: {} OBJ files", baked.frames());
     }
     Ok(())

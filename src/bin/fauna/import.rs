@@ -63,6 +63,7 @@ pub fn run(args: &Args) -> Result<(), String> {
     };
     bevy_fauna::parts::check_model_numbers(options.scale, options.subdivision)
         .map_err(|(field, problem)| format!("--{}: {problem}", field.trim_end_matches(':')))?;
+    let progress = crate::progress::spinner(&format!("importing {model}"));
     let report = import_gltf(Path::new(model), Path::new(out), &options)
         .map_err(|e| format!("{model}: {e}"))?;
     let spec = report
@@ -72,7 +73,12 @@ pub fn run(args: &Args) -> Result<(), String> {
         .unwrap_or_default();
     // Load the skin as the spec makes it (grown, or the model's mesh
     // bound) to report how close it comes to the model.
+    progress.set_message(match options.skin {
+        bevy_fauna::parts::SkinSource::Model => "binding the model's mesh",
+        bevy_fauna::parts::SkinSource::Grown => "growing the skin",
+    });
     let (_, _, skin) = load_skinned(&spec)?;
+    progress.finish_and_clear();
     let topology = bevy_fauna::skin::grow::topology::Topology::of(&skin.triangles);
     let mut source =
         bevy_fauna::gltf::Model::read(Path::new(model)).map_err(|e| format!("{model}: {e}"))?;

@@ -12,6 +12,7 @@ mod explicit;
 mod export;
 mod import;
 mod inspect;
+mod progress;
 mod soak;
 
 use bevy_fauna::anatomy::Anatomy;
@@ -29,6 +30,10 @@ use std::process::ExitCode;
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// No progress on stderr (it is drawn only when stderr is a terminal,
+    /// never on stdout).
+    #[arg(long, global = true)]
+    quiet: bool,
 }
 
 #[derive(Subcommand)]
@@ -64,6 +69,7 @@ fn main() -> ExitCode {
             };
         }
     };
+    progress::set_quiet(cli.quiet);
     let result = match &cli.command {
         Command::Inspect(a) => inspect::run(a),
         Command::Bake(a) => bake::run(a),

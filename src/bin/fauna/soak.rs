@@ -110,7 +110,9 @@ pub fn run(args: &Args) -> Result<(), String> {
     let per_animal = total.div_ceil(runs.len());
     let mut frames = 0usize;
     let mut report = Vec::new();
+    let progress = crate::progress::bar(total as u64, "soak");
     for run in &mut runs {
+        progress.set_message(format!("soak {}", run.name));
         let joints: Vec<_> = run.anatomy.tree.joints().collect();
         let mut pose = run.anatomy.rest_pose();
         let (mut from, mut to) = (pose.clone(), pose.clone());
@@ -148,10 +150,14 @@ pub fn run(args: &Args) -> Result<(), String> {
                 ));
             }
             frames += 1;
+            if frames.is_multiple_of(256) {
+                progress.set_position(frames as u64);
+            }
         }
         let d = run.sim.max_distance_to_virtual_anchor() / run.diagonal;
         report.push(json!({"animal": run.name, "vertices": run.skin.len(), "max_dist_to_virtual_anchor": d}));
     }
+    progress.finish_and_clear();
     let seconds = start.elapsed().as_secs_f64();
     let (rss_end, rss_peak) = memory_kib();
     if args.json {
