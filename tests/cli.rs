@@ -37,6 +37,17 @@ fn inspect_json_is_one_object_with_the_counts() {
     assert_eq!(skin["inside_points"], 0);
     assert_eq!(skin["euler"], 2);
     assert_eq!(skin["filter_iterations"], 7);
+    // Smoothed (the default): flatter than the paper's raw isosurface
+    // (7.2° / 22° at these settings).
+    assert_eq!(skin["smoothing"], 10);
+    let (mean, p95) = (
+        skin["dihedral_mean_deg"].as_f64().unwrap(),
+        skin["dihedral_p95_deg"].as_f64().unwrap(),
+    );
+    assert!(
+        mean > 1.0 && mean < 6.8 && p95 > mean && p95 < 18.0,
+        "{mean} {p95}"
+    );
     assert_eq!(skin["resolution"].as_array().unwrap().len(), 3);
     assert!(skin["max_closest_point_error"].as_f64().unwrap() < 1e-4);
     // The stage times are all there and add up to no more than the whole.
@@ -407,6 +418,7 @@ fn import_writes_an_animal_that_inspects_clean() {
     assert_eq!(v["skin"], "grown");
     assert_eq!(v["closed"], true);
     assert!(v["silhouette_error"].as_f64().unwrap() < 0.025, "{v}");
+    assert_eq!(v["mean_model_distance"], v["silhouette_error"]);
     assert!(v["clips"].as_array().unwrap().iter().any(|c| c == "Gallop"));
     let spec = out_dir.join("dog.animal.ron");
     let out = fauna(&["inspect", spec.to_str().unwrap(), "--json"]);

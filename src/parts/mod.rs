@@ -540,6 +540,7 @@ mod wire {
         min_anchor_distance: f32,
         edge_stiffness: f32,
         anchor_stiffness: f32,
+        smoothing: u32,
     }
 }
 

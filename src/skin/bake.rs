@@ -46,6 +46,7 @@ pub fn input_hash(anatomy: &Anatomy, params: &SkinParams) -> u64 {
     }
     eat(&params.resolution.to_le_bytes());
     eat(&params.filter_iterations.to_le_bytes());
+    eat(&params.smoothing.to_le_bytes());
     for f in [
         params.decay,
         params.threshold,

@@ -56,6 +56,10 @@ pub struct SkinParams {
     pub edge_stiffness: f32,
     /// Default `k` of the edge to each point's virtual anchor (paper: 1).
     pub anchor_stiffness: f32,
+    /// Pairs of Taubin λ|μ smoothing passes over the extracted surface
+    /// before anchoring ([`grow::isosurface::TriMesh::smooth`]; 0: the
+    /// paper's isosurface as it is).
+    pub smoothing: u32,
 }
 
 impl Default for SkinParams {
@@ -68,9 +72,13 @@ impl Default for SkinParams {
             min_anchor_distance: 0.0,
             edge_stiffness: 1.0,
             anchor_stiffness: 1.0,
+            smoothing: DEFAULT_SMOOTHING,
         }
     }
 }
+
+/// Default [`SkinParams::smoothing`].
+pub const DEFAULT_SMOOTHING: u32 = 10;
 
 /// Why a skin cannot be grown.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
@@ -100,6 +108,12 @@ impl SkinParams {
             return bad(format!(
                 "filter_iterations must be at most 64, got {}",
                 self.filter_iterations
+            ));
+        }
+        if self.smoothing > 100 {
+            return bad(format!(
+                "smoothing must be at most 100, got {}",
+                self.smoothing
             ));
         }
         if !(self.decay.is_finite() && self.decay >= 0.0) {

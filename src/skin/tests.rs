@@ -361,3 +361,62 @@ fn a_ray_finds_the_skin_it_meets_first() {
             .is_none()
     );
 }
+
+/// Taubin smoothing (the default) takes the marching-cubes facets off
+/// without shrinking the skin: flatter neighbouring triangles, the same
+/// enclosed volume, still closed, genus 0 and outside every ellipsoid.
+#[test]
+fn smoothing_flattens_the_facets_and_keeps_the_volume() {
+    use crate::skin::grow::topology::dihedral_angles;
+    let a = two_armed();
+    let rough = SkinParams {
+        smoothing: 0,
+        ..paper_params()
+    };
+    let (plain, _) = grow(&a, &rough).unwrap();
+    let (smooth, mut stats) = grow(&a, &paper_params()).unwrap();
+    diagnose(&a, &smooth, &mut stats);
+    assert!(stats.topology.is_closed_manifold(), "{:?}", stats.topology);
+    assert_eq!(
+        stats.topology.euler(smooth.len(), smooth.triangles.len()),
+        2
+    );
+    assert_eq!(stats.inside_points, 0);
+    assert_eq!(plain.len(), smooth.len(), "smoothing moves points only");
+    let (m0, p0) = dihedral_angles(&plain.rest_positions, &plain.triangles);
+    let (m1, p1) = dihedral_angles(&smooth.rest_positions, &smooth.triangles);
+    // (7.2° → 6.2° and 22° → 16° at the paper's 60 cells: what is left of
+    // the mean is curvature at the grid's resolution.)
+    assert!(
+        m1 <= 0.9 * m0 && p1 <= 0.8 * p0,
+        "mean {m0}° → {m1}°, p95 {p0}° → {p1}°"
+    );
+    let (v0, v1) = (
+        plain.enclosed_volume(&plain.rest_positions),
+        smooth.enclosed_volume(&smooth.rest_positions),
+    );
+    assert!((v1 / v0 - 1.0).abs() < 0.02, "volume {v0} → {v1}");
+}
+
+#[test]
+fn dihedral_angles_are_zero_on_a_plane_and_right_on_a_cube_edge() {
+    use crate::skin::grow::topology::dihedral_angles;
+    use bevy::math::Vec3;
+    let square = [Vec3::ZERO, Vec3::X, Vec3::new(1.0, 1.0, 0.0), Vec3::Y];
+    assert_eq!(
+        dihedral_angles(&square, &[[0, 1, 2], [0, 2, 3]]),
+        (0.0, 0.0)
+    );
+    // Two faces folded along the x axis at a right angle.
+    let fold = [
+        Vec3::ZERO,
+        Vec3::X,
+        Vec3::new(1.0, 1.0, 0.0),
+        Vec3::new(0.0, 0.0, 1.0),
+    ];
+    let (mean, p95) = dihedral_angles(&fold, &[[0, 1, 2], [1, 0, 3]]);
+    assert!(
+        (mean - 90.0).abs() < 1e-3 && (p95 - 90.0).abs() < 1e-3,
+        "{mean} {p95}"
+    );
+}

@@ -111,6 +111,8 @@ pub fn run(args: &Args) -> Result<(), String> {
                 "closed": topology.is_closed_manifold(),
                 "euler": topology.euler(skin.len(), skin.triangles.len()),
                 "silhouette_error": silhouette,
+                // The name the grown-skin issue measures it by.
+                "mean_model_distance": silhouette,
                 "warning": warning,
             })
         );

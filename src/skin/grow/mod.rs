@@ -85,6 +85,7 @@ pub fn grow(anatomy: &Anatomy, params: &SkinParams) -> Result<(Skin, SkinStats),
         return Err(SkinError::NoSurface(params.threshold));
     }
     stats.dropped_specks = mesh.drop_specks(SPECK_FRACTION);
+    mesh.smooth(params.smoothing);
     stats.extract_ms = ms(t);
 
     let t = Instant::now();

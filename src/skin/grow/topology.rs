@@ -127,3 +127,51 @@ impl Adjacency {
         self.offsets[v] as usize..self.offsets[v + 1] as usize
     }
 }
+
+/// The angles between the normals of triangles sharing an edge, in
+/// degrees: their mean and 95th percentile (how faceted a surface looks;
+/// 0 for a plane). Edges with other than two triangles, and triangles with
+/// no area, are left out.
+pub fn dihedral_angles(positions: &[bevy::math::Vec3], triangles: &[[u32; 3]]) -> (f32, f32) {
+    let n = positions.len();
+    let normal = |t: &[u32; 3]| {
+        if t.iter().any(|&v| v as usize >= n) {
+            return None;
+        }
+        let [a, b, c] = t.map(|v| positions[v as usize]);
+        (b - a).cross(c - a).try_normalize()
+    };
+    let normals: Vec<_> = triangles.iter().map(normal).collect();
+    let mut sides: Vec<(u64, u32)> = Vec::with_capacity(3 * triangles.len());
+    for (i, t) in triangles.iter().enumerate() {
+        for k in 0..3 {
+            let (a, b) = (t[k], t[(k + 1) % 3]);
+            sides.push((((a.min(b) as u64) << 32) | a.max(b) as u64, i as u32));
+        }
+    }
+    sides.sort_unstable();
+    let mut angles = Vec::with_capacity(sides.len() / 2);
+    let mut i = 0;
+    while i < sides.len() {
+        let mut j = i;
+        while j < sides.len() && sides[j].0 == sides[i].0 {
+            j += 1;
+        }
+        if j - i == 2
+            && let (Some(p), Some(q)) = (
+                normals[sides[i].1 as usize],
+                normals[sides[i + 1].1 as usize],
+            )
+        {
+            angles.push(p.dot(q).clamp(-1.0, 1.0).acos().to_degrees());
+        }
+        i = j;
+    }
+    if angles.is_empty() {
+        return (0.0, 0.0);
+    }
+    let mean = angles.iter().sum::<f32>() / angles.len() as f32;
+    angles.sort_unstable_by(f32::total_cmp);
+    let p95 = angles[((angles.len() - 1) as f32 * 0.95).round() as usize];
+    (mean, p95)
+}

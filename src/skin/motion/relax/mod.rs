@@ -116,8 +116,8 @@ pub struct SpringTable {
     anchors: Vec<u32>,
     /// Per point, its ellipsoid's index in `anchors`.
     slot: Vec<u32>,
-    /// The springs eight to a register.
-    lanes: simd::Lanes,
+    /// Every point's springs, eight points to a block (the SIMD sweep).
+    blocks: simd::Blocks,
     /// Below this RMS step (4 f32 epsilons of the rest bounding-box
     /// diagonal) a residual is rounding noise.
     noise: f32,
@@ -197,7 +197,13 @@ impl SpringTable {
             .iter()
             .map(|e| t.anchors.binary_search(e).unwrap_or(0) as u32)
             .collect();
-        t.lanes = simd::Lanes::new(&t.first, &t.springs, &skin.rest_positions);
+        t.blocks = simd::Blocks::new(
+            &skin.adjacency.offsets,
+            &skin.adjacency.neighbors,
+            k,
+            rest,
+            &skin.rest_positions,
+        );
         let (lo, hi) = crate::skin::point_bounds(&skin.rest_positions);
         t.noise = if n > 0 {
             4.0 * f32::EPSILON * (hi - lo).length()
@@ -277,9 +283,6 @@ struct Sweep<'a> {
     iterations: u32,
     /// On the last iteration, the squared step below which a point settles.
     settle: Option<f32>,
-    /// Every spring's force (without `k`), computed beforehand (the SIMD
-    /// path), or empty.
-    forces: &'a [Vec3A],
 }
 
 impl Sweep<'_> {
@@ -287,7 +290,7 @@ impl Sweep<'_> {
     /// their reactions left at those points; by the time the pass reaches a
     /// point, every spring to a lower point has left its share, so the point
     /// steps at once (eq. 17). Returns the summed squared steps.
-    fn run<const REACH: bool, const SETTLE: bool, const FORCES: bool>(&mut self) -> f32 {
+    fn run<const REACH: bool, const SETTLE: bool>(&mut self) -> f32 {
         let (positions, acc, next) = (self.positions, &mut *self.acc, &mut *self.next);
         let (packed, first) = (&self.springs.springs[..], &self.springs.first[..]);
         let floor = self.floor;
@@ -302,19 +305,8 @@ impl Sweep<'_> {
             }
             let mut sum = std::mem::take(&mut acc[i]);
             let range = first[i] as usize..first[i + 1] as usize;
-            for (j, s) in range.clone().zip(&packed[range]) {
+            for s in &packed[range] {
                 let b = s.other as usize;
-                if FORCES {
-                    // SAFETY: the table fits the skin (checked by the
-                    // caller), so `b` is a point, and `forces` holds every
-                    // spring (the SIMD pass filled it).
-                    unsafe {
-                        let f = *self.forces.get_unchecked(j);
-                        sum += s.k * f;
-                        *acc.get_unchecked_mut(b) -= s.k_other * f;
-                    }
-                    continue;
-                }
                 let d = positions[b] - p;
                 let lp2 = d.length_squared();
                 let f = if lp2 > s.rest * s.rest * 1e-12 {
@@ -403,9 +395,6 @@ pub struct SkinState {
     older: Vec<Vec3A>,
     #[reflect(ignore)]
     plain: Vec<Vec3A>,
-    /// Per spring, this iteration's force (the SIMD path).
-    #[reflect(ignore)]
-    forces: Vec<Vec3A>,
     /// Points relaxed in the last frame.
     awake: usize,
     /// Per point, the summed spring displacements of one iteration.
@@ -483,7 +472,6 @@ impl SkinState {
             to_world: Vec::new(),
             to_param: Vec::new(),
             ones: Vec::new(),
-            forces: Vec::new(),
             older: Vec::new(),
             plain: Vec::new(),
             awake: n,
@@ -631,6 +619,7 @@ impl SkinState {
         self.work
             .extend(self.positions.iter().map(|&p| Vec3A::from(p)));
         self.next.resize(n, Vec3A::ZERO);
+        // (The normals leave their sums in it.)
         self.acc.clear();
         self.acc.resize(n, Vec3A::ZERO);
         let settle = settings.sleep * settings.sleep;
@@ -645,9 +634,9 @@ impl SkinState {
         // Place in the Chebyshev sequence (0: a plain step next).
         let mut order = 0;
         if chebyshev {
-            self.older.clear();
-            self.older.extend_from_slice(&self.work);
-            // Only read after two steps have written it: sized, not copied.
+            // Only read after a step has written them (the first, with
+            // ω = 1, copies its iterate): sized, not copied.
+            self.older.resize(n, Vec3A::ZERO);
             self.plain.resize(n, Vec3A::ZERO);
         }
         let pass = Pass {
@@ -657,29 +646,36 @@ impl SkinState {
             all_awake,
             iterations,
         };
+        // ω_{k+1} from ω_k and the place in the sequence.
+        let weight = |order: u32, omega: f32| match order {
+            0 => 1.0,
+            1 => 2.0 / (2.0 - rho * rho),
+            _ => 4.0 / (4.0 - rho * rho * omega),
+        };
         for iteration in 0..iterations {
             let settle = (iteration + 1 == iterations).then_some(settle);
-            let mut sq = self.sweep(skin, settings, &pass, settle);
+            let mix = chebyshev.then(|| weight(order, omega));
+            let (mut sq, mut mixed) = self.sweep(skin, settings, &pass, settle, mix);
             let r = (sq / n.max(1) as f32).sqrt();
             // Any rise above rounding noise: falls within every frame.
             if chebyshev && order > 1 && r > last + table.noise {
                 // The last extrapolation overshot (the springs are not
                 // linear): step from its plain Jacobi iterate instead and
                 // restart the sequence, so the residual never rises.
+                // (`older` may hold this sweep's mix: a restart overwrites
+                // it with the plain iterate.)
                 std::mem::swap(&mut self.work, &mut self.plain);
                 order = 0;
-                sq = self.sweep(skin, settings, &pass, settle);
+                (sq, mixed) = self.sweep(skin, settings, &pass, settle, Some(1.0));
             }
             if chebyshev {
                 // q_{k+1} = ω (Jacobi(q_k) − q_{k−1}) + q_{k−1}, written
                 // over q_{k−1}.
-                omega = match order {
-                    0 => 1.0,
-                    1 => 2.0 / (2.0 - rho * rho),
-                    _ => 4.0 / (4.0 - rho * rho * omega),
-                };
+                omega = weight(order, omega);
                 order += 1;
-                if omega == 1.0 {
+                if mixed {
+                    // The sweep wrote it.
+                } else if omega == 1.0 {
                     self.older.copy_from_slice(&self.next);
                 } else {
                     for (old, q) in self.older.iter_mut().zip(&self.next) {
@@ -704,23 +700,48 @@ impl SkinState {
         last
     }
 
-    /// One Jacobi sweep from `work` into `next`: the summed squared steps.
+    /// One Jacobi sweep from `work` into `next`: the summed squared steps,
+    /// and whether `older` was overwritten with the Chebyshev iterate
+    /// `mix · (next − older) + older` (the SIMD sweep does it in the same
+    /// pass; otherwise the caller does).
     fn sweep(
         &mut self,
         skin: &Skin,
         settings: &RelaxSettings,
         pass: &Pass,
         settle: Option<f32>,
-    ) -> f32 {
+        mix: Option<f32>,
+    ) -> (f32, bool) {
         let table = pass.table;
+        let ksum = match settings.sum {
+            SpringSum::Normalized => &table.inv_ksum[..],
+            SpringSum::Literal => &self.ones[..],
+        };
+        // Every point awake: eight points at a time where the CPU can
+        // (sleeping skin skips points the SIMD sweep would compute).
+        if pass.all_awake && settings.simd {
+            let mut eight = simd::Sweep8 {
+                positions: &self.work,
+                virtual_world: &self.virtual_world,
+                ksum,
+                anchor_k: &skin.anchor_stiffness,
+                next: &mut self.next,
+                mix: mix.map(|w| (&mut self.older[..], w)),
+                settle: match settle {
+                    Some(s) if pass.sleeping => Some((&mut self.sleep.settled[..], s)),
+                    _ => None,
+                },
+                floor: pass.floor,
+            };
+            if let Some(sq) = table.blocks.sweep(&mut eight) {
+                return (sq, mix.is_some());
+            }
+        }
         let mut sweep = Sweep {
             positions: &self.work,
             next: &mut self.next,
             acc: &mut self.acc,
-            ksum: match settings.sum {
-                SpringSum::Normalized => &table.inv_ksum,
-                SpringSum::Literal => &self.ones,
-            },
+            ksum,
             virtual_world: &self.virtual_world,
             springs: table,
             anchor_k: &skin.anchor_stiffness,
@@ -730,26 +751,14 @@ impl SkinState {
             floor: pass.floor,
             iterations: pass.iterations,
             settle,
-            forces: &[],
         };
-        // Every point awake: the forces eight at a time where the CPU can
-        // (sleeping skin skips springs the SIMD pass would compute).
-        let simd = pass.all_awake
-            && settings.simd
-            && table
-                .lanes
-                .forces(sweep.positions, pass.floor, &mut self.forces);
-        if simd {
-            sweep.forces = &self.forces;
-        }
         // Copies of the loop without the tests they do not need.
-        match (pass.sleeping, pass.all_awake, simd) {
-            (true, false, _) => sweep.run::<true, true, false>(),
-            (true, true, false) => sweep.run::<false, true, false>(),
-            (true, true, true) => sweep.run::<false, true, true>(),
-            (false, _, false) => sweep.run::<false, false, false>(),
-            (false, _, true) => sweep.run::<false, false, true>(),
-        }
+        let sq = match (pass.sleeping, pass.all_awake) {
+            (true, false) => sweep.run::<true, true>(),
+            (true, true) => sweep.run::<false, true>(),
+            (false, _) => sweep.run::<false, false>(),
+        };
+        (sq, false)
     }
 
     /// Pushes points out of the ellipsoids of their anchor's segment and its

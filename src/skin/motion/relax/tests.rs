@@ -406,7 +406,7 @@ fn inv_sqrt_matches_the_exact_form() {
 }
 
 #[test]
-fn simd_forces_match_the_portable_ones() {
+fn the_simd_sweep_matches_the_portable_one_point_by_point() {
     let (a, skin) = setup();
     let table = SpringTable::new(&skin);
     let state = AnatomyState::new(&a, &bent(&a));
@@ -416,22 +416,63 @@ fn simd_forces_match_the_portable_ones() {
     // Two coincident points: the push along the rest direction.
     let b = table.springs[0].other as usize;
     positions[b] = positions[0];
-    for floor in [0.0, f32::NEG_INFINITY] {
-        let want = table.lanes.forces_portable(&positions, floor);
-        let mut got = Vec::new();
-        if !table.lanes.forces(&positions, floor, &mut got) {
-            // No AVX2 here: nothing to compare.
-            return;
-        }
-        assert_eq!(got.len(), want.len());
-        let scale = diagonal(&skin);
-        for (j, (g, w)) in got.iter().zip(&want).enumerate() {
-            assert!(
-                (*g - *w).length() <= 1e-6 * scale,
-                "spring {j}: {g} vs {w} (floor {floor})"
+    let virtual_world = s.virtual_anchors_world().to_vec();
+    let scale = diagonal(&skin);
+    // The skin's own count, and counts that end in a partial block.
+    for n in [skin.len(), skin.len() - 3] {
+        // (Springs to points past `n` are left out.)
+        let blocks = simd::Blocks::new(
+            &skin.adjacency.offsets[..=n],
+            &skin.adjacency.neighbors,
+            &skin.edge_stiffness,
+            &skin.rest_length,
+            &skin.rest_positions[..n],
+        );
+        for floor in [0.0, f32::NEG_INFINITY] {
+            let (want, want_sq) = blocks.sweep_portable(
+                &positions[..n],
+                &virtual_world,
+                &table.inv_ksum,
+                &skin.anchor_stiffness,
+                floor,
             );
+            let mut next = vec![Vec3A::splat(7.0); n];
+            let mut older = positions[..n].to_vec();
+            let mut settled = vec![false; n];
+            let got = blocks.sweep(&mut simd::Sweep8 {
+                positions: &positions[..n],
+                virtual_world: &virtual_world,
+                ksum: &table.inv_ksum,
+                anchor_k: &skin.anchor_stiffness,
+                next: &mut next,
+                mix: Some((&mut older, 1.5)),
+                settle: Some((&mut settled, 1e-12)),
+                floor,
+            });
+            let Some(sq) = got else {
+                // No AVX2 here: nothing to compare.
+                return;
+            };
+            assert!(
+                (sq - want_sq).abs() <= 1e-4 * want_sq.max(1e-12),
+                "{sq} vs {want_sq}"
+            );
+            for i in 0..n {
+                assert!(
+                    (next[i] - want[i]).length() <= 1e-6 * scale,
+                    "point {i}: {} vs {} (floor {floor})",
+                    next[i],
+                    want[i]
+                );
+                let mixed = 1.5 * (want[i] - positions[i]) + positions[i];
+                assert!((older[i] - mixed).length() <= 1e-6 * scale, "mix at {i}");
+                let moved = (want[i] - positions[i]).length_squared();
+                if (moved - 1e-12).abs() > 1e-13 {
+                    assert_eq!(settled[i], moved <= 1e-12, "settled at {i}");
+                }
+            }
+            assert_ne!(want[0], positions[0], "the coincident point moves");
         }
-        assert_ne!(want[0], Vec3A::ZERO, "the coincident spring pushes");
     }
 }
 
