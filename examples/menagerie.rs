@@ -1,5 +1,6 @@
 //! Every animal under `assets/animals/` in one scene, each moving by its
-//! first clip, with the paper's display layers.
+//! first clip, with the paper's display layers: on a grid at their real
+//! sizes (smaller in front), each with its name.
 //!
 //! ```sh
 //! cargo run --release --example menagerie
@@ -21,7 +22,8 @@
 //!
 //! Keys: 1 skin, 2 wireframe, 3 bones and tendons, 4 muscles, 5 stuffing,
 //! 6 anchor vectors; Up/Down relaxation iterations; C collision; L
-//! linear-blend skinning on/off; Space pause. Drag with the left mouse button to orbit, wheel to zoom.
+//! linear-blend skinning on/off; Tab a close-up of the next animal, Escape
+//! the whole herd; Space pause. Drag with the left mouse button to orbit, wheel to zoom.
 
 use bevy::prelude::*;
 use bevy::time::TimeUpdateStrategy;
@@ -162,6 +164,7 @@ fn main() {
         .insert_resource(options)
         .insert_resource(ClearColor(Color::srgb(0.62, 0.7, 0.78)))
         .init_resource::<Relayout>()
+        .init_resource::<View>()
         .add_observer(|_: On<AnimalReady>, mut relayout: ResMut<Relayout>| relayout.0 = true)
         .add_systems(Startup, setup)
         .add_systems(
@@ -171,6 +174,8 @@ fn main() {
                 keys,
                 orbit_camera,
                 frame_herd,
+                close_ups,
+                place_labels.after(orbit_camera),
                 overlay,
                 capture,
             ),
@@ -185,8 +190,23 @@ struct Overlay;
 struct Playing;
 
 /// Spawn order, for the layout.
+/// The animal's place in the spawn order.
 #[derive(Component)]
 struct Slot(usize);
+
+/// A name label over an animal (a UI text placed each frame where the
+/// animal's top projects).
+#[derive(Component)]
+struct NameLabel(Entity);
+
+/// The camera's view of the whole herd (set by [`frame_herd`]) and the
+/// close-up shown instead (Tab cycles through the animals, Escape goes
+/// back to the herd).
+#[derive(Resource, Default)]
+struct View {
+    herd: Option<(Vec3, f32)>,
+    close_up: Option<usize>,
+}
 
 /// Every animal's spec, by name; an animal made from a model
 /// (`models/<name>.animal.ron`) is loaded from the model with its own mesh
@@ -231,36 +251,65 @@ fn setup(
         );
     }
     let n = specs.len().max(1) as f32;
+    // A recording shows the animal alone (no key list or labels over it).
+    let shown = if options.record > 1 {
+        Visibility::Hidden
+    } else {
+        Visibility::Inherited
+    };
     for (i, spec) in specs.iter().enumerate() {
         let x = (i as f32 - (n - 1.0) / 2.0) * 2.2;
-        commands.spawn((
-            Animal(assets.load(spec.clone())),
-            Transform::from_xyz(x, 0.0, 0.0),
-            Slot(i),
-            if options.lbs {
-                Skinning::LinearBlend
-            } else {
-                Skinning::Anatomy
-            },
-        ));
+        let name = Path::new(spec)
+            .file_name()
+            .and_then(|f| f.to_str())
+            .and_then(|f| f.strip_suffix(".animal.ron"))
+            .unwrap_or(spec)
+            .to_string();
+        let animal = commands
+            .spawn((
+                Animal(assets.load(spec.clone())),
+                Transform::from_xyz(x, 0.0, 0.0),
+                Slot(i),
+                if options.lbs {
+                    Skinning::LinearBlend
+                } else {
+                    Skinning::Anatomy
+                },
+            ))
+            .id();
+        if specs.len() > 1 {
+            commands.spawn((
+                Text::new(name),
+                TextFont {
+                    font_size: FontSize::Px(16.0),
+                    ..Default::default()
+                },
+                TextColor(Color::srgb(0.1, 0.1, 0.12)),
+                Node {
+                    position_type: PositionType::Absolute,
+                    ..Default::default()
+                },
+                shown,
+                NameLabel(animal),
+            ));
+        }
     }
+    // One animal: from the front quarter; the herd: head-on, so the two
+    // rows do not hide each other.
+    let yaw = options
+        .yaw
+        .unwrap_or(if specs.len() > 1 { 0.0 } else { 35.0 });
     commands.spawn((
         Camera3d::default(),
         Transform::default(),
         Orbit::new(
             Vec3::new(0.0, 0.5, 0.0),
             2.5 + 1.6 * n,
-            options.yaw.unwrap_or(35.0).to_radians(),
+            yaw.to_radians(),
             MouseButton::Left,
         ),
     ));
     spawn_stage(&mut commands, &mut meshes, &mut materials);
-    // A recording shows the animal alone (no key list over it).
-    let shown = if options.record > 1 {
-        Visibility::Hidden
-    } else {
-        Visibility::Inherited
-    };
     commands.spawn((
         Text::new(""),
         shown,
@@ -313,46 +362,155 @@ fn play_first_clip(
     }
 }
 
-/// Whenever an animal is built, lays the herd out in a row (in spawn order,
-/// each beside the last with a small gap) and aims the camera at it.
 /// Set when an animal said it is ready: the herd is laid out again.
 #[derive(Resource, Default)]
 struct Relayout(bool);
 
+/// Whenever an animal is built, lays the herd out on a grid at their real
+/// sizes: the smaller half in a front row, the larger behind, each row
+/// sorted by size with gaps, nothing overlapping; then frames the camera on
+/// all of them (or on the close-up shown).
 fn frame_herd(
     mut animals: Query<(&Slot, &RigState, &mut Transform)>,
     mut orbit: Query<&mut Orbit>,
     mut relayout: ResMut<Relayout>,
+    mut view: ResMut<View>,
 ) {
     // Again whenever one more animal is ready (`AnimalReady`: its bounds
     // are known).
     if !std::mem::take(&mut relayout.0) {
         return;
     }
-    let mut row: Vec<(usize, Vec3, Vec3, Mut<Transform>)> = animals
+    let mut all: Vec<(usize, Vec3, Vec3, Mut<Transform>)> = animals
         .iter_mut()
         .filter_map(|(slot, rig, t)| {
             let (lo, hi) = rig.present.bounds();
             (lo.is_finite() && hi.is_finite()).then_some((slot.0, lo, hi, t))
         })
         .collect();
-    row.sort_by_key(|r| r.0);
-    let gap = 0.15;
-    let width: f32 = row.iter().map(|r| r.2.x - r.1.x + gap).sum::<f32>() - gap;
-    let mut x = -width / 2.0;
+    // By size (the longest side), ties by spawn order.
+    let size = |a: &Vec3, b: &Vec3| (*b - *a).max_element();
+    all.sort_by(|x, y| {
+        size(&x.1, &x.2)
+            .total_cmp(&size(&y.1, &y.2))
+            .then(x.0.cmp(&y.0))
+    });
+    let rows: Vec<Vec<usize>> = if all.len() > 3 {
+        let front = all.len() / 2;
+        vec![(0..front).collect(), (front..all.len()).collect()]
+    } else {
+        vec![(0..all.len()).collect()]
+    };
+    let gap = 0.45;
     let (mut lo, mut hi) = (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN));
-    for (_, a, b, t) in &mut row {
-        let offset = Vec3::new(x - a.x, 0.0, -(a.z + b.z) / 2.0);
-        t.translation = offset;
-        lo = lo.min(*a + offset);
-        hi = hi.max(*b + offset);
-        x += b.x - a.x + gap;
+    let mut z = 0.0f32;
+    for (r, row) in rows.iter().enumerate() {
+        let depth = row
+            .iter()
+            .map(|&i| all[i].2.z - all[i].1.z)
+            .fold(0.0, f32::max);
+        if r > 0 {
+            z -= depth / 2.0 + gap;
+        }
+        let width: f32 = row
+            .iter()
+            .map(|&i| all[i].2.x - all[i].1.x + gap)
+            .sum::<f32>()
+            - gap;
+        let mut x = -width / 2.0;
+        for &i in row {
+            let (a, b) = (all[i].1, all[i].2);
+            let offset = Vec3::new(x - a.x, 0.0, z - (a.z + b.z) / 2.0);
+            all[i].3.translation = offset;
+            lo = lo.min(a + offset);
+            hi = hi.max(b + offset);
+            x += b.x - a.x + gap;
+        }
+        z -= depth / 2.0;
     }
+    if !lo.is_finite() {
+        return;
+    }
+    // Bevy's default vertical field of view (45°) at 16:9, with a margin.
+    let (half_v, aspect) = (std::f32::consts::FRAC_PI_8, 16.0 / 9.0);
+    let half_h = (half_v.tan() * aspect).atan();
+    let extent = hi - lo;
+    let distance =
+        (extent.x / 2.0 / half_h.tan()).max(extent.y / 2.0 / half_v.tan()) * 1.1 + extent.z / 2.0;
+    view.herd = Some(((lo + hi) / 2.0, distance.max(0.5)));
+    if view.close_up.is_none()
+        && let Ok(mut o) = orbit.single_mut()
+    {
+        o.focus = (lo + hi) / 2.0;
+        o.distance = distance.max(0.5);
+    }
+}
+
+/// Tab: a close-up of the next animal (smallest first); Escape: the herd.
+fn close_ups(
+    input: Res<ButtonInput<KeyCode>>,
+    animals: Query<(&Slot, &RigState, &GlobalTransform)>,
+    mut orbit: Query<&mut Orbit>,
+    mut view: ResMut<View>,
+) {
+    let count = animals.iter().count();
+    if input.just_pressed(KeyCode::Escape) {
+        view.close_up = None;
+        if let (Some((focus, distance)), Ok(mut o)) = (view.herd, orbit.single_mut()) {
+            o.focus = focus;
+            o.distance = distance;
+        }
+        return;
+    }
+    if !input.just_pressed(KeyCode::Tab) || count == 0 {
+        return;
+    }
+    let next = view.close_up.map_or(0, |i| (i + 1) % count);
+    view.close_up = Some(next);
+    let mut sorted: Vec<_> = animals.iter().collect();
+    let size = |r: &RigState| {
+        let (lo, hi) = r.present.bounds();
+        (hi - lo).max_element()
+    };
+    sorted.sort_by(|x, y| size(x.1).total_cmp(&size(y.1)).then(x.0.0.cmp(&y.0.0)));
+    let (_, rig, at) = sorted[next];
+    let (lo, hi) = rig.present.bounds();
     if let Ok(mut o) = orbit.single_mut()
         && lo.is_finite()
     {
-        o.focus = (lo + hi) / 2.0;
-        o.distance = (hi - lo).length().max(0.5) * 1.3;
+        o.focus = at.transform_point((lo + hi) / 2.0);
+        o.distance = ((hi - lo).length() * 1.4).max(0.3);
+    }
+}
+
+/// Keeps each name label over its animal (hidden when the animal is behind
+/// the camera or off screen).
+fn place_labels(
+    cameras: Query<(&Camera, &GlobalTransform)>,
+    animals: Query<(&RigState, &GlobalTransform)>,
+    mut labels: Query<(&NameLabel, &mut Node)>,
+) {
+    let Ok((camera, eye)) = cameras.single() else {
+        return;
+    };
+    for (label, mut node) in &mut labels {
+        let Ok((rig, at)) = animals.get(label.0) else {
+            continue;
+        };
+        let (lo, hi) = rig.present.bounds();
+        if !(lo.is_finite() && hi.is_finite()) {
+            node.display = Display::None;
+            continue;
+        }
+        let top = at.transform_point(Vec3::new((lo.x + hi.x) / 2.0, hi.y, (lo.z + hi.z) / 2.0));
+        match camera.world_to_viewport(eye, top + Vec3::Y * 0.05) {
+            Ok(p) => {
+                node.display = Display::Flex;
+                node.left = Val::Px(p.x - 24.0);
+                node.top = Val::Px(p.y - 22.0);
+            }
+            Err(_) => node.display = Display::None,
+        }
     }
 }
 
@@ -422,7 +580,7 @@ fn overlay(
     let on = |b: bool| if b { "on" } else { "off" };
     if let Ok(mut t) = text.single_mut() {
         t.0 = format!(
-            "{:.0} fps | [1] skin {} [2] wireframe {} [3] bones {} [4] muscles {} [5] stuffing {} [6] anchors {} | [up/down] iterations {} | [C] collision {} | [L] skinning: {}",
+            "{:.0} fps | [1] skin {} [2] wireframe {} [3] bones {} [4] muscles {} [5] stuffing {} [6] anchors {} | [up/down] iterations {} | [C] collision {} | [L] skinning: {} | [Tab] close-up [Esc] herd",
             *fps,
             on(layers.skin),
             on(layers.wireframe),
