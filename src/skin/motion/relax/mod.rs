@@ -52,9 +52,10 @@ pub struct RelaxSettings {
     /// parts of an animal then cost only their reprojection. Off while
     /// `collide` is on (a neighbouring segment may move into sleeping skin).
     pub sleep: f32,
-    /// Compute the spring forces eight at a time with AVX2 and FMA where
-    /// the CPU has them (detected at run time; same forces to rounding).
-    /// Off takes the portable loop everywhere, for comparison.
+    /// Run each sweep eight points at a time with AVX2 and FMA where the
+    /// CPU has them and every point is awake (detected at run time; the
+    /// same steps to rounding). Off takes the portable loop everywhere,
+    /// for comparison.
     pub simd: bool,
     /// Chebyshev semi-iterative acceleration of the Jacobi sweeps (Wang
     /// 2015, "A Chebyshev semi-iterative approach for accelerating
