@@ -33,6 +33,9 @@ pub fn run(args: &Args) -> Result<(), String> {
     let default_bones = a.bones.iter().filter(|b| b.is_default).count();
     let default_muscles = a.muscles.iter().filter(|m| m.is_default).count();
     if args.json {
+        let dihedral = skin.as_ref().map_or((0.0, 0.0), |(skin, _)| {
+            bevy_fauna::skin::grow::topology::dihedral_angles(&skin.rest_positions, &skin.triangles)
+        });
         let out = json!({
             "name": a.name,
             "segments": a.tree.len(),
@@ -54,8 +57,8 @@ pub fn run(args: &Args) -> Result<(), String> {
                 "misoriented_edges": st.topology.misoriented_edges,
                 "degenerate_triangles": st.topology.degenerate_triangles,
                 "euler": st.topology.euler(skin.len(), skin.triangles.len()),
-                "dihedral_mean_deg": bevy_fauna::skin::grow::topology::dihedral_angles(&skin.rest_positions, &skin.triangles).0,
-                "dihedral_p95_deg": bevy_fauna::skin::grow::topology::dihedral_angles(&skin.rest_positions, &skin.triangles).1,
+                "dihedral_mean_deg": dihedral.0,
+                "dihedral_p95_deg": dihedral.1,
                 "smoothing": parts.skin.as_ref().map(|f| f.value.params.smoothing),
                 "resolution": st.resolution.to_array(),
                 "filter_iterations": parts.skin.as_ref().map(|f| f.value.params.filter_iterations),

@@ -4,7 +4,7 @@
 //! plain lines to stderr even when it is not a terminal (what the tests
 //! read).
 
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle, TermLike};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressFinish, ProgressStyle, TermLike};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
@@ -30,7 +30,9 @@ fn target() -> ProgressDrawTarget {
 
 /// A bar over `total` steps of `what`.
 pub fn bar(total: u64, what: &str) -> ProgressBar {
-    let bar = ProgressBar::with_draw_target(Some(total), target());
+    // Cleared however it ends (an error returns past the last `finish`).
+    let bar =
+        ProgressBar::with_draw_target(Some(total), target()).with_finish(ProgressFinish::AndClear);
     bar.set_style(
         ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} {per_sec} eta {eta}")
             .unwrap_or_else(|_| ProgressStyle::default_bar())
@@ -43,7 +45,7 @@ pub fn bar(total: u64, what: &str) -> ProgressBar {
 /// A spinner for work of unknown length (one library call): its message
 /// says the stage, the clock how long it has taken.
 pub fn spinner(what: &str) -> ProgressBar {
-    let s = ProgressBar::with_draw_target(None, target());
+    let s = ProgressBar::with_draw_target(None, target()).with_finish(ProgressFinish::AndClear);
     s.set_style(
         ProgressStyle::with_template("{spinner} {msg} {elapsed}")
             .unwrap_or_else(|_| ProgressStyle::default_spinner()),
