@@ -11,6 +11,15 @@ fn fauna(args: &[&str]) -> std::process::Output {
         .expect("fauna runs")
 }
 
+/// Runs `fauna` with `args`, which must fail with every one of `says` in
+/// its error output.
+fn fails_saying(args: &[&str], says: &[&str]) {
+    let out = fauna(args);
+    assert!(!out.status.success(), "{args:?} succeeded");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(says.iter().all(|s| err.contains(s)), "{args:?}: {err}");
+}
+
 const TWO_ARMED: &str = "assets/animals/two_armed/two_armed.animal.ron";
 
 #[test]
@@ -507,22 +516,16 @@ fn import_with_the_models_own_mesh_writes_part_files_naming_it() {
     doc.as_object_mut().unwrap().remove("animations");
     let still = out_dir.join("still.gltf");
     std::fs::write(&still, doc.to_string()).unwrap();
-    let out = fauna(&["compare", still.to_str().unwrap(), "--json"]);
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        err.contains("still.gltf") && err.contains("no animation") && err.contains("--bend"),
-        "{err}"
+    fails_saying(
+        &["compare", still.to_str().unwrap(), "--json"],
+        &["still.gltf", "no animation", "--bend"],
     );
     // A bad scale in the written spec: located in it.
     let broken = out_dir.join("broken.animal.ron");
     std::fs::write(&broken, text.replace("scale: 0.3", "scale: -1.0")).unwrap();
-    let out = fauna(&["animate", broken.to_str().unwrap(), "--frames", "2"]);
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        err.contains("broken.animal.ron:") && err.contains("scale must be positive"),
-        "{err}"
+    fails_saying(
+        &["animate", broken.to_str().unwrap(), "--frames", "2"],
+        &["broken.animal.ron:", "scale must be positive"],
     );
     // The same in a spec naming the model.
     let one_step = out_dir.join("one.animal.ron");
@@ -535,21 +538,12 @@ fn import_with_the_models_own_mesh_writes_part_files_naming_it() {
         ),
     )
     .unwrap();
-    let out = fauna(&["animate", one_step.to_str().unwrap(), "--frames", "2"]);
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        err.contains("one.animal.ron:1:") && err.contains("scale must be positive"),
-        "{err}"
+    fails_saying(
+        &["animate", one_step.to_str().unwrap(), "--frames", "2"],
+        &["one.animal.ron:1:", "scale must be positive"],
     );
     // Nothing to bake: a clear error.
-    let out = fauna(&["bake", spec]);
-    assert!(!out.status.success());
-    assert!(
-        String::from_utf8_lossy(&out.stderr).contains("the model's own mesh"),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    fails_saying(&["bake", spec], &["the model's own mesh"]);
     // Bad flags name themselves.
     for (flag, value, says) in [
         ("--skin", "fur", "--skin takes model or grown"),

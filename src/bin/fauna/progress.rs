@@ -34,7 +34,7 @@ pub fn bar(total: u64, what: &str) -> ProgressBar {
     let bar =
         ProgressBar::with_draw_target(Some(total), target()).with_finish(ProgressFinish::AndClear);
     bar.set_style(
-        ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} {per_sec} eta {eta}")
+        ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} eta {eta}")
             .unwrap_or_else(|_| ProgressStyle::default_bar())
             .progress_chars("=> "),
     );
