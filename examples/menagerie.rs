@@ -52,6 +52,8 @@ struct Options {
     grown: bool,
     /// Linear-blend skinning instead of the anatomy (the comparison).
     lbs: bool,
+    /// Jiggle on from the start (`--jiggle`; key J toggles it).
+    jiggle: bool,
     /// Hold the clip at this time (seconds).
     at: Option<f32>,
     /// Frames saved in a row from `--screenshot` on (`--record N`).
@@ -90,6 +92,7 @@ fn options() -> Result<Options, String> {
                     }
                 }
             }
+            "--jiggle" => o.jiggle = true,
             "--at" => o.at = Some(value()?.parse().map_err(|_| "--at takes seconds")?),
             "--screenshot" => o.screenshot = Some(value()?),
             "--record" => o.record = value()?.parse().map_err(|_| "--record takes a number")?,
@@ -154,6 +157,10 @@ fn main() {
                 }),
             FaunaPlugins::default().with_debug_layers(),
         ))
+        .insert_resource(FaunaSettings {
+            jiggle: options.jiggle,
+            ..Default::default()
+        })
         .insert_resource(layers)
         .insert_resource(clock)
         .insert_resource(Capture {
@@ -552,6 +559,9 @@ fn keys(
     if input.just_pressed(KeyCode::KeyC) {
         r.collide = !r.collide;
     }
+    if input.just_pressed(KeyCode::KeyJ) {
+        settings.jiggle = !settings.jiggle;
+    }
     if input.just_pressed(KeyCode::Space) {
         if time.is_paused() {
             time.unpause();
@@ -580,7 +590,7 @@ fn overlay(
     let on = |b: bool| if b { "on" } else { "off" };
     if let Ok(mut t) = text.single_mut() {
         t.0 = format!(
-            "{:.0} fps | [1] skin {} [2] wireframe {} [3] bones {} [4] muscles {} [5] stuffing {} [6] anchors {} | [up/down] iterations {} | [C] collision {} | [L] skinning: {} | [Tab] close-up [Esc] herd",
+            "{:.0} fps | [1] skin {} [2] wireframe {} [3] bones {} [4] muscles {} [5] stuffing {} [6] anchors {} | [up/down] iterations {} | [C] collision {} | [J] jiggle {} | [L] skinning: {} | [Tab] close-up [Esc] herd",
             *fps,
             on(layers.skin),
             on(layers.wireframe),
@@ -590,6 +600,7 @@ fn overlay(
             on(layers.anchors),
             settings.relax.iterations,
             on(settings.relax.collide),
+            on(settings.jiggle),
             if skinning.iter().any(|s| *s == Skinning::LinearBlend) {
                 "linear blend"
             } else {

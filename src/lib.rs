@@ -118,9 +118,9 @@ pub mod prelude {
     pub use crate::anatomy::{Anatomy, AnatomyState, Pose, SegmentId, Tissue};
     pub use crate::asset::AnimalAsset;
     pub use crate::components::{
-        Animal, AnimalLoadError, AnimalLoadFailed, AnimalPose, AnimalReady, AnimalRelax,
-        AnimalReloaded, AnimalRig, BakedPlayback, PartOf, RigParts, RigSegments, RigSkin, RigState,
-        SegmentOf, SkinMotion, SkinOf, SkinVertices, Skinning,
+        Animal, AnimalJiggle, AnimalLoadError, AnimalLoadFailed, AnimalPose, AnimalReady,
+        AnimalRelax, AnimalReloaded, AnimalRig, BakedPlayback, PartOf, RigParts, RigSegments,
+        RigSkin, RigState, SegmentOf, SkinJiggle, SkinMotion, SkinOf, SkinVertices, Skinning,
     };
     pub use crate::ellipsoid::{Ellipsoid, PlacedEllipsoid};
     #[cfg(feature = "render")]
@@ -205,6 +205,27 @@ pub(crate) mod test_util {
             &crate::parts::load::AnimalParts::load(path).expect("two_armed parses"),
         )
         .expect("two_armed builds")
+    }
+
+    /// A shipped animal of `assets/animals/` (by its folder's name): its
+    /// anatomy and its skin file's parameters.
+    pub fn animal(name: &str) -> (crate::anatomy::Anatomy, crate::skin::SkinParams) {
+        let path = format!(
+            "{}/assets/animals/{name}/{name}.animal.ron",
+            env!("CARGO_MANIFEST_DIR")
+        );
+        let parts = crate::parts::load::AnimalParts::load(&path).expect("parses");
+        let params = parts
+            .skin
+            .as_ref()
+            .expect("has a skin")
+            .value
+            .params
+            .clone();
+        (
+            crate::anatomy::Anatomy::try_from(&parts).expect("builds"),
+            params,
+        )
     }
 
     /// A pose turning every joint about a random axis by up to `max_angle`.

@@ -58,12 +58,22 @@ fn inspect_json_is_one_object_with_the_counts() {
         "{mean} {p95}"
     );
     assert_eq!(skin["resolution"].as_array().unwrap().len(), 3);
+    // Genus 0 already: nothing to cut (the human's cut is a unit test).
+    assert_eq!(skin["separation"], 2);
+    assert_eq!(skin["separated_samples"], 0);
+    assert_eq!(skin["separated_pairs"], serde_json::json!([]));
     assert!(skin["max_closest_point_error"].as_f64().unwrap() < 1e-4);
     // The stage times are all there and add up to no more than the whole.
-    let stages: f64 = ["voxelize_ms", "filter_ms", "extract_ms", "anchor_ms"]
-        .iter()
-        .map(|k| skin[*k].as_f64().unwrap_or_else(|| panic!("{k}")))
-        .sum();
+    let stages: f64 = [
+        "voxelize_ms",
+        "filter_ms",
+        "separate_ms",
+        "extract_ms",
+        "anchor_ms",
+    ]
+    .iter()
+    .map(|k| skin[*k].as_f64().unwrap_or_else(|| panic!("{k}")))
+    .sum();
     let total = skin["build_ms"].as_f64().unwrap();
     assert!(stages <= total * 1.001 + 1e-6, "{stages} > {total}");
     let (v, e, f) = (

@@ -1620,3 +1620,74 @@ fn the_users_own_material_is_worn_and_survives_a_hot_reload() {
     assert_eq!(worn(&app, bare), None);
     let _ = std::fs::remove_dir_all(&root);
 }
+
+/// Jiggle (off by default) on one animal of two: while the elbows swing
+/// and a moment after they stop its skin lags and overshoots the other's;
+/// a few seconds later the two agree again. Turned off, its oscillators go.
+#[test]
+fn a_jiggling_animal_swings_past_the_quasi_static_one_and_settles() {
+    let mut app = app();
+    let still = spawn(&mut app);
+    let jiggly = spawn(&mut app);
+    app.world_mut()
+        .entity_mut(jiggly)
+        .insert(AnimalJiggle(true));
+    tick_app(&mut app, 1);
+    let skin_of = |app: &App, e: Entity| app.world().get::<RigSkin>(e).unwrap().entity();
+    assert!(
+        app.world()
+            .get::<SkinJiggle>(skin_of(&app, jiggly))
+            .is_some()
+    );
+    assert!(
+        app.world()
+            .get::<SkinJiggle>(skin_of(&app, still))
+            .is_none()
+    );
+    let rig = app.world().get::<AnimalRig>(still).unwrap().clone();
+    let elbow = rig.anatomy.tree.find("l_lower_arm").unwrap();
+    let gap = |app: &App| {
+        mesh_positions(app, still)
+            .iter()
+            .zip(mesh_positions(app, jiggly))
+            .map(|(a, b)| (*a - b).length())
+            .fold(0.0f32, f32::max)
+    };
+    let mut largest = 0.0f32;
+    for f in 0..=20 {
+        let mut pose = rig.anatomy.rest_pose();
+        let angle = std::f32::consts::FRAC_PI_2 * (f as f32 / 20.0);
+        pose.set(elbow, Quat::from_rotation_x(angle));
+        for e in [still, jiggly] {
+            app.world_mut()
+                .entity_mut(e)
+                .insert(AnimalPose(pose.clone()));
+        }
+        app.update();
+        largest = largest.max(gap(&app));
+    }
+    for _ in 0..10 {
+        app.update();
+        largest = largest.max(gap(&app));
+    }
+    assert!(
+        largest > 0.01,
+        "the jiggling skin lags ({largest} m at most)"
+    );
+    tick_app(&mut app, 240);
+    let settled = gap(&app);
+    assert!(settled < 1e-3, "settled within {settled} m");
+    assert!(
+        mesh_positions(&app, jiggly).iter().all(|p| p.is_finite()),
+        "no NaN"
+    );
+    app.world_mut()
+        .entity_mut(jiggly)
+        .insert(AnimalJiggle(false));
+    tick_app(&mut app, 2);
+    assert!(
+        app.world()
+            .get::<SkinJiggle>(skin_of(&app, jiggly))
+            .is_none()
+    );
+}

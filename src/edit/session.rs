@@ -68,6 +68,8 @@ impl Default for SkinBrushTool {
                 edge_stiffness: None,
                 anchor_length: None,
                 offset: None,
+                mass: None,
+                damping: None,
             },
             placed: false,
         }

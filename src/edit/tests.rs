@@ -219,6 +219,8 @@ fn skin_brush_and_segment_settings_undo_save_and_reload() {
         edge_stiffness: Some(0.5),
         anchor_length: None,
         offset: None,
+        mass: None,
+        damping: None,
     });
     d.apply(Edit::SetSkin(file.clone())).unwrap();
     let hand = d.anatomy.tree.find("l_hand").unwrap();
@@ -277,6 +279,8 @@ fn bad_skin_settings_are_refused() {
         edge_stiffness: None,
         anchor_length: None,
         offset: None,
+        mass: None,
+        damping: None,
     });
     let e = d.apply(Edit::SetSkin(f)).unwrap_err().to_string();
     assert!(
@@ -315,6 +319,8 @@ fn bad_skin_settings_are_refused() {
         edge_stiffness: Some(1e6),
         anchor_length: None,
         offset: None,
+        mass: None,
+        damping: None,
     });
     let e = d.apply(Edit::SetSkin(f)).unwrap_err().to_string();
     assert!(

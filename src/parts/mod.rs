@@ -541,6 +541,7 @@ mod wire {
         edge_stiffness: f32,
         anchor_stiffness: f32,
         smoothing: u32,
+        separation: u32,
     }
 }
 
@@ -558,6 +559,14 @@ pub struct SegmentSkin {
     /// closer to the tissue, as the cat's head).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub anchor_length_scale: Option<f32>,
+    /// Their mass for jiggle (relative, default 1: more jiggles slower and
+    /// farther, a belly's 4).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mass: Option<f32>,
+    /// Their damping ratio for jiggle (default 0.3; 1 settles without
+    /// overshoot).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub damping: Option<f32>,
 }
 
 /// Moves the rest position of the skin point nearest to `near` by `by`.

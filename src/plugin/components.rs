@@ -54,6 +54,18 @@ pub struct AnimalPose(pub Pose);
 #[reflect(Component)]
 pub struct AnimalRelax(pub RelaxSettings);
 
+/// Jiggle on or off for one animal, overriding
+/// [`crate::FaunaSettings::jiggle`] ([`crate::skin::motion::jiggle`]).
+#[derive(Component, Reflect, Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[reflect(Component)]
+pub struct AnimalJiggle(pub bool);
+
+/// A jiggling skin's oscillators (derived state on the skin entity, made
+/// when its animal's jiggle is on, removed when off).
+#[derive(Component, Reflect, Clone, Debug, Default)]
+#[reflect(Component)]
+pub struct SkinJiggle(pub crate::skin::motion::jiggle::JiggleState);
+
 /// On an animal whose skin wears the user's own material (required by
 /// `SkinMaterial<M>`, feature `render`): the plugin adds no material of
 /// its own to the skin.

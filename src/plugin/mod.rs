@@ -100,7 +100,7 @@ impl PluginGroup for FaunaPlugins {
 ///    animation (which writes the segment transforms), before transform
 ///    propagation.
 /// 3. [`FaunaSystems::Skin`] — [`FaunaStep::Reproject`],
-///    [`FaunaStep::Relax`], [`FaunaStep::StoreLocal`].
+///    [`FaunaStep::Relax`], [`FaunaStep::StoreLocal`], [`FaunaStep::Jiggle`].
 /// 4. [`FaunaSystems::Mesh`] — [`FaunaStep::Normals`],
 ///    [`FaunaStep::WriteMesh`].
 /// 5. [`FaunaSystems::Last`] — the debug layers; user systems that read the
@@ -144,6 +144,9 @@ pub enum FaunaStep {
     Relax,
     /// New positions stored back in the ellipsoid frames.
     StoreLocal,
+    /// The displayed skin set swinging about the relaxed one, where jiggle
+    /// is on ([`crate::skin::motion::jiggle`]).
+    Jiggle,
     /// Vertex normals.
     Normals,
     /// Positions and normals written into the skin mesh in place.
@@ -165,6 +168,10 @@ pub struct FaunaSettings {
     /// (feature `render`; default true). Off, the skin has only its
     /// `Mesh3d`, for a material the app adds itself.
     pub default_material: bool,
+    /// Jiggle (secondary motion, [`crate::skin::motion::jiggle`]) for
+    /// animals without an [`AnimalJiggle`](components::AnimalJiggle); off by
+    /// default, the paper's quasi-static skin.
+    pub jiggle: bool,
 }
 
 impl Default for FaunaSettings {
@@ -173,6 +180,7 @@ impl Default for FaunaSettings {
             relax: RelaxSettings::default(),
             lod: None,
             default_material: true,
+            jiggle: false,
         }
     }
 }
@@ -227,7 +235,7 @@ impl Plugin for FaunaSetsPlugin {
         )
         .configure_sets(
             s,
-            (Reproject, Relax, StoreLocal)
+            (Reproject, Relax, StoreLocal, Jiggle)
                 .chain()
                 .in_set(FaunaSystems::Skin),
         )

@@ -36,6 +36,7 @@ impl Plugin for FaunaSkinPlugin {
             (relax, play_baked, linear_blend).in_set(FaunaStep::Relax),
         )
         .add_systems(s, store_local.in_set(FaunaStep::StoreLocal))
+        .add_systems(s, (choose_jiggle, jiggle).chain().in_set(FaunaStep::Jiggle))
         .add_systems(s, compute_normals.in_set(FaunaStep::Normals))
         .add_systems(s, write_meshes.in_set(FaunaStep::WriteMesh));
     }
@@ -176,6 +177,46 @@ fn store_local(mut skins: Query<Relaxing, Anatomical>, rigs: Query<&RigState>) {
         if let Some(ellipsoids) = rigs.get(of.0).ok().and_then(|r| r.placed_ellipsoids()) {
             m.state.store_local(&v.skin, ellipsoids);
         }
+    });
+}
+
+/// Gives a relaxing skin its [`SkinJiggle`] when its animal's jiggle is on
+/// ([`AnimalJiggle`], else [`FaunaSettings::jiggle`]), a fresh one when the
+/// skin changed size, and takes it off when off.
+fn choose_jiggle(
+    skins: Query<(Entity, &SkinOf, &SkinVertices, Option<&SkinJiggle>), Anatomical>,
+    overrides: Query<&AnimalJiggle>,
+    settings: Res<FaunaSettings>,
+    mut commands: Commands,
+) {
+    for (e, of, v, j) in &skins {
+        let on = overrides.get(of.0).map_or(settings.jiggle, |j| j.0);
+        match j {
+            Some(j) if on && j.0.fits(v.skin.len()) => {}
+            _ if on => {
+                let state = crate::skin::motion::jiggle::JiggleState::new(&v.skin);
+                commands.entity(e).insert(SkinJiggle(state));
+            }
+            Some(_) => {
+                commands.entity(e).remove::<SkinJiggle>();
+            }
+            None => {}
+        }
+    }
+}
+
+/// Advances the jiggle by the frame's time: the displayed skin swings about
+/// the relaxed one (already stored for the next frame).
+fn jiggle(
+    mut skins: Query<(&mut SkinMotion, &mut SkinJiggle, Option<&SkinDetail>), Anatomical>,
+    time: Res<Time>,
+) {
+    let dt = time.delta_secs();
+    skins.par_iter_mut().for_each(|(mut m, mut j, d)| {
+        if unseen(d) {
+            return;
+        }
+        j.0.step(&mut m.state.positions, dt);
     });
 }
 

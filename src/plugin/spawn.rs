@@ -46,6 +46,8 @@ impl Plugin for FaunaAssetPlugin {
             .register_type::<Animal>()
             .register_type::<AnimalPose>()
             .register_type::<AnimalRelax>()
+            .register_type::<AnimalJiggle>()
+            .register_type::<SkinJiggle>()
             .register_type::<Skinning>()
             .register_type::<CustomSkinMaterial>()
             .register_type::<AnimalRig>()

@@ -43,10 +43,13 @@ pub fn input_hash(anatomy: &Anatomy, params: &SkinParams) -> u64 {
             eat(&f.to_le_bytes());
         }
         eat(&[t.tissue as u8]);
+        // The segments decide what `separation` keeps apart.
+        eat(&t.segment.0.to_le_bytes());
     }
     eat(&params.resolution.to_le_bytes());
     eat(&params.filter_iterations.to_le_bytes());
     eat(&params.smoothing.to_le_bytes());
+    eat(&params.separation.to_le_bytes());
     for f in [
         params.decay,
         params.threshold,

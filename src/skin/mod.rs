@@ -60,6 +60,12 @@ pub struct SkinParams {
     /// before anchoring ([`grow::isosurface::TriMesh::smooth`]; 0: the
     /// paper's isosurface as it is).
     pub smoothing: u32,
+    /// Segments at least this many joints apart in the tree have the
+    /// filter's bridges between their tissue cut where those make a handle
+    /// ([`grow::separate`]: an arm grown into the torso, a leg into the
+    /// belly); 0: the paper's way, whatever the filter bridges merges. The
+    /// default 2 lets any two segments but a parent and its child be cut.
+    pub separation: u32,
 }
 
 impl Default for SkinParams {
@@ -73,12 +79,16 @@ impl Default for SkinParams {
             edge_stiffness: 1.0,
             anchor_stiffness: 1.0,
             smoothing: DEFAULT_SMOOTHING,
+            separation: DEFAULT_SEPARATION,
         }
     }
 }
 
 /// Default [`SkinParams::smoothing`].
 pub const DEFAULT_SMOOTHING: u32 = 10;
+
+/// Default [`SkinParams::separation`].
+pub const DEFAULT_SEPARATION: u32 = 2;
 
 /// Why a skin cannot be grown.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
@@ -179,6 +189,14 @@ pub struct Skin {
     /// 0.943 with pushing and 0.942 under LBS). Grown skins keep the paper's
     /// pull-only edges. Not kept in bake files (they hold grown skins).
     pub compressed_edges_push: bool,
+    /// Per point: its mass for jiggle ([`motion::jiggle`]; §3.7's per
+    /// segment and brush settings set it). Empty: every point
+    /// [`motion::jiggle::DEFAULT_MASS`]. Not kept in bake files: the skin
+    /// file sets it again on load.
+    pub mass: Vec<f32>,
+    /// Per point: its damping ratio for jiggle, like [`Self::mass`] (empty:
+    /// [`motion::jiggle::DEFAULT_DAMPING`]).
+    pub damping: Vec<f32>,
     /// Per point (CSR over [`Self::follow`]; empty for grown skins): where
     /// its terms start. A model's own mesh ([`bind`]) carries the model's
     /// skin weights, see [`Self::follow`].

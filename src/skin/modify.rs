@@ -30,6 +30,12 @@ pub struct SkinBrush {
     /// How far to move their rest positions (metres).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub offset: Option<(f32, f32, f32)>,
+    /// Their mass for jiggle (relative; positive).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mass: Option<f32>,
+    /// Their damping ratio for jiggle.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub damping: Option<f32>,
 }
 
 impl Skin {
@@ -159,6 +165,44 @@ impl Skin {
         }
         if let Some(offset) = brush.offset {
             self.offset_rest_points(anatomy, &points, Vec3::from(offset));
+        }
+        self.set_jiggle(&points, brush.mass, brush.damping);
+    }
+
+    /// A point's mass for jiggle.
+    pub fn mass_of(&self, v: usize) -> f32 {
+        self.mass
+            .get(v)
+            .copied()
+            .unwrap_or(super::motion::jiggle::DEFAULT_MASS)
+    }
+
+    /// A point's damping ratio for jiggle.
+    pub fn damping_of(&self, v: usize) -> f32 {
+        self.damping
+            .get(v)
+            .copied()
+            .unwrap_or(super::motion::jiggle::DEFAULT_DAMPING)
+    }
+
+    /// Sets the jiggle mass and damping of `points` (either left as it is
+    /// when `None`).
+    pub fn set_jiggle(&mut self, points: &[u32], mass: Option<f32>, damping: Option<f32>) {
+        use super::motion::jiggle::{DEFAULT_DAMPING, DEFAULT_MASS};
+        let n = self.len();
+        for (value, field, default) in [
+            (mass, &mut self.mass, DEFAULT_MASS),
+            (damping, &mut self.damping, DEFAULT_DAMPING),
+        ] {
+            let Some(value) = value else { continue };
+            if field.len() != n {
+                field.resize(n, default);
+            }
+            for &p in points {
+                if let Some(f) = field.get_mut(p as usize) {
+                    *f = value;
+                }
+            }
         }
     }
 

@@ -304,10 +304,17 @@ fn a_brush_stroke_sets_its_points_and_no_others() {
             edge_stiffness: None,
             anchor_length: None,
             offset: Some((0.0, 0.01, 0.0)),
+            mass: Some(3.0),
+            damping: None,
         },
     );
     for v in 0..skin.len() {
         let inside = covered.contains(&(v as u32));
+        assert_eq!(painted.mass_of(v), if inside { 3.0 } else { 1.0 });
+        assert_eq!(
+            painted.damping_of(v),
+            crate::skin::motion::jiggle::DEFAULT_DAMPING
+        );
         let k = painted.anchor_stiffness[v];
         assert_eq!(
             k,

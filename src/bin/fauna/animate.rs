@@ -35,6 +35,11 @@ pub struct Args {
     /// its median frame (`herd_frame_ms_median`).
     #[arg(long, value_name = "N")]
     pub herd: Option<String>,
+    /// Jiggle: the displayed skin swings about the relaxed one (mass and
+    /// damping from the skin file, the defaults elsewhere); reports
+    /// `jiggle_max_offset`.
+    #[arg(long)]
+    pub jiggle: bool,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -108,6 +113,10 @@ pub fn run(args: &Args) -> Result<(), String> {
         None => bevy_fauna::skin::lbs::LinearBlend::nearest_segments(&a, &skin.rest_positions),
     }
     .with_normals(&sim.normals);
+    let mut jiggle = args
+        .jiggle
+        .then(|| bevy_fauna::skin::motion::jiggle::JiggleState::new(&skin));
+    let mut jiggle_max = 0.0f32;
     let mut lbs_points = Vec::with_capacity(skin.len());
     let mut lbs_times = Vec::with_capacity(frames);
     let (mut max_dist, mut nan, mut vmin, mut vmax, mut residual) =
@@ -117,6 +126,11 @@ pub fn run(args: &Args) -> Result<(), String> {
         let t = Instant::now();
         state.update(&a, &pose);
         residual = sim.step(&skin, &state.ellipsoids, &settings);
+        if let Some(j) = &mut jiggle {
+            j.step(&mut sim.positions, 1.0 / fps);
+            sim.compute_normals(&skin);
+            jiggle_max = jiggle_max.max(j.max_offset() / diagonal);
+        }
         times.push(t.elapsed().as_secs_f64() * 1e3);
         let t = Instant::now();
         lbs.pose(&state.frames, &mut lbs_points);
@@ -158,6 +172,8 @@ pub fn run(args: &Args) -> Result<(), String> {
                 "volume_ratio_max": vmax,
                 "relax_residual_last": residual,
                 "awake_last": sim.awake_count(),
+                "jiggle": args.jiggle,
+                "jiggle_max_offset": jiggle_max,
             })
         );
     } else {
@@ -178,6 +194,9 @@ pub fn run(args: &Args) -> Result<(), String> {
         out!("  max distance to virtual anchor {max_dist:.4} of the diagonal");
         out!("  enclosed volume / rest         {vmin:.3} .. {vmax:.3}");
         out!("  last relaxation residual       {residual:.2e}");
+        if args.jiggle {
+            out!("  jiggle, largest offset         {jiggle_max:.4} of the diagonal");
+        }
         out!("  NaN                            {nan}");
     }
     if nan > 0 {

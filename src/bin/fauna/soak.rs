@@ -24,6 +24,9 @@ pub struct Args {
     /// Skin–ellipsoid collision.
     #[arg(long)]
     pub collide: bool,
+    /// Jiggle on (the displayed skin checked too).
+    #[arg(long)]
+    pub jiggle: bool,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -87,6 +90,7 @@ pub fn run(args: &Args) -> Result<(), String> {
         sim: SkinState,
         state: AnatomyState,
         diagonal: f32,
+        jiggle: Option<bevy_fauna::skin::motion::jiggle::JiggleState>,
     }
     let mut runs = Vec::new();
     for spec in &specs {
@@ -97,9 +101,12 @@ pub fn run(args: &Args) -> Result<(), String> {
             name: anatomy.name.clone(),
             state: AnatomyState::new(&anatomy, &anatomy.rest_pose()),
             anatomy,
-            skin,
             sim,
             diagonal: (hi - lo).length().max(1e-9),
+            jiggle: args
+                .jiggle
+                .then(|| bevy_fauna::skin::motion::jiggle::JiggleState::new(&skin)),
+            skin,
         });
     }
     if runs.is_empty() {
@@ -142,6 +149,10 @@ pub fn run(args: &Args) -> Result<(), String> {
             }
             run.state.update(&run.anatomy, &pose);
             run.sim.step(&run.skin, &run.state.ellipsoids, &settings);
+            if let Some(j) = &mut run.jiggle {
+                j.step(&mut run.sim.positions, 1.0 / 60.0);
+                run.sim.compute_normals(&run.skin);
+            }
             let nan = run.sim.nan_count();
             if nan > 0 {
                 return Err(format!(
@@ -167,6 +178,7 @@ pub fn run(args: &Args) -> Result<(), String> {
                 "frames": frames,
                 "seconds": seconds,
                 "nan_count": 0,
+                "jiggle": args.jiggle,
                 "rss_start_kib": rss_start,
                 "rss_end_kib": rss_end,
                 "rss_peak_kib": rss_peak,

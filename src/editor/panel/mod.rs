@@ -445,6 +445,15 @@ fn skin_section(
             c |= ui
                 .add(egui::Slider::new(&mut s.params.threshold, 0.05..=3.9).text("threshold"))
                 .changed();
+            c |= ui
+                .add(egui::Slider::new(&mut s.params.smoothing, 0..=40).text("smoothing"))
+                .changed();
+            c |= ui
+                .add(
+                    egui::Slider::new(&mut s.params.separation, 0..=6)
+                        .text("separation (joints; 0 off)"),
+                )
+                .changed();
             if c {
                 act.edits.push(Edit::SetSkin(s));
             }

@@ -51,6 +51,33 @@ impl SkinFile {
         Ok((skin, stats))
     }
 
+    /// Sets the jiggle mass and damping the per-segment settings and the
+    /// brushes give, in file order: what a baked skin does not hold (the
+    /// other settings are baked in). Errors as [`SkinFile::apply`]'s.
+    pub fn apply_jiggle(
+        &self,
+        anatomy: &Anatomy,
+        skin: &mut Skin,
+        file: &Part<SkinFile>,
+    ) -> Result<(), FaunaError> {
+        for (name, s) in self.segments.iter() {
+            let Some(seg) = anatomy.tree.find(name) else {
+                return Err(file.invalid(name, Problem::UnknownSegment(name.to_string())));
+            };
+            if s.mass.is_some() || s.damping.is_some() {
+                let points = skin.points_of_segment(anatomy, seg);
+                skin.set_jiggle(&points, s.mass, s.damping);
+            }
+        }
+        for b in &self.brushes {
+            if b.mass.is_some() || b.damping.is_some() {
+                let points = skin.brush_points(Vec3::from(b.center), b.radius);
+                skin.set_jiggle(&points, b.mass, b.damping);
+            }
+        }
+        Ok(())
+    }
+
     /// Applies the settings that come after growing (§3.7), in order: the
     /// per-segment settings, the point moves, then the brushes. The editor
     /// calls this on a copy of the grown skin so these edits show at once,
@@ -88,10 +115,14 @@ impl SkinFile {
                 ("anchor_stiffness", s.anchor_stiffness),
                 ("edge_stiffness", s.edge_stiffness),
                 ("anchor_length_scale", s.anchor_length_scale),
+                ("mass", s.mass),
+                ("damping", s.damping),
             ] {
-                check(what, v).map_err(|m| {
-                    file.invalid(name, Problem::Other(format!("segment \"{name}\": {m}")))
-                })?;
+                check(what, v)
+                    .and_then(|()| positive_mass(s.mass))
+                    .map_err(|m| {
+                        file.invalid(name, Problem::Other(format!("segment \"{name}\": {m}")))
+                    })?;
             }
             let points = skin.points_of_segment(anatomy, seg);
             if let Some(k) = s.anchor_stiffness {
@@ -103,6 +134,7 @@ impl SkinFile {
             if let Some(scale) = s.anchor_length_scale {
                 skin.set_anchor_length_with(anatomy, &points, |l| l * scale);
             }
+            skin.set_jiggle(&points, s.mass, s.damping);
         }
         for (n, m) in self.moves.iter().enumerate() {
             let near = Vec3::from(m.near);
@@ -129,9 +161,12 @@ impl SkinFile {
                     ("anchor_stiffness", b.anchor_stiffness),
                     ("edge_stiffness", b.edge_stiffness),
                     ("anchor_length", b.anchor_length),
+                    ("mass", b.mass),
+                    ("damping", b.damping),
                 ]
                 .into_iter()
                 .find_map(|(what, v)| check(what, v).err())
+                .or_else(|| positive_mass(b.mass).err())
             };
             if let Some(problem) = problem {
                 return Err(located("center:", n, format!("brush {}: {problem}", n + 1)));
@@ -139,6 +174,14 @@ impl SkinFile {
             skin.paint(anatomy, b);
         }
         Ok(())
+    }
+}
+
+/// A mass of zero would make a point's jiggle infinitely fast.
+fn positive_mass(mass: Option<f32>) -> Result<(), String> {
+    match mass {
+        Some(m) if m <= 0.0 => Err(format!("mass must be positive, got {m}")),
+        _ => Ok(()),
     }
 }
 
@@ -179,6 +222,8 @@ pub fn load_or_grow(
                 }
             })?;
         if baked_hash == hash {
+            let mut skin = skin;
+            file.value.apply_jiggle(anatomy, &mut skin, file)?;
             return Ok(Some((skin, SkinOrigin::Baked)));
         }
     }

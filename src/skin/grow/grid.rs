@@ -57,6 +57,16 @@ impl Grid {
         (x + self.dims.x * (y + self.dims.y * z)) as usize
     }
 
+    /// Position of the sample at flat index `i`.
+    pub fn position_at(&self, i: usize) -> Vec3 {
+        let (nx, ny) = (self.dims.x as usize, self.dims.y as usize);
+        self.position(
+            (i % nx) as u32,
+            ((i / nx) % ny) as u32,
+            (i / (nx * ny)) as u32,
+        )
+    }
+
     /// Position of sample `(x, y, z)`.
     #[inline]
     pub fn position(&self, x: u32, y: u32, z: u32) -> Vec3 {

@@ -1,11 +1,12 @@
 //! Growing a skin from an anatomy (paper §3.5–3.6), in pipeline order:
 //! [`volume`] (voxelize, then the filter of eq. 4), [`isosurface`] (marching
-//! cubes), [`topology`] (edges, closedness), [`anchor`] (Newton closest
+//! cubes; [`separate`] cuts the handles the filter made), [`topology`] (edges, closedness), [`anchor`] (Newton closest
 //! points, eq. 5–15), joined by [`grow`].
 
 pub mod anchor;
 pub mod grid;
 pub mod isosurface;
+pub mod separate;
 pub mod topology;
 pub mod volume;
 
@@ -22,6 +23,12 @@ use volume::{filter, layout, voxelize};
 /// largest piece are dropped (see [`isosurface::TriMesh::drop_specks`]).
 pub const SPECK_FRACTION: f32 = 0.02;
 
+/// Where [`separate::untangle`] holds the density of air between segments
+/// kept apart, as a fraction of the threshold: low enough that the two
+/// surfaces stay a cell apart, high enough that they stay where the filter
+/// put them elsewhere.
+pub const SEPARATION_LEVEL: f32 = 0.5;
+
 /// Figures of one skin build.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct SkinStats {
@@ -31,6 +38,8 @@ pub struct SkinStats {
     pub voxelize_ms: f64,
     /// Filter time.
     pub filter_ms: f64,
+    /// Time spent cutting handles ([`separate::untangle`]).
+    pub separate_ms: f64,
     /// Isosurface and edge-list time.
     pub extract_ms: f64,
     /// Anchoring time.
@@ -50,6 +59,12 @@ pub struct SkinStats {
     pub topology: Topology,
     /// Vertices of isosurface specks dropped ([`SPECK_FRACTION`]).
     pub dropped_specks: usize,
+    /// Air samples held below the threshold to cut handles
+    /// ([`separate::untangle`]).
+    pub separated_samples: usize,
+    /// The segment pairs [`separate::untangle`] cut apart (indices into the
+    /// tree, lower first).
+    pub separated_pairs: Vec<[u32; 2]>,
 }
 
 fn ms(t: Instant) -> f64 {
@@ -84,9 +99,22 @@ pub fn grow(anatomy: &Anatomy, params: &SkinParams) -> Result<(Skin, SkinStats),
     if mesh.triangles.is_empty() {
         return Err(SkinError::NoSurface(params.threshold));
     }
+    stats.extract_ms = ms(t);
+
+    let t = Instant::now();
+    if params.separation > 0 {
+        let regions = separate::Regions::new(anatomy, params.separation);
+        let level = SEPARATION_LEVEL * params.threshold;
+        let cut = separate::untangle(&mut volume, &regions, params.threshold, level, &mut mesh);
+        stats.separated_samples = cut.held;
+        stats.separated_pairs = cut.pairs;
+    }
+    stats.separate_ms = ms(t);
+
+    let t = Instant::now();
     stats.dropped_specks = mesh.drop_specks(SPECK_FRACTION);
     mesh.smooth(params.smoothing);
-    stats.extract_ms = ms(t);
+    stats.extract_ms += ms(t);
 
     let t = Instant::now();
     let n = mesh.positions.len();

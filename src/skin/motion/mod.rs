@@ -1,7 +1,9 @@
 //! The skin in motion (paper §3.8), every frame: each point reprojected
 //! from its anchor ellipsoid's new frame, then relaxed with the edge and
 //! virtual-anchor springs (eq. 16–17); points that moved rigidly and settled
-//! sleep. A baked clip replays relaxed frames instead (§4).
+//! sleep. A baked clip replays relaxed frames instead (§4). Optionally the
+//! displayed skin jiggles about the relaxed one ([`jiggle`]).
 
+pub mod jiggle;
 pub mod playback;
 pub mod relax;

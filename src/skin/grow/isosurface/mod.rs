@@ -305,14 +305,9 @@ impl TriMesh {
         }
     }
 
-    /// Drops connected pieces with fewer than `fraction` of the largest
-    /// piece's vertices, renumbering what is left; returns how many
-    /// vertices went.
-    ///
-    /// A deviation from the paper's plain isosurface: where thin tissue
-    /// (an ear tip) barely crosses the threshold, the isosurface leaves
-    /// specks floating beside the body, which no skin should have.
-    pub fn drop_specks(&mut self, fraction: f32) -> usize {
+    /// The connected pieces: per vertex the smallest vertex of its piece,
+    /// and how many pieces there are (a vertex in no triangle is a piece).
+    pub fn pieces(&self) -> (Vec<u32>, usize) {
         let n = self.positions.len();
         let mut parent: Vec<u32> = (0..n as u32).collect();
         fn find(parent: &mut [u32], mut i: u32) -> u32 {
@@ -330,8 +325,26 @@ impl TriMesh {
                 }
             }
         }
-        let mut size = vec![0u32; n];
         let roots: Vec<u32> = (0..n as u32).map(|i| find(&mut parent, i)).collect();
+        let count = roots
+            .iter()
+            .enumerate()
+            .filter(|&(i, &r)| r == i as u32)
+            .count();
+        (roots, count)
+    }
+
+    /// Drops connected pieces with fewer than `fraction` of the largest
+    /// piece's vertices, renumbering what is left; returns how many
+    /// vertices went.
+    ///
+    /// A deviation from the paper's plain isosurface: where thin tissue
+    /// (an ear tip) barely crosses the threshold, the isosurface leaves
+    /// specks floating beside the body, which no skin should have.
+    pub fn drop_specks(&mut self, fraction: f32) -> usize {
+        let n = self.positions.len();
+        let (roots, _) = self.pieces();
+        let mut size = vec![0u32; n];
         for &r in &roots {
             size[r as usize] += 1;
         }
