@@ -231,6 +231,23 @@ fn animate_json_reports_a_healthy_skin() {
     );
     assert!(v["relax_residual_last"].as_f64().unwrap() < 1e-2);
     assert!(v["herd_frame_ms_median"].is_null(), "no herd unless asked");
+    assert_eq!(v["jiggle"], false);
+    assert_eq!(v["jiggle_max_offset"], 0.0);
+    // --jiggle: the waving arms swing the skin past the relaxed one, by a
+    // little, with no NaN.
+    let out = fauna(&[
+        "animate", TWO_ARMED, "--clip", "wave", "--frames", "40", "--jiggle", "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(j["jiggle"], true);
+    assert_eq!(j["nan_count"], 0);
+    let offset = j["jiggle_max_offset"].as_f64().unwrap();
+    assert!(offset > 1e-4 && offset < 0.05, "{offset}");
     // A herd in a headless app, beside the one animal.
     let out = fauna(&[
         "animate", TWO_ARMED, "--frames", "8", "--herd", "4", "--json",
@@ -346,6 +363,11 @@ fn check_soak(v: &serde_json::Value, frames: u64, animals: usize) {
 fn soak_animates_random_poses_and_reports_memory() {
     let v = soak_json(&[TWO_ARMED, "--frames", "300", "--collide"]);
     check_soak(&v, 300, 1);
+    assert_eq!(v["jiggle"], false);
+    // Jiggle on: the displayed skin is checked for NaN every frame too.
+    let v = soak_json(&[TWO_ARMED, "--frames", "300", "--jiggle"]);
+    check_soak(&v, 300, 1);
+    assert_eq!(v["jiggle"], true);
 }
 
 /// Progress goes to stderr only (forced on here, since the test's stderr is

@@ -208,15 +208,23 @@ fn choose_jiggle(
 /// Advances the jiggle by the frame's time: the displayed skin swings about
 /// the relaxed one (already stored for the next frame).
 fn jiggle(
-    mut skins: Query<(&mut SkinMotion, &mut SkinJiggle, Option<&SkinDetail>), Anatomical>,
+    mut skins: Query<
+        (
+            &SkinVertices,
+            &mut SkinMotion,
+            &mut SkinJiggle,
+            Option<&SkinDetail>,
+        ),
+        Anatomical,
+    >,
     time: Res<Time>,
 ) {
     let dt = time.delta_secs();
-    skins.par_iter_mut().for_each(|(mut m, mut j, d)| {
+    skins.par_iter_mut().for_each(|(v, mut m, mut j, d)| {
         if unseen(d) {
             return;
         }
-        j.0.step(&mut m.state.positions, dt);
+        j.0.step(&v.skin, &mut m.state.positions, dt);
     });
 }
 

@@ -127,7 +127,7 @@ pub fn run(args: &Args) -> Result<(), String> {
         state.update(&a, &pose);
         residual = sim.step(&skin, &state.ellipsoids, &settings);
         if let Some(j) = &mut jiggle {
-            j.step(&mut sim.positions, 1.0 / fps);
+            j.step(&skin, &mut sim.positions, 1.0 / fps);
             sim.compute_normals(&skin);
             jiggle_max = jiggle_max.max(j.max_offset() / diagonal);
         }

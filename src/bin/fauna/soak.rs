@@ -150,7 +150,7 @@ pub fn run(args: &Args) -> Result<(), String> {
             run.state.update(&run.anatomy, &pose);
             run.sim.step(&run.skin, &run.state.ellipsoids, &settings);
             if let Some(j) = &mut run.jiggle {
-                j.step(&mut run.sim.positions, 1.0 / 60.0);
+                j.step(&run.skin, &mut run.sim.positions, 1.0 / 60.0);
                 run.sim.compute_normals(&run.skin);
             }
             let nan = run.sim.nan_count();

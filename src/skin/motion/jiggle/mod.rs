@@ -71,6 +71,8 @@ pub struct JiggleState {
     steps: Vec<[f32; 4]>,
     step_dt: f32,
     primed: bool,
+    #[reflect(ignore)]
+    scratch: Vec<Vec3>,
 }
 
 impl JiggleState {
@@ -78,19 +80,32 @@ impl JiggleState {
     /// ([`Skin::mass`], [`Skin::damping`]) and anchor `k`.
     pub fn new(skin: &Skin) -> Self {
         let n = skin.len();
+        let mut omega: Vec<f32> = (0..n)
+            .map(|v| {
+                let m = skin.mass_of(v).max(1e-6);
+                let k = skin
+                    .anchor_stiffness
+                    .get(v)
+                    .copied()
+                    .unwrap_or(1.0)
+                    .max(0.0);
+                (JIGGLE_STIFFNESS * (k / m).max(MIN_STIFFNESS_PER_MASS)).sqrt()
+            })
+            .collect();
+        let mut zeta: Vec<f32> = (0..n).map(|v| skin.damping_of(v).max(0.0)).collect();
+        // Where settings change from one segment to the next (a heavy belly
+        // beside a light neck), neighbours ringing at different rates would
+        // shear the skin into a crease: the settings fade over a few edges
+        // instead, then are rounded (5 % steps of ω, 0.02 of ζ) so that
+        // points still share few propagators.
+        for field in [&mut omega, &mut zeta] {
+            smooth(skin, field, SETTING_FADE);
+        }
         let mut kinds: Vec<(f32, f32)> = Vec::new();
         let mut kind = Vec::with_capacity(n);
         for v in 0..n {
-            let m = skin.mass_of(v).max(1e-6);
-            let k = skin
-                .anchor_stiffness
-                .get(v)
-                .copied()
-                .unwrap_or(1.0)
-                .max(0.0);
-            let omega = (JIGGLE_STIFFNESS * (k / m).max(MIN_STIFFNESS_PER_MASS)).sqrt();
-            let zeta = skin.damping_of(v).max(0.0);
-            let key = (omega, zeta);
+            let w = 1.05f32.powf((omega[v].ln() / 1.05f32.ln()).round());
+            let key = (w, (zeta[v] * 50.0).round() / 50.0);
             let i = match kinds.iter().position(|&c| c == key) {
                 Some(i) => i,
                 None => {
@@ -110,6 +125,7 @@ impl JiggleState {
             steps: Vec::new(),
             step_dt: f32::NAN,
             primed: false,
+            scratch: Vec::new(),
         }
     }
 
@@ -123,7 +139,7 @@ impl JiggleState {
     /// first frame (and any frame with `dt` not positive and finite) only
     /// records the relaxed skin; a point that jumped, or whose offset went
     /// past [`MAX_OFFSET`] or is not finite, is reset to rest.
-    pub fn step(&mut self, positions: &mut [Vec3], dt: f32) {
+    pub fn step(&mut self, skin: &Skin, positions: &mut [Vec3], dt: f32) {
         if !self.fits(positions.len()) {
             return;
         }
@@ -172,7 +188,16 @@ impl JiggleState {
             self.rate[i] = r;
             self.relaxed[i] = x;
             self.speed[i] = if speed.is_finite() { speed } else { Vec3::ZERO };
-            *p = x + e;
+        }
+        // The skin's own springs resist neighbours swinging apart: offsets
+        // and their rates diffuse over the edges, at a rate per second (so
+        // the same at any frame rate), which keeps a fast swing from
+        // shearing the skin into creases.
+        let alpha = 1.0 - (-dt / OFFSET_FADE_TIME).exp();
+        diffuse(skin, &mut self.offset, &mut self.scratch, alpha);
+        diffuse(skin, &mut self.rate, &mut self.scratch, alpha);
+        for ((p, e), x) in positions.iter_mut().zip(&self.offset).zip(&self.relaxed) {
+            *p = *x + *e;
         }
     }
 
@@ -193,6 +218,61 @@ impl JiggleState {
     /// The largest displayed offset from the relaxed skin (metres).
     pub fn max_offset(&self) -> f32 {
         self.offset.iter().map(|e| e.length()).fold(0.0, f32::max)
+    }
+}
+
+/// Passes over the skin's edges that fade jiggle settings from one segment
+/// into the next ([`JiggleState::new`]).
+pub const SETTING_FADE: u32 = 8;
+
+/// The time over which neighbouring offsets even out ([`JiggleState::step`]).
+pub const OFFSET_FADE_TIME: f32 = 0.02;
+
+/// Each value moved by `alpha` towards the mean of its neighbours'.
+fn diffuse(skin: &Skin, values: &mut [Vec3], scratch: &mut Vec<Vec3>, alpha: f32) {
+    let adj = &skin.adjacency;
+    if adj.offsets.len() != values.len() + 1 || !(alpha > 0.0) {
+        return;
+    }
+    scratch.clear();
+    scratch.extend_from_slice(values);
+    for (v, out) in values.iter_mut().enumerate() {
+        let r = adj.range(v);
+        if r.is_empty() {
+            continue;
+        }
+        let len = r.len() as f32;
+        let mean = adj.neighbors[r]
+            .iter()
+            .map(|&u| scratch[u as usize])
+            .sum::<Vec3>()
+            / len;
+        *out += alpha * (mean - *out);
+    }
+}
+
+/// `passes` of each value halfway to the mean of its neighbours'.
+fn smooth(skin: &Skin, values: &mut [f32], passes: u32) {
+    let adj = &skin.adjacency;
+    if adj.offsets.len() != values.len() + 1 {
+        return;
+    }
+    let mut next = values.to_vec();
+    for _ in 0..passes {
+        for (v, out) in next.iter_mut().enumerate() {
+            let r = adj.range(v);
+            if r.is_empty() {
+                continue;
+            }
+            let len = r.len() as f32;
+            let mean: f32 = adj.neighbors[r]
+                .iter()
+                .map(|&u| values[u as usize])
+                .sum::<f32>()
+                / len;
+            *out = 0.5 * (values[v] + mean);
+        }
+        values.copy_from_slice(&next);
     }
 }
 

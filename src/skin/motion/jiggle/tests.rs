@@ -102,7 +102,7 @@ fn run(a: &Anatomy, skin: &Skin, fps: u32, seconds: f32) -> (Vec<Vec<Vec3>>, Vec
         let t = f as f32 / fps as f32;
         let state = AnatomyState::new(a, &swing(a, t));
         s.step(&skin, &state.ellipsoids, &settings);
-        j.step(&mut s.positions, 1.0 / fps as f32);
+        j.step(&skin, &mut s.positions, 1.0 / fps as f32);
         energy.push(j.energy());
         if (f * 6) % fps == 0 {
             out.push(s.positions.clone());
@@ -187,12 +187,12 @@ fn the_first_frame_shows_the_relaxed_skin() {
     let (_, skin) = setup();
     let mut j = JiggleState::new(&skin);
     let mut p = skin.rest_positions.clone();
-    j.step(&mut p, 1.0 / 60.0);
+    j.step(&skin, &mut p, 1.0 / 60.0);
     assert!(p == skin.rest_positions);
     // A sudden jump of the whole skin by 1 m (a teleport) is not jiggled.
     let mut q: Vec<Vec3> = skin.rest_positions.iter().map(|p| *p + Vec3::X).collect();
     let expected = q.clone();
-    j.step(&mut q, 1.0 / 60.0);
+    j.step(&skin, &mut q, 1.0 / 60.0);
     assert!(q == expected, "a jump is not jiggled");
     assert_eq!(j.max_offset(), 0.0);
 }
