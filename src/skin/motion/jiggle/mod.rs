@@ -231,7 +231,7 @@ pub const OFFSET_FADE_TIME: f32 = 0.02;
 /// Each value moved by `alpha` towards the mean of its neighbours'.
 fn diffuse(skin: &Skin, values: &mut [Vec3], scratch: &mut Vec<Vec3>, alpha: f32) {
     let adj = &skin.adjacency;
-    if adj.offsets.len() != values.len() + 1 || !(alpha > 0.0) {
+    if adj.offsets.len() != values.len() + 1 || alpha.is_nan() || alpha <= 0.0 {
         return;
     }
     scratch.clear();
