@@ -527,7 +527,15 @@ fn keys(
     mut settings: ResMut<FaunaSettings>,
     mut time: ResMut<Time<Virtual>>,
     mut skinning: Query<&mut Skinning>,
+    mut muscles: Query<&mut MuscleActivation>,
 ) {
+    if input.just_pressed(KeyCode::KeyF) {
+        // Flex: every muscle fully tense, or all relaxed again.
+        let tense = muscles.iter().any(|a| a.0 < 0.5);
+        for mut a in &mut muscles {
+            a.0 = if tense { 1.0 } else { 0.0 };
+        }
+    }
     if input.just_pressed(KeyCode::KeyL) {
         for mut s in &mut skinning {
             *s = match *s {
@@ -590,7 +598,7 @@ fn overlay(
     let on = |b: bool| if b { "on" } else { "off" };
     if let Ok(mut t) = text.single_mut() {
         t.0 = format!(
-            "{:.0} fps | [1] skin {} [2] wireframe {} [3] bones {} [4] muscles {} [5] stuffing {} [6] anchors {} | [up/down] iterations {} | [C] collision {} | [J] jiggle {} | [L] skinning: {} | [Tab] close-up [Esc] herd",
+            "{:.0} fps | [1] skin {} [2] wireframe {} [3] bones {} [4] muscles {} [5] stuffing {} [6] anchors {} | [up/down] iterations {} | [C] collision {} | [J] jiggle {} | [F] flex | [L] skinning: {} | [Tab] close-up [Esc] herd",
             *fps,
             on(layers.skin),
             on(layers.wireframe),

@@ -1691,3 +1691,71 @@ fn a_jiggling_animal_swings_past_the_quasi_static_one_and_settles() {
             .is_none()
     );
 }
+
+/// The human's flex clip keys its elbow flexors' activation: played by the
+/// animal's AnimationPlayer it reaches each flexor's `MuscleActivation`
+/// and the belly bulges (constant volume) with the elbow held still; set by
+/// hand, an activation does the same.
+#[test]
+fn a_clip_keys_muscle_activation_and_the_belly_bulges() {
+    let mut app = app();
+    let handle = app
+        .world()
+        .resource::<AssetServer>()
+        .load("animals/human/human.animal.ron");
+    let e = app.world_mut().spawn(Animal(handle.clone())).id();
+    tick_until(&mut app, |app| app.world().get::<AnimalRig>(e).is_some());
+    tick_app(&mut app, 2);
+    let flexor = muscle_entity(&mut app, "l_forearm_flexor");
+    let body = |app: &App| app.world().get::<PresentEllipsoids>(flexor).unwrap().0[1];
+    let node = app
+        .world()
+        .resource::<Assets<AnimalAsset>>()
+        .get(&handle)
+        .unwrap()
+        .clip("flex")
+        .expect("the human has a flex clip")
+        .node;
+    app.world_mut()
+        .get_mut::<AnimationPlayer>(e)
+        .unwrap()
+        .play(node)
+        .repeat();
+    // A few frames in, the elbow is bent and the flexor nearly relaxed.
+    tick_app(&mut app, 3);
+    let relaxed = body(&app);
+    let a0 = app.world().get::<MuscleActivation>(flexor).unwrap().0;
+    assert!(a0 < 0.2, "{a0}");
+    // A second in (60 frames), fully tense: same volume, wider, shorter.
+    tick_app(&mut app, 57);
+    let a1 = app.world().get::<MuscleActivation>(flexor).unwrap().0;
+    assert!(a1 > 0.9, "{a1}");
+    let tense = body(&app);
+    assert!(
+        tense.axes.x > 1.05 * relaxed.axes.x,
+        "{tense:?} {relaxed:?}"
+    );
+    assert!(tense.axes.z < relaxed.axes.z);
+    let v = |a: Vec3| a.x * a.y * a.z;
+    assert!((v(tense.axes) / v(relaxed.axes) - 1.0).abs() < 1e-4);
+    assert!(mesh_positions(&app, e).iter().all(|p| p.is_finite()));
+
+    // Set by hand on the two-armed structure (no clip playing).
+    let mut app = self::app();
+    let e = spawn(&mut app);
+    let flexor = muscle_entity(&mut app, "l_lower_arm_flexor");
+    let rest = app.world().get::<PresentEllipsoids>(flexor).unwrap().0[1];
+    let before = mesh_positions(&app, e);
+    app.world_mut()
+        .entity_mut(flexor)
+        .insert(MuscleActivation(1.0));
+    tick_app(&mut app, 5);
+    let now = app.world().get::<PresentEllipsoids>(flexor).unwrap().0[1];
+    assert!(now.axes.x > rest.axes.x && now.axes.z < rest.axes.z);
+    let moved = before
+        .iter()
+        .zip(mesh_positions(&app, e))
+        .filter(|(a, b)| (**a - *b).length() > 1e-3)
+        .count();
+    assert!(moved > 5, "the skin over it moves ({moved} points)");
+}

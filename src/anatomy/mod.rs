@@ -12,7 +12,7 @@ mod stuffing;
 mod tree;
 
 pub use bone::{Bone, END_DIAMETER, SHAFT_WIDTH};
-pub use muscle::{MIN_STRETCH, MUSCLE_PARTS, Muscle, MuscleShape, MuscleState};
+pub use muscle::{MAX_CONTRACTION, MIN_STRETCH, MUSCLE_PARTS, Muscle, MuscleShape, MuscleState};
 pub use stuffing::Stuffing;
 pub use tree::{Pose, Segment, SegmentId, Tree};
 
@@ -141,6 +141,9 @@ pub struct AnatomyState {
     pub muscles: Vec<MuscleState>,
     /// Every ellipsoid, in [`Anatomy::ellipsoid_tags`] order.
     pub ellipsoids: Vec<PlacedEllipsoid>,
+    /// Per muscle, its activation (0 … 1, [`Muscle::present_active`]): an
+    /// input, kept across updates; missing ones are relaxed.
+    pub activations: Vec<f32>,
 }
 
 impl AnatomyState {
@@ -168,8 +171,14 @@ impl AnatomyState {
     /// Each muscle's present state from the frames (eq. 1–3).
     pub fn update_muscles(&mut self, anatomy: &Anatomy) {
         self.muscles.clear();
-        self.muscles
-            .extend(anatomy.muscles.iter().map(|m| m.present(&self.frames)));
+        let (frames, activations) = (&self.frames, &self.activations);
+        self.muscles.extend(
+            anatomy
+                .muscles
+                .iter()
+                .enumerate()
+                .map(|(i, m)| m.present_active(frames, activations.get(i).copied().unwrap_or(0.0))),
+        );
     }
 
     /// Every ellipsoid's placement in the animal frame, with its inverse,

@@ -15,6 +15,11 @@ use serde::{Deserialize, Serialize};
 /// constant; no pose of a plausible joint range gets near this.
 pub const MIN_STRETCH: f32 = 0.05;
 
+/// How much of its length a fully activated belly gives up (activation 1
+/// shortens it to 70 %; its tendons take up the difference, so the muscle
+/// still spans origin to insertion).
+pub const MAX_CONTRACTION: f32 = 0.3;
+
 /// Shape parameters of a muscle's three ellipsoids; the muscle file
 /// writes them as they are.
 #[derive(Clone, Copy, Debug, PartialEq, Reflect, Serialize, Deserialize)]
@@ -169,6 +174,22 @@ impl Muscle {
     /// rest frame that way and turn it by the shortest arc from the rest
     /// axis to the present one, which is continuous in the pose.
     pub fn present(&self, frames: &[Isometry3d]) -> MuscleState {
+        self.present_active(frames, 0.0)
+    }
+
+    /// [`Muscle::present`] with the muscle activated (0 relaxed … 1 fully,
+    /// clamped): the belly's length is scaled by `1 − MAX_CONTRACTION ·
+    /// activation` and each tendon lengthens by half of what it gave up, so
+    /// the three still span origin to insertion; each keeps its rest
+    /// volume and cross-section ratio (eq. 2–3 with the new length), so the
+    /// belly bulges with the joint still (a flexed biceps). Beyond the
+    /// paper, which reshapes muscles only passively.
+    pub fn present_active(&self, frames: &[Isometry3d], activation: f32) -> MuscleState {
+        let activation = if activation.is_finite() {
+            activation.clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
         let v = self.insertion_in_origin_frame(frames) - self.origin;
         let l_new = v.length();
         let rest_axis = self.rest.frame.rotation * Vec3::Z;
@@ -181,11 +202,15 @@ impl Muscle {
         let stretch = l_new / self.rest.length;
         let bulge_stretch = stretch.max(MIN_STRETCH);
         let mut ellipsoids = self.rest.ellipsoids;
-        for (e, rest) in ellipsoids.iter_mut().zip(&self.rest.ellipsoids) {
+        // Activation moves length from the belly to the tendons (rest units).
+        let given = self.rest.ellipsoids[1].axes.z * MAX_CONTRACTION * activation;
+        let share = [0.5 * given, -given, 0.5 * given];
+        for ((e, rest), d) in ellipsoids.iter_mut().zip(&self.rest.ellipsoids).zip(share) {
             let v = rest.volume();
             let r = rest.ratio();
-            let c_new = rest.axes.z * stretch; // eq. 1
-            let c_bulge = rest.axes.z * bulge_stretch;
+            let c_rest = (rest.axes.z + d).max(MIN_AXIS);
+            let c_new = c_rest * stretch; // eq. 1
+            let c_bulge = c_rest * bulge_stretch;
             let b_new = (3.0 * v / (4.0 * c_bulge * r * std::f32::consts::PI)).sqrt(); // eq. 2
             let a_new = b_new * r; // eq. 3
             e.axes = Vec3::new(a_new, b_new, c_new).max(Vec3::splat(MIN_AXIS));

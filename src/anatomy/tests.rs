@@ -212,3 +212,55 @@ fn sweep_of_two_armed_is_exact() {
     assert!(drift < 1e-5, "volume drift {drift}");
     assert!(span < 1e-5, "span error {span}");
 }
+
+/// Activation: with the joint still, a fully activated muscle's belly is
+/// shorter and wider at its rest volume and ratio, the tendons take up the
+/// length, the chain still spans origin to insertion, and activation 0 is
+/// the passive muscle exactly.
+#[test]
+fn an_activated_muscle_bulges_at_constant_volume_with_the_joint_still() {
+    let a = two_armed();
+    let frames: Vec<_> = a.tree.segments().iter().map(|s| s.rest_world).collect();
+    let m = a
+        .muscles
+        .iter()
+        .find(|m| m.name == "l_lower_arm_flexor")
+        .unwrap();
+    assert_eq!(m.present_active(&frames, 0.0), m.present(&frames));
+    let relaxed = m.present(&frames);
+    for activation in [0.5f32, 1.0] {
+        let s = m.present_active(&frames, activation);
+        let (body, rest) = (s.ellipsoids[1], relaxed.ellipsoids[1]);
+        let shorter = 1.0 - crate::anatomy::MAX_CONTRACTION * activation;
+        assert!((body.axes.z / rest.axes.z - shorter).abs() < 1e-5);
+        assert!(body.axes.x > rest.axes.x && body.axes.y > rest.axes.y);
+        assert!((body.ratio() - rest.ratio()).abs() < 1e-5);
+        for (e, r) in s.ellipsoids.iter().zip(&m.rest.ellipsoids) {
+            assert!((e.volume() / r.volume() - 1.0).abs() < 1e-5, "{activation}");
+        }
+        assert!(s.ellipsoids[0].axes.z > relaxed.ellipsoids[0].axes.z);
+        assert!(
+            (s.length - relaxed.length).abs() < 1e-6,
+            "the joint is still"
+        );
+        assert!(m.span_error(&s, &frames) < 1e-5);
+    }
+    // Out of range and NaN are clamped, never a broken shape.
+    assert_eq!(
+        m.present_active(&frames, 7.0),
+        m.present_active(&frames, 1.0)
+    );
+    assert_eq!(m.present_active(&frames, f32::NAN), relaxed);
+    // Through the anatomy state: one muscle activated, the others not.
+    let i = a.muscles.iter().position(|x| x.name == m.name).unwrap();
+    let mut state = AnatomyState::new(&a, &a.rest_pose());
+    state.activations = vec![0.0; a.muscles.len()];
+    state.activations[i] = 1.0;
+    state.update(&a, &a.rest_pose());
+    assert_eq!(state.muscles[i], m.present_active(&state.frames, 1.0));
+    let other = (i + 1) % a.muscles.len();
+    assert_eq!(
+        state.muscles[other],
+        a.muscles[other].present(&state.frames)
+    );
+}

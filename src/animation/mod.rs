@@ -10,6 +10,7 @@ mod tests;
 use crate::anatomy::{Anatomy, Pose, SegmentId, Tree};
 use crate::ellipsoid::rotation_from_degrees;
 use bevy::animation::{AnimationClip, AnimationTargetId, animated_field, prelude::*};
+use bevy::ecs::reflect::ReflectComponent;
 use bevy::math::curve::SampleAutoCurve;
 use bevy::math::{Quat, Vec3};
 use bevy::prelude::{Name, Transform};
@@ -24,6 +25,23 @@ pub struct Channel {
     pub keys: Vec<(f32, Vec3)>,
 }
 
+/// One muscle's activation keys.
+#[derive(Clone, Debug, PartialEq, Reflect)]
+pub struct MuscleChannel {
+    /// Index into the anatomy's muscles.
+    pub muscle: u32,
+    /// `(time, activation 0 … 1)` in increasing time.
+    pub keys: Vec<(f32, f32)>,
+}
+
+/// A muscle's activation, 0 (relaxed) to 1: its belly shortens and bulges
+/// at constant volume with the joint still
+/// ([`crate::anatomy::Muscle::present_active`]). On each muscle entity;
+/// clips key it ([`JointClip::muscles`]) and a game may set it.
+#[derive(bevy::ecs::component::Component, Clone, Copy, Debug, Default, PartialEq, Reflect)]
+#[reflect(Component)]
+pub struct MuscleActivation(pub f32);
+
 /// A clip ready to sample: channels per joint.
 #[derive(Clone, Debug, PartialEq, Reflect)]
 pub struct JointClip {
@@ -35,6 +53,8 @@ pub struct JointClip {
     pub looping: bool,
     /// One channel per animated joint.
     pub channels: Vec<Channel>,
+    /// One channel per keyed muscle activation.
+    pub muscles: Vec<MuscleChannel>,
 }
 
 impl JointClip {
@@ -67,6 +87,7 @@ impl JointClip {
             duration,
             looping: true,
             channels,
+            muscles: Vec::new(),
         }
     }
 
@@ -85,6 +106,7 @@ impl JointClip {
                     (2.0, Vec3::X * degrees),
                 ],
             }],
+            muscles: Vec::new(),
         }
     }
 
@@ -104,14 +126,33 @@ impl JointClip {
         }
     }
 
+    /// The keyed muscles' activations at time `t` into `activations` (one
+    /// per muscle of the anatomy; others are left alone), wrapped or
+    /// clamped like [`JointClip::sample`].
+    pub fn sample_activations(&self, t: f32, activations: &mut [f32]) {
+        let t = if self.looping && self.duration > 0.0 {
+            t.rem_euclid(self.duration)
+        } else {
+            t.clamp(0.0, self.duration)
+        };
+        for ch in &self.muscles {
+            if let Some(a) = activations.get_mut(ch.muscle as usize) {
+                *a = hermite(&ch.keys, t, self.looping).clamp(0.0, 1.0);
+            }
+        }
+    }
+
     /// A Bevy [`AnimationClip`] animating each segment's `Transform` rotation
     /// (rest rotation × state, so it composes with the rest geometry the way
     /// the segment entities do), sampled at `fps` and interpolated between
-    /// samples by Bevy (slerp). `targets[i]` is segment `i`'s target id.
+    /// samples by Bevy (slerp), and each keyed muscle's
+    /// [`MuscleActivation`]. `targets[i]` is segment `i`'s target id,
+    /// `muscle_targets[m]` muscle `m`'s.
     pub fn to_animation_clip(
         &self,
         tree: &Tree,
         targets: &[AnimationTargetId],
+        muscle_targets: &[AnimationTargetId],
         fps: f32,
     ) -> AnimationClip {
         let mut clip = AnimationClip::default();
@@ -130,6 +171,25 @@ impl JointClip {
                 clip.add_curve_to_target(
                     targets[ch.segment.index()],
                     AnimatableCurve::new(animated_field!(Transform::rotation), curve),
+                );
+            }
+        }
+        for ch in &self.muscles {
+            let Some(&target) = muscle_targets.get(ch.muscle as usize) else {
+                continue;
+            };
+            let samples: Vec<f32> = (0..=frames)
+                .map(|f| {
+                    let t = self.duration * f as f32 / frames as f32;
+                    hermite(&ch.keys, t, self.looping).clamp(0.0, 1.0)
+                })
+                .collect();
+            let interval = bevy::math::curve::Interval::new(0.0, self.duration.max(1e-3))
+                .expect("a positive duration");
+            if let Ok(curve) = SampleAutoCurve::new(interval, samples) {
+                clip.add_curve_to_target(
+                    target,
+                    AnimatableCurve::new(animated_field!(MuscleActivation::0), curve),
                 );
             }
         }
@@ -155,15 +215,43 @@ pub fn segment_target_ids(tree: &Tree) -> Vec<AnimationTargetId> {
         .collect()
 }
 
+/// The animation target id of each muscle's entity: its origin segment's
+/// path, then the muscle entity's name (`muscle <name>`).
+pub fn muscle_target_ids(anatomy: &Anatomy) -> Vec<AnimationTargetId> {
+    let tree = &anatomy.tree;
+    anatomy
+        .muscles
+        .iter()
+        .map(|m| {
+            let mut names = vec![Name::new(format!("muscle {}", m.name))];
+            let mut at = Some(m.origin_segment);
+            while let Some(s) = at {
+                names.push(Name::new(tree.get(s).name.clone()));
+                at = tree.get(s).parent;
+            }
+            names.reverse();
+            AnimationTargetId::from_names(names.iter())
+        })
+        .collect()
+}
+
 fn degrees_to_quat(d: Vec3) -> Quat {
     rotation_from_degrees(d)
 }
 
 /// Cubic Hermite interpolation of `keys` at `t`, with Catmull–Rom tangents
 /// (one-sided at the ends of a non-looping clip; wrapped for a looping one).
-pub fn hermite(keys: &[(f32, Vec3)], t: f32, looping: bool) -> Vec3 {
+pub fn hermite<T>(keys: &[(f32, T)], t: f32, looping: bool) -> T
+where
+    T: Copy
+        + Default
+        + std::ops::Add<Output = T>
+        + std::ops::Sub<Output = T>
+        + std::ops::Mul<f32, Output = T>
+        + std::ops::Div<f32, Output = T>,
+{
     match keys {
-        [] => Vec3::ZERO,
+        [] => T::default(),
         [(_, v)] => *v,
         _ => {
             let n = keys.len();
@@ -177,7 +265,7 @@ pub fn hermite(keys: &[(f32, Vec3)], t: f32, looping: bool) -> Vec3 {
             let (t0, v0) = keys[k];
             let (t1, v1) = keys[k + 1];
             let h = t1 - t0;
-            let tangent = |i: usize| -> Vec3 {
+            let tangent = |i: usize| -> T {
                 if i > 0 && i + 1 < n {
                     (keys[i + 1].1 - keys[i - 1].1) / (keys[i + 1].0 - keys[i - 1].0)
                 } else if looping && n > 2 {
@@ -197,7 +285,7 @@ pub fn hermite(keys: &[(f32, Vec3)], t: f32, looping: bool) -> Vec3 {
             let h10 = s3 - 2.0 * s2 + s;
             let h01 = -2.0 * s3 + 3.0 * s2;
             let h11 = s3 - s2;
-            h00 * v0 + h10 * h * m0 + h01 * v1 + h11 * h * m1
+            v0 * h00 + m0 * (h10 * h) + v1 * h01 + m1 * (h11 * h)
         }
     }
 }

@@ -50,7 +50,7 @@ fn bevy_clip_matches_the_sampled_pose() {
     let a = two_armed();
     let clip = JointClip::sweep(&a, 45.0, 0.25);
     let targets = segment_target_ids(&a.tree);
-    let bevy_clip = clip.to_animation_clip(&a.tree, &targets, 60.0);
+    let bevy_clip = clip.to_animation_clip(&a.tree, &targets, &[], 60.0);
     assert!((bevy_clip.duration() - clip.duration).abs() < 1e-5);
     assert_eq!(bevy_clip.curves().len(), 6);
     // Target ids are distinct per segment.

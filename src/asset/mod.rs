@@ -196,12 +196,13 @@ fn finish(
     drawing: Option<Arc<crate::skin::mesh::Drawing>>,
 ) -> AnimalAsset {
     let targets = segment_target_ids(&anatomy.tree);
+    let muscle_targets = crate::animation::muscle_target_ids(&anatomy);
     let handles: Vec<Handle<AnimationClip>> = clips
         .iter()
         .map(|c| {
             load_context.add_labeled_asset(
                 format!("clip/{}", c.name),
-                c.to_animation_clip(&anatomy.tree, &targets, 60.0),
+                c.to_animation_clip(&anatomy.tree, &targets, &muscle_targets, 60.0),
             )
         })
         .collect();

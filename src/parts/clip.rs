@@ -4,7 +4,7 @@
 use super::load::{AnimalParts, Part};
 use super::{NamedMap, Problem, Result, V3};
 use crate::anatomy::{Anatomy, Tree};
-use crate::animation::{Channel, JointClip};
+use crate::animation::{Channel, JointClip, MuscleChannel};
 use bevy::math::Vec3;
 use serde::{Deserialize, Serialize};
 
@@ -45,12 +45,33 @@ pub struct KeyFrame {
     /// rest frame. A joint left out of a
     /// key is interpolated between the keys that name it.
     pub joints: NamedMap<V3>,
+    /// Muscle (by name) → activation, 0 (relaxed) to 1: a muscle that
+    /// bulges with its joint still (a flexed biceps). Left out of a key, it
+    /// is interpolated between the keys that name it.
+    #[serde(default, skip_serializing_if = "NamedMap::is_empty")]
+    pub muscles: NamedMap<f32>,
 }
 
 /// Checks a clip file against `tree`: joints exist, times are finite and
-/// increasing, angles finite.
+/// increasing, angles finite. A clip that keys muscles needs the anatomy
+/// ([`clip_for`]).
 pub fn joint_clip(file: &Part<ClipFile>, tree: &Tree) -> Result<JointClip> {
+    checked(file, tree, None)
+}
+
+/// [`joint_clip`] with muscle activations: muscles exist, activations are
+/// finite and within 0 … 1.
+pub fn clip_for(file: &Part<ClipFile>, anatomy: &Anatomy) -> Result<JointClip> {
+    checked(file, &anatomy.tree, Some(&anatomy.muscles))
+}
+
+fn checked(
+    file: &Part<ClipFile>,
+    tree: &Tree,
+    muscles: Option<&[crate::anatomy::Muscle]>,
+) -> Result<JointClip> {
     let c = &file.value;
+    let mut keyed: Vec<MuscleChannel> = Vec::new();
     let mut channels: Vec<Channel> = Vec::new();
     let mut last = f32::NEG_INFINITY;
     for k in &c.keys {
@@ -88,6 +109,36 @@ pub fn joint_clip(file: &Part<ClipFile>, tree: &Tree) -> Result<JointClip> {
                 }),
             }
         }
+        for (name, &a) in k.muscles.iter() {
+            let found = muscles.and_then(|ms| ms.iter().position(|m| m.name == name));
+            let Some(m) = found else {
+                let why = if muscles.is_some() {
+                    format!("clip \"{}\": unknown muscle \"{name}\"", c.name)
+                } else {
+                    format!(
+                        "clip \"{}\" keys muscle \"{name}\" but was read without its anatomy",
+                        c.name
+                    )
+                };
+                return Err(file.invalid(name, Problem::Other(why)));
+            };
+            if !(a.is_finite() && (0.0..=1.0).contains(&a)) {
+                return Err(file.invalid(
+                    name,
+                    Problem::Other(format!(
+                        "clip \"{}\" muscle \"{name}\": activation must be between 0 and 1, got {a}",
+                        c.name
+                    )),
+                ));
+            }
+            match keyed.iter_mut().find(|ch| ch.muscle == m as u32) {
+                Some(ch) => ch.keys.push((k.time, a)),
+                None => keyed.push(MuscleChannel {
+                    muscle: m as u32,
+                    keys: vec![(k.time, a)],
+                }),
+            }
+        }
     }
     if c.keys.is_empty() {
         return Err(file.invalid(
@@ -100,6 +151,7 @@ pub fn joint_clip(file: &Part<ClipFile>, tree: &Tree) -> Result<JointClip> {
         duration: last.max(0.0),
         looping: c.looping,
         channels,
+        muscles: keyed,
     })
 }
 
@@ -108,7 +160,7 @@ impl AnimalParts {
     pub fn joint_clips(&self, anatomy: &Anatomy) -> Result<Vec<JointClip>> {
         let mut out: Vec<JointClip> = Vec::new();
         for part in &self.clips {
-            let clip = joint_clip(part, &anatomy.tree)?;
+            let clip = clip_for(part, anatomy)?;
             if out.iter().any(|c| c.name == clip.name) {
                 return Err(part.invalid(
                     &clip.name,

@@ -54,6 +54,8 @@ pub struct AnimalPose(pub Pose);
 #[reflect(Component)]
 pub struct AnimalRelax(pub RelaxSettings);
 
+pub use crate::animation::MuscleActivation;
+
 /// Jiggle on or off for one animal, overriding
 /// [`crate::FaunaSettings::jiggle`] ([`crate::skin::motion::jiggle`]).
 #[derive(Component, Reflect, Clone, Copy, Debug, Default, PartialEq, Eq)]

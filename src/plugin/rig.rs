@@ -23,7 +23,12 @@ impl Plugin for FaunaRigPlugin {
         let s = self.schedule;
         app.add_systems(s, apply_pose.in_set(FaunaStep::Pose))
             .add_systems(s, segment_frames.in_set(FaunaStep::Frames))
-            .add_systems(s, reshape_muscles.in_set(FaunaStep::Muscles))
+            .add_systems(
+                s,
+                (gather_activations, reshape_muscles)
+                    .chain()
+                    .in_set(FaunaStep::Muscles),
+            )
             .add_systems(
                 s,
                 (place_ellipsoids, present_ellipsoids)
@@ -84,6 +89,33 @@ fn segment_frames(
                 }
             }
         });
+}
+
+/// Copies each muscle entity's [`MuscleActivation`] (set by a clip or by
+/// the game) into its animal's state, where reshaping reads it.
+fn gather_activations(
+    muscles: Query<(&PartOf, &MuscleActivation), With<AuthoredMuscle>>,
+    mut rigs: Query<(&AnimalRig, &mut RigState)>,
+) {
+    for (part, a) in &muscles {
+        let Ok((rig, mut state)) = rigs.get_mut(part.animal) else {
+            continue;
+        };
+        let anatomy = &rig.anatomy;
+        // Muscles' ellipsoids follow the bones', three each.
+        let Some(i) = (part.first as usize)
+            .checked_sub(3 * anatomy.bones.len())
+            .map(|f| f / 3)
+            .filter(|&i| i < anatomy.muscles.len())
+        else {
+            continue;
+        };
+        let activations = &mut state.bypass_change_detection().present.activations;
+        if activations.len() != anatomy.muscles.len() {
+            activations.resize(anatomy.muscles.len(), 0.0);
+        }
+        activations[i] = a.0;
+    }
 }
 
 /// Reshapes every muscle for the present frames (eq. 1–3).

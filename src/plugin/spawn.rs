@@ -47,6 +47,7 @@ impl Plugin for FaunaAssetPlugin {
             .register_type::<AnimalPose>()
             .register_type::<AnimalRelax>()
             .register_type::<AnimalJiggle>()
+            .register_type::<MuscleActivation>()
             .register_type::<SkinJiggle>()
             .register_type::<Skinning>()
             .register_type::<CustomSkinMaterial>()
@@ -329,9 +330,16 @@ fn spawn_parts(commands: &mut Commands, animal: Entity, anatomy: &Anatomy, segme
             e.insert(AuthoredBone(b.clone()));
         });
     }
-    for m in &anatomy.muscles {
+    let muscle_targets = crate::animation::muscle_target_ids(anatomy);
+    for (m, target) in anatomy.muscles.iter().zip(muscle_targets) {
         spawn(format!("muscle {}", m.name), 3, m.origin_segment, &|e| {
-            e.insert(AuthoredMuscle(m.clone()));
+            // Clips key its activation (the animal's player drives it).
+            e.insert((
+                AuthoredMuscle(m.clone()),
+                MuscleActivation::default(),
+                target,
+                AnimatedBy(animal),
+            ));
         });
     }
     for s in &anatomy.stuffings {

@@ -147,6 +147,8 @@ pub fn compare_at_joint(
     let mut sum = 0.0f64;
     for f in 0..frames {
         clip.sample(f as f32 / fps, &mut pose);
+        state.activations.resize(anatomy.muscles.len(), 0.0);
+        clip.sample_activations(f as f32 / fps, &mut state.activations);
         let t = Instant::now();
         state.update(anatomy, &pose);
         anatomy_ms.push(t.elapsed().as_secs_f64() * 1e3);

@@ -71,8 +71,7 @@ pub fn run(args: &Args) -> Result<(), String> {
                     })?;
                     let part: Part<ClipFile> =
                         Part::parse(name, text).map_err(|e| e.to_string())?;
-                    bevy_fauna::parts::clip::joint_clip(&part, &a.tree)
-                        .map_err(|e| e.to_string())?
+                    bevy_fauna::parts::clip::clip_for(&part, &a).map_err(|e| e.to_string())?
                 }
             }
         }
@@ -123,6 +122,8 @@ pub fn run(args: &Args) -> Result<(), String> {
         (0.0f32, 0usize, f32::INFINITY, f32::NEG_INFINITY, 0.0f32);
     for f in 0..frames {
         clip.sample(f as f32 / fps, &mut pose);
+        state.activations.resize(a.muscles.len(), 0.0);
+        clip.sample_activations(f as f32 / fps, &mut state.activations);
         let t = Instant::now();
         state.update(&a, &pose);
         residual = sim.step(&skin, &state.ellipsoids, &settings);

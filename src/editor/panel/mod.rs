@@ -7,7 +7,7 @@ mod widgets;
 
 use crate::anatomy::SegmentId;
 use crate::asset::AnimalAsset;
-use crate::components::Animal;
+use crate::components::{Animal, AuthoredMuscle, MuscleActivation, PartOf};
 use crate::debug::DisplayLayers;
 use crate::edit::{Document, Edit, Editor, Selection, SkinBrushTool};
 use crate::parts::{Attachment, MuscleEntry, MuscleShape, StuffingEntry};
@@ -29,6 +29,8 @@ struct Actions {
     select: Option<Selection>,
     /// A clip to play (`Some(None)`: back to rest).
     play: Option<Option<String>>,
+    /// The selected muscle's new activation (live state, not saved).
+    activate: Option<f32>,
     paint: bool,
 }
 
@@ -40,8 +42,24 @@ pub(super) fn panel(
     mut settings: ResMut<crate::FaunaSettings>,
     assets: Res<Assets<AnimalAsset>>,
     animals: Query<&Animal>,
-    mut players: Query<&mut AnimationPlayer>,
+    (mut players, mut muscles): (
+        Query<&mut AnimationPlayer>,
+        Query<(&PartOf, &AuthoredMuscle, &mut MuscleActivation)>,
+    ),
 ) -> bevy::prelude::Result {
+    // The selected muscle's live activation (clips and this slider set it).
+    let selected = match &editor.selection {
+        Selection::Part(name) => Some(name.clone()),
+        _ => None,
+    };
+    let shown = editor.animal;
+    let is_selected = |part: &PartOf, m: &AuthoredMuscle| {
+        Some(part.animal) == shown && selected.as_deref() == Some(m.0.name.as_str())
+    };
+    let activation = muscles
+        .iter()
+        .find(|(p, m, _)| is_selected(p, m))
+        .map(|(_, _, a)| a.0);
     let ctx = contexts.ctx_mut()?;
     let mut act = Actions::default();
     let mut brush = editor.brush.clone();
@@ -76,11 +94,18 @@ pub(super) fn panel(
             ui.separator();
             tree_section(ui, doc, &ed.selection, &mut act);
             ui.separator();
-            selection_section(ui, doc, &ed.selection, &mut act);
+            selection_section(ui, doc, &ed.selection, activation, &mut act);
             ui.separator();
             skin_section(ui, doc, &mut brush, covered, &mut act);
         });
     editor.brush = brush;
+    if let Some(v) = act.activate {
+        for (part, m, mut a) in &mut muscles {
+            if is_selected(part, m) {
+                a.0 = v;
+            }
+        }
+    }
     act.apply(&mut editor);
     if let Some(clip) = act.play
         && let Some(entity) = editor.animal
@@ -283,7 +308,13 @@ fn tree_section(ui: &mut egui::Ui, doc: &Document, selection: &Selection, act: &
 
 /// The selected segment (pose, skin settings, defaults, new parts) or part
 /// (its shape and attachments).
-fn selection_section(ui: &mut egui::Ui, doc: &Document, selection: &Selection, act: &mut Actions) {
+fn selection_section(
+    ui: &mut egui::Ui,
+    doc: &Document,
+    selection: &Selection,
+    activation: Option<f32>,
+    act: &mut Actions,
+) {
     let (bones, muscles, stuffing) = doc.files();
     match selection {
         Selection::None => {
@@ -395,6 +426,14 @@ fn selection_section(ui: &mut egui::Ui, doc: &Document, selection: &Selection, a
                 }
                 if ui.button("reset (§3.3)").clicked() {
                     act.edits.push(Edit::ResetMuscle(name.clone()));
+                }
+                if let Some(mut a) = activation
+                    && ui
+                        .add(egui::Slider::new(&mut a, 0.0..=1.0).text("activation"))
+                        .on_hover_text("tenses the belly with the joint still (not saved)")
+                        .changed()
+                {
+                    act.activate = Some(a);
                 }
             } else if let Some(b) = bones.bones.iter().find(|b| &b.name == name) {
                 ui.strong(format!("bone {name} on {}", b.segment));

@@ -71,6 +71,7 @@ pub(super) fn sample(
             keys.push(KeyFrame {
                 time: (t * 1e4).round() / 1e4,
                 joints,
+                muscles: Default::default(),
             });
         }
         let first_last = keys.first().zip(keys.last()).map_or(0.0f32, |(a, b)| {

@@ -74,6 +74,8 @@ pub fn bake_clip(
     };
     for f in 0..frames {
         clip.sample(f as f32 / fps, &mut pose);
+        state.activations.resize(anatomy.muscles.len(), 0.0);
+        clip.sample_activations(f as f32 / fps, &mut state.activations);
         state.update(anatomy, &pose);
         sim.step(skin, &state.ellipsoids, settings);
         out.positions.extend_from_slice(&sim.positions);

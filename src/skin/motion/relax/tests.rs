@@ -558,3 +558,59 @@ fn an_edit_rebuilds_what_relaxation_derived_from_the_skin() {
     assert_ne!(&before, after, "an edit through a method drops the table");
     assert_eq!(after, &SpringTable::new(&skin));
 }
+
+/// An activated muscle (the joint still) pushes the skin anchored on it
+/// outward: away from the muscle's axis, on average and for most points.
+#[test]
+fn the_skin_over_an_activated_muscle_moves_outward() {
+    let (a, skin) = setup();
+    let m = a
+        .muscles
+        .iter()
+        .position(|m| m.name == "l_lower_arm_flexor")
+        .unwrap();
+    let tags = a.ellipsoid_tags();
+    let mine: Vec<usize> = (0..skin.len())
+        .filter(|&v| {
+            let t = tags[skin.ellipsoid[v] as usize];
+            t.tissue == crate::anatomy::Tissue::Muscle && t.component == m as u32
+        })
+        .collect();
+    assert!(mine.len() > 5, "{} points on the belly", mine.len());
+    let run = |activation: f32| {
+        let mut state = AnatomyState::new(&a, &a.rest_pose());
+        state.activations = vec![0.0; a.muscles.len()];
+        state.activations[m] = activation;
+        state.update(&a, &a.rest_pose());
+        let mut s = SkinState::new(&skin, &a);
+        for _ in 0..10 {
+            s.step(&skin, &state.ellipsoids, &RelaxSettings::default());
+        }
+        (s.positions.clone(), state)
+    };
+    let (relaxed, _) = run(0.0);
+    let (flexed, state) = run(1.0);
+    // The belly's axis in the animal frame.
+    let body = &state.ellipsoids[tags
+        .iter()
+        .position(|t| t.tissue == crate::anatomy::Tissue::Muscle && t.component == m as u32)
+        .unwrap()];
+    let centre = Vec3::from(body.to_world.translation);
+    let axis = body.to_world.rotation * Vec3::Z;
+    let radial = |p: Vec3| {
+        let d = p - centre;
+        (d - axis * d.dot(axis)).length()
+    };
+    let outward: Vec<f32> = mine
+        .iter()
+        .map(|&v| radial(flexed[v]) - radial(relaxed[v]))
+        .collect();
+    let mean = outward.iter().sum::<f32>() / outward.len() as f32;
+    let out = outward.iter().filter(|&&d| d > 0.0).count();
+    assert!(mean > 1e-3, "mean outward {mean} m");
+    assert!(
+        out * 4 > outward.len() * 3,
+        "{out} of {} moved out",
+        outward.len()
+    );
+}
