@@ -233,6 +233,12 @@ fn animate_json_reports_a_healthy_skin() {
     assert!(v["herd_frame_ms_median"].is_null(), "no herd unless asked");
     assert_eq!(v["jiggle"], false);
     assert_eq!(v["jiggle_max_offset"], 0.0);
+    // Self-intersections: counted every frame; none in the rest pose the
+    // sweep starts from.
+    assert!(v["self_intersections_max"].as_u64().is_some(), "{v}");
+    let out = fauna(&["animate", TWO_ARMED, "--frames", "1", "--json"]);
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(r["self_intersections_max"], 0);
     // --jiggle: the waving arms swing the skin past the relaxed one, by a
     // little, with no NaN.
     let out = fauna(&[

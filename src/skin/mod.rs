@@ -19,6 +19,7 @@ pub mod bind;
 pub mod coat;
 pub mod compare;
 pub mod grow;
+pub mod intersect;
 pub mod lbs;
 pub mod mesh;
 pub mod modify;

@@ -116,6 +116,7 @@ pub fn run(args: &Args) -> Result<(), String> {
         .jiggle
         .then(|| bevy_fauna::skin::motion::jiggle::JiggleState::new(&skin));
     let mut jiggle_max = 0.0f32;
+    let mut crossings_max = 0usize;
     let mut lbs_points = Vec::with_capacity(skin.len());
     let mut lbs_times = Vec::with_capacity(frames);
     let (mut max_dist, mut nan, mut vmin, mut vmax, mut residual) =
@@ -137,6 +138,10 @@ pub fn run(args: &Args) -> Result<(), String> {
         lbs.pose(&state.frames, &mut lbs_points);
         lbs_times.push(t.elapsed().as_secs_f64() * 1e3);
         max_dist = max_dist.max(sim.max_distance_to_virtual_anchor() / diagonal);
+        crossings_max = crossings_max.max(bevy_fauna::skin::intersect::self_intersections(
+            &sim.positions,
+            &skin.triangles,
+        ));
         nan += sim.nan_count();
         let ratio = skin.enclosed_volume(&sim.positions) / rest_volume;
         vmin = vmin.min(ratio);
@@ -174,6 +179,7 @@ pub fn run(args: &Args) -> Result<(), String> {
                 "relax_residual_last": residual,
                 "awake_last": sim.awake_count(),
                 "jiggle": args.jiggle,
+                "self_intersections_max": crossings_max,
                 "jiggle_max_offset": jiggle_max,
             })
         );
@@ -198,6 +204,7 @@ pub fn run(args: &Args) -> Result<(), String> {
         if args.jiggle {
             out!("  jiggle, largest offset         {jiggle_max:.4} of the diagonal");
         }
+        out!("  self-intersections, worst      {crossings_max} triangle pairs");
         out!("  NaN                            {nan}");
     }
     if nan > 0 {
