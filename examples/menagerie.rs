@@ -570,6 +570,9 @@ fn keys(
     if input.just_pressed(KeyCode::KeyJ) {
         settings.jiggle = !settings.jiggle;
     }
+    if input.just_pressed(KeyCode::KeyR) {
+        settings.reflex = !settings.reflex;
+    }
     if input.just_pressed(KeyCode::Space) {
         if time.is_paused() {
             time.unpause();
@@ -598,7 +601,7 @@ fn overlay(
     let on = |b: bool| if b { "on" } else { "off" };
     if let Ok(mut t) = text.single_mut() {
         t.0 = format!(
-            "{:.0} fps | [1] skin {} [2] wireframe {} [3] bones {} [4] muscles {} [5] stuffing {} [6] anchors {} | [up/down] iterations {} | [C] collision {} | [J] jiggle {} | [F] flex | [L] skinning: {} | [Tab] close-up [Esc] herd",
+            "{:.0} fps | [1] skin {} [2] wireframe {} [3] bones {} [4] muscles {} [5] stuffing {} [6] anchors {} | [up/down] iterations {} | [C] collision {} | [J] jiggle {} | [R] reflexes {} | [F] flex | [L] skinning: {} | [Tab] close-up [Esc] herd",
             *fps,
             on(layers.skin),
             on(layers.wireframe),
@@ -609,6 +612,7 @@ fn overlay(
             settings.relax.iterations,
             on(settings.relax.collide),
             on(settings.jiggle),
+            on(settings.reflex),
             if skinning.iter().any(|s| *s == Skinning::LinearBlend) {
                 "linear blend"
             } else {

@@ -119,9 +119,9 @@ pub mod prelude {
     pub use crate::asset::AnimalAsset;
     pub use crate::components::{
         Animal, AnimalJiggle, AnimalLoadError, AnimalLoadFailed, AnimalPose, AnimalReady,
-        AnimalRelax, AnimalReloaded, AnimalRig, BakedPlayback, MuscleActivation, PartOf, RigParts,
-        RigSegments, RigSkin, RigState, SegmentOf, SkinJiggle, SkinMotion, SkinOf, SkinVertices,
-        Skinning,
+        AnimalReflex, AnimalRelax, AnimalReloaded, AnimalRig, BakedPlayback, MuscleActivation,
+        PartOf, RigParts, RigSegments, RigSkin, RigState, SegmentOf, SkinJiggle, SkinMotion,
+        SkinOf, SkinVertices, Skinning,
     };
     pub use crate::ellipsoid::{Ellipsoid, PlacedEllipsoid};
     #[cfg(feature = "render")]

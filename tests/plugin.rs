@@ -1759,3 +1759,37 @@ fn a_clip_keys_muscle_activation_and_the_belly_bulges() {
         .count();
     assert!(moved > 5, "the skin over it moves ({moved} points)");
 }
+
+/// Reflexes (off by default): an elbow bent quickly tenses its flexor
+/// beyond the passive bulge of the same pose; held still, it relaxes again.
+#[test]
+fn reflexes_tense_a_flexor_while_its_joint_flexes() {
+    let run = |reflex: bool| {
+        let mut app = app();
+        app.world_mut().resource_mut::<FaunaSettings>().reflex = reflex;
+        let e = spawn(&mut app);
+        let flexor = muscle_entity(&mut app, "l_lower_arm_flexor");
+        let rig = app.world().get::<AnimalRig>(e).unwrap().clone();
+        let elbow = rig.anatomy.tree.find("l_lower_arm").unwrap();
+        for f in 1..=12 {
+            let mut pose = rig.anatomy.rest_pose();
+            pose.set(elbow, Quat::from_rotation_x(1.2 * f as f32 / 12.0));
+            app.world_mut().entity_mut(e).insert(AnimalPose(pose));
+            app.update();
+        }
+        let moving = app.world().get::<PresentEllipsoids>(flexor).unwrap().0[1];
+        tick_app(&mut app, 90);
+        let held = app.world().get::<PresentEllipsoids>(flexor).unwrap().0[1];
+        (moving, held)
+    };
+    let (passive, passive_held) = run(false);
+    let (tense, relaxed) = run(true);
+    assert!(
+        tense.axes.x > 1.02 * passive.axes.x,
+        "{tense:?} against {passive:?}"
+    );
+    assert!(
+        (relaxed.axes.x / passive_held.axes.x - 1.0).abs() < 1e-3,
+        "held still, the reflex fades"
+    );
+}

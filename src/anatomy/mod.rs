@@ -13,6 +13,7 @@ mod tree;
 
 pub use bone::{Bone, END_DIAMETER, SHAFT_WIDTH};
 pub use muscle::{MAX_CONTRACTION, MIN_STRETCH, MUSCLE_PARTS, Muscle, MuscleShape, MuscleState};
+pub use muscle::{REFLEX_GAIN, REFLEX_TIME, reflex_activation};
 pub use stuffing::Stuffing;
 pub use tree::{Pose, Segment, SegmentId, Tree};
 

@@ -20,6 +20,40 @@ pub const MIN_STRETCH: f32 = 0.05;
 /// still spans origin to insertion).
 pub const MAX_CONTRACTION: f32 = 0.3;
 
+/// Seconds per rest length: a muscle shortening at one rest length a
+/// second is fully activated by [`reflex_activation`].
+pub const REFLEX_GAIN: f32 = 1.0;
+
+/// Seconds over which a reflex activation follows its target (it rises and
+/// fades smoothly rather than flickering with each frame's speed).
+pub const REFLEX_TIME: f32 = 0.15;
+
+/// The automatic activation of a muscle (beyond the paper): a muscle that
+/// shortens tenses (a flexor while its joint flexes), in proportion to its
+/// shortening speed in rest lengths a second ([`REFLEX_GAIN`]), clamped to
+/// 0 … 1, approached over [`REFLEX_TIME`] from `previous` (exactly, so the
+/// same at any frame rate for a steady speed). A muscle that lengthens or
+/// holds relaxes. `dt` not positive and finite keeps `previous`.
+pub fn reflex_activation(
+    previous: f32,
+    length_before: f32,
+    length_now: f32,
+    rest_length: f32,
+    dt: f32,
+) -> f32 {
+    if !(dt.is_finite() && dt > 0.0 && rest_length > MIN_AXIS) {
+        return previous;
+    }
+    let speed = (length_before - length_now) / (rest_length * dt);
+    let target = if speed.is_finite() {
+        (REFLEX_GAIN * speed).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let keep = (-dt / REFLEX_TIME).exp();
+    (target + (previous.clamp(0.0, 1.0) - target) * keep).clamp(0.0, 1.0)
+}
+
 /// Shape parameters of a muscle's three ellipsoids; the muscle file
 /// writes them as they are.
 #[derive(Clone, Copy, Debug, PartialEq, Reflect, Serialize, Deserialize)]

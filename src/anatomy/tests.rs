@@ -264,3 +264,42 @@ fn an_activated_muscle_bulges_at_constant_volume_with_the_joint_still() {
         a.muscles[other].present(&state.frames)
     );
 }
+
+/// Reflexes: a muscle shortening at a steady speed tenses towards that
+/// speed times the gain, the same at 30 and 144 frames a second; one that
+/// lengthens or holds relaxes; a frame of no time changes nothing.
+#[test]
+fn a_shortening_muscle_tenses_by_reflex_and_relaxes_when_it_stops() {
+    use crate::anatomy::{REFLEX_TIME, reflex_activation};
+    let rest = 0.4;
+    let run = |fps: f32, speed: f32, seconds: f32| {
+        let (mut a, mut len) = (0.0f32, rest);
+        let dt = 1.0 / fps;
+        for _ in 0..(seconds * fps).round() as usize {
+            let next = len - speed * rest * dt;
+            a = reflex_activation(a, len, next, rest, dt);
+            len = next;
+        }
+        a
+    };
+    // Half a rest length a second: towards 0.5, within 1 % after 5 τ.
+    let (slow, fast) = (
+        run(30.0, 0.5, 5.0 * REFLEX_TIME),
+        run(144.0, 0.5, 5.0 * REFLEX_TIME),
+    );
+    assert!(
+        (slow - 0.5).abs() < 0.01 && (fast - slow).abs() < 1e-3,
+        "{slow} {fast}"
+    );
+    // Faster than the gain: towards full, never more.
+    let full = run(60.0, 3.0, 1.0);
+    assert!(full > 0.99 && full <= 1.0, "{full}");
+    // Lengthening: none.
+    assert_eq!(run(60.0, -1.0, 1.0), 0.0);
+    // Held: fades with its time constant.
+    let held = reflex_activation(1.0, rest, rest, rest, REFLEX_TIME);
+    assert!((held - (-1.0f32).exp()).abs() < 1e-5);
+    assert_eq!(reflex_activation(0.7, rest, 0.1, rest, 0.0), 0.7);
+    let nan = reflex_activation(0.7, rest, f32::NAN, rest, 0.01);
+    assert!((0.0..0.7).contains(&nan), "a NaN length is no speed: {nan}");
+}

@@ -56,6 +56,12 @@ pub struct AnimalRelax(pub RelaxSettings);
 
 pub use crate::animation::MuscleActivation;
 
+/// Muscle reflexes on or off for one animal, overriding
+/// [`crate::FaunaSettings::reflex`].
+#[derive(Component, Reflect, Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[reflect(Component)]
+pub struct AnimalReflex(pub bool);
+
 /// Jiggle on or off for one animal, overriding
 /// [`crate::FaunaSettings::jiggle`] ([`crate::skin::motion::jiggle`]).
 #[derive(Component, Reflect, Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -113,6 +119,9 @@ pub struct AnimalRig {
 pub struct RigState {
     /// Segment frames, muscles and ellipsoids for the present pose.
     pub present: AnatomyState,
+    /// Per muscle, its reflex activation and its length last frame (where
+    /// reflexes are on, [`crate::FaunaSettings::reflex`]).
+    pub reflex: Vec<(f32, f32)>,
     /// How many ellipsoids the anatomy has.
     ellipsoids: usize,
 }
@@ -122,6 +131,7 @@ impl RigState {
     pub fn new(anatomy: &Anatomy, pose: &Pose) -> Self {
         Self {
             present: AnatomyState::new(anatomy, pose),
+            reflex: Vec::new(),
             ellipsoids: anatomy.ellipsoid_count(),
         }
     }

@@ -172,6 +172,11 @@ pub struct FaunaSettings {
     /// animals without an [`AnimalJiggle`](components::AnimalJiggle); off by
     /// default, the paper's quasi-static skin.
     pub jiggle: bool,
+    /// Muscle reflexes for animals without an
+    /// [`AnimalReflex`](components::AnimalReflex): each muscle tenses while
+    /// it shortens ([`crate::anatomy::reflex_activation`]), on top of its
+    /// [`MuscleActivation`](components::MuscleActivation); off by default.
+    pub reflex: bool,
 }
 
 impl Default for FaunaSettings {
@@ -181,6 +186,7 @@ impl Default for FaunaSettings {
             lod: None,
             default_material: true,
             jiggle: false,
+            reflex: false,
         }
     }
 }

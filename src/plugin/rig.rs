@@ -118,10 +118,40 @@ fn gather_activations(
     }
 }
 
-/// Reshapes every muscle for the present frames (eq. 1–3).
-fn reshape_muscles(mut rigs: Query<(&AnimalRig, &mut RigState)>) {
-    rigs.par_iter_mut().for_each(|(rig, mut state)| {
-        state.present.update_muscles(&rig.anatomy);
+/// Reshapes every muscle for the present frames (eq. 1–3), tensing those
+/// that shorten where reflexes are on.
+fn reshape_muscles(
+    mut rigs: Query<(Entity, &AnimalRig, &mut RigState)>,
+    overrides: Query<&AnimalReflex>,
+    settings: Res<crate::FaunaSettings>,
+    time: Res<bevy::time::Time>,
+) {
+    let dt = time.delta_secs();
+    rigs.par_iter_mut().for_each(|(e, rig, mut state)| {
+        let anatomy = &rig.anatomy;
+        if overrides.get(e).map_or(settings.reflex, |r| r.0) {
+            let state = &mut *state;
+            let n = anatomy.muscles.len();
+            state.present.activations.resize(n, 0.0);
+            if state.reflex.len() != n {
+                state.reflex = anatomy
+                    .muscles
+                    .iter()
+                    .map(|m| (0.0, m.rest.length))
+                    .collect();
+            }
+            for (i, m) in anatomy.muscles.iter().enumerate() {
+                let now = (m.insertion_in_origin_frame(&state.present.frames) - m.origin).length();
+                let (a, before) = state.reflex[i];
+                let a = crate::anatomy::reflex_activation(a, before, now, m.rest.length, dt);
+                state.reflex[i] = (a, now);
+                let given = &mut state.present.activations[i];
+                *given = given.max(a);
+            }
+        } else if !state.reflex.is_empty() {
+            state.reflex.clear();
+        }
+        state.present.update_muscles(anatomy);
     });
 }
 

@@ -47,6 +47,7 @@ impl Plugin for FaunaAssetPlugin {
             .register_type::<AnimalPose>()
             .register_type::<AnimalRelax>()
             .register_type::<AnimalJiggle>()
+            .register_type::<AnimalReflex>()
             .register_type::<MuscleActivation>()
             .register_type::<SkinJiggle>()
             .register_type::<Skinning>()
