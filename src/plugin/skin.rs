@@ -222,6 +222,9 @@ fn jiggle(
     let dt = time.delta_secs();
     skins.par_iter_mut().for_each(|(v, mut m, mut j, d)| {
         if unseen(d) {
+            // Its skin is not moved while unseen: swinging from where it
+            // was last seen would kick it. Start at rest when seen again.
+            j.0.reset();
             return;
         }
         j.0.step(&v.skin, &mut m.state.positions, dt);

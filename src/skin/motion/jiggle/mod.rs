@@ -129,6 +129,12 @@ impl JiggleState {
         }
     }
 
+    /// Forgets the motion: the next [`JiggleState::step`] only records the
+    /// relaxed skin, as the first one does.
+    pub fn reset(&mut self) {
+        self.primed = false;
+    }
+
     /// Whether this state belongs to a skin of `n` points.
     pub fn fits(&self, n: usize) -> bool {
         self.kind.len() == n

@@ -194,5 +194,11 @@ fn the_first_frame_shows_the_relaxed_skin() {
     let expected = q.clone();
     j.step(&skin, &mut q, 1.0 / 60.0);
     assert!(q == expected, "a jump is not jiggled");
+    // After a reset (an animal no camera saw), the next frame is a first.
+    let mut r: Vec<Vec3> = q.iter().map(|p| *p + Vec3::Y * 0.1).collect();
+    let expected = r.clone();
+    j.reset();
+    j.step(&skin, &mut r, 1.0 / 60.0);
+    assert!(r == expected, "no kick after a reset");
     assert_eq!(j.max_offset(), 0.0);
 }
