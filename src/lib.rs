@@ -208,6 +208,26 @@ pub(crate) mod test_util {
         .expect("two_armed builds")
     }
 
+    /// The two-armed structure and a coarse skin of it (40 cells, five
+    /// filter passes, 1 cm anchor distance): the motion tests' fixture.
+    pub fn two_armed_skin() -> (crate::anatomy::Anatomy, crate::skin::Skin) {
+        let a = two_armed();
+        let params = crate::skin::SkinParams {
+            resolution: 40,
+            filter_iterations: 5,
+            min_anchor_distance: 0.01,
+            ..Default::default()
+        };
+        let (skin, _) = crate::skin::grow(&a, &params).expect("two_armed grows a skin");
+        (a, skin)
+    }
+
+    /// The diagonal of the bounding box of `points`.
+    pub fn diagonal(points: &[bevy::math::Vec3]) -> f32 {
+        let (lo, hi) = crate::skin::point_bounds(points);
+        (hi - lo).length()
+    }
+
     /// A shipped animal of `assets/animals/` (by its folder's name): its
     /// anatomy and its skin file's parameters.
     pub fn animal(name: &str) -> (crate::anatomy::Anatomy, crate::skin::SkinParams) {

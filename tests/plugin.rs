@@ -76,6 +76,24 @@ fn mesh_positions(app: &App, animal: Entity) -> Vec<Vec3> {
     }
 }
 
+/// Plays the animal's clip `name` on its AnimationPlayer, repeating.
+fn play_clip(app: &mut App, animal: Entity, name: &str) {
+    let handle = app.world().get::<Animal>(animal).unwrap().0.clone();
+    let node = app
+        .world()
+        .resource::<Assets<AnimalAsset>>()
+        .get(&handle)
+        .unwrap()
+        .clip(name)
+        .unwrap_or_else(|| panic!("no clip {name}"))
+        .node;
+    app.world_mut()
+        .get_mut::<AnimationPlayer>(animal)
+        .unwrap()
+        .play(node)
+        .repeat();
+}
+
 fn muscle_entity(app: &mut App, name: &str) -> Entity {
     let mut q = app.world_mut().query::<(Entity, &AuthoredMuscle)>();
     q.iter(app.world())
@@ -157,20 +175,7 @@ fn bending_an_elbow_bulges_the_flexor_and_the_skin_follows() {
 fn a_clip_drives_the_joints_through_the_animation_player() {
     let mut app = app();
     let e = spawn(&mut app);
-    let handle = app.world().get::<Animal>(e).unwrap().0.clone();
-    let node = app
-        .world()
-        .resource::<Assets<AnimalAsset>>()
-        .get(&handle)
-        .unwrap()
-        .clip("wave")
-        .expect("two_armed has a wave clip")
-        .node;
-    app.world_mut()
-        .get_mut::<AnimationPlayer>(e)
-        .unwrap()
-        .play(node)
-        .repeat();
+    play_clip(&mut app, e, "wave");
     let before = mesh_positions(&app, e);
     tick_app(&mut app, 40);
     let after = mesh_positions(&app, e);
@@ -1708,19 +1713,7 @@ fn a_clip_keys_muscle_activation_and_the_belly_bulges() {
     tick_app(&mut app, 2);
     let flexor = muscle_entity(&mut app, "l_forearm_flexor");
     let body = |app: &App| app.world().get::<PresentEllipsoids>(flexor).unwrap().0[1];
-    let node = app
-        .world()
-        .resource::<Assets<AnimalAsset>>()
-        .get(&handle)
-        .unwrap()
-        .clip("flex")
-        .expect("the human has a flex clip")
-        .node;
-    app.world_mut()
-        .get_mut::<AnimationPlayer>(e)
-        .unwrap()
-        .play(node)
-        .repeat();
+    play_clip(&mut app, e, "flex");
     // A few frames in, the elbow is bent and the flexor nearly relaxed.
     tick_app(&mut app, 3);
     let relaxed = body(&app);

@@ -202,37 +202,34 @@ impl JointClip {
 /// from the root down to it.
 pub fn segment_target_ids(tree: &Tree) -> Vec<AnimationTargetId> {
     (0..tree.len())
-        .map(|i| {
-            let mut names = Vec::new();
-            let mut at = Some(SegmentId(i as u32));
-            while let Some(s) = at {
-                names.push(Name::new(tree.get(s).name.clone()));
-                at = tree.get(s).parent;
-            }
-            names.reverse();
-            AnimationTargetId::from_names(names.iter())
-        })
+        .map(|i| target_id(tree, SegmentId(i as u32), None))
         .collect()
 }
 
 /// The animation target id of each muscle's entity: its origin segment's
 /// path, then the muscle entity's name (`muscle <name>`).
 pub fn muscle_target_ids(anatomy: &Anatomy) -> Vec<AnimationTargetId> {
-    let tree = &anatomy.tree;
     anatomy
         .muscles
         .iter()
         .map(|m| {
-            let mut names = vec![Name::new(format!("muscle {}", m.name))];
-            let mut at = Some(m.origin_segment);
-            while let Some(s) = at {
-                names.push(Name::new(tree.get(s).name.clone()));
-                at = tree.get(s).parent;
-            }
-            names.reverse();
-            AnimationTargetId::from_names(names.iter())
+            let name = Name::new(format!("muscle {}", m.name));
+            target_id(&anatomy.tree, m.origin_segment, Some(name))
         })
         .collect()
+}
+
+/// The names from the root down to `segment`, then `leaf` if given, as an
+/// animation target id.
+fn target_id(tree: &Tree, segment: SegmentId, leaf: Option<Name>) -> AnimationTargetId {
+    let mut names: Vec<Name> = leaf.into_iter().collect();
+    let mut at = Some(segment);
+    while let Some(s) = at {
+        names.push(Name::new(tree.get(s).name.clone()));
+        at = tree.get(s).parent;
+    }
+    names.reverse();
+    AnimationTargetId::from_names(names.iter())
 }
 
 fn degrees_to_quat(d: Vec3) -> Quat {

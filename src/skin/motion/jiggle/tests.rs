@@ -1,6 +1,6 @@
 use super::*;
 use crate::anatomy::{Anatomy, AnatomyState};
-use crate::skin::{RelaxSettings, SkinParams, SkinState, grow};
+use crate::skin::{RelaxSettings, SkinState};
 use bevy::math::Quat;
 
 /// The propagator against a fine Runge–Kutta integration of the same
@@ -45,22 +45,11 @@ fn the_propagator_is_the_exact_solution() {
 }
 
 fn setup() -> (Anatomy, Skin) {
-    let a = crate::test_util::two_armed();
-    let params = SkinParams {
-        resolution: 40,
-        filter_iterations: 5,
-        min_anchor_distance: 0.01,
-        ..Default::default()
-    };
-    (a.clone(), grow(&a, &params).unwrap().0)
+    crate::test_util::two_armed_skin()
 }
 
 fn diagonal(skin: &Skin) -> f32 {
-    let (lo, hi) = skin.rest_positions.iter().fold(
-        (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)),
-        |(lo, hi), p| (lo.min(*p), hi.max(*p)),
-    );
-    (hi - lo).length()
+    crate::test_util::diagonal(&skin.rest_positions)
 }
 
 /// Both arms swing hard for a second, then stop dead.

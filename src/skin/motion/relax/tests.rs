@@ -1,27 +1,14 @@
 use super::*;
 use crate::anatomy::{AnatomyState, Pose};
-use crate::skin::{SkinParams, grow};
 use crate::test_util::Rng;
 use bevy::math::Quat;
 
 fn setup() -> (Anatomy, Skin) {
-    let a = crate::test_util::two_armed();
-    let params = SkinParams {
-        resolution: 40,
-        filter_iterations: 5,
-        min_anchor_distance: 0.01,
-        ..Default::default()
-    };
-    let (skin, _) = grow(&a, &params).unwrap();
-    (a, skin)
+    crate::test_util::two_armed_skin()
 }
 
 fn diagonal(skin: &Skin) -> f32 {
-    let (lo, hi) = skin.rest_positions.iter().fold(
-        (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)),
-        |(lo, hi), p| (lo.min(*p), hi.max(*p)),
-    );
-    (hi - lo).length()
+    crate::test_util::diagonal(&skin.rest_positions)
 }
 
 fn bent(a: &Anatomy) -> Pose {
