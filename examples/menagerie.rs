@@ -54,6 +54,8 @@ struct Options {
     lbs: bool,
     /// Jiggle on from the start (`--jiggle`; key J toggles it).
     jiggle: bool,
+    /// Crease contact on from the start (`--contact`; key K toggles it).
+    contact: bool,
     /// Hold the clip at this time (seconds).
     at: Option<f32>,
     /// Frames saved in a row from `--screenshot` on (`--record N`).
@@ -93,6 +95,7 @@ fn options() -> Result<Options, String> {
                 }
             }
             "--jiggle" => o.jiggle = true,
+            "--contact" => o.contact = true,
             "--at" => o.at = Some(value()?.parse().map_err(|_| "--at takes seconds")?),
             "--screenshot" => o.screenshot = Some(value()?),
             "--record" => o.record = value()?.parse().map_err(|_| "--record takes a number")?,
@@ -159,6 +162,10 @@ fn main() {
         ))
         .insert_resource(FaunaSettings {
             jiggle: options.jiggle,
+            relax: RelaxSettings {
+                contact: options.contact,
+                ..Default::default()
+            },
             ..Default::default()
         })
         .insert_resource(layers)
@@ -567,6 +574,9 @@ fn keys(
     if input.just_pressed(KeyCode::KeyC) {
         r.collide = !r.collide;
     }
+    if input.just_pressed(KeyCode::KeyK) {
+        r.contact = !r.contact;
+    }
     if input.just_pressed(KeyCode::KeyJ) {
         settings.jiggle = !settings.jiggle;
     }
@@ -601,7 +611,7 @@ fn overlay(
     let on = |b: bool| if b { "on" } else { "off" };
     if let Ok(mut t) = text.single_mut() {
         t.0 = format!(
-            "{:.0} fps | [1] skin {} [2] wireframe {} [3] bones {} [4] muscles {} [5] stuffing {} [6] anchors {} | [up/down] iterations {} | [C] collision {} | [J] jiggle {} | [R] reflexes {} | [F] flex | [L] skinning: {} | [Tab] close-up [Esc] herd",
+            "{:.0} fps | [1] skin {} [2] wireframe {} [3] bones {} [4] muscles {} [5] stuffing {} [6] anchors {} | [up/down] iterations {} | [C] collision {} | [K] crease contact {} | [J] jiggle {} | [R] reflexes {} | [F] flex | [L] skinning: {} | [Tab] close-up [Esc] herd",
             *fps,
             on(layers.skin),
             on(layers.wireframe),
@@ -611,6 +621,7 @@ fn overlay(
             on(layers.anchors),
             settings.relax.iterations,
             on(settings.relax.collide),
+            on(settings.relax.contact),
             on(settings.jiggle),
             on(settings.reflex),
             if skinning.iter().any(|s| *s == Skinning::LinearBlend) {

@@ -254,6 +254,34 @@ fn animate_json_reports_a_healthy_skin() {
     assert_eq!(j["nan_count"], 0);
     let offset = j["jiggle_max_offset"].as_f64().unwrap();
     assert!(offset > 1e-4 && offset < 0.05, "{offset}");
+    // --contact: the elbows folded to 150° cross less with crease contact
+    // (the hand reaching into the body still crosses: not a crease).
+    let bend = |contact: bool| {
+        let mut args = vec![
+            "animate", TWO_ARMED, "--clip", "bend", "--frames", "70", "--json",
+        ];
+        if contact {
+            args.push("--contact");
+        }
+        let out = fauna(&args);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice::<serde_json::Value>(&out.stdout).unwrap()
+    };
+    let (plain, held) = (bend(false), bend(true));
+    assert_eq!(
+        (plain["contact"].clone(), held["contact"].clone()),
+        (false.into(), true.into())
+    );
+    assert_eq!(held["nan_count"], 0);
+    let crossings = |v: &serde_json::Value| v["self_intersections_max"].as_u64().unwrap();
+    assert!(
+        crossings(&held) < crossings(&plain),
+        "{held} against {plain}"
+    );
     // A herd in a headless app, beside the one animal.
     let out = fauna(&[
         "animate", TWO_ARMED, "--frames", "8", "--herd", "4", "--json",

@@ -112,6 +112,24 @@ impl Anatomy {
         out
     }
 
+    /// Per ellipsoid (in [`Self::ellipsoid_tags`] order), the segments its
+    /// tissue belongs to: a bone's or stuffing's segment twice, a muscle's
+    /// (and its tendons') origin and insertion segments, which it spans.
+    pub fn ellipsoid_ends(&self) -> Vec<[SegmentId; 2]> {
+        self.ellipsoid_tags()
+            .iter()
+            .map(|t| match t.tissue {
+                Tissue::Muscle | Tissue::Tendon => [
+                    t.segment,
+                    self.muscles
+                        .get(t.component as usize)
+                        .map_or(t.segment, |m| m.insertion_segment),
+                ],
+                Tissue::Bone | Tissue::Stuffing => [t.segment, t.segment],
+            })
+            .collect()
+    }
+
     /// A human-readable name of the ellipsoid with this tag.
     pub fn describe(&self, tag: &EllipsoidTag) -> String {
         let i = tag.component as usize;

@@ -252,6 +252,18 @@ impl Skin {
         self.rest_positions.is_empty()
     }
 
+    /// The mean rest length of the skin's edges (0 without edges): the
+    /// skin's own scale, for tolerances.
+    pub fn mean_edge_length(&self) -> f32 {
+        let finite = self.rest_length.iter().filter(|l| l.is_finite());
+        let (sum, count) = finite.fold((0.0f64, 0usize), |(s, c), &l| (s + l as f64, c + 1));
+        if count == 0 {
+            0.0
+        } else {
+            (sum / count as f64) as f32
+        }
+    }
+
     /// What relaxation reads from this skin, built on first use.
     pub fn spring_table(&self) -> &SpringTable {
         self.derived.0.get_or_init(|| SpringTable::new(self))

@@ -24,6 +24,9 @@ pub struct Args {
     /// Skin–ellipsoid collision.
     #[arg(long)]
     pub collide: bool,
+    /// Crease contact: skin at bent joints kept out of its own crease.
+    #[arg(long)]
+    pub contact: bool,
     /// Sleep threshold in metres (0 relaxes every point every frame;
     /// default 1e-6: still skin sleeps).
     #[arg(long, value_name = "METRES")]
@@ -86,6 +89,7 @@ pub fn run(args: &Args) -> Result<(), String> {
             RelaxSettings::default().iterations,
         )?,
         collide: args.collide,
+        contact: args.contact,
         sleep: number(
             "--sleep",
             args.sleep.as_deref(),
@@ -168,6 +172,7 @@ pub fn run(args: &Args) -> Result<(), String> {
                 "vertices": skin.len(),
                 "iterations": settings.iterations,
                 "collide": settings.collide,
+                "contact": settings.contact,
                 "frame_ms_median": median,
                 "lbs_frame_ms_median": lbs_median,
                 "herd": herd,
@@ -190,7 +195,12 @@ pub fn run(args: &Args) -> Result<(), String> {
             clip.name,
             skin.len(),
             settings.iterations,
-            if settings.collide { ", collision" } else { "" }
+            match (settings.collide, settings.contact) {
+                (true, true) => ", collision, crease contact",
+                (true, false) => ", collision",
+                (false, true) => ", crease contact",
+                (false, false) => "",
+            }
         );
         out!(
             "  frame time (median)           {median:.3} ms (LBS of the same points {lbs_median:.3} ms)"

@@ -24,6 +24,9 @@ pub struct Args {
     /// Skin–ellipsoid collision.
     #[arg(long)]
     pub collide: bool,
+    /// Crease contact: skin at bent joints kept out of its own crease.
+    #[arg(long)]
+    pub contact: bool,
     /// Jiggle on (the displayed skin checked too).
     #[arg(long)]
     pub jiggle: bool,
@@ -81,6 +84,7 @@ pub fn run(args: &Args) -> Result<(), String> {
     };
     let settings = RelaxSettings {
         collide: args.collide,
+        contact: args.contact,
         ..Default::default()
     };
     struct Run {

@@ -20,17 +20,26 @@ use std::collections::HashMap;
 /// The number of pairs of triangles of `triangles` (over `positions`) that
 /// intersect and share no vertex.
 pub fn self_intersections(positions: &[Vec3], triangles: &[[u32; 3]]) -> usize {
+    intersecting_pairs(positions, triangles).len()
+}
+
+/// The pairs of triangles (indices into `triangles`, lower first, in no
+/// particular order) that intersect and share no vertex: where the skin
+/// passes through itself.
+pub fn intersecting_pairs(positions: &[Vec3], triangles: &[[u32; 3]]) -> Vec<[u32; 2]> {
     let n = positions.len();
-    let tris: Vec<[u32; 3]> = triangles
+    // (index, triangle) of those that can be tested.
+    let (index, tris): (Vec<u32>, Vec<[u32; 3]>) = triangles
         .iter()
-        .copied()
-        .filter(|t| {
+        .enumerate()
+        .filter(|(_, t)| {
             t.iter()
                 .all(|&v| (v as usize) < n && positions[v as usize].is_finite())
         })
-        .collect();
+        .map(|(i, t)| (i as u32, *t))
+        .unzip();
     if tris.len() < 2 {
-        return 0;
+        return Vec::new();
     }
     let mut total = 0.0f32;
     for t in &tris {
@@ -57,7 +66,7 @@ pub fn self_intersections(positions: &[Vec3], triangles: &[[u32; 3]]) -> usize {
             }
         }
     }
-    let mut count = 0;
+    let mut pairs = Vec::new();
     for (&at, list) in &grid {
         for (k, &i) in list.iter().enumerate() {
             for &j in &list[k + 1..] {
@@ -73,12 +82,13 @@ pub fn self_intersections(positions: &[Vec3], triangles: &[[u32; 3]]) -> usize {
                 let p = ti.map(|v| positions[v as usize]);
                 let q = tj.map(|v| positions[v as usize]);
                 if triangles_intersect(p, q) {
-                    count += 1;
+                    let (a, b) = (index[i as usize], index[j as usize]);
+                    pairs.push([a.min(b), a.max(b)]);
                 }
             }
         }
     }
-    count
+    pairs
 }
 
 /// Whether two triangles intersect (an edge of either crosses the other).

@@ -2,8 +2,10 @@
 //! from its anchor ellipsoid's new frame, then relaxed with the edge and
 //! virtual-anchor springs (eq. 16–17); points that moved rigidly and settled
 //! sleep. A baked clip replays relaxed frames instead (§4). Optionally the
-//! displayed skin jiggles about the relaxed one ([`jiggle`]).
+//! displayed skin jiggles about the relaxed one ([`jiggle`]), and skin at
+//! bent joints keeps out of its own crease ([`contact`]).
 
+pub mod contact;
 pub mod jiggle;
 pub mod playback;
 pub mod relax;

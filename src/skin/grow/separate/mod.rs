@@ -35,7 +35,7 @@ use super::grid::Grid;
 use super::isosurface::{TriMesh, extract};
 use super::topology::Topology;
 use super::volume::{UNCLAIMED, Volume};
-use crate::anatomy::{Anatomy, Tissue};
+use crate::anatomy::Anatomy;
 use bevy::math::{UVec3, Vec3};
 
 /// How far from a joint, as a fraction of the shorter of its two
@@ -91,18 +91,9 @@ impl Regions {
             }
         }
         let ends = anatomy
-            .ellipsoid_tags()
+            .ellipsoid_ends()
             .iter()
-            .map(|t| {
-                let origin = t.segment.0;
-                match t.tissue {
-                    Tissue::Muscle | Tissue::Tendon => [
-                        origin,
-                        anatomy.muscles[t.component as usize].insertion_segment.0,
-                    ],
-                    Tissue::Bone | Tissue::Stuffing => [origin, origin],
-                }
-            })
+            .map(|e| e.map(|s| s.0))
             .collect();
         let parent: Vec<u32> = tree
             .segments()

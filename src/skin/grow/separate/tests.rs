@@ -1,4 +1,5 @@
 use super::*;
+use crate::anatomy::Tissue;
 use crate::skin::{SkinParams, grow};
 use crate::test_util::Rng;
 use bevy::math::Vec3;

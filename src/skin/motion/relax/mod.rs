@@ -44,6 +44,12 @@ pub struct RelaxSettings {
     /// Push skin points out of the ellipsoids of their own and neighbouring
     /// segments after each iteration.
     pub collide: bool,
+    /// Crease contact ([`super::contact`]): after relaxing, skin near a
+    /// bent joint that crossed the joint's crease plane on the inner side
+    /// is put back, so the inner skin of the two segments never passes
+    /// through itself. Off by default (the paper has no skin–skin
+    /// contact).
+    pub contact: bool,
     /// Sleeping (a deviation from §3.8, for speed; metres, 0 = off): a point
     /// whose last step was below this, on skin that moved rigidly with its
     /// neighbours since the last frame, and more than `iterations` springs
@@ -79,6 +85,7 @@ impl Default for RelaxSettings {
             sum: SpringSum::Normalized,
             wrinkles: false,
             collide: false,
+            contact: false,
             sleep: 1e-6,
             simd: true,
             chebyshev: true,
@@ -419,6 +426,14 @@ pub struct SkinState {
     /// Per point, the [`Skin::follow`] offset of this frame (empty without).
     #[reflect(ignore)]
     offset: Vec<Vec3A>,
+    /// The crease planes held by [`RelaxSettings::contact`].
+    #[reflect(ignore)]
+    creases: super::contact::Creases,
+    /// Per segment, its rigid motion from rest (this frame), where known.
+    #[reflect(ignore)]
+    motion: Vec<Option<bevy::math::Isometry3d>>,
+    /// Points put back by crease contact in the last frame.
+    held: usize,
 }
 
 impl SkinState {
@@ -457,6 +472,9 @@ impl SkinState {
             })
             .collect();
         let mut state = Self {
+            creases: super::contact::Creases::new(skin, anatomy),
+            motion: Vec::new(),
+            held: 0,
             follow_ref,
             segment_motion: Vec::new(),
             offset: Vec::new(),
@@ -521,16 +539,11 @@ impl SkinState {
         if skin.follow_first.len() != n + 1 {
             return;
         }
+        self.observe_segments(ellipsoids);
         self.segment_motion.clear();
         self.segment_motion
-            .extend(self.follow_ref.iter().map(|r| match r {
-                Some((e, rest_local)) => match ellipsoids.get(*e as usize) {
-                    Some(e) => {
-                        let m = e.to_world * *rest_local;
-                        Affine3A::from_rotation_translation(m.rotation, m.translation.into())
-                    }
-                    None => Affine3A::IDENTITY,
-                },
+            .extend(self.motion.iter().map(|m| match m {
+                Some(m) => Affine3A::from_rotation_translation(m.rotation, m.translation.into()),
                 None => Affine3A::IDENTITY,
             }));
         self.offset.resize(n, Vec3A::ZERO);
@@ -556,6 +569,29 @@ impl SkinState {
         }
     }
 
+    /// Each segment's motion from rest, read from a rigid ellipsoid of it
+    /// (`None` for a segment with neither bone nor stuffing).
+    fn observe_segments(&mut self, ellipsoids: &[PlacedEllipsoid]) {
+        self.motion.clear();
+        self.motion.extend(self.follow_ref.iter().map(|r| {
+            let (e, rest_local) = r.as_ref()?;
+            Some(ellipsoids.get(*e as usize)?.to_world * *rest_local)
+        }));
+    }
+
+    /// Crease contact ([`RelaxSettings::contact`]) on the present
+    /// positions.
+    fn hold_creases(&mut self, ellipsoids: &[PlacedEllipsoid]) {
+        self.observe_segments(ellipsoids);
+        self.held = self.creases.apply(&self.motion, &mut self.positions);
+    }
+
+    /// How many points crease contact put back in the last frame
+    /// ([`RelaxSettings::contact`]).
+    pub fn held_count(&self) -> usize {
+        self.held
+    }
+
     /// How many points relaxed in the last frame (the rest slept; see
     /// [`RelaxSettings::sleep`]).
     pub fn awake_count(&self) -> usize {
@@ -579,6 +615,7 @@ impl SkinState {
         settings: &RelaxSettings,
     ) -> f32 {
         self.residuals.clear();
+        self.held = 0;
         let n = skin.len();
         let iterations = settings.iterations;
         let sleeping = settings.sleep > 0.0 && !settings.collide && iterations > 0;
@@ -602,6 +639,9 @@ impl SkinState {
         if self.awake == 0 {
             // All asleep: the reprojected positions stand.
             self.residuals.resize(iterations as usize, 0.0);
+            if settings.contact {
+                self.hold_creases(ellipsoids);
+            }
             return 0.0;
         }
         let table = SpringTable::of(skin);
@@ -697,6 +737,9 @@ impl SkinState {
         }
         for (p, w) in self.positions.iter_mut().zip(&self.work) {
             *p = Vec3::from(*w);
+        }
+        if settings.contact {
+            self.hold_creases(ellipsoids);
         }
         last
     }

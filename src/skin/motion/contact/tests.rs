@@ -1,0 +1,165 @@
+use super::*;
+use crate::anatomy::{Anatomy, AnatomyState, Pose};
+use crate::skin::intersect::{intersecting_pairs, self_intersections};
+use crate::skin::{RelaxSettings, SkinState};
+use bevy::math::Quat;
+
+fn setup() -> (Anatomy, Skin) {
+    crate::test_util::two_armed_skin()
+}
+
+/// Both elbows bent by `degrees` (flexion about +X: the forearms fold down
+/// under the level upper arms).
+fn elbows(a: &Anatomy, degrees: f32) -> Pose {
+    let mut pose = a.rest_pose();
+    let r = degrees.to_radians();
+    pose.set(
+        a.tree.find("l_lower_arm").unwrap(),
+        Quat::from_rotation_x(r),
+    );
+    pose.set(
+        a.tree.find("r_lower_arm").unwrap(),
+        Quat::from_rotation_x(r),
+    );
+    pose
+}
+
+/// Crossing triangle pairs of the elbows' crease: both triangles wholly on
+/// upper- and lower-arm tissue (the hand, longer than the upper arm,
+/// reaches into the body at this bend: no crease's doing).
+fn crease_crossings(a: &Anatomy, skin: &Skin, positions: &[Vec3]) -> usize {
+    let ends = a.ellipsoid_ends();
+    let arm: Vec<_> = ["l_upper_arm", "l_lower_arm", "r_upper_arm", "r_lower_arm"]
+        .iter()
+        .map(|n| a.tree.find(n).unwrap())
+        .collect();
+    let on_arm = |t: u32| {
+        skin.triangles[t as usize].iter().all(|&v| {
+            ends[skin.ellipsoid[v as usize] as usize]
+                .iter()
+                .all(|s| arm.contains(s))
+        })
+    };
+    intersecting_pairs(positions, &skin.triangles)
+        .iter()
+        .filter(|[i, j]| on_arm(*i) && on_arm(*j))
+        .count()
+}
+
+/// Bends both elbows from straight to `degrees` over 30 frames and holds
+/// for 10; the largest number of crossing triangle pairs of the crease in
+/// any frame, and the last state.
+fn bend(a: &Anatomy, skin: &Skin, degrees: f32, contact: bool) -> (usize, SkinState) {
+    let settings = RelaxSettings {
+        contact,
+        ..Default::default()
+    };
+    let mut sim = SkinState::new(skin, a);
+    let mut state = AnatomyState::default();
+    let mut worst = 0;
+    for f in 0..=40 {
+        let t = (f as f32 / 30.0).min(1.0);
+        state.update(a, &elbows(a, degrees * t));
+        sim.step(skin, &state.ellipsoids, &settings);
+        assert_eq!(sim.nan_count(), 0);
+        worst = worst.max(crease_crossings(a, skin, &sim.positions));
+    }
+    (worst, sim)
+}
+
+/// Bent to 150° the paper's skin runs through itself in the elbow's
+/// crease; with crease contact at most a fifth as many triangle pairs
+/// cross in any frame (78 → 12, at the sides of the joint, where the two
+/// sheets meet edge-on).
+#[test]
+fn crease_contact_keeps_most_of_a_150_degree_elbow_from_crossing() {
+    // The shipped skin: the coarse one of the other tests crosses in a
+    // few edge-on pairs only.
+    let (a, params) = crate::test_util::animal("two_armed");
+    let (skin, _) = crate::skin::grow(&a, &params).unwrap();
+    assert_eq!(self_intersections(&skin.rest_positions, &skin.triangles), 0);
+    let (without, _) = bend(&a, &skin, 150.0, false);
+    assert!(without >= 10, "the test needs a crossing crease: {without}");
+    let (with, sim) = bend(&a, &skin, 150.0, true);
+    assert!(
+        5 * with <= without,
+        "{with} crossing pairs, {without} without contact"
+    );
+    assert!(sim.held_count() > 0);
+}
+
+/// Nothing is held at rest or at a slight bend (no crease yet): the skin
+/// is the paper's, to the bit.
+#[test]
+fn a_straight_or_gently_bent_joint_has_no_crease() {
+    let (a, skin) = setup();
+    for degrees in [0.0, 5.0] {
+        let (_, plain) = bend(&a, &skin, degrees, false);
+        let (_, held) = bend(&a, &skin, degrees, true);
+        assert_eq!(held.held_count(), 0, "{degrees}°");
+        assert_eq!(plain.positions, held.positions, "{degrees}°");
+    }
+}
+
+/// One frame straight into the bend: only points on the inner side of the
+/// bend move, each along its crease's normal onto its rest side, and the
+/// outer (stretched) skin is left as relaxation put it.
+#[test]
+fn only_inner_skin_that_crossed_moves_and_it_ends_on_its_side() {
+    let (a, skin) = setup();
+    let state = AnatomyState::new(&a, &elbows(&a, 150.0));
+    let run = |contact| {
+        let mut sim = SkinState::new(&skin, &a);
+        let settings = RelaxSettings {
+            contact,
+            ..Default::default()
+        };
+        sim.reproject(&skin, &state.ellipsoids);
+        sim.relax(&skin, &state.ellipsoids, &settings);
+        sim
+    };
+    let (plain, held) = (run(false), run(true));
+    let creases = Creases::new(&skin, &a);
+    assert!(!creases.is_empty());
+    let mut motion = vec![None; a.tree.len()];
+    let frames = &state.frames;
+    for (s, m) in motion.iter_mut().enumerate() {
+        let rest = a.tree.segments()[s].rest_world;
+        *m = Some(frames[s] * rest.inverse());
+    }
+    let mut moved = 0;
+    for c in &creases.creases {
+        let (mp, md) = (
+            motion[c.proximal as usize].unwrap(),
+            motion[c.distal as usize].unwrap(),
+        );
+        let u_p = mp.rotation * c.to_proximal;
+        let u_d = md.rotation * c.to_distal;
+        if (u_p + u_d).length() < MIN_BEND {
+            continue;
+        }
+        let (normal, inner) = ((u_p - u_d).normalize(), (u_p + u_d).normalize());
+        let joint = mp.transform_point(c.joint);
+        for (&i, &floor) in c.points.iter().zip(&c.floor) {
+            let (p, q) = (plain.positions[i as usize], held.positions[i as usize]);
+            if p == q {
+                continue;
+            }
+            moved += 1;
+            let d = Vec3A::from(p) - joint;
+            assert!(
+                d.dot(inner) > INNER * d.length(),
+                "point {i} on the outer side moved"
+            );
+            let step = Vec3A::from(q - p);
+            assert!(
+                step.cross(normal).length() <= 1e-4 * step.length() + 1e-7,
+                "point {i} moved off the normal"
+            );
+            let h = (Vec3A::from(q) - joint).dot(normal);
+            assert!(h * floor > 0.0, "point {i} ends at {h} with floor {floor}");
+        }
+    }
+    assert!(moved > 0);
+    assert_eq!(moved, held.held_count());
+}
