@@ -45,10 +45,11 @@ pub struct RelaxSettings {
     /// segments after each iteration.
     pub collide: bool,
     /// Crease contact ([`super::contact`]): after relaxing, skin near a
-    /// bent joint that crossed the joint's crease plane on the inner side
-    /// is put back, so the inner skin of the two segments never passes
-    /// through itself. Off by default (the paper has no skin–skin
-    /// contact).
+    /// bent limb joint that crossed the joint's crease plane on the inner
+    /// side is put back, so the inner skin of the two segments stays out
+    /// of itself (but for a few pairs at the joint's sides; the module
+    /// says what it does not cover). Off by default (the paper has no
+    /// skin–skin contact).
     pub contact: bool,
     /// Sleeping (a deviation from §3.8, for speed; metres, 0 = off): a point
     /// whose last step was below this, on skin that moved rigidly with its
