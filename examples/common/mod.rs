@@ -106,33 +106,54 @@ impl Capture {
     }
 }
 
+/// Screenshots whose save observer has run (written or failed, logged).
+#[derive(Default)]
+pub struct Saved(std::sync::Arc<std::sync::atomic::AtomicU32>);
+
 /// Saves the window after `frames` frames (and the `count - 1` frames
-/// after it) and exits once the last file is written (with an error if it
-/// never is).
+/// after it) and exits as soon as the last save has run: with success if
+/// every file is on disk, with an error if one is not or if the renderer
+/// never delivers the frames. (Under Mesa's software renderer a frame
+/// takes seconds, so waiting a fixed number of frames beyond the save was
+/// most of a CI step.)
 pub fn capture(
     mut commands: Commands,
     capture: Res<Capture>,
     mut frame: Local<u32>,
+    saved: Local<Saved>,
     mut exit: MessageWriter<AppExit>,
 ) {
+    use bevy::render::view::screenshot::{Screenshot, ScreenshotCaptured, save_to_disk};
+    use std::sync::atomic::Ordering;
     let Some(path) = &capture.path else {
         return;
     };
     *frame += 1;
     let count = capture.count.max(1);
     if (capture.frames..capture.frames + count).contains(&*frame) {
-        let at = capture.path_of(path, *frame - capture.frames);
-        commands
-            .spawn(bevy::render::view::screenshot::Screenshot::primary_window())
-            .observe(bevy::render::view::screenshot::save_to_disk(at));
+        let mut save = save_to_disk(capture.path_of(path, *frame - capture.frames));
+        let done = saved.0.clone();
+        commands.spawn(Screenshot::primary_window()).observe(
+            move |captured: On<ScreenshotCaptured>| {
+                save(captured);
+                done.fetch_add(1, Ordering::Release);
+            },
+        );
     }
-    let last = capture.path_of(path, count - 1);
     let end = capture.frames + count;
-    if *frame > end + 30 && std::path::Path::new(&last).exists() {
-        exit.write(AppExit::Success);
-    }
-    if *frame > end + 600 {
-        error!("screenshot {last} was not written");
+    if saved.0.load(Ordering::Acquire) >= count {
+        let missing: Vec<String> = (0..count)
+            .map(|i| capture.path_of(path, i))
+            .filter(|p| !std::path::Path::new(p).exists())
+            .collect();
+        if missing.is_empty() {
+            exit.write(AppExit::Success);
+        } else {
+            error!("screenshot {} was not written", missing.join(", "));
+            exit.write(AppExit::error());
+        }
+    } else if *frame > end + 600 {
+        error!("the renderer delivered no screenshot in 600 frames");
         exit.write(AppExit::error());
     }
 }
