@@ -77,6 +77,43 @@ struct Crease {
     floor: Vec<f32>,
 }
 
+/// A bent joint's crease plane in the present pose.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Plane {
+    /// The joint, animal frame.
+    joint: Vec3A,
+    /// Unit, towards the proximal segment.
+    normal: Vec3A,
+    /// Unit, into the bend (`u_p + u_d`).
+    inner: Vec3A,
+}
+
+impl Crease {
+    /// Its plane in the pose of `motion` (segments' rigid motions from
+    /// rest), if both segments' motions are known and the joint is bent at
+    /// least [`MIN_BEND`].
+    fn plane(&self, motion: &[Option<Isometry3d>]) -> Option<Plane> {
+        let (Some(Some(mp)), Some(Some(md))) = (
+            motion.get(self.proximal as usize),
+            motion.get(self.distal as usize),
+        ) else {
+            return None;
+        };
+        let u_p = mp.rotation * self.to_proximal;
+        let u_d = md.rotation * self.to_distal;
+        let inward = u_p + u_d;
+        if inward.length() < MIN_BEND {
+            return None;
+        }
+        Some(Plane {
+            // The joint is fixed in both segments: their mean, against drift.
+            joint: 0.5 * (mp.transform_point(self.joint) + md.transform_point(self.joint)),
+            normal: (u_p - u_d).try_normalize()?,
+            inner: inward.try_normalize()?,
+        })
+    }
+}
+
 impl Creases {
     /// The creases of `skin` over `anatomy`: every limb joint whose two
     /// segments' middles are apart from the joint, with the points within
@@ -163,24 +200,14 @@ impl Creases {
     pub fn apply(&self, motion: &[Option<Isometry3d>], positions: &mut [Vec3]) -> usize {
         let mut moved = 0;
         for c in &self.creases {
-            let (Some(Some(mp)), Some(Some(md))) = (
-                motion.get(c.proximal as usize),
-                motion.get(c.distal as usize),
-            ) else {
-                continue;
-            };
-            let u_p = mp.rotation * c.to_proximal;
-            let u_d = md.rotation * c.to_distal;
-            let inward = u_p + u_d;
-            let (Some(normal), Some(inner)) = ((u_p - u_d).try_normalize(), inward.try_normalize())
+            let Some(Plane {
+                joint,
+                normal,
+                inner,
+            }) = c.plane(motion)
             else {
                 continue;
             };
-            if inward.length() < MIN_BEND {
-                continue;
-            }
-            // The joint is fixed in both segments: their mean, against drift.
-            let joint = 0.5 * (mp.transform_point(c.joint) + md.transform_point(c.joint));
             for (&i, &floor) in c.points.iter().zip(&c.floor) {
                 let Some(p) = positions.get_mut(i as usize) else {
                     continue;

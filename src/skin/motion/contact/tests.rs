@@ -129,17 +129,14 @@ fn only_inner_skin_that_crossed_moves_and_it_ends_on_its_side() {
     }
     let mut moved = 0;
     for c in &creases.creases {
-        let (mp, md) = (
-            motion[c.proximal as usize].unwrap(),
-            motion[c.distal as usize].unwrap(),
-        );
-        let u_p = mp.rotation * c.to_proximal;
-        let u_d = md.rotation * c.to_distal;
-        if (u_p + u_d).length() < MIN_BEND {
+        let Some(Plane {
+            joint,
+            normal,
+            inner,
+        }) = c.plane(&motion)
+        else {
             continue;
-        }
-        let (normal, inner) = ((u_p - u_d).normalize(), (u_p + u_d).normalize());
-        let joint = mp.transform_point(c.joint);
+        };
         for (&i, &floor) in c.points.iter().zip(&c.floor) {
             let (p, q) = (plain.positions[i as usize], held.positions[i as usize]);
             if p == q {
@@ -162,4 +159,39 @@ fn only_inner_skin_that_crossed_moves_and_it_ends_on_its_side() {
     }
     assert!(moved > 0);
     assert_eq!(moved, held.held_count());
+}
+
+/// Each segment's rigid motion from rest in `pose`.
+fn motion_of(a: &Anatomy, pose: &Pose) -> Vec<Option<Isometry3d>> {
+    let state = AnatomyState::new(a, pose);
+    (0..a.tree.len())
+        .map(|s| Some(state.frames[s] * a.tree.segments()[s].rest_world.inverse()))
+        .collect()
+}
+
+/// A straight elbow has no crease plane; a bent one has a plane through
+/// the joint whose normal bisects the bend (perpendicular to its inner
+/// direction) and points at the upper arm.
+#[test]
+fn the_plane_exists_only_at_a_bent_joint_and_bisects_it() {
+    let (a, skin) = setup();
+    let creases = Creases::new(&skin, &a);
+    let elbow = a.tree.find("l_lower_arm").unwrap();
+    let crease = creases
+        .creases
+        .iter()
+        .find(|c| c.distal == elbow.0)
+        .expect("the left elbow has a crease");
+    assert_eq!(crease.plane(&motion_of(&a, &a.rest_pose())), None);
+    let bent = motion_of(&a, &elbows(&a, 150.0));
+    let plane = crease.plane(&bent).expect("a plane at 150°");
+    assert!(plane.normal.dot(plane.inner).abs() < 1e-5);
+    let up = a.tree.get(elbow).parent.unwrap();
+    let upper = a.tree.get(up);
+    let middle = bent[up.index()].unwrap().transform_point(
+        upper
+            .rest_world
+            .transform_point(Vec3::Z * (upper.start + 0.5 * upper.length)),
+    );
+    assert!((middle - plane.joint).dot(plane.normal) > 0.0);
 }

@@ -318,7 +318,7 @@ impl Sweep<'_> {
                 let b = s.other as usize;
                 let d = positions[b] - p;
                 let lp2 = d.length_squared();
-                let f = if lp2 > s.rest * s.rest * 1e-12 {
+                let f = if lp2 > s.rest * s.rest * simd::COINCIDENT {
                     // eq. 16 without k: (l_p − l_r) / l_p.
                     let c = 1.0 - s.rest * inv_sqrt(lp2);
                     // `max` without its NaN case: lp > 0 here.
@@ -520,54 +520,55 @@ impl SkinState {
         }));
         let n = skin.len();
         self.virtual_world.resize(n, Vec3A::ZERO);
+        // The model's own share of its segments' motion ([`Skin::follow`]),
+        // in the same pass: `Σ β S_k r` added to the point and its virtual
+        // anchor, and kept to be taken off again in `store_local`.
+        let follows = skin.follow_first.len() == n + 1;
+        self.offset.clear();
+        self.segment_motion.clear();
+        if follows {
+            self.observe_segments(ellipsoids);
+            self.segment_motion
+                .extend(self.motion.iter().map(|m| match m {
+                    Some(m) => {
+                        Affine3A::from_rotation_translation(m.rotation, m.translation.into())
+                    }
+                    None => Affine3A::IDENTITY,
+                }));
+            self.offset.resize(n, Vec3A::ZERO);
+        }
         let (to_world, slot) = (&self.to_world[..], &table.slot[..]);
         let (local, virtual_anchor) = (&self.local[..n], &skin.virtual_anchor[..n]);
         let (virtual_world, positions) = (&mut self.virtual_world[..n], &mut self.positions[..n]);
+        let (first, terms, motion) = (
+            &skin.follow_first[..],
+            &skin.follow[..],
+            &self.segment_motion[..],
+        );
+        let offset = &mut self.offset[..];
         for i in 0..n {
             let m = &to_world[slot[i] as usize];
-            positions[i] = m.transform_point3(local[i]);
-            virtual_world[i] = m.transform_point3a(virtual_anchor[i].into());
-        }
-        self.follow(skin, ellipsoids);
-        self.sleep.observe(ellipsoids);
-    }
-
-    /// The model's own share of its segments' motion, added to the
-    /// reprojected points and virtual anchors ([`Skin::follow`]).
-    fn follow(&mut self, skin: &Skin, ellipsoids: &[PlacedEllipsoid]) {
-        let n = skin.len();
-        self.offset.clear();
-        if skin.follow_first.len() != n + 1 {
-            return;
-        }
-        self.observe_segments(ellipsoids);
-        self.segment_motion.clear();
-        self.segment_motion
-            .extend(self.motion.iter().map(|m| match m {
-                Some(m) => Affine3A::from_rotation_translation(m.rotation, m.translation.into()),
-                None => Affine3A::IDENTITY,
-            }));
-        self.offset.resize(n, Vec3A::ZERO);
-        let (first, terms) = (&skin.follow_first, &skin.follow);
-        for i in 0..n {
-            let (a, b) = (first[i] as usize, first[i + 1] as usize);
-            if a == b {
-                continue;
-            }
-            let r = Vec3A::from(skin.rest_positions[i]);
-            let mut c = Vec3A::ZERO;
-            for &(k, beta) in terms.get(a..b).unwrap_or_default() {
-                if let Some(m) = self.segment_motion.get(k as usize) {
-                    c += beta * m.transform_point3a(r);
+            let mut p = m.transform_point3a(local[i].into());
+            let mut v = m.transform_point3a(virtual_anchor[i].into());
+            if follows {
+                let r = Vec3A::from(skin.rest_positions[i]);
+                let mut c = Vec3A::ZERO;
+                let span = first[i] as usize..first[i + 1] as usize;
+                for &(k, beta) in terms.get(span).unwrap_or_default() {
+                    if let Some(s) = motion.get(k as usize) {
+                        c += beta * s.transform_point3a(r);
+                    }
+                }
+                if c.is_finite() {
+                    offset[i] = c;
+                    p += c;
+                    v += c;
                 }
             }
-            if !c.is_finite() {
-                continue;
-            }
-            self.offset[i] = c;
-            self.positions[i] += Vec3::from(c);
-            self.virtual_world[i] += c;
+            positions[i] = p.into();
+            virtual_world[i] = v;
         }
+        self.sleep.observe(ellipsoids);
     }
 
     /// Each segment's motion from rest, read from a rigid ellipsoid of it

@@ -10,9 +10,17 @@
 //! Per spring `f = max((l_p − l_r) / l_p, floor) · P` with `1 / l_p` from
 //! the hardware's reciprocal square root refined by one Newton step, and
 //! the coincident case (`l_p² ≤ 10⁻¹² l_r²`) replaced by the spring's fixed
-//! push along its rest direction, as in the portable loop.
+//! push along its rest direction, as in the portable loop. That case is
+//! rare, so a slot blends the pushes in only when one of its lanes has it
+//! (a branch, not three loads and three blends on every slot); padding
+//! lanes (`l_r = 0`, `l_p = 0`) never have it, and `1 / l_p` is clamped so
+//! that their `l_p = 0` gives a finite nothing instead of a NaN.
 
 use bevy::math::{Vec3, Vec3A};
+
+/// A spring whose squared length is below this share of its squared rest
+/// length has coincident ends (as in the portable loop).
+pub(super) const COINCIDENT: f32 = 1e-12;
 
 /// Every point's springs, eight points to a block (sliced ELLPACK): block
 /// `b` holds points `8b..8b + 8`, and slot `s` of it the `s`-th spring of
@@ -23,7 +31,8 @@ pub(super) struct Blocks {
     start: Vec<u32>,
     /// Per slot and lane: the spring's other end, its `k` (of this end's
     /// half-edge), rest length and coincident push (1 % of the rest length
-    /// along the rest-pose direction from the other end), per coordinate.
+    /// along the rest-pose direction from the other end, times `k`), per
+    /// coordinate. (The push is read only where a lane is coincident.)
     other: Vec<i32>,
     k: Vec<f32>,
     rest: Vec<f32>,
@@ -98,7 +107,7 @@ impl Blocks {
                     b.other.push(j as i32);
                     b.k.push(kk);
                     b.rest.push(r);
-                    for (c, v) in b.push.iter_mut().zip(push.to_array()) {
+                    for (c, v) in b.push.iter_mut().zip((kk * push).to_array()) {
                         c.push(v);
                     }
                 }
@@ -154,15 +163,19 @@ impl Blocks {
             let mut sum = Vec3A::ZERO;
             for slot in self.start[block]..self.start[block + 1] {
                 let o = slot as usize * 8 + lane;
+                if self.k[o] == 0.0 {
+                    continue; // padding (or a spring that pulls nothing)
+                }
                 let d = positions[self.other[o] as usize] - p;
                 let lp2 = d.length_squared();
                 let rest = self.rest[o];
-                let f = if lp2 > rest * rest * 1e-12 {
-                    (1.0 - rest / lp2.sqrt()).max(floor) * d
-                } else {
+                sum += if lp2 < rest * rest * COINCIDENT {
                     Vec3A::new(self.push[0][o], self.push[1][o], self.push[2][o])
+                } else if lp2 > 0.0 {
+                    self.k[o] * (1.0 - rest / lp2.sqrt()).max(floor) * d
+                } else {
+                    Vec3A::ZERO
                 };
-                sum += self.k[o] * f;
             }
             sum += anchor_k[i] * (virtual_world[i] - p);
             let step = sum * ksum[i];
@@ -188,7 +201,9 @@ unsafe fn sweep_avx2(b: &Blocks, s: &mut Sweep8) -> f32 {
         _mm256_set1_ps(0.5),
         _mm256_set1_ps(1.5),
     );
-    let tiny = _mm256_set1_ps(1e-12);
+    // Padding lanes have l_p = 0: 1 / l_p clamped to a finite value.
+    let huge = _mm256_set1_ps(1e18);
+    let tiny = _mm256_set1_ps(COINCIDENT);
     let zero = _mm256_setzero_ps();
     let (omega, mixing) = match &s.mix {
         Some((_, w)) => (_mm256_set1_ps(*w), *w != 1.0),
@@ -219,31 +234,43 @@ unsafe fn sweep_avx2(b: &Blocks, s: &mut Sweep8) -> f32 {
                 let rest = _mm256_loadu_ps(b.rest.as_ptr().add(o));
                 // 1 / l_p: estimate, one Newton step.
                 let y = _mm256_rsqrt_ps(lp2);
-                let y = _mm256_mul_ps(
-                    y,
-                    _mm256_fnmadd_ps(_mm256_mul_ps(half, lp2), _mm256_mul_ps(y, y), three_halves),
+                // (A NaN from l_p = 0 becomes `huge`: `min` returns its
+                // second operand for a NaN.)
+                let y = _mm256_min_ps(
+                    _mm256_mul_ps(
+                        y,
+                        _mm256_fnmadd_ps(
+                            _mm256_mul_ps(half, lp2),
+                            _mm256_mul_ps(y, y),
+                            three_halves,
+                        ),
+                    ),
+                    huge,
                 );
                 // eq. 16: k (1 − l_r / l_p), the factor at least `floor`.
                 let c = _mm256_max_ps(_mm256_fnmadd_ps(rest, y, one), floor);
                 let kk = _mm256_loadu_ps(b.k.as_ptr().add(o));
                 let kc = _mm256_mul_ps(kk, c);
-                let coincident = _mm256_cmp_ps::<_CMP_LE_OQ>(
+                let (fx, fy, fz) = (
+                    _mm256_mul_ps(kc, dx),
+                    _mm256_mul_ps(kc, dy),
+                    _mm256_mul_ps(kc, dz),
+                );
+                // Strictly below: padding (0 < 0) never is.
+                let coincident = _mm256_cmp_ps::<_CMP_LT_OQ>(
                     lp2,
                     _mm256_mul_ps(_mm256_mul_ps(rest, rest), tiny),
                 );
-                let push = |c: usize| _mm256_mul_ps(kk, _mm256_loadu_ps(b.push[c].as_ptr().add(o)));
-                sx = _mm256_add_ps(
-                    sx,
-                    _mm256_blendv_ps(_mm256_mul_ps(kc, dx), push(0), coincident),
-                );
-                sy = _mm256_add_ps(
-                    sy,
-                    _mm256_blendv_ps(_mm256_mul_ps(kc, dy), push(1), coincident),
-                );
-                sz = _mm256_add_ps(
-                    sz,
-                    _mm256_blendv_ps(_mm256_mul_ps(kc, dz), push(2), coincident),
-                );
+                if _mm256_movemask_ps(coincident) == 0 {
+                    sx = _mm256_add_ps(sx, fx);
+                    sy = _mm256_add_ps(sy, fy);
+                    sz = _mm256_add_ps(sz, fz);
+                } else {
+                    let push = |c: usize| _mm256_loadu_ps(b.push[c].as_ptr().add(o));
+                    sx = _mm256_add_ps(sx, _mm256_blendv_ps(fx, push(0), coincident));
+                    sy = _mm256_add_ps(sy, _mm256_blendv_ps(fy, push(1), coincident));
+                    sz = _mm256_add_ps(sz, _mm256_blendv_ps(fz, push(2), coincident));
+                }
             }
             let per_point = |v: &[f32]| {
                 if full {
