@@ -60,9 +60,9 @@ pub struct RelaxSettings {
     /// `collide` is on (a neighbouring segment may move into sleeping skin).
     pub sleep: f32,
     /// Run each sweep eight points at a time with AVX2 and FMA where the
-    /// CPU has them and every point is awake (detected at run time; the
-    /// same steps to rounding). Off takes the portable loop everywhere,
-    /// for comparison.
+    /// CPU has them (detected at run time; the same steps to rounding;
+    /// sleeping points are masked and blocks of eight sleeping ones
+    /// skipped). Off takes the portable loop everywhere, for comparison.
     pub simd: bool,
     /// Chebyshev semi-iterative acceleration of the Jacobi sweeps (Wang
     /// 2015, "A Chebyshev semi-iterative approach for accelerating
@@ -763,9 +763,9 @@ impl SkinState {
             SpringSum::Normalized => &table.inv_ksum[..],
             SpringSum::Literal => &self.ones[..],
         };
-        // Every point awake: eight points at a time where the CPU can
-        // (sleeping skin skips points the SIMD sweep would compute).
-        if pass.all_awake && settings.simd {
+        // Eight points at a time where the CPU can (with sleeping skin
+        // masked, and blocks of it skipped).
+        if settings.simd {
             let mut eight = simd::Sweep8 {
                 positions: &self.work,
                 virtual_world: &self.virtual_world,
@@ -778,6 +778,7 @@ impl SkinState {
                     _ => None,
                 },
                 floor: pass.floor,
+                awake: (!pass.all_awake).then_some((&self.sleep.reach[..], pass.iterations)),
             };
             if let Some(sq) = table.blocks.sweep(&mut eight) {
                 return (sq, mix.is_some());

@@ -57,6 +57,11 @@ pub(super) struct Sweep8<'a> {
     /// On the last iteration: the squared step below which a point settles.
     pub settle: Option<(&'a mut [bool], f32)>,
     pub floor: f32,
+    /// Sleeping skin: per point its springs to the nearest point that
+    /// moved, and the iterations. Only points within that many springs
+    /// relax; the others keep their position (a step of nothing), and a
+    /// block with none of them skips its springs.
+    pub awake: Option<(&'a [u32], u32)>,
 }
 
 impl Blocks {
@@ -128,6 +133,7 @@ impl Blocks {
             && s.next.len() >= n
             && s.mix.as_ref().is_none_or(|(m, _)| m.len() >= n)
             && s.settle.as_ref().is_none_or(|(m, _)| m.len() >= n)
+            && s.awake.as_ref().is_none_or(|(r, _)| r.len() >= n)
             && self.start.len() == n.div_ceil(8) + 1;
         if !fits || n == 0 {
             return None;
@@ -153,11 +159,15 @@ impl Blocks {
         ksum: &[f32],
         anchor_k: &[f32],
         floor: f32,
+        awake: Option<(&[u32], u32)>,
     ) -> (Vec<Vec3A>, f32) {
         let n = self.points;
         let mut next = positions.to_vec();
         let mut sq = 0.0;
         for i in 0..n {
+            if awake.is_some_and(|(reach, iterations)| reach[i] > iterations) {
+                continue;
+            }
             let (block, lane) = (i / 8, i % 8);
             let p = positions[i];
             let mut sum = Vec3A::ZERO;
@@ -210,9 +220,30 @@ unsafe fn sweep_avx2(b: &Blocks, s: &mut Sweep8) -> f32 {
         None => (one, false),
     };
     let mut total = zero;
+    let iterations = _mm256_set1_epi32(s.awake.map_or(0, |(_, k)| k.min(i32::MAX as u32) as i32));
     for block in 0..n.div_ceil(8) {
         let i0 = block * 8;
         let full = i0 + 8 <= n;
+        // Lanes that relax (all but sleeping ones; lanes past the end step
+        // by nothing anyway).
+        let awake = match s.awake {
+            None => _mm256_castsi256_ps(_mm256_set1_epi32(-1)),
+            Some((reach, _)) => {
+                let mut r = [u32::MAX; 8];
+                let end = n.min(i0 + 8);
+                r[..end - i0].copy_from_slice(&reach[i0..end]);
+                // SAFETY: eight u32s. (Signed compare: a reach is a few
+                // springs or `sleep::FAR`, u32::MAX like the padding,
+                // which reads as −1 and is caught below.)
+                let r = unsafe { _mm256_loadu_si256(r.as_ptr() as *const __m256i) };
+                let far = _mm256_or_si256(
+                    _mm256_cmpgt_epi32(r, iterations),
+                    _mm256_cmpgt_epi32(_mm256_setzero_si256(), r),
+                );
+                _mm256_castsi256_ps(_mm256_xor_si256(far, _mm256_set1_epi32(-1)))
+            }
+        };
+        let any_awake = _mm256_movemask_ps(awake) != 0;
         // SAFETY (whole block): every gathered index is below `n` (the
         // lane indices are clamped to the last point, the blocks' indices
         // were made so), the per-slot arrays hold `8 · start[last]` floats,
@@ -222,7 +253,12 @@ unsafe fn sweep_avx2(b: &Blocks, s: &mut Sweep8) -> f32 {
             let own: [usize; 8] = std::array::from_fn(|l| (i0 + l).min(n - 1));
             let (px, py, pz) = load8(base, &own);
             let (mut sx, mut sy, mut sz) = (zero, zero, zero);
-            for slot in b.start[block] as usize..b.start[block + 1] as usize {
+            let slots = if any_awake {
+                b.start[block] as usize..b.start[block + 1] as usize
+            } else {
+                0..0
+            };
+            for slot in slots {
                 let o = slot * 8;
                 let io: [usize; 8] =
                     std::array::from_fn(|l| *b.other.get_unchecked(o + l) as usize);
@@ -302,9 +338,10 @@ unsafe fn sweep_avx2(b: &Blocks, s: &mut Sweep8) -> f32 {
                 ),
                 _mm256_cmp_ps::<_CMP_EQ_OQ>(_mm256_mul_ps(tz, zero), zero),
             );
-            tx = _mm256_and_ps(tx, finite);
-            ty = _mm256_and_ps(ty, finite);
-            tz = _mm256_and_ps(tz, finite);
+            let keep = _mm256_and_ps(finite, awake);
+            tx = _mm256_and_ps(tx, keep);
+            ty = _mm256_and_ps(ty, keep);
+            tz = _mm256_and_ps(tz, keep);
             let moved = _mm256_fmadd_ps(tx, tx, _mm256_fmadd_ps(ty, ty, _mm256_mul_ps(tz, tz)));
             // Lanes past the last point step by nothing (k 0): no mask.
             total = _mm256_add_ps(total, moved);
@@ -343,8 +380,12 @@ unsafe fn sweep_avx2(b: &Blocks, s: &mut Sweep8) -> f32 {
             if let Some((settled, settle)) = &mut s.settle {
                 let still =
                     _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(moved, _mm256_set1_ps(*settle)));
+                // Only points that relaxed settle (or not).
+                let relaxed = _mm256_movemask_ps(awake);
                 for (l, flag) in settled[i0..n.min(i0 + 8)].iter_mut().enumerate() {
-                    *flag = still & (1 << l) != 0;
+                    if relaxed & (1 << l) != 0 {
+                        *flag = still & (1 << l) != 0;
+                    }
                 }
             }
         }

@@ -415,13 +415,25 @@ fn the_simd_sweep_matches_the_portable_one_point_by_point() {
             &skin.rest_length,
             &skin.rest_positions[..n],
         );
-        for floor in [0.0, f32::NEG_INFINITY] {
+        // Sleeping skin: every third point, and a whole block, too far
+        // from anything that moved to relax (FAR, the largest reach, too).
+        let mut reach: Vec<u32> = (0..n as u32)
+            .map(|i| if i % 3 == 0 { 2 + i % 5 } else { i % 2 })
+            .collect();
+        reach[8..16].fill(9);
+        reach[1] = u32::MAX;
+        for (floor, awake) in [
+            (0.0, None),
+            (f32::NEG_INFINITY, None),
+            (0.0, Some((&reach[..], 2))),
+        ] {
             let (want, want_sq) = blocks.sweep_portable(
                 &positions[..n],
                 &virtual_world,
                 &table.inv_ksum,
                 &skin.anchor_stiffness,
                 floor,
+                awake,
             );
             let mut next = vec![Vec3A::splat(7.0); n];
             let mut older = positions[..n].to_vec();
@@ -435,6 +447,7 @@ fn the_simd_sweep_matches_the_portable_one_point_by_point() {
                 mix: Some((&mut older, 1.5)),
                 settle: Some((&mut settled, 1e-12)),
                 floor,
+                awake,
             });
             let Some(sq) = got else {
                 // No AVX2 here: nothing to compare.
@@ -454,11 +467,18 @@ fn the_simd_sweep_matches_the_portable_one_point_by_point() {
                 let mixed = 1.5 * (want[i] - positions[i]) + positions[i];
                 assert!((older[i] - mixed).length() <= 1e-6 * scale, "mix at {i}");
                 let moved = (want[i] - positions[i]).length_squared();
-                if (moved - 1e-12).abs() > 1e-13 {
+                let relaxes = awake.is_none_or(|(r, k)| r[i] <= k);
+                if !relaxes {
+                    assert_eq!(next[i], positions[i], "sleeping point {i} moved");
+                    assert!(!settled[i], "sleeping point {i} was marked settled");
+                } else if (moved - 1e-12).abs() > 1e-13 {
                     assert_eq!(settled[i], moved <= 1e-12, "settled at {i}");
                 }
             }
             assert_ne!(want[0], positions[0], "the coincident point moves");
+            if awake.is_some() {
+                assert!(want.iter().zip(&positions).any(|(w, p)| w != p));
+            }
         }
     }
 }
@@ -468,28 +488,50 @@ fn simd_and_portable_relaxation_agree_over_a_clip() {
     let (a, skin) = setup();
     let clip = crate::animation::JointClip::sweep(&a, 60.0, 0.25);
     let scale = diagonal(&skin);
-    let (mut fast, mut portable) = (SkinState::new(&skin, &a), SkinState::new(&skin, &a));
-    let on = RelaxSettings {
-        sleep: 0.0,
-        ..Default::default()
-    };
-    let off = RelaxSettings {
-        simd: false,
-        ..on.clone()
-    };
-    let mut pose = a.rest_pose();
-    let mut state = AnatomyState::default();
-    let mut worst = 0.0f32;
-    for f in 0..120 {
-        clip.sample(f as f32 / 60.0, &mut pose);
-        state.update(&a, &pose);
-        fast.step(&skin, &state.ellipsoids, &on);
-        portable.step(&skin, &state.ellipsoids, &off);
-        for (p, q) in fast.positions.iter().zip(&portable.positions) {
-            worst = worst.max(p.distance(*q));
+    // Every point relaxing, and sleeping skin (the masked sweep).
+    for sleep in [0.0, 1e-6] {
+        let (mut fast, mut portable) = (SkinState::new(&skin, &a), SkinState::new(&skin, &a));
+        let on = RelaxSettings {
+            sleep,
+            ..Default::default()
+        };
+        let off = RelaxSettings {
+            simd: false,
+            ..on.clone()
+        };
+        let mut pose = a.rest_pose();
+        let mut state = AnatomyState::default();
+        let mut worst = 0.0f32;
+        let mut partly_asleep = 0;
+        let elbow = a.tree.find("l_lower_arm").unwrap();
+        for f in 0..180 {
+            if f < 120 {
+                clip.sample(f as f32 / 60.0, &mut pose);
+            } else {
+                // Then only the left elbow moves: the rest falls asleep.
+                pose = a.rest_pose();
+                pose.set(elbow, Quat::from_rotation_x(0.02 * (f - 120) as f32));
+            }
+            state.update(&a, &pose);
+            fast.step(&skin, &state.ellipsoids, &on);
+            portable.step(&skin, &state.ellipsoids, &off);
+            // (Rounding may settle a point a frame apart: positions are
+            // what must agree.)
+            if (1..skin.len()).contains(&fast.awake_count()) {
+                partly_asleep += 1;
+            }
+            for (p, q) in fast.positions.iter().zip(&portable.positions) {
+                worst = worst.max(p.distance(*q));
+            }
+        }
+        assert!(
+            worst <= 1e-5 * scale,
+            "paths differ by {worst} m (sleep {sleep})"
+        );
+        if sleep > 0.0 {
+            assert!(partly_asleep > 10, "{partly_asleep} frames partly asleep");
         }
     }
-    assert!(worst <= 1e-5 * scale, "paths differ by {worst} m");
 }
 
 #[test]
