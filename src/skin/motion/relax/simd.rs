@@ -9,8 +9,9 @@
 //!
 //! Per spring `f = max((l_p − l_r) / l_p, floor) · P` with `1 / l_p` from
 //! the hardware's reciprocal square root refined by one Newton step, and
-//! the coincident case (`l_p² ≤ 10⁻¹² l_r²`) replaced by the spring's fixed
-//! push along its rest direction, as in the portable loop. That case is
+//! the coincident case (`l_p²` below `10⁻¹² l_r²`) replaced by the
+//! spring's fixed push along its rest direction, as in the portable loop
+//! (which differs only at exactly that length). That case is
 //! rare, so a slot blends the pushes in only when one of its lanes has it
 //! (a branch, not three loads and three blends on every slot); padding
 //! lanes (`l_r = 0`, `l_p = 0`) never have it, and `1 / l_p` is clamped so
