@@ -3,6 +3,15 @@
 //! A grown skin draws one vertex per point; a model's own mesh is drawn
 //! through the model's own split vertices ([`Drawing`]), each taking its
 //! welded point's position and normal, so seams never open.
+//!
+//! What a frame costs the GPU side: Bevy 0.19 re-extracts a modified
+//! `Mesh` whole, and its mesh allocator frees the old allocation and
+//! uploads every attribute and the indices again (a TODO in
+//! `bevy_render`'s `mesh/allocator.rs` says so); there is no way through
+//! the `Mesh` asset to send only the positions and normals that changed.
+//! So the mesh is kept small: 16-bit indices wherever the vertices fit
+//! ([`indices`]), which is every shipped animal; [`upload_bytes`] is the
+//! size sent per frame.
 
 use super::coat::Coat;
 use super::{Skin, SkinState};
@@ -29,13 +38,39 @@ pub fn skin_mesh(skin: &Skin, state: &SkinState, coat: Option<&Coat>) -> Mesh {
     .with_inserted_attribute(Mesh::ATTRIBUTE_POSITION, arrays(&state.positions))
     .with_inserted_attribute(Mesh::ATTRIBUTE_NORMAL, arrays(&state.normals))
     .with_inserted_attribute(Mesh::ATTRIBUTE_UV_0, uv)
-    .with_inserted_indices(Indices::U32(
-        skin.triangles.iter().flatten().copied().collect(),
-    ));
+    .with_inserted_indices(indices(&skin.triangles, skin.len()));
     if let Some(coat) = coat {
         mesh.insert_attribute(Mesh::ATTRIBUTE_COLOR, coat.colors(&skin.rest_positions));
     }
     mesh
+}
+
+/// The triangles as an index buffer over `vertices` vertices: 16-bit
+/// where they all fit, half the bytes re-sent every frame (see the module
+/// doc), else 32-bit.
+pub fn indices(triangles: &[[u32; 3]], vertices: usize) -> Indices {
+    let corners = triangles.iter().flatten().copied();
+    if vertices <= usize::from(u16::MAX) + 1 {
+        Indices::U16(corners.map(|v| v as u16).collect())
+    } else {
+        Indices::U32(corners.collect())
+    }
+}
+
+/// The bytes Bevy 0.19 uploads for `mesh` each time it is modified (every
+/// frame for a moving skin): every attribute of every vertex, and the
+/// indices. The formula of its `RenderMesh::byte_len`.
+pub fn upload_bytes(mesh: &Mesh) -> usize {
+    let vertex: usize = mesh
+        .attributes()
+        .map(|(attribute, _)| attribute.format.size() as usize)
+        .sum();
+    let indices = match mesh.indices() {
+        Some(Indices::U16(i)) => 2 * i.len(),
+        Some(Indices::U32(i)) => 4 * i.len(),
+        None => 0,
+    };
+    vertex * mesh.count_vertices() + indices
 }
 
 fn arrays(v: &[Vec3]) -> Vec<[f32; 3]> {
@@ -85,9 +120,7 @@ pub fn drawn_mesh(drawing: &Drawing, state: &SkinState) -> Mesh {
     )
     .with_inserted_attribute(Mesh::ATTRIBUTE_POSITION, gather(&state.positions))
     .with_inserted_attribute(Mesh::ATTRIBUTE_NORMAL, gather(&state.normals))
-    .with_inserted_indices(Indices::U32(
-        drawing.triangles.iter().flatten().copied().collect(),
-    ));
+    .with_inserted_indices(indices(&drawing.triangles, drawing.vertex_point.len()));
     if drawing.uvs.len() == drawing.vertex_point.len() {
         mesh.insert_attribute(Mesh::ATTRIBUTE_UV_0, drawing.uvs.clone());
     }
@@ -129,6 +162,22 @@ pub fn write_state(mesh: &mut Mesh, state: &SkinState, drawing: Option<&Drawing>
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// 16-bit indices up to 65,536 vertices, the same triangles either
+    /// way; 32-bit beyond.
+    #[test]
+    fn indices_are_16_bit_where_the_vertices_fit() {
+        let triangles = [[0, 1, 2], [2, 1, 65_535]];
+        match indices(&triangles, 65_536) {
+            Indices::U16(i) => assert_eq!(i, [0, 1, 2, 2, 1, 65_535]),
+            other => panic!("{other:?}"),
+        }
+        let far = [[0, 1, 65_536]];
+        match indices(&far, 65_537) {
+            Indices::U32(i) => assert_eq!(i, [0, 1, 65_536]),
+            other => panic!("{other:?}"),
+        }
+    }
     use crate::skin::bind::{BindMesh, bind};
     use crate::test_util::two_armed;
 
@@ -180,6 +229,10 @@ mod tests {
             }
             other => panic!("{other:?}"),
         }
+        // 16-bit indices: 5 vertices × (position, normal, UV, colour) and
+        // 12 corners.
+        assert!(matches!(m.indices(), Some(Indices::U16(_))));
+        assert_eq!(upload_bytes(&m), 5 * (12 + 12 + 8 + 16) + 12 * 2);
         // A drawing made for another skin does not fit it.
         assert!(
             !Drawing {

@@ -33,6 +33,14 @@ pub fn run(args: &Args) -> Result<(), String> {
     let default_bones = a.bones.iter().filter(|b| b.is_default).count();
     let default_muscles = a.muscles.iter().filter(|m| m.is_default).count();
     if args.json {
+        // What the plugin's skin mesh sends to the GPU every frame.
+        let coat = parts.skin.as_ref().and_then(|f| f.value.coat.as_ref());
+        let upload = skin.as_ref().map(|(skin, _)| {
+            let state = bevy_fauna::skin::SkinState::new(skin, &a);
+            bevy_fauna::skin::mesh::upload_bytes(&bevy_fauna::skin::mesh::skin_mesh(
+                skin, &state, coat,
+            ))
+        });
         let dihedral = skin.as_ref().map_or((0.0, 0.0), |(skin, _)| {
             bevy_fauna::skin::grow::topology::dihedral_angles(&skin.rest_positions, &skin.triangles)
         });
@@ -75,6 +83,7 @@ pub fn run(args: &Args) -> Result<(), String> {
                 "pushed_points": st.pushed_points,
                 "inside_points": st.inside_points,
                 "dropped_specks": st.dropped_specks,
+                "mesh_upload_bytes": upload,
             })),
         });
         out!("{out}");
