@@ -181,8 +181,11 @@ pub fn run(args: &Args) -> Result<(), String> {
             json!({
                 "frames": frames,
                 "seconds": seconds,
+                // (A frame with any NaN ends the run with an error.)
                 "nan_count": 0,
                 "jiggle": args.jiggle,
+                "contact": args.contact,
+                "collide": args.collide,
                 "rss_start_kib": rss_start,
                 "rss_end_kib": rss_end,
                 "rss_peak_kib": rss_peak,
