@@ -162,6 +162,8 @@ pub fn write_state(mesh: &mut Mesh, state: &SkinState, drawing: Option<&Drawing>
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::skin::bind::{BindMesh, bind};
+    use crate::test_util::two_armed;
 
     /// 16-bit indices up to 65,536 vertices, the same triangles either
     /// way; 32-bit beyond.
@@ -178,8 +180,6 @@ mod tests {
             other => panic!("{other:?}"),
         }
     }
-    use crate::skin::bind::{BindMesh, bind};
-    use crate::test_util::two_armed;
 
     /// A drawing carries the model's UVs and colours per drawn vertex, and
     /// every frame writes each split vertex from its point.

@@ -121,12 +121,7 @@ fn only_inner_skin_that_crossed_moves_and_it_ends_on_its_side() {
     let (plain, held) = (run(false), run(true));
     let creases = Creases::new(&skin, &a);
     assert!(!creases.is_empty());
-    let mut motion = vec![None; a.tree.len()];
-    let frames = &state.frames;
-    for (s, m) in motion.iter_mut().enumerate() {
-        let rest = a.tree.segments()[s].rest_world;
-        *m = Some(frames[s] * rest.inverse());
-    }
+    let motion = motion_of(&a, &state);
     let mut moved = 0;
     for c in &creases.creases {
         let Some(Plane {
@@ -161,9 +156,8 @@ fn only_inner_skin_that_crossed_moves_and_it_ends_on_its_side() {
     assert_eq!(moved, held.held_count());
 }
 
-/// Each segment's rigid motion from rest in `pose`.
-fn motion_of(a: &Anatomy, pose: &Pose) -> Vec<Option<Isometry3d>> {
-    let state = AnatomyState::new(a, pose);
+/// Each segment's rigid motion from rest in the pose of `state`.
+fn motion_of(a: &Anatomy, state: &AnatomyState) -> Vec<Option<Isometry3d>> {
     (0..a.tree.len())
         .map(|s| Some(state.frames[s] * a.tree.segments()[s].rest_world.inverse()))
         .collect()
@@ -182,8 +176,9 @@ fn the_plane_exists_only_at_a_bent_joint_and_bisects_it() {
         .iter()
         .find(|c| c.distal == elbow.0)
         .expect("the left elbow has a crease");
-    assert_eq!(crease.plane(&motion_of(&a, &a.rest_pose())), None);
-    let bent = motion_of(&a, &elbows(&a, 150.0));
+    let rest = AnatomyState::new(&a, &a.rest_pose());
+    assert_eq!(crease.plane(&motion_of(&a, &rest)), None);
+    let bent = motion_of(&a, &AnatomyState::new(&a, &elbows(&a, 150.0)));
     let plane = crease.plane(&bent).expect("a plane at 150°");
     assert!(plane.normal.dot(plane.inner).abs() < 1e-5);
     let up = a.tree.get(elbow).parent.unwrap();
