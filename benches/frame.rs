@@ -8,7 +8,7 @@ use bevy_fauna::anatomy::{Anatomy, AnatomyState, Pose};
 use bevy_fauna::animation::JointClip;
 use bevy_fauna::parts::load::AnimalParts;
 use bevy_fauna::skin::lbs::LinearBlend;
-use bevy_fauna::skin::{RelaxSettings, SkinParams, SkinState, grow};
+use bevy_fauna::skin::{RelaxSettings, SkinParams, SkinState, SweepOrder, grow};
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 
@@ -33,27 +33,28 @@ fn frame(c: &mut Criterion) {
         };
         let (skin, _) = grow(&anatomy, &params).expect("skin");
         println!("two_armed at {resolution}: {} vertices", skin.len());
-        // The default (4 Chebyshev iterations), without sleeping, one
-        // iteration, and the paper's 5 plain Jacobi iterations.
-        for (iterations, sleep, chebyshev) in [
-            (1, true, true),
-            (4, true, true),
-            (4, false, true),
-            (5, true, false),
+        // The default (3 over-relaxed Gauss–Seidel sweeps), without
+        // sleeping, one sweep, the previous default (4 Chebyshev-accelerated
+        // Jacobi iterations) and the paper's 5 plain Jacobi iterations.
+        let default = RelaxSettings::default();
+        for (iterations, sleep, order, chebyshev) in [
+            (1, true, SweepOrder::GaussSeidel, false),
+            (default.iterations, true, SweepOrder::GaussSeidel, false),
+            (default.iterations, false, SweepOrder::GaussSeidel, false),
+            (4, true, SweepOrder::Jacobi, true),
+            (5, true, SweepOrder::Jacobi, false),
         ] {
             let settings = RelaxSettings {
                 iterations,
-                sleep: if sleep {
-                    RelaxSettings::default().sleep
-                } else {
-                    0.0
-                },
+                sleep: if sleep { default.sleep } else { 0.0 },
+                order,
                 chebyshev,
                 ..Default::default()
             };
-            let tag = match (sleep, chebyshev) {
-                (_, false) => "_jacobi",
-                (false, _) => "_nosleep",
+            let tag = match (sleep, order, chebyshev) {
+                (_, SweepOrder::Jacobi, true) => "_chebyshev",
+                (_, SweepOrder::Jacobi, false) => "_jacobi",
+                (false, ..) => "_nosleep",
                 _ => "",
             };
             let mut pose = Pose::rest(&anatomy.tree);
@@ -112,7 +113,7 @@ fn frame(c: &mut Criterion) {
             sim.step(&skin, e, &settings);
         }
         println!("held still: {} of {n} points awake", sim.awake_count());
-        group.bench_function(format!("two_armed_{n}v_4it_held_still"), |b| {
+        group.bench_function(format!("two_armed_{n}v_held_still"), |b| {
             b.iter(|| black_box(sim.step(&skin, e, &settings)))
         });
         let mut lbs = LinearBlend::nearest_segments(&anatomy, &skin.rest_positions);
@@ -223,9 +224,10 @@ fn herd_of(
         let mut player = app.world_mut().get_mut::<AnimationPlayer>(*e).unwrap();
         player.play(node).repeat().seek_to(i as f32 * 0.02);
     }
-    group.bench_function(format!("app_update_100_two_armed_{vertices}v_4it"), |b| {
-        b.iter(|| app.update())
-    });
+    group.bench_function(
+        format!("app_update_100_two_armed_{vertices}v_default"),
+        |b| b.iter(|| app.update()),
+    );
     // Level of detail: the herd spread over 100 m in front of one camera,
     // a few near (full relaxation), most far (fewer iterations, or none).
     use bevy::camera::{PerspectiveProjection, Projection};
@@ -254,8 +256,9 @@ fn herd_of(
         .collect();
     let count = |n: u32| levels.iter().filter(|&&l| l == n).count();
     println!(
-        "level of detail over 100 m: {} at 4 iterations, {} at 2, {} at 1, {} at 0",
-        count(4),
+        "level of detail over 100 m: {} at {} iterations, {} at 2, {} at 1, {} at 0",
+        count(RelaxSettings::default().iterations),
+        RelaxSettings::default().iterations,
         count(2),
         count(1),
         count(0)

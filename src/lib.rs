@@ -128,7 +128,7 @@ pub mod prelude {
     pub use crate::material::{FaunaMaterialPlugin, SkinMaterial};
     pub use crate::parts::FaunaError;
     pub use crate::parts::load::AnimalParts;
-    pub use crate::skin::{RelaxSettings, SpringSum};
+    pub use crate::skin::{RelaxSettings, SpringSum, SweepOrder};
     pub use crate::{FaunaPlugins, FaunaSettings, FaunaStep, FaunaSystems};
 }
 

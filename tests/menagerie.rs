@@ -8,7 +8,7 @@ use bevy_fauna::parts::load::AnimalParts;
 use bevy_fauna::skin::grow::topology::Topology;
 use bevy_fauna::{
     parts::convert::load_or_grow,
-    skin::{RelaxSettings, SkinState},
+    skin::{RelaxSettings, SkinState, SweepOrder},
 };
 
 fn animals() -> Vec<(String, AnimalParts)> {
@@ -111,12 +111,13 @@ fn every_animal_moves_through_its_clips() {
     }
 }
 
-/// The default relaxation (four Chebyshev-accelerated iterations) ends at
+/// The default relaxation (three over-relaxed Gauss–Seidel sweeps) ends at
 /// least as close to the converged skin as five plain Jacobi iterations do
 /// (mean distance over every point and frame; no point much further off),
 /// on every animal in extreme poses (every joint swept through ±90°, frames
 /// taken far apart so each frame starts far from its answer), and its
-/// residual falls within every frame (no oscillation).
+/// residual falls within every frame (no oscillation). So do four
+/// Chebyshev-accelerated Jacobi iterations (the previous default).
 #[test]
 fn default_relaxation_is_at_least_as_converged_as_five_jacobi_iterations() {
     for (name, parts) in animals() {
@@ -126,17 +127,24 @@ fn default_relaxation_is_at_least_as_converged_as_five_jacobi_iterations() {
         let (lo, hi) = bevy_fauna::skin::point_bounds(&skin.rest_positions);
         let diagonal = (hi - lo).length();
         let default = RelaxSettings::default();
-        assert!(default.chebyshev && default.iterations == 4);
+        assert!(default.order == SweepOrder::GaussSeidel && default.iterations == 3);
         let jacobi = RelaxSettings {
             iterations: 5,
+            order: SweepOrder::Jacobi,
             chebyshev: false,
+            ..Default::default()
+        };
+        let chebyshev = RelaxSettings {
+            iterations: 4,
+            order: SweepOrder::Jacobi,
+            chebyshev: true,
             ..Default::default()
         };
         let converged = RelaxSettings {
             iterations: 60,
             ..Default::default()
         };
-        let runs = [&default, &jacobi, &converged];
+        let runs = [&default, &chebyshev, &jacobi, &converged];
         let mut states: Vec<SkinState> = runs
             .iter()
             .map(|_| SkinState::new(&skin, &anatomy))
@@ -144,7 +152,7 @@ fn default_relaxation_is_at_least_as_converged_as_five_jacobi_iterations() {
         let mut pose = anatomy.rest_pose();
         let mut state = AnatomyState::default();
         // (max, sum) of the distance from the converged skin.
-        let mut off = [(0.0f32, 0.0f64); 2];
+        let mut off = [(0.0f32, 0.0f64); 3];
         let frames = 10;
         for f in 0..frames {
             clip.sample(clip.duration * (f as f32 + 0.5) / frames as f32, &mut pose);
@@ -152,26 +160,31 @@ fn default_relaxation_is_at_least_as_converged_as_five_jacobi_iterations() {
             for (s, settings) in states.iter_mut().zip(runs) {
                 s.step(&skin, &state.ellipsoids, settings);
             }
-            let r = &states[0].residuals;
-            assert!(
-                r.windows(2).all(|w| w[1] <= w[0] * 1.001 + 1e-7),
-                "{name} frame {f}: the residual rises {r:?}"
-            );
+            for s in &states[..2] {
+                let r = &s.residuals;
+                assert!(
+                    r.windows(2).all(|w| w[1] <= w[0] * 1.001 + 1e-7),
+                    "{name} frame {f}: the residual rises {r:?}"
+                );
+            }
             for (o, s) in off.iter_mut().zip(&states) {
-                for (p, q) in s.positions.iter().zip(&states[2].positions) {
+                for (p, q) in s.positions.iter().zip(&states[3].positions) {
                     let d = p.distance(*q) / diagonal;
                     o.0 = o.0.max(d);
                     o.1 += d as f64;
                 }
             }
         }
-        let [(cheb_max, cheb_sum), (jac_max, jac_sum)] = off;
+        let [(def_max, def_sum), (cheb_max, cheb_sum), (jac_max, jac_sum)] = off;
+        let figures = format!(
+            "{name}: default max {def_max} sum {def_sum}, 4 Chebyshev max {cheb_max} sum \
+             {cheb_sum}, 5 Jacobi max {jac_max} sum {jac_sum}"
+        );
+        println!("{figures}");
+        assert!(def_sum <= jac_sum && def_max <= 1.25 * jac_max, "{figures}");
         assert!(
             cheb_sum <= jac_sum && cheb_max <= 1.25 * jac_max,
-            "{name}: default max {cheb_max} sum {cheb_sum}, 5 Jacobi max {jac_max} sum {jac_sum}"
-        );
-        println!(
-            "{name}: default max {cheb_max} sum {cheb_sum}, 5 Jacobi max {jac_max} sum {jac_sum}"
+            "{figures}"
         );
     }
 }

@@ -1486,10 +1486,11 @@ fn level_of_detail_follows_the_camera_without_popping() {
     tick_app(&mut app, 40);
     let skin = app.world().get::<RigSkin>(e).unwrap().entity();
     let detail = |app: &App| *app.world().get::<SkinDetail>(skin).unwrap();
+    // Near: the full relaxation of the default settings.
     assert_eq!(
         detail(&app),
         SkinDetail {
-            iterations: 4,
+            iterations: bevy_fauna::skin::RelaxSettings::default().iterations,
             seen: true
         }
     );

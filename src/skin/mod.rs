@@ -29,7 +29,7 @@ pub mod motion;
 mod tests;
 
 pub use grow::{SkinStats, diagnose, grow};
-pub use motion::relax::{RelaxSettings, SkinState, SpringSum, SpringTable};
+pub use motion::relax::{RelaxSettings, SkinState, SpringSum, SpringTable, SweepOrder};
 
 use bevy::math::Vec3;
 use bevy::reflect::Reflect;

@@ -28,14 +28,52 @@ pub enum SpringSum {
     Literal,
 }
 
+/// The order in which a sweep steps the points (§3.8 says each point moves
+/// by the sum of its edges' displacements, eq. 17, not which positions of
+/// its neighbours it reads).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Reflect)]
+pub enum SweepOrder {
+    /// Jacobi: every point reads its neighbours' positions of the previous
+    /// iteration. The form [`RelaxSettings::chebyshev`] accelerates.
+    Jacobi,
+    /// Gauss–Seidel (a deviation from the Jacobi reading, for speed; the
+    /// default): points step in place, eight at a time, in the order of a
+    /// greedy colouring of the skin's edges (no edge joins two points of a
+    /// colour, so the eight of a block never read each other but where a
+    /// block spans two colours), each reading the neighbours already
+    /// stepped in this sweep, and each step carried
+    /// [`RelaxSettings::over_relaxation`] times as far (successive
+    /// over-relaxation). Same fixed point and the same work per sweep as
+    /// Jacobi; unaccelerated, a sweep does on these skins about what 1.2
+    /// Jacobi sweeps do; over-relaxed by 1.5, three sweeps end closer to the
+    /// converged skin than four Chebyshev-accelerated Jacobi ones or five
+    /// plain ones (tested on every menagerie animal in extreme poses).
+    /// Not with `collide` (which takes the Jacobi form).
+    #[default]
+    GaussSeidel,
+}
+
 /// Relaxation settings.
 #[derive(Clone, Debug, PartialEq, Reflect)]
 pub struct RelaxSettings {
     /// Iterations per frame. The paper found "movement ... is not visible
-    /// ... after about five iterations" (§3.8) of plain Jacobi; four with
-    /// [`Self::chebyshev`] (the default) end closer to the converged skin
-    /// than five plain ones (see [`CHEBYSHEV_MARGIN`]).
+    /// ... after about five iterations" (§3.8) of plain Jacobi; three
+    /// Gauss–Seidel sweeps ([`SweepOrder::GaussSeidel`], the default), or
+    /// four Jacobi ones with [`Self::chebyshev`], end closer to the
+    /// converged skin than five plain Jacobi ones (see
+    /// [`CHEBYSHEV_MARGIN`]).
     pub iterations: u32,
+    /// Which positions a point reads in a sweep (see [`SweepOrder`]).
+    pub order: SweepOrder,
+    /// Successive over-relaxation of the Gauss–Seidel sweeps (a deviation
+    /// from eq. 17, for speed): `P_{t+1} = P_t + ω ΣDp / Σk`, each step
+    /// carried `ω` times as far. 1 is plain Gauss–Seidel. The default 1.5
+    /// makes three sweeps end closer to the converged skin than five plain
+    /// Jacobi ones on every menagerie animal in extreme poses, with the
+    /// residual falling in every sweep (tested; 1.4 falls short on the
+    /// cat, and from 1.6 the human's skin overshoots at a few points).
+    /// Only with [`SweepOrder::GaussSeidel`].
+    pub over_relaxation: f32,
     /// How displacements combine (see [`SpringSum`]).
     pub sum: SpringSum,
     /// Let compressed skin–skin edges push (for wrinkles on fine meshes);
@@ -74,15 +112,17 @@ pub struct RelaxSettings {
     /// point, reached in fewer iterations. Where an extrapolation overshoots
     /// (the residual would rise; the springs are not linear) the sequence
     /// restarts from the plain step, so the residual falls within every
-    /// frame. Only with the normalised sum and without `collide`; off is
-    /// the plain Jacobi form.
+    /// frame. Only with the normalised sum, [`SweepOrder::Jacobi`] and
+    /// without `collide`; off is the plain Jacobi form.
     pub chebyshev: bool,
 }
 
 impl Default for RelaxSettings {
     fn default() -> Self {
         Self {
-            iterations: 4,
+            iterations: 3,
+            order: SweepOrder::GaussSeidel,
+            over_relaxation: 1.5,
             sum: SpringSum::Normalized,
             wrinkles: false,
             collide: false,
@@ -127,6 +167,8 @@ pub struct SpringTable {
     slot: Vec<u32>,
     /// Every point's springs, eight points to a block (the SIMD sweep).
     blocks: simd::Blocks,
+    /// The same in the Gauss–Seidel order.
+    colored: Colored,
     /// Below this RMS step (4 f32 epsilons of the rest bounding-box
     /// diagonal) a residual is rounding noise.
     noise: f32,
@@ -140,6 +182,72 @@ pub struct SpringTable {
     rho: f32,
     /// The skin's vertex and half-edge counts it was made for.
     made_for: (usize, usize),
+}
+
+/// The skin's points in the Gauss–Seidel order ([`SweepOrder::GaussSeidel`])
+/// and what a sweep reads in that order.
+#[derive(Clone, Debug, Default, PartialEq)]
+struct Colored {
+    /// Per place in the order, the point there: by colour, and within a
+    /// colour by index (neighbouring points of a mesh are near in index
+    /// more often than not).
+    order: Vec<u32>,
+    /// The springs, eight places to a block.
+    blocks: simd::Blocks,
+    /// `1 / Σk`, 1 (the literal sum) and the virtual anchors' `k`, by place.
+    inv_ksum: Vec<f32>,
+    ones: Vec<f32>,
+    anchor_k: Vec<f32>,
+    /// Colours used.
+    colors: u32,
+}
+
+impl Colored {
+    /// A greedy colouring of the skin's edges (each point the lowest colour
+    /// none of its lower neighbours has) and the order it gives.
+    fn new(skin: &Skin, inv_ksum: &[f32]) -> Self {
+        let n = skin.len();
+        let adj = &skin.adjacency;
+        if adj.offsets.len() != n + 1 {
+            return Self::default();
+        }
+        let mut color = vec![u32::MAX; n];
+        let mut taken = Vec::new();
+        for i in 0..n {
+            taken.clear();
+            taken.resize(adj.range(i).len() + 1, false);
+            for h in adj.range(i) {
+                let c = color.get(adj.neighbors[h] as usize).copied();
+                if let Some(c) = c.filter(|&c| (c as usize) < taken.len()) {
+                    taken[c as usize] = true;
+                }
+            }
+            color[i] = taken.iter().position(|t| !t).unwrap_or(taken.len()) as u32;
+        }
+        let mut order: Vec<u32> = (0..n as u32).collect();
+        order.sort_by_key(|&i| (color[i as usize], i));
+        let by_place = |v: &[f32]| -> Vec<f32> {
+            order
+                .iter()
+                .map(|&i| v.get(i as usize).copied().unwrap_or(0.0))
+                .collect()
+        };
+        Self {
+            blocks: simd::Blocks::new(
+                &adj.offsets,
+                &adj.neighbors,
+                &skin.edge_stiffness,
+                &skin.rest_length,
+                &skin.rest_positions,
+                Some(&order),
+            ),
+            inv_ksum: by_place(inv_ksum),
+            ones: vec![1.0; n],
+            anchor_k: by_place(&skin.anchor_stiffness),
+            colors: color.iter().map(|&c| c + 1).max().unwrap_or(0),
+            order,
+        }
+    }
 }
 
 /// One spring as the loop reads it, from its lower end.
@@ -212,7 +320,9 @@ impl SpringTable {
             k,
             rest,
             &skin.rest_positions,
+            None,
         );
+        t.colored = Colored::new(skin, &t.inv_ksum);
         let (lo, hi) = crate::skin::point_bounds(&skin.rest_positions);
         t.noise = if n > 0 {
             4.0 * f32::EPSILON * (hi - lo).length()
@@ -242,6 +352,12 @@ impl SpringTable {
     /// The ellipsoids the skin's points are anchored to, ascending.
     pub fn anchor_ellipsoids(&self) -> &[u32] {
         &self.anchors
+    }
+
+    /// Colours of the Gauss–Seidel order ([`SweepOrder::GaussSeidel`]): no
+    /// edge joins two points of one colour.
+    pub fn colors(&self) -> u32 {
+        self.colored.colors
     }
 }
 
@@ -658,6 +774,23 @@ impl SkinState {
         } else {
             0.0
         };
+        let settle = settings.sleep * settings.sleep;
+        if settings.order == SweepOrder::GaussSeidel
+            && !settings.collide
+            && table.colored.order.len() == n
+        {
+            let last = self.relax_in_place(
+                settings,
+                table,
+                floor,
+                sleeping.then_some(settle),
+                all_awake,
+            );
+            if settings.contact {
+                self.hold_creases(ellipsoids);
+            }
+            return last;
+        }
         self.work.clear();
         self.work
             .extend(self.positions.iter().map(|&p| Vec3A::from(p)));
@@ -665,7 +798,6 @@ impl SkinState {
         // (The normals leave their sums in it.)
         self.acc.clear();
         self.acc.resize(n, Vec3A::ZERO);
-        let settle = settings.sleep * settings.sleep;
         let mut last = 0.0;
         let rho = table.rho * CHEBYSHEV_MARGIN;
         let chebyshev = settings.chebyshev
@@ -746,6 +878,59 @@ impl SkinState {
         last
     }
 
+    /// Step 5 in the Gauss–Seidel order ([`SweepOrder::GaussSeidel`]):
+    /// `settings.iterations` sweeps in place (eq. 16–17). `settle`:
+    /// sleeping's threshold (squared), for the last sweep to mark settled
+    /// points. Returns the last sweep's RMS step.
+    fn relax_in_place(
+        &mut self,
+        settings: &RelaxSettings,
+        table: &SpringTable,
+        floor: f32,
+        settle: Option<f32>,
+        all_awake: bool,
+    ) -> f32 {
+        let c = &table.colored;
+        let n = c.order.len();
+        self.work.clear();
+        self.work
+            .extend(self.positions.iter().map(|&p| Vec3A::from(p)));
+        let ksum = match settings.sum {
+            SpringSum::Normalized => &c.inv_ksum[..],
+            SpringSum::Literal => &c.ones[..],
+        };
+        let mut last = 0.0;
+        for iteration in 0..settings.iterations {
+            let final_sweep = iteration + 1 == settings.iterations;
+            let mut sweep = simd::Sweep8 {
+                positions: &mut self.work,
+                virtual_world: &self.virtual_world,
+                ksum,
+                anchor_k: &c.anchor_k,
+                next: None,
+                gain: settings.over_relaxation,
+                mix: None,
+                settle: settle
+                    .filter(|_| final_sweep)
+                    .map(|t| (&mut self.sleep.settled[..], t)),
+                floor,
+                awake: (!all_awake).then_some((&self.sleep.reach[..], settings.iterations)),
+            };
+            let fast = if settings.simd {
+                c.blocks.sweep(&mut sweep)
+            } else {
+                None
+            };
+            let sq = fast.unwrap_or_else(|| c.blocks.sweep_portable(&mut sweep));
+            last = (sq / n.max(1) as f32).sqrt();
+            self.residuals.push(last);
+        }
+        for (p, w) in self.positions.iter_mut().zip(&self.work) {
+            *p = Vec3::from(*w);
+        }
+        last
+    }
+
     /// One Jacobi sweep from `work` into `next`: the summed squared steps,
     /// and whether `older` was overwritten with the Chebyshev iterate
     /// `mix · (next − older) + older` (the SIMD sweep does it in the same
@@ -767,11 +952,12 @@ impl SkinState {
         // masked, and blocks of it skipped).
         if settings.simd {
             let mut eight = simd::Sweep8 {
-                positions: &self.work,
+                positions: &mut self.work,
                 virtual_world: &self.virtual_world,
                 ksum,
                 anchor_k: &skin.anchor_stiffness,
-                next: &mut self.next,
+                next: Some(&mut self.next),
+                gain: 1.0,
                 mix: mix.map(|w| (&mut self.older[..], w)),
                 settle: match settle {
                     Some(s) if pass.sleeping => Some((&mut self.sleep.settled[..], s)),

@@ -24,34 +24,46 @@ use bevy::math::{Vec3, Vec3A};
 pub(super) const COINCIDENT: f32 = 1e-12;
 
 /// Every point's springs, eight points to a block (sliced ELLPACK): block
-/// `b` holds points `8b..8b + 8`, and slot `s` of it the `s`-th spring of
-/// each, padded with springs that exert nothing (the point itself, `k` 0).
+/// `b` holds the points at places `8b..8b + 8` (the points in index order,
+/// or in a given order), and slot `s` of it the `s`-th spring of each,
+/// padded with springs that exert nothing (the point itself, `k` 0).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub(super) struct Blocks {
     /// Per block, its first slot; one more entry at the end.
     start: Vec<u32>,
-    /// Per slot and lane: the spring's other end, its `k` (of this end's
-    /// half-edge), rest length and coincident push (1 % of the rest length
-    /// along the rest-pose direction from the other end, times `k`), per
-    /// coordinate. (The push is read only where a lane is coincident.)
+    /// Per slot and lane: the spring's other end (as the offset of its x
+    /// in floats, `4 j`: one address computation fewer a lane).
     other: Vec<i32>,
-    k: Vec<f32>,
-    rest: Vec<f32>,
+    /// Per slot, 24 floats read together: per lane the spring's `k` (of
+    /// this end's half-edge), half its rest length, and the squared
+    /// length below which its ends are coincident (`COINCIDENT l_r²`).
+    coef: Vec<f32>,
+    /// Per slot and lane, per coordinate: the coincident push (1 % of the
+    /// rest length along the rest-pose direction from the other end, times
+    /// `k`; read only where a lane is coincident).
     push: [Vec<f32>; 3],
     /// The points the springs join (every index is below this).
     points: usize,
+    /// Per place, the point there; empty: point `i` at place `i`.
+    lanes: Vec<u32>,
 }
 
-/// One sweep's inputs and outputs.
+/// One sweep's inputs and outputs. `ksum` and `anchor_k` are per place
+/// (the blocks' order); everything else per point.
 pub(super) struct Sweep8<'a> {
-    pub positions: &'a [Vec3A],
+    /// The iterate read; with `next` `None` (Gauss–Seidel) also the one
+    /// written, a block of eight at a time, each block reading the
+    /// positions as the blocks before it left them.
+    pub positions: &'a mut [Vec3A],
     pub virtual_world: &'a [Vec3A],
     /// Per point, `1 / Σk` (or 1 for the literal sum) and the virtual
     /// anchor's `k`.
     pub ksum: &'a [f32],
     pub anchor_k: &'a [f32],
-    /// The plain Jacobi iterate.
-    pub next: &'a mut [Vec3A],
+    /// The plain Jacobi iterate (`None`: written over `positions`).
+    pub next: Option<&'a mut [Vec3A]>,
+    /// Each step times this (successive over-relaxation; 1 is none).
+    pub gain: f32,
     /// Chebyshev: the iterate before, overwritten with
     /// `ω (next − older) + older`.
     pub mix: Option<(&'a mut [Vec3A], f32)>,
@@ -67,34 +79,43 @@ pub(super) struct Sweep8<'a> {
 
 impl Blocks {
     /// The blocks of a skin's springs: per point `i`, its half-edges
-    /// `range(i)` to `other[h]` with `k[h]` and `rest[h]`.
+    /// `range(i)` to `other[h]` with `k[h]` and `rest[h]`; the points at
+    /// their places in `order` (a permutation of the points; `None`: in
+    /// index order).
     pub(super) fn new(
         offsets: &[u32],
         other: &[u32],
         k: &[f32],
         rest: &[f32],
         rest_positions: &[Vec3],
+        order: Option<&[u32]>,
     ) -> Self {
         let n = rest_positions.len();
         let mut b = Self {
             points: n,
             ..Default::default()
         };
-        if offsets.len() != n + 1 || other.len() < offsets[n] as usize {
+        if offsets.len() != n + 1
+            || other.len() < offsets[n] as usize
+            || order.is_some_and(|o| o.len() != n || o.iter().any(|&i| i as usize >= n))
+        {
             return b;
         }
+        b.lanes = order.map(<[u32]>::to_vec).unwrap_or_default();
+        let at = |place: usize| order.map_or(place, |o| o[place] as usize);
         let blocks = n.div_ceil(8);
         b.start.push(0);
         for block in 0..blocks {
             let lanes = block * 8..(block * 8 + 8).min(n);
             let width = lanes
                 .clone()
-                .map(|i| offsets[i + 1] - offsets[i])
+                .map(|r| offsets[at(r) + 1] - offsets[at(r)])
                 .max()
                 .unwrap_or(0);
             for slot in 0..width {
+                let mut coef = [0.0f32; 24];
                 for lane in 0..8 {
-                    let i = (block * 8 + lane).min(n - 1);
+                    let i = at((block * 8 + lane).min(n - 1));
                     let h = offsets[i] + slot;
                     let real = lanes.contains(&(block * 8 + lane))
                         && h < offsets[i + 1]
@@ -110,33 +131,56 @@ impl Blocks {
                     } else {
                         Vec3::ZERO
                     };
-                    b.other.push(j as i32);
-                    b.k.push(kk);
-                    b.rest.push(r);
+                    b.other.push(4 * j as i32);
+                    coef[lane] = kk;
+                    coef[8 + lane] = 0.5 * r;
+                    coef[16 + lane] = r * r * COINCIDENT;
                     for (c, v) in b.push.iter_mut().zip((kk * push).to_array()) {
                         c.push(v);
                     }
                 }
+                b.coef.extend_from_slice(&coef);
             }
             b.start.push(b.start[block] + width);
         }
         b
     }
 
-    /// Runs the sweep and returns its summed squared steps, when this CPU
-    /// has AVX2 and FMA; `None` (nothing written) otherwise.
-    pub(super) fn sweep(&self, s: &mut Sweep8) -> Option<f32> {
+    /// Whether every slice of `s` holds the points the blocks were made
+    /// for.
+    fn fits(&self, s: &Sweep8) -> bool {
         let n = self.points;
-        let fits = s.positions.len() == n
+        s.positions.len() == n
             && s.virtual_world.len() >= n
             && s.ksum.len() >= n
             && s.anchor_k.len() >= n
-            && s.next.len() >= n
+            && s.next.as_ref().is_none_or(|m| m.len() >= n)
             && s.mix.as_ref().is_none_or(|(m, _)| m.len() >= n)
             && s.settle.as_ref().is_none_or(|(m, _)| m.len() >= n)
             && s.awake.as_ref().is_none_or(|(r, _)| r.len() >= n)
-            && self.start.len() == n.div_ceil(8) + 1;
-        if !fits || n == 0 {
+            && self.start.len() == n.div_ceil(8) + 1
+            // The Chebyshev mix is of the Jacobi sweep only.
+            && (self.lanes.is_empty() || s.mix.is_none())
+    }
+
+    /// The point at each place of block `block` (the last one repeated
+    /// past the end).
+    #[inline(always)]
+    fn own(&self, block: usize) -> [usize; 8] {
+        let last = self.points - 1;
+        let i0 = block * 8;
+        match self.lanes.get(i0..(i0 + 8).min(self.points)) {
+            Some(l) if !self.lanes.is_empty() => {
+                std::array::from_fn(|k| l.get(k).map_or(l[l.len() - 1], |&i| i) as usize)
+            }
+            _ => std::array::from_fn(|k| (i0 + k).min(last)),
+        }
+    }
+
+    /// Runs the sweep and returns its summed squared steps, when this CPU
+    /// has AVX2 and FMA; `None` (nothing written) otherwise.
+    pub(super) fn sweep(&self, s: &mut Sweep8) -> Option<f32> {
+        if !self.fits(s) || self.points == 0 {
             return None;
         }
         #[cfg(target_arch = "x86_64")]
@@ -149,52 +193,71 @@ impl Blocks {
         None
     }
 
-    /// The same sweep one point at a time in the blocks' order (the
-    /// reference the SIMD path is tested against): the plain iterate and
-    /// the summed squared steps.
-    #[cfg(test)]
-    pub(super) fn sweep_portable(
-        &self,
-        positions: &[Vec3A],
-        virtual_world: &[Vec3A],
-        ksum: &[f32],
-        anchor_k: &[f32],
-        floor: f32,
-        awake: Option<(&[u32], u32)>,
-    ) -> (Vec<Vec3A>, f32) {
+    /// The same sweep one point at a time (every CPU; what the SIMD path
+    /// is tested against): the summed squared steps, 0 with nothing
+    /// written if `s` does not fit the blocks. Each block's eight points
+    /// read the positions as they were when the block began, as in the
+    /// SIMD path, so both write the same iterate in place too.
+    pub(super) fn sweep_portable(&self, s: &mut Sweep8) -> f32 {
         let n = self.points;
-        let mut next = positions.to_vec();
-        let mut sq = 0.0;
-        for i in 0..n {
-            if awake.is_some_and(|(reach, iterations)| reach[i] > iterations) {
-                continue;
-            }
-            let (block, lane) = (i / 8, i % 8);
-            let p = positions[i];
-            let mut sum = Vec3A::ZERO;
-            for slot in self.start[block]..self.start[block + 1] {
-                let o = slot as usize * 8 + lane;
-                if self.k[o] == 0.0 {
-                    continue; // padding (or a spring that pulls nothing)
-                }
-                let d = positions[self.other[o] as usize] - p;
-                let lp2 = d.length_squared();
-                let rest = self.rest[o];
-                sum += if lp2 < rest * rest * COINCIDENT {
-                    Vec3A::new(self.push[0][o], self.push[1][o], self.push[2][o])
-                } else if lp2 > 0.0 {
-                    self.k[o] * (1.0 - rest / lp2.sqrt()).max(floor) * d
-                } else {
-                    Vec3A::ZERO
-                };
-            }
-            sum += anchor_k[i] * (virtual_world[i] - p);
-            let step = sum * ksum[i];
-            let step = if step.is_finite() { step } else { Vec3A::ZERO };
-            next[i] = p + step;
-            sq += step.length_squared();
+        if !self.fits(s) {
+            return 0.0;
         }
-        (next, sq)
+        let mut sq = 0.0;
+        let mut new = [Vec3A::ZERO; 8];
+        for block in 0..n.div_ceil(8) {
+            let lanes = block * 8..(block * 8 + 8).min(n);
+            let own = self.own(block);
+            for place in lanes.clone() {
+                let lane = place % 8;
+                let i = own[lane];
+                let p = s.positions[i];
+                new[lane] = p;
+                if s.awake.is_some_and(|(reach, k)| reach[i] > k) {
+                    continue;
+                }
+                let mut sum = Vec3A::ZERO;
+                for slot in self.start[block] as usize..self.start[block + 1] as usize {
+                    let o = slot * 8 + lane;
+                    let c = &self.coef[slot * 24..slot * 24 + 24];
+                    let (k, rest, near) = (c[lane], 2.0 * c[8 + lane], c[16 + lane]);
+                    if k == 0.0 {
+                        continue; // padding (or a spring that pulls nothing)
+                    }
+                    let d = s.positions[self.other[o] as usize / 4] - p;
+                    let lp2 = d.length_squared();
+                    sum += if lp2 < near {
+                        Vec3A::new(self.push[0][o], self.push[1][o], self.push[2][o])
+                    } else if lp2 > 0.0 {
+                        k * (1.0 - rest / lp2.sqrt()).max(s.floor) * d
+                    } else {
+                        Vec3A::ZERO
+                    };
+                }
+                // Virtual anchor: l_r = 0, so Dp = k P.
+                sum += s.anchor_k[place] * (s.virtual_world[i] - p);
+                let step = sum * (s.ksum[place] * s.gain);
+                let step = if step.is_finite() { step } else { Vec3A::ZERO };
+                let moved = step.length_squared();
+                sq += moved;
+                new[lane] = p + step; // eq. 17
+                if let Some((settled, settle)) = &mut s.settle {
+                    settled[i] = moved <= *settle;
+                }
+            }
+            for place in lanes {
+                let i = own[place % 8];
+                let q = new[place % 8];
+                if let Some((older, w)) = &mut s.mix {
+                    older[i] = *w * (q - older[i]) + older[i];
+                }
+                match &mut s.next {
+                    Some(next) => next[i] = q,
+                    None => s.positions[i] = q,
+                }
+            }
+        }
+        sq
     }
 }
 
@@ -204,17 +267,21 @@ unsafe fn sweep_avx2(b: &Blocks, s: &mut Sweep8) -> f32 {
     use std::arch::x86_64::*;
     let n = b.points;
     // Vec3A is four f32 lanes (x, y, z, padding): point i's x is float 4i.
-    let base = s.positions.as_ptr() as *const f32;
+    // (One pointer for reading and, in place, writing.)
+    let here = s.positions.as_mut_ptr();
+    let base = here as *const f32;
+    let dst: *mut Vec3A = match &mut s.next {
+        Some(next) => next.as_mut_ptr(),
+        None => here,
+    };
     let vbase = s.virtual_world.as_ptr() as *const f32;
-    let floor = _mm256_set1_ps(s.floor);
-    let (one, half, three_halves) = (
-        _mm256_set1_ps(1.0),
-        _mm256_set1_ps(0.5),
-        _mm256_set1_ps(1.5),
-    );
-    // Padding lanes have l_p = 0: 1 / l_p clamped to a finite value.
-    let huge = _mm256_set1_ps(1e18);
-    let tiny = _mm256_set1_ps(COINCIDENT);
+    // Finite: `max` gives it for the NaN of padding lanes (l_p = 0, the
+    // lane's own point), and k 0 times it must be 0. (The wrinkles'
+    // floor, −∞, never binds: a spring shorter than 10⁻⁶ l_r is
+    // coincident, so its factor is above −10⁶.)
+    let floor = _mm256_set1_ps(s.floor.max(-1e30));
+    let (one, three) = (_mm256_set1_ps(1.0), _mm256_set1_ps(3.0));
+    let gain = _mm256_set1_ps(s.gain);
     let zero = _mm256_setzero_ps();
     let (omega, mixing) = match &s.mix {
         Some((_, w)) => (_mm256_set1_ps(*w), *w != 1.0),
@@ -225,14 +292,20 @@ unsafe fn sweep_avx2(b: &Blocks, s: &mut Sweep8) -> f32 {
     for block in 0..n.div_ceil(8) {
         let i0 = block * 8;
         let full = i0 + 8 <= n;
+        // In index order, the block's points are contiguous.
+        let contiguous = b.lanes.is_empty() && full;
+        let valid = n.min(i0 + 8) - i0;
+        // The block's own points (the last repeated past the end).
+        let own = b.own(block);
         // Lanes that relax (all but sleeping ones; lanes past the end step
         // by nothing anyway).
         let awake = match s.awake {
             None => _mm256_castsi256_ps(_mm256_set1_epi32(-1)),
             Some((reach, _)) => {
                 let mut r = [u32::MAX; 8];
-                let end = n.min(i0 + 8);
-                r[..end - i0].copy_from_slice(&reach[i0..end]);
+                for (r, &i) in r.iter_mut().zip(&own[..valid]) {
+                    *r = reach[i];
+                }
                 // SAFETY: eight u32s. (Signed compare: a reach is a few
                 // springs or `sleep::FAR`, u32::MAX like the padding,
                 // which reads as −1 and is caught below.)
@@ -250,8 +323,6 @@ unsafe fn sweep_avx2(b: &Blocks, s: &mut Sweep8) -> f32 {
         // were made so), the per-slot arrays hold `8 · start[last]` floats,
         // and the per-point arrays at least `n` (checked by the caller).
         unsafe {
-            // The block's own points (the last repeated past the end).
-            let own: [usize; 8] = std::array::from_fn(|l| (i0 + l).min(n - 1));
             let (px, py, pz) = load8(base, &own);
             let (mut sx, mut sy, mut sz) = (zero, zero, zero);
             let slots = if any_awake {
@@ -261,55 +332,37 @@ unsafe fn sweep_avx2(b: &Blocks, s: &mut Sweep8) -> f32 {
             };
             for slot in slots {
                 let o = slot * 8;
-                let io: [usize; 8] =
-                    std::array::from_fn(|l| *b.other.get_unchecked(o + l) as usize);
-                let (nx, ny, nz) = load8(base, &io);
+                let (nx, ny, nz) = load8_at(base, b.other.as_ptr().add(o));
                 let dx = _mm256_sub_ps(nx, px);
                 let dy = _mm256_sub_ps(ny, py);
                 let dz = _mm256_sub_ps(nz, pz);
                 let lp2 = _mm256_fmadd_ps(dx, dx, _mm256_fmadd_ps(dy, dy, _mm256_mul_ps(dz, dz)));
-                let rest = _mm256_loadu_ps(b.rest.as_ptr().add(o));
-                // 1 / l_p: estimate, one Newton step.
+                let coef = b.coef.as_ptr().add(slot * 24);
+                // eq. 16 without k: 1 − l_r / l_p, with 1 / l_p the
+                // estimate y refined by one Newton step,
+                // y (3 − l_p² y²) / 2, so l_r / l_p = (l_r / 2) y (3 − l_p² y²).
                 let y = _mm256_rsqrt_ps(lp2);
-                // (A NaN from l_p = 0 becomes `huge`: `min` returns its
-                // second operand for a NaN.)
-                let y = _mm256_min_ps(
-                    _mm256_mul_ps(
-                        y,
-                        _mm256_fnmadd_ps(
-                            _mm256_mul_ps(half, lp2),
-                            _mm256_mul_ps(y, y),
-                            three_halves,
-                        ),
-                    ),
-                    huge,
-                );
-                // eq. 16: k (1 − l_r / l_p), the factor at least `floor`.
-                let c = _mm256_max_ps(_mm256_fnmadd_ps(rest, y, one), floor);
-                let kk = _mm256_loadu_ps(b.k.as_ptr().add(o));
-                let kc = _mm256_mul_ps(kk, c);
-                let (fx, fy, fz) = (
-                    _mm256_mul_ps(kc, dx),
-                    _mm256_mul_ps(kc, dy),
-                    _mm256_mul_ps(kc, dz),
-                );
+                let newton = _mm256_fnmadd_ps(lp2, _mm256_mul_ps(y, y), three);
+                let ratio = _mm256_mul_ps(_mm256_mul_ps(_mm256_loadu_ps(coef.add(8)), y), newton);
+                // At least `floor`; a NaN (padding, l_p = 0) gives `floor`
+                // (`max` returns its second operand for a NaN).
+                let c = _mm256_max_ps(_mm256_sub_ps(one, ratio), floor);
+                let kc = _mm256_mul_ps(_mm256_loadu_ps(coef), c);
                 // Strictly below: padding (0 < 0) never is.
-                let coincident = _mm256_cmp_ps::<_CMP_LT_OQ>(
-                    lp2,
-                    _mm256_mul_ps(_mm256_mul_ps(rest, rest), tiny),
-                );
+                let coincident = _mm256_cmp_ps::<_CMP_LT_OQ>(lp2, _mm256_loadu_ps(coef.add(16)));
                 if _mm256_movemask_ps(coincident) == 0 {
-                    sx = _mm256_add_ps(sx, fx);
-                    sy = _mm256_add_ps(sy, fy);
-                    sz = _mm256_add_ps(sz, fz);
+                    sx = _mm256_fmadd_ps(kc, dx, sx);
+                    sy = _mm256_fmadd_ps(kc, dy, sy);
+                    sz = _mm256_fmadd_ps(kc, dz, sz);
                 } else {
                     let push = |c: usize| _mm256_loadu_ps(b.push[c].as_ptr().add(o));
-                    sx = _mm256_add_ps(sx, _mm256_blendv_ps(fx, push(0), coincident));
-                    sy = _mm256_add_ps(sy, _mm256_blendv_ps(fy, push(1), coincident));
-                    sz = _mm256_add_ps(sz, _mm256_blendv_ps(fz, push(2), coincident));
+                    let blend = |d, c| _mm256_blendv_ps(_mm256_mul_ps(kc, d), push(c), coincident);
+                    sx = _mm256_add_ps(sx, blend(dx, 0));
+                    sy = _mm256_add_ps(sy, blend(dy, 1));
+                    sz = _mm256_add_ps(sz, blend(dz, 2));
                 }
             }
-            let per_point = |v: &[f32]| {
+            let per_place = |v: &[f32]| {
                 if full {
                     _mm256_loadu_ps(v.as_ptr().add(i0))
                 } else {
@@ -319,12 +372,12 @@ unsafe fn sweep_avx2(b: &Blocks, s: &mut Sweep8) -> f32 {
                 }
             };
             // Virtual anchor: l_r = 0, so Dp = k P.
-            let ka = per_point(s.anchor_k);
+            let ka = per_place(s.anchor_k);
             let (vx, vy, vz) = load8(vbase, &own);
             sx = _mm256_fmadd_ps(ka, _mm256_sub_ps(vx, px), sx);
             sy = _mm256_fmadd_ps(ka, _mm256_sub_ps(vy, py), sy);
             sz = _mm256_fmadd_ps(ka, _mm256_sub_ps(vz, pz), sz);
-            let inv = per_point(s.ksum);
+            let inv = _mm256_mul_ps(per_place(s.ksum), gain);
             let (mut tx, mut ty, mut tz) = (
                 _mm256_mul_ps(sx, inv),
                 _mm256_mul_ps(sy, inv),
@@ -352,21 +405,22 @@ unsafe fn sweep_avx2(b: &Blocks, s: &mut Sweep8) -> f32 {
                 _mm256_add_ps(py, ty),
                 _mm256_add_ps(pz, tz),
             );
-            let put = |dst: &mut [Vec3A], x, y, z| {
-                if full {
-                    store_vec3a(dst.as_mut_ptr().add(i0) as *mut f32, x, y, z);
+            let put = |dst: *mut Vec3A, x, y, z| {
+                if contiguous {
+                    store_vec3a(dst.add(i0) as *mut f32, x, y, z);
                 } else {
                     let mut t = [Vec3A::ZERO; 8];
                     store_vec3a(t.as_mut_ptr() as *mut f32, x, y, z);
-                    dst[i0..n].copy_from_slice(&t[..n - i0]);
+                    for (t, &i) in t.iter().zip(&own[..valid]) {
+                        *dst.add(i) = *t;
+                    }
                 }
             };
-            put(&mut *s.next, qx, qy, qz);
             if let Some((older, _)) = &mut s.mix {
-                let older: &mut [Vec3A] = older;
+                let older = older.as_mut_ptr();
                 if mixing {
                     // q_{k+1} = ω (Jacobi(q_k) − q_{k−1}) + q_{k−1}.
-                    let (ox, oy, oz) = load8(older.as_ptr() as *const f32, &own);
+                    let (ox, oy, oz) = load8(older as *const f32, &own);
                     put(
                         older,
                         _mm256_fmadd_ps(omega, _mm256_sub_ps(qx, ox), ox),
@@ -378,14 +432,17 @@ unsafe fn sweep_avx2(b: &Blocks, s: &mut Sweep8) -> f32 {
                     put(older, qx, qy, qz);
                 }
             }
+            // After every read of this block's points (in place, the next
+            // block reads what this one wrote).
+            put(dst, qx, qy, qz);
             if let Some((settled, settle)) = &mut s.settle {
                 let still =
                     _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(moved, _mm256_set1_ps(*settle)));
                 // Only points that relaxed settle (or not).
                 let relaxed = _mm256_movemask_ps(awake);
-                for (l, flag) in settled[i0..n.min(i0 + 8)].iter_mut().enumerate() {
+                for (l, &i) in own[..valid].iter().enumerate() {
                     if relaxed & (1 << l) != 0 {
-                        *flag = still & (1 << l) != 0;
+                        settled[i] = still & (1 << l) != 0;
                     }
                 }
             }
@@ -414,24 +471,78 @@ unsafe fn load8(
     std::arch::x86_64::__m256,
     std::arch::x86_64::__m256,
 ) {
+    let offsets: [i32; 8] = std::array::from_fn(|l| 4 * at[l] as i32);
+    // SAFETY: the caller's, in float offsets.
+    unsafe { load8_at(base, offsets.as_ptr()) }
+}
+
+/// The `Vec3A`s at float offsets `at[0..8]` from `base`, as (x, y, z)
+/// lanes (as [`load8`]).
+///
+/// # Safety
+/// AVX must be available, `at` valid for 8 `i32`s, and every
+/// `base + at[l]` valid for 4 floats.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn load8_at(
+    base: *const f32,
+    at: *const i32,
+) -> (
+    std::arch::x86_64::__m256,
+    std::arch::x86_64::__m256,
+    std::arch::x86_64::__m256,
+) {
     use std::arch::x86_64::*;
     // SAFETY: the caller's.
     unsafe {
-        let row = |l: usize| _mm_loadu_ps(base.add(4 * at[l]));
-        let a0 = _mm256_insertf128_ps::<1>(_mm256_castps128_ps256(row(0)), row(4)); // p0 | p4
-        let a1 = _mm256_insertf128_ps::<1>(_mm256_castps128_ps256(row(1)), row(5));
-        let a2 = _mm256_insertf128_ps::<1>(_mm256_castps128_ps256(row(2)), row(6));
-        let a3 = _mm256_insertf128_ps::<1>(_mm256_castps128_ps256(row(3)), row(7));
-        let t0 = _mm256_unpacklo_ps(a0, a1); // x0 x1 y0 y1 | x4 x5 y4 y5
-        let t1 = _mm256_unpacklo_ps(a2, a3); // x2 x3 y2 y3 | x6 x7 y6 y7
-        let t2 = _mm256_unpackhi_ps(a0, a1); // z0 z1 w0 w1 | z4 z5 w4 w5
-        let t3 = _mm256_unpackhi_ps(a2, a3);
-        (
-            _mm256_shuffle_ps::<0x44>(t0, t1),
-            _mm256_shuffle_ps::<0xEE>(t0, t1),
-            _mm256_shuffle_ps::<0x44>(t2, t3),
+        let row = |l: usize| _mm_loadu_ps(base.add(*at.add(l) as usize));
+        transpose(
+            row(0),
+            row(1),
+            row(2),
+            row(3),
+            row(4),
+            row(5),
+            row(6),
+            row(7),
         )
     }
+}
+
+/// Eight (x, y, z, _) rows as (x, y, z) lanes.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+#[allow(clippy::too_many_arguments)]
+fn transpose(
+    r0: std::arch::x86_64::__m128,
+    r1: std::arch::x86_64::__m128,
+    r2: std::arch::x86_64::__m128,
+    r3: std::arch::x86_64::__m128,
+    r4: std::arch::x86_64::__m128,
+    r5: std::arch::x86_64::__m128,
+    r6: std::arch::x86_64::__m128,
+    r7: std::arch::x86_64::__m128,
+) -> (
+    std::arch::x86_64::__m256,
+    std::arch::x86_64::__m256,
+    std::arch::x86_64::__m256,
+) {
+    use std::arch::x86_64::*;
+    let a0 = _mm256_insertf128_ps::<1>(_mm256_castps128_ps256(r0), r4); // p0 | p4
+    let a1 = _mm256_insertf128_ps::<1>(_mm256_castps128_ps256(r1), r5);
+    let a2 = _mm256_insertf128_ps::<1>(_mm256_castps128_ps256(r2), r6);
+    let a3 = _mm256_insertf128_ps::<1>(_mm256_castps128_ps256(r3), r7);
+    let t0 = _mm256_unpacklo_ps(a0, a1); // x0 x1 y0 y1 | x4 x5 y4 y5
+    let t1 = _mm256_unpacklo_ps(a2, a3); // x2 x3 y2 y3 | x6 x7 y6 y7
+    let t2 = _mm256_unpackhi_ps(a0, a1); // z0 z1 w0 w1 | z4 z5 w4 w5
+    let t3 = _mm256_unpackhi_ps(a2, a3);
+    (
+        _mm256_shuffle_ps::<0x44>(t0, t1),
+        _mm256_shuffle_ps::<0xEE>(t0, t1),
+        _mm256_shuffle_ps::<0x44>(t2, t3),
+    )
 }
 
 /// Eight (x, y, z) lanes stored as eight `Vec3A` from `d` on.

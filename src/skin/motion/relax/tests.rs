@@ -257,10 +257,38 @@ fn stored_local_positions_map_back_to_the_world_positions() {
 }
 
 /// Eq. 16–17 written point by point, as the paper states them: the
-/// reference the edge-wise sweep must match.
-fn reference_iteration(skin: &Skin, positions: &[Vec3], virtual_world: &[Vec3]) -> Vec<Vec3> {
-    (0..skin.len())
-        .map(|i| {
+/// reference the edge-wise sweep must match. With `order`, Gauss–Seidel
+/// over-relaxed by `ω`: the points step in that order, eight at a time,
+/// each eight reading the positions the ones before them left.
+fn reference_iteration(
+    skin: &Skin,
+    positions: &[Vec3],
+    virtual_world: &[Vec3],
+    order: Option<(&[u32], f32)>,
+) -> Vec<Vec3> {
+    let Some((order, omega)) = order else {
+        return (0..skin.len())
+            .map(|i| point_step(skin, positions, virtual_world, i))
+            .collect();
+    };
+    let mut now = positions.to_vec();
+    for eight in order.chunks(8) {
+        let stepped: Vec<Vec3> = eight
+            .iter()
+            .map(|&i| point_step(skin, &now, virtual_world, i as usize))
+            .collect();
+        for (&i, p) in eight.iter().zip(stepped) {
+            let i = i as usize;
+            now[i] = now[i] + omega * (p - now[i]);
+        }
+    }
+    now
+}
+
+/// Point `i` stepped by eq. 16–17 from `positions`.
+fn point_step(skin: &Skin, positions: &[Vec3], virtual_world: &[Vec3], i: usize) -> Vec3 {
+    {
+        {
             let p = positions[i];
             let (mut sum, mut ksum) = (Vec3::ZERO, 0.0);
             for h in skin.adjacency.range(i) {
@@ -276,8 +304,8 @@ fn reference_iteration(skin: &Skin, positions: &[Vec3], virtual_world: &[Vec3]) 
             let ka = skin.anchor_stiffness[i];
             sum += ka * (virtual_world[i] - p);
             p + sum / (ksum + ka)
-        })
-        .collect()
+        }
+    }
 }
 
 #[test]
@@ -288,24 +316,50 @@ fn the_edge_wise_sweep_matches_the_point_wise_equations() {
     skin.set_edge_stiffness_among(&hand, 0.3);
     skin.set_anchor_stiffness(&hand, 0.05);
     let state = AnatomyState::new(&a, &bent(&a));
-    let mut s = SkinState::new(&skin, &a);
-    s.reproject(&skin, &state.ellipsoids);
-    let virtual_world: Vec<Vec3> = s
-        .virtual_anchors_world()
-        .iter()
-        .map(|&v| v.into())
-        .collect();
-    let want = reference_iteration(&skin, &s.positions, &virtual_world);
-    s.relax(
-        &skin,
-        &state.ellipsoids,
-        &RelaxSettings {
-            iterations: 1,
-            ..Default::default()
-        },
-    );
-    for (got, want) in s.positions.iter().zip(&want) {
-        assert!((*got - *want).length() < 1e-5, "{got} vs {want}");
+    let table = SpringTable::new(&skin);
+    for (order, reference) in [
+        (SweepOrder::Jacobi, None),
+        (
+            SweepOrder::GaussSeidel,
+            Some((
+                &table.colored.order[..],
+                RelaxSettings::default().over_relaxation,
+            )),
+        ),
+    ] {
+        let mut s = SkinState::new(&skin, &a);
+        s.reproject(&skin, &state.ellipsoids);
+        let virtual_world: Vec<Vec3> = s
+            .virtual_anchors_world()
+            .iter()
+            .map(|&v| v.into())
+            .collect();
+        let want = reference_iteration(&skin, &s.positions, &virtual_world, reference);
+        let start = s.positions.clone();
+        s.relax(
+            &skin,
+            &state.ellipsoids,
+            &RelaxSettings {
+                iterations: 1,
+                order,
+                ..Default::default()
+            },
+        );
+        let mut moved = 0;
+        for ((got, want), was) in s.positions.iter().zip(&want).zip(&start) {
+            assert!((*got - *want).length() < 1e-5, "{order:?}: {got} vs {want}");
+            moved += usize::from(got.distance(*was) > 1e-5);
+        }
+        assert!(moved > skin.len() / 10, "{order:?}: {moved} points moved");
+        if reference.is_some() {
+            // Not the Jacobi sweep: later points read earlier ones' steps.
+            let jacobi = reference_iteration(&skin, &start, &virtual_world, None);
+            let apart = want
+                .iter()
+                .zip(&jacobi)
+                .filter(|(g, j)| g.distance(**j) > 1e-5);
+            assert!(apart.count() > skin.len() / 10);
+        }
     }
 }
 
@@ -405,8 +459,19 @@ fn the_simd_sweep_matches_the_portable_one_point_by_point() {
     positions[b] = positions[0];
     let virtual_world = s.virtual_anchors_world().to_vec();
     let scale = diagonal(&skin);
-    // The skin's own count, and counts that end in a partial block.
-    for n in [skin.len(), skin.len() - 3] {
+    // The skin's own count, and counts that end in a partial block; in
+    // index order and in the Gauss–Seidel order.
+    for (n, colored) in [false, true]
+        .into_iter()
+        .flat_map(|c| [(skin.len(), c), (skin.len() - 3, c)])
+    {
+        let order: Vec<u32> = table
+            .colored
+            .order
+            .iter()
+            .copied()
+            .filter(|&i| (i as usize) < n)
+            .collect();
         // (Springs to points past `n` are left out.)
         let blocks = simd::Blocks::new(
             &skin.adjacency.offsets[..=n],
@@ -414,7 +479,17 @@ fn the_simd_sweep_matches_the_portable_one_point_by_point() {
             &skin.edge_stiffness,
             &skin.rest_length,
             &skin.rest_positions[..n],
+            colored.then_some(&order[..]),
         );
+        // Per place.
+        let by_place = |v: &[f32]| -> Vec<f32> {
+            if colored {
+                order.iter().map(|&i| v[i as usize]).collect()
+            } else {
+                v[..n].to_vec()
+            }
+        };
+        let (ksum, anchor_k) = (by_place(&table.inv_ksum), by_place(&skin.anchor_stiffness));
         // Sleeping skin: every third point, and a whole block, too far
         // from anything that moved to relax (FAR, the largest reach, too).
         let mut reach: Vec<u32> = (0..n as u32)
@@ -422,34 +497,42 @@ fn the_simd_sweep_matches_the_portable_one_point_by_point() {
             .collect();
         reach[8..16].fill(9);
         reach[1] = u32::MAX;
-        for (floor, awake) in [
-            (0.0, None),
-            (f32::NEG_INFINITY, None),
-            (0.0, Some((&reach[..], 2))),
+        for (floor, awake, in_place) in [
+            (0.0, None, false),
+            (f32::NEG_INFINITY, None, false),
+            (0.0, Some((&reach[..], 2)), false),
+            (0.0, None, true),
+            (0.0, Some((&reach[..], 2)), true),
         ] {
-            let (want, want_sq) = blocks.sweep_portable(
-                &positions[..n],
-                &virtual_world,
-                &table.inv_ksum,
-                &skin.anchor_stiffness,
-                floor,
-                awake,
-            );
-            let mut next = vec![Vec3A::splat(7.0); n];
-            let mut older = positions[..n].to_vec();
-            let mut settled = vec![false; n];
-            let got = blocks.sweep(&mut simd::Sweep8 {
-                positions: &positions[..n],
-                virtual_world: &virtual_world,
-                ksum: &table.inv_ksum,
-                anchor_k: &skin.anchor_stiffness,
-                next: &mut next,
-                mix: Some((&mut older, 1.5)),
-                settle: Some((&mut settled, 1e-12)),
-                floor,
-                awake,
-            });
-            let Some(sq) = got else {
+            // Both paths from the same start, each into its own buffers.
+            let run = |simd: bool| {
+                let mut here = positions[..n].to_vec();
+                let mut next = vec![Vec3A::splat(7.0); n];
+                let mut older = positions[..n].to_vec();
+                let mut settled = vec![false; n];
+                let mut s = simd::Sweep8 {
+                    positions: &mut here,
+                    virtual_world: &virtual_world,
+                    ksum: &ksum,
+                    anchor_k: &anchor_k,
+                    next: (!in_place).then_some(&mut next[..]),
+                    gain: if in_place { 1.5 } else { 1.0 },
+                    // (Mixing is of the Jacobi sweep, in index order.)
+                    mix: (!colored).then_some((&mut older[..], 1.5)),
+                    settle: Some((&mut settled, 1e-12)),
+                    floor,
+                    awake,
+                };
+                let sq = if simd {
+                    blocks.sweep(&mut s)
+                } else {
+                    Some(blocks.sweep_portable(&mut s))
+                };
+                let out = if in_place { here } else { next };
+                sq.map(|sq| (sq, out, older, settled))
+            };
+            let (want_sq, want, want_older, want_settled) = run(false).unwrap();
+            let Some((sq, got, older, settled)) = run(true) else {
                 // No AVX2 here: nothing to compare.
                 return;
             };
@@ -459,20 +542,28 @@ fn the_simd_sweep_matches_the_portable_one_point_by_point() {
             );
             for i in 0..n {
                 assert!(
-                    (next[i] - want[i]).length() <= 1e-6 * scale,
-                    "point {i}: {} vs {} (floor {floor})",
-                    next[i],
+                    (got[i] - want[i]).length() <= 1e-6 * scale,
+                    "point {i}: {} vs {} (floor {floor}, in place {in_place})",
+                    got[i],
                     want[i]
                 );
-                let mixed = 1.5 * (want[i] - positions[i]) + positions[i];
-                assert!((older[i] - mixed).length() <= 1e-6 * scale, "mix at {i}");
-                let moved = (want[i] - positions[i]).length_squared();
+                assert!(
+                    (older[i] - want_older[i]).length() <= 1e-6 * scale,
+                    "mix at {i}"
+                );
                 let relaxes = awake.is_none_or(|(r, k)| r[i] <= k);
                 if !relaxes {
-                    assert_eq!(next[i], positions[i], "sleeping point {i} moved");
+                    assert_eq!(got[i], positions[i], "sleeping point {i} moved");
                     assert!(!settled[i], "sleeping point {i} was marked settled");
-                } else if (moved - 1e-12).abs() > 1e-13 {
-                    assert_eq!(settled[i], moved <= 1e-12, "settled at {i}");
+                    assert!(!want_settled[i], "sleeping point {i} was marked settled");
+                } else if !in_place && !colored {
+                    // (In place, later blocks read earlier ones' steps.)
+                    let moved = (want[i] - positions[i]).length_squared();
+                    if (moved - 1e-12).abs() > 1e-13 {
+                        assert_eq!(settled[i], moved <= 1e-12, "settled at {i}");
+                    }
+                    let mixed = 1.5 * (want[i] - positions[i]) + positions[i];
+                    assert!((older[i] - mixed).length() <= 1e-6 * scale, "mix at {i}");
                 }
             }
             assert_ne!(want[0], positions[0], "the coincident point moves");
@@ -488,11 +579,16 @@ fn simd_and_portable_relaxation_agree_over_a_clip() {
     let (a, skin) = setup();
     let clip = crate::animation::JointClip::sweep(&a, 60.0, 0.25);
     let scale = diagonal(&skin);
-    // Every point relaxing, and sleeping skin (the masked sweep).
-    for sleep in [0.0, 1e-6] {
+    // Every point relaxing, and sleeping skin (the masked sweep); both
+    // orders.
+    for (sleep, order) in [0.0, 1e-6]
+        .into_iter()
+        .flat_map(|s| [(s, SweepOrder::GaussSeidel), (s, SweepOrder::Jacobi)])
+    {
         let (mut fast, mut portable) = (SkinState::new(&skin, &a), SkinState::new(&skin, &a));
         let on = RelaxSettings {
             sleep,
+            order,
             ..Default::default()
         };
         let off = RelaxSettings {
@@ -526,7 +622,7 @@ fn simd_and_portable_relaxation_agree_over_a_clip() {
         }
         assert!(
             worst <= 1e-5 * scale,
-            "paths differ by {worst} m (sleep {sleep})"
+            "paths differ by {worst} m (sleep {sleep}, {order:?})"
         );
         if sleep > 0.0 {
             assert!(partly_asleep > 10, "{partly_asleep} frames partly asleep");
@@ -534,29 +630,45 @@ fn simd_and_portable_relaxation_agree_over_a_clip() {
     }
 }
 
+/// One frame from rest into `state`'s pose, sleeping off.
+fn one_step_from_rest(
+    a: &Anatomy,
+    skin: &Skin,
+    state: &AnatomyState,
+    iterations: u32,
+    order: SweepOrder,
+    chebyshev: bool,
+) -> SkinState {
+    let mut s = SkinState::new(skin, a);
+    let settings = RelaxSettings {
+        iterations,
+        order,
+        chebyshev,
+        sleep: 0.0,
+        ..Default::default()
+    };
+    s.step(skin, &state.ellipsoids, &settings);
+    s
+}
+
+/// The summed distance of `s`'s points from `to`'s.
+fn summed_distance(s: &SkinState, to: &SkinState) -> f32 {
+    s.positions
+        .iter()
+        .zip(&to.positions)
+        .map(|(p, q)| p.distance(*q))
+        .sum()
+}
+
 #[test]
 fn chebyshev_reaches_the_fixed_point_sooner() {
     let (a, skin) = setup();
     let state = AnatomyState::new(&a, &bent(&a));
     let run = |iterations, chebyshev| {
-        let mut s = SkinState::new(&skin, &a);
-        let settings = RelaxSettings {
-            iterations,
-            chebyshev,
-            sleep: 0.0,
-            ..Default::default()
-        };
-        s.step(&skin, &state.ellipsoids, &settings);
-        s
+        one_step_from_rest(&a, &skin, &state, iterations, SweepOrder::Jacobi, chebyshev)
     };
     let converged = run(400, false);
-    let off = |s: &SkinState| {
-        s.positions
-            .iter()
-            .zip(&converged.positions)
-            .map(|(p, q)| p.distance(*q))
-            .sum::<f32>()
-    };
+    let off = |s: &SkinState| summed_distance(s, &converged);
     let (cheb, plain) = (run(8, true), run(8, false));
     // Same fixed point: many accelerated iterations end where plain ones do.
     let long = run(400, true);
@@ -641,5 +753,71 @@ fn the_skin_over_an_activated_muscle_moves_outward() {
         out * 4 > outward.len() * 3,
         "{out} of {} moved out",
         outward.len()
+    );
+}
+
+/// The Gauss–Seidel order: a colouring (no edge inside a colour, so eight
+/// points of a colour never read each other), every point once, the same
+/// fixed point as Jacobi, reached in fewer sweeps than Chebyshev needs, and
+/// a residual that falls in every sweep.
+#[test]
+fn gauss_seidel_reaches_the_fixed_point_sooner() {
+    let (a, skin) = setup();
+    let table = SpringTable::new(&skin);
+    let order = &table.colored.order;
+    let mut place = vec![u32::MAX; skin.len()];
+    for (r, &i) in order.iter().enumerate() {
+        assert_eq!(place[i as usize], u32::MAX, "point {i} twice");
+        place[i as usize] = r as u32;
+    }
+    assert!(place.iter().all(|&r| r != u32::MAX));
+    // Places of one colour are contiguous: colour = number of colour
+    // changes before the place.
+    let mut color = vec![0u32; skin.len()];
+    let mut c = 0;
+    for r in 0..order.len() {
+        let i = order[r] as usize;
+        if r > 0 {
+            let prev = order[r - 1] as usize;
+            // A new colour starts where the index falls (indices ascend
+            // within a colour).
+            if i < prev {
+                c += 1;
+            }
+        }
+        color[i] = c;
+    }
+    assert!(
+        table.colors() >= 3 && c < table.colors(),
+        "{} colours",
+        table.colors()
+    );
+    for i in 0..skin.len() {
+        for &j in skin.adjacency.of(i) {
+            assert_ne!(color[i], color[j as usize], "edge {i}-{j} inside a colour");
+        }
+    }
+    let state = AnatomyState::new(&a, &bent(&a));
+    let run = |iterations, order, chebyshev| {
+        one_step_from_rest(&a, &skin, &state, iterations, order, chebyshev)
+    };
+    let converged = run(400, SweepOrder::Jacobi, false);
+    let off = |s: &SkinState| summed_distance(s, &converged);
+    let long = run(400, SweepOrder::GaussSeidel, false);
+    assert!(off(&long) <= 1e-4 * diagonal(&skin) * skin.len() as f32);
+    let gs = run(3, SweepOrder::GaussSeidel, false);
+    let cheb = run(4, SweepOrder::Jacobi, true);
+    let plain = run(5, SweepOrder::Jacobi, false);
+    assert!(
+        off(&gs) < off(&cheb) && off(&gs) < off(&plain),
+        "3 Gauss–Seidel {} vs 4 Chebyshev {} vs 5 Jacobi {}",
+        off(&gs),
+        off(&cheb),
+        off(&plain)
+    );
+    assert!(
+        gs.residuals.windows(2).all(|w| w[1] <= w[0]),
+        "{:?}",
+        gs.residuals
     );
 }
