@@ -171,6 +171,7 @@ pub fn run(args: &Args) -> Result<(), String> {
                 "frames": frames,
                 "vertices": skin.len(),
                 "iterations": settings.iterations,
+                "sweep_order": format!("{:?}", settings.order),
                 "collide": settings.collide,
                 "contact": settings.contact,
                 "frame_ms_median": median,

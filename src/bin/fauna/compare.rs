@@ -179,6 +179,7 @@ pub fn run(args: &Args) -> Result<(), String> {
                 "frames": c.frames,
                 "vertices": c.vertices,
                 "iterations": settings.iterations,
+                "sweep_order": format!("{:?}", settings.order),
                 "lbs_volume_ratio_min": c.lbs_volume_ratio.0,
                 "lbs_volume_ratio_max": c.lbs_volume_ratio.1,
                 "fauna_volume_ratio_min": c.fauna_volume_ratio.0,

@@ -190,3 +190,88 @@ fn the_plane_exists_only_at_a_bent_joint_and_bisects_it() {
     );
     assert!((middle - plane.joint).dot(plane.normal) > 0.0);
 }
+
+/// Why the whole skin of the two-armed structure still crosses itself
+/// at a 150° elbow however the crease is held: from about 135° the hand's
+/// own bone and stuffing lie inside the shoulder muscles (origin on the
+/// body), and at 150° the hand's bone touches the body's. Skin around
+/// the hand at its anchor distance must then cross skin around those
+/// muscles; only the elbow's own crease can be kept clear. (At 120° no
+/// tissue of segments that are not neighbours overlaps.)
+#[test]
+fn at_150_degrees_the_hand_lies_inside_the_shoulder_muscles() {
+    let (a, _) = crate::test_util::animal("two_armed");
+    let ends = a.ellipsoid_ends();
+    let tags = a.ellipsoid_tags();
+    let hand = a.tree.find("l_hand").unwrap();
+    let body = a.tree.find("body").unwrap();
+    let neighbours = |s: crate::anatomy::SegmentId, t: crate::anatomy::SegmentId| {
+        s == t || a.tree.get(s).parent == Some(t) || a.tree.get(t).parent == Some(s)
+    };
+    // Samples of ellipsoid `i` (a grid over its parameter ball) inside an
+    // ellipsoid of a segment that is no neighbour of any of `i`'s.
+    let overlaps = |degrees: f32, of: &dyn Fn(usize) -> bool, into: &dyn Fn(usize) -> bool| {
+        let state = AnatomyState::new(&a, &elbows(&a, degrees));
+        let steps = [-0.75f32, -0.25, 0.25, 0.75];
+        let mut count = 0;
+        for (i, ei) in state.ellipsoids.iter().enumerate().filter(|(i, _)| of(*i)) {
+            for x in steps {
+                for y in steps {
+                    for z in steps {
+                        let d = Vec3::new(x, y, z);
+                        if d.length() > 1.0 {
+                            continue;
+                        }
+                        let p = ei.to_world.transform_point(Vec3A::from(d * ei.axes));
+                        count += state
+                            .ellipsoids
+                            .iter()
+                            .enumerate()
+                            .filter(|(j, ej)| {
+                                into(*j)
+                                    && ends[i]
+                                        .iter()
+                                        .all(|&s| ends[*j].iter().all(|&t| !neighbours(s, t)))
+                                    && ej.equation_world(p) < 1.0
+                            })
+                            .count();
+                    }
+                }
+            }
+        }
+        count
+    };
+    let any = |_: usize| true;
+    assert_eq!(overlaps(120.0, &any, &any), 0);
+    let hand_tissue = |i: usize| tags[i].segment == hand;
+    let shoulder_muscle =
+        |i: usize| tags[i].segment == body && tags[i].tissue == crate::anatomy::Tissue::Muscle;
+    assert!(overlaps(135.0, &hand_tissue, &shoulder_muscle) > 0);
+    assert!(overlaps(150.0, &hand_tissue, &shoulder_muscle) > 0);
+    let body_bone =
+        |i: usize| tags[i].segment == body && tags[i].tissue == crate::anatomy::Tissue::Bone;
+    let hand_bone =
+        |i: usize| tags[i].segment == hand && tags[i].tissue == crate::anatomy::Tissue::Bone;
+    let state = AnatomyState::new(&a, &elbows(&a, 150.0));
+    // The bones touch: a point of the hand's bone nearest the body's.
+    let touching = state.ellipsoids.iter().enumerate().any(|(i, ei)| {
+        hand_bone(i)
+            && state.ellipsoids.iter().enumerate().any(|(j, ej)| {
+                body_bone(j) && {
+                    let mut rng = crate::test_util::Rng(3);
+                    (0..400).any(|_| {
+                        let d = Vec3::new(
+                            rng.range(-1.0, 1.0) as f32,
+                            rng.range(-1.0, 1.0) as f32,
+                            rng.range(-1.0, 1.0) as f32,
+                        );
+                        d.length() <= 1.0
+                            && ej.equation_world(
+                                ei.to_world.transform_point(Vec3A::from(d * ei.axes)),
+                            ) < 1.0
+                    })
+                }
+            })
+    });
+    assert!(touching, "the hand's bone reaches the body's at 150°");
+}
