@@ -48,7 +48,8 @@ pub enum SweepOrder {
     /// Jacobi sweeps do; over-relaxed by 1.5, three sweeps end closer to the
     /// converged skin than four Chebyshev-accelerated Jacobi ones or five
     /// plain ones (tested on every menagerie animal in extreme poses).
-    /// Not with `collide` (which takes the Jacobi form).
+    /// Only with the normalised sum and without `collide` (the literal
+    /// sum, eq. 17 as written, and collision take the Jacobi form).
     #[default]
     GaussSeidel,
 }
@@ -72,7 +73,8 @@ pub struct RelaxSettings {
     /// Jacobi ones on every menagerie animal in extreme poses, with the
     /// residual falling in every sweep (tested; 1.4 falls short on the
     /// cat, and from 1.6 the human's skin overshoots at a few points).
-    /// Only with [`SweepOrder::GaussSeidel`].
+    /// Only with [`SweepOrder::GaussSeidel`] (so never with the literal
+    /// sum).
     pub over_relaxation: f32,
     /// How displacements combine (see [`SpringSum`]).
     pub sum: SpringSum,
@@ -194,9 +196,8 @@ struct Colored {
     order: Vec<u32>,
     /// The springs, eight places to a block.
     blocks: simd::Blocks,
-    /// `1 / Σk`, 1 (the literal sum) and the virtual anchors' `k`, by place.
+    /// `1 / Σk` and the virtual anchors' `k`, by place.
     inv_ksum: Vec<f32>,
-    ones: Vec<f32>,
     anchor_k: Vec<f32>,
     /// Colours used.
     colors: u32,
@@ -242,7 +243,6 @@ impl Colored {
                 Some(&order),
             ),
             inv_ksum: by_place(inv_ksum),
-            ones: vec![1.0; n],
             anchor_k: by_place(&skin.anchor_stiffness),
             colors: color.iter().map(|&c| c + 1).max().unwrap_or(0),
             order,
@@ -776,6 +776,7 @@ impl SkinState {
         };
         let settle = settings.sleep * settings.sleep;
         if settings.order == SweepOrder::GaussSeidel
+            && settings.sum == SpringSum::Normalized
             && !settings.collide
             && table.colored.order.len() == n
         {
@@ -895,17 +896,13 @@ impl SkinState {
         self.work.clear();
         self.work
             .extend(self.positions.iter().map(|&p| Vec3A::from(p)));
-        let ksum = match settings.sum {
-            SpringSum::Normalized => &c.inv_ksum[..],
-            SpringSum::Literal => &c.ones[..],
-        };
         let mut last = 0.0;
         for iteration in 0..settings.iterations {
             let final_sweep = iteration + 1 == settings.iterations;
             let mut sweep = simd::Sweep8 {
                 positions: &mut self.work,
                 virtual_world: &self.virtual_world,
-                ksum,
+                ksum: &c.inv_ksum,
                 anchor_k: &c.anchor_k,
                 next: None,
                 gain: settings.over_relaxation,
