@@ -14,8 +14,9 @@
 //! (which differs only at exactly that length). That case is
 //! rare, so a slot blends the pushes in only when one of its lanes has it
 //! (a branch, not three loads and three blends on every slot); padding
-//! lanes (`l_r = 0`, `l_p = 0`) never have it, and `1 / l_p` is clamped so
-//! that their `l_p = 0` gives a finite nothing instead of a NaN.
+//! lanes (`l_r = 0`, `l_p = 0`) never have it, and the NaN their `l_p = 0`
+//! makes of the factor is dropped by `max` against a finite floor, so they
+//! add a finite nothing.
 
 use bevy::math::{Vec3, Vec3A};
 
@@ -167,14 +168,13 @@ impl Blocks {
     /// past the end).
     #[inline(always)]
     fn own(&self, block: usize) -> [usize; 8] {
-        let last = self.points - 1;
         let i0 = block * 8;
-        match self.lanes.get(i0..(i0 + 8).min(self.points)) {
-            Some(l) if !self.lanes.is_empty() => {
-                std::array::from_fn(|k| l.get(k).map_or(l[l.len() - 1], |&i| i) as usize)
-            }
-            _ => std::array::from_fn(|k| (i0 + k).min(last)),
+        let end = (i0 + 8).min(self.points);
+        if self.lanes.is_empty() {
+            return std::array::from_fn(|k| (i0 + k).min(end - 1));
         }
+        let l = &self.lanes[i0..end];
+        std::array::from_fn(|k| l[k.min(l.len() - 1)] as usize)
     }
 
     /// Runs the sweep and returns its summed squared steps, when this CPU
