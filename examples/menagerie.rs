@@ -198,9 +198,6 @@ fn main() {
 }
 
 #[derive(Component)]
-struct Overlay;
-
-#[derive(Component)]
 struct Playing;
 
 /// Spawn order, for the layout.
@@ -208,10 +205,10 @@ struct Playing;
 #[derive(Component)]
 struct Slot(usize);
 
-/// A name label over an animal (a UI text placed each frame where the
-/// animal's top projects).
+/// An animal's name, drawn over it each frame (stroke-font gizmo text:
+/// no font or UI stack to build).
 #[derive(Component)]
-struct NameLabel(Entity);
+struct NameLabel(String);
 
 /// The camera's view of the whole herd (set by [`frame_herd`]) and the
 /// close-up shown instead (Tab cycles through the animals, Escape goes
@@ -265,12 +262,6 @@ fn setup(
         );
     }
     let n = specs.len().max(1) as f32;
-    // A recording shows the animal alone (no key list or labels over it).
-    let shown = if options.record > 1 {
-        Visibility::Hidden
-    } else {
-        Visibility::Inherited
-    };
     for (i, spec) in specs.iter().enumerate() {
         let x = (i as f32 - (n - 1.0) / 2.0) * 2.2;
         let name = Path::new(spec)
@@ -292,20 +283,7 @@ fn setup(
             ))
             .id();
         if specs.len() > 1 {
-            commands.spawn((
-                Text::new(name),
-                TextFont {
-                    font_size: FontSize::Px(16.0),
-                    ..Default::default()
-                },
-                TextColor(Color::srgb(0.1, 0.1, 0.12)),
-                Node {
-                    position_type: PositionType::Absolute,
-                    ..Default::default()
-                },
-                shown,
-                NameLabel(animal),
-            ));
+            commands.entity(animal).insert(NameLabel(name));
         }
     }
     // One animal: from the front quarter; the herd: head-on, so the two
@@ -324,21 +302,6 @@ fn setup(
         ),
     ));
     spawn_stage(&mut commands, &mut meshes, &mut materials);
-    commands.spawn((
-        Text::new(""),
-        shown,
-        TextFont {
-            font_size: FontSize::Px(15.0),
-            ..Default::default()
-        },
-        Node {
-            position_type: PositionType::Absolute,
-            left: Val::Px(8.0),
-            top: Val::Px(6.0),
-            ..Default::default()
-        },
-        Overlay,
-    ));
 }
 
 type NotPlayingYet = (With<AnimalRig>, Without<Playing>);
@@ -497,33 +460,87 @@ fn close_ups(
     }
 }
 
-/// Keeps each name label over its animal (hidden when the animal is behind
-/// the camera or off screen).
-fn place_labels(
-    cameras: Query<(&Camera, &GlobalTransform)>,
-    animals: Query<(&RigState, &GlobalTransform)>,
-    mut labels: Query<(&NameLabel, &mut Node)>,
+/// Text `size` pixels high with its top-left corner at viewport pixel
+/// `at`, drawn as gizmo lines just in front of the camera's near plane (so
+/// nothing hides it), facing the camera.
+fn screen_text(
+    gizmos: &mut Gizmos,
+    (camera, eye): (&Camera, &GlobalTransform),
+    at: Vec2,
+    text: &str,
+    size: f32,
+    color: Color,
 ) {
-    let Ok((camera, eye)) = cameras.single() else {
+    text_at_depth(gizmos, (camera, eye), at, 0.2, text, size, Vec2::new(-0.5, 0.5), color);
+}
+
+/// Text `size` pixels high anchored (`anchor` as in [`Gizmos::text`]) at
+/// viewport pixel `at`, `depth` metres along the view ray.
+#[allow(clippy::too_many_arguments)]
+fn text_at_depth(
+    gizmos: &mut Gizmos,
+    (camera, eye): (&Camera, &GlobalTransform),
+    at: Vec2,
+    depth: f32,
+    text: &str,
+    size: f32,
+    anchor: Vec2,
+    color: Color,
+) {
+    let (Ok(top), Ok(bottom)) = (
+        camera.viewport_to_world(eye, at),
+        camera.viewport_to_world(eye, at + Vec2::Y * size),
+    ) else {
         return;
     };
-    for (label, mut node) in &mut labels {
-        let Ok((rig, at)) = animals.get(label.0) else {
-            continue;
-        };
+    let forward = eye.forward();
+    // Both rays to the plane `depth` in front of the eye.
+    let on_plane = |r: Ray3d| {
+        let along = r.direction.dot(*forward).max(1e-3);
+        r.origin + r.direction * ((depth - (r.origin - eye.translation()).dot(*forward)) / along)
+    };
+    let (p, q) = (on_plane(top), on_plane(bottom));
+    let world_size = p.distance(q);
+    if !(world_size.is_finite() && world_size > 0.0) {
+        return;
+    }
+    let (_, rotation, _) = eye.to_scale_rotation_translation();
+    gizmos.text(Isometry3d::new(p, rotation), text, world_size, anchor, color);
+}
+
+/// Each animal's name over it (none when the animal is behind the camera
+/// or off screen, or in a recording, which shows the animal alone).
+fn place_labels(
+    cameras: Query<(&Camera, &GlobalTransform)>,
+    animals: Query<(&NameLabel, &RigState, &GlobalTransform)>,
+    options: Res<Options>,
+    mut gizmos: Gizmos,
+) {
+    let Ok(view) = cameras.single() else {
+        return;
+    };
+    if options.record > 1 {
+        return;
+    }
+    for (label, rig, at) in &animals {
         let (lo, hi) = rig.present.bounds();
         if !(lo.is_finite() && hi.is_finite()) {
-            node.display = Display::None;
             continue;
         }
-        let top = at.transform_point(Vec3::new((lo.x + hi.x) / 2.0, hi.y, (lo.z + hi.z) / 2.0));
-        match camera.world_to_viewport(eye, top + Vec3::Y * 0.05) {
-            Ok(p) => {
-                node.display = Display::Flex;
-                node.left = Val::Px(p.x - 24.0);
-                node.top = Val::Px(p.y - 22.0);
-            }
-            Err(_) => node.display = Display::None,
+        let top = at.transform_point(Vec3::new((lo.x + hi.x) / 2.0, hi.y, (lo.z + hi.z) / 2.0))
+            + Vec3::Y * 0.05;
+        if let Ok(p) = view.0.world_to_viewport(view.1, top) {
+            let depth = (top - view.1.translation()).dot(*view.1.forward());
+            text_at_depth(
+                &mut gizmos,
+                view,
+                p,
+                depth,
+                &label.0,
+                14.0,
+                Vec2::new(0.0, -0.5),
+                Color::srgb(0.1, 0.1, 0.12),
+            );
         }
     }
 }
@@ -592,12 +609,16 @@ fn keys(
     }
 }
 
+/// The key list and frame rate at the top left (not in a recording).
+#[allow(clippy::too_many_arguments)]
 fn overlay(
-    mut text: Query<&mut Text, With<Overlay>>,
+    cameras: Query<(&Camera, &GlobalTransform)>,
     time: Res<Time<Real>>,
     layers: Res<DisplayLayers>,
     settings: Res<FaunaSettings>,
     skinning: Query<&Skinning>,
+    options: Res<Options>,
+    mut gizmos: Gizmos,
     mut fps: Local<f32>,
 ) {
     let dt = time.delta_secs();
@@ -608,10 +629,16 @@ fn overlay(
             *fps * 0.95 + 0.05 / dt
         };
     }
+    let Ok(view) = cameras.single() else {
+        return;
+    };
+    if options.record > 1 {
+        return;
+    }
     let on = |b: bool| if b { "on" } else { "off" };
-    if let Ok(mut t) = text.single_mut() {
-        t.0 = format!(
-            "{:.0} fps | [1] skin {} [2] wireframe {} [3] bones {} [4] muscles {} [5] stuffing {} [6] anchors {} | [up/down] iterations {} | [C] collision {} | [K] crease contact {} | [J] jiggle {} | [R] reflexes {} | [F] flex | [L] skinning: {} | [Tab] close-up [Esc] herd",
+    let lines = [
+        format!(
+            "{:.0} fps | [1] skin {} [2] wireframe {} [3] bones {} [4] muscles {} [5] stuffing {} [6] anchors {}",
             *fps,
             on(layers.skin),
             on(layers.wireframe),
@@ -619,16 +646,33 @@ fn overlay(
             on(layers.muscles),
             on(layers.stuffing),
             on(layers.anchors),
+        ),
+        format!(
+            "[up/down] iterations {} | [C] collision {} | [K] crease contact {} | [J] jiggle {} | [R] reflexes {} | [F] flex",
             settings.relax.iterations,
             on(settings.relax.collide),
             on(settings.relax.contact),
             on(settings.jiggle),
             on(settings.reflex),
+        ),
+        format!(
+            "[L] skinning: {} | [Tab] close-up [Esc] herd | [Space] pause",
             if skinning.iter().any(|s| *s == Skinning::LinearBlend) {
                 "linear blend"
             } else {
                 "anatomy"
             },
+        ),
+    ];
+    let colour = Color::srgb(0.08, 0.08, 0.1);
+    for (k, line) in lines.iter().enumerate() {
+        screen_text(
+            &mut gizmos,
+            view,
+            Vec2::new(8.0, 8.0 + 18.0 * k as f32),
+            line,
+            11.0,
+            colour,
         );
     }
 }

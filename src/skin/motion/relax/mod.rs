@@ -176,6 +176,10 @@ pub struct SpringTable {
     noise: f32,
     /// Every triangle names points of the skin.
     triangles_valid: bool,
+    /// [`Skin::follow`] grouped by each point's number of terms.
+    follow: FollowGroups,
+    /// Each point's triangles, eight points to a block (the SIMD normals).
+    corners: simd::Corners,
     /// A bound on the spectral radius of the (normalised) Jacobi
     /// iteration: the largest share of a point's total `k` held by its
     /// skin–skin springs, `max Σk_edges / (Σk_edges + k_anchor)`
@@ -246,6 +250,174 @@ impl Colored {
             anchor_k: by_place(&skin.anchor_stiffness),
             colors: color.iter().map(|&c| c + 1).max().unwrap_or(0),
             order,
+        }
+    }
+}
+
+/// The points with [`Skin::follow`] terms, grouped by how many they have
+/// (one group per count up to [`FollowGroups::UNROLLED`], the rest
+/// together), each point's terms and rest position beside it: every group
+/// runs a loop of fixed length per point, so the CPU never mispredicts
+/// where a point's terms end (a point's 0 to 6 terms in one loop cost
+/// about as much again in branch misses as the terms themselves).
+#[derive(Clone, Debug, Default, PartialEq)]
+struct FollowGroups {
+    groups: Vec<FollowGroup>,
+}
+
+/// The points of one [`FollowGroups`] group.
+#[derive(Clone, Debug, Default, PartialEq)]
+struct FollowGroup {
+    /// Terms per point (`0`: as many as `first` says, the large ones).
+    count: usize,
+    points: Vec<u32>,
+    rest: Vec<Vec3A>,
+    /// `count` terms per point (or by `first`).
+    terms: Vec<(u32, f32)>,
+    /// Where each point's terms start, for the group of large counts.
+    first: Vec<u32>,
+}
+
+impl FollowGroups {
+    /// Counts with a loop of their own.
+    const UNROLLED: usize = 8;
+
+    fn new(skin: &Skin) -> Self {
+        let n = skin.len();
+        if skin.follow_first.len() != n + 1 {
+            return Self::default();
+        }
+        let mut groups: Vec<FollowGroup> = (0..=Self::UNROLLED)
+            .map(|count| FollowGroup {
+                count,
+                first: if count == 0 { vec![0] } else { Vec::new() },
+                ..Default::default()
+            })
+            .collect();
+        for i in 0..n {
+            let span = skin.follow_first[i] as usize..skin.follow_first[i + 1] as usize;
+            let Some(terms) = skin.follow.get(span).filter(|t| !t.is_empty()) else {
+                continue;
+            };
+            let g = &mut groups[if terms.len() <= Self::UNROLLED {
+                terms.len()
+            } else {
+                0
+            }];
+            g.points.push(i as u32);
+            g.rest.push(skin.rest_positions[i].into());
+            g.terms.extend_from_slice(terms);
+            if g.count == 0 {
+                g.first.push(g.terms.len() as u32);
+            }
+        }
+        groups.retain(|g| !g.points.is_empty());
+        Self { groups }
+    }
+
+    /// Whether any point follows.
+    fn is_empty(&self) -> bool {
+        self.groups.is_empty()
+    }
+
+    /// Per point, `Σ β S_k r` into `offset` (left as it is for points
+    /// without terms; zero where the sum is not finite).
+    fn apply(&self, motion: &[Affine3A], offset: &mut [Vec3A]) {
+        for g in &self.groups {
+            match g.count {
+                1 => g.run::<1>(motion, offset),
+                2 => g.run::<2>(motion, offset),
+                3 => g.run::<3>(motion, offset),
+                4 => g.run::<4>(motion, offset),
+                5 => g.run::<5>(motion, offset),
+                6 => g.run::<6>(motion, offset),
+                7 => g.run::<7>(motion, offset),
+                8 => g.run::<8>(motion, offset),
+                _ => {
+                    for (k, (&i, r)) in g.points.iter().zip(&g.rest).enumerate() {
+                        let span = g.first[k] as usize..g.first[k + 1] as usize;
+                        let c = g.terms[span]
+                            .iter()
+                            .fold(Vec3A::ZERO, |c, &t| c + term(motion, t, *r));
+                        if let Some(o) = offset.get_mut(i as usize) {
+                            *o = if c.is_finite() { c } else { Vec3A::ZERO };
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// One follow term `β S_k r` (nothing for a segment without a motion).
+#[inline(always)]
+fn term(motion: &[Affine3A], (k, beta): (u32, f32), r: Vec3A) -> Vec3A {
+    match motion.get(k as usize) {
+        Some(s) => beta * s.transform_point3a(r),
+        None => Vec3A::ZERO,
+    }
+}
+
+impl FollowGroup {
+    /// The group's points, `C` terms each.
+    fn run<const C: usize>(&self, motion: &[Affine3A], offset: &mut [Vec3A]) {
+        let terms = self.terms.chunks_exact(C);
+        for ((&i, r), t) in self.points.iter().zip(&self.rest).zip(terms) {
+            let mut c = Vec3A::ZERO;
+            for &t in t {
+                c += term(motion, t, *r);
+            }
+            if let Some(o) = offset.get_mut(i as usize) {
+                *o = if c.is_finite() { c } else { Vec3A::ZERO };
+            }
+        }
+    }
+}
+
+/// What reprojection reads (§3.8 step 4), as slices held locally.
+struct Placing<'a> {
+    to_world: &'a [Affine3A],
+    slot: &'a [u32],
+    carry: &'a [Affine3A],
+    carried: &'a [Vec3A],
+    initial: &'a [Vec3],
+    virtual_anchor: &'a [Vec3],
+    offset: &'a [Vec3A],
+}
+
+impl Placing<'_> {
+    /// Every point and virtual anchor placed; `CARRIED`: from the last
+    /// store (else from the initial local positions), `FOLLOWS`: plus the
+    /// follow offsets. (Copies of the loop without the tests they do not
+    /// need.) A point whose map is not finite lands on its virtual anchor.
+    fn run<const CARRIED: bool, const FOLLOWS: bool>(
+        &self,
+        positions: &mut [Vec3],
+        virtual_world: &mut [Vec3A],
+    ) {
+        let n = positions.len().min(virtual_world.len());
+        let (slot, va) = (&self.slot[..n], &self.virtual_anchor[..n]);
+        let (carried, initial) = if CARRIED {
+            (&self.carried[..n], &[][..])
+        } else {
+            (&[][..], &self.initial[..n])
+        };
+        let offset = if FOLLOWS { &self.offset[..n] } else { &[][..] };
+        for i in 0..n {
+            let s = slot[i] as usize;
+            let w = &self.to_world[s];
+            let mut v = w.transform_point3a(va[i].into());
+            let mut p = if CARRIED {
+                self.carry[s].transform_point3a(carried[i])
+            } else {
+                w.transform_point3a(initial[i].into())
+            };
+            if FOLLOWS {
+                p += offset[i];
+                v += offset[i];
+            }
+            positions[i] = if p.is_finite() { p } else { v }.into();
+            virtual_world[i] = v;
         }
     }
 }
@@ -330,6 +502,8 @@ impl SpringTable {
             0.0
         };
         t.triangles_valid = skin.triangles.iter().flatten().all(|&v| (v as usize) < n);
+        t.follow = FollowGroups::new(skin);
+        t.corners = simd::Corners::new(n, &skin.triangles);
         t
     }
 
@@ -488,9 +662,29 @@ struct Pass<'a> {
 pub struct SkinState {
     /// Present positions, animal frame.
     pub positions: Vec<Vec3>,
-    /// Present positions in the anchor ellipsoid frame divided by its axes:
-    /// the state carried from frame to frame (§3.8).
-    pub local: Vec<Vec3>,
+    /// Before the first [`Self::store_local`]: each point's position in
+    /// its anchor ellipsoid's frame divided by its axes (§3.8), the virtual
+    /// anchors. After it the state is carried as `carried` (see
+    /// [`Self::local`]).
+    #[reflect(ignore)]
+    initial: Vec<Vec3>,
+    /// Per point, its position at the last [`Self::store_local`] less that
+    /// frame's follow offset, in the animal frame; with `stored`, the
+    /// anchor frames it was in: §3.8's local positions are
+    /// `stored[slot] · carried` ([`Self::local`]). Kept so, reprojection
+    /// maps a point with one matrix per ellipsoid made from both frames
+    /// (`to_world · stored`), and storing is a subtraction.
+    #[reflect(ignore)]
+    carried: Vec<Vec3A>,
+    /// Per anchor ellipsoid at the last store (`stored_anchors`), animal
+    /// frame → parameterised.
+    #[reflect(ignore)]
+    stored: Vec<Affine3A>,
+    #[reflect(ignore)]
+    stored_anchors: Vec<u32>,
+    /// Per anchor ellipsoid, `to_world · stored` (this frame).
+    #[reflect(ignore)]
+    carry: Vec<Affine3A>,
     /// Present vertex normals.
     pub normals: Vec<Vec3>,
     /// Root-mean-square displacement of each relaxation iteration of the
@@ -529,9 +723,6 @@ pub struct SkinState {
     /// parameterised → animal frame (this frame).
     #[reflect(ignore)]
     to_world: Vec<Affine3A>,
-    /// Per anchor ellipsoid, animal frame → parameterised (this frame).
-    #[reflect(ignore)]
-    to_param: Vec<Affine3A>,
     /// Per segment, an ellipsoid rigid with it (a bone or stuffing) and its
     /// rest animal → ellipsoid map: the segment's motion from rest, read
     /// from the placed ellipsoids ([`Skin::follow`]).
@@ -551,6 +742,12 @@ pub struct SkinState {
     motion: Vec<Option<bevy::math::Isometry3d>>,
     /// Points put back by crease contact in the last frame.
     held: usize,
+    /// Per triangle, its area-weighted normal (the SIMD normals' scratch).
+    #[reflect(ignore)]
+    faces: Vec<Vec3A>,
+    /// The portable normals loop even where the CPU has the SIMD one: the
+    /// last relaxation's [`RelaxSettings::simd`] was off.
+    portable_normals: bool,
 }
 
 impl SkinState {
@@ -596,7 +793,7 @@ impl SkinState {
             segment_motion: Vec::new(),
             offset: Vec::new(),
             positions: skin.rest_positions.clone(),
-            local: skin.virtual_anchor.clone(),
+            initial: skin.virtual_anchor.clone(),
             normals: vec![Vec3::Y; n],
             residuals: Vec::new(),
             virtual_world: vec![Vec3A::ZERO; n],
@@ -606,7 +803,12 @@ impl SkinState {
             nearby,
             ellipsoid_segment: tags.iter().map(|t| t.segment).collect(),
             to_world: Vec::new(),
-            to_param: Vec::new(),
+            carried: Vec::new(),
+            stored: Vec::new(),
+            stored_anchors: Vec::new(),
+            carry: Vec::new(),
+            faces: Vec::new(),
+            portable_normals: false,
             ones: Vec::new(),
             older: Vec::new(),
             plain: Vec::new(),
@@ -637,9 +839,9 @@ impl SkinState {
         let n = skin.len();
         self.virtual_world.resize(n, Vec3A::ZERO);
         // The model's own share of its segments' motion ([`Skin::follow`]),
-        // in the same pass: `Σ β S_k r` added to the point and its virtual
-        // anchor, and kept to be taken off again in `store_local`.
-        let follows = skin.follow_first.len() == n + 1;
+        // first: `Σ β S_k r`, added to the point and its virtual anchor
+        // below and kept to be taken off again in `store_local`.
+        let follows = !table.follow.is_empty() && skin.follow_first.len() == n + 1;
         self.offset.clear();
         self.segment_motion.clear();
         if follows {
@@ -652,37 +854,39 @@ impl SkinState {
                     None => Affine3A::IDENTITY,
                 }));
             self.offset.resize(n, Vec3A::ZERO);
+            table.follow.apply(&self.segment_motion, &mut self.offset);
         }
-        let (to_world, slot) = (&self.to_world[..], &table.slot[..]);
-        let (local, virtual_anchor) = (&self.local[..n], &skin.virtual_anchor[..n]);
-        let (virtual_world, positions) = (&mut self.virtual_world[..n], &mut self.positions[..n]);
-        let (first, terms, motion) = (
-            &skin.follow_first[..],
-            &skin.follow[..],
-            &self.segment_motion[..],
-        );
-        let offset = &mut self.offset[..];
-        for i in 0..n {
-            let m = &to_world[slot[i] as usize];
-            let mut p = m.transform_point3a(local[i].into());
-            let mut v = m.transform_point3a(virtual_anchor[i].into());
-            if follows {
-                let r = Vec3A::from(skin.rest_positions[i]);
-                let mut c = Vec3A::ZERO;
-                let span = first[i] as usize..first[i + 1] as usize;
-                for &(k, beta) in terms.get(span).unwrap_or_default() {
-                    if let Some(s) = motion.get(k as usize) {
-                        c += beta * s.transform_point3a(r);
+        // Points carried from the last store: one matrix per ellipsoid
+        // from the frame they were stored in to this one.
+        let carried = self.carried.len() == n && self.stored.len() == self.stored_anchors.len();
+        if carried {
+            self.carry.clear();
+            let (old, stored) = (&self.stored_anchors, &self.stored);
+            self.carry
+                .extend(table.anchors.iter().zip(&self.to_world).map(|(e, w)| {
+                    // An anchor new since the store (an edit): the point
+                    // stays where it was stored.
+                    match old.binary_search(e) {
+                        Ok(k) => *w * stored[k],
+                        Err(_) => Affine3A::IDENTITY,
                     }
-                }
-                if c.is_finite() {
-                    offset[i] = c;
-                    p += c;
-                    v += c;
-                }
-            }
-            positions[i] = p.into();
-            virtual_world[i] = v;
+                }));
+        }
+        let placing = Placing {
+            to_world: &self.to_world,
+            slot: &table.slot,
+            carry: &self.carry,
+            carried: &self.carried,
+            initial: &self.initial,
+            virtual_anchor: &skin.virtual_anchor[..n],
+            offset: &self.offset,
+        };
+        let (virtual_world, positions) = (&mut self.virtual_world[..n], &mut self.positions[..n]);
+        match (carried, follows) {
+            (true, true) => placing.run::<true, true>(positions, virtual_world),
+            (true, false) => placing.run::<true, false>(positions, virtual_world),
+            (false, true) => placing.run::<false, true>(positions, virtual_world),
+            (false, false) => placing.run::<false, false>(positions, virtual_world),
         }
         self.sleep.observe(ellipsoids);
     }
@@ -734,6 +938,7 @@ impl SkinState {
     ) -> f32 {
         self.residuals.clear();
         self.held = 0;
+        self.portable_normals = !settings.simd;
         let n = skin.len();
         let iterations = settings.iterations;
         let sleeping = settings.sleep > 0.0 && !settings.collide && iterations > 0;
@@ -1010,12 +1215,18 @@ impl SkinState {
     }
 
     /// Step 6 (§3.8): each point's new position stored back in its ellipsoid
-    /// frame, parameterised.
+    /// frame, parameterised. Kept in an equivalent form (a deviation in form
+    /// only): the position less its follow offset in the animal frame, and
+    /// each anchor ellipsoid's animal → parameterised map of this frame;
+    /// [`Self::local`] gives the paper's form, and the next reprojection
+    /// maps the point with both frames folded into one matrix. Storing is
+    /// then a subtraction a point instead of a transform (a frame of the
+    /// husky's own mesh: 14 µs → about 4).
     pub fn store_local(&mut self, skin: &Skin, ellipsoids: &[PlacedEllipsoid]) {
         let table = SpringTable::of(skin);
         let table = &*table;
-        self.to_param.clear();
-        self.to_param.extend(table.anchors.iter().map(|&e| {
+        self.stored.clear();
+        self.stored.extend(table.anchors.iter().map(|&e| {
             let e = &ellipsoids[e as usize];
             // diag(1/axes) · (the isometry's inverse).
             let inv = e.to_local;
@@ -1024,27 +1235,62 @@ impl SkinState {
             let m = bevy::math::Mat3A::from_cols(r.x_axis * s, r.y_axis * s, r.z_axis * s);
             Affine3A::from_mat3_translation(m.into(), (inv.translation * s).into())
         }));
+        self.stored_anchors.clone_from(&table.anchors);
         let n = skin.len();
-        let (to_param, slot) = (&self.to_param[..], &table.slot[..]);
-        let (local, positions) = (&mut self.local[..n], &self.positions[..n]);
-        let offset = &self.offset[..];
-        for i in 0..n {
-            // Without this frame's follow offset: re-added next frame.
-            let p = match offset.get(i) {
-                Some(c) => positions[i] - Vec3::from(*c),
-                None => positions[i],
-            };
-            let q = to_param[slot[i] as usize].transform_point3(p);
-            if q.is_finite() {
-                local[i] = q;
+        self.carried.resize(n, Vec3A::ZERO);
+        let (carried, positions) = (&mut self.carried[..n], &self.positions[..n]);
+        // Without this frame's follow offset: re-added next frame.
+        match self.offset.get(..n) {
+            Some(offset) => {
+                for ((c, p), o) in carried.iter_mut().zip(positions).zip(offset) {
+                    *c = Vec3A::from(*p) - *o;
+                }
+            }
+            None => {
+                for (c, p) in carried.iter_mut().zip(positions) {
+                    *c = Vec3A::from(*p);
+                }
             }
         }
+    }
+
+    /// §3.8's stored state: each point's position at the last
+    /// [`Self::store_local`] in its anchor ellipsoid's frame, divided by
+    /// its axes (before any store, the virtual anchors). Computed from what
+    /// the state carries, which is the same in the animal frame.
+    pub fn local(&self, skin: &Skin) -> Vec<Vec3> {
+        let n = skin.len();
+        if self.carried.len() != n || self.stored.len() != self.stored_anchors.len() {
+            return self.initial.clone();
+        }
+        (0..n)
+            .map(|i| {
+                let e = skin.ellipsoid.get(i).copied().unwrap_or(0);
+                match self.stored_anchors.binary_search(&e) {
+                    Ok(k) => self.stored[k].transform_point3a(self.carried[i]).into(),
+                    Err(_) => self.initial.get(i).copied().unwrap_or_default(),
+                }
+            })
+            .collect()
     }
 
     /// Step 7: area-weighted vertex normals. A vertex whose triangles have
     /// no area keeps its previous normal.
     pub fn compute_normals(&mut self, skin: &Skin) {
         let n = skin.len();
+        let table = skin.spring_table();
+        let valid = table.fits(skin) && table.triangles_valid && self.normals.len() == n;
+        if valid
+            && !self.portable_normals
+            && table.corners.normals(
+                &self.positions[..n.min(self.positions.len())],
+                &skin.triangles,
+                &mut self.faces,
+                &mut self.normals,
+            )
+        {
+            return;
+        }
         // Aligned 16-byte lanes: one load a corner instead of three.
         self.work.clear();
         self.work
@@ -1052,10 +1298,12 @@ impl SkinState {
         self.acc.clear();
         self.acc.resize(n, Vec3A::ZERO);
         let (acc, positions) = (&mut self.acc[..], &self.work[..]);
-        let table = skin.spring_table();
-        if table.fits(skin) && table.triangles_valid {
-            for t in &skin.triangles {
-                let [a, b, c] = t.map(|i| i as usize);
+        if valid {
+            // The triangle list in runs side by side, as the SIMD pass.
+            let tris = &skin.triangles[..];
+            let run = tris.len().div_ceil(simd::NORMAL_RUNS);
+            let add = |acc: &mut [Vec3A], t: &[u32; 3]| {
+                let [a, b, c] = [t[0] as usize, t[1] as usize, t[2] as usize];
                 // SAFETY: every index is below `n` (checked once per skin,
                 // `triangles_valid`), and both slices hold `n` points.
                 unsafe {
@@ -1065,6 +1313,13 @@ impl SkinState {
                     *acc.get_unchecked_mut(a) += e;
                     *acc.get_unchecked_mut(b) += e;
                     *acc.get_unchecked_mut(c) += e;
+                }
+            };
+            for j in 0..run {
+                for r in 0..simd::NORMAL_RUNS {
+                    if let Some(t) = tris.get(r * run + j) {
+                        add(acc, t);
+                    }
                 }
             }
         } else {

@@ -575,3 +575,224 @@ unsafe fn store_vec3a(
         _mm256_storeu_ps(d.add(24), _mm256_permute2f128_ps::<0x31>(v2, v3));
     }
 }
+
+/// Each point's triangles, eight points to a block (sliced ELLPACK, as
+/// [`Blocks`]): what the SIMD normals gather instead of scattering each
+/// triangle's normal to its corners.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub(super) struct Corners {
+    /// Per block, its first slot; one more entry at the end.
+    start: Vec<u32>,
+    /// Per slot and lane: a triangle of the lane's point, as the offset of
+    /// its normal's x in floats (`4 t`); padding names a zero normal past
+    /// the last triangle.
+    face: Vec<i32>,
+    /// The points and triangles they were made for.
+    points: usize,
+    triangles: usize,
+}
+
+impl Corners {
+    /// The blocks of `triangles` over `points` points (empty if a triangle
+    /// names a point past them).
+    pub(super) fn new(points: usize, triangles: &[[u32; 3]]) -> Self {
+        let m = triangles.len();
+        let mut c = Self {
+            points,
+            triangles: m,
+            ..Default::default()
+        };
+        if triangles.iter().flatten().any(|&i| i as usize >= points) || m >= i32::MAX as usize / 4 {
+            return Self::default();
+        }
+        let mut count = vec![0u32; points + 1];
+        for &i in triangles.iter().flatten() {
+            count[i as usize + 1] += 1;
+        }
+        for i in 0..points {
+            count[i + 1] += count[i];
+        }
+        let mut of = vec![0u32; triangles.len() * 3];
+        let mut fill = count.clone();
+        for (t, tri) in triangles.iter().enumerate() {
+            for &i in tri {
+                of[fill[i as usize] as usize] = t as u32;
+                fill[i as usize] += 1;
+            }
+        }
+        c.start.push(0);
+        for block in 0..points.div_ceil(8) {
+            let lanes = block * 8..(block * 8 + 8).min(points);
+            let width = lanes
+                .clone()
+                .map(|i| count[i + 1] - count[i])
+                .max()
+                .unwrap_or(0);
+            for slot in 0..width {
+                for lane in 0..8 {
+                    let i = block * 8 + lane;
+                    let t = if lanes.contains(&i) && count[i] + slot < count[i + 1] {
+                        of[(count[i] + slot) as usize] as usize
+                    } else {
+                        m
+                    };
+                    c.face.push(4 * t as i32);
+                }
+            }
+            c.start.push(c.start[block] + width);
+        }
+        c
+    }
+
+    /// Whether made for this many points and triangles.
+    pub(super) fn fits(&self, points: usize, triangles: usize) -> bool {
+        self.points == points
+            && self.triangles == triangles
+            && self.start.len() == points.div_ceil(8) + 1
+    }
+
+    /// Area-weighted vertex normals, when this CPU has AVX2 and FMA
+    /// (`false`, nothing written, otherwise): each triangle's
+    /// `(b − a) × (c − a)` eight triangles at a time, then each point's sum
+    /// of its triangles' gathered and normalised eight points at a time
+    /// (no scatter: a sum at a corner never waits for another's store). A
+    /// point whose triangles have no area (a sum below the normal range,
+    /// or not finite) keeps its normal. The portable form is
+    /// [`super::SkinState::compute_normals`]'s loop, which this is tested
+    /// against. `faces` is scratch.
+    pub(super) fn normals(
+        &self,
+        positions: &[Vec3],
+        triangles: &[[u32; 3]],
+        faces: &mut Vec<Vec3A>,
+        normals: &mut [Vec3],
+    ) -> bool {
+        let n = positions.len();
+        if !self.fits(n, triangles.len()) || normals.len() != n {
+            return false;
+        }
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            // Whole blocks of eight, and the zero normal padding names.
+            faces.resize((triangles.len() + 1).div_ceil(8) * 8, Vec3A::ZERO);
+            // SAFETY: AVX2 and FMA were detected; the blocks were made for
+            // these triangles over `n` points (so every index is below
+            // `n`, every face offset within `faces`), `normals` holds `n`.
+            unsafe { normals_avx2(self, positions, triangles, faces, normals) };
+            return true;
+        }
+        let _ = (faces, triangles);
+        false
+    }
+}
+
+/// Triangle runs the portable normals' scatter interleaves: neighbouring
+/// triangles share corners, and each sum at a corner waits for the last
+/// one's store there; runs far apart in the list give the CPU independent
+/// chains to overlap.
+pub(super) const NORMAL_RUNS: usize = 4;
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn normals_avx2(
+    c: &Corners,
+    positions: &[Vec3],
+    triangles: &[[u32; 3]],
+    faces: &mut [Vec3A],
+    normals: &mut [Vec3],
+) {
+    use std::arch::x86_64::*;
+    let (n, m) = (positions.len(), triangles.len());
+    let base = positions.as_ptr() as *const f32;
+    // A `Vec3` is three floats: load those, never the fourth (past the
+    // last point).
+    let xyz = _mm_setr_epi32(-1, -1, -1, 0);
+    // SAFETY (whole function): every triangle index is below `n`, so
+    // `base + 3 i` is valid for the three floats the masked load reads;
+    // `faces` holds `8 · ceil((m + 1) / 8)` entries, every face offset in
+    // the blocks is at most `4 m`, `normals` holds `n`.
+    unsafe {
+        let corner = |i: u32| _mm_maskload_ps(base.add(3 * i as usize), xyz);
+        let corners = |t: &[[u32; 3]; 8], k: usize| {
+            transpose(
+                corner(t[0][k]),
+                corner(t[1][k]),
+                corner(t[2][k]),
+                corner(t[3][k]),
+                corner(t[4][k]),
+                corner(t[5][k]),
+                corner(t[6][k]),
+                corner(t[7][k]),
+            )
+        };
+        for block in 0..m.div_ceil(8) {
+            let t0 = block * 8;
+            let t: [[u32; 3]; 8] = std::array::from_fn(|l| triangles[(t0 + l).min(m - 1)]);
+            let (ax, ay, az) = corners(&t, 0);
+            let (bx, by, bz) = corners(&t, 1);
+            let (cx, cy, cz) = corners(&t, 2);
+            let (ux, uy, uz) = (
+                _mm256_sub_ps(bx, ax),
+                _mm256_sub_ps(by, ay),
+                _mm256_sub_ps(bz, az),
+            );
+            let (vx, vy, vz) = (
+                _mm256_sub_ps(cx, ax),
+                _mm256_sub_ps(cy, ay),
+                _mm256_sub_ps(cz, az),
+            );
+            store_vec3a(
+                faces.as_mut_ptr().add(t0) as *mut f32,
+                _mm256_fmsub_ps(uy, vz, _mm256_mul_ps(uz, vy)),
+                _mm256_fmsub_ps(uz, vx, _mm256_mul_ps(ux, vz)),
+                _mm256_fmsub_ps(ux, vy, _mm256_mul_ps(uy, vx)),
+            );
+        }
+        // Past the last triangle (the last block repeated it): zero.
+        for f in faces.iter_mut().skip(m) {
+            *f = Vec3A::ZERO;
+        }
+        let (tiny, huge) = (
+            _mm256_set1_ps(f32::MIN_POSITIVE),
+            _mm256_set1_ps(f32::INFINITY),
+        );
+        let (half, three_halves) = (_mm256_set1_ps(0.5), _mm256_set1_ps(1.5));
+        let zero = _mm256_setzero_ps();
+        let fbase = faces.as_ptr() as *const f32;
+        for block in 0..n.div_ceil(8) {
+            let (mut x, mut y, mut z) = (zero, zero, zero);
+            for slot in c.start[block] as usize..c.start[block + 1] as usize {
+                let (fx, fy, fz) = load8_at(fbase, c.face.as_ptr().add(slot * 8));
+                x = _mm256_add_ps(x, fx);
+                y = _mm256_add_ps(y, fy);
+                z = _mm256_add_ps(z, fz);
+            }
+            let l2 = _mm256_fmadd_ps(x, x, _mm256_fmadd_ps(y, y, _mm256_mul_ps(z, z)));
+            // Normal range only (the estimate of a subnormal is infinite);
+            // NaN fails both.
+            let ok = _mm256_movemask_ps(_mm256_and_ps(
+                _mm256_cmp_ps::<_CMP_GE_OQ>(l2, tiny),
+                _mm256_cmp_ps::<_CMP_LT_OQ>(l2, huge),
+            ));
+            // One Newton step on the estimate, as `inv_sqrt`.
+            let e = _mm256_rsqrt_ps(l2);
+            let s = _mm256_mul_ps(
+                e,
+                _mm256_fnmadd_ps(_mm256_mul_ps(half, l2), _mm256_mul_ps(e, e), three_halves),
+            );
+            let mut t = [Vec3A::ZERO; 8];
+            store_vec3a(
+                t.as_mut_ptr() as *mut f32,
+                _mm256_mul_ps(x, s),
+                _mm256_mul_ps(y, s),
+                _mm256_mul_ps(z, s),
+            );
+            let i0 = block * 8;
+            for (k, t) in t.iter().enumerate().take(n - i0) {
+                if ok & (1 << k) != 0 {
+                    *normals.get_unchecked_mut(i0 + k) = Vec3::from(*t);
+                }
+            }
+        }
+    }
+}

@@ -195,6 +195,11 @@ impl Sleep {
         // a few springs: waking all is cheaper than the search, so stop
         // looking.
         let limit = n / 4;
+        // Most of the skin unsettled (a clip where everything moves): all
+        // awake, known from one count instead of the queue below.
+        if self.settled.iter().filter(|&&s| !s).count() > limit {
+            return true;
+        }
         self.queue.clear();
         for i in 0..n {
             if !self.settled[i] || self.deforming[skin.ellipsoid[i] as usize] {

@@ -247,9 +247,10 @@ fn stored_local_positions_map_back_to_the_world_positions() {
     let state = AnatomyState::new(&a, &bent(&a));
     let mut s = SkinState::new(&skin, &a);
     s.step(&skin, &state.ellipsoids, &RelaxSettings::default());
+    let local = s.local(&skin);
     for i in (0..skin.len()).step_by(7) {
         let e = &state.ellipsoids[skin.ellipsoid[i] as usize];
-        let back = Vec3::from(e.param_to_world(Vec3A::from(s.local[i])));
+        let back = Vec3::from(e.param_to_world(Vec3A::from(local[i])));
         assert!((back - s.positions[i]).length() < 1e-4, "point {i}");
         let va = Vec3::from(e.param_to_world(Vec3A::from(skin.virtual_anchor[i])));
         assert!((va - Vec3::from(s.virtual_anchors_world()[i])).length() < 1e-4);
@@ -597,7 +598,7 @@ fn simd_and_portable_relaxation_agree_over_a_clip() {
         };
         let mut pose = a.rest_pose();
         let mut state = AnatomyState::default();
-        let mut worst = 0.0f32;
+        let (mut worst, mut worst_normal) = (0.0f32, 0.0f32);
         let mut partly_asleep = 0;
         let elbow = a.tree.find("l_lower_arm").unwrap();
         for f in 0..180 {
@@ -619,14 +620,67 @@ fn simd_and_portable_relaxation_agree_over_a_clip() {
             for (p, q) in fast.positions.iter().zip(&portable.positions) {
                 worst = worst.max(p.distance(*q));
             }
+            for (m, n) in fast.normals.iter().zip(&portable.normals) {
+                worst_normal = worst_normal.max(m.distance(*n));
+            }
         }
         assert!(
             worst <= 1e-5 * scale,
             "paths differ by {worst} m (sleep {sleep}, {order:?})"
         );
+        // (Normals of positions that differ by the above.)
+        assert!(
+            worst_normal <= 1e-4,
+            "normals differ by {worst_normal} (sleep {sleep}, {order:?})"
+        );
         if sleep > 0.0 {
             assert!(partly_asleep > 10, "{partly_asleep} frames partly asleep");
         }
+    }
+}
+
+/// Where a point's triangles have no area its normal stays, in both the
+/// SIMD and the portable normals; elsewhere they agree and are unit.
+#[test]
+fn normals_keep_their_direction_where_triangles_have_no_area() {
+    let (a, skin) = setup();
+    let state = AnatomyState::new(&a, &bent(&a));
+    for simd in [true, false] {
+        let settings = RelaxSettings {
+            simd,
+            ..Default::default()
+        };
+        let mut s = SkinState::new(&skin, &a);
+        s.step(&skin, &state.ellipsoids, &settings);
+        let before = s.normals.clone();
+        assert!(before.iter().all(|n| (n.length() - 1.0).abs() < 1e-4));
+        // The other path on the same positions: the same normals.
+        let mut other = s.clone();
+        other.portable_normals = simd;
+        other.compute_normals(&skin);
+        let apart =
+            (other.normals.iter().zip(&before)).fold(0.0f32, |m, (p, q)| m.max(p.distance(*q)));
+        assert!(
+            apart < 1e-5,
+            "simd {simd}: the paths' normals differ by {apart}"
+        );
+        // Every point but the first 13 (and the last: a partial block of
+        // eight) on one spot: their triangles have no area.
+        let spot = s.positions[0];
+        let n = s.positions.len();
+        for p in &mut s.positions[13..n - 1] {
+            *p = spot;
+        }
+        s.compute_normals(&skin);
+        let kept = (13..n - 1).filter(|&i| s.normals[i] == before[i]).count();
+        // (A collapsed point with a triangle to the 13 kept points, or to
+        // the last, has area.)
+        assert!(
+            kept > (n - 14) * 9 / 10,
+            "simd {simd}: {kept} of {} kept",
+            n - 14
+        );
+        assert!(s.normals.iter().all(|v| v.is_finite()));
     }
 }
 
