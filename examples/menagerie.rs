@@ -471,7 +471,16 @@ fn screen_text(
     size: f32,
     color: Color,
 ) {
-    text_at_depth(gizmos, (camera, eye), at, 0.2, text, size, Vec2::new(-0.5, 0.5), color);
+    text_at_depth(
+        gizmos,
+        (camera, eye),
+        at,
+        0.2,
+        text,
+        size,
+        Vec2::new(-0.5, 0.5),
+        color,
+    );
 }
 
 /// Text `size` pixels high anchored (`anchor` as in [`Gizmos::text`]) at
@@ -505,7 +514,13 @@ fn text_at_depth(
         return;
     }
     let (_, rotation, _) = eye.to_scale_rotation_translation();
-    gizmos.text(Isometry3d::new(p, rotation), text, world_size, anchor, color);
+    gizmos.text(
+        Isometry3d::new(p, rotation),
+        text,
+        world_size,
+        anchor,
+        color,
+    );
 }
 
 /// Each animal's name over it (none when the animal is behind the camera
@@ -638,25 +653,31 @@ fn overlay(
     let on = |b: bool| if b { "on" } else { "off" };
     let lines = [
         format!(
-            "{:.0} fps | [1] skin {} [2] wireframe {} [3] bones {} [4] muscles {} [5] stuffing {} [6] anchors {}",
-            *fps,
+            "{:.0} fps | [Tab] close-up [Esc] herd | [Space] pause",
+            *fps
+        ),
+        format!(
+            "[1] skin {} [2] wireframe {} [3] bones {}",
             on(layers.skin),
             on(layers.wireframe),
             on(layers.bones),
+        ),
+        format!(
+            "[4] muscles {} [5] stuffing {} [6] anchors {}",
             on(layers.muscles),
             on(layers.stuffing),
             on(layers.anchors),
         ),
         format!(
-            "[up/down] iterations {} | [C] collision {} | [K] crease contact {} | [J] jiggle {} | [R] reflexes {} | [F] flex",
+            "[up/down] iterations {} | [C] collision {} | [K] crease contact {}",
             settings.relax.iterations,
             on(settings.relax.collide),
             on(settings.relax.contact),
-            on(settings.jiggle),
-            on(settings.reflex),
         ),
         format!(
-            "[L] skinning: {} | [Tab] close-up [Esc] herd | [Space] pause",
+            "[J] jiggle {} | [R] reflexes {} | [F] flex | [L] skinning: {}",
+            on(settings.jiggle),
+            on(settings.reflex),
             if skinning.iter().any(|s| *s == Skinning::LinearBlend) {
                 "linear blend"
             } else {
@@ -669,9 +690,9 @@ fn overlay(
         screen_text(
             &mut gizmos,
             view,
-            Vec2::new(8.0, 8.0 + 18.0 * k as f32),
+            Vec2::new(8.0, 6.0 + 13.0 * k as f32),
             line,
-            11.0,
+            8.0,
             colour,
         );
     }
