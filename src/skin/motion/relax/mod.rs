@@ -339,13 +339,19 @@ impl FollowGroups {
                         let c = g.terms[span]
                             .iter()
                             .fold(Vec3A::ZERO, |c, &t| c + term(motion, t, *r));
-                        if let Some(o) = offset.get_mut(i as usize) {
-                            *o = if c.is_finite() { c } else { Vec3A::ZERO };
-                        }
+                        put_offset(offset, i, c);
                     }
                 }
             }
         }
+    }
+}
+
+/// Point `i`'s follow offset `c` (zero where not finite).
+#[inline(always)]
+fn put_offset(offset: &mut [Vec3A], i: u32, c: Vec3A) {
+    if let Some(o) = offset.get_mut(i as usize) {
+        *o = if c.is_finite() { c } else { Vec3A::ZERO };
     }
 }
 
@@ -367,9 +373,7 @@ impl FollowGroup {
             for &t in t {
                 c += term(motion, t, *r);
             }
-            if let Some(o) = offset.get_mut(i as usize) {
-                *o = if c.is_finite() { c } else { Vec3A::ZERO };
-            }
+            put_offset(offset, i, c);
         }
     }
 }
@@ -1221,7 +1225,7 @@ impl SkinState {
     /// [`Self::local`] gives the paper's form, and the next reprojection
     /// maps the point with both frames folded into one matrix. Storing is
     /// then a subtraction a point instead of a transform (a frame of the
-    /// husky's own mesh: 14 µs → about 4).
+    /// husky's own mesh: 13 µs → about 4).
     pub fn store_local(&mut self, skin: &Skin, ellipsoids: &[PlacedEllipsoid]) {
         let table = SpringTable::of(skin);
         let table = &*table;
