@@ -1303,11 +1303,8 @@ impl SkinState {
         self.acc.resize(n, Vec3A::ZERO);
         let (acc, positions) = (&mut self.acc[..], &self.work[..]);
         if valid {
-            // The triangle list in runs side by side, as the SIMD pass.
-            let tris = &skin.triangles[..];
-            let run = tris.len().div_ceil(simd::NORMAL_RUNS);
-            let add = |acc: &mut [Vec3A], t: &[u32; 3]| {
-                let [a, b, c] = [t[0] as usize, t[1] as usize, t[2] as usize];
+            for t in &skin.triangles {
+                let [a, b, c] = t.map(|i| i as usize);
                 // SAFETY: every index is below `n` (checked once per skin,
                 // `triangles_valid`), and both slices hold `n` points.
                 unsafe {
@@ -1317,13 +1314,6 @@ impl SkinState {
                     *acc.get_unchecked_mut(a) += e;
                     *acc.get_unchecked_mut(b) += e;
                     *acc.get_unchecked_mut(c) += e;
-                }
-            };
-            for j in 0..run {
-                for r in 0..simd::NORMAL_RUNS {
-                    if let Some(t) = tris.get(r * run + j) {
-                        add(acc, t);
-                    }
                 }
             }
         } else {

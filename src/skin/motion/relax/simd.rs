@@ -686,12 +686,6 @@ impl Corners {
     }
 }
 
-/// Triangle runs the portable normals' scatter interleaves: neighbouring
-/// triangles share corners, and each sum at a corner waits for the last
-/// one's store there; runs far apart in the list give the CPU independent
-/// chains to overlap.
-pub(super) const NORMAL_RUNS: usize = 4;
-
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn normals_avx2(
