@@ -245,6 +245,7 @@ impl Colored {
                 &skin.rest_length,
                 &skin.rest_positions,
                 Some(&order),
+                simd::Fans::new(&adj.offsets, &adj.neighbors, &skin.triangles).as_ref(),
             ),
             inv_ksum: by_place(inv_ksum),
             anchor_k: by_place(&skin.anchor_stiffness),
@@ -263,6 +264,8 @@ impl Colored {
 #[derive(Clone, Debug, Default, PartialEq)]
 struct FollowGroups {
     groups: Vec<FollowGroup>,
+    /// The points with no terms (their offset stays 0).
+    bare: Vec<u32>,
 }
 
 /// The points of one [`FollowGroups`] group.
@@ -294,9 +297,11 @@ impl FollowGroups {
                 ..Default::default()
             })
             .collect();
+        let mut bare = Vec::new();
         for i in 0..n {
             let span = skin.follow_first[i] as usize..skin.follow_first[i + 1] as usize;
             let Some(terms) = skin.follow.get(span).filter(|t| !t.is_empty()) else {
+                bare.push(i as u32);
                 continue;
             };
             let g = &mut groups[if terms.len() <= Self::UNROLLED {
@@ -312,7 +317,7 @@ impl FollowGroups {
             }
         }
         groups.retain(|g| !g.points.is_empty());
-        Self { groups }
+        Self { groups, bare }
     }
 
     /// Whether any point follows.
@@ -322,8 +327,11 @@ impl FollowGroups {
 
     /// Per point, `Σ β S_k r` into `offset` (left as it is for points
     /// without terms; zero where the sum is not finite).
-    fn apply(&self, motion: &[Affine3A], offset: &mut [Vec3A]) {
+    fn apply(&self, motion: &[Affine3A], offset: &mut [Vec3A], fma: bool) {
         for g in &self.groups {
+            if fma && g.run_fma(motion, offset) {
+                continue;
+            }
             match g.count {
                 1 => g.run::<1>(motion, offset),
                 2 => g.run::<2>(motion, offset),
@@ -390,6 +398,19 @@ struct Placing<'a> {
 }
 
 impl Placing<'_> {
+    /// [`Self::run`], in fused multiply-adds where `fma` and the CPU has
+    /// them.
+    fn place<const CARRIED: bool, const FOLLOWS: bool>(
+        &self,
+        fma: bool,
+        positions: &mut [Vec3],
+        virtual_world: &mut [Vec3A],
+    ) {
+        if !(fma && self.run_fma::<CARRIED, FOLLOWS>(positions, virtual_world)) {
+            self.run::<CARRIED, FOLLOWS>(positions, virtual_world);
+        }
+    }
+
     /// Every point and virtual anchor placed; `CARRIED`: from the last
     /// store (else from the initial local positions), `FOLLOWS`: plus the
     /// follow offsets. (Copies of the loop without the tests they do not
@@ -496,6 +517,7 @@ impl SpringTable {
             k,
             rest,
             &skin.rest_positions,
+            None,
             None,
         );
         t.colored = Colored::new(skin, &t.inv_ksum);
@@ -749,9 +771,13 @@ pub struct SkinState {
     /// Per triangle, its area-weighted normal (the SIMD normals' scratch).
     #[reflect(ignore)]
     faces: Vec<Vec3A>,
-    /// The portable normals loop even where the CPU has the SIMD one: the
-    /// last relaxation's [`RelaxSettings::simd`] was off.
-    portable_normals: bool,
+    /// The portable loops of reprojection and normals even where the CPU
+    /// has the SIMD ones: the last relaxation's [`RelaxSettings::simd`]
+    /// was off.
+    portable: bool,
+    /// The last relaxation's final sweep left every normal, and nothing
+    /// has moved since (see [`Self::refresh_normals`]).
+    normals_fresh: bool,
 }
 
 impl SkinState {
@@ -812,7 +838,8 @@ impl SkinState {
             stored_anchors: Vec::new(),
             carry: Vec::new(),
             faces: Vec::new(),
-            portable_normals: false,
+            portable: false,
+            normals_fresh: false,
             ones: Vec::new(),
             older: Vec::new(),
             plain: Vec::new(),
@@ -826,6 +853,7 @@ impl SkinState {
     /// Step 4 (§3.8): each point's last local position mapped to the animal
     /// frame with its ellipsoid's new matrix; virtual anchors likewise.
     pub fn reproject(&mut self, skin: &Skin, ellipsoids: &[PlacedEllipsoid]) {
+        self.normals_fresh = false;
         let table = SpringTable::of(skin);
         let table = &*table;
         // One affine map per anchor ellipsoid (axes folded in): 9
@@ -846,8 +874,18 @@ impl SkinState {
         // first: `Σ β S_k r`, added to the point and its virtual anchor
         // below and kept to be taken off again in `store_local`.
         let follows = !table.follow.is_empty() && skin.follow_first.len() == n + 1;
-        self.offset.clear();
         self.segment_motion.clear();
+        if !follows {
+            self.offset.clear();
+        } else if self.offset.len() != n {
+            self.offset.clear();
+            self.offset.resize(n, Vec3A::ZERO);
+        } else {
+            // The points without terms (the others are all written below).
+            for &i in &table.follow.bare {
+                self.offset[i as usize] = Vec3A::ZERO;
+            }
+        }
         if follows {
             self.observe_segments(ellipsoids);
             self.segment_motion
@@ -857,8 +895,9 @@ impl SkinState {
                     }
                     None => Affine3A::IDENTITY,
                 }));
-            self.offset.resize(n, Vec3A::ZERO);
-            table.follow.apply(&self.segment_motion, &mut self.offset);
+            table
+                .follow
+                .apply(&self.segment_motion, &mut self.offset, !self.portable);
         }
         // Points carried from the last store: one matrix per ellipsoid
         // from the frame they were stored in to this one.
@@ -866,15 +905,21 @@ impl SkinState {
         if carried {
             self.carry.clear();
             let (old, stored) = (&self.stored_anchors, &self.stored);
-            self.carry
-                .extend(table.anchors.iter().zip(&self.to_world).map(|(e, w)| {
-                    // An anchor new since the store (an edit): the point
-                    // stays where it was stored.
-                    match old.binary_search(e) {
-                        Ok(k) => *w * stored[k],
-                        Err(_) => Affine3A::IDENTITY,
-                    }
-                }));
+            if *old == table.anchors {
+                // (As always but after an edit: no search.)
+                self.carry
+                    .extend(self.to_world.iter().zip(stored).map(|(w, s)| *w * *s));
+            } else {
+                self.carry
+                    .extend(table.anchors.iter().zip(&self.to_world).map(|(e, w)| {
+                        // An anchor new since the store (an edit): the point
+                        // stays where it was stored.
+                        match old.binary_search(e) {
+                            Ok(k) => *w * stored[k],
+                            Err(_) => Affine3A::IDENTITY,
+                        }
+                    }));
+            }
         }
         let placing = Placing {
             to_world: &self.to_world,
@@ -886,11 +931,14 @@ impl SkinState {
             offset: &self.offset,
         };
         let (virtual_world, positions) = (&mut self.virtual_world[..n], &mut self.positions[..n]);
+        // Fused multiply-adds where the CPU has them (the portable loop
+        // otherwise, or with `RelaxSettings::simd` off last frame).
+        let fma = !self.portable;
         match (carried, follows) {
-            (true, true) => placing.run::<true, true>(positions, virtual_world),
-            (true, false) => placing.run::<true, false>(positions, virtual_world),
-            (false, true) => placing.run::<false, true>(positions, virtual_world),
-            (false, false) => placing.run::<false, false>(positions, virtual_world),
+            (true, true) => placing.place::<true, true>(fma, positions, virtual_world),
+            (true, false) => placing.place::<true, false>(fma, positions, virtual_world),
+            (false, true) => placing.place::<false, true>(fma, positions, virtual_world),
+            (false, false) => placing.place::<false, false>(fma, positions, virtual_world),
         }
         self.sleep.observe(ellipsoids);
     }
@@ -942,7 +990,8 @@ impl SkinState {
     ) -> f32 {
         self.residuals.clear();
         self.held = 0;
-        self.portable_normals = !settings.simd;
+        self.portable = !settings.simd;
+        self.normals_fresh = false;
         let n = skin.len();
         let iterations = settings.iterations;
         let sleeping = settings.sleep > 0.0 && !settings.collide && iterations > 0;
@@ -998,6 +1047,7 @@ impl SkinState {
             );
             if settings.contact {
                 self.hold_creases(ellipsoids);
+                self.normals_fresh = false;
             }
             return last;
         }
@@ -1106,8 +1156,13 @@ impl SkinState {
         self.work
             .extend(self.positions.iter().map(|&p| Vec3A::from(p)));
         let mut last = 0.0;
+        // The last sweep leaves the normals where every point steps (no
+        // sleeping skin) and nothing moves the points after it.
+        let fused =
+            all_awake && !settings.contact && c.blocks.has_fans() && self.normals.len() == n;
         for iteration in 0..settings.iterations {
             let final_sweep = iteration + 1 == settings.iterations;
+            let leave_normals = fused && final_sweep;
             let mut sweep = simd::Sweep8 {
                 positions: &mut self.work,
                 virtual_world: &self.virtual_world,
@@ -1121,6 +1176,7 @@ impl SkinState {
                     .map(|t| (&mut self.sleep.settled[..], t)),
                 floor,
                 awake: (!all_awake).then_some((&self.sleep.reach[..], settings.iterations)),
+                normals: leave_normals.then_some(&mut self.normals[..]),
             };
             let fast = if settings.simd {
                 c.blocks.sweep(&mut sweep)
@@ -1130,6 +1186,7 @@ impl SkinState {
             let sq = fast.unwrap_or_else(|| c.blocks.sweep_portable(&mut sweep));
             last = (sq / n.max(1) as f32).sqrt();
             self.residuals.push(last);
+            self.normals_fresh = leave_normals;
         }
         for (p, w) in self.positions.iter_mut().zip(&self.work) {
             *p = Vec3::from(*w);
@@ -1171,6 +1228,7 @@ impl SkinState {
                 },
                 floor: pass.floor,
                 awake: (!pass.all_awake).then_some((&self.sleep.reach[..], pass.iterations)),
+                normals: None,
             };
             if let Some(sq) = table.blocks.sweep(&mut eight) {
                 return (sq, mix.is_some());
@@ -1278,6 +1336,24 @@ impl SkinState {
             .collect()
     }
 
+    /// Step 7 where the relaxation has not done it: [`Self::compute_normals`]
+    /// unless the last [`Self::relax`] left every normal and nothing has
+    /// moved the points since (it cannot know of writes to `positions`
+    /// after it: call [`Self::compute_normals`] after those).
+    ///
+    /// A deviation in order only: the SIMD Gauss–Seidel sweep sums each
+    /// point's normal from its fan as it steps, with the neighbours as the
+    /// sweep has left them, so the neighbours that step after it in that
+    /// last sweep (later colours) move by that sweep's small step
+    /// afterwards. It saves a pass that gathers every triangle again (a
+    /// sixth of a frame); the normals differ from [`Self::compute_normals`]
+    /// by a fraction of a degree (tested over a clip).
+    pub fn refresh_normals(&mut self, skin: &Skin) {
+        if !self.normals_fresh {
+            self.compute_normals(skin);
+        }
+    }
+
     /// Step 7: area-weighted vertex normals. A vertex whose triangles have
     /// no area keeps its previous normal.
     pub fn compute_normals(&mut self, skin: &Skin) {
@@ -1285,7 +1361,7 @@ impl SkinState {
         let table = skin.spring_table();
         let valid = table.fits(skin) && table.triangles_valid && self.normals.len() == n;
         if valid
-            && !self.portable_normals
+            && !self.portable
             && table.corners.normals(
                 &self.positions[..n.min(self.positions.len())],
                 &skin.triangles,
@@ -1348,7 +1424,7 @@ impl SkinState {
         self.reproject(skin, ellipsoids);
         let r = self.relax(skin, ellipsoids, settings);
         self.store_local(skin, ellipsoids);
-        self.compute_normals(skin);
+        self.refresh_normals(skin);
         r
     }
 

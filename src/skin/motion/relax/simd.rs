@@ -7,16 +7,23 @@
 //! the Chebyshev extrapolation happen in the same pass, while the points
 //! are in registers.
 //!
-//! Per spring `f = max((l_p − l_r) / l_p, floor) · P` with `1 / l_p` from
+//! Per spring `f = max(k − k l_r / l_p, floor) · P` with `1 / l_p` from
 //! the hardware's reciprocal square root refined by one Newton step, and
 //! the coincident case (`l_p²` below `10⁻¹² l_r²`) replaced by the
 //! spring's fixed push along its rest direction, as in the portable loop
 //! (which differs only at exactly that length). That case is
 //! rare, so a slot blends the pushes in only when one of its lanes has it
-//! (a branch, not three loads and three blends on every slot); padding
-//! lanes (`l_r = 0`, `l_p = 0`) never have it, and the NaN their `l_p = 0`
-//! makes of the factor is dropped by `max` against a finite floor, so they
-//! add a finite nothing.
+//! (a branch, not three loads and three blends on every slot). Padding
+//! lanes have `k = 0`: the point itself (`l_p = 0`, never coincident; the
+//! NaN made of its factor is dropped by `max` against a finite floor), or,
+//! in blocks made with [`Fans`], the point's last neighbour (coincident
+//! only where its length² is below the normal range, with no push), so
+//! they add a finite nothing.
+//!
+//! With fans the slots of a point follow its triangles, and the last
+//! Gauss–Seidel sweep sums each point's area-weighted normal from the
+//! same gathered neighbours ([`Sweep8::normals`]; see
+//! [`super::SkinState::refresh_normals`]).
 
 use bevy::math::{Vec3, Vec3A};
 
@@ -36,8 +43,9 @@ pub(super) struct Blocks {
     /// in floats, `4 j`: one address computation fewer a lane).
     other: Vec<i32>,
     /// Per slot, 24 floats read together: per lane the spring's `k` (of
-    /// this end's half-edge), half its rest length, and the squared
-    /// length below which its ends are coincident (`COINCIDENT l_r²`).
+    /// this end's half-edge), `k l_r / 2` (what the step multiplies), and
+    /// the squared length below which its ends are coincident
+    /// (`COINCIDENT l_r²`).
     coef: Vec<f32>,
     /// Per slot and lane, per coordinate: the coincident push (1 % of the
     /// rest length along the rest-pose direction from the other end, times
@@ -45,8 +53,106 @@ pub(super) struct Blocks {
     push: [Vec<f32>; 3],
     /// The points the springs join (every index is below this).
     points: usize,
+    /// The most slots of any block.
+    width: usize,
     /// Per place, the point there; empty: point `i` at place `i`.
     lanes: Vec<u32>,
+    /// Each point's slots follow its fan of triangles ([`Fans`]), padded
+    /// with its last neighbour (`k` 0), so a sweep can sum its normal.
+    fans: bool,
+    /// With `fans`, per place: all bits set where the point's fan closes
+    /// (0 for an open one at a border, and past the last point).
+    closed: Vec<u32>,
+}
+
+/// Each point's springs in the order of its fan of triangles: neighbour
+/// `u` just before `w` where `(i, u, w)` is a triangle (counter-clockwise,
+/// as the skin's), so `Σ (p_u − p_i) × (p_w − p_i)` over consecutive
+/// slots is the area-weighted normal [`super::SkinState::compute_normals`]
+/// sums from the triangles. `None` when a point's triangles do not make
+/// one fan (a non-manifold point, a spring on no triangle).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub(super) struct Fans {
+    /// Per point (over the adjacency's offsets), its half-edges in fan
+    /// order.
+    order: Vec<u32>,
+    /// Per point: the fan closes (its last neighbour's triangle leads back
+    /// to the first).
+    closed: Vec<bool>,
+}
+
+impl Fans {
+    /// The fans of the points of `offsets` / `neighbors` (the adjacency's
+    /// CSR) under `triangles`.
+    pub(super) fn new(offsets: &[u32], neighbors: &[u32], triangles: &[[u32; 3]]) -> Option<Self> {
+        let n = offsets.len().checked_sub(1)?;
+        if neighbors.len() < offsets[n] as usize {
+            return None;
+        }
+        // Per point its triangles' (u, w), CSR.
+        let mut first = vec![0u32; n + 1];
+        for &i in triangles.iter().flatten() {
+            *first.get_mut(i as usize + 1)? += 1;
+        }
+        for i in 0..n {
+            first[i + 1] += first[i];
+        }
+        let mut pairs = vec![(0u32, 0u32); first[n] as usize];
+        let mut fill = first.clone();
+        for &[a, b, c] in triangles {
+            for (i, u, w) in [(a, b, c), (b, c, a), (c, a, b)] {
+                pairs[fill[i as usize] as usize] = (u, w);
+                fill[i as usize] += 1;
+            }
+        }
+        let mut fans = Self {
+            order: Vec::with_capacity(offsets[n] as usize),
+            closed: Vec::with_capacity(n),
+        };
+        for i in 0..n {
+            let (h0, h1) = (offsets[i] as usize, offsets[i + 1] as usize);
+            let nb = &neighbors[h0..h1];
+            let p = &pairs[first[i] as usize..first[i + 1] as usize];
+            let at = |u: u32| nb.iter().position(|&v| v == u);
+            // Where each neighbour leads (at most one) and whether one
+            // leads to it (at most one).
+            let mut next = vec![usize::MAX; nb.len()];
+            let mut led = vec![false; nb.len()];
+            for &(u, w) in p {
+                let (u, w) = (at(u)?, at(w)?);
+                if next[u] != usize::MAX || led[w] || u == w {
+                    return None;
+                }
+                next[u] = w;
+                led[w] = true;
+            }
+            let closed = !nb.is_empty() && p.len() == nb.len();
+            if !closed && p.len() + 1 != nb.len() && !nb.is_empty() {
+                return None;
+            }
+            // A chain starts where nothing leads; a cycle anywhere.
+            let mut k = if closed {
+                0
+            } else {
+                led.iter().position(|&l| !l).unwrap_or(0)
+            };
+            let mut seen = vec![false; nb.len()];
+            for _ in 0..nb.len() {
+                if k == usize::MAX || seen[k] {
+                    return None;
+                }
+                seen[k] = true;
+                fans.order.push((h0 + k) as u32);
+                k = next[k];
+            }
+            // Each once, a cycle back where it began, a chain to its end.
+            if (closed && k != 0) || (!closed && k != usize::MAX && !nb.is_empty()) {
+                return None;
+            }
+            fans.closed.push(closed);
+        }
+        Some(fans)
+    }
 }
 
 /// One sweep's inputs and outputs. `ksum` and `anchor_k` are per place
@@ -70,19 +176,28 @@ pub(super) struct Sweep8<'a> {
     pub mix: Option<(&'a mut [Vec3A], f32)>,
     /// On the last iteration: the squared step below which a point settles.
     pub settle: Option<(&'a mut [bool], f32)>,
+    /// The least factor `1 − l_r / l_p`: 0 (compressed springs push
+    /// nothing) or −∞ (they push), the two that hold the same of `k` times
+    /// it for any `k ≥ 0`.
     pub floor: f32,
     /// Sleeping skin: per point its springs to the nearest point that
     /// moved, and the iterations. Only points within that many springs
     /// relax; the others keep their position (a step of nothing), and a
     /// block with none of them skips its springs.
     pub awake: Option<(&'a [u32], u32)>,
+    /// Per point, the area-weighted normal of its fan as it steps (its new
+    /// position, its neighbours as the sweep has left them), for blocks
+    /// made with fans and no sleeping skin. A point whose fan has no area
+    /// keeps its normal.
+    pub normals: Option<&'a mut [Vec3]>,
 }
 
 impl Blocks {
     /// The blocks of a skin's springs: per point `i`, its half-edges
     /// `range(i)` to `other[h]` with `k[h]` and `rest[h]`; the points at
     /// their places in `order` (a permutation of the points; `None`: in
-    /// index order).
+    /// index order); with `fans` (made for the same adjacency), each
+    /// point's slots in its fan's order.
     pub(super) fn new(
         offsets: &[u32],
         other: &[u32],
@@ -90,6 +205,7 @@ impl Blocks {
         rest: &[f32],
         rest_positions: &[Vec3],
         order: Option<&[u32]>,
+        fans: Option<&Fans>,
     ) -> Self {
         let n = rest_positions.len();
         let mut b = Self {
@@ -104,6 +220,20 @@ impl Blocks {
         }
         b.lanes = order.map(<[u32]>::to_vec).unwrap_or_default();
         let at = |place: usize| order.map_or(place, |o| o[place] as usize);
+        // Fans only where every spring is one (none to a point past `n`).
+        let fans = fans.filter(|f| {
+            f.closed.len() == n
+                && f.order.len() == offsets[n] as usize
+                && other[..offsets[n] as usize]
+                    .iter()
+                    .all(|&j| (j as usize) < n)
+        });
+        b.fans = fans.is_some();
+        // The half-edge in slot `slot` of point `i`, and its last.
+        let half_edge = |i: usize, slot: u32| {
+            let h = offsets[i] + slot;
+            fans.map_or(h, |f| f.order.get(h as usize).copied().unwrap_or(h))
+        };
         let blocks = n.div_ceil(8);
         b.start.push(0);
         for block in 0..blocks {
@@ -117,13 +247,19 @@ impl Blocks {
                 let mut coef = [0.0f32; 24];
                 for lane in 0..8 {
                     let i = at((block * 8 + lane).min(n - 1));
-                    let h = offsets[i] + slot;
-                    let real = lanes.contains(&(block * 8 + lane))
-                        && h < offsets[i + 1]
+                    let here = lanes.contains(&(block * 8 + lane));
+                    let h = half_edge(i, slot);
+                    let real = here
+                        && offsets[i] + slot < offsets[i + 1]
                         && (other[h as usize] as usize) < n;
                     let (j, kk, r) = if real {
                         let h = h as usize;
                         (other[h] as usize, k[h], rest[h])
+                    } else if b.fans && here && offsets[i + 1] > offsets[i] {
+                        // The fan's last neighbour again: its triangle
+                        // with itself has no area.
+                        let last = half_edge(i, offsets[i + 1] - offsets[i] - 1);
+                        (other[last as usize] as usize, 0.0, 0.0)
                     } else {
                         (i, 0.0, 0.0)
                     };
@@ -134,8 +270,16 @@ impl Blocks {
                     };
                     b.other.push(4 * j as i32);
                     coef[lane] = kk;
-                    coef[8 + lane] = 0.5 * r;
-                    coef[16 + lane] = r * r * COINCIDENT;
+                    coef[8 + lane] = 0.5 * kk * r;
+                    // A fan's padding (another point, k 0) counts as
+                    // coincident where its length² is 0 or subnormal: its
+                    // push is 0 where the floor −∞ times a length that
+                    // small need not be.
+                    coef[16 + lane] = if !real && j != i {
+                        f32::MIN_POSITIVE
+                    } else {
+                        r * r * COINCIDENT
+                    };
                     for (c, v) in b.push.iter_mut().zip((kk * push).to_array()) {
                         c.push(v);
                     }
@@ -143,8 +287,23 @@ impl Blocks {
                 b.coef.extend_from_slice(&coef);
             }
             b.start.push(b.start[block] + width);
+            b.width = b.width.max(width as usize);
+        }
+        if let Some(f) = fans {
+            b.closed = (0..blocks * 8)
+                .map(|place| {
+                    let closed = place < n && f.closed[at(place)];
+                    if closed { u32::MAX } else { 0 }
+                })
+                .collect();
         }
         b
+    }
+
+    /// Whether each point's slots follow its fan (a sweep can leave the
+    /// normals, [`Sweep8::normals`]).
+    pub(super) fn has_fans(&self) -> bool {
+        self.fans
     }
 
     /// Whether every slice of `s` holds the points the blocks were made
@@ -159,6 +318,10 @@ impl Blocks {
             && s.mix.as_ref().is_none_or(|(m, _)| m.len() >= n)
             && s.settle.as_ref().is_none_or(|(m, _)| m.len() >= n)
             && s.awake.as_ref().is_none_or(|(r, _)| r.len() >= n)
+            && s.normals.as_ref().is_none_or(|m| {
+                m.len() >= n && self.fans && self.closed.len() == n.div_ceil(8) * 8
+            })
+            && (s.normals.is_none() || s.awake.is_none())
             && self.start.len() == n.div_ceil(8) + 1
             // The Chebyshev mix is of the Jacobi sweep only.
             && (self.lanes.is_empty() || s.mix.is_none())
@@ -188,7 +351,13 @@ impl Blocks {
             // SAFETY: AVX2 and FMA were detected; every slice holds the
             // points the blocks were made for (above), and every index in
             // the blocks is below that count.
-            return Some(unsafe { sweep_avx2(self, s) });
+            return Some(unsafe {
+                if s.normals.is_some() {
+                    sweep_avx2::<true>(self, s)
+                } else {
+                    sweep_avx2::<false>(self, s)
+                }
+            });
         }
         None
     }
@@ -217,19 +386,30 @@ impl Blocks {
                     continue;
                 }
                 let mut sum = Vec3A::ZERO;
-                for slot in self.start[block] as usize..self.start[block + 1] as usize {
+                // The fan's normal: its sum, first and last `d`.
+                let (mut fan, mut first, mut last) = (Vec3A::ZERO, Vec3A::ZERO, Vec3A::ZERO);
+                let s0 = self.start[block] as usize;
+                for slot in s0..self.start[block + 1] as usize {
                     let o = slot * 8 + lane;
                     let c = &self.coef[slot * 24..slot * 24 + 24];
-                    let (k, rest, near) = (c[lane], 2.0 * c[8 + lane], c[16 + lane]);
+                    // (k, k l_r, the coincident length²).
+                    let (k, k_rest, near) = (c[lane], 2.0 * c[8 + lane], c[16 + lane]);
+                    let d = s.positions[self.other[o] as usize / 4] - p;
+                    if s.normals.is_some() {
+                        fan += last.cross(d);
+                        if slot == s0 {
+                            first = d;
+                        }
+                        last = d;
+                    }
                     if k == 0.0 {
                         continue; // padding (or a spring that pulls nothing)
                     }
-                    let d = s.positions[self.other[o] as usize / 4] - p;
                     let lp2 = d.length_squared();
                     sum += if lp2 < near {
                         Vec3A::new(self.push[0][o], self.push[1][o], self.push[2][o])
                     } else if lp2 > 0.0 {
-                        k * (1.0 - rest / lp2.sqrt()).max(s.floor) * d
+                        (k - k_rest / lp2.sqrt()).max(s.floor) * d
                     } else {
                         Vec3A::ZERO
                     };
@@ -241,6 +421,19 @@ impl Blocks {
                 let moved = step.length_squared();
                 sq += moved;
                 new[lane] = p + step; // eq. 17
+                if let Some(normals) = &mut s.normals {
+                    // As the SIMD path: a closed fan's last triangle, an
+                    // open one's sum about the new position.
+                    fan += if self.closed[place] != 0 {
+                        last.cross(first)
+                    } else {
+                        step.cross(first - last)
+                    };
+                    let l2 = fan.length_squared();
+                    if l2 >= f32::MIN_POSITIVE && l2.is_finite() {
+                        normals[i] = (fan * super::inv_sqrt(l2)).into();
+                    }
+                }
                 if let Some((settled, settle)) = &mut s.settle {
                     settled[i] = moved <= *settle;
                 }
@@ -263,7 +456,7 @@ impl Blocks {
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn sweep_avx2(b: &Blocks, s: &mut Sweep8) -> f32 {
+unsafe fn sweep_avx2<const NORMALS: bool>(b: &Blocks, s: &mut Sweep8) -> f32 {
     use std::arch::x86_64::*;
     let n = b.points;
     // Vec3A is four f32 lanes (x, y, z, padding): point i's x is float 4i.
@@ -276,9 +469,9 @@ unsafe fn sweep_avx2(b: &Blocks, s: &mut Sweep8) -> f32 {
     };
     let vbase = s.virtual_world.as_ptr() as *const f32;
     // Finite: `max` gives it for the NaN of padding lanes (l_p = 0, the
-    // lane's own point), and k 0 times it must be 0. (The wrinkles'
+    // lane's own point), times their P = 0 it must be 0. (The wrinkles'
     // floor, −∞, never binds: a spring shorter than 10⁻⁶ l_r is
-    // coincident, so its factor is above −10⁶.)
+    // coincident, so its k (1 − l_r / l_p) is above −10⁶ k.)
     let floor = _mm256_set1_ps(s.floor.max(-1e30));
     let (one, three) = (_mm256_set1_ps(1.0), _mm256_set1_ps(3.0));
     let gain = _mm256_set1_ps(s.gain);
@@ -289,6 +482,8 @@ unsafe fn sweep_avx2(b: &Blocks, s: &mut Sweep8) -> f32 {
     };
     let mut total = zero;
     let iterations = _mm256_set1_epi32(s.awake.map_or(0, |(_, k)| k.min(i32::MAX as u32) as i32));
+    // With NORMALS, a block's `d` per slot (x, y, z).
+    let mut fan = vec![zero; if NORMALS { 3 * b.width } else { 0 }];
     for block in 0..n.div_ceil(8) {
         let i0 = block * 8;
         let full = i0 + 8 <= n;
@@ -330,24 +525,37 @@ unsafe fn sweep_avx2(b: &Blocks, s: &mut Sweep8) -> f32 {
             } else {
                 0..0
             };
+            let s0 = slots.start;
+            let width = slots.len();
             for slot in slots {
                 let o = slot * 8;
                 let (nx, ny, nz) = load8_at(base, b.other.as_ptr().add(o));
                 let dx = _mm256_sub_ps(nx, px);
                 let dy = _mm256_sub_ps(ny, py);
                 let dz = _mm256_sub_ps(nz, pz);
+                if NORMALS {
+                    // Kept for the fan's normal below (summed there: in
+                    // this loop its sums would not fit the registers).
+                    let d = fan.as_mut_ptr().add(3 * (slot - s0));
+                    *d = dx;
+                    *d.add(1) = dy;
+                    *d.add(2) = dz;
+                }
                 let lp2 = _mm256_fmadd_ps(dx, dx, _mm256_fmadd_ps(dy, dy, _mm256_mul_ps(dz, dz)));
                 let coef = b.coef.as_ptr().add(slot * 24);
-                // eq. 16 without k: 1 − l_r / l_p, with 1 / l_p the
-                // estimate y refined by one Newton step,
-                // y (3 − l_p² y²) / 2, so l_r / l_p = (l_r / 2) y (3 − l_p² y²).
+                // eq. 16: k (1 − l_r / l_p) = k − k l_r / l_p, with 1 / l_p
+                // the estimate y refined by one Newton step,
+                // y (3 − l_p² y²) / 2, so k l_r / l_p = (k l_r / 2) y (3 − l_p² y²).
                 let y = _mm256_rsqrt_ps(lp2);
                 let newton = _mm256_fnmadd_ps(lp2, _mm256_mul_ps(y, y), three);
-                let ratio = _mm256_mul_ps(_mm256_mul_ps(_mm256_loadu_ps(coef.add(8)), y), newton);
-                // At least `floor`; a NaN (padding, l_p = 0) gives `floor`
-                // (`max` returns its second operand for a NaN).
-                let c = _mm256_max_ps(_mm256_sub_ps(one, ratio), floor);
-                let kc = _mm256_mul_ps(_mm256_loadu_ps(coef), c);
+                let scaled = _mm256_mul_ps(_mm256_loadu_ps(coef.add(8)), y);
+                // At least `floor` (0 or −∞: with k ≥ 0 the same as the
+                // factor's floor); a NaN (l_p = 0) gives `floor` (`max`
+                // returns its second operand for a NaN).
+                let kc = _mm256_max_ps(
+                    _mm256_fnmadd_ps(scaled, newton, _mm256_loadu_ps(coef)),
+                    floor,
+                );
                 // Strictly below: padding (0 < 0) never is.
                 let coincident = _mm256_cmp_ps::<_CMP_LT_OQ>(lp2, _mm256_loadu_ps(coef.add(16)));
                 if _mm256_movemask_ps(coincident) == 0 {
@@ -409,11 +617,7 @@ unsafe fn sweep_avx2(b: &Blocks, s: &mut Sweep8) -> f32 {
                 if contiguous {
                     store_vec3a(dst.add(i0) as *mut f32, x, y, z);
                 } else {
-                    let mut t = [Vec3A::ZERO; 8];
-                    store_vec3a(t.as_mut_ptr() as *mut f32, x, y, z);
-                    for (t, &i) in t.iter().zip(&own[..valid]) {
-                        *dst.add(i) = *t;
-                    }
+                    scatter_vec3a(dst, &own, valid, x, y, z);
                 }
             };
             if let Some((older, _)) = &mut s.mix {
@@ -435,6 +639,54 @@ unsafe fn sweep_avx2(b: &Blocks, s: &mut Sweep8) -> f32 {
             // After every read of this block's points (in place, the next
             // block reads what this one wrote).
             put(dst, qx, qy, qz);
+            if NORMALS
+                && width > 0
+                && let Some(normals) = &mut s.normals
+            {
+                // The fan's `Σ d_u × d_w` over consecutive slots (padding
+                // repeats the last: no area).
+                let d = |k: usize| {
+                    let d = fan.as_ptr().add(3 * k);
+                    (*d, *d.add(1), *d.add(2))
+                };
+                let (mut ax, mut ay, mut az) = (zero, zero, zero);
+                let (mut ux, mut uy, mut uz) = d(0);
+                let (fx, fy, fz) = (ux, uy, uz);
+                for k in 1..width {
+                    let (dx, dy, dz) = d(k);
+                    // (Each cross apart, then one add: the sums' chains
+                    // stay one add long a slot.)
+                    let (cx, cy, cz) = cross(ux, uy, uz, dx, dy, dz);
+                    ax = _mm256_add_ps(ax, cx);
+                    ay = _mm256_add_ps(ay, cy);
+                    az = _mm256_add_ps(az, cz);
+                    (ux, uy, uz) = (dx, dy, dz);
+                }
+                // A closed fan's last triangle, (i, last, first); an open
+                // one's sum taken about q = p + t instead of p adds
+                // t × (d_first − d_last) (the closed one's cancels).
+                let closed = _mm256_loadu_ps(b.closed.as_ptr().add(i0) as *const f32);
+                let (ex, ey, ez) = (
+                    _mm256_sub_ps(fx, ux),
+                    _mm256_sub_ps(fy, uy),
+                    _mm256_sub_ps(fz, uz),
+                );
+                let pick = |c, o| _mm256_blendv_ps(o, c, closed);
+                let (cx, cy, cz) = cross(ux, uy, uz, fx, fy, fz);
+                let (ox, oy, oz) = cross(tx, ty, tz, ex, ey, ez);
+                let (x, y, z) = (
+                    _mm256_add_ps(ax, pick(cx, ox)),
+                    _mm256_add_ps(ay, pick(cy, oy)),
+                    _mm256_add_ps(az, pick(cz, oz)),
+                );
+                let (t, ok) = unit(x, y, z);
+                let normals = normals.as_mut_ptr();
+                for (k, &i) in own[..valid].iter().enumerate() {
+                    if ok & (1 << k) != 0 {
+                        *normals.add(i) = Vec3::from(t[k]);
+                    }
+                }
+            }
             if let Some((settled, settle)) = &mut s.settle {
                 let still =
                     _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(moved, _mm256_set1_ps(*settle)));
@@ -545,6 +797,72 @@ fn transpose(
     )
 }
 
+/// The first `valid` of eight (x, y, z) lanes stored as the `Vec3A`s at
+/// `d + at[l]`: each row straight from its half of a register (no copy
+/// through memory).
+///
+/// # Safety
+/// AVX must be available and every `d + at[l]`, `l < valid`, valid.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn scatter_vec3a(
+    d: *mut Vec3A,
+    at: &[usize; 8],
+    valid: usize,
+    x: std::arch::x86_64::__m256,
+    y: std::arch::x86_64::__m256,
+    z: std::arch::x86_64::__m256,
+) {
+    use std::arch::x86_64::*;
+    let rows = rows(x, y, z);
+    // SAFETY: the caller's.
+    unsafe {
+        let put = |l: usize| {
+            let r = rows[l % 4];
+            let half = if l < 4 {
+                _mm256_castps256_ps128(r)
+            } else {
+                _mm256_extractf128_ps::<1>(r)
+            };
+            _mm_storeu_ps(d.add(at[l]) as *mut f32, half);
+        };
+        if valid == 8 {
+            for l in 0..8 {
+                put(l);
+            }
+        } else {
+            for l in 0..valid.min(8) {
+                put(l);
+            }
+        }
+    }
+}
+
+/// Eight (x, y, z) lanes as four registers of two rows each: points 0 | 4,
+/// 1 | 5, 2 | 6, 3 | 7, each (x, y, z, 0).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn rows(
+    x: std::arch::x86_64::__m256,
+    y: std::arch::x86_64::__m256,
+    z: std::arch::x86_64::__m256,
+) -> [std::arch::x86_64::__m256; 4] {
+    use std::arch::x86_64::*;
+    let zero = _mm256_setzero_ps();
+    let t0 = _mm256_unpacklo_ps(x, y); // x0 y0 x1 y1 | x4 y4 x5 y5
+    let t1 = _mm256_unpackhi_ps(x, y); // x2 y2 x3 y3 | x6 y6 x7 y7
+    let t2 = _mm256_unpacklo_ps(z, zero); // z0 0 z1 0 | z4 0 z5 0
+    let t3 = _mm256_unpackhi_ps(z, zero);
+    [
+        _mm256_shuffle_ps::<0x44>(t0, t2),
+        _mm256_shuffle_ps::<0xEE>(t0, t2),
+        _mm256_shuffle_ps::<0x44>(t1, t3),
+        _mm256_shuffle_ps::<0xEE>(t1, t3),
+    ]
+}
+
 /// Eight (x, y, z) lanes stored as eight `Vec3A` from `d` on.
 ///
 /// # Safety
@@ -558,15 +876,7 @@ unsafe fn store_vec3a(
     z: std::arch::x86_64::__m256,
 ) {
     use std::arch::x86_64::*;
-    let zero = _mm256_setzero_ps();
-    let t0 = _mm256_unpacklo_ps(x, y); // x0 y0 x1 y1 | x4 y4 x5 y5
-    let t1 = _mm256_unpackhi_ps(x, y); // x2 y2 x3 y3 | x6 y6 x7 y7
-    let t2 = _mm256_unpacklo_ps(z, zero); // z0 0 z1 0 | z4 0 z5 0
-    let t3 = _mm256_unpackhi_ps(z, zero);
-    let v0 = _mm256_shuffle_ps::<0x44>(t0, t2); // p0 | p4
-    let v1 = _mm256_shuffle_ps::<0xEE>(t0, t2); // p1 | p5
-    let v2 = _mm256_shuffle_ps::<0x44>(t1, t3); // p2 | p6
-    let v3 = _mm256_shuffle_ps::<0xEE>(t1, t3); // p3 | p7
+    let [v0, v1, v2, v3] = rows(x, y, z);
     // SAFETY: the caller's.
     unsafe {
         _mm256_storeu_ps(d, _mm256_permute2f128_ps::<0x20>(v0, v1));
@@ -574,6 +884,70 @@ unsafe fn store_vec3a(
         _mm256_storeu_ps(d.add(16), _mm256_permute2f128_ps::<0x31>(v0, v1));
         _mm256_storeu_ps(d.add(24), _mm256_permute2f128_ps::<0x31>(v2, v3));
     }
+}
+
+/// `a × b`, eight at a time.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn cross(
+    ax: std::arch::x86_64::__m256,
+    ay: std::arch::x86_64::__m256,
+    az: std::arch::x86_64::__m256,
+    bx: std::arch::x86_64::__m256,
+    by: std::arch::x86_64::__m256,
+    bz: std::arch::x86_64::__m256,
+) -> (
+    std::arch::x86_64::__m256,
+    std::arch::x86_64::__m256,
+    std::arch::x86_64::__m256,
+) {
+    use std::arch::x86_64::*;
+    (
+        _mm256_fmsub_ps(ay, bz, _mm256_mul_ps(az, by)),
+        _mm256_fmsub_ps(az, bx, _mm256_mul_ps(ax, bz)),
+        _mm256_fmsub_ps(ax, by, _mm256_mul_ps(ay, bx)),
+    )
+}
+
+/// Eight vectors made unit, as rows, and the mask of those that could be:
+/// a squared length in the normal range only (the estimate of a subnormal
+/// is infinite; NaN fails too). One Newton step on the estimate, as
+/// `inv_sqrt`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn unit(
+    x: std::arch::x86_64::__m256,
+    y: std::arch::x86_64::__m256,
+    z: std::arch::x86_64::__m256,
+) -> ([Vec3A; 8], i32) {
+    use std::arch::x86_64::*;
+    let l2 = _mm256_fmadd_ps(x, x, _mm256_fmadd_ps(y, y, _mm256_mul_ps(z, z)));
+    let ok = _mm256_movemask_ps(_mm256_and_ps(
+        _mm256_cmp_ps::<_CMP_GE_OQ>(l2, _mm256_set1_ps(f32::MIN_POSITIVE)),
+        _mm256_cmp_ps::<_CMP_LT_OQ>(l2, _mm256_set1_ps(f32::INFINITY)),
+    ));
+    let e = _mm256_rsqrt_ps(l2);
+    let s = _mm256_mul_ps(
+        e,
+        _mm256_fnmadd_ps(
+            _mm256_mul_ps(_mm256_set1_ps(0.5), l2),
+            _mm256_mul_ps(e, e),
+            _mm256_set1_ps(1.5),
+        ),
+    );
+    let mut t = [Vec3A::ZERO; 8];
+    // SAFETY: eight Vec3A, 32 floats.
+    unsafe {
+        store_vec3a(
+            t.as_mut_ptr() as *mut f32,
+            _mm256_mul_ps(x, s),
+            _mm256_mul_ps(y, s),
+            _mm256_mul_ps(z, s),
+        )
+    };
+    (t, ok)
 }
 
 /// Each point's triangles, eight points to a block (sliced ELLPACK, as
@@ -735,22 +1109,13 @@ unsafe fn normals_avx2(
                 _mm256_sub_ps(cy, ay),
                 _mm256_sub_ps(cz, az),
             );
-            store_vec3a(
-                faces.as_mut_ptr().add(t0) as *mut f32,
-                _mm256_fmsub_ps(uy, vz, _mm256_mul_ps(uz, vy)),
-                _mm256_fmsub_ps(uz, vx, _mm256_mul_ps(ux, vz)),
-                _mm256_fmsub_ps(ux, vy, _mm256_mul_ps(uy, vx)),
-            );
+            let (x, y, z) = cross(ux, uy, uz, vx, vy, vz);
+            store_vec3a(faces.as_mut_ptr().add(t0) as *mut f32, x, y, z);
         }
         // Past the last triangle (the last block repeated it): zero.
         for f in faces.iter_mut().skip(m) {
             *f = Vec3A::ZERO;
         }
-        let (tiny, huge) = (
-            _mm256_set1_ps(f32::MIN_POSITIVE),
-            _mm256_set1_ps(f32::INFINITY),
-        );
-        let (half, three_halves) = (_mm256_set1_ps(0.5), _mm256_set1_ps(1.5));
         let zero = _mm256_setzero_ps();
         let fbase = faces.as_ptr() as *const f32;
         for block in 0..n.div_ceil(8) {
@@ -761,32 +1126,141 @@ unsafe fn normals_avx2(
                 y = _mm256_add_ps(y, fy);
                 z = _mm256_add_ps(z, fz);
             }
-            let l2 = _mm256_fmadd_ps(x, x, _mm256_fmadd_ps(y, y, _mm256_mul_ps(z, z)));
-            // Normal range only (the estimate of a subnormal is infinite);
-            // NaN fails both.
-            let ok = _mm256_movemask_ps(_mm256_and_ps(
-                _mm256_cmp_ps::<_CMP_GE_OQ>(l2, tiny),
-                _mm256_cmp_ps::<_CMP_LT_OQ>(l2, huge),
-            ));
-            // One Newton step on the estimate, as `inv_sqrt`.
-            let e = _mm256_rsqrt_ps(l2);
-            let s = _mm256_mul_ps(
-                e,
-                _mm256_fnmadd_ps(_mm256_mul_ps(half, l2), _mm256_mul_ps(e, e), three_halves),
-            );
-            let mut t = [Vec3A::ZERO; 8];
-            store_vec3a(
-                t.as_mut_ptr() as *mut f32,
-                _mm256_mul_ps(x, s),
-                _mm256_mul_ps(y, s),
-                _mm256_mul_ps(z, s),
-            );
+            let (t, ok) = unit(x, y, z);
             let i0 = block * 8;
             for (k, t) in t.iter().enumerate().take(n - i0) {
                 if ok & (1 << k) != 0 {
                     *normals.get_unchecked_mut(i0 + k) = Vec3::from(*t);
                 }
             }
+        }
+    }
+}
+
+/// `m · p` for a point (w ignored), with fused multiply-adds.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn transform_fma(m: &bevy::math::Affine3A, p: Vec3A) -> Vec3A {
+    use std::arch::x86_64::*;
+    let p: __m128 = p.into();
+    let c = |v: Vec3A| -> __m128 { v.into() };
+    let x = _mm_shuffle_ps::<0x00>(p, p);
+    let y = _mm_shuffle_ps::<0x55>(p, p);
+    let z = _mm_shuffle_ps::<0xAA>(p, p);
+    let m3 = &m.matrix3;
+    let r = _mm_fmadd_ps(
+        c(m3.x_axis),
+        x,
+        _mm_fmadd_ps(
+            c(m3.y_axis),
+            y,
+            _mm_fmadd_ps(c(m3.z_axis), z, c(m.translation)),
+        ),
+    );
+    r.into()
+}
+
+impl super::FollowGroup {
+    /// [`Self::run`] with each point's segment matrices blended first,
+    /// `(Σ β S_k) r` (the same sum, rounded differently), in fused
+    /// multiply-adds, when the CPU has AVX2 and FMA; `false` (nothing
+    /// written) otherwise.
+    pub(super) fn run_fma(&self, motion: &[bevy::math::Affine3A], offset: &mut [Vec3A]) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            // SAFETY: AVX2 and FMA were detected.
+            unsafe {
+                match self.count {
+                    1 => self.blend::<1>(motion, offset),
+                    2 => self.blend::<2>(motion, offset),
+                    3 => self.blend::<3>(motion, offset),
+                    4 => self.blend::<4>(motion, offset),
+                    5 => self.blend::<5>(motion, offset),
+                    6 => self.blend::<6>(motion, offset),
+                    7 => self.blend::<7>(motion, offset),
+                    8 => self.blend::<8>(motion, offset),
+                    _ => return false,
+                }
+            }
+            return true;
+        }
+        let _ = (motion, offset);
+        false
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn blend<const C: usize>(&self, motion: &[bevy::math::Affine3A], offset: &mut [Vec3A]) {
+        use std::arch::x86_64::*;
+        let terms = self.terms.chunks_exact(C);
+        for ((&i, r), t) in self.points.iter().zip(&self.rest).zip(terms) {
+            let zero = _mm_setzero_ps();
+            let (mut x, mut y, mut z, mut w) = (zero, zero, zero, zero);
+            for &(k, beta) in t {
+                // (Nothing for a segment without a motion, as `term`.)
+                if let Some(s) = motion.get(k as usize) {
+                    let b = _mm_set1_ps(beta);
+                    x = _mm_fmadd_ps(b, s.matrix3.x_axis.into(), x);
+                    y = _mm_fmadd_ps(b, s.matrix3.y_axis.into(), y);
+                    z = _mm_fmadd_ps(b, s.matrix3.z_axis.into(), z);
+                    w = _mm_fmadd_ps(b, s.translation.into(), w);
+                }
+            }
+            let m = bevy::math::Affine3A::from_cols(x.into(), y.into(), z.into(), w.into());
+            super::put_offset(offset, i, transform_fma(&m, *r));
+        }
+    }
+}
+
+impl super::Placing<'_> {
+    /// [`Self::run`] in fused multiply-adds when the CPU has AVX2 and FMA;
+    /// `false` (nothing written) otherwise.
+    pub(super) fn run_fma<const CARRIED: bool, const FOLLOWS: bool>(
+        &self,
+        positions: &mut [Vec3],
+        virtual_world: &mut [Vec3A],
+    ) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            // SAFETY: AVX2 and FMA were detected.
+            unsafe { self.place_fma::<CARRIED, FOLLOWS>(positions, virtual_world) };
+            return true;
+        }
+        let _ = (positions, virtual_world);
+        false
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn place_fma<const CARRIED: bool, const FOLLOWS: bool>(
+        &self,
+        positions: &mut [Vec3],
+        virtual_world: &mut [Vec3A],
+    ) {
+        let n = positions.len().min(virtual_world.len());
+        let (slot, va) = (&self.slot[..n], &self.virtual_anchor[..n]);
+        let (carried, initial) = if CARRIED {
+            (&self.carried[..n], &[][..])
+        } else {
+            (&[][..], &self.initial[..n])
+        };
+        let offset = if FOLLOWS { &self.offset[..n] } else { &[][..] };
+        for i in 0..n {
+            let s = slot[i] as usize;
+            let w = &self.to_world[s];
+            let mut v = transform_fma(w, va[i].into());
+            let mut p = if CARRIED {
+                transform_fma(&self.carry[s], carried[i])
+            } else {
+                transform_fma(w, initial[i].into())
+            };
+            if FOLLOWS {
+                p += offset[i];
+                v += offset[i];
+            }
+            positions[i] = if p.is_finite() { p } else { v }.into();
+            virtual_world[i] = v;
         }
     }
 }

@@ -75,7 +75,16 @@ pub(super) struct Sleep {
     /// Per point, springs to the nearest seed ([`FAR`]: none near).
     pub(super) reach: Vec<u32>,
     queue: Vec<u32>,
+    /// Frames left that wake every point without a search (after a frame
+    /// whose search woke all).
+    skip: u32,
 }
+
+/// Frames after one that woke every point in which every point wakes
+/// without a search: the search costs a tenth of a frame, and skin that
+/// moved enough to wake all moves the next few frames too. (Falling
+/// asleep waits as long at most.)
+const SKIP_AFTER_WAKING: u32 = 3;
 
 impl Sleep {
     pub(super) fn new(skin: &Skin, anatomy: &Anatomy) -> Self {
@@ -182,7 +191,8 @@ impl Sleep {
 
     /// Finds the seeds and every point's reach from them, up to
     /// `iterations + 1` springs. Without a previous frame every point is a
-    /// seed. True when every point is awake (reach 0).
+    /// seed. True when every point is awake (then `reach` is left unfilled:
+    /// nothing reads it).
     pub(super) fn wake(&mut self, skin: &Skin, iterations: u32) -> bool {
         let n = skin.len();
         self.settled.resize(n, false);
@@ -191,55 +201,106 @@ impl Sleep {
             self.reach.resize(n, 0);
             return true;
         }
-        // Seeds past a quarter of the points reach nearly everything within
-        // a few springs: waking all is cheaper than the search, so stop
-        // looking.
-        let limit = n / 4;
-        // Most of the skin unsettled (a clip where everything moves): all
-        // awake, known from one count instead of the queue below.
-        if self.settled.iter().filter(|&&s| !s).count() > limit {
+        // Sleeping pays only where most of the skin sleeps: a masked sweep
+        // still does each block's bookkeeping, and the normals are then a
+        // pass of their own (the last sweep cannot leave them with skin
+        // asleep). Measured (release, 2026-12-18): the two-armed skin with
+        // a fifth of it awake costs 0.88 of a frame with all awake, the
+        // horse's with 37 % awake 1.4 of one. So seeds or points within
+        // reach past a quarter of the points wake all.
+        let (seed_limit, awake_limit) = (n / 4, n / 4);
+        // The unsettled counted first (a clip where everything moves ends
+        // here, in a few vector instructions).
+        if self.settled.iter().filter(|&&s| !s).count() > seed_limit {
+            self.skip = SKIP_AFTER_WAKING;
             return true;
         }
-        self.queue.clear();
-        for i in 0..n {
-            if !self.settled[i] || self.deforming[skin.ellipsoid[i] as usize] {
-                self.queue.push(i as u32);
-                if self.queue.len() > limit {
-                    return true;
-                }
-            }
+        // (Locals, so the loops below keep them in registers.)
+        if self.skip > 0 {
+            self.skip -= 1;
+            return true;
         }
+        let mut queue = std::mem::take(&mut self.queue);
+        let woke = self.search(skin, iterations, &mut queue, seed_limit, awake_limit);
+        self.queue = queue;
+        if woke {
+            // Searched in vain: most of the skin moves, and will a few
+            // frames more (an idle clip's breathing); wake all without
+            // searching for those.
+            self.skip = SKIP_AFTER_WAKING;
+        }
+        woke
+    }
+
+    /// [`Self::wake`]'s search from the seeds: true (all awake) where the
+    /// seeds pass `seed_limit` or the points within reach `awake_limit`.
+    fn search(
+        &mut self,
+        skin: &Skin,
+        iterations: u32,
+        queue: &mut Vec<u32>,
+        seed_limit: usize,
+        awake_limit: usize,
+    ) -> bool {
+        let n = skin.len();
+        let (settled, deforming, ellipsoid) =
+            (&self.settled[..n], &self.deforming, &skin.ellipsoid);
+        // Every point written, the count moved on by the seeds only: no
+        // branch to mispredict.
+        queue.clear();
+        queue.resize(n + 1, 0);
+        let mut len = 0;
+        for i in 0..n {
+            queue[len] = i as u32;
+            len += (!settled[i] | deforming[ellipsoid[i] as usize]) as usize;
+        }
+        if len > seed_limit {
+            return true;
+        }
+        // Points on another body's border seed too (once each: a point's
+        // entries are together).
         let mut last = u32::MAX;
+        queue.resize(len + self.border.len() + 1, 0);
         for &[p, e] in &self.border {
-            let own = skin.ellipsoid[p as usize] as usize;
-            let seed = !self.settled[p as usize] || self.deforming[own];
-            if !seed && p != last && self.body[own] != self.body[e as usize] {
-                last = p;
-                self.queue.push(p);
-                if self.queue.len() > limit {
-                    return true;
-                }
-            }
+            let own = ellipsoid[p as usize] as usize;
+            let seed = !settled[p as usize] | deforming[own];
+            let push = !seed & (p != last) & (self.body[own] != self.body[e as usize]);
+            queue[len] = p;
+            len += push as usize;
+            last = if push { p } else { last };
+        }
+        if len > seed_limit {
+            return true;
         }
         self.reach.resize(n, FAR);
-        for &q in &self.queue {
-            self.reach[q as usize] = 0;
+        let reach = &mut self.reach[..n];
+        for &q in &queue[..len] {
+            reach[q as usize] = 0;
         }
-        // Breadth first: seeds first, so each reach is the shortest.
+        // Each point enters once: room for all, and one write past the
+        // last.
+        queue.resize(n.max(len) + 1, 0);
+        let (offsets, neighbors) = (&skin.adjacency.offsets, &skin.adjacency.neighbors);
+        // Breadth first: seeds first, so each reach is the shortest. (No
+        // branch on whether a neighbour is new: half are, at random.)
         let mut head = 0;
-        while head < self.queue.len() {
-            let i = self.queue[head] as usize;
+        let mut awake = len;
+        while head < len {
+            let i = queue[head] as usize;
             head += 1;
-            let r = self.reach[i];
+            let r = reach[i];
             if r > iterations {
                 continue;
             }
-            for h in skin.adjacency.range(i) {
-                let j = skin.adjacency.neighbors[h] as usize;
-                if self.reach[j] == FAR {
-                    self.reach[j] = r + 1;
-                    self.queue.push(j as u32);
-                }
+            for &j in &neighbors[offsets[i] as usize..offsets[i + 1] as usize] {
+                let new = reach[j as usize] == FAR;
+                reach[j as usize] = if new { r + 1 } else { reach[j as usize] };
+                queue[len] = j;
+                len += new as usize;
+                awake += (new & (r < iterations)) as usize;
+            }
+            if awake > awake_limit {
+                return true;
             }
         }
         false
@@ -248,6 +309,7 @@ impl Sleep {
     /// Forgets what settled (sleeping off, or a new skin): the next frame
     /// with sleeping relaxes every point.
     pub(super) fn wake_all(&mut self) {
+        self.skip = 0;
         self.settled.iter_mut().for_each(|s| *s = false);
     }
 }

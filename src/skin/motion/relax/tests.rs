@@ -371,6 +371,7 @@ fn the_edge_wise_sweep_matches_the_point_wise_equations() {
 fn sleeping_skips_still_skin_and_changes_nothing_visible() {
     let (a, skin) = setup();
     let elbow = a.tree.find("l_lower_arm").unwrap();
+    let wrist = a.tree.find("l_hand").unwrap();
     let full = RelaxSettings {
         sleep: 0.0,
         ..Default::default()
@@ -380,18 +381,27 @@ fn sleeping_skips_still_skin_and_changes_nothing_visible() {
     let mut all = SkinState::new(&skin, &a);
     let mut some = SkinState::new(&skin, &a);
     let diag = diagonal(&skin);
-    let (mut worst, mut awake_max) = (0.0f32, 0);
+    let (mut worst, mut awake_max, mut partly) = (0.0f32, 0, 0);
     let mut pose = a.rest_pose();
-    for frame in 0..240 {
-        // Bend for two seconds, then hold.
+    for frame in 0..420 {
+        // Bend the elbow for two seconds, hold; then the wrist a second,
+        // and hold.
         let t = (frame.min(120) as f32) / 120.0;
         pose.set(elbow, Quat::from_rotation_x(1.5 * t));
+        let w = (frame.clamp(240, 300) - 240) as f32 / 60.0;
+        pose.set(wrist, Quat::from_rotation_x(0.6 * w));
         let state = AnatomyState::new(&a, &pose);
         all.step(&skin, &state.ellipsoids, &full);
         some.step(&skin, &state.ellipsoids, &sleepy);
         assert_eq!(all.awake_count(), skin.len());
         if (2..120).contains(&frame) {
             awake_max = awake_max.max(some.awake_count());
+        }
+        let awake = some.awake_count();
+        if awake > 0 && awake < skin.len() {
+            // Sleeping only where most of the skin sleeps.
+            assert!(awake * 4 <= skin.len(), "frame {frame}: {awake} awake");
+            partly += (240..300).contains(&frame) as usize;
         }
         let d = all
             .positions
@@ -407,12 +417,14 @@ fn sleeping_skips_still_skin_and_changes_nothing_visible() {
         skin.len(),
         some.awake_count()
     );
-    // The right arm, trunk and head do not move relative to each other:
-    // about 60 % of the skin sleeps (README), at least 55 % in every frame.
+    // While the elbow bends, over a quarter of this coarse skin would relax
+    // (the arm and the trunk and shoulder it meets): all of it does, which
+    // costs less than masking the rest. The wrist bending wakes only the
+    // skin near it.
+    assert_eq!(awake_max, skin.len(), "the bend wakes all");
     assert!(
-        awake_max * 100 <= skin.len() * 45,
-        "{awake_max} of {} points relaxed while one elbow bent",
-        skin.len()
+        partly >= 30,
+        "{partly} of 60 frames partly asleep as the wrist bends"
     );
     assert!(worst < 1e-4 * diag, "sleeping moved the skin by {worst}");
     // Held still, all of it sleeps.
@@ -474,6 +486,14 @@ fn the_simd_sweep_matches_the_portable_one_point_by_point() {
             .filter(|&i| (i as usize) < n)
             .collect();
         // (Springs to points past `n` are left out.)
+        // Slots in fan order where every spring is kept (the Gauss–Seidel
+        // blocks of the whole skin): the sweep leaves normals too.
+        let fans = simd::Fans::new(
+            &skin.adjacency.offsets,
+            &skin.adjacency.neighbors,
+            &skin.triangles,
+        );
+        assert!(fans.is_some(), "a grown skin is one fan at every point");
         let blocks = simd::Blocks::new(
             &skin.adjacency.offsets[..=n],
             &skin.adjacency.neighbors,
@@ -481,7 +501,9 @@ fn the_simd_sweep_matches_the_portable_one_point_by_point() {
             &skin.rest_length,
             &skin.rest_positions[..n],
             colored.then_some(&order[..]),
+            fans.as_ref().filter(|_| colored && n == skin.len()),
         );
+        assert_eq!(blocks.has_fans(), colored && n == skin.len());
         // Per place.
         let by_place = |v: &[f32]| -> Vec<f32> {
             if colored {
@@ -511,6 +533,8 @@ fn the_simd_sweep_matches_the_portable_one_point_by_point() {
                 let mut next = vec![Vec3A::splat(7.0); n];
                 let mut older = positions[..n].to_vec();
                 let mut settled = vec![false; n];
+                let mut normals = vec![Vec3::Y; n];
+                let leave_normals = blocks.has_fans() && awake.is_none();
                 let mut s = simd::Sweep8 {
                     positions: &mut here,
                     virtual_world: &virtual_world,
@@ -523,6 +547,7 @@ fn the_simd_sweep_matches_the_portable_one_point_by_point() {
                     settle: Some((&mut settled, 1e-12)),
                     floor,
                     awake,
+                    normals: leave_normals.then_some(&mut normals[..]),
                 };
                 let sq = if simd {
                     blocks.sweep(&mut s)
@@ -530,10 +555,10 @@ fn the_simd_sweep_matches_the_portable_one_point_by_point() {
                     Some(blocks.sweep_portable(&mut s))
                 };
                 let out = if in_place { here } else { next };
-                sq.map(|sq| (sq, out, older, settled))
+                sq.map(|sq| (sq, out, older, settled, normals))
             };
-            let (want_sq, want, want_older, want_settled) = run(false).unwrap();
-            let Some((sq, got, older, settled)) = run(true) else {
+            let (want_sq, want, want_older, want_settled, want_normals) = run(false).unwrap();
+            let Some((sq, got, older, settled, normals)) = run(true) else {
                 // No AVX2 here: nothing to compare.
                 return;
             };
@@ -566,6 +591,20 @@ fn the_simd_sweep_matches_the_portable_one_point_by_point() {
                     let mixed = 1.5 * (want[i] - positions[i]) + positions[i];
                     assert!((older[i] - mixed).length() <= 1e-6 * scale, "mix at {i}");
                 }
+            }
+            if blocks.has_fans() && awake.is_none() {
+                // Both paths' normals, each from its own iterate; unit and
+                // changed from the Y they started as.
+                for i in 0..n {
+                    assert!(
+                        normals[i].distance(want_normals[i]) <= 1e-4,
+                        "normal {i}: {} vs {}",
+                        normals[i],
+                        want_normals[i]
+                    );
+                    assert!((normals[i].length() - 1.0).abs() < 1e-5);
+                }
+                assert!(normals.iter().filter(|m| **m != Vec3::Y).count() > n / 2);
             }
             assert_ne!(want[0], positions[0], "the coincident point moves");
             if awake.is_some() {
@@ -600,14 +639,14 @@ fn simd_and_portable_relaxation_agree_over_a_clip() {
         let mut state = AnatomyState::default();
         let (mut worst, mut worst_normal) = (0.0f32, 0.0f32);
         let mut partly_asleep = 0;
-        let elbow = a.tree.find("l_lower_arm").unwrap();
+        let wrist = a.tree.find("l_hand").unwrap();
         for f in 0..180 {
             if f < 120 {
                 clip.sample(f as f32 / 60.0, &mut pose);
             } else {
-                // Then only the left elbow moves: the rest falls asleep.
+                // Then only the left wrist moves: the rest falls asleep.
                 pose = a.rest_pose();
-                pose.set(elbow, Quat::from_rotation_x(0.02 * (f - 120) as f32));
+                pose.set(wrist, Quat::from_rotation_x(0.01 * (f - 120) as f32));
             }
             state.update(&a, &pose);
             fast.step(&skin, &state.ellipsoids, &on);
@@ -628,9 +667,10 @@ fn simd_and_portable_relaxation_agree_over_a_clip() {
             worst <= 1e-5 * scale,
             "paths differ by {worst} m (sleep {sleep}, {order:?})"
         );
-        // (Normals of positions that differ by the above.)
+        // (Normals of positions that differ by the above; with all awake
+        // both are the last sweep's, each from its own iterate.)
         assert!(
-            worst_normal <= 1e-4,
+            worst_normal <= 1e-3,
             "normals differ by {worst_normal} (sleep {sleep}, {order:?})"
         );
         if sleep > 0.0 {
@@ -652,11 +692,13 @@ fn normals_keep_their_direction_where_triangles_have_no_area() {
         };
         let mut s = SkinState::new(&skin, &a);
         s.step(&skin, &state.ellipsoids, &settings);
+        // (The pass over the triangles, not the ones the sweep left.)
+        s.compute_normals(&skin);
         let before = s.normals.clone();
         assert!(before.iter().all(|n| (n.length() - 1.0).abs() < 1e-4));
         // The other path on the same positions: the same normals.
         let mut other = s.clone();
-        other.portable_normals = simd;
+        other.portable = simd;
         other.compute_normals(&skin);
         let apart =
             (other.normals.iter().zip(&before)).fold(0.0f32, |m, (p, q)| m.max(p.distance(*q)));
@@ -873,5 +915,204 @@ fn gauss_seidel_reaches_the_fixed_point_sooner() {
         gs.residuals.windows(2).all(|w| w[1] <= w[0]),
         "{:?}",
         gs.residuals
+    );
+}
+
+/// The normals the last Gauss–Seidel sweep leaves ([`SkinState::refresh_normals`])
+/// against a pass over the triangles after it, over a clip: the neighbours
+/// that step after a point in that sweep move its normal by a fraction of a
+/// degree on average. Where something moves the points after the sweep
+/// (contact) or some skin sleeps, the pass runs instead.
+#[test]
+fn the_last_sweep_leaves_normals_close_to_a_pass_over_the_triangles() {
+    let (a, skin) = setup();
+    let clip = crate::animation::JointClip::sweep(&a, 60.0, 0.25);
+    let settings = RelaxSettings {
+        sleep: 0.0,
+        ..Default::default()
+    };
+    let mut s = SkinState::new(&skin, &a);
+    let mut pose = a.rest_pose();
+    let mut state = AnatomyState::default();
+    let (mut worst, mut sum, mut count, mut over) = (0.0f32, 0.0f64, 0usize, 0usize);
+    for f in 0..150 {
+        clip.sample(f as f32 / 60.0, &mut pose);
+        state.update(&a, &pose);
+        s.step(&skin, &state.ellipsoids, &settings);
+        assert!(
+            s.normals_fresh,
+            "frame {f}: the last sweep left the normals"
+        );
+        let left = s.normals.clone();
+        s.compute_normals(&skin);
+        for (m, e) in left.iter().zip(&s.normals) {
+            assert!((m.length() - 1.0).abs() < 1e-5);
+            let angle = m.dot(*e).clamp(-1.0, 1.0).acos().to_degrees();
+            worst = worst.max(angle);
+            sum += angle as f64;
+            count += 1;
+            over += (angle > 2.0) as usize;
+        }
+    }
+    let mean = sum / count as f64;
+    eprintln!("left normals: mean {mean}°, worst {worst}°, {over} of {count} over 2°");
+    assert!(mean < 0.1, "mean {mean}°");
+    // (The worst are at the crease of a joint swinging 60° in a quarter
+    // second, where the last sweep still moves the skin most.)
+    assert!(over * 1000 <= count, "{over} of {count} over 2°");
+    assert!(worst > 0.0, "the sweep's normals are its own, not a pass's");
+    // Contact moves points after the sweep; sleeping skin skips blocks:
+    // the normals are then the pass's own.
+    for other in [
+        RelaxSettings {
+            contact: true,
+            sleep: 0.0,
+            ..Default::default()
+        },
+        RelaxSettings::default(),
+    ] {
+        let mut s = SkinState::new(&skin, &a);
+        let mut partly = 0;
+        for f in 0..40 {
+            if f < 20 {
+                clip.sample(f as f32 / 60.0, &mut pose);
+            }
+            state.update(&a, &pose);
+            s.step(&skin, &state.ellipsoids, &other);
+            let left = s.normals.clone();
+            s.compute_normals(&skin);
+            if other.contact || s.awake_count() < skin.len() {
+                partly += 1;
+                assert_eq!(left, s.normals, "frame {f} (contact {})", other.contact);
+            }
+        }
+        assert!(partly > 5, "{partly} frames checked");
+    }
+}
+
+/// Fans on a small open mesh (a 3 × 3 grid: one closed fan in the middle,
+/// open ones on the border): the normals a sweep leaves are the
+/// area-weighted sums over each point's triangles about its new position,
+/// in both paths; a point whose triangles do not make one fan has none.
+#[test]
+fn fans_give_each_point_its_triangles_normal_about_where_it_steps() {
+    // 0 1 2 / 3 4 5 / 6 7 8, counter-clockwise seen from +z.
+    let mut triangles = Vec::new();
+    for (r, c) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
+        let i = 3 * r + c;
+        triangles.push([i, i + 1, i + 4]);
+        triangles.push([i, i + 4, i + 3]);
+    }
+    let mut rng = Rng(3);
+    let positions: Vec<Vec3A> = (0..9)
+        .map(|i| {
+            let (x, y) = ((i % 3) as f32, (i / 3) as f32);
+            Vec3A::new(x, y, 0.3 * rng.range(-1.0, 1.0) as f32)
+        })
+        .collect();
+    let mut neighbors: Vec<Vec<u32>> = vec![Vec::new(); 9];
+    for t in &triangles {
+        for k in 0..3 {
+            let (a, b) = (t[k], t[(k + 1) % 3]);
+            for (p, q) in [(a, b), (b, a)] {
+                if !neighbors[p as usize].contains(&q) {
+                    neighbors[p as usize].push(q);
+                }
+            }
+        }
+    }
+    let mut offsets = vec![0u32];
+    let mut flat = Vec::new();
+    for mut nb in neighbors {
+        nb.sort_unstable();
+        flat.extend(nb);
+        offsets.push(flat.len() as u32);
+    }
+    let h = flat.len();
+    let k = vec![1.0f32; h];
+    let rest: Vec<f32> = (0..9)
+        .flat_map(|i| {
+            let (f, p) = (&flat, &positions);
+            (offsets[i]..offsets[i + 1])
+                .map(move |e| 0.8 * (p[f[e as usize] as usize] - p[i]).length())
+        })
+        .collect();
+    let fans = simd::Fans::new(&offsets, &flat, &triangles).expect("a grid is one fan a point");
+    let rest_positions: Vec<Vec3> = positions.iter().map(|&p| p.into()).collect();
+    let blocks = simd::Blocks::new(
+        &offsets,
+        &flat,
+        &k,
+        &rest,
+        &rest_positions,
+        None,
+        Some(&fans),
+    );
+    assert!(blocks.has_fans());
+    // Every point pulled up towards its virtual anchor too.
+    let virtual_world: Vec<Vec3A> = positions.iter().map(|p| *p + Vec3A::Z).collect();
+    let anchor_k = vec![2.0f32; 9];
+    let ksum: Vec<f32> = (0..9)
+        .map(|i| 1.0 / (2.0 + (offsets[i + 1] - offsets[i]) as f32))
+        .collect();
+    for simd_path in [false, true] {
+        let mut here = positions.clone();
+        let mut next = positions.clone();
+        let mut normals = vec![Vec3::Y; 9];
+        let mut s = simd::Sweep8 {
+            positions: &mut here,
+            virtual_world: &virtual_world,
+            ksum: &ksum,
+            anchor_k: &anchor_k,
+            // Jacobi: every point reads the others where they were.
+            next: Some(&mut next),
+            gain: 1.0,
+            mix: None,
+            settle: None,
+            floor: 0.0,
+            awake: None,
+            normals: Some(&mut normals),
+        };
+        let ran = if simd_path {
+            blocks.sweep(&mut s).is_some()
+        } else {
+            blocks.sweep_portable(&mut s);
+            true
+        };
+        if !ran {
+            continue; // no AVX2 here
+        }
+        for i in 0..9 {
+            assert!(next[i].distance(positions[i]) > 1e-3, "point {i} steps");
+            let at = |j: u32| {
+                if j as usize == i {
+                    next[i]
+                } else {
+                    positions[j as usize]
+                }
+            };
+            let want = triangles
+                .iter()
+                .filter(|t| t.contains(&(i as u32)))
+                .fold(Vec3A::ZERO, |n, t| {
+                    let [a, b, c] = t.map(at);
+                    n + (b - a).cross(c - a)
+                })
+                .normalize();
+            assert!(
+                normals[i].distance(want.into()) < 1e-5,
+                "simd {simd_path}, point {i}: {} vs {want}",
+                normals[i]
+            );
+        }
+    }
+    // Two triangles meeting only at point 0: not one fan.
+    let bowtie = [[0, 1, 2], [0, 3, 4]];
+    let offsets = [0, 4, 6, 8, 10, 12];
+    let flat = [1, 2, 3, 4, 0, 2, 0, 1, 0, 4, 0, 3];
+    assert!(simd::Fans::new(&offsets, &flat, &bowtie).is_none());
+    assert!(
+        simd::Fans::new(&offsets, &flat, &bowtie[..1]).is_none(),
+        "springs on no triangle"
     );
 }
