@@ -231,15 +231,27 @@ fn jiggle(
     });
 }
 
-/// Vertex normals from the relaxed positions.
-fn compute_normals(
-    mut skins: Query<(&SkinVertices, &mut SkinMotion, Option<&SkinDetail>), Anatomical>,
-) {
-    skins.par_iter_mut().for_each(|(v, mut m, d)| {
+/// A skin whose normals are made, and whether it jiggles.
+type Normals<'a> = (
+    &'a SkinVertices,
+    &'a mut SkinMotion,
+    Option<&'a SkinDetail>,
+    Has<SkinJiggle>,
+);
+
+/// Vertex normals from the relaxed positions: those the last sweep left
+/// where nothing moved the points after it, else a pass over the triangles
+/// (after jiggle).
+fn compute_normals(mut skins: Query<Normals, Anatomical>) {
+    skins.par_iter_mut().for_each(|(v, mut m, d, jiggles)| {
         if unseen(d) {
             return;
         }
-        m.state.compute_normals(&v.skin);
+        if jiggles {
+            m.state.compute_normals(&v.skin);
+        } else {
+            m.state.refresh_normals(&v.skin);
+        }
     });
 }
 
