@@ -420,6 +420,18 @@ impl Placing<'_> {
         positions: &mut [Vec3],
         virtual_world: &mut [Vec3A],
     ) {
+        self.run_with::<CARRIED, FOLLOWS>(positions, virtual_world, |m, p| m.transform_point3a(p));
+    }
+
+    /// [`Self::run`]'s loop with `transform` for `m · p` (the SIMD path
+    /// passes its fused one; inlined into each).
+    #[inline(always)]
+    fn run_with<const CARRIED: bool, const FOLLOWS: bool>(
+        &self,
+        positions: &mut [Vec3],
+        virtual_world: &mut [Vec3A],
+        transform: impl Fn(&Affine3A, Vec3A) -> Vec3A,
+    ) {
         let n = positions.len().min(virtual_world.len());
         let (slot, va) = (&self.slot[..n], &self.virtual_anchor[..n]);
         let (carried, initial) = if CARRIED {
@@ -431,11 +443,11 @@ impl Placing<'_> {
         for i in 0..n {
             let s = slot[i] as usize;
             let w = &self.to_world[s];
-            let mut v = w.transform_point3a(va[i].into());
+            let mut v = transform(w, va[i].into());
             let mut p = if CARRIED {
-                self.carry[s].transform_point3a(carried[i])
+                transform(&self.carry[s], carried[i])
             } else {
-                w.transform_point3a(initial[i].into())
+                transform(w, initial[i].into())
             };
             if FOLLOWS {
                 p += offset[i];

@@ -1238,29 +1238,6 @@ impl super::Placing<'_> {
         positions: &mut [Vec3],
         virtual_world: &mut [Vec3A],
     ) {
-        let n = positions.len().min(virtual_world.len());
-        let (slot, va) = (&self.slot[..n], &self.virtual_anchor[..n]);
-        let (carried, initial) = if CARRIED {
-            (&self.carried[..n], &[][..])
-        } else {
-            (&[][..], &self.initial[..n])
-        };
-        let offset = if FOLLOWS { &self.offset[..n] } else { &[][..] };
-        for i in 0..n {
-            let s = slot[i] as usize;
-            let w = &self.to_world[s];
-            let mut v = transform_fma(w, va[i].into());
-            let mut p = if CARRIED {
-                transform_fma(&self.carry[s], carried[i])
-            } else {
-                transform_fma(w, initial[i].into())
-            };
-            if FOLLOWS {
-                p += offset[i];
-                v += offset[i];
-            }
-            positions[i] = if p.is_finite() { p } else { v }.into();
-            virtual_world[i] = v;
-        }
+        self.run_with::<CARRIED, FOLLOWS>(positions, virtual_world, |m, p| transform_fma(m, p));
     }
 }
