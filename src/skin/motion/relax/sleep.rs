@@ -215,11 +215,11 @@ impl Sleep {
             self.skip = SKIP_AFTER_WAKING;
             return true;
         }
-        // (Locals, so the loops below keep them in registers.)
         if self.skip > 0 {
             self.skip -= 1;
             return true;
         }
+        // (The queue a local, so the search's loops keep it in registers.)
         let mut queue = std::mem::take(&mut self.queue);
         let woke = self.search(skin, iterations, &mut queue, seed_limit, awake_limit);
         self.queue = queue;
