@@ -80,6 +80,12 @@ fn check_quadruped(file: &str, name: &str) {
     let (skin, _) = load_or_grow(&anatomy, &parts).unwrap().unwrap();
     let topology = Topology::of(&skin.triangles);
     assert!(topology.is_closed_manifold(), "{name}: {topology:?}");
+    // One sphere: no leg grown into another.
+    assert_eq!(
+        topology.euler(skin.len(), skin.triangles.len()),
+        2,
+        "{name}: a handle"
+    );
     // The grown skin has the model's shape.
     let silhouette = silhouette_error(&model, &skin.rest_positions);
     println!(

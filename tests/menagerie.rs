@@ -1,4 +1,4 @@
-//! Every animal under `assets/animals/` grows a closed skin and moves
+//! Every animal under `assets/animals/` grows a closed skin of genus 0 and moves
 //! through each of its clips without NaN, staying near its virtual anchors,
 //! with the relaxation converging.
 
@@ -74,6 +74,12 @@ fn every_animal_moves_through_its_clips() {
             topology.is_closed_manifold(),
             "{name}: {:?}",
             (topology.boundary_edges, topology.nonmanifold_edges)
+        );
+        // One sphere: no limb grown into another or into the body.
+        assert_eq!(
+            topology.euler(skin.len(), skin.triangles.len()),
+            2,
+            "{name}: the skin has a handle"
         );
         let clips = parts.joint_clips(&anatomy).unwrap();
         assert!(!clips.is_empty(), "{name} has no clip");

@@ -18,6 +18,11 @@ use bevy::math::Vec3;
 const MAGIC: &[u8; 8] = b"FAUNASKN";
 const VERSION: u32 = 1;
 
+/// The revision of the way skins are grown, in the input hash: a skin
+/// baked by an older way is stale and grown again. 2: handles cut by
+/// growing the inside again from simple samples (`grow::separate`).
+pub const GROWTH_REVISION: u32 = 2;
+
 /// A stable hash (FNV-1a) of everything a skin is grown from: the rest
 /// ellipsoids, their tissues and the generation parameters. A baked skin
 /// whose hash differs is stale and is grown again.
@@ -46,6 +51,7 @@ pub fn input_hash(anatomy: &Anatomy, params: &SkinParams) -> u64 {
         // The segments decide what `separation` keeps apart.
         eat(&t.segment.0.to_le_bytes());
     }
+    eat(&GROWTH_REVISION.to_le_bytes());
     eat(&params.resolution.to_le_bytes());
     eat(&params.filter_iterations.to_le_bytes());
     eat(&params.smoothing.to_le_bytes());

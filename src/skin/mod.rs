@@ -61,11 +61,12 @@ pub struct SkinParams {
     /// before anchoring ([`grow::isosurface::TriMesh::smooth`]; 0: the
     /// paper's isosurface as it is).
     pub smoothing: u32,
-    /// Segments at least this many joints apart in the tree have the
-    /// filter's bridges between their tissue cut where those make a handle
-    /// ([`grow::separate`]: an arm grown into the torso, a leg into the
-    /// belly); 0: the paper's way, whatever the filter bridges merges. The
-    /// default 2 lets any two segments but a parent and its child be cut.
+    /// Segments at least this many joints apart in the tree are kept apart
+    /// where their tissue makes a handle ([`grow::separate`]: an arm grown
+    /// into the torso, a folded foot against its thigh), and every piece of
+    /// the skin is made a sphere; 0: the paper's way, whatever the filter
+    /// bridges merges. The default 2 lets any two segments but a parent and
+    /// its child be cut (those only where they fold onto each other).
     pub separation: u32,
 }
 

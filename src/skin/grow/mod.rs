@@ -23,8 +23,8 @@ use volume::{filter, layout, voxelize};
 /// largest piece are dropped (see [`isosurface::TriMesh::drop_specks`]).
 pub const SPECK_FRACTION: f32 = 0.02;
 
-/// Where [`separate::untangle`] holds the density of air between segments
-/// kept apart, as a fraction of the threshold: low enough that the two
+/// Where [`separate::untangle`] holds the density of the samples that cut
+/// a handle, as a fraction of the threshold: low enough that the two
 /// surfaces stay a cell apart, high enough that they stay where the filter
 /// put them elsewhere.
 pub const SEPARATION_LEVEL: f32 = 0.5;
@@ -59,11 +59,12 @@ pub struct SkinStats {
     pub topology: Topology,
     /// Vertices of isosurface specks dropped ([`SPECK_FRACTION`]).
     pub dropped_specks: usize,
-    /// Air samples held below the threshold to cut handles
+    /// Samples held below the threshold to cut handles
     /// ([`separate::untangle`]).
     pub separated_samples: usize,
     /// The segment pairs [`separate::untangle`] cut apart (indices into the
-    /// tree, lower first).
+    /// tree, lower first, the farthest apart first); a handle cut within
+    /// one segment's tissue adds none.
     pub separated_pairs: Vec<[u32; 2]>,
 }
 

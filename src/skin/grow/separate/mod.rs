@@ -1,42 +1,45 @@
 //! Handles cut where the filter fused tissue of segments that are not
-//! neighbours (a deviation from §3.5, which keeps whatever the filter
-//! bridges).
+//! neighbours, so every piece of the skin is a sphere (a deviation from
+//! §3.5, which keeps whatever the filter bridges).
 //!
 //! The filter of eq. 4 spreads every ellipsoid's density into the air around
 //! it, so a hand resting on a thigh or two feet side by side are bridged by
 //! air above the threshold, and the skin gets a handle (genus above 0) that
-//! tears as soon as the limb moves. Every air sample the filter reached
-//! takes the ellipsoid of the nearest tissue (breadth first through the
-//! grid, [`labels`]); air of one segment within a sample of another
-//! segment's region at least [`SkinParams::separation`] joints away is part
-//! of a *bridge* ([`bridges`], connected pieces of such samples). Holding a
-//! bridge's samples below the threshold leaves no marching cube with
-//! above-threshold samples of both regions, so the two surfaces no longer
-//! join through it. A segment and its parent are cut only where they meet
-//! away from their joint (a fold: a shin lying along its own thigh,
-//! [`Regions::off_joint`]).
+//! tears as soon as the limb moves; a toad's folded foot or a husky's front
+//! legs touch outright. Every sample the filter reached takes the ellipsoid
+//! of the nearest tissue (breadth first through the grid, [`labels`]).
 //!
-//! Not every bridge is a fault: the head's tissue meets the thorax's around
-//! a short neck, the thigh's meets the lumbar's over the pelvis, and
-//! cutting those would groove the body or open new tunnels. So a cut is
-//! made only where it removes a handle: [`untangle`] runs only on a skin of
-//! genus above 0 and keeps a bridge's cut only if it lowers the genus
-//! without adding a piece, the farthest pairs (a hand against a thigh)
-//! first, folds last. Tissue that touches (ellipsoids that overlap) is never
-//! cut: that is the anatomy's own contact, not the filter's; nor is a loop
-//! within one segment's tissue (a muscle belly arching off its bone).
+//! A skin with a handle has its inside grown again from each piece's densest
+//! sample, adding samples in order of density only while they are simple
+//! (they change no piece, handle or cavity; [`simple`], [`balls`]). What
+//! is never added is where the growing fronts met around a loop, so every
+//! handle is cut once, where the loop is weakest, and nothing else is
+//! touched: the head's tissue meeting the thorax's around a short neck is
+//! no loop and stays. Samples touching the region of a segment at least
+//! [`SkinParams::separation`] joints away, or of its parent away from their
+//! joint (a fold: a shin lying along its own thigh, [`Regions::off_joint`]),
+//! are grown last, so a loop through such a contact is cut there — between
+//! hand and thigh, between the feet — whether the filter bridged them or
+//! their ellipsoids overlap; the cut then takes every contact of that pair
+//! of segments, so the two surfaces come apart along all of it, not at one
+//! membrane. A loop with no such contact (a muscle belly arching off its
+//! bone) is cut where its tissue is thinnest. Cut samples are held below
+//! the threshold; air enclosed by the inside is filled.
 //!
 //! [`SkinParams::separation`]: crate::skin::SkinParams::separation
+
+pub mod simple;
 
 #[cfg(test)]
 mod tests;
 
-use super::grid::Grid;
 use super::isosurface::{TriMesh, extract};
 use super::topology::Topology;
-use super::volume::{UNCLAIMED, Volume};
+use super::volume::{MAX_DENSITY, UNCLAIMED, Volume};
 use crate::anatomy::Anatomy;
 use bevy::math::{UVec3, Vec3};
+use std::cmp::Reverse;
+use std::collections::BinaryHeap;
 
 /// How far from a joint, as a fraction of the shorter of its two
 /// segments, their tissue counts as the joint's own junction and is never
@@ -202,167 +205,6 @@ pub fn labels(volume: &Volume) -> Vec<u32> {
     label
 }
 
-/// A bridge: air samples the filter made dense, each with a sample of a
-/// region far from its own (at least [`Regions`]' `separation` joints
-/// apart, or a fold) among its 26 neighbours, connected to one another
-/// (26-connected).
-#[derive(Clone, Debug, PartialEq)]
-pub struct Bridge {
-    /// The samples, ascending.
-    pub samples: Vec<u32>,
-    /// The most joints between two segments it joins.
-    pub joints: u32,
-    /// The segment pair of that distance (lower first).
-    pub segments: [u32; 2],
-    /// Its bounding box in samples, inclusive.
-    pub lo: UVec3,
-    /// Upper corner.
-    pub hi: UVec3,
-}
-
-/// Every bridge of `volume` (air samples denser than `level`), the farthest
-/// apart first, then the largest: between segments at least `separation`
-/// joints apart (bridges of different pairs that touch are one), or with
-/// `folds`, between a segment and its parent away from their joint (one
-/// pair a bridge).
-pub fn bridges(
-    volume: &Volume,
-    label: &[u32],
-    regions: &Regions,
-    level: f32,
-    folds: bool,
-) -> Vec<Bridge> {
-    if regions.separation == 0 {
-        return Vec::new();
-    }
-    let d = volume.grid.dims.as_ivec3();
-    let (sy, sz) = (d.x as isize, (d.x * d.y) as isize);
-    let neighbours = |i: usize, f: &mut dyn FnMut(usize)| {
-        let (x, y, z) = (
-            (i % d.x as usize) as i32,
-            ((i / d.x as usize) % d.y as usize) as i32,
-            (i / (d.x * d.y) as usize) as i32,
-        );
-        for dz in -1..=1 {
-            for dy in -1..=1 {
-                for dx in -1..=1 {
-                    let (px, py, pz) = (x + dx, y + dy, z + dz);
-                    if (dx, dy, dz) == (0, 0, 0)
-                        || px < 0
-                        || py < 0
-                        || pz < 0
-                        || px >= d.x
-                        || py >= d.y
-                        || pz >= d.z
-                    {
-                        continue;
-                    }
-                    f((i as isize + dx as isize + dy as isize * sy + dz as isize * sz) as usize);
-                }
-            }
-        }
-    };
-    // Per contact sample, the farthest pair it touches.
-    let mut found: Vec<(u32, u32, [u32; 2])> = Vec::new();
-    for i in 0..label.len() {
-        let own = label[i];
-        if volume.claims[i] != UNCLAIMED || own == UNCLAIMED || volume.grid.values[i] <= level {
-            continue;
-        }
-        let mut far = (0, [0, 0]);
-        neighbours(i, &mut |j| {
-            let other = label[j];
-            if other != own && other != UNCLAIMED {
-                let (pair, joints) = regions.pair(own, other);
-                let wanted = if folds {
-                    joints == 1 && regions.off_joint(pair, volume.grid.position_at(i))
-                } else {
-                    joints >= regions.separation
-                };
-                if wanted && joints > far.0 {
-                    far = (joints, pair);
-                }
-            }
-        });
-        if far.0 > 0 {
-            found.push((i as u32, far.0, far.1));
-        }
-    }
-    // Connected pieces of the contact samples (union–find over a dense
-    // index of them).
-    let mut index = vec![u32::MAX; label.len()];
-    for (k, f) in found.iter().enumerate() {
-        index[f.0 as usize] = k as u32;
-    }
-    let mut parent: Vec<u32> = (0..found.len() as u32).collect();
-    fn find(parent: &mut [u32], mut i: u32) -> u32 {
-        while parent[i as usize] != i {
-            parent[i as usize] = parent[parent[i as usize] as usize];
-            i = parent[i as usize];
-        }
-        i
-    }
-    for k in 0..found.len() {
-        neighbours(found[k].0 as usize, &mut |j| {
-            let m = index[j];
-            if m != u32::MAX && (!folds || found[m as usize].2 == found[k].2) {
-                let (a, b) = (find(&mut parent, k as u32), find(&mut parent, m));
-                if a != b {
-                    parent[a.max(b) as usize] = a.min(b);
-                }
-            }
-        });
-    }
-    let mut by_root: Vec<Option<usize>> = vec![None; found.len()];
-    let mut out: Vec<Bridge> = Vec::new();
-    for (k, &(i, joints, pair)) in found.iter().enumerate() {
-        let r = find(&mut parent, k as u32) as usize;
-        let p = UVec3::new(
-            i % d.x as u32,
-            (i / d.x as u32) % d.y as u32,
-            i / (d.x * d.y) as u32,
-        );
-        let b = match by_root[r] {
-            Some(b) => &mut out[b],
-            None => {
-                by_root[r] = Some(out.len());
-                out.push(Bridge {
-                    samples: Vec::new(),
-                    joints: 0,
-                    segments: pair,
-                    lo: p,
-                    hi: p,
-                });
-                out.last_mut().expect("just pushed")
-            }
-        };
-        b.samples.push(i);
-        if joints > b.joints {
-            b.joints = joints;
-            b.segments = pair;
-        }
-        b.lo = b.lo.min(p);
-        b.hi = b.hi.max(p);
-    }
-    out.sort_by(|a, b| {
-        (b.joints, b.samples.len(), a.samples[0]).cmp(&(a.joints, a.samples.len(), b.samples[0]))
-    });
-    out
-}
-
-/// Holds the bridge's samples at `level`; returns how many were denser.
-fn hold(values: &mut [f32], bridge: &Bridge, level: f32) -> usize {
-    let mut n = 0;
-    for &i in &bridge.samples {
-        let v = &mut values[i as usize];
-        if *v > level {
-            *v = level;
-            n += 1;
-        }
-    }
-    n
-}
-
 /// A closed mesh's pieces and Euler characteristic: its genus summed over
 /// pieces is `pieces − χ / 2`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -396,42 +238,179 @@ fn euler(mesh: &TriMesh) -> i64 {
 /// What [`untangle`] did.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Untangled {
-    /// The segment pairs whose bridges were cut (the farthest pair of each).
+    /// The segment pairs the cut lies between, the farthest apart first
+    /// (lower segment first in each): segments at least
+    /// [`Regions`]' `separation` joints apart, or a fold.
     pub pairs: Vec<[u32; 2]>,
-    /// Air samples held below the threshold.
+    /// Samples held below the threshold (the cuts).
     pub held: usize,
-    /// Bridges tried, and how many of those needed the whole surface.
-    pub tries: (usize, usize),
+    /// Samples of air enclosed by the inside, filled.
+    pub filled: usize,
 }
 
-/// The samples of `grid` in the box `lo..=hi` grown by two samples (cut to
-/// the grid), as a grid of their own.
-fn sub_grid(grid: &Grid, lo: UVec3, hi: UVec3) -> Grid {
-    let lo = lo.saturating_sub(UVec3::splat(2));
-    let hi = (hi + 2).min(grid.dims - 1);
-    let dims = hi - lo + 1;
-    let mut values = Vec::with_capacity((dims.x * dims.y * dims.z) as usize);
-    for z in lo.z..=hi.z {
-        for y in lo.y..=hi.y {
-            let row = grid.index(lo.x, y, z);
-            values.extend_from_slice(&grid.values[row..row + dims.x as usize]);
+/// Density a filled cavity's samples get, as a multiple of the threshold
+/// (anything above it: no surface passes through them).
+pub const CAVITY: f32 = 2.0;
+
+/// Added to the order of every sample not in contact with a far region, so
+/// that the contacts of far regions are grown last and cut first.
+const CONTACT_LAST: f32 = 2.0 * MAX_DENSITY;
+
+/// At most this many times [`untangle`] widens its cuts to whole contacts
+/// and grows the inside again.
+pub const MAX_ROUNDS: usize = 4;
+
+/// The offsets of a sample's 26 neighbours and itself, `x + 3y + 9z` order
+/// (the bit order of [`simple::numbers`]).
+fn cube(d: UVec3) -> impl Fn(usize, &mut dyn FnMut(u32, usize)) {
+    let (nx, ny, nz) = (d.x as usize, d.y as usize, d.z as usize);
+    move |i, f| {
+        let (x, y, z) = (i % nx, (i / nx) % ny, i / (nx * ny));
+        for dz in 0..3 {
+            if z + dz < 1 || z + dz > nz {
+                continue;
+            }
+            for dy in 0..3 {
+                if y + dy < 1 || y + dy > ny {
+                    continue;
+                }
+                for dx in 0..3 {
+                    if x + dx < 1 || x + dx > nx {
+                        continue;
+                    }
+                    let j = (x + dx - 1) + nx * ((y + dy - 1) + ny * (z + dz - 1));
+                    f((dx + 3 * dy + 9 * dz) as u32, j);
+                }
+            }
         }
     }
-    Grid {
-        dims,
-        origin: grid.position(lo.x, lo.y, lo.z),
-        spacing: grid.spacing,
-        values,
-    }
 }
 
-/// Cuts the filter's bridges between far segments where that removes a
-/// handle of `mesh` (extracted from `volume` at `threshold`), the bridges
-/// tried farthest apart first. A cut is kept if the skin's genus falls and
-/// no piece is added: the change of the Euler characteristic is found on
-/// the bridge's own box (marching cubes is local, so it equals the change
-/// of the whole surface's), and only a cut that raises it is checked on the
-/// whole surface. `volume` and `mesh` are left as the cuts kept make them.
+/// Marks as inside the air the outside of the grid cannot reach through
+/// air (18-connected, as the surface connects it); returns how many.
+fn fill_cavities(inside: &mut [bool], d: UVec3) -> usize {
+    let around = cube(d);
+    let (nx, ny, nz) = (d.x as usize, d.y as usize, d.z as usize);
+    let mut open = vec![false; inside.len()];
+    let mut queue: Vec<usize> = (0..inside.len())
+        .filter(|&i| {
+            let (x, y, z) = (i % nx, (i / nx) % ny, i / (nx * ny));
+            let border = x == 0 || y == 0 || z == 0 || x + 1 == nx || y + 1 == ny || z + 1 == nz;
+            border && !inside[i]
+        })
+        .collect();
+    for &i in &queue {
+        open[i] = true;
+    }
+    while let Some(i) = queue.pop() {
+        around(i, &mut |bit, j| {
+            // 18-neighbours: not a corner of the cube.
+            let corner = bit % 3 != 1 && (bit / 3) % 3 != 1 && bit / 9 != 1;
+            if !corner && !inside[j] && !open[j] {
+                open[j] = true;
+                queue.push(j);
+            }
+        });
+    }
+    let mut filled = 0;
+    for (v, o) in inside.iter_mut().zip(&open) {
+        if !*v && !*o {
+            *v = true;
+            filled += 1;
+        }
+    }
+    filled
+}
+
+/// The inside grown again as balls: from each 6-connected piece's sample
+/// of highest `rank` (the lowest index of equals), adding samples of
+/// `inside` in order of rank while they are simple (a lone air sample
+/// enclosed by grown ones is filled). Every piece of the result is a
+/// sphere's inside with no cavity; what of `inside` it leaves out cuts
+/// each handle where the ranks around the loop are lowest.
+pub fn balls(inside: &[bool], rank: &[u32], d: UVec3) -> Vec<bool> {
+    let n = inside.len();
+    let around = cube(d);
+    // One seed per 6-connected piece of the inside: its highest rank.
+    let mut piece_of = vec![u32::MAX; n];
+    let mut seeds: Vec<usize> = Vec::new();
+    let mut stack = Vec::new();
+    for start in 0..n {
+        if !inside[start] || piece_of[start] != u32::MAX {
+            continue;
+        }
+        let id = seeds.len() as u32;
+        let mut best = start;
+        piece_of[start] = id;
+        stack.push(start);
+        while let Some(i) = stack.pop() {
+            if rank[i] > rank[best] || (rank[i] == rank[best] && i < best) {
+                best = i;
+            }
+            around(i, &mut |bit, j| {
+                let face = matches!(bit, 4 | 10 | 12 | 14 | 16 | 22);
+                if face && inside[j] && piece_of[j] == u32::MAX {
+                    piece_of[j] = id;
+                    stack.push(j);
+                }
+            });
+        }
+        seeds.push(best);
+    }
+    let mut grown = vec![false; n];
+    let mut queued = vec![false; n];
+    let mut heap = BinaryHeap::new();
+    type Heap = BinaryHeap<(u32, Reverse<u32>)>;
+    let grow = |i: usize, grown: &mut [bool], queued: &mut [bool], heap: &mut Heap| {
+        grown[i] = true;
+        around(i, &mut |_, j| {
+            if inside[j] && !grown[j] && !queued[j] {
+                queued[j] = true;
+                heap.push((rank[j], Reverse(j as u32)));
+            }
+        });
+    };
+    for &s in &seeds {
+        grow(s, &mut grown, &mut queued, &mut heap);
+    }
+    while let Some((_, Reverse(i))) = heap.pop() {
+        let i = i as usize;
+        queued[i] = false;
+        let mut bits = 0u32;
+        around(i, &mut |bit, j| {
+            if grown[j] {
+                bits |= 1 << bit;
+            }
+        });
+        // A lone air sample enclosed by grown samples (T18 = 0) is inside
+        // air of the animal's own: filled.
+        let (t6, t18) = simple::numbers(bits);
+        if t6 == 1 && t18 <= 1 {
+            grow(i, &mut grown, &mut queued, &mut heap);
+        }
+    }
+    grown
+}
+
+/// Makes every piece of the surface of `volume` (extracted as `mesh` at
+/// `threshold`) a sphere: no handle, no cavity. Does nothing where `mesh`
+/// has no handle, or with a `separation` of 0.
+///
+/// The inside is grown again from each piece's densest sample, one sample
+/// at a time in order of density, adding only samples that are simple
+/// ([`simple`]: they change no piece, handle or cavity), so the grown set
+/// is a ball wherever the inside is one. Where two fronts meet around a
+/// handle, the samples that would close it are never added: the cut lies
+/// where the loop is thinnest. Samples touching the region of a segment
+/// `separation` joints away or more (or of a parent away from the joint,
+/// a fold) are grown after all others, so a loop through such a contact —
+/// a hand resting on the thigh, feet side by side, a folded foot against
+/// its thigh — is cut there, whether the filter bridged the two or their
+/// ellipsoids overlap; a loop with no such contact (a muscle belly arching
+/// off its bone) is cut where its tissue is thinnest. A pair of segments
+/// cut anywhere is cut along all its contacts, and the inside grown again
+/// (up to [`MAX_ROUNDS`] times) until no new pair is cut. The samples left
+/// out are held at `level`; air enclosed by the inside is filled first.
 pub fn untangle(
     volume: &mut Volume,
     regions: &Regions,
@@ -440,52 +419,102 @@ pub fn untangle(
     mesh: &mut TriMesh,
 ) -> Untangled {
     let mut done = Untangled::default();
-    let mut best = Shape::of(mesh);
-    if best.genus() <= 0 || regions.separation == 0 {
+    if regions.separation == 0 || Shape::of(mesh).genus() <= 0 {
         return done;
     }
+    let d = volume.grid.dims;
+    let around = cube(d);
+    let n = volume.grid.len();
+    let mut inside: Vec<bool> = volume.grid.values.iter().map(|&v| v > threshold).collect();
+    done.filled = fill_cavities(&mut inside, d);
+    for (v, &i) in volume.grid.values.iter_mut().zip(&inside) {
+        if i && *v <= threshold {
+            *v = CAVITY * threshold;
+        }
+    }
     let label = labels(volume);
-    let far = bridges(volume, &label, regions, level, false);
-    let folds = bridges(volume, &label, regions, level, true);
-    for bridge in far.into_iter().chain(folds) {
-        if best.genus() <= 0 {
+    // The farthest region a sample touches (26 neighbours): a pair of
+    // segments at least `separation` joints apart, or a fold.
+    let far = |i: usize| {
+        let own = label[i];
+        let mut best: Option<([u32; 2], u32)> = None;
+        if own == UNCLAIMED {
+            return best;
+        }
+        around(i, &mut |_, j| {
+            let other = label[j];
+            if other != own && other != UNCLAIMED {
+                let (pair, joints) = regions.pair(own, other);
+                let wanted = joints >= regions.separation
+                    || (joints == 1 && regions.off_joint(pair, volume.grid.position_at(i)));
+                if wanted && best.is_none_or(|b| joints > b.1) {
+                    best = Some((pair, joints));
+                }
+            }
+        });
+        best
+    };
+    let far_of: Vec<Option<([u32; 2], u32)>> = (0..n)
+        .map(|i| if inside[i] { far(i) } else { None })
+        .collect();
+    let rank: Vec<u32> = (0..n)
+        .map(|i| {
+            if !inside[i] {
+                return 0;
+            }
+            let v = volume.grid.values[i].max(0.0);
+            let order = if far_of[i].is_some() {
+                v
+            } else {
+                v + CONTACT_LAST
+            };
+            order.to_bits()
+        })
+        .collect();
+    // A cut through a contact takes every contact of that pair: one
+    // membrane where the fronts met would leave the rest of two legs side
+    // by side webbed. Grown again until no new pair is cut (the whole
+    // contact of the shins cut, the feet's is the next loop's).
+    let mut kept = inside.clone();
+    let mut grown = balls(&kept, &rank, d);
+    let mut cut_pairs: Vec<[u32; 2]> = Vec::new();
+    for _ in 0..MAX_ROUNDS {
+        let before = cut_pairs.len();
+        for i in 0..n {
+            if let Some((pair, _)) = far_of[i]
+                && kept[i]
+                && !grown[i]
+                && !cut_pairs.contains(&pair)
+            {
+                cut_pairs.push(pair);
+            }
+        }
+        if cut_pairs.len() == before {
             break;
         }
-        done.tries.0 += 1;
-        let before = sub_grid(&volume.grid, bridge.lo, bridge.hi);
-        let saved: Vec<f32> = bridge
-            .samples
-            .iter()
-            .map(|&i| volume.grid.values[i as usize])
-            .collect();
-        let held = hold(&mut volume.grid.values, &bridge, level);
-        let kept = held > 0 && {
-            let after = sub_grid(&volume.grid, bridge.lo, bridge.hi);
-            let change = euler(&extract(&after, threshold)) - euler(&extract(&before, threshold));
-            change >= 2 && {
-                done.tries.1 += 1;
-                let whole = extract(&volume.grid, threshold);
-                // The change is exact: only the pieces need the whole.
-                let shape = Shape {
-                    pieces: whole.pieces().1,
-                    euler: best.euler + change,
-                };
-                let better = shape.pieces <= best.pieces && shape.genus() < best.genus();
-                if better {
-                    best = shape;
-                    *mesh = whole;
-                }
-                better
-            }
-        };
-        if kept {
-            done.held += held;
-            done.pairs.push(bridge.segments);
-        } else {
-            for (&i, &v) in bridge.samples.iter().zip(&saved) {
-                volume.grid.values[i as usize] = v;
+        for (k, f) in kept.iter_mut().zip(&far_of) {
+            if f.is_some_and(|(pair, _)| cut_pairs.contains(&pair)) {
+                *k = false;
             }
         }
+        grown = balls(&kept, &rank, d);
+    }
+    let cut: Vec<usize> = (0..n).filter(|&i| inside[i] && !grown[i]).collect();
+    let mut pairs: Vec<([u32; 2], u32)> = Vec::new();
+    for p in cut.iter().filter_map(|&i| far_of[i]) {
+        if !pairs.contains(&p) {
+            pairs.push(p);
+        }
+    }
+    for &i in &cut {
+        let v = &mut volume.grid.values[i];
+        *v = v.min(level);
+    }
+    done.held = cut.len();
+    pairs.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
+    done.pairs = pairs.into_iter().map(|p| p.0).collect();
+    if done.held + done.filled > 0 {
+        *mesh = extract(&volume.grid, threshold);
     }
     done
 }

@@ -1,12 +1,14 @@
 use super::*;
 use crate::anatomy::Tissue;
+use crate::skin::grow::grid::Grid;
 use crate::skin::{SkinParams, grow};
 use crate::test_util::Rng;
 use bevy::math::Vec3;
 
 /// The human stands with its hands against its thighs and its feet
 /// together: the paper's filter grows both into handles (genus 2); cut,
-/// the skin is one sphere-like surface with nearly the same volume.
+/// the skin is one sphere-like surface with nearly the same volume, the
+/// cuts between the two legs and between a hand (or forearm) and a thigh.
 #[test]
 fn the_humans_hands_and_feet_no_longer_grow_into_it() {
     let (a, params) = crate::test_util::animal("human");
@@ -27,7 +29,13 @@ fn the_humans_hands_and_feet_no_longer_grow_into_it() {
     assert!(stats.topology.is_closed_manifold(), "{:?}", stats.topology);
     assert_eq!(stats.topology.euler(skin.len(), skin.triangles.len()), 2);
     let pairs: Vec<[&str; 2]> = stats.separated_pairs.iter().map(|p| p.map(name)).collect();
-    assert!(pairs.contains(&["l_foot", "r_foot"]), "{pairs:?}");
+    assert!(
+        pairs
+            .iter()
+            .any(|p| p[0].starts_with("l_") && p[1].starts_with("r_")
+                || p[0].starts_with("r_") && p[1].starts_with("l_")),
+        "{pairs:?}"
+    );
     assert!(
         pairs
             .iter()
@@ -72,49 +80,230 @@ fn a_skin_without_handles_is_not_touched() {
     assert_eq!(cut.triangles, plain.triangles);
 }
 
-/// The Euler characteristic's change from holding some samples, found on
-/// their box alone, is the whole surface's change: what lets `untangle`
-/// try a bridge without extracting the whole skin.
+/// A grid of `dims` with the samples of `inside` at 1 and the rest at 0.
+fn binary(dims: UVec3, inside: &[bool]) -> Grid {
+    let mut grid = Grid::zeros(dims, Vec3::ZERO, 1.0);
+    for (v, &i) in grid.values.iter_mut().zip(inside) {
+        *v = if i { 1.0 } else { 0.0 };
+    }
+    grid
+}
+
+/// The digital topology [`simple`] assumes is the surface's own: inside
+/// samples join only through a shared cube edge (6-connected), air through
+/// an edge or a face diagonal, never a cube's body diagonal (18-connected).
 #[test]
-fn the_euler_change_on_a_box_is_the_whole_surfaces() {
-    let mut rng = Rng(11);
-    for round in 0..40 {
-        let dims = UVec3::new(14, 12, 13);
-        let mut grid = Grid::zeros(dims, Vec3::ZERO, 1.0);
-        for v in &mut grid.values {
-            *v = rng.range(0.0, 1.0) as f32;
+fn the_surface_joins_inside_by_edges_and_air_by_face_diagonals() {
+    let dims = UVec3::splat(6);
+    let n = 216;
+    let pieces = |inside: &[bool]| Shape::of(&extract(&binary(dims, inside), 0.5)).pieces;
+    let at = |x: u32, y: u32, z: u32| (x + 6 * (y + 6 * z)) as usize;
+    let mut two = vec![false; n];
+    two[at(2, 2, 2)] = true;
+    two[at(3, 2, 2)] = true;
+    assert_eq!(pieces(&two), 1, "sharing a cube edge");
+    two[at(3, 2, 2)] = false;
+    two[at(3, 3, 2)] = true;
+    assert_eq!(pieces(&two), 2, "diagonal on a face");
+    // Two air samples in a block of inside: the outer surface and one
+    // cavity if the air joins, two cavities if not.
+    let mut block: Vec<bool> = (0..n)
+        .map(|i| {
+            let (x, y, z) = (i % 6, (i / 6) % 6, i / 36);
+            (1..5).contains(&x) && (1..5).contains(&y) && (1..5).contains(&z)
+        })
+        .collect();
+    block[at(2, 2, 2)] = false;
+    block[at(3, 3, 2)] = false;
+    assert_eq!(pieces(&block), 2, "air diagonal on a face");
+    block[at(3, 3, 2)] = true;
+    block[at(3, 3, 3)] = false;
+    assert_eq!(pieces(&block), 3, "air diagonal across a cube");
+}
+
+/// The pieces of `inside` (6-connected), the surface's pieces and its Euler
+/// characteristic: unchanged by a sample exactly when the topology is.
+fn topology_of(dims: UVec3, inside: &[bool]) -> (usize, usize, i64) {
+    let mesh = extract(&binary(dims, inside), 0.5);
+    let shape = Shape::of(&mesh);
+    let (nx, ny) = (dims.x as usize, dims.y as usize);
+    let mut seen = vec![false; inside.len()];
+    let mut count = 0;
+    for s in 0..inside.len() {
+        if !inside[s] || seen[s] {
+            continue;
         }
-        let lo = UVec3::new(
-            rng.range(0.0, 10.0) as u32,
-            rng.range(0.0, 8.0) as u32,
-            rng.range(0.0, 9.0) as u32,
-        );
-        let hi = (lo + UVec3::new(3, 3, 3)).min(dims - 1);
-        let mut samples = Vec::new();
-        for z in lo.z..=hi.z {
-            for y in lo.y..=hi.y {
-                for x in lo.x..=hi.x {
-                    if rng.range(0.0, 1.0) < 0.5 {
-                        samples.push(grid.index(x, y, z) as u32);
-                    }
+        count += 1;
+        let mut stack = vec![s];
+        seen[s] = true;
+        while let Some(i) = stack.pop() {
+            let (x, y, z) = (i % nx, (i / nx) % ny, i / (nx * ny));
+            let mut next = Vec::new();
+            if x > 0 {
+                next.push(i - 1);
+            }
+            if x + 1 < nx {
+                next.push(i + 1);
+            }
+            if y > 0 {
+                next.push(i - nx);
+            }
+            if y + 1 < ny {
+                next.push(i + nx);
+            }
+            if z > 0 {
+                next.push(i - nx * ny);
+            }
+            if z + 1 < dims.z as usize {
+                next.push(i + nx * ny);
+            }
+            for j in next {
+                if inside[j] && !seen[j] {
+                    seen[j] = true;
+                    stack.push(j);
                 }
             }
         }
-        let bridge = Bridge {
-            samples,
-            joints: 2,
-            segments: [0, 1],
-            lo,
-            hi,
-        };
-        let iso = 0.5;
-        let mut cut = grid.clone();
-        hold(&mut cut.values, &bridge, 0.25);
-        let whole = euler(&extract(&cut, iso)) - euler(&extract(&grid, iso));
-        let local = euler(&extract(&sub_grid(&cut, lo, hi), iso))
-            - euler(&extract(&sub_grid(&grid, lo, hi), iso));
-        assert_eq!(local, whole, "round {round}");
     }
+    (count, shape.pieces, shape.euler)
+}
+
+/// The 3×3×3 neighbourhood of sample `i` as [`simple`]'s bits (beyond the
+/// grid: air).
+fn neighbourhood(dims: UVec3, inside: &[bool], i: usize) -> u32 {
+    let d = dims.as_ivec3();
+    let p = bevy::math::IVec3::new(
+        i as i32 % d.x,
+        (i as i32 / d.x) % d.y,
+        i as i32 / (d.x * d.y),
+    );
+    let mut bits = 0;
+    for bit in 0..27 {
+        let q = p + bevy::math::IVec3::new(bit % 3 - 1, (bit / 3) % 3 - 1, bit / 9 - 1);
+        if q.cmpge(bevy::math::IVec3::ZERO).all()
+            && q.cmplt(d).all()
+            && inside[(q.x + d.x * (q.y + d.y * q.z)) as usize]
+        {
+            bits |= 1 << bit;
+        }
+    }
+    bits
+}
+
+/// A simple sample, turned inside, leaves the pieces of the inside, the
+/// surface's pieces and its Euler characteristic as they were; a sample
+/// that changes any of them is not simple. (The rare sample that closes one
+/// handle and opens another at once changes none of the three and is not
+/// simple either: both its numbers are 2.) Checked on the surface itself,
+/// over random samples of random grids, both answers occurring often.
+#[test]
+fn a_sample_is_simple_exactly_when_the_surface_keeps_its_topology() {
+    let mut rng = Rng(5);
+    let dims = UVec3::new(7, 6, 6);
+    let n = (dims.x * dims.y * dims.z) as usize;
+    let (mut simple_seen, mut other_seen) = (0, 0);
+    for round in 0..800 {
+        let density = rng.range(0.3, 0.7);
+        let mut inside: Vec<bool> = (0..n).map(|_| rng.range(0.0, 1.0) < density).collect();
+        for _ in 0..10 {
+            let i = (rng.range(0.0, n as f64) as usize).min(n - 1);
+            if inside[i] {
+                continue;
+            }
+            let numbers = simple::numbers(neighbourhood(dims, &inside, i));
+            let is = simple::is_simple(neighbourhood(dims, &inside, i));
+            let before = topology_of(dims, &inside);
+            inside[i] = true;
+            let after = topology_of(dims, &inside);
+            if is || before != after {
+                assert_eq!(
+                    is,
+                    before == after,
+                    "round {round}, sample {i}: {numbers:?}"
+                );
+            } else {
+                assert_eq!(numbers, (2, 2), "round {round}, sample {i}");
+            }
+            if is {
+                simple_seen += 1;
+            } else {
+                other_seen += 1;
+            }
+        }
+    }
+    assert!(
+        simple_seen > 1000 && other_seen > 1000,
+        "{simple_seen} {other_seen}"
+    );
+}
+
+/// Grown again as balls, random insides full of handles and cavities come
+/// out one sphere per piece, inside what they were, and a ball is kept
+/// whole.
+#[test]
+fn balls_make_every_piece_a_sphere() {
+    let mut rng = Rng(17);
+    let dims = UVec3::new(12, 10, 11);
+    let n = (dims.x * dims.y * dims.z) as usize;
+    for round in 0..40 {
+        let inside: Vec<bool> = (0..n).map(|_| rng.range(0.0, 1.0) < 0.6).collect();
+        let rank: Vec<u32> = (0..n).map(|_| rng.range(0.0, 1.0e6) as u32).collect();
+        let mut filled = inside.clone();
+        fill_cavities(&mut filled, dims);
+        let pieces = topology_of(dims, &filled).0;
+        let grown = balls(&filled, &rank, dims);
+        assert!(grown.iter().zip(&filled).all(|(g, f)| !g || *f));
+        let (grown_pieces, surfaces, euler) = topology_of(dims, &grown);
+        assert_eq!(grown_pieces, pieces, "round {round}");
+        assert_eq!(
+            (surfaces as i64, euler),
+            (pieces as i64, 2 * pieces as i64),
+            "round {round}"
+        );
+    }
+    // A ball (a sphere of samples) is already one: nothing is left out.
+    let ball: Vec<bool> = (0..n)
+        .map(|i| {
+            let p = Vec3::new((i % 12) as f32, ((i / 12) % 10) as f32, (i / 120) as f32);
+            p.distance(Vec3::new(5.5, 4.5, 5.0)) < 4.0
+        })
+        .collect();
+    let rank: Vec<u32> = (0..n).map(|_| rng.range(0.0, 1.0e6) as u32).collect();
+    assert_eq!(balls(&ball, &rank, dims), ball);
+}
+
+/// A handle is cut where its ranks are lowest: a ring of samples whose
+/// ranks fall towards one side loses samples only on that side.
+#[test]
+fn a_handle_is_cut_where_its_ranks_are_lowest() {
+    let dims = UVec3::new(12, 12, 5);
+    let n = (dims.x * dims.y * dims.z) as usize;
+    let centre = Vec3::new(5.5, 5.5, 2.0);
+    let ring: Vec<bool> = (0..n)
+        .map(|i| {
+            let p = Vec3::new((i % 12) as f32, ((i / 12) % 12) as f32, (i / 144) as f32);
+            let r = (p - centre).truncate().length();
+            (2.5..4.6).contains(&r) && (1.0..=3.0).contains(&p.z)
+        })
+        .collect();
+    // Lowest at +x, highest at −x.
+    let rank: Vec<u32> = (0..n)
+        .map(|i| {
+            let x = (i % 12) as f32;
+            (1000.0 - 50.0 * x) as u32
+        })
+        .collect();
+    let (pieces, _, euler) = topology_of(dims, &ring);
+    assert_eq!((pieces, euler), (1, 0), "the fixture is a torus");
+    let grown = balls(&ring, &rank, dims);
+    let cut: Vec<usize> = (0..n).filter(|&i| ring[i] && !grown[i]).collect();
+    assert!(!cut.is_empty());
+    assert!(
+        cut.iter().all(|&i| (i % 12) >= 8),
+        "cut at x {:?}",
+        cut.iter().map(|i| i % 12).collect::<Vec<_>>()
+    );
+    assert_eq!(topology_of(dims, &grown).2, 2);
 }
 
 /// Segments are apart by the joints between them; a muscle counts from
