@@ -408,7 +408,8 @@ pub fn balls(inside: &[bool], rank: &[u32], d: UVec3) -> Vec<bool> {
 /// its thigh — is cut there, whether the filter bridged the two or their
 /// ellipsoids overlap; a loop with no such contact (a muscle belly arching
 /// off its bone) is cut where its tissue is thinnest. A pair of segments
-/// cut anywhere is cut along all its contacts, and the inside grown again
+/// cut anywhere is cut along all its contacts (never at a joint's own
+/// junction, whatever the `separation`), and the inside grown again
 /// (up to [`MAX_ROUNDS`] times) until no new pair is cut. The samples left
 /// out are held at `level`; air enclosed by the inside is filled first.
 pub fn untangle(
@@ -492,8 +493,13 @@ pub fn untangle(
         if cut_pairs.len() == before {
             break;
         }
-        for (k, f) in kept.iter_mut().zip(&far_of) {
-            if f.is_some_and(|(pair, _)| cut_pairs.contains(&pair)) {
+        // Never a joint's own junction (a `separation` of 1 makes a parent
+        // and its child far): cutting that would take a limb off.
+        for (i, (k, f)) in kept.iter_mut().zip(&far_of).enumerate() {
+            if let Some((pair, joints)) = *f
+                && cut_pairs.contains(&pair)
+                && (joints >= 2 || regions.off_joint(pair, volume.grid.position_at(i)))
+            {
                 *k = false;
             }
         }

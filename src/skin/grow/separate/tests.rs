@@ -57,6 +57,37 @@ fn the_humans_hands_and_feet_no_longer_grow_into_it() {
     assert!(skin.len() as f32 <= 1.1 * fused.len() as f32);
 }
 
+/// With a `separation` of 1 a parent and its child are far too (their
+/// junctions are contacts, grown last): the human still comes out one
+/// sphere with every limb, its volume and vertices within 5 % of the
+/// default's.
+#[test]
+fn a_separation_of_one_takes_no_limb_off() {
+    let (a, params) = crate::test_util::animal("human");
+    let (two, _) = grow(&a, &params).unwrap();
+    let (one, stats) = grow(
+        &a,
+        &SkinParams {
+            separation: 1,
+            ..params
+        },
+    )
+    .unwrap();
+    assert_eq!(stats.topology.euler(one.len(), one.triangles.len()), 2);
+    assert!(stats.topology.is_closed_manifold());
+    let (v1, v2) = (
+        one.enclosed_volume(&one.rest_positions),
+        two.enclosed_volume(&two.rest_positions),
+    );
+    assert!(v1 > 0.95 * v2, "volume {v2} → {v1}");
+    assert!(
+        one.len() as f32 > 0.95 * two.len() as f32,
+        "{} {}",
+        one.len(),
+        two.len()
+    );
+}
+
 /// A skin that is already genus 0 is left exactly as the paper makes it.
 #[test]
 fn a_skin_without_handles_is_not_touched() {
