@@ -220,7 +220,7 @@ impl Shape {
     pub fn of(mesh: &TriMesh) -> Self {
         Self {
             pieces: mesh.pieces().1,
-            euler: euler(mesh),
+            euler: Topology::of(&mesh.triangles).euler(mesh.positions.len(), mesh.triangles.len()),
         }
     }
 
@@ -228,11 +228,6 @@ impl Shape {
     pub fn genus(&self) -> i64 {
         self.pieces as i64 - self.euler / 2
     }
-}
-
-fn euler(mesh: &TriMesh) -> i64 {
-    let edges = Topology::of(&mesh.triangles).edges.len();
-    mesh.positions.len() as i64 - edges as i64 + mesh.triangles.len() as i64
 }
 
 /// What [`untangle`] did.
