@@ -87,7 +87,7 @@ fn check_quadruped(file: &str, name: &str) {
         "{name}: a handle"
     );
     // The grown skin has the model's shape.
-    let silhouette = silhouette_error(&model, &skin.rest_positions);
+    let silhouette = silhouette_error(&model.positions, &skin.rest_positions, &skin.triangles);
     println!(
         "{name}: {} vertices, silhouette error {silhouette:.4}",
         skin.len()
@@ -496,7 +496,7 @@ fn a_rig_from_another_source_imports_too() {
     let anatomy = Anatomy::try_from(&parts).unwrap_or_else(|e| panic!("{e}"));
     let (skin, _) = load_or_grow(&anatomy, &parts).unwrap().unwrap();
     assert!(Topology::of(&skin.triangles).is_closed_manifold());
-    let silhouette = silhouette_error(&model, &skin.rest_positions);
+    let silhouette = silhouette_error(&model.positions, &skin.rest_positions, &skin.triangles);
     println!("rigid cat: silhouette error {silhouette:.4}");
     assert!(silhouette < 0.03, "silhouette error {silhouette}");
     // Pure rotations: the converted clip puts every joint where glTF does.

@@ -542,6 +542,7 @@ mod wire {
         anchor_stiffness: f32,
         smoothing: u32,
         separation: u32,
+        free_limbs: bool,
     }
 }
 

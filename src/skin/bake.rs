@@ -56,6 +56,7 @@ pub fn input_hash(anatomy: &Anatomy, params: &SkinParams) -> u64 {
     eat(&params.filter_iterations.to_le_bytes());
     eat(&params.smoothing.to_le_bytes());
     eat(&params.separation.to_le_bytes());
+    eat(&[params.free_limbs as u8]);
     for f in [
         params.decay,
         params.threshold,

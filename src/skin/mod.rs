@@ -68,6 +68,13 @@ pub struct SkinParams {
     /// bridges merges. The default 2 lets any two segments but a parent and
     /// its child be cut (those only where they fold onto each other).
     pub separation: u32,
+    /// Tissue of segments at least `separation` (and two) joints apart is
+    /// cut wherever it touches away from every joint between them, loop
+    /// or none ([`grow::separate::Regions::free_limbs`]): a human's arms
+    /// hang free of its belly and hips. Off by default: a quadruped's
+    /// upper limbs lie inside its trunk's skin, and a toad's legs fold
+    /// into its flanks.
+    pub free_limbs: bool,
 }
 
 impl Default for SkinParams {
@@ -82,6 +89,7 @@ impl Default for SkinParams {
             anchor_stiffness: 1.0,
             smoothing: DEFAULT_SMOOTHING,
             separation: DEFAULT_SEPARATION,
+            free_limbs: false,
         }
     }
 }

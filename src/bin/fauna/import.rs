@@ -94,7 +94,11 @@ pub fn run(args: &Args) -> Result<(), String> {
     if let Some(w) = &warning {
         eprintln!("fauna: warning: {w}");
     }
-    let silhouette = bevy_fauna::gltf::import::silhouette_error(&source, &skin.rest_positions);
+    let silhouette = bevy_fauna::gltf::import::silhouette_error(
+        &source.positions,
+        &skin.rest_positions,
+        &skin.triangles,
+    );
     if args.json {
         out!(
             "{}",

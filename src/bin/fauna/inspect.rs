@@ -69,6 +69,7 @@ pub fn run(args: &Args) -> Result<(), String> {
                 "dihedral_p95_deg": dihedral.1,
                 "smoothing": parts.skin.as_ref().map(|f| f.value.params.smoothing),
                 "separation": parts.skin.as_ref().map(|f| f.value.params.separation),
+                "free_limbs": parts.skin.as_ref().map(|f| f.value.params.free_limbs),
                 "separated_samples": st.separated_samples,
                 "separated_pairs": st.separated_pairs.iter().map(|p| p.map(|s| a.tree.segments()[s as usize].name.clone())).collect::<Vec<_>>(),
                 "resolution": st.resolution.to_array(),

@@ -493,6 +493,12 @@ fn skin_section(
                         .text("separation (joints; 0 off)"),
                 )
                 .changed();
+            c |= ui
+                .checkbox(
+                    &mut s.params.free_limbs,
+                    "free limbs (cut far tissue touching)",
+                )
+                .changed();
             if c {
                 act.edits.push(Edit::SetSkin(s));
             }

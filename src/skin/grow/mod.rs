@@ -104,7 +104,8 @@ pub fn grow(anatomy: &Anatomy, params: &SkinParams) -> Result<(Skin, SkinStats),
 
     let t = Instant::now();
     if params.separation > 0 {
-        let regions = separate::Regions::new(anatomy, params.separation);
+        let regions =
+            separate::Regions::new(anatomy, params.separation).free_limbs(params.free_limbs);
         let level = SEPARATION_LEVEL * params.threshold;
         let cut = separate::untangle(&mut volume, &regions, params.threshold, level, &mut mesh);
         stats.separated_samples = cut.held;

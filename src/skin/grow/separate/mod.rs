@@ -26,6 +26,15 @@
 //! bone) is cut where its tissue is thinnest. Cut samples are held below
 //! the threshold; air enclosed by the inside is filled.
 //!
+//! A contact that makes no loop is kept: an arm hanging against the belly
+//! grows into it from the shoulder down. [`Regions::free_limbs`] (the
+//! skin file's `free_limbs`) cuts the filter's air between segments two
+//! or more joints apart wherever they touch away from the joints between
+//! them ([`Regions::at_junction`]), loop or none; it is off by default,
+//! since a quadruped's upper limbs lie inside its trunk's skin (cut, the
+//! toad lost 8 % of its volume and its creases doubled the mean dihedral
+//! angle).
+//!
 //! [`SkinParams::separation`]: crate::skin::SkinParams::separation
 
 pub mod simple;
@@ -57,6 +66,9 @@ pub struct Regions {
     distance: Vec<u8>,
     segments: usize,
     separation: u32,
+    /// Whether loose contacts are cut, loops or none
+    /// ([`Regions::free_limbs`]).
+    free: bool,
     /// Per segment its parent (`u32::MAX` for the root), its joint at
     /// rest in the animal frame, and how far from that joint its tissue
     /// and its parent's meet as one junction ([`Regions::off_joint`]).
@@ -116,6 +128,7 @@ impl Regions {
             distance,
             segments: n,
             separation,
+            free: false,
             parent,
             joint: tree
                 .segments()
@@ -140,6 +153,56 @@ impl Regions {
         };
         let c = child as usize;
         p.distance(self.joint[c]) > self.junction[c]
+    }
+
+    /// With `on`, tissue of segments at least `separation` (and
+    /// [`LOOSE_JOINTS`]) joints apart is cut wherever it touches away
+    /// from every joint between them ([`Regions::at_junction`]), whether
+    /// or not it makes a loop: a forearm against the hips, an upper arm
+    /// against the belly. Without it such contacts are cut only where
+    /// they close a handle.
+    pub fn free_limbs(mut self, on: bool) -> Self {
+        self.free = on;
+        self
+    }
+
+    /// Whether `p` lies within the junction of a joint on the tree path
+    /// between the two segments of `pair` ([`FOLD_JUNCTION`] times the
+    /// shorter of that joint's two segments from it): where the thigh's
+    /// tissue meets the belly's round the hip, say. A contact anywhere
+    /// else is loose.
+    pub fn at_junction(&self, pair: [u32; 2], p: Vec3) -> bool {
+        let depth = |mut s: u32| {
+            let mut d = 0;
+            while self.parent[s as usize] != u32::MAX {
+                s = self.parent[s as usize];
+                d += 1;
+            }
+            d
+        };
+        let (mut a, mut b) = (pair[0], pair[1]);
+        let (mut da, mut db) = (depth(a), depth(b));
+        let near = |c: u32| p.distance(self.joint[c as usize]) <= self.junction[c as usize];
+        while a != b {
+            // Step up from the deeper one: its joint is on the path.
+            if da >= db {
+                if near(a) {
+                    return true;
+                }
+                a = self.parent[a as usize];
+                da -= 1;
+            } else {
+                if near(b) {
+                    return true;
+                }
+                b = self.parent[b as usize];
+                db -= 1;
+            }
+            if a == u32::MAX || b == u32::MAX {
+                return false;
+            }
+        }
+        false
     }
 
     /// The nearest segments of ellipsoids `a` and `b` (the nearer ends of a
@@ -250,6 +313,11 @@ pub const CAVITY: f32 = 2.0;
 /// Added to the order of every sample not in contact with a far region, so
 /// that the contacts of far regions are grown last and cut first.
 const CONTACT_LAST: f32 = 2.0 * MAX_DENSITY;
+
+/// With [`Regions::free_limbs`], segments at least this many joints apart
+/// (and at least the `separation`) never share a surface where their
+/// tissue touches away from every joint between them, loop or none.
+pub const LOOSE_JOINTS: u32 = 2;
 
 /// At most this many times [`untangle`] widens its cuts to whole contacts
 /// and grows the inside again.
@@ -387,9 +455,76 @@ pub fn balls(inside: &[bool], rank: &[u32], d: UVec3) -> Vec<bool> {
     grown
 }
 
+/// The 6-connected pieces of `inside`.
+fn piece_count(inside: &[bool], d: UVec3) -> usize {
+    let around = cube(d);
+    let mut seen = vec![false; inside.len()];
+    let mut stack = Vec::new();
+    let mut pieces = 0;
+    for start in 0..inside.len() {
+        if !inside[start] || seen[start] {
+            continue;
+        }
+        pieces += 1;
+        seen[start] = true;
+        stack.push(start);
+        while let Some(i) = stack.pop() {
+            around(i, &mut |bit, j| {
+                let face = matches!(bit, 4 | 10 | 12 | 14 | 16 | 22);
+                if face && inside[j] && !seen[j] {
+                    seen[j] = true;
+                    stack.push(j);
+                }
+            });
+        }
+    }
+    pieces
+}
+
+/// `inside` without its `loose` samples, pair by pair (of `far_of`), a
+/// pair's left in where taking them would cut a piece off (a short
+/// segment held on only by such a contact).
+fn free_loose_contacts(
+    inside: &[bool],
+    loose: &[bool],
+    far_of: &[Option<([u32; 2], u32)>],
+    d: UVec3,
+) -> Vec<bool> {
+    let mut kept: Vec<bool> = inside.iter().zip(loose).map(|(&i, &l)| i && !l).collect();
+    if !loose.contains(&true) {
+        return kept;
+    }
+    let pieces = piece_count(inside, d);
+    if piece_count(&kept, d) <= pieces {
+        return kept;
+    }
+    let mut pairs: Vec<[u32; 2]> = Vec::new();
+    for (f, _) in far_of.iter().zip(loose).filter(|(_, l)| **l) {
+        if let Some((pair, _)) = f
+            && !pairs.contains(pair)
+        {
+            pairs.push(*pair);
+        }
+    }
+    kept = inside.to_vec();
+    for pair in pairs {
+        let mut trial = kept.clone();
+        for i in 0..trial.len() {
+            if loose[i] && far_of[i].is_some_and(|(p, _)| p == pair) {
+                trial[i] = false;
+            }
+        }
+        if piece_count(&trial, d) <= pieces {
+            kept = trial;
+        }
+    }
+    kept
+}
+
 /// Makes every piece of the surface of `volume` (extracted as `mesh` at
 /// `threshold`) a sphere: no handle, no cavity. Does nothing where `mesh`
-/// has no handle, or with a `separation` of 0.
+/// has no handle (and [`Regions::free_limbs`] is off), or with a
+/// `separation` of 0.
 ///
 /// The inside is grown again from each piece's densest sample, one sample
 /// at a time in order of density, adding only samples that are simple
@@ -405,8 +540,11 @@ pub fn balls(inside: &[bool], rank: &[u32], d: UVec3) -> Vec<bool> {
 /// off its bone) is cut where its tissue is thinnest. A pair of segments
 /// cut anywhere is cut along all its contacts (never at a joint's own
 /// junction, whatever the `separation`), and the inside grown again
-/// (up to [`MAX_ROUNDS`] times) until no new pair is cut. The samples left
-/// out are held at `level`; air enclosed by the inside is filled first.
+/// (up to [`MAX_ROUNDS`] times) until no new pair is cut. With
+/// [`Regions::free_limbs`], the filter's air between far segments touching
+/// away from their joints is left out first, handle or none (a piece it
+/// would cut off keeps its contact). The samples left out are held at
+/// `level`; air enclosed by the inside is filled first.
 pub fn untangle(
     volume: &mut Volume,
     regions: &Regions,
@@ -415,7 +553,11 @@ pub fn untangle(
     mesh: &mut TriMesh,
 ) -> Untangled {
     let mut done = Untangled::default();
-    if regions.separation == 0 || Shape::of(mesh).genus() <= 0 {
+    if regions.separation == 0 {
+        return done;
+    }
+    let handles = Shape::of(mesh).genus() > 0;
+    if !handles && !regions.free {
         return done;
     }
     let d = volume.grid.dims;
@@ -453,6 +595,23 @@ pub fn untangle(
     let far_of: Vec<Option<([u32; 2], u32)>> = (0..n)
         .map(|i| if inside[i] { far(i) } else { None })
         .collect();
+    // Tissue of segments far apart in the tree touching away from every
+    // joint between them (an arm hanging against the belly): cut whether
+    // or not it makes a loop.
+    let loose: Vec<bool> = (0..n)
+        .map(|i| {
+            regions.free
+                && far_of[i].is_some_and(|(pair, joints)| {
+                    joints >= LOOSE_JOINTS.max(regions.separation)
+                        // Air the filter spread between them, not tissue.
+                        && volume.claims[i] == UNCLAIMED
+                        && !regions.at_junction(pair, volume.grid.position_at(i))
+                })
+        })
+        .collect();
+    if !handles && done.filled == 0 && !loose.contains(&true) {
+        return done;
+    }
     let rank: Vec<u32> = (0..n)
         .map(|i| {
             if !inside[i] {
@@ -471,7 +630,8 @@ pub fn untangle(
     // membrane where the fronts met would leave the rest of two legs side
     // by side webbed. Grown again until no new pair is cut (the whole
     // contact of the shins cut, the feet's is the next loop's).
-    let mut kept = inside.clone();
+    let kept = free_loose_contacts(&inside, &loose, &far_of, d);
+    let mut kept = kept;
     let mut grown = balls(&kept, &rank, d);
     let mut cut_pairs: Vec<[u32; 2]> = Vec::new();
     for _ in 0..MAX_ROUNDS {

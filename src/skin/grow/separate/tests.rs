@@ -391,3 +391,71 @@ fn regions_count_joints_and_find_folds() {
     assert!(!regions.off_joint(pair, joint + Vec3::X * 0.9 * reach));
     assert!(regions.off_joint(pair, joint + Vec3::X * 1.1 * reach));
 }
+
+/// The junctions on the path between two segments: an upper arm's
+/// tissue meets the belly's round the shoulder and round the chest's
+/// joint with the lumbar, not at the elbow.
+#[test]
+fn a_contact_is_at_a_junction_only_near_a_joint_between_the_two() {
+    let (a, _) = crate::test_util::animal("human");
+    let regions = Regions::new(&a, 2);
+    let tree = &a.tree;
+    let id = |n: &str| tree.find(n).unwrap();
+    let (arm, lumbar, chest) = (id("l_upper_arm"), id("lumbar"), id("chest"));
+    let pair = [arm.0.min(lumbar.0), arm.0.max(lumbar.0)];
+    let at = |s: crate::anatomy::SegmentId| Vec3::from(tree.get(s).rest_world.translation);
+    assert!(regions.at_junction(pair, at(arm)), "the shoulder");
+    assert!(regions.at_junction(pair, at(chest)), "the chest's joint");
+    assert!(!regions.at_junction(pair, at(id("l_forearm"))), "the elbow");
+    assert!(!regions.at_junction(pair, at(id("head"))));
+    // Parent and child: their own joint only, as `off_joint` says.
+    let pair = [chest.0.min(arm.0), chest.0.max(arm.0)];
+    for p in [at(arm), at(id("l_forearm")), at(lumbar)] {
+        assert_eq!(regions.at_junction(pair, p), !regions.off_joint(pair, p));
+    }
+}
+
+/// The human's arms hang against its belly and hips: with `free_limbs`
+/// (its skin file's setting) no skin edge joins a forearm to the lumbar
+/// or the pelvis, or an upper arm to the lumbar; without it, dozens do
+/// (the arm grown into the trunk from the shoulder down, no loop to cut).
+/// Still one sphere, nothing inside an ellipsoid.
+#[test]
+fn free_limbs_hang_the_humans_arms_free_of_its_trunk() {
+    let (a, params) = crate::test_util::animal("human");
+    assert!(params.free_limbs, "the human's skin file sets it");
+    let name = |s: crate::anatomy::SegmentId| a.tree.get(s).name.as_str();
+    let contacts = |free: bool| {
+        let (skin, mut stats) = grow(
+            &a,
+            &SkinParams {
+                free_limbs: free,
+                ..params.clone()
+            },
+        )
+        .unwrap();
+        assert!(stats.topology.is_closed_manifold(), "{:?}", stats.topology);
+        assert_eq!(stats.topology.euler(skin.len(), skin.triangles.len()), 2);
+        crate::skin::diagnose(&a, &skin, &mut stats);
+        assert_eq!(stats.inside_points, 0);
+        let tags = a.ellipsoid_tags();
+        let seg = |v: u32| name(tags[skin.ellipsoid[v as usize] as usize].segment);
+        let mut n = [0usize; 2];
+        for e in &stats.topology.edges {
+            let (x, y) = (seg(e[0]), seg(e[1]));
+            let joins = |arm: &str, trunk: &[&str]| {
+                (x.ends_with(arm) && trunk.contains(&y)) || (y.ends_with(arm) && trunk.contains(&x))
+            };
+            n[0] += joins("forearm", &["lumbar", "pelvis"]) as usize;
+            n[1] += joins("upper_arm", &["lumbar"]) as usize;
+        }
+        (n, skin.enclosed_volume(&skin.rest_positions))
+    };
+    let (grown_in, v0) = contacts(false);
+    let (free, v1) = contacts(true);
+    assert!(grown_in[0] > 40 && grown_in[1] > 20, "{grown_in:?}");
+    assert_eq!(free[0], 0, "{free:?}");
+    assert!(free[1] <= 2, "{free:?}");
+    // What goes is the filter's air between arm and trunk.
+    assert!(v1 < v0 && v1 > 0.9 * v0, "volume {v0} → {v1}");
+}
