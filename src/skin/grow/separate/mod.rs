@@ -394,31 +394,17 @@ fn fill_cavities(inside: &mut [bool], d: UVec3) -> usize {
 pub fn balls(inside: &[bool], rank: &[u32], d: UVec3) -> Vec<bool> {
     let n = inside.len();
     let around = cube(d);
-    // One seed per 6-connected piece of the inside: its highest rank.
-    let mut piece_of = vec![u32::MAX; n];
-    let mut seeds: Vec<usize> = Vec::new();
-    let mut stack = Vec::new();
-    for start in 0..n {
-        if !inside[start] || piece_of[start] != u32::MAX {
-            continue;
-        }
-        let id = seeds.len() as u32;
-        let mut best = start;
-        piece_of[start] = id;
-        stack.push(start);
-        while let Some(i) = stack.pop() {
-            if rank[i] > rank[best] || (rank[i] == rank[best] && i < best) {
-                best = i;
+    // One seed per 6-connected piece of the inside: its highest rank (the
+    // lowest sample of equals).
+    let (piece_of, count) = pieces(inside, d);
+    let mut seeds: Vec<usize> = vec![usize::MAX; count];
+    for (i, &p) in piece_of.iter().enumerate() {
+        if p != u32::MAX {
+            let best = &mut seeds[p as usize];
+            if *best == usize::MAX || rank[i] > rank[*best] {
+                *best = i;
             }
-            around(i, &mut |bit, j| {
-                let face = matches!(bit, 4 | 10 | 12 | 14 | 16 | 22);
-                if face && inside[j] && piece_of[j] == u32::MAX {
-                    piece_of[j] = id;
-                    stack.push(j);
-                }
-            });
         }
-        seeds.push(best);
     }
     let mut grown = vec![false; n];
     let mut queued = vec![false; n];
@@ -455,30 +441,33 @@ pub fn balls(inside: &[bool], rank: &[u32], d: UVec3) -> Vec<bool> {
     grown
 }
 
-/// The 6-connected pieces of `inside`.
-fn piece_count(inside: &[bool], d: UVec3) -> usize {
+/// The 6-connected pieces of `inside`: per sample its piece
+/// (`u32::MAX` outside), numbered in order of their lowest sample, and how
+/// many there are.
+fn pieces(inside: &[bool], d: UVec3) -> (Vec<u32>, usize) {
     let around = cube(d);
-    let mut seen = vec![false; inside.len()];
+    let mut piece_of = vec![u32::MAX; inside.len()];
     let mut stack = Vec::new();
-    let mut pieces = 0;
+    let mut count = 0;
     for start in 0..inside.len() {
-        if !inside[start] || seen[start] {
+        if !inside[start] || piece_of[start] != u32::MAX {
             continue;
         }
-        pieces += 1;
-        seen[start] = true;
+        let id = count as u32;
+        count += 1;
+        piece_of[start] = id;
         stack.push(start);
         while let Some(i) = stack.pop() {
             around(i, &mut |bit, j| {
                 let face = matches!(bit, 4 | 10 | 12 | 14 | 16 | 22);
-                if face && inside[j] && !seen[j] {
-                    seen[j] = true;
+                if face && inside[j] && piece_of[j] == u32::MAX {
+                    piece_of[j] = id;
                     stack.push(j);
                 }
             });
         }
     }
-    pieces
+    (piece_of, count)
 }
 
 /// `inside` without its `loose` samples, pair by pair (of `far_of`), a
@@ -494,8 +483,8 @@ fn free_loose_contacts(
     if !loose.contains(&true) {
         return kept;
     }
-    let pieces = piece_count(inside, d);
-    if piece_count(&kept, d) <= pieces {
+    let whole = pieces(inside, d).1;
+    if pieces(&kept, d).1 <= whole {
         return kept;
     }
     let mut pairs: Vec<[u32; 2]> = Vec::new();
@@ -514,7 +503,7 @@ fn free_loose_contacts(
                 trial[i] = false;
             }
         }
-        if piece_count(&trial, d) <= pieces {
+        if pieces(&trial, d).1 <= whole {
             kept = trial;
         }
     }
@@ -630,8 +619,7 @@ pub fn untangle(
     // membrane where the fronts met would leave the rest of two legs side
     // by side webbed. Grown again until no new pair is cut (the whole
     // contact of the shins cut, the feet's is the next loop's).
-    let kept = free_loose_contacts(&inside, &loose, &far_of, d);
-    let mut kept = kept;
+    let mut kept = free_loose_contacts(&inside, &loose, &far_of, d);
     let mut grown = balls(&kept, &rank, d);
     let mut cut_pairs: Vec<[u32; 2]> = Vec::new();
     for _ in 0..MAX_ROUNDS {
