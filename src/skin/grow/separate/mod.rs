@@ -73,6 +73,8 @@ pub struct Regions {
     /// rest in the animal frame, and how far from that joint its tissue
     /// and its parent's meet as one junction ([`Regions::off_joint`]).
     parent: Vec<u32>,
+    /// Per segment its joints from the root ([`Regions::at_junction`]).
+    depth: Vec<u32>,
     joint: Vec<Vec3>,
     junction: Vec<f32>,
 }
@@ -129,6 +131,16 @@ impl Regions {
             segments: n,
             separation,
             free: false,
+            depth: (0..n)
+                .map(|s| {
+                    let (mut at, mut d) = (s as u32, 0);
+                    while parent[at as usize] != u32::MAX {
+                        at = parent[at as usize];
+                        d += 1;
+                    }
+                    d
+                })
+                .collect(),
             parent,
             joint: tree
                 .segments()
@@ -144,15 +156,9 @@ impl Regions {
     /// [`FOLD_JUNCTION`] times the shorter one's length. A contact there is
     /// a fold (a shin lying along its own thigh), not the joint.
     pub fn off_joint(&self, pair: [u32; 2], p: Vec3) -> bool {
-        let child = if self.parent[pair[1] as usize] == pair[0] {
-            pair[1]
-        } else if self.parent[pair[0] as usize] == pair[1] {
-            pair[0]
-        } else {
-            return false;
-        };
-        let c = child as usize;
-        p.distance(self.joint[c]) > self.junction[c]
+        let (a, b) = (pair[0] as usize, pair[1] as usize);
+        let neighbours = self.parent[a] == pair[1] || self.parent[b] == pair[0];
+        neighbours && !self.at_junction(pair, p)
     }
 
     /// With `on`, tissue of segments at least `separation` (and
@@ -172,16 +178,8 @@ impl Regions {
     /// tissue meets the belly's round the hip, say. A contact anywhere
     /// else is loose.
     pub fn at_junction(&self, pair: [u32; 2], p: Vec3) -> bool {
-        let depth = |mut s: u32| {
-            let mut d = 0;
-            while self.parent[s as usize] != u32::MAX {
-                s = self.parent[s as usize];
-                d += 1;
-            }
-            d
-        };
         let (mut a, mut b) = (pair[0], pair[1]);
-        let (mut da, mut db) = (depth(a), depth(b));
+        let (mut da, mut db) = (self.depth[a as usize], self.depth[b as usize]);
         let near = |c: u32| p.distance(self.joint[c as usize]) <= self.junction[c as usize];
         while a != b {
             // Step up from the deeper one: its joint is on the path.
