@@ -46,15 +46,16 @@ fn inspect_json_is_one_object_with_the_counts() {
     assert_eq!(skin["inside_points"], 0);
     assert_eq!(skin["euler"], 2);
     assert_eq!(skin["filter_iterations"], 7);
-    // Smoothed (the default): flatter than the paper's raw isosurface
-    // (7.2° / 22° at these settings).
+    // Smoothed and flipped (the default): at most 80 % of the paper's raw
+    // isosurface's angles (7.2° / 22° at these settings).
     assert_eq!(skin["smoothing"], 10);
+    assert!(skin["flipped_edges"].as_u64().unwrap() > 100);
     let (mean, p95) = (
         skin["dihedral_mean_deg"].as_f64().unwrap(),
         skin["dihedral_p95_deg"].as_f64().unwrap(),
     );
     assert!(
-        mean > 1.0 && mean < 6.8 && p95 > mean && p95 < 18.0,
+        mean > 1.0 && mean < 0.8 * 7.2 && p95 > mean && p95 < 0.8 * 22.0,
         "{mean} {p95}"
     );
     assert_eq!(skin["resolution"].as_array().unwrap().len(), 3);

@@ -1,11 +1,12 @@
-//! Every animal under `assets/animals/` grows a closed skin of genus 0 and moves
+//! Every animal under `assets/animals/` grows a closed skin of genus 0, as
+//! smooth as the grown-skin issue asks, and moves
 //! through each of its clips without NaN, staying near its virtual anchors,
 //! with the relaxation converging.
 
 use bevy::math::Vec3;
 use bevy_fauna::anatomy::{Anatomy, AnatomyState, sweep_muscles};
 use bevy_fauna::parts::load::AnimalParts;
-use bevy_fauna::skin::grow::topology::Topology;
+use bevy_fauna::skin::grow::topology::{Topology, dihedral_angles};
 use bevy_fauna::{
     parts::convert::load_or_grow,
     skin::{RelaxSettings, SkinState, SweepOrder},
@@ -80,6 +81,26 @@ fn every_animal_moves_through_its_clips() {
             topology.euler(skin.len(), skin.triangles.len()),
             2,
             "{name}: the skin has a handle"
+        );
+        // The grown-skin issue's targets: the mean angle between
+        // neighbouring triangles and its 95th percentile at most 80 % of
+        // the skins' before it (unsmoothed, as the marching cubes cut
+        // them: mean, p95 in degrees), at the same vertex count.
+        let before = match name.as_str() {
+            "two_armed" => (7.2, 22.0),
+            "cat" => (9.4, 25.7),
+            "toad" => (7.9, 21.8),
+            "lizard" => (9.7, 26.6),
+            "bird" => (10.6, 28.7),
+            "human" => (8.9, 23.6),
+            "husky" => (12.6, 36.3),
+            "horse" => (11.6, 31.8),
+            other => panic!("no figures for {other}"),
+        };
+        let (mean, p95) = dihedral_angles(&skin.rest_positions, &skin.triangles);
+        assert!(
+            mean <= 0.8 * before.0 && p95 <= 0.8 * before.1,
+            "{name}: {mean}° ({p95}°) against {before:?}"
         );
         let clips = parts.joint_clips(&anatomy).unwrap();
         assert!(!clips.is_empty(), "{name} has no clip");

@@ -20,8 +20,9 @@ const VERSION: u32 = 1;
 
 /// The revision of the way skins are grown, in the input hash: a skin
 /// baked by an older way is stale and grown again. 2: handles cut by
-/// growing the inside again from simple samples (`grow::separate`).
-pub const GROWTH_REVISION: u32 = 2;
+/// growing the inside again from simple samples (`grow::separate`). 3:
+/// edges flipped between the smoothing rounds (`grow::flip`).
+pub const GROWTH_REVISION: u32 = 3;
 
 /// A stable hash (FNV-1a) of everything a skin is grown from: the rest
 /// ellipsoids, their tissues and the generation parameters. A baked skin

@@ -369,9 +369,10 @@ fn a_ray_finds_the_skin_it_meets_first() {
     );
 }
 
-/// Taubin smoothing (the default) takes the marching-cubes facets off
-/// without shrinking the skin: flatter neighbouring triangles, the same
-/// enclosed volume, still closed, genus 0 and outside every ellipsoid.
+/// Taubin smoothing with edge flips (the default) takes the marching-cubes
+/// facets off without shrinking the skin: flatter neighbouring triangles,
+/// the same enclosed volume, still closed, genus 0 and outside every
+/// ellipsoid.
 #[test]
 fn smoothing_flattens_the_facets_and_keeps_the_volume() {
     use crate::skin::grow::topology::dihedral_angles;
@@ -390,12 +391,13 @@ fn smoothing_flattens_the_facets_and_keeps_the_volume() {
     );
     assert_eq!(stats.inside_points, 0);
     assert_eq!(plain.len(), smooth.len(), "smoothing moves points only");
+    assert!(stats.flipped_edges > 0);
     let (m0, p0) = dihedral_angles(&plain.rest_positions, &plain.triangles);
     let (m1, p1) = dihedral_angles(&smooth.rest_positions, &smooth.triangles);
-    // (7.2° → 6.2° and 22° → 16° at the paper's 60 cells: what is left of
-    // the mean is curvature at the grid's resolution.)
+    // (7.2° → 5.4° and 22° → 14° at the paper's 60 cells; smoothing alone
+    // made 6.2° and 16°.)
     assert!(
-        m1 <= 0.9 * m0 && p1 <= 0.8 * p0,
+        m1 <= 0.8 * m0 && p1 <= 0.8 * p0,
         "mean {m0}° → {m1}°, p95 {p0}° → {p1}°"
     );
     let (v0, v1) = (

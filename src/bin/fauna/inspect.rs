@@ -84,6 +84,7 @@ pub fn run(args: &Args) -> Result<(), String> {
                 "pushed_points": st.pushed_points,
                 "inside_points": st.inside_points,
                 "dropped_specks": st.dropped_specks,
+                "flipped_edges": st.flipped_edges,
                 "mesh_upload_bytes": upload,
             })),
         });

@@ -2,6 +2,9 @@
 //! animals from the command line. Build with `--features cli`; one file per
 //! subcommand, `fauna <command> --help` for each.
 
+// The inspect report is one `json!` literal deeper than the default 128.
+#![recursion_limit = "256"]
+
 #[macro_use]
 mod out;
 

@@ -1,9 +1,11 @@
 //! Growing a skin from an anatomy (paper §3.5–3.6), in pipeline order:
 //! [`volume`] (voxelize, then the filter of eq. 4), [`isosurface`] (marching
-//! cubes; [`separate`] cuts the handles the filter made), [`topology`] (edges, closedness), [`anchor`] (Newton closest
+//! cubes; [`separate`] cuts the handles the filter made; smoothing and
+//! [`flip`]s), [`topology`] (edges, closedness), [`anchor`] (Newton closest
 //! points, eq. 5–15), joined by [`grow`].
 
 pub mod anchor;
+pub mod flip;
 pub mod grid;
 pub mod isosurface;
 pub mod separate;
@@ -66,6 +68,8 @@ pub struct SkinStats {
     /// tree, lower first, the farthest apart first); a handle cut within
     /// one segment's tissue adds none.
     pub separated_pairs: Vec<[u32; 2]>,
+    /// Edges flipped to smooth the surface ([`flip`]).
+    pub flipped_edges: usize,
 }
 
 fn ms(t: Instant) -> f64 {
@@ -115,7 +119,12 @@ pub fn grow(anatomy: &Anatomy, params: &SkinParams) -> Result<(Skin, SkinStats),
 
     let t = Instant::now();
     stats.dropped_specks = mesh.drop_specks(SPECK_FRACTION);
-    mesh.smooth(params.smoothing);
+    let kept = crate::skin::motion::contact::near_creases(
+        anatomy,
+        &mesh.positions,
+        flip::CREASE_BAND * volume.grid.spacing,
+    );
+    stats.flipped_edges = mesh.smooth_and_flip(params.smoothing, &kept);
     stats.extract_ms += ms(t);
 
     let t = Instant::now();

@@ -279,9 +279,18 @@ impl TriMesh {
         if pairs == 0 || self.positions.is_empty() {
             return;
         }
-        let n = self.positions.len();
         let topology = super::topology::Topology::of(&self.triangles);
-        let ring = super::topology::Adjacency::new(n, &topology.edges);
+        let ring = super::topology::Adjacency::new(self.positions.len(), &topology.edges);
+        self.smooth_over(&ring, pairs);
+    }
+
+    /// [`TriMesh::smooth`] with the neighbour lists given (they must be
+    /// this mesh's edges).
+    pub(in crate::skin::grow) fn smooth_over(
+        &mut self,
+        ring: &super::topology::Adjacency,
+        pairs: u32,
+    ) {
         let mut next = self.positions.clone();
         for _ in 0..pairs {
             for factor in [TAUBIN_LAMBDA, TAUBIN_MU] {

@@ -33,7 +33,7 @@
 #[cfg(test)]
 mod tests;
 
-use crate::anatomy::Anatomy;
+use crate::anatomy::{Anatomy, SegmentId};
 use crate::skin::Skin;
 use bevy::math::{Isometry3d, Vec3, Vec3A};
 
@@ -114,49 +114,107 @@ impl Crease {
     }
 }
 
+/// A limb joint's crease plane at rest.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct RestCrease {
+    proximal: u32,
+    distal: u32,
+    joint: Vec3A,
+    to_proximal: Vec3A,
+    to_distal: Vec3A,
+    /// Unit, towards the proximal segment.
+    normal: Vec3A,
+    /// How far from the joint points are held, on the proximal and the
+    /// distal side: the length of the segment on that side.
+    reach: [f32; 2],
+}
+
+impl RestCrease {
+    /// A rest point's height over the plane (positive on the proximal
+    /// side), if the plane holds it: within reach of the joint and off the
+    /// plane.
+    fn height(&self, p: Vec3) -> Option<f32> {
+        let d = Vec3A::from(p) - self.joint;
+        let h = d.dot(self.normal);
+        let reach = if h > 0.0 {
+            self.reach[0]
+        } else {
+            self.reach[1]
+        };
+        (h != 0.0 && h.is_finite() && d.length() <= reach).then_some(h)
+    }
+}
+
+/// Every limb joint whose two segments' middles are apart from the joint
+/// (where the proximal segment branches, a pelvis or a chest, its middle
+/// is no direction of the joint's).
+pub(crate) fn rest_creases(anatomy: &Anatomy) -> Vec<RestCrease> {
+    let tree = &anatomy.tree;
+    let middle = |s: SegmentId| {
+        let seg = tree.get(s);
+        seg.rest_world
+            .transform_point(Vec3::Z * (seg.start + 0.5 * seg.length))
+    };
+    tree.joints()
+        .filter_map(|distal| {
+            let proximal = tree.get(distal).parent?;
+            if tree.get(proximal).children.len() != 1 {
+                return None;
+            }
+            let joint = tree.get(distal).rest_world.translation;
+            let to_proximal = (middle(proximal) - joint).try_normalize()?;
+            let to_distal = (middle(distal) - joint).try_normalize()?;
+            let reach = |s: SegmentId| tree.get(s).length.max(0.0);
+            Some(RestCrease {
+                proximal: proximal.0,
+                distal: distal.0,
+                joint,
+                to_proximal,
+                to_distal,
+                normal: (to_proximal - to_distal).try_normalize()?,
+                reach: [reach(proximal), reach(distal)],
+            })
+        })
+        .collect()
+}
+
+/// Which rest points lie within `band` of a limb joint's crease plane
+/// (and within its reach). The skin's growth keeps the marching cubes'
+/// triangles there ([`crate::skin::grow::flip`]): flipped along a limb
+/// they reach further across the plane, and where the two sheets meet
+/// edge-on in a folded crease those long triangles cross (the two-armed
+/// elbows at 150° with contact: 80 crossing pairs with flips everywhere,
+/// 8 with this band of half a cell, 12 with no flips; tested in
+/// `crease_contact_keeps_most_of_a_150_degree_elbow_from_crossing`).
+pub fn near_creases(anatomy: &Anatomy, positions: &[Vec3], band: f32) -> Vec<bool> {
+    let creases = rest_creases(anatomy);
+    positions
+        .iter()
+        .map(|&p| {
+            creases
+                .iter()
+                .any(|c| c.height(p).is_some_and(|h| h.abs() < band))
+        })
+        .collect()
+}
+
 impl Creases {
     /// The creases of `skin` over `anatomy`: every limb joint whose two
     /// segments' middles are apart from the joint, with the points within
     /// a segment's length of the joint (the length of the segment on the
     /// point's side) anchored to tissue of either segment.
     pub fn new(skin: &Skin, anatomy: &Anatomy) -> Self {
-        let tree = &anatomy.tree;
         let ends = anatomy.ellipsoid_ends();
         let margin = CREASE_MARGIN * skin.mean_edge_length();
-        let middle = |s: crate::anatomy::SegmentId| {
-            let seg = tree.get(s);
-            seg.rest_world
-                .transform_point(Vec3::Z * (seg.start + 0.5 * seg.length))
-        };
         let mut creases = Vec::new();
-        for distal in tree.joints() {
-            let Some(proximal) = tree.get(distal).parent else {
-                continue;
-            };
-            // A limb's joint only: where the proximal segment branches
-            // (a pelvis, a chest), its middle is no direction of the
-            // joint's.
-            if tree.get(proximal).children.len() != 1 {
-                continue;
-            }
-            let joint = tree.get(distal).rest_world.translation;
-            let (Some(to_proximal), Some(to_distal)) = (
-                (middle(proximal) - joint).try_normalize(),
-                (middle(distal) - joint).try_normalize(),
-            ) else {
-                continue;
-            };
-            let Some(normal) = (to_proximal - to_distal).try_normalize() else {
-                continue;
-            };
-            let reach = |s: crate::anatomy::SegmentId| tree.get(s).length.max(0.0);
-            let (reach_p, reach_d) = (reach(proximal), reach(distal));
+        for rest in rest_creases(anatomy) {
+            let (proximal, distal) = (SegmentId(rest.proximal), SegmentId(rest.distal));
             let mut crease = Crease {
-                proximal: proximal.0,
-                distal: distal.0,
-                joint,
-                to_proximal,
-                to_distal,
+                proximal: rest.proximal,
+                distal: rest.distal,
+                joint: rest.joint,
+                to_proximal: rest.to_proximal,
+                to_distal: rest.to_distal,
                 points: Vec::new(),
                 floor: Vec::new(),
             };
@@ -167,12 +225,9 @@ impl Creases {
                 if ![a, b].iter().any(|&s| s == proximal || s == distal) {
                     continue;
                 }
-                let d = Vec3A::from(p) - joint;
-                let h = d.dot(normal);
-                let reach = if h > 0.0 { reach_p } else { reach_d };
-                if h == 0.0 || !h.is_finite() || d.length() > reach {
+                let Some(h) = rest.height(p) else {
                     continue;
-                }
+                };
                 crease.points.push(i as u32);
                 crease.floor.push(h.signum() * h.abs().min(margin));
             }

@@ -275,3 +275,38 @@ fn at_150_degrees_the_hand_lies_inside_the_shoulder_muscles() {
     });
     assert!(touching, "the hand's bone reaches the body's at 150°");
 }
+
+/// The growth's band: points beside an elbow's or a wrist's crease plane,
+/// none beside the shoulders (their proximal segment branches) and none
+/// further from a plane than the band.
+#[test]
+fn near_creases_marks_the_points_beside_limb_joints_only() {
+    let (a, skin) = setup();
+    let band = 0.02;
+    let near = near_creases(&a, &skin.rest_positions, band);
+    assert!(near.iter().any(|&n| n));
+    let creases = rest_creases(&a);
+    let elbow = a.tree.find("l_lower_arm").unwrap();
+    assert!(creases.iter().any(|c| c.distal == elbow.0));
+    let upper = a.tree.find("l_upper_arm").unwrap();
+    assert!(creases.iter().all(|c| c.distal != upper.0), "a shoulder");
+    for (&p, &n) in skin.rest_positions.iter().zip(&near) {
+        let beside = creases
+            .iter()
+            .any(|c| c.height(p).is_some_and(|h| h.abs() < band));
+        assert_eq!(n, beside);
+        if n {
+            let nearest = creases
+                .iter()
+                .map(|c| (Vec3A::from(p) - c.joint).length())
+                .fold(f32::INFINITY, f32::min);
+            assert!(
+                nearest
+                    <= creases
+                        .iter()
+                        .map(|c| c.reach[0].max(c.reach[1]))
+                        .fold(0.0, f32::max)
+            );
+        }
+    }
+}
