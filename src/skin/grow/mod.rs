@@ -119,11 +119,15 @@ pub fn grow(anatomy: &Anatomy, params: &SkinParams) -> Result<(Skin, SkinStats),
 
     let t = Instant::now();
     stats.dropped_specks = mesh.drop_specks(SPECK_FRACTION);
-    let kept = crate::skin::motion::contact::near_creases(
-        anatomy,
-        &mesh.positions,
-        flip::CREASE_BAND * volume.grid.spacing,
-    );
+    let kept = if params.smoothing > 0 {
+        crate::skin::motion::contact::near_creases(
+            anatomy,
+            &mesh.positions,
+            flip::CREASE_BAND * volume.grid.spacing,
+        )
+    } else {
+        Vec::new()
+    };
     stats.flipped_edges = mesh.smooth_and_flip(params.smoothing, &kept);
     stats.extract_ms += ms(t);
 

@@ -128,6 +128,33 @@ impl Adjacency {
     }
 }
 
+/// The pairs of half-edges on the edges that exactly two triangles share
+/// (half-edge `3 t + k` runs from `triangles[t][k]` to the next corner),
+/// however they are wound.
+pub fn edge_pairs(triangles: &[[u32; 3]]) -> Vec<[u32; 2]> {
+    let mut sides: Vec<(u64, u32)> = Vec::with_capacity(3 * triangles.len());
+    for (t, tri) in triangles.iter().enumerate() {
+        for k in 0..3 {
+            let (a, b) = (tri[k] as u64, tri[(k + 1) % 3] as u64);
+            sides.push(((a.min(b) << 32) | a.max(b), (3 * t + k) as u32));
+        }
+    }
+    sides.sort_unstable();
+    let mut pairs = Vec::with_capacity(sides.len() / 2);
+    let mut i = 0;
+    while i < sides.len() {
+        let mut j = i + 1;
+        while j < sides.len() && sides[j].0 == sides[i].0 {
+            j += 1;
+        }
+        if j - i == 2 {
+            pairs.push([sides[i].1, sides[i + 1].1]);
+        }
+        i = j;
+    }
+    pairs
+}
+
 /// The angles between the normals of triangles sharing an edge, in
 /// degrees: their mean and 95th percentile (how faceted a surface looks;
 /// 0 for a plane). Edges with other than two triangles, and triangles with
@@ -142,31 +169,13 @@ pub fn dihedral_angles(positions: &[bevy::math::Vec3], triangles: &[[u32; 3]]) -
         (b - a).cross(c - a).try_normalize()
     };
     let normals: Vec<_> = triangles.iter().map(normal).collect();
-    let mut sides: Vec<(u64, u32)> = Vec::with_capacity(3 * triangles.len());
-    for (i, t) in triangles.iter().enumerate() {
-        for k in 0..3 {
-            let (a, b) = (t[k], t[(k + 1) % 3]);
-            sides.push((((a.min(b) as u64) << 32) | a.max(b) as u64, i as u32));
-        }
-    }
-    sides.sort_unstable();
-    let mut angles = Vec::with_capacity(sides.len() / 2);
-    let mut i = 0;
-    while i < sides.len() {
-        let mut j = i;
-        while j < sides.len() && sides[j].0 == sides[i].0 {
-            j += 1;
-        }
-        if j - i == 2
-            && let (Some(p), Some(q)) = (
-                normals[sides[i].1 as usize],
-                normals[sides[i + 1].1 as usize],
-            )
-        {
-            angles.push(p.dot(q).clamp(-1.0, 1.0).acos().to_degrees());
-        }
-        i = j;
-    }
+    let mut angles: Vec<f32> = edge_pairs(triangles)
+        .into_iter()
+        .filter_map(|[h, g]| {
+            let (p, q) = (normals[h as usize / 3]?, normals[g as usize / 3]?);
+            Some(p.dot(q).clamp(-1.0, 1.0).acos().to_degrees())
+        })
+        .collect();
     if angles.is_empty() {
         return (0.0, 0.0);
     }

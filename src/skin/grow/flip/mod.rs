@@ -24,7 +24,7 @@
 mod tests;
 
 use super::isosurface::TriMesh;
-use super::topology::{Adjacency, Topology};
+use super::topology::{Adjacency, Topology, edge_pairs};
 use bevy::math::Vec3;
 use std::collections::VecDeque;
 
@@ -100,31 +100,16 @@ struct HalfEdges {
 impl HalfEdges {
     fn new(vertices: usize, triangles: &[[u32; 3]]) -> Self {
         let corner = |h: u32| triangles[h as usize / 3][h as usize % 3];
-        let mut sides: Vec<(u64, u32)> = Vec::with_capacity(3 * triangles.len());
-        for (t, tri) in triangles.iter().enumerate() {
-            for k in 0..3 {
-                let (a, b) = (tri[k] as u64, tri[(k + 1) % 3] as u64);
-                sides.push(((a.min(b) << 32) | a.max(b), (3 * t + k) as u32));
-            }
-        }
-        sides.sort_unstable();
-        let mut twin = vec![NONE; sides.len()];
+        let mut twin = vec![NONE; 3 * triangles.len()];
         let mut valence = vec![0u32; vertices];
-        let mut i = 0;
-        while i < sides.len() {
-            let mut j = i + 1;
-            while j < sides.len() && sides[j].0 == sides[i].0 {
-                j += 1;
-            }
-            // Two triangles on the edge, wound oppositely.
-            let (h, g) = (sides[i].1, sides[i + 1.min(j - i - 1)].1);
-            if j - i == 2 && corner(h) != corner(g) {
+        // Two triangles on the edge, wound oppositely.
+        for [h, g] in edge_pairs(triangles) {
+            if corner(h) != corner(g) {
                 twin[h as usize] = g;
                 twin[g as usize] = h;
                 valence[corner(h) as usize] += 1;
                 valence[corner(g) as usize] += 1;
             }
-            i = j;
         }
         let closed = !twin.contains(&NONE);
         Self {
