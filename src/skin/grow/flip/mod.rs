@@ -87,6 +87,11 @@ fn next(h: u32) -> u32 {
     if h % 3 == 2 { h - 2 } else { h + 1 }
 }
 
+/// Where half-edge `h` starts.
+fn corner(triangles: &[[u32; 3]], h: u32) -> u32 {
+    triangles[h as usize / 3][h as usize % 3]
+}
+
 /// The half-edges of a mesh being flipped: each one's twin (the same edge
 /// in the neighbouring triangle, wound the other way) and each vertex's
 /// number of neighbours.
@@ -99,7 +104,7 @@ struct HalfEdges {
 
 impl HalfEdges {
     fn new(vertices: usize, triangles: &[[u32; 3]]) -> Self {
-        let corner = |h: u32| triangles[h as usize / 3][h as usize % 3];
+        let corner = |h: u32| corner(triangles, h);
         let mut twin = vec![NONE; 3 * triangles.len()];
         let mut valence = vec![0u32; vertices];
         // Two triangles on the edge, wound oppositely.
@@ -124,10 +129,9 @@ impl HalfEdges {
         if !self.closed {
             return Adjacency::new(vertices, &Topology::of(triangles).edges);
         }
-        let corner = |h: usize| triangles[h / 3][h % 3];
-        let edges: Vec<[u32; 2]> = (0..self.twin.len())
-            .filter(|&h| (h as u32) < self.twin[h])
-            .map(|h| [corner(h), corner(next(h as u32) as usize)])
+        let edges: Vec<[u32; 2]> = (0..self.twin.len() as u32)
+            .filter(|&h| h < self.twin[h as usize])
+            .map(|h| [corner(triangles, h), corner(triangles, next(h))])
             .collect();
         Adjacency::new(vertices, &edges)
     }
@@ -135,10 +139,9 @@ impl HalfEdges {
     /// Whether `start`'s origin already has an edge to `to`, walking its
     /// fan; a fan open at a border counts as yes.
     fn linked(&self, triangles: &[[u32; 3]], start: u32, to: u32) -> bool {
-        let corner = |h: u32| triangles[h as usize / 3][h as usize % 3];
         let mut h = start;
         for _ in 0..64 {
-            if corner(next(h)) == to {
+            if corner(triangles, next(h)) == to {
                 return true;
             }
             h = self.twin[next(next(h)) as usize];
@@ -180,7 +183,6 @@ impl HalfEdges {
         for &h in &queue {
             queued[h as usize] = true;
         }
-        let corner = |triangles: &[[u32; 3]], h: u32| triangles[h as usize / 3][h as usize % 3];
         let budget = 20 * triangles.len();
         let mut flips = 0;
         while let Some(h) = queue.pop_front() {

@@ -62,14 +62,8 @@ pub struct Creases {
 
 #[derive(Clone, Debug, Default, PartialEq)]
 struct Crease {
-    proximal: u32,
-    distal: u32,
-    /// The joint at rest, animal frame.
-    joint: Vec3A,
-    /// At rest: unit directions from the joint to the middles of the
-    /// proximal and distal segments.
-    to_proximal: Vec3A,
-    to_distal: Vec3A,
+    /// The joint's plane at rest.
+    rest: RestCrease,
     /// The points held, and per point its signed floor: a point on the
     /// proximal side (positive) keeps its height over the plane at least
     /// its floor, one on the distal side (negative) at most.
@@ -94,20 +88,21 @@ impl Crease {
     /// least [`MIN_BEND`].
     fn plane(&self, motion: &[Option<Isometry3d>]) -> Option<Plane> {
         let (Some(Some(mp)), Some(Some(md))) = (
-            motion.get(self.proximal as usize),
-            motion.get(self.distal as usize),
+            motion.get(self.rest.proximal as usize),
+            motion.get(self.rest.distal as usize),
         ) else {
             return None;
         };
-        let u_p = mp.rotation * self.to_proximal;
-        let u_d = md.rotation * self.to_distal;
+        let u_p = mp.rotation * self.rest.to_proximal;
+        let u_d = md.rotation * self.rest.to_distal;
         let inward = u_p + u_d;
         if inward.length() < MIN_BEND {
             return None;
         }
         Some(Plane {
             // The joint is fixed in both segments: their mean, against drift.
-            joint: 0.5 * (mp.transform_point(self.joint) + md.transform_point(self.joint)),
+            joint: 0.5
+                * (mp.transform_point(self.rest.joint) + md.transform_point(self.rest.joint)),
             normal: (u_p - u_d).try_normalize()?,
             inner: inward.try_normalize()?,
         })
@@ -115,11 +110,14 @@ impl Crease {
 }
 
 /// A limb joint's crease plane at rest.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub(crate) struct RestCrease {
     proximal: u32,
     distal: u32,
+    /// The joint, animal frame.
     joint: Vec3A,
+    /// Unit directions from the joint to the middles of the proximal and
+    /// distal segments.
     to_proximal: Vec3A,
     to_distal: Vec3A,
     /// Unit, towards the proximal segment.
@@ -210,11 +208,7 @@ impl Creases {
         for rest in rest_creases(anatomy) {
             let (proximal, distal) = (SegmentId(rest.proximal), SegmentId(rest.distal));
             let mut crease = Crease {
-                proximal: rest.proximal,
-                distal: rest.distal,
-                joint: rest.joint,
-                to_proximal: rest.to_proximal,
-                to_distal: rest.to_distal,
+                rest,
                 points: Vec::new(),
                 floor: Vec::new(),
             };

@@ -174,7 +174,7 @@ fn the_plane_exists_only_at_a_bent_joint_and_bisects_it() {
     let crease = creases
         .creases
         .iter()
-        .find(|c| c.distal == elbow.0)
+        .find(|c| c.rest.distal == elbow.0)
         .expect("the left elbow has a crease");
     let rest = AnatomyState::new(&a, &a.rest_pose());
     assert_eq!(crease.plane(&motion_of(&a, &rest)), None);
@@ -277,36 +277,41 @@ fn at_150_degrees_the_hand_lies_inside_the_shoulder_muscles() {
 }
 
 /// The growth's band: points beside an elbow's or a wrist's crease plane,
-/// none beside the shoulders (their proximal segment branches) and none
-/// further from a plane than the band.
+/// none beside the shoulders (their proximal segment branches), none on
+/// the trunk out of every limb joint's reach, none with no band, and a
+/// wider band holds what a narrower one does.
 #[test]
 fn near_creases_marks_the_points_beside_limb_joints_only() {
     let (a, skin) = setup();
-    let band = 0.02;
-    let near = near_creases(&a, &skin.rest_positions, band);
-    assert!(near.iter().any(|&n| n));
     let creases = rest_creases(&a);
     let elbow = a.tree.find("l_lower_arm").unwrap();
     assert!(creases.iter().any(|c| c.distal == elbow.0));
     let upper = a.tree.find("l_upper_arm").unwrap();
     assert!(creases.iter().all(|c| c.distal != upper.0), "a shoulder");
-    for (&p, &n) in skin.rest_positions.iter().zip(&near) {
-        let beside = creases
+    let near = near_creases(&a, &skin.rest_positions, 0.02);
+    let wider = near_creases(&a, &skin.rest_positions, 0.04);
+    assert!(near.iter().filter(|&&n| n).count() > 10);
+    assert!(near.iter().zip(&wider).all(|(&n, &w)| !n || w));
+    assert!(wider.iter().filter(|&&n| n).count() > near.iter().filter(|&&n| n).count());
+    assert!(
+        near_creases(&a, &skin.rest_positions, 0.0)
             .iter()
-            .any(|c| c.height(p).is_some_and(|h| h.abs() < band));
-        assert_eq!(n, beside);
-        if n {
-            let nearest = creases
-                .iter()
-                .map(|c| (Vec3A::from(p) - c.joint).length())
-                .fold(f32::INFINITY, f32::min);
-            assert!(
-                nearest
-                    <= creases
-                        .iter()
-                        .map(|c| c.reach[0].max(c.reach[1]))
-                        .fold(0.0, f32::max)
-            );
+            .all(|&n| !n)
+    );
+    let reach = creases
+        .iter()
+        .map(|c| c.reach[0].max(c.reach[1]))
+        .fold(0.0, f32::max);
+    let mut far = 0;
+    for (&p, &n) in skin.rest_positions.iter().zip(&wider) {
+        let nearest = creases
+            .iter()
+            .map(|c| (Vec3A::from(p) - c.joint).length())
+            .fold(f32::INFINITY, f32::min);
+        if nearest > reach {
+            far += 1;
+            assert!(!n, "{p} is out of every limb joint's reach");
         }
     }
+    assert!(far > 100, "the trunk's points: {far}");
 }
