@@ -493,9 +493,15 @@ fn import_writes_an_animal_that_inspects_clean() {
     assert_eq!(v["name"], "dog");
     assert_eq!(v["skin"], "grown");
     assert_eq!(v["closed"], true);
-    assert!(v["silhouette_error"].as_f64().unwrap() < 0.025, "{v}");
+    // Fitted onto the model's surface: the grown-skin issue's target.
+    assert!(v["mean_model_distance"].as_f64().unwrap() <= 0.006, "{v}");
     assert_eq!(v["mean_model_distance"], v["silhouette_error"]);
     assert!(v["clips"].as_array().unwrap().iter().any(|c| c == "Gallop"));
+    let skin_file = std::fs::read_to_string(out_dir.join("dog.skin.ron")).unwrap();
+    assert!(
+        skin_file.contains("fit:") && skin_file.contains("Husky.gltf"),
+        "{skin_file}"
+    );
     let spec = out_dir.join("dog.animal.ron");
     let out = fauna(&["inspect", spec.to_str().unwrap(), "--json"]);
     assert!(

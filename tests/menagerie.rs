@@ -20,10 +20,11 @@ fn animals() -> Vec<(String, AnimalParts)> {
         let name = dir.file_name().unwrap().to_string_lossy().to_string();
         let spec = dir.join(format!("{name}.animal.ron"));
         if spec.exists() {
-            out.push((
-                name,
-                AnimalParts::load(&spec).unwrap_or_else(|e| panic!("{e}")),
-            ));
+            #[cfg_attr(not(feature = "gltf"), allow(unused_mut))]
+            let mut parts = AnimalParts::load(&spec).unwrap_or_else(|e| panic!("{e}"));
+            #[cfg(feature = "gltf")]
+            bevy_fauna::gltf::read_fit_target(&mut parts).unwrap_or_else(|e| panic!("{e}"));
+            out.push((name, parts));
         }
     }
     out.sort_by(|a, b| a.0.cmp(&b.0));
@@ -62,9 +63,29 @@ fn every_animal_moves_through_its_clips() {
         let mut stats = bevy_fauna::skin::SkinStats::default();
         bevy_fauna::skin::diagnose(&anatomy, &skin, &mut stats);
         assert_eq!(
-            stats.inside_points, 0,
-            "{name}: skin points inside the anatomy"
+            stats.inside_bone_points, 0,
+            "{name}: skin points inside a bone"
         );
+        match &parts.fit_target {
+            // Grown over the anatomy: outside all of it.
+            None => assert_eq!(
+                stats.inside_points, 0,
+                "{name}: skin points inside the anatomy"
+            ),
+            // Fitted onto the model it was imported from: the grown-skin
+            // issue's target for the distance from the model's vertices.
+            #[cfg(feature = "gltf")]
+            Some(model) => {
+                let d = bevy_fauna::gltf::import::silhouette_error(
+                    &model.positions,
+                    &skin.rest_positions,
+                    &skin.triangles,
+                );
+                assert!(d <= 0.006, "{name}: {d} of the diagonal from its model");
+            }
+            #[cfg(not(feature = "gltf"))]
+            Some(_) => unreachable!("a fit target needs glTF"),
+        }
         assert!(
             stats.max_closest_point_error < 1e-4,
             "{name}: {}",

@@ -126,7 +126,10 @@ impl AssetLoader for AnimalAssetLoader {
             source,
             spec: Some((spec_path.clone(), bytes)),
         };
-        let parts = AnimalParts::read(&spec_path, &mut src).await?;
+        #[cfg_attr(not(feature = "gltf"), allow(unused_mut))]
+        let mut parts = AnimalParts::read(&spec_path, &mut src).await?;
+        #[cfg(feature = "gltf")]
+        crate::gltf::read_fit_target(&mut parts)?;
         let load_context = src.context;
         let anatomy = Anatomy::try_from(&parts)?;
         let clips = parts.joint_clips(&anatomy)?;
@@ -352,11 +355,26 @@ impl AnimalAssetLoader {
             ),
             SkinSource::Grown => None,
         };
+        let mut parts = bound.parts;
+        if worn.is_none() {
+            // The grown skin fitted onto the model it was imported from.
+            parts.fit_target = Some(crate::skin::grow::isosurface::TriMesh {
+                positions: model.positions.clone(),
+                triangles: model.triangles.clone(),
+            });
+            if let Some(file) = parts.skin.as_mut() {
+                // Named, so the skin cache tells it from an unfitted one.
+                file.value.fit = Some(crate::parts::SkinFit {
+                    model: spec.value.model.clone(),
+                    scale: spec.value.scale,
+                });
+            }
+        }
         let (skin, coat) = match &worn {
             Some(w) => (Some(w.skin.clone()), None),
             None => (
-                self.skin(&bound.anatomy, &bound.parts)?,
-                bound.parts.skin.as_ref().and_then(|s| s.value.coat.clone()),
+                self.skin(&bound.anatomy, &parts)?,
+                parts.skin.as_ref().and_then(|s| s.value.coat.clone()),
             ),
         };
         Ok(finish_worn(

@@ -144,7 +144,11 @@ where
 impl Document {
     /// Opens the animal whose spec is at `spec` on disk.
     pub fn open(spec: impl AsRef<Path>) -> Result<Self, FaunaError> {
-        Self::from_parts(AnimalParts::load(spec)?)
+        #[cfg_attr(not(feature = "gltf"), allow(unused_mut))]
+        let mut parts = AnimalParts::load(spec)?;
+        #[cfg(feature = "gltf")]
+        crate::gltf::read_fit_target(&mut parts)?;
+        Self::from_parts(parts)
     }
 
     /// Starts editing loaded parts.

@@ -233,6 +233,7 @@ fn sync(
     let anatomy = doc.anatomy.clone();
     let file = doc.skin_part();
     let model = doc.parts.spec.value.model.clone();
+    let fit_target = doc.parts.fit_target.clone();
     let spec_path = doc.parts.spec.path.clone();
     let params = file.as_ref().map(|f| f.value.params.clone());
     let params_changed = params != editor.grown_with;
@@ -279,7 +280,7 @@ fn sync(
         match model {
             // The model's own mesh is the skin: bound again, not grown.
             Some(m) => rebind(&spec_path, &m, &anatomy, &params),
-            None => crate::skin::grow(&anatomy, &params)
+            None => crate::skin::grow_onto(&anatomy, &params, fit_target.as_ref())
                 .map(|(s, _)| s)
                 .map_err(|e| e.to_string()),
         }

@@ -208,7 +208,7 @@ fn skin_brush_and_segment_settings_undo_save_and_reload() {
     d.apply(Edit::SetSkin(file.clone())).unwrap();
     let grow = |d: &Document| {
         let part = d.skin_part().unwrap();
-        part.value.grow(&d.anatomy, &part).unwrap().0
+        part.value.grow(&d.anatomy, &part, None).unwrap().0
     };
     let plain = grow(&d);
     let center = plain.rest_positions[plain.len() / 3];

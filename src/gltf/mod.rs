@@ -36,3 +36,34 @@ pub fn likely_unit(span: f32) -> Option<&'static str> {
         _ => None,
     }
 }
+
+/// Reads the model a skin file's `fit:` names (the bytes the parts read,
+/// [`AnimalParts::fit_model`](crate::parts::load::AnimalParts::fit_model))
+/// into the surface the grown skin is fitted onto
+/// ([`AnimalParts::fit_target`](crate::parts::load::AnimalParts::fit_target)):
+/// every mesh at rest, scaled. A model that does not parse, or that keeps
+/// its buffers in other files, is an error at the skin file's `fit:`.
+pub fn read_fit_target(
+    parts: &mut crate::parts::load::AnimalParts,
+) -> Result<(), crate::parts::FaunaError> {
+    use crate::parts::{FaunaError, Problem, SourceLocation};
+    let (Some(skin), Some((path, bytes))) = (&parts.skin, &parts.fit_model) else {
+        return Ok(());
+    };
+    let scale = skin.value.fit.as_ref().map_or(1.0, |f| f.scale);
+    let mut model = Model::from_slice_with(bytes, &mut |uri| {
+        Err(GltfError::Io(format!(
+            "{uri}: a fitted skin's model must hold its buffers (.glb or embedded)"
+        )))
+    })
+    .map_err(|e| FaunaError::Invalid {
+        location: SourceLocation::find(&skin.path, &skin.text, "fit:"),
+        problem: Problem::Other(format!("{path}: {e}")),
+    })?;
+    model.scale(scale);
+    parts.fit_target = Some(crate::skin::grow::isosurface::TriMesh {
+        positions: model.positions,
+        triangles: model.triangles,
+    });
+    Ok(())
+}

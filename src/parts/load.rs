@@ -110,6 +110,15 @@ pub struct AnimalParts {
     /// The baked skin the skin file names, as `(path, bytes)`, if it exists.
     /// A missing baked file is not an error: the skin is grown instead.
     pub baked_skin: Option<(String, Vec<u8>)>,
+    /// The model the skin file's `fit:` names, as `(path, bytes)`: read
+    /// with the parts (a missing one is an error), turned into
+    /// [`AnimalParts::fit_target`] by `gltf::read_fit_target` (parts sit
+    /// below the glTF reader).
+    pub fit_model: Option<(String, Vec<u8>)>,
+    /// The surface of that model (animal frame, metres) the grown skin is
+    /// fitted onto; `None` until read, and without the `gltf` feature
+    /// (the skin then grows unfitted, with a warning).
+    pub fit_target: Option<crate::skin::grow::isosurface::TriMesh>,
 }
 
 /// Where part files come from: the disk, memory, or Bevy's asset sources.
@@ -291,9 +300,28 @@ impl AnimalParts {
             skin,
             clips,
             baked_skin: None,
+            fit_model: None,
+            fit_target: None,
         };
         if let Some(path) = parts.baked_skin_path() {
             parts.baked_skin = src.read(&path).await.ok().map(|bytes| (path, bytes));
+        }
+        if let Some(skin) = &parts.skin
+            && let Some(fit) = &skin.value.fit
+        {
+            let path = resolve(&skin.path, &fit.model);
+            let invalid = |problem: String| FaunaError::Invalid {
+                location: SourceLocation::find(&skin.path, &skin.text, "fit:"),
+                problem: Problem::Other(format!("{path}: {problem}")),
+            };
+            if !(fit.scale.is_finite() && fit.scale > 0.0) {
+                return Err(invalid(format!(
+                    "scale must be positive, got {}",
+                    fit.scale
+                )));
+            }
+            let bytes = src.read(&path).await.map_err(&invalid)?;
+            parts.fit_model = Some((path, bytes));
         }
         Ok(parts)
     }

@@ -470,12 +470,28 @@ pub struct SkinFile {
     /// The baked skin, relative to this file; regenerated when absent or
     /// when the anatomy or these settings changed since it was baked.
     pub baked: Option<String>,
+    /// The model the anatomy was imported from, whose surface the grown
+    /// skin is fitted onto ([`crate::skin::grow::fit`]); `fauna import
+    /// --skin grown` writes it.
+    pub fit: Option<SkinFit>,
+}
+
+/// The model a grown skin is fitted onto:
+/// `fit: (model: "../../models/Husky.gltf", scale: 0.3)`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SkinFit {
+    /// The model (`.gltf` or `.glb`), relative to the skin file.
+    pub model: String,
+    /// The model's units to metres, as the import's `--scale`.
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub scale: f32,
 }
 
 /// The skin file as written: RON structs cannot flatten, so the
 /// parameters' fields are listed here once more, and nowhere else.
 mod wire {
-    use super::{Coat, NamedMap, PointMove, SegmentSkin, SkinBrush, SkinParams};
+    use super::{Coat, NamedMap, PointMove, SegmentSkin, SkinBrush, SkinFit, SkinParams};
     use serde::{Deserialize, Serialize};
 
     macro_rules! skin_file {
@@ -496,6 +512,8 @@ mod wire {
                 pub coat: Option<Coat>,
                 #[serde(skip_serializing_if = "Option::is_none")]
                 pub baked: Option<String>,
+                #[serde(skip_serializing_if = "Option::is_none")]
+                pub fit: Option<SkinFit>,
             }
 
             impl Default for SkinFile {
@@ -513,6 +531,7 @@ mod wire {
                         brushes: w.brushes,
                         coat: w.coat,
                         baked: w.baked,
+                        fit: w.fit,
                     }
                 }
             }
@@ -526,6 +545,7 @@ mod wire {
                         brushes: f.brushes,
                         coat: f.coat,
                         baked: f.baked,
+                        fit: f.fit,
                     }
                 }
             }

@@ -500,16 +500,22 @@ fn clip_files_are_checked_against_the_tree() {
     assert_eq!(clip.channels.len(), 2);
 }
 
-#[test]
-fn load_or_grow_uses_a_current_bake_and_regrows_a_stale_one() {
-    use crate::parts::convert::{SkinOrigin, load_or_grow};
-    let dir = std::env::temp_dir().join(format!("fauna-bake-{}", std::process::id()));
+/// A scratch copy of the two-armed structure's part files.
+fn two_armed_copy(tag: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("fauna-{tag}-{}", std::process::id()));
     let src = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/animals/two_armed");
     std::fs::create_dir_all(&dir).unwrap();
     for f in std::fs::read_dir(src).unwrap() {
         let f = f.unwrap().path();
         std::fs::copy(&f, dir.join(f.file_name().unwrap())).unwrap();
     }
+    dir
+}
+
+#[test]
+fn load_or_grow_uses_a_current_bake_and_regrows_a_stale_one() {
+    use crate::parts::convert::{SkinOrigin, load_or_grow};
+    let dir = two_armed_copy("bake");
     let skin_ron = dir.join("two_armed.skin.ron");
     std::fs::write(&skin_ron, "(resolution: 24, baked: \"two_armed.skin.bin\")").unwrap();
     let spec = dir.join("two_armed.animal.ron");
@@ -587,4 +593,46 @@ fn a_part_file_spec_naming_a_model_parses_and_is_not_a_model_spec() {
         "subdivision:"
     );
     assert!(crate::parts::check_model_numbers(0.3, 3).is_ok());
+}
+
+/// A skin file's `fit:` names a model that must be there and usable; what
+/// is wrong is an error at the skin file's `fit:` line.
+#[test]
+fn a_skin_files_fit_model_is_read_and_its_errors_name_the_line() {
+    let dir = two_armed_copy("fit");
+    let skin_ron = dir.join("two_armed.skin.ron");
+    let spec = dir.join("two_armed.animal.ron");
+    for (text, problem) in [
+        (
+            "(resolution: 24,\n fit: (model: \"missing.gltf\"))",
+            "missing.gltf",
+        ),
+        (
+            "(resolution: 24,\n fit: (model: \"two_armed.tree.ron\", scale: -1))",
+            "scale must be positive",
+        ),
+    ] {
+        std::fs::write(&skin_ron, text).unwrap();
+        let err = AnimalParts::load(&spec).unwrap_err().to_string();
+        assert!(
+            err.contains("two_armed.skin.ron:2:") && err.contains(problem),
+            "{err}"
+        );
+    }
+    // A real model is read with the parts, as bytes.
+    let husky = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/models/Husky.gltf");
+    std::fs::write(
+        &skin_ron,
+        format!("(resolution: 24, fit: (model: {husky:?}, scale: 0.3))"),
+    )
+    .unwrap();
+    let parts = AnimalParts::load(&spec).unwrap();
+    assert!(
+        parts
+            .fit_model
+            .as_ref()
+            .is_some_and(|(p, b)| p.ends_with("Husky.gltf") && b.len() > 1000)
+    );
+    assert!(parts.fit_target.is_none(), "parsed by the glTF layer");
+    std::fs::remove_dir_all(&dir).ok();
 }

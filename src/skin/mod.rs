@@ -28,7 +28,7 @@ pub mod motion;
 #[cfg(test)]
 mod tests;
 
-pub use grow::{SkinStats, diagnose, grow};
+pub use grow::{SkinStats, diagnose, grow, grow_onto};
 pub use motion::relax::{RelaxSettings, SkinState, SpringSum, SpringTable, SweepOrder};
 
 use bevy::math::Vec3;

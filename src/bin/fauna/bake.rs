@@ -36,7 +36,10 @@ pub fn run(args: &Args) -> Result<(), String> {
         ));
     };
     let progress = crate::progress::spinner(&format!("growing the skin of {spec}"));
-    let grown = file.value.grow(&a, file).map_err(|e| e.to_string());
+    let grown = file
+        .value
+        .grow(&a, file, parts.fit_target.as_ref())
+        .map_err(|e| e.to_string());
     progress.finish_and_clear();
     let (skin, stats) = grown?;
     let rel = file

@@ -24,7 +24,10 @@ pub fn run(args: &Args) -> Result<(), String> {
     // Grown afresh (not read from the baked file) so the timings are real.
     let skin = match &parts.skin {
         Some(file) => {
-            let (skin, mut stats) = file.value.grow(&a, file).map_err(|e| e.to_string())?;
+            let (skin, mut stats) = file
+                .value
+                .grow(&a, file, parts.fit_target.as_ref())
+                .map_err(|e| e.to_string())?;
             bevy_fauna::skin::diagnose(&a, &skin, &mut stats);
             Some((skin, stats))
         }
@@ -85,6 +88,9 @@ pub fn run(args: &Args) -> Result<(), String> {
                 "inside_points": st.inside_points,
                 "dropped_specks": st.dropped_specks,
                 "flipped_edges": st.flipped_edges,
+                "fitted_points": st.fitted_points,
+                "fit_ms": st.fit_ms,
+                "inside_bone_points": st.inside_bone_points,
                 "mesh_upload_bytes": upload,
             })),
         });

@@ -99,7 +99,8 @@ pub(crate) fn load(spec: &str) -> Result<(AnimalParts, Anatomy), String> {
         let loaded = load_model_spec(spec, text)?;
         return Ok((loaded.parts, loaded.anatomy));
     }
-    let parts = AnimalParts::load(spec).map_err(|e| e.to_string())?;
+    let mut parts = AnimalParts::load(spec).map_err(|e| e.to_string())?;
+    bevy_fauna::gltf::read_fit_target(&mut parts).map_err(|e| e.to_string())?;
     let anatomy = Anatomy::try_from(&parts).map_err(|e| e.to_string())?;
     Ok((parts, anatomy))
 }

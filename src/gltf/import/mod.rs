@@ -35,8 +35,8 @@ use crate::parts::{
     to_ron,
 };
 use crate::skin::SkinParams;
-use bevy::math::{EulerRot, IVec3, Quat, Vec3};
-use std::collections::HashMap;
+use crate::skin::grow::fit::Surface;
+use bevy::math::{EulerRot, Quat, Vec3};
 use std::path::{Path, PathBuf};
 
 /// How to import.
@@ -104,6 +104,8 @@ pub struct ImportedAnimal {
     pub files: Vec<(String, String)>,
     /// The spec, as written first in `files`.
     pub spec: SpecFile,
+    /// The skin file, as written in `files`.
+    pub skin: SkinFile,
 }
 
 /// A joint total weight below this is none (a few stray weights).
@@ -250,6 +252,7 @@ pub fn import(
         },
         files,
         spec,
+        skin: skin_file,
     })
 }
 
@@ -295,6 +298,21 @@ pub fn import_gltf(
         };
         imported.spec.model = Some(model_skin);
         imported.files[0].1 = format!("{HEADER}{}", to_ron(&imported.spec));
+    }
+    if options.skin == crate::parts::SkinSource::Grown {
+        // The skin file names the model, so the grown skin is fitted onto
+        // its surface (`skin::grow::fit`).
+        let file = imported.spec.skin.clone().unwrap_or_default();
+        if let Some(entry) = imported.files.iter_mut().find(|(f, _)| *f == file) {
+            let skin = &mut imported.skin;
+            skin.fit = Some(crate::parts::SkinFit {
+                model: relative_path(out_dir, path)
+                    .to_string_lossy()
+                    .replace('\\', "/"),
+                scale: options.scale,
+            });
+            entry.1 = format!("{HEADER}{}", to_ron(skin));
+        }
     }
     let mut report = imported.report;
     for (file, text) in &imported.files {
@@ -343,112 +361,23 @@ pub fn silhouette_error(model: &[Vec3], skin_points: &[Vec3], skin_triangles: &[
     let (lo, hi) = crate::skin::point_bounds(model);
     let diagonal = (hi - lo).length().max(1e-9);
     let n = skin_points.len();
-    let triangles: Vec<[Vec3; 3]> = if skin_triangles.is_empty() {
-        skin_points.iter().map(|&p| [p; 3]).collect()
+    let points: Vec<[u32; 3]>;
+    let triangles = if skin_triangles.is_empty() {
+        points = (0..n as u32).map(|v| [v; 3]).collect();
+        &points
     } else {
         skin_triangles
-            .iter()
-            .filter(|t| t.iter().all(|&v| (v as usize) < n))
-            .map(|t| t.map(|v| skin_points[v as usize]))
-            .collect()
     };
-    if triangles.is_empty() {
+    let surface = Surface::new(skin_points, triangles, diagonal / 64.0);
+    if surface.is_empty() {
         return f32::INFINITY;
     }
-    // A uniform hash grid: each triangle in every cell its box touches.
-    let cell = diagonal / 64.0;
-    let key = |p: Vec3| (p / cell).floor().as_ivec3();
-    let mut grid: HashMap<IVec3, Vec<u32>> = HashMap::new();
-    for (i, t) in triangles.iter().enumerate() {
-        let (a, b) = (key(t[0].min(t[1]).min(t[2])), key(t[0].max(t[1]).max(t[2])));
-        for z in a.z..=b.z {
-            for y in a.y..=b.y {
-                for x in a.x..=b.x {
-                    grid.entry(IVec3::new(x, y, z)).or_default().push(i as u32);
-                }
-            }
-        }
-    }
-    let mut seen = vec![u32::MAX; triangles.len()];
-    let mut sum = 0.0f64;
-    for (v, p) in model.iter().enumerate() {
-        let k = key(*p);
-        let mut best = f32::INFINITY;
-        // Shell r holds every cell r cells from p's: once it is searched,
-        // every triangle within r cells of p has been seen.
-        for r in 0..=256i32 {
-            for dz in -r..=r {
-                for dy in -r..=r {
-                    for dx in -r..=r {
-                        if dx.abs().max(dy.abs()).max(dz.abs()) != r {
-                            continue;
-                        }
-                        let Some(list) = grid.get(&(k + IVec3::new(dx, dy, dz))) else {
-                            continue;
-                        };
-                        for &t in list {
-                            if std::mem::replace(&mut seen[t as usize], v as u32) == v as u32 {
-                                continue;
-                            }
-                            let [a, b, c] = triangles[t as usize];
-                            best = best.min(p.distance(closest_on_triangle(*p, a, b, c)));
-                        }
-                    }
-                }
-            }
-            if best <= r as f32 * cell {
-                break;
-            }
-        }
-        sum += best as f64;
-    }
+    let mut query = surface.query();
+    let sum: f64 = model
+        .iter()
+        .map(|&p| query.find(p, f32::INFINITY).map_or(0.0, |(_, d)| d as f64))
+        .sum();
     (sum / model.len().max(1) as f64) as f32 / diagonal
 }
 
-/// The point of triangle `abc` nearest to `p` (Ericson, "Real-Time
-/// Collision Detection", 5.1.5: by the Voronoi region of `p`); a
-/// degenerate triangle gives a point of its edges.
-pub fn closest_on_triangle(p: Vec3, a: Vec3, b: Vec3, c: Vec3) -> Vec3 {
-    let (ab, ac, ap) = (b - a, c - a, p - a);
-    let (d1, d2) = (ab.dot(ap), ac.dot(ap));
-    if d1 <= 0.0 && d2 <= 0.0 {
-        return a;
-    }
-    let bp = p - b;
-    let (d3, d4) = (ab.dot(bp), ac.dot(bp));
-    if d3 >= 0.0 && d4 <= d3 {
-        return b;
-    }
-    let vc = d1 * d4 - d3 * d2;
-    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
-        return a + ab * (d1 / (d1 - d3));
-    }
-    let cp = p - c;
-    let (d5, d6) = (ab.dot(cp), ac.dot(cp));
-    if d6 >= 0.0 && d5 <= d6 {
-        return c;
-    }
-    let vb = d5 * d2 - d1 * d6;
-    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
-        return a + ac * (d2 / (d2 - d6));
-    }
-    let va = d3 * d6 - d5 * d4;
-    if va <= 0.0 && d4 - d3 >= 0.0 && d5 - d6 >= 0.0 {
-        return b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6)));
-    }
-    let sum = va + vb + vc;
-    if sum.abs() <= 1e-30 || sum.is_nan() {
-        // No area: the nearest of the three edges' points.
-        return [(a, b), (b, c), (c, a)]
-            .into_iter()
-            .map(|(u, w)| {
-                let e = w - u;
-                let t = ((p - u).dot(e) / e.length_squared().max(1e-30)).clamp(0.0, 1.0);
-                u + e * t
-            })
-            .min_by(|x, y| x.distance_squared(p).total_cmp(&y.distance_squared(p)))
-            .unwrap_or(a);
-    }
-    let (v, w) = (vb / sum, vc / sum);
-    a + ab * v + ac * w
-}
+pub use crate::skin::grow::fit::closest_on_triangle;

@@ -107,3 +107,43 @@ fn the_silhouette_error_measures_to_the_surface_not_its_points() {
     assert!((e - 39.0 / 2.0 / d).abs() < 1e-4, "{e}");
     assert_eq!(silhouette_error(&above, &[], &[]), f32::INFINITY);
 }
+
+/// The model a skin file's `fit:` names becomes the surface the skin is
+/// fitted onto; one that is not a glTF model is an error at that line.
+#[test]
+fn a_fit_model_is_read_as_its_scaled_surface_and_a_bad_one_is_located() {
+    use crate::parts::load::AnimalParts;
+    let spec = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/assets/animals/husky/husky.animal.ron"
+    );
+    let mut parts = AnimalParts::load(spec).unwrap();
+    crate::gltf::read_fit_target(&mut parts).unwrap();
+    let target = parts.fit_target.clone().expect("the husky's model");
+    let model = Model::read(std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/assets/models/Husky.gltf"
+    )))
+    .unwrap();
+    // Scaled by the skin file's 0.3.
+    assert_eq!(target.triangles, model.triangles);
+    assert!((target.positions[7] - model.positions[7] * 0.3).length() < 1e-6);
+    // Not glTF: the parser's error, at the skin file's `fit:` line.
+    parts.fit_model = Some(("dog.gltf".into(), b"not json".to_vec()));
+    let err = crate::gltf::read_fit_target(&mut parts)
+        .unwrap_err()
+        .to_string();
+    let line = parts
+        .skin
+        .as_ref()
+        .unwrap()
+        .text
+        .lines()
+        .position(|l| l.contains("fit:"))
+        .unwrap()
+        + 1;
+    assert!(
+        err.contains(&format!("husky.skin.ron:{line}:")) && err.contains("dog.gltf"),
+        "{err}"
+    );
+}

@@ -7,11 +7,15 @@ use crate::parts::load::{AnimalParts, Part};
 use crate::parts::{
     FaunaError, MAX_COORDINATE, Problem, SkinFile, SourceLocation, find_nth_position,
 };
-use crate::skin::{Skin, SkinError, SkinStats, bake, grow};
+use crate::skin::grow::isosurface::TriMesh;
+use crate::skin::{Skin, SkinError, SkinStats, bake, grow_onto};
 use bevy::math::Vec3;
 
 /// Where a loaded skin came from.
 #[derive(Clone, Debug, PartialEq)]
+// Returned once per load, never held in bulk: boxing the stats would buy
+// nothing.
+#[allow(clippy::large_enum_variant)]
 pub enum SkinOrigin {
     /// Read from the baked file, which matched the anatomy and parameters.
     Baked,
@@ -25,21 +29,31 @@ impl SkinFile {
     /// parameters and the per-segment settings, moves and brushes.
     pub fn input_hash(&self, anatomy: &Anatomy) -> u64 {
         let mut h = bake::input_hash(anatomy, &self.params);
-        for b in format!("{:?}{:?}{:?}", self.segments, self.moves, self.brushes).bytes() {
+        let fit = &self.fit;
+        for b in format!(
+            "{:?}{:?}{:?}{fit:?}",
+            self.segments, self.moves, self.brushes
+        )
+        .bytes()
+        {
             h ^= b as u64;
             h = h.wrapping_mul(0x0100_0000_01b3);
         }
         h
     }
 
-    /// Grows the skin and applies the per-segment settings, moves and
-    /// brushes. `file` locates errors (an unknown segment name).
+    /// Grows the skin (fitted onto `fit_target`, the surface
+    /// [`AnimalParts::fit_target`] read, if any) and applies the
+    /// per-segment settings, moves and brushes. `file` locates errors (an
+    /// unknown segment name).
     pub fn grow(
         &self,
         anatomy: &Anatomy,
         file: &Part<SkinFile>,
+        fit_target: Option<&TriMesh>,
     ) -> Result<(Skin, SkinStats), FaunaError> {
-        let (mut skin, stats) = grow(anatomy, &self.params).map_err(|e| match e {
+        let grown = grow_onto(anatomy, &self.params, fit_target);
+        let (mut skin, stats) = grown.map_err(|e| match e {
             // The volume's size follows from the resolution.
             SkinError::Volume(_) => FaunaError::Invalid {
                 location: SourceLocation::find(&file.path, &file.text, "resolution:"),
@@ -227,6 +241,12 @@ pub fn load_or_grow(
             return Ok(Some((skin, SkinOrigin::Baked)));
         }
     }
-    let (skin, stats) = file.value.grow(anatomy, file)?;
+    if file.value.fit.is_some() && parts.fit_target.is_none() {
+        bevy::log::warn!(
+            "{}: the skin is grown unfitted: its `fit:` model was not read (bevy_fauna needs the `gltf` feature)",
+            file.path
+        );
+    }
+    let (skin, stats) = file.value.grow(anatomy, file, parts.fit_target.as_ref())?;
     Ok(Some((skin, SkinOrigin::Grown(stats))))
 }

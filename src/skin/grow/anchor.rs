@@ -23,18 +23,17 @@ pub struct Anchoring {
     pub pushed: bool,
 }
 
-/// Candidate ellipsoids for a point: those that claimed samples near it.
-/// Scans the 5×5×5 samples around it, then shells one sample wider until
-/// something is found, then one shell more (an ellipsoid first seen in a
-/// wider shell may still be the nearest one).
+/// Candidate ellipsoids for a point: those that claimed the samples
+/// nearest it. Scans the 3×3×3 samples around it, then shells one sample
+/// wider until something is found. Only a start: the nearest of them
+/// bounds the search [`EllipsoidIndex::near`] then makes exact.
 pub fn candidates(volume: &Volume, p: Vec3, out: &mut Vec<u32>) {
     out.clear();
     let g = &volume.grid;
     let c = ((p - g.origin) / g.spacing).round().as_ivec3();
     let dims = g.dims.as_ivec3();
     let max_r = dims.max_element();
-    let mut found_at = None;
-    let mut r = 2;
+    let mut r = 1;
     let mut inner = -1; // the radius already scanned
     while r <= max_r {
         let lo = (c - IVec3::splat(r)).max(IVec3::ZERO);
@@ -59,12 +58,10 @@ pub fn candidates(volume: &Volume, p: Vec3, out: &mut Vec<u32>) {
                 }
             }
         }
-        inner = r;
-        match found_at {
-            None if !out.is_empty() => found_at = Some(r),
-            Some(f) if r > f => break,
-            _ => {}
+        if !out.is_empty() {
+            break;
         }
+        inner = r;
         r += 1;
     }
 }

@@ -1,10 +1,12 @@
 //! Growing a skin from an anatomy (paper §3.5–3.6), in pipeline order:
 //! [`volume`] (voxelize, then the filter of eq. 4), [`isosurface`] (marching
 //! cubes; [`separate`] cuts the handles the filter made; smoothing and
-//! [`flip`]s), [`topology`] (edges, closedness), [`anchor`] (Newton closest
-//! points, eq. 5–15), joined by [`grow`].
+//! [`flip`]s; for an imported animal, a [`fit`] onto its model's surface),
+//! [`topology`] (edges, closedness), [`anchor`] (Newton closest points,
+//! eq. 5–15), joined by [`grow`].
 
 pub mod anchor;
+pub mod fit;
 pub mod flip;
 pub mod grid;
 pub mod isosurface;
@@ -17,7 +19,7 @@ use crate::anatomy::{Anatomy, AnatomyState, Tissue};
 use anchor::{EllipsoidIndex, anchor_point, candidates, closest_point_error};
 use bevy::math::UVec3;
 use bevy::platform::time::Instant;
-use isosurface::extract;
+use isosurface::{TriMesh, extract};
 use topology::Topology;
 use volume::{filter, layout, voxelize};
 
@@ -70,6 +72,14 @@ pub struct SkinStats {
     pub separated_pairs: Vec<[u32; 2]>,
     /// Edges flipped to smooth the surface ([`flip`]).
     pub flipped_edges: usize,
+    /// Of [`SkinStats::inside_points`], those inside a bone (a skin fitted
+    /// onto its model may lie inside soft tissue, never inside a bone).
+    pub inside_bone_points: usize,
+    /// Points moved onto the model's surface ([`grow_onto`]; 0 without a
+    /// model).
+    pub fitted_points: usize,
+    /// Time spent fitting the skin onto the model, ms.
+    pub fit_ms: f64,
 }
 
 fn ms(t: Instant) -> f64 {
@@ -79,6 +89,17 @@ fn ms(t: Instant) -> f64 {
 /// Grows the skin of `anatomy` in its rest pose (§3.5: "skin should always be
 /// extracted from the resting position of the animal"). Deterministic.
 pub fn grow(anatomy: &Anatomy, params: &SkinParams) -> Result<(Skin, SkinStats), SkinError> {
+    grow_onto(anatomy, params, None)
+}
+
+/// [`grow`], with the smoothed surface then fitted onto `model` (the
+/// surface of the model the anatomy was imported from, in the animal
+/// frame at rest; see [`fit`]) before it is anchored. Deterministic.
+pub fn grow_onto(
+    anatomy: &Anatomy,
+    params: &SkinParams,
+    model: Option<&TriMesh>,
+) -> Result<(Skin, SkinStats), SkinError> {
     params.validate()?;
     let start = Instant::now();
     let state = AnatomyState::new(anatomy, &anatomy.rest_pose());
@@ -131,6 +152,23 @@ pub fn grow(anatomy: &Anatomy, params: &SkinParams) -> Result<(Skin, SkinStats),
     stats.flipped_edges = mesh.smooth_and_flip(params.smoothing, &kept);
     stats.extract_ms += ms(t);
 
+    let fitted = model.is_some();
+    if let Some(model) = model {
+        let t = Instant::now();
+        let spacing = volume.grid.spacing;
+        let target = fit::subdivided(model, fit::SUBDIVISION);
+        // Cells a third of the grid's: a query looks at fewer triangles.
+        let surface = fit::Surface::new(&target.positions, &target.triangles, spacing / 3.0);
+        stats.fitted_points = mesh.fit(&surface, fit::REACH * spacing).fitted;
+        let bones: Vec<_> = (state.ellipsoids.iter().zip(&tissues))
+            .filter(|(_, t)| **t == Tissue::Bone)
+            .map(|(e, _)| *e)
+            .collect();
+        mesh.clear_bones(&bones, fit::BONE_CLEARANCE * params.min_anchor_distance);
+        stats.flipped_edges += mesh.flip_except(&kept);
+        stats.fit_ms = ms(t);
+    }
+
     let t = Instant::now();
     let n = mesh.positions.len();
     let mut skin = Skin {
@@ -146,6 +184,13 @@ pub fn grow(anatomy: &Anatomy, params: &SkinParams) -> Result<(Skin, SkinStats),
     let all: Vec<u32> = (0..state.ellipsoids.len() as u32).collect();
     let index = EllipsoidIndex::new(&state.ellipsoids, 4.0 * volume.grid.spacing);
     let mut cand = Vec::new();
+    // A skin fitted onto the model keeps the model's surface, as a bound
+    // one does: nothing is pushed out (the bones were cleared above).
+    let min_distance = if fitted {
+        f32::NEG_INFINITY
+    } else {
+        params.min_anchor_distance
+    };
     for &p in &mesh.positions {
         // A point pushed out of one ellipsoid may land in a neighbour: anchor
         // again from there (with every ellipsoid containing it as a
@@ -156,14 +201,13 @@ pub fn grow(anatomy: &Anatomy, params: &SkinParams) -> Result<(Skin, SkinStats),
             candidates(&volume, at, &mut cand);
             index.containing(&state.ellipsoids, at, &mut cand);
             let list = if cand.is_empty() { &all } else { &cand };
-            let (mut a, mut moved) =
-                anchor_point(&state.ellipsoids, list, at, params.min_anchor_distance)
-                    .expect("an anatomy with a surface has ellipsoids");
+            let (mut a, mut moved) = anchor_point(&state.ellipsoids, list, at, min_distance)
+                .expect("an anatomy with a surface has ellipsoids");
             // The samples' claims miss an ellipsoid hidden under denser
             // tissue: any ellipsoid nearer than the anchor found has its box
             // within that distance, so one more pass with those is exact.
             if !cand.is_empty() && index.near(&state.ellipsoids, at, a.length, &mut cand) {
-                (a, moved) = anchor_point(&state.ellipsoids, &cand, at, params.min_anchor_distance)
+                (a, moved) = anchor_point(&state.ellipsoids, &cand, at, min_distance)
                     .expect("an anatomy with a surface has ellipsoids");
             }
             let again = a.pushed;
@@ -202,6 +246,15 @@ pub fn diagnose(anatomy: &Anatomy, skin: &Skin, stats: &mut SkinStats) {
         stats.max_closest_point_error =
             stats.max_closest_point_error.max(closest_point_error(e, p));
     }
+    let tags = anatomy.ellipsoid_tags();
+    stats.inside_bone_points = skin
+        .rest_positions
+        .iter()
+        .filter(|&&p| {
+            (state.ellipsoids.iter().zip(&tags))
+                .any(|(e, t)| t.tissue == Tissue::Bone && e.equation_world(p.into()) < 1.0 - 1e-4)
+        })
+        .count();
     stats.inside_points = skin
         .rest_positions
         .iter()

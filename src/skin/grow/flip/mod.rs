@@ -303,7 +303,12 @@ impl TriMesh {
     /// are left alone, and the fans of vertices on a border; a closed,
     /// consistently wound manifold stays one, with the same vertices.
     pub fn flip_edges(&mut self) -> usize {
-        HalfEdges::new(self.positions.len(), &self.triangles).flip(self, &[])
+        self.flip_except(&[])
+    }
+
+    /// [`TriMesh::flip_edges`], never at a vertex `kept` marks.
+    pub(in crate::skin::grow) fn flip_except(&mut self, kept: &[bool]) -> usize {
+        HalfEdges::new(self.positions.len(), &self.triangles).flip(self, kept)
     }
 
     /// `pairs` of Taubin's passes ([`TriMesh::smooth`]) in up to
