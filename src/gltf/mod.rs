@@ -41,17 +41,22 @@ pub fn likely_unit(span: f32) -> Option<&'static str> {
 /// [`AnimalParts::fit_model`](crate::parts::load::AnimalParts::fit_model))
 /// into the surface the grown skin is fitted onto
 /// ([`AnimalParts::fit_target`](crate::parts::load::AnimalParts::fit_target)):
-/// every mesh at rest, scaled. A model that does not parse, or that keeps
-/// its buffers in other files, is an error at the skin file's `fit:`.
+/// every mesh at rest, scaled. The bytes are taken (a model is megabytes;
+/// the surface is all the skin needs). A model that does not parse, or
+/// that keeps its buffers in other files, is an error at the skin file's
+/// `fit:`.
 pub fn read_fit_target(
     parts: &mut crate::parts::load::AnimalParts,
 ) -> Result<(), crate::parts::FaunaError> {
     use crate::parts::{FaunaError, Problem, SourceLocation};
-    let (Some(skin), Some((path, bytes))) = (&parts.skin, &parts.fit_model) else {
+    let Some((path, bytes)) = parts.fit_model.take() else {
+        return Ok(());
+    };
+    let Some(skin) = &parts.skin else {
         return Ok(());
     };
     let scale = skin.value.fit.as_ref().map_or(1.0, |f| f.scale);
-    let mut model = Model::from_slice_with(bytes, &mut |uri| {
+    let mut model = Model::from_slice_with(&bytes, &mut |uri| {
         Err(GltfError::Io(format!(
             "{uri}: a fitted skin's model must hold its buffers (.glb or embedded)"
         )))

@@ -111,7 +111,7 @@ pub struct AnimalParts {
     /// A missing baked file is not an error: the skin is grown instead.
     pub baked_skin: Option<(String, Vec<u8>)>,
     /// The model the skin file's `fit:` names, as `(path, bytes)`: read
-    /// with the parts (a missing one is an error), turned into
+    /// with the parts (a missing one is an error), taken and turned into
     /// [`AnimalParts::fit_target`] by `gltf::read_fit_target` (parts sit
     /// below the glTF reader).
     pub fit_model: Option<(String, Vec<u8>)>,

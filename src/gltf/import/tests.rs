@@ -128,6 +128,7 @@ fn a_fit_model_is_read_as_its_scaled_surface_and_a_bad_one_is_located() {
     // Scaled by the skin file's 0.3.
     assert_eq!(target.triangles, model.triangles);
     assert!((target.positions[7] - model.positions[7] * 0.3).length() < 1e-6);
+    assert!(parts.fit_model.is_none(), "the model's bytes are taken");
     // Not glTF: the parser's error, at the skin file's `fit:` line.
     parts.fit_model = Some(("dog.gltf".into(), b"not json".to_vec()));
     let err = crate::gltf::read_fit_target(&mut parts)
