@@ -277,6 +277,10 @@ pub struct SkinMotion {
     pub state: SkinState,
     /// The mesh written each frame.
     pub mesh: Handle<Mesh>,
+    /// Its next positions and normals, filled in the per-skin pass and
+    /// swapped into the mesh.
+    #[reflect(ignore)]
+    pub vertices: crate::skin::mesh::MeshVertices,
 }
 
 /// Plays a precomputed skin animation instead of relaxing (§4: "save the

@@ -137,17 +137,24 @@ pub enum FaunaStep {
     /// each part entity's
     /// [`PresentEllipsoids`](components::PresentEllipsoids).
     Ellipsoids,
-    /// Each skin point's last local position mapped to the animal frame by
-    /// its ellipsoid's new matrix (§3.8).
+    /// Before the skin moves: how each skin is moved this frame (relaxed,
+    /// linear-blend skinned, its level of detail, whether it jiggles).
     Reproject,
-    /// Spring relaxation, N iterations (eq. 16–17), or baked playback.
+    /// A relaxing skin's whole step in one pass per skin, so its points stay
+    /// in cache: each point's last local position mapped to the animal
+    /// frame by its ellipsoid's new matrix (§3.8), spring relaxation, N
+    /// iterations (eq. 16–17), the new positions stored back in the
+    /// ellipsoid frames, and (without jiggle) the normals. Or baked
+    /// playback, or linear-blend skinning.
     Relax,
-    /// New positions stored back in the ellipsoid frames.
+    /// After the skin moved and its state was stored for the next frame
+    /// (nothing of the crate's: stored within [`FaunaStep::Relax`]'s pass).
     StoreLocal,
     /// The displayed skin set swinging about the relaxed one, where jiggle
     /// is on ([`crate::skin::motion::jiggle`]).
     Jiggle,
-    /// Vertex normals.
+    /// Vertex normals of skins that jiggle (the others' came with
+    /// [`FaunaStep::Relax`]'s pass).
     Normals,
     /// Positions and normals written into the skin mesh in place.
     WriteMesh,

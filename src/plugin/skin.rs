@@ -3,6 +3,13 @@
 //! relax (eq. 16–17) or play a baked clip → store local → normals → mesh
 //! (§3.8). Each system is a few lines over the engine-free
 //! [`SkinState`](crate::skin::SkinState) stages.
+//!
+//! A relaxing skin's reprojection, relaxation, store and (without jiggle)
+//! normals run in one pass per skin ([`FaunaStep::Relax`]), so its points
+//! are still in cache from one stage to the next: as separate systems each
+//! stage went over every animal in turn, and in a herd of a hundred cats
+//! (100 MB of state against 32 MB of cache) each pulled every animal's
+//! points from memory again.
 
 use super::components::*;
 use super::detail::{SkinDetail, choose_detail};
@@ -27,7 +34,7 @@ impl Plugin for FaunaSkinPlugin {
         let s = self.schedule;
         app.add_systems(
             s,
-            (choose_skinning, choose_detail, reproject)
+            (choose_skinning, choose_detail, choose_jiggle)
                 .chain()
                 .in_set(FaunaStep::Reproject),
         )
@@ -35,21 +42,16 @@ impl Plugin for FaunaSkinPlugin {
             s,
             (relax, play_baked, linear_blend).in_set(FaunaStep::Relax),
         )
-        .add_systems(s, store_local.in_set(FaunaStep::StoreLocal))
-        .add_systems(s, (choose_jiggle, jiggle).chain().in_set(FaunaStep::Jiggle))
+        .add_systems(s, jiggle.in_set(FaunaStep::Jiggle))
         .add_systems(s, compute_normals.in_set(FaunaStep::Normals))
-        .add_systems(s, write_meshes.in_set(FaunaStep::WriteMesh));
+        .add_systems(
+            s,
+            (gather_vertices, write_meshes)
+                .chain()
+                .in_set(FaunaStep::WriteMesh),
+        );
     }
 }
-
-/// Skins that relax (not baked, not linear-blend skinned), with their
-/// animal and level of detail.
-type Relaxing<'a> = (
-    &'a SkinOf,
-    &'a SkinVertices,
-    &'a mut SkinMotion,
-    Option<&'a SkinDetail>,
-);
 
 /// Whether a skin's work is skipped this frame (no camera sees it).
 fn unseen(d: Option<&SkinDetail>) -> bool {
@@ -109,45 +111,53 @@ fn linear_blend(
     });
 }
 
-/// Maps each point's last local position to the animal frame by its
-/// ellipsoid's new matrix.
-fn reproject(mut skins: Query<Relaxing, Anatomical>, rigs: Query<&RigState>) {
-    skins.par_iter_mut().for_each(|(of, v, mut m, d)| {
-        if unseen(d) {
-            return;
-        }
-        if let Some(ellipsoids) = rigs.get(of.0).ok().and_then(|r| r.placed_ellipsoids()) {
-            m.state.reproject(&v.skin, ellipsoids);
-        }
-    });
-}
+/// A relaxing skin, and whether it jiggles (its normals wait for the
+/// jiggle).
+type Relaxing<'a> = (
+    &'a SkinOf,
+    &'a SkinVertices,
+    &'a mut SkinMotion,
+    Option<&'a SkinDetail>,
+    Has<SkinJiggle>,
+);
 
-/// Relaxes the springs (eq. 16–17) with the animal's settings.
+/// Per skin, in one pass: each point's last local position mapped to the
+/// animal frame by its ellipsoid's new matrix, the springs relaxed (eq.
+/// 16–17) with the animal's settings, the result stored back in the
+/// ellipsoid frames for the next frame, and, unless it jiggles, its
+/// normals.
 fn relax(
     mut skins: Query<Relaxing, Anatomical>,
     rigs: Query<&RigState>,
     overrides: Query<&AnimalRelax>,
     settings: Res<FaunaSettings>,
 ) {
-    skins.par_iter_mut().for_each(|(of, v, mut m, d)| {
+    skins.par_iter_mut().for_each(|(of, v, mut m, d, jiggles)| {
         if unseen(d) {
             return;
         }
-        if let Some(ellipsoids) = rigs.get(of.0).ok().and_then(|r| r.placed_ellipsoids()) {
-            let s = settings.relax_for(of.0, &overrides);
-            match d {
-                // Fewer iterations at this level of detail.
-                Some(d) if d.iterations < s.iterations => {
-                    let s = crate::skin::RelaxSettings {
-                        iterations: d.iterations,
-                        ..s.clone()
-                    };
-                    m.state.relax(&v.skin, ellipsoids, &s);
-                }
-                _ => {
-                    m.state.relax(&v.skin, ellipsoids, s);
-                }
+        let Some(ellipsoids) = rigs.get(of.0).ok().and_then(|r| r.placed_ellipsoids()) else {
+            return;
+        };
+        let s = settings.relax_for(of.0, &overrides);
+        let fewer;
+        let s = match d {
+            // Fewer iterations at this level of detail.
+            Some(d) if d.iterations < s.iterations => {
+                fewer = crate::skin::RelaxSettings {
+                    iterations: d.iterations,
+                    ..s.clone()
+                };
+                &fewer
             }
+            _ => s,
+        };
+        let state = &mut m.state;
+        state.reproject(&v.skin, ellipsoids);
+        state.relax(&v.skin, ellipsoids, s);
+        state.store_local(&v.skin, ellipsoids);
+        if !jiggles {
+            state.refresh_normals(&v.skin);
         }
     });
 }
@@ -165,19 +175,6 @@ fn play_baked(mut skins: Query<(&mut SkinMotion, &mut BakedPlayback)>, time: Res
         m.state.positions.copy_from_slice(p);
         m.state.normals.copy_from_slice(n);
     }
-}
-
-/// Stores the relaxed positions back in the ellipsoid frames: the state
-/// carried to the next frame.
-fn store_local(mut skins: Query<Relaxing, Anatomical>, rigs: Query<&RigState>) {
-    skins.par_iter_mut().for_each(|(of, v, mut m, d)| {
-        if unseen(d) {
-            return;
-        }
-        if let Some(ellipsoids) = rigs.get(of.0).ok().and_then(|r| r.placed_ellipsoids()) {
-            m.state.store_local(&v.skin, ellipsoids);
-        }
-    });
 }
 
 /// Gives a relaxing skin its [`SkinJiggle`] when its animal's jiggle is on
@@ -231,40 +228,41 @@ fn jiggle(
     });
 }
 
-/// A skin whose normals are made, and whether it jiggles.
-type Normals<'a> = (
-    &'a SkinVertices,
-    &'a mut SkinMotion,
-    Option<&'a SkinDetail>,
-    Has<SkinJiggle>,
-);
+/// A skin's points and state, and its level of detail.
+type Drawn<'a> = (&'a SkinVertices, &'a mut SkinMotion, Option<&'a SkinDetail>);
 
-/// Vertex normals from the relaxed positions: those the last sweep left
-/// where nothing moved the points after it, else a pass over the triangles
-/// (after jiggle).
-fn compute_normals(mut skins: Query<Normals, Anatomical>) {
-    skins.par_iter_mut().for_each(|(v, mut m, d, jiggles)| {
-        if unseen(d) {
-            return;
-        }
-        if jiggles {
+/// Vertex normals of the skins that jiggle, after the jiggle moved them
+/// (the others got theirs in [`relax`]'s pass).
+fn compute_normals(mut skins: Query<Drawn, (Anatomical, With<SkinJiggle>)>) {
+    skins.par_iter_mut().for_each(|(v, mut m, d)| {
+        if !unseen(d) {
             m.state.compute_normals(&v.skin);
-        } else {
-            m.state.refresh_normals(&v.skin);
         }
     });
 }
 
-/// Positions and normals copied into the mesh's own buffers.
-fn write_meshes(
-    skins: Query<(&SkinVertices, &SkinMotion, Option<&SkinDetail>)>,
-    mut meshes: ResMut<Assets<Mesh>>,
-) {
-    for (v, m, d) in &skins {
+/// Each seen skin's mesh positions and normals gathered, on every core,
+/// for [`write_meshes`] to swap in.
+fn gather_vertices(mut skins: Query<Drawn>) {
+    skins.par_iter_mut().for_each(|(v, mut m, d)| {
+        if !unseen(d) {
+            let m = &mut *m;
+            m.vertices.fill(&m.state, v.drawing.as_deref());
+        }
+    });
+}
+
+/// Positions and normals into the mesh's own buffers: the gathered ones
+/// swapped in, else copied.
+fn write_meshes(mut skins: Query<Drawn>, mut meshes: ResMut<Assets<Mesh>>) {
+    for (v, mut m, d) in &mut skins {
         if unseen(d) {
             continue;
         }
-        if let Some(mut mesh) = meshes.get_mut(&m.mesh) {
+        let m = &mut *m;
+        if let Some(mut mesh) = meshes.get_mut(&m.mesh)
+            && !m.vertices.swap_into(&mut mesh)
+        {
             write_state(&mut mesh, &m.state, v.drawing.as_deref());
         }
     }

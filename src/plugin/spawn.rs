@@ -258,6 +258,7 @@ impl Spawner<'_, '_> {
                 SkinMotion {
                     state,
                     mesh: mesh.clone(),
+                    vertices: Default::default(),
                 },
                 Mesh3d(mesh),
                 Transform::default(),
@@ -306,7 +307,10 @@ fn default_material(coated: bool) -> bevy::pbr::StandardMaterial {
     }
 }
 
-/// One entity per bone, muscle and stuffing, child of its segment.
+/// One entity per bone, muscle and stuffing, child of its segment; no
+/// `Transform` (its present shape is its [`PresentEllipsoids`], in the
+/// animal frame), so transform propagation skips the parts: a herd of a
+/// hundred cats has 17,500 of them.
 fn spawn_parts(commands: &mut Commands, animal: Entity, anatomy: &Anatomy, segments: &[Entity]) {
     let mut first = 0u32;
     let mut spawn =
@@ -319,8 +323,6 @@ fn spawn_parts(commands: &mut Commands, animal: Entity, anatomy: &Anatomy, segme
                     count,
                 },
                 PresentEllipsoids::default(),
-                Transform::default(),
-                Visibility::default(),
                 ChildOf(segments[segment.index()]),
             ));
             authored(&mut e);

@@ -159,6 +159,77 @@ pub fn write_state(mesh: &mut Mesh, state: &SkinState, drawing: Option<&Drawing>
     }
 }
 
+/// A skin's next mesh positions and normals, gathered where its points
+/// are still in cache (in the per-skin pass, on every core) and then
+/// swapped into the mesh's own buffers by the one system that may touch
+/// `Assets<Mesh>`: that system moves two buffers a skin instead of copying
+/// them (a herd of a hundred cats copied 14 MB on one thread, 1.6 ms a
+/// frame). The buffers the mesh gives back are refilled next frame.
+#[derive(Clone, Debug, Default)]
+pub struct MeshVertices {
+    positions: Vec<[f32; 3]>,
+    normals: Vec<[f32; 3]>,
+    filled: bool,
+}
+
+impl MeshVertices {
+    /// Gathers the state's positions and normals, through `drawing` when the
+    /// skin has one (a point out of range keeps what the buffer held).
+    pub fn fill(&mut self, state: &SkinState, drawing: Option<&Drawing>) {
+        for (dst, src) in [
+            (&mut self.positions, &state.positions),
+            (&mut self.normals, &state.normals),
+        ] {
+            match drawing {
+                Some(d) => {
+                    dst.resize(d.vertex_point.len(), [0.0; 3]);
+                    for (out, &p) in dst.iter_mut().zip(&d.vertex_point) {
+                        if let Some(v) = src.get(p as usize) {
+                            *out = v.to_array();
+                        }
+                    }
+                }
+                None => {
+                    dst.clear();
+                    dst.extend(src.iter().map(|v| v.to_array()));
+                }
+            }
+        }
+        self.filled = true;
+    }
+
+    /// Whether [`Self::fill`] ran since the last [`Self::swap_into`].
+    pub fn is_filled(&self) -> bool {
+        self.filled
+    }
+
+    /// Swaps the filled buffers with `mesh`'s positions and normals; false
+    /// (and the mesh untouched) when nothing was filled or the mesh's
+    /// buffers are not Float32x3 of the same length.
+    pub fn swap_into(&mut self, mesh: &mut Mesh) -> bool {
+        let fits = |mesh: &Mesh, attribute, len| {
+            matches!(mesh.attribute(attribute),
+                Some(VertexAttributeValues::Float32x3(v)) if v.len() == len)
+        };
+        if !self.filled
+            || !fits(mesh, Mesh::ATTRIBUTE_POSITION, self.positions.len())
+            || !fits(mesh, Mesh::ATTRIBUTE_NORMAL, self.normals.len())
+        {
+            return false;
+        }
+        for (attribute, mine) in [
+            (Mesh::ATTRIBUTE_POSITION, &mut self.positions),
+            (Mesh::ATTRIBUTE_NORMAL, &mut self.normals),
+        ] {
+            if let Some(VertexAttributeValues::Float32x3(theirs)) = mesh.attribute_mut(attribute) {
+                std::mem::swap(theirs, mine);
+            }
+        }
+        self.filled = false;
+        true
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -237,9 +308,50 @@ mod tests {
         assert!(
             !Drawing {
                 points: 3,
-                ..drawing
+                ..drawing.clone()
             }
             .fits(&bound.skin)
         );
+        // The buffers filled in the per-skin pass and swapped in give the
+        // mesh what the copy gave it, frame after frame (the buffers the
+        // mesh hands back are refilled whole).
+        let mut out = MeshVertices::default();
+        let mut swapped = m.clone();
+        for step in 0..3 {
+            for p in &mut state.positions {
+                *p += Vec3::Y * step as f32;
+            }
+            write_state(&mut m, &state, Some(&drawing));
+            assert!(!out.swap_into(&mut swapped), "nothing filled yet");
+            out.fill(&state, Some(&drawing));
+            assert!(out.is_filled());
+            assert!(out.swap_into(&mut swapped));
+            assert!(!out.is_filled());
+            for attribute in [Mesh::ATTRIBUTE_POSITION, Mesh::ATTRIBUTE_NORMAL] {
+                assert_eq!(
+                    format!("{:?}", swapped.attribute(attribute)),
+                    format!("{:?}", m.attribute(attribute))
+                );
+            }
+        }
+        // A mesh of another vertex count is left alone.
+        let grown = skin_mesh(&bound.skin, &state, None);
+        out.fill(&state, Some(&drawing));
+        let mut other = grown.clone();
+        assert!(!out.swap_into(&mut other));
+        assert_eq!(
+            format!("{:?}", other.attribute(Mesh::ATTRIBUTE_POSITION)),
+            format!("{:?}", grown.attribute(Mesh::ATTRIBUTE_POSITION))
+        );
+        // Without a drawing, one vertex per point.
+        out.fill(&state, None);
+        assert!(out.swap_into(&mut other));
+        match other.attribute(Mesh::ATTRIBUTE_POSITION) {
+            Some(VertexAttributeValues::Float32x3(p)) => {
+                assert_eq!(p.len(), state.positions.len());
+                assert_eq!(Vec3::from(p[1]), state.positions[1]);
+            }
+            other => panic!("{other:?}"),
+        }
     }
 }
