@@ -321,12 +321,42 @@ pub const LOOSE_JOINTS: u32 = 2;
 /// and grows the inside again.
 pub const MAX_ROUNDS: usize = 4;
 
-/// The offsets of a sample's 26 neighbours and itself, `x + 3y + 9z` order
-/// (the bit order of [`simple::numbers`]).
-fn cube(d: UVec3) -> impl Fn(usize, &mut dyn FnMut(u32, usize)) {
-    let (nx, ny, nz) = (d.x as usize, d.y as usize, d.z as usize);
-    move |i, f| {
+/// A sample's 26 neighbours and itself, in `x + 3y + 9z` order (the bit
+/// order of [`simple::numbers`]). Inlined into each caller, with the 27
+/// index offsets precomputed for samples off the grid's border: the
+/// separation's region growing asks for millions of neighbourhoods at 256
+/// cells, and a call through a `dyn` closure with three divisions per
+/// neighbour was most of its time.
+#[derive(Clone, Copy)]
+struct Cube {
+    n: [usize; 3],
+    offsets: [isize; 27],
+}
+
+fn cube(d: UVec3) -> Cube {
+    let n = [d.x as usize, d.y as usize, d.z as usize];
+    let mut offsets = [0isize; 27];
+    for (bit, o) in offsets.iter_mut().enumerate() {
+        let (dx, dy, dz) = (bit % 3, (bit / 3) % 3, bit / 9);
+        *o = (dx as isize - 1)
+            + n[0] as isize * ((dy as isize - 1) + n[1] as isize * (dz as isize - 1));
+    }
+    Cube { n, offsets }
+}
+
+impl Cube {
+    /// Calls `f(bit, j)` for each neighbour `j` of `i` inside the grid,
+    /// `i` itself included (bit 13).
+    #[inline(always)]
+    fn each(&self, i: usize, mut f: impl FnMut(u32, usize)) {
+        let [nx, ny, nz] = self.n;
         let (x, y, z) = (i % nx, (i / nx) % ny, i / (nx * ny));
+        if x > 0 && y > 0 && z > 0 && x + 1 < nx && y + 1 < ny && z + 1 < nz {
+            for (bit, &o) in self.offsets.iter().enumerate() {
+                f(bit as u32, i.wrapping_add_signed(o));
+            }
+            return;
+        }
         for dz in 0..3 {
             if z + dz < 1 || z + dz > nz {
                 continue;
@@ -347,31 +377,61 @@ fn cube(d: UVec3) -> impl Fn(usize, &mut dyn FnMut(u32, usize)) {
     }
 }
 
+/// Whether neighbour `bit` of [`Cube`] is a corner of the cube (not one
+/// of the 18-neighbours).
+fn corner(bit: u32) -> bool {
+    bit % 3 != 1 && (bit / 3) % 3 != 1 && bit / 9 != 1
+}
+
 /// Marks as inside the air the outside of the grid cannot reach through
 /// air (18-connected, as the surface connects it); returns how many.
 fn fill_cavities(inside: &mut [bool], d: UVec3) -> usize {
     let around = cube(d);
     let (nx, ny, nz) = (d.x as usize, d.y as usize, d.z as usize);
     let mut open = vec![false; inside.len()];
-    let mut queue: Vec<usize> = (0..inside.len())
-        .filter(|&i| {
-            let (x, y, z) = (i % nx, (i / nx) % ny, i / (nx * ny));
-            let border = x == 0 || y == 0 || z == 0 || x + 1 == nx || y + 1 == ny || z + 1 == nz;
-            border && !inside[i]
+    // The border's samples, in index order, without a division each.
+    let queue: Vec<usize> = (0..nz)
+        .flat_map(|z| (0..ny).map(move |y| (y, z)))
+        .flat_map(|(y, z)| {
+            let row = nx * (y + ny * z);
+            let whole = y == 0 || z == 0 || y + 1 == ny || z + 1 == nz;
+            let xs: Box<dyn Iterator<Item = usize>> = if whole {
+                Box::new(0..nx)
+            } else {
+                Box::new([0, nx - 1].into_iter().take(if nx > 1 { 2 } else { 1 }))
+            };
+            xs.map(move |x| row + x)
         })
+        .filter(|&i| !inside[i])
         .collect();
     for &i in &queue {
         open[i] = true;
     }
-    while let Some(i) = queue.pop() {
-        around(i, &mut |bit, j| {
-            // 18-neighbours: not a corner of the cube.
-            let corner = bit % 3 != 1 && (bit / 3) % 3 != 1 && bit / 9 != 1;
-            if !corner && !inside[j] && !open[j] {
+    // The border's air is open from the start, so every sample the flood
+    // reaches from it lies off the border: its 18 neighbours are plain
+    // offsets, no bounds to check (the flood covers most of the grid, the
+    // air around the animal). Reachability does not depend on the order.
+    let mut reached = Vec::new();
+    for &i in &queue {
+        around.each(i, |bit, j| {
+            if !corner(bit) && !inside[j] && !open[j] {
                 open[j] = true;
-                queue.push(j);
+                reached.push(j as u32);
             }
         });
+    }
+    let step: Vec<isize> = (0..27u32)
+        .filter(|&bit| bit != 13 && !corner(bit))
+        .map(|bit| around.offsets[bit as usize])
+        .collect();
+    while let Some(i) = reached.pop() {
+        for &o in &step {
+            let j = (i as usize).wrapping_add_signed(o);
+            if !inside[j] && !open[j] {
+                open[j] = true;
+                reached.push(j as u32);
+            }
+        }
     }
     let mut filled = 0;
     for (v, o) in inside.iter_mut().zip(&open) {
@@ -410,7 +470,7 @@ pub fn balls(inside: &[bool], rank: &[u32], d: UVec3) -> Vec<bool> {
     type Heap = BinaryHeap<(u32, Reverse<u32>)>;
     let grow = |i: usize, grown: &mut [bool], queued: &mut [bool], heap: &mut Heap| {
         grown[i] = true;
-        around(i, &mut |_, j| {
+        around.each(i, |_, j| {
             if inside[j] && !grown[j] && !queued[j] {
                 queued[j] = true;
                 heap.push((rank[j], Reverse(j as u32)));
@@ -424,7 +484,7 @@ pub fn balls(inside: &[bool], rank: &[u32], d: UVec3) -> Vec<bool> {
         let i = i as usize;
         queued[i] = false;
         let mut bits = 0u32;
-        around(i, &mut |bit, j| {
+        around.each(i, |bit, j| {
             if grown[j] {
                 bits |= 1 << bit;
             }
@@ -456,7 +516,7 @@ fn pieces(inside: &[bool], d: UVec3) -> (Vec<u32>, usize) {
         piece_of[start] = id;
         stack.push(start);
         while let Some(i) = stack.pop() {
-            around(i, &mut |bit, j| {
+            around.each(i, |bit, j| {
                 let face = matches!(bit, 4 | 10 | 12 | 14 | 16 | 22);
                 if face && inside[j] && piece_of[j] == u32::MAX {
                     piece_of[j] = id;
@@ -548,10 +608,10 @@ pub fn untangle(
         return done;
     }
     let d = volume.grid.dims;
-    let around = cube(d);
     let n = volume.grid.len();
     let mut inside: Vec<bool> = volume.grid.values.iter().map(|&v| v > threshold).collect();
     done.filled = fill_cavities(&mut inside, d);
+    let around = cube(d);
     for (v, &i) in volume.grid.values.iter_mut().zip(&inside) {
         if i && *v <= threshold {
             *v = CAVITY * threshold;
@@ -566,7 +626,7 @@ pub fn untangle(
         if own == UNCLAIMED {
             return best;
         }
-        around(i, &mut |_, j| {
+        around.each(i, |_, j| {
             let other = label[j];
             if other != own && other != UNCLAIMED {
                 let (pair, joints) = regions.pair(own, other);
