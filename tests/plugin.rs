@@ -171,6 +171,49 @@ fn bending_an_elbow_bulges_the_flexor_and_the_skin_follows() {
     assert!(r.windows(2).all(|w| w[1] <= w[0] * 1.001 + 1e-7), "{r:?}");
 }
 
+/// What a user system in `FaunaStep::StoreLocal` sees and does: the skin
+/// has moved this frame by then (reprojection, relaxation and store run in
+/// one pass in `Relax`), and points it moves reach the mesh (gathered in
+/// `WriteMesh`, then swapped in). Parts carry no transform to propagate.
+#[test]
+fn a_system_after_the_skin_pass_sees_this_frame_and_its_edits_reach_the_mesh() {
+    #[derive(Resource, Default)]
+    struct Seen(Vec<Vec3>);
+    fn lift(mut skins: Query<&mut SkinMotion>, mut seen: ResMut<Seen>) {
+        for mut m in &mut skins {
+            seen.0 = m.state.positions.clone();
+            m.state.positions[0] += Vec3::Y;
+        }
+    }
+    let mut app = app();
+    app.init_resource::<Seen>();
+    app.add_systems(PostUpdate, lift.in_set(FaunaStep::StoreLocal));
+    let e = spawn(&mut app);
+    for part in app.world().get::<RigParts>(e).unwrap().iter() {
+        assert!(app.world().get::<Transform>(part).is_none());
+    }
+    let rig = app.world().get::<AnimalRig>(e).unwrap().clone();
+    let elbow = rig.anatomy.tree.find("l_lower_arm").unwrap();
+    let mut pose = rig.anatomy.rest_pose();
+    pose.set(elbow, Quat::from_rotation_x(std::f32::consts::FRAC_PI_2));
+    let before = mesh_positions(&app, e);
+    app.world_mut().entity_mut(e).insert(AnimalPose(pose));
+    app.update();
+    let seen = app.world().resource::<Seen>().0.clone();
+    let after = mesh_positions(&app, e);
+    let moved = seen
+        .iter()
+        .zip(&before)
+        .filter(|(a, b)| (**a - **b).length() > 0.05)
+        .count();
+    assert!(
+        moved > 50,
+        "the system saw this frame's skin ({moved} moved)"
+    );
+    assert_eq!(after[0], seen[0] + Vec3::Y, "its edit reached the mesh");
+    assert_eq!(after[1..], seen[1..]);
+}
+
 #[test]
 fn a_clip_drives_the_joints_through_the_animation_player() {
     let mut app = app();
