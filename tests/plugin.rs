@@ -76,6 +76,23 @@ fn mesh_positions(app: &App, animal: Entity) -> Vec<Vec3> {
     }
 }
 
+/// Poses the two-armed structure with its left elbow bent a right angle.
+fn bend_left_elbow(app: &mut App, e: Entity) {
+    let rig = app.world().get::<AnimalRig>(e).unwrap().clone();
+    let elbow = rig.anatomy.tree.find("l_lower_arm").unwrap();
+    let mut pose = rig.anatomy.rest_pose();
+    pose.set(elbow, Quat::from_rotation_x(std::f32::consts::FRAC_PI_2));
+    app.world_mut().entity_mut(e).insert(AnimalPose(pose));
+}
+
+/// How many points moved more than 5 cm.
+fn moved_points(now: &[Vec3], before: &[Vec3]) -> usize {
+    now.iter()
+        .zip(before)
+        .filter(|(a, b)| (**a - **b).length() > 0.05)
+        .count()
+}
+
 /// Plays the animal's clip `name` on its AnimationPlayer, repeating.
 fn play_clip(app: &mut App, animal: Entity, name: &str) {
     let handle = app.world().get::<Animal>(animal).unwrap().0.clone();
@@ -136,11 +153,7 @@ fn bending_an_elbow_bulges_the_flexor_and_the_skin_follows() {
     let flexor = muscle_entity(&mut app, "l_lower_arm_flexor");
     let rest_body = app.world().get::<PresentEllipsoids>(flexor).unwrap().0[1];
 
-    let rig = app.world().get::<AnimalRig>(e).unwrap().clone();
-    let elbow = rig.anatomy.tree.find("l_lower_arm").unwrap();
-    let mut pose = rig.anatomy.rest_pose();
-    pose.set(elbow, Quat::from_rotation_x(std::f32::consts::FRAC_PI_2));
-    app.world_mut().entity_mut(e).insert(AnimalPose(pose));
+    bend_left_elbow(&mut app, e);
     tick_app(&mut app, 3);
 
     let body = app.world().get::<PresentEllipsoids>(flexor).unwrap().0[1];
@@ -157,11 +170,7 @@ fn bending_an_elbow_bulges_the_flexor_and_the_skin_follows() {
         positions.iter().all(|p| p.is_finite()),
         "no NaN in the mesh"
     );
-    let moved = positions
-        .iter()
-        .zip(&rest_positions)
-        .filter(|(a, b)| (**a - **b).length() > 0.05)
-        .count();
+    let moved = moved_points(&positions, &rest_positions);
     assert!(moved > 50, "the skin follows ({moved} points moved)");
     let skin = app.world().get::<RigSkin>(e).unwrap().entity();
     let motion = app.world().get::<SkinMotion>(skin).unwrap();
@@ -192,20 +201,12 @@ fn a_system_after_the_skin_pass_sees_this_frame_and_its_edits_reach_the_mesh() {
     for part in app.world().get::<RigParts>(e).unwrap().iter() {
         assert!(app.world().get::<Transform>(part).is_none());
     }
-    let rig = app.world().get::<AnimalRig>(e).unwrap().clone();
-    let elbow = rig.anatomy.tree.find("l_lower_arm").unwrap();
-    let mut pose = rig.anatomy.rest_pose();
-    pose.set(elbow, Quat::from_rotation_x(std::f32::consts::FRAC_PI_2));
     let before = mesh_positions(&app, e);
-    app.world_mut().entity_mut(e).insert(AnimalPose(pose));
+    bend_left_elbow(&mut app, e);
     app.update();
     let seen = app.world().resource::<Seen>().0.clone();
     let after = mesh_positions(&app, e);
-    let moved = seen
-        .iter()
-        .zip(&before)
-        .filter(|(a, b)| (**a - **b).length() > 0.05)
-        .count();
+    let moved = moved_points(&seen, &before);
     assert!(
         moved > 50,
         "the system saw this frame's skin ({moved} moved)"
@@ -589,17 +590,9 @@ fn the_group_runs_every_member_in_the_schedule_it_is_given() {
     ));
     let e = spawn(&mut app);
     let rest = mesh_positions(&app, e);
-    let rig = app.world().get::<AnimalRig>(e).unwrap().clone();
-    let elbow = rig.anatomy.tree.find("l_lower_arm").unwrap();
-    let mut pose = rig.anatomy.rest_pose();
-    pose.set(elbow, Quat::from_rotation_x(std::f32::consts::FRAC_PI_2));
-    app.world_mut().entity_mut(e).insert(AnimalPose(pose));
+    bend_left_elbow(&mut app, e);
     app.update();
-    let moved = mesh_positions(&app, e)
-        .iter()
-        .zip(&rest)
-        .filter(|(a, b)| (**a - **b).length() > 0.05)
-        .count();
+    let moved = moved_points(&mesh_positions(&app, e), &rest);
     assert!(
         moved > 50,
         "one Update frame moves the skin ({moved} points)"
