@@ -277,8 +277,9 @@ pub struct SkinMotion {
     pub state: SkinState,
     /// The mesh written each frame.
     pub mesh: Handle<Mesh>,
-    /// Its next positions and normals, filled in the per-skin pass and
-    /// swapped into the mesh.
+    /// Its next positions and normals, gathered in
+    /// [`FaunaStep::WriteMesh`](crate::FaunaStep::WriteMesh) and swapped
+    /// into the mesh.
     #[reflect(ignore)]
     pub vertices: crate::skin::mesh::MeshVertices,
 }

@@ -108,11 +108,9 @@ impl Drawing {
 /// The mesh of a skin drawn through a model's own vertices.
 pub fn drawn_mesh(drawing: &Drawing, state: &SkinState) -> Mesh {
     let gather = |src: &[Vec3]| -> Vec<[f32; 3]> {
-        drawing
-            .vertex_point
-            .iter()
-            .map(|&p| src.get(p as usize).map_or([0.0; 3], |v| v.to_array()))
-            .collect()
+        let mut dst = vec![[0.0; 3]; drawing.vertex_point.len()];
+        gather_into(&mut dst, src, Some(drawing));
+        dst
     };
     let mut mesh = Mesh::new(
         PrimitiveTopology::TriangleList,
@@ -141,26 +139,38 @@ pub fn write_state(mesh: &mut Mesh, state: &SkinState, drawing: Option<&Drawing>
         let Some(VertexAttributeValues::Float32x3(dst)) = mesh.attribute_mut(attribute) else {
             continue;
         };
-        match drawing {
-            Some(d) if dst.len() == d.vertex_point.len() => {
-                for (out, &p) in dst.iter_mut().zip(&d.vertex_point) {
-                    if let Some(v) = src.get(p as usize) {
-                        *out = v.to_array();
-                    }
-                }
-            }
-            None if dst.len() == src.len() => {
-                for (d, s) in dst.iter_mut().zip(src) {
-                    *d = s.to_array();
-                }
-            }
-            _ => {}
+        if dst.len() == drawn_len(src, drawing) {
+            gather_into(dst, src, drawing);
         }
     }
 }
 
-/// A skin's next mesh positions and normals, gathered where its points
-/// are still in cache (in the per-skin pass, on every core) and then
+/// How many vertices draw `points` through `drawing` (one a point without).
+fn drawn_len(points: &[Vec3], drawing: Option<&Drawing>) -> usize {
+    drawing.map_or(points.len(), |d| d.vertex_point.len())
+}
+
+/// Per drawn vertex, its point's value from `src` (`dst` as long as
+/// [`drawn_len`]); a point out of range leaves its vertex as it was.
+fn gather_into(dst: &mut [[f32; 3]], src: &[Vec3], drawing: Option<&Drawing>) {
+    match drawing {
+        Some(d) => {
+            for (out, &p) in dst.iter_mut().zip(&d.vertex_point) {
+                if let Some(v) = src.get(p as usize) {
+                    *out = v.to_array();
+                }
+            }
+        }
+        None => {
+            for (out, v) in dst.iter_mut().zip(src) {
+                *out = v.to_array();
+            }
+        }
+    }
+}
+
+/// A skin's next mesh positions and normals, gathered on every core (a
+/// system per skin, after everything that moves the points) and then
 /// swapped into the mesh's own buffers by the one system that may touch
 /// `Assets<Mesh>`: that system moves two buffers a skin instead of copying
 /// them (a herd of a hundred cats copied 14 MB on one thread, 1.6 ms a
@@ -180,20 +190,8 @@ impl MeshVertices {
             (&mut self.positions, &state.positions),
             (&mut self.normals, &state.normals),
         ] {
-            match drawing {
-                Some(d) => {
-                    dst.resize(d.vertex_point.len(), [0.0; 3]);
-                    for (out, &p) in dst.iter_mut().zip(&d.vertex_point) {
-                        if let Some(v) = src.get(p as usize) {
-                            *out = v.to_array();
-                        }
-                    }
-                }
-                None => {
-                    dst.clear();
-                    dst.extend(src.iter().map(|v| v.to_array()));
-                }
-            }
+            dst.resize(drawn_len(src, drawing), [0.0; 3]);
+            gather_into(dst, src, drawing);
         }
         self.filled = true;
     }
@@ -312,7 +310,7 @@ mod tests {
             }
             .fits(&bound.skin)
         );
-        // The buffers filled in the per-skin pass and swapped in give the
+        // The buffers gathered per skin and swapped in give the
         // mesh what the copy gave it, frame after frame (the buffers the
         // mesh hands back are refilled whole).
         let mut out = MeshVertices::default();

@@ -324,9 +324,8 @@ pub const MAX_ROUNDS: usize = 4;
 /// A sample's 26 neighbours and itself, in `x + 3y + 9z` order (the bit
 /// order of [`simple::numbers`]). Inlined into each caller, with the 27
 /// index offsets precomputed for samples off the grid's border: the
-/// separation's region growing asks for millions of neighbourhoods at 256
-/// cells, and a call through a `dyn` closure with three divisions per
-/// neighbour was most of its time.
+/// separation asks for millions of neighbourhoods at 256 cells, each of
+/// which was a `dyn` call per neighbour.
 #[derive(Clone, Copy)]
 struct Cube {
     n: [usize; 3],
@@ -389,21 +388,20 @@ fn fill_cavities(inside: &mut [bool], d: UVec3) -> usize {
     let around = cube(d);
     let (nx, ny, nz) = (d.x as usize, d.y as usize, d.z as usize);
     let mut open = vec![false; inside.len()];
-    // The border's samples, in index order, without a division each.
-    let queue: Vec<usize> = (0..nz)
-        .flat_map(|z| (0..ny).map(move |y| (y, z)))
-        .flat_map(|(y, z)| {
+    // The border's air samples, in index order, without a division each.
+    let mut queue: Vec<usize> = Vec::new();
+    for z in 0..nz {
+        for y in 0..ny {
             let row = nx * (y + ny * z);
-            let whole = y == 0 || z == 0 || y + 1 == ny || z + 1 == nz;
-            let xs: Box<dyn Iterator<Item = usize>> = if whole {
-                Box::new(0..nx)
+            if y == 0 || z == 0 || y + 1 == ny || z + 1 == nz {
+                queue.extend((row..row + nx).filter(|&i| !inside[i]));
             } else {
-                Box::new([0, nx - 1].into_iter().take(if nx > 1 { 2 } else { 1 }))
-            };
-            xs.map(move |x| row + x)
-        })
-        .filter(|&i| !inside[i])
-        .collect();
+                // Its two ends (one when the rows are a sample long).
+                let ends = [row, row + nx - 1].into_iter().take(nx.min(2));
+                queue.extend(ends.filter(|&i| !inside[i]));
+            }
+        }
+    }
     for &i in &queue {
         open[i] = true;
     }
@@ -608,10 +606,10 @@ pub fn untangle(
         return done;
     }
     let d = volume.grid.dims;
+    let around = cube(d);
     let n = volume.grid.len();
     let mut inside: Vec<bool> = volume.grid.values.iter().map(|&v| v > threshold).collect();
     done.filled = fill_cavities(&mut inside, d);
-    let around = cube(d);
     for (v, &i) in volume.grid.values.iter_mut().zip(&inside) {
         if i && *v <= threshold {
             *v = CAVITY * threshold;
