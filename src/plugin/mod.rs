@@ -184,6 +184,15 @@ pub struct FaunaSettings {
     /// it shortens ([`crate::anatomy::reflex_activation`]), on top of its
     /// [`MuscleActivation`](components::MuscleActivation); off by default.
     pub reflex: bool,
+    /// With fewer relaxing skins than the compute pool has threads (one
+    /// large animal alone), a skin of at least this many points shares each
+    /// of its sweeps among the threads
+    /// ([`SkinState::relax_on`](crate::skin::SkinState::relax_on); the
+    /// same skin bit for bit). Default
+    /// [`SHARED_SWEEP_POINTS`](crate::skin::SHARED_SWEEP_POINTS); `usize::MAX`
+    /// never shares. (Bevy's default pools give a 2-core machine's compute
+    /// pool one thread: nothing is shared there.)
+    pub shared_sweep_points: usize,
 }
 
 impl Default for FaunaSettings {
@@ -194,6 +203,7 @@ impl Default for FaunaSettings {
             default_material: true,
             jiggle: false,
             reflex: false,
+            shared_sweep_points: crate::skin::SHARED_SWEEP_POINTS,
         }
     }
 }

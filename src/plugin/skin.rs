@@ -21,6 +21,7 @@ use bevy::ecs::intern::Interned;
 use bevy::ecs::prelude::*;
 use bevy::ecs::schedule::ScheduleLabel;
 use bevy::mesh::Mesh;
+use bevy::tasks::{ComputeTaskPool, TaskPool};
 use bevy::time::Time;
 
 /// The skin's systems, in the group's schedule.
@@ -125,14 +126,17 @@ type Relaxing<'a> = (
 /// animal frame by its ellipsoid's new matrix, the springs relaxed (eq.
 /// 16–17) with the animal's settings, the result stored back in the
 /// ellipsoid frames for the next frame, and, unless it jiggles, its
-/// normals.
+/// normals. A herd shares out whole skins among the compute pool's
+/// threads; fewer skins than threads (one large animal alone) go one after
+/// another, each large one's sweeps shared by the threads
+/// ([`SkinState::relax_on`](crate::skin::SkinState::relax_on)).
 fn relax(
     mut skins: Query<Relaxing, Anatomical>,
     rigs: Query<&RigState>,
     overrides: Query<&AnimalRelax>,
     settings: Res<FaunaSettings>,
 ) {
-    skins.par_iter_mut().for_each(|(of, v, mut m, d, jiggles)| {
+    let step = |(of, v, mut m, d, jiggles): RelaxingItem, workers: Option<&Pool>| {
         if unseen(d) {
             return;
         }
@@ -154,12 +158,41 @@ fn relax(
         };
         let state = &mut m.state;
         state.reproject(&v.skin, ellipsoids);
-        state.relax(&v.skin, ellipsoids, s);
+        match workers.filter(|_| v.skin.len() >= settings.shared_sweep_points) {
+            Some(w) => state.relax_on(&v.skin, ellipsoids, s, w),
+            None => state.relax(&v.skin, ellipsoids, s),
+        };
         state.store_local(&v.skin, ellipsoids);
         if !jiggles {
             state.refresh_normals(&v.skin);
         }
-    });
+    };
+    let pool = Pool(ComputeTaskPool::get());
+    if pool.0.thread_num() > 1 && skins.iter().count() < pool.0.thread_num() {
+        for item in &mut skins {
+            step(item, Some(&pool));
+        }
+    } else {
+        skins.par_iter_mut().for_each(|item| step(item, None));
+    }
+}
+
+type RelaxingItem<'a> = <Relaxing<'a> as bevy::ecs::query::QueryData>::Item<'a, 'a>;
+
+/// A Bevy task pool (the compute pool's) as the
+/// [`Workers`](crate::skin::Workers) of a skin's sweeps: the calling thread
+/// and a task for each other thread.
+struct Pool<'a>(&'a TaskPool);
+
+impl crate::skin::Workers for Pool<'_> {
+    fn run(&self, job: &(dyn Fn() + Sync)) {
+        self.0.scope(|s| {
+            for _ in 1..self.0.thread_num() {
+                s.spawn(async move { job() });
+            }
+            job();
+        });
+    }
 }
 
 /// Copies the baked frame for the playback time (skins with a
@@ -275,4 +308,46 @@ pub fn skin_mut(v: &mut SkinVertices) -> &mut crate::skin::Skin {
     // The caller edits it: what relaxation derived from it is stale.
     skin.changed();
     skin
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::anatomy::AnatomyState;
+    use crate::skin::{RelaxSettings, SkinState};
+    use bevy::tasks::TaskPoolBuilder;
+
+    #[test]
+    fn a_task_pool_shares_the_sweeps_to_the_same_skin() {
+        let (a, skin) = crate::test_util::two_armed_skin();
+        let threads = TaskPoolBuilder::new().num_threads(3).build();
+        let mut pose = a.rest_pose();
+        pose.set(
+            a.tree.find("l_lower_arm").unwrap(),
+            bevy::math::Quat::from_rotation_x(1.5),
+        );
+        let state = AnatomyState::new(&a, &pose);
+        let settings = RelaxSettings::default();
+        let mut one = SkinState::new(&skin, &a);
+        let mut shared = one.clone();
+        for _ in 0..3 {
+            for (s, pool) in [(&mut one, None), (&mut shared, Some(Pool(&threads)))] {
+                s.reproject(&skin, &state.ellipsoids);
+                match &pool {
+                    Some(p) => s.relax_on(&skin, &state.ellipsoids, &settings, p),
+                    None => s.relax(&skin, &state.ellipsoids, &settings),
+                };
+                s.store_local(&skin, &state.ellipsoids);
+            }
+            assert_eq!(shared.positions, one.positions);
+            assert_eq!(shared.normals, one.normals);
+        }
+        let moved = one
+            .positions
+            .iter()
+            .zip(&skin.rest_positions)
+            .filter(|(p, r)| p.distance(**r) > 0.02)
+            .count();
+        assert!(moved > 50, "the elbow moved the skin ({moved} points)");
+    }
 }

@@ -29,7 +29,10 @@ pub mod motion;
 mod tests;
 
 pub use grow::{SkinStats, diagnose, grow, grow_onto};
-pub use motion::relax::{RelaxSettings, SkinState, SpringSum, SpringTable, SweepOrder};
+pub use motion::relax::{
+    RelaxSettings, SHARED_SWEEP_POINTS, SkinState, SpringSum, SpringTable, SweepOrder, Threads,
+    Workers,
+};
 
 use bevy::math::Vec3;
 use bevy::reflect::Reflect;

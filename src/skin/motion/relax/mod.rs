@@ -13,6 +13,41 @@ use crate::skin::Skin;
 use bevy::math::{Affine3A, DVec3, Vec3, Vec3A};
 use bevy::reflect::Reflect;
 
+/// Threads a large skin's relaxation may share its sweeps with
+/// ([`SkinState::relax_on`]): the plugin's are Bevy's compute task pool,
+/// [`Threads`] the standard library's.
+pub trait Workers: Sync {
+    /// Runs `job` on each of the workers' threads, the calling one among
+    /// them, and returns once every run has returned. Running it once on
+    /// the calling thread is a valid (serial) run: each run takes whatever
+    /// work no other run has taken.
+    fn run(&self, job: &(dyn Fn() + Sync));
+}
+
+/// `n` threads of the standard library, started for every run (tens of
+/// microseconds each): for tools, tests and apps without Bevy's task
+/// pools.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Threads(pub usize);
+
+impl Workers for Threads {
+    fn run(&self, job: &(dyn Fn() + Sync)) {
+        std::thread::scope(|s| {
+            for _ in 1..self.0 {
+                s.spawn(job);
+            }
+            job();
+        });
+    }
+}
+
+/// From about this many points a skin's sweeps pay for being shared
+/// among threads ([`SkinState::relax_on`]; the toad has 18,220): below it,
+/// waiting for the other threads at every run of blocks costs about what
+/// sharing saves. The plugin's default for
+/// `FaunaSettings::shared_sweep_points`.
+pub const SHARED_SWEEP_POINTS: usize = 8192;
+
 /// How the per-edge displacements of eq. 16 are combined into a step.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Reflect)]
 pub enum SpringSum {
@@ -1000,6 +1035,36 @@ impl SkinState {
         ellipsoids: &[PlacedEllipsoid],
         settings: &RelaxSettings,
     ) -> f32 {
+        self.relax_with(skin, ellipsoids, settings, None)
+    }
+
+    /// [`Self::relax`] with each Gauss–Seidel sweep shared among
+    /// `workers`: blocks of eight points that read nothing another writes
+    /// step at once, a run of them at a time. The same positions and
+    /// normals bit for bit, on as many cores as `workers` has: for one large
+    /// animal alone (a herd shares out whole skins instead, and below
+    /// about [`SHARED_SWEEP_POINTS`] waiting for the other threads at every
+    /// run costs more than it saves). The residuals may differ in their
+    /// last bits (summed in another order). The Jacobi forms (literal sum,
+    /// collision) run on this thread.
+    pub fn relax_on(
+        &mut self,
+        skin: &Skin,
+        ellipsoids: &[PlacedEllipsoid],
+        settings: &RelaxSettings,
+        workers: &dyn Workers,
+    ) -> f32 {
+        self.relax_with(skin, ellipsoids, settings, Some(workers))
+    }
+
+    /// [`Self::relax`], with `workers` sharing the sweeps in place.
+    fn relax_with(
+        &mut self,
+        skin: &Skin,
+        ellipsoids: &[PlacedEllipsoid],
+        settings: &RelaxSettings,
+        workers: Option<&dyn Workers>,
+    ) -> f32 {
         self.residuals.clear();
         self.held = 0;
         self.portable = !settings.simd;
@@ -1056,6 +1121,7 @@ impl SkinState {
                 floor,
                 sleeping.then_some(settle),
                 all_awake,
+                workers,
             );
             if settings.contact {
                 self.hold_creases(ellipsoids);
@@ -1161,6 +1227,7 @@ impl SkinState {
         floor: f32,
         settle: Option<f32>,
         all_awake: bool,
+        workers: Option<&dyn Workers>,
     ) -> f32 {
         let c = &table.colored;
         let n = c.order.len();
@@ -1172,6 +1239,39 @@ impl SkinState {
         // sleeping skin) and nothing moves the points after it.
         let fused =
             all_awake && !settings.contact && c.blocks.has_fans() && self.normals.len() == n;
+        if let Some(workers) = workers
+            && settings.iterations > 0
+        {
+            // Every sweep in one go: settling and the normals are the last
+            // one's.
+            let mut sweep = simd::Sweep8 {
+                positions: &mut self.work,
+                virtual_world: &self.virtual_world,
+                ksum: &c.inv_ksum,
+                anchor_k: &c.anchor_k,
+                next: None,
+                gain: settings.over_relaxation,
+                mix: None,
+                settle: settle.map(|t| (&mut self.sleep.settled[..], t)),
+                floor,
+                awake: (!all_awake).then_some((&self.sleep.reach[..], settings.iterations)),
+                normals: fused.then_some(&mut self.normals[..]),
+            };
+            let shared =
+                c.blocks
+                    .sweeps_on(&mut sweep, settings.iterations, settings.simd, workers);
+            if let Some(sums) = shared {
+                for sq in sums {
+                    last = (sq / n.max(1) as f32).sqrt();
+                    self.residuals.push(last);
+                }
+                self.normals_fresh = fused;
+                for (p, w) in self.positions.iter_mut().zip(&self.work) {
+                    *p = Vec3::from(*w);
+                }
+                return last;
+            }
+        }
         for iteration in 0..settings.iterations {
             let final_sweep = iteration + 1 == settings.iterations;
             let leave_normals = fused && final_sweep;

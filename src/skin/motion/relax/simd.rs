@@ -26,6 +26,10 @@
 //! [`super::SkinState::refresh_normals`]).
 
 use bevy::math::{Vec3, Vec3A};
+use std::ops::Range;
+use std::sync::atomic::{AtomicU32, AtomicUsize, Ordering};
+
+use super::Workers;
 
 /// A spring whose squared length is below this share of its squared rest
 /// length has coincident ends (as in the portable loop).
@@ -63,6 +67,9 @@ pub(super) struct Blocks {
     /// With `fans`, per place: all bits set where the point's fan closes
     /// (0 for an open one at a border, and past the last point).
     closed: Vec<u32>,
+    /// With an order: per phase its first block, and the block count at
+    /// the end ([`Blocks::phases`]).
+    phases: Vec<u32>,
 }
 
 /// Each point's springs in the order of its fan of triangles: neighbour
@@ -192,6 +199,56 @@ pub(super) struct Sweep8<'a> {
     pub normals: Option<&'a mut [Vec3]>,
 }
 
+/// A [`Sweep8`] as pointers, for the kernels: made only from a sweep that
+/// fits the blocks ([`Blocks::fits`]), while its borrows are held, so that
+/// blocks of one phase can step on several threads at once
+/// ([`Blocks::sweeps_on`]).
+#[derive(Clone, Copy)]
+struct Raw {
+    positions: *mut Vec3A,
+    virtual_world: *const Vec3A,
+    ksum: *const f32,
+    anchor_k: *const f32,
+    next: Option<*mut Vec3A>,
+    gain: f32,
+    mix: Option<(*mut Vec3A, f32)>,
+    settle: Option<(*mut bool, f32)>,
+    floor: f32,
+    awake: Option<(*const u32, u32)>,
+    normals: Option<*mut Vec3>,
+}
+
+// SAFETY: a `Raw` is shared only by `Blocks::sweeps_on`, whose threads
+// step blocks of one phase at a time: no block of a phase reads or writes
+// a point another block of it writes (`Blocks::phases`), and a phase
+// starts only after the one before it has ended (acquire / release).
+unsafe impl Send for Raw {}
+// SAFETY: as for `Send`.
+unsafe impl Sync for Raw {}
+
+impl Raw {
+    fn of(s: &mut Sweep8) -> Self {
+        Self {
+            positions: s.positions.as_mut_ptr(),
+            virtual_world: s.virtual_world.as_ptr(),
+            ksum: s.ksum.as_ptr(),
+            anchor_k: s.anchor_k.as_ptr(),
+            next: s.next.as_mut().map(|n| n.as_mut_ptr()),
+            gain: s.gain,
+            mix: s.mix.as_mut().map(|(m, w)| (m.as_mut_ptr(), *w)),
+            settle: s.settle.as_mut().map(|(m, t)| (m.as_mut_ptr(), *t)),
+            floor: s.floor,
+            awake: s.awake.map(|(r, k)| (r.as_ptr(), k)),
+            normals: s.normals.as_mut().map(|n| n.as_mut_ptr()),
+        }
+    }
+}
+
+/// Blocks a thread of [`Blocks::sweeps_on`] takes at a time (of eight
+/// points each): about 3 µs of work, so a thread that finishes its share
+/// of a phase early waits little for the other.
+const CHUNK: usize = 32;
+
 impl Blocks {
     /// The blocks of a skin's springs: per point `i`, its half-edges
     /// `range(i)` to `other[h]` with `k[h]` and `rest[h]`; the points at
@@ -297,7 +354,81 @@ impl Blocks {
                 })
                 .collect();
         }
+        if order.is_some() {
+            b.phases = b.phases();
+        }
         b
+    }
+
+    /// Runs of consecutive blocks none of which reads or writes a point
+    /// another of the run writes, so that a run's blocks step to the same
+    /// result in any order or at once as one after another (a greedy
+    /// colouring's order gives a few runs a colour): per run its first
+    /// block, and the block count at the end.
+    fn phases(&self) -> Vec<u32> {
+        let n = self.points;
+        let blocks = n.div_ceil(8);
+        // Per point, the run whose block writes it and the last run a
+        // block read it in (not its own block).
+        let (mut written, mut read) = (vec![u32::MAX; n], vec![u32::MAX; n]);
+        let mut phases = vec![0];
+        let mut run = 0u32;
+        for block in 0..blocks {
+            let own = self.own(block);
+            let own = &own[..(n - block * 8).min(8)];
+            let slots = self.start[block] as usize * 8..self.start[block + 1] as usize * 8;
+            let reads = || {
+                slots
+                    .clone()
+                    .map(|o| self.other[o] as usize / 4)
+                    .filter(|j| !own.contains(j))
+            };
+            if own.iter().any(|&i| read[i] == run) || reads().any(|j| written[j] == run) {
+                run += 1;
+                phases.push(block as u32);
+            }
+            for &i in own {
+                written[i] = run;
+            }
+            for j in reads() {
+                read[j] = run;
+            }
+        }
+        phases.push(blocks as u32);
+        phases
+    }
+
+    /// How many runs of independent blocks a sweep in place steps through
+    /// ([`Self::phases`]; 0 for blocks in index order).
+    #[cfg(test)]
+    pub(super) fn phase_count(&self) -> usize {
+        self.phases.len().saturating_sub(1)
+    }
+
+    /// Each phase's blocks, first and end.
+    #[cfg(test)]
+    pub(super) fn phase_ranges(&self) -> Vec<(usize, usize)> {
+        let p = &self.phases;
+        p.windows(2)
+            .map(|w| (w[0] as usize, w[1] as usize))
+            .collect()
+    }
+
+    /// The points block `block` steps (writes).
+    #[cfg(test)]
+    pub(super) fn points_of(&self, block: usize) -> Vec<usize> {
+        let valid = (self.points - block * 8).min(8);
+        self.own(block)[..valid].to_vec()
+    }
+
+    /// Every point block `block` reads: its own and its springs' other
+    /// ends.
+    #[cfg(test)]
+    pub(super) fn reads_of(&self, block: usize) -> Vec<usize> {
+        let slots = self.start[block] as usize * 8..self.start[block + 1] as usize * 8;
+        let mut r = self.points_of(block);
+        r.extend(slots.map(|o| self.other[o] as usize / 4));
+        r
     }
 
     /// Whether each point's slots follow its fan (a sweep can leave the
@@ -351,13 +482,7 @@ impl Blocks {
             // SAFETY: AVX2 and FMA were detected; every slice holds the
             // points the blocks were made for (above), and every index in
             // the blocks is below that count.
-            return Some(unsafe {
-                if s.normals.is_some() {
-                    sweep_avx2::<true>(self, s)
-                } else {
-                    sweep_avx2::<false>(self, s)
-                }
-            });
+            return Some(unsafe { avx2(self, &Raw::of(s), 0..self.points.div_ceil(8)) });
         }
         None
     }
@@ -368,33 +493,174 @@ impl Blocks {
     /// read the positions as they were when the block began, as in the
     /// SIMD path, so both write the same iterate in place too.
     pub(super) fn sweep_portable(&self, s: &mut Sweep8) -> f32 {
-        let n = self.points;
         if !self.fits(s) {
             return 0.0;
         }
-        let mut sq = 0.0;
-        let mut new = [Vec3A::ZERO; 8];
-        for block in 0..n.div_ceil(8) {
+        // SAFETY: `s` fits the blocks, and its borrows are held here.
+        unsafe { portable(self, &Raw::of(s), 0..self.points.div_ceil(8)) }
+    }
+}
+
+impl Blocks {
+    /// `sweeps` sweeps in place, each phase's blocks ([`Self::phases`])
+    /// shared out among `workers` [`CHUNK`] blocks at a time: per sweep its
+    /// summed squared steps. `s.settle` and `s.normals` are for the last
+    /// sweep only; `s` must step in place (no `next`, no `mix`). The
+    /// positions, normals and settled points are bit for bit those of the
+    /// same sweeps one after another ([`Self::sweep`], or
+    /// [`Self::sweep_portable`] with `simd` off or without AVX2 and FMA);
+    /// the sums may differ in their last bits (added in another order).
+    /// `None`, nothing written, where `s` does not fit.
+    pub(super) fn sweeps_on(
+        &self,
+        s: &mut Sweep8,
+        sweeps: u32,
+        simd: bool,
+        workers: &dyn Workers,
+    ) -> Option<Vec<f32>> {
+        if !self.fits(s) || s.next.is_some() || s.mix.is_some() || self.phases.len() < 2 {
+            return None;
+        }
+        let last = Raw::of(s);
+        let before = Raw {
+            settle: None,
+            normals: None,
+            ..last
+        };
+        #[cfg(target_arch = "x86_64")]
+        let fast =
+            simd && std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma");
+        #[cfg(not(target_arch = "x86_64"))]
+        let fast = {
+            let _ = simd;
+            false
+        };
+        // Per item: its sweep, its blocks, and the first item of its
+        // phase (everything before it must have ended).
+        let mut items: Vec<(u32, Range<usize>, usize)> = Vec::new();
+        for sweep in 0..sweeps {
+            for run in self.phases.windows(2) {
+                let first = items.len();
+                let (mut at, end) = (run[0] as usize, run[1] as usize);
+                while at < end {
+                    let to = (at + CHUNK).min(end);
+                    items.push((sweep, at..to, first));
+                    at = to;
+                }
+            }
+        }
+        let sums: Vec<AtomicU32> = items.iter().map(|_| AtomicU32::new(0)).collect();
+        let (taken, done) = (AtomicUsize::new(0), AtomicUsize::new(0));
+        let job = || {
+            loop {
+                let k = taken.fetch_add(1, Ordering::Relaxed);
+                let Some((sweep, blocks, first)) = items.get(k) else {
+                    break;
+                };
+                // Items end in order of phase (one of a later phase waits
+                // for this count first), so the count reaches `first` only
+                // once every item before this phase has ended; acquire:
+                // their writes are seen.
+                let mut spins = 0u32;
+                while done.load(Ordering::Acquire) < *first {
+                    spins += 1;
+                    if spins < 1 << 10 {
+                        std::hint::spin_loop();
+                    } else {
+                        std::thread::yield_now();
+                    }
+                }
+                let r = if sweep + 1 == sweeps { &last } else { &before };
+                // SAFETY: `s` fits the blocks (above) and its borrows are
+                // held until this function returns, after every item has
+                // ended; no other block of the phase reads or writes what
+                // these write.
+                let sq = unsafe { kernel(self, r, blocks.clone(), fast) };
+                sums[k].store(sq.to_bits(), Ordering::Relaxed);
+                done.fetch_add(1, Ordering::Release);
+            }
+        };
+        workers.run(&job);
+        // Whatever no run took (a `Workers` that never ran the job), then
+        // every item ended before the borrows are given back.
+        job();
+        while done.load(Ordering::Acquire) < items.len() {
+            std::thread::yield_now();
+        }
+        let mut out = vec![0.0; sweeps as usize];
+        for ((sweep, _, _), sq) in items.iter().zip(&sums) {
+            out[*sweep as usize] += f32::from_bits(sq.load(Ordering::Relaxed));
+        }
+        Some(out)
+    }
+}
+
+/// [`sweep_avx2`] (with `fast`) or [`portable`] over `blocks`.
+///
+/// # Safety
+/// As [`portable`]; with `fast`, AVX2 and FMA must be available.
+unsafe fn kernel(b: &Blocks, s: &Raw, blocks: Range<usize>, fast: bool) -> f32 {
+    #[cfg(target_arch = "x86_64")]
+    if fast {
+        // SAFETY: the caller's.
+        return unsafe { avx2(b, s, blocks) };
+    }
+    let _ = fast;
+    // SAFETY: the caller's.
+    unsafe { portable(b, s, blocks) }
+}
+
+/// [`sweep_avx2`] over `blocks`, leaving the normals where `s` asks for
+/// them.
+///
+/// # Safety
+/// As [`portable`], and AVX2 and FMA must be available.
+#[cfg(target_arch = "x86_64")]
+unsafe fn avx2(b: &Blocks, s: &Raw, blocks: Range<usize>) -> f32 {
+    // SAFETY: the caller's.
+    unsafe {
+        if s.normals.is_some() {
+            sweep_avx2::<true>(b, s, blocks)
+        } else {
+            sweep_avx2::<false>(b, s, blocks)
+        }
+    }
+}
+
+/// [`Blocks::sweep_portable`] over blocks `blocks`.
+///
+/// # Safety
+/// `s` must fit `b` ([`Blocks::fits`]) and nothing else may touch what
+/// these blocks write or read while they run ([`Blocks::phases`]).
+unsafe fn portable(b: &Blocks, s: &Raw, blocks: Range<usize>) -> f32 {
+    let n = b.points;
+    let mut sq = 0.0;
+    let mut new = [Vec3A::ZERO; 8];
+    // SAFETY (whole loop): every index is below `n`, and every per-point
+    // or per-place pointer is valid for `n` (the caller's).
+    unsafe {
+        let at = |i: usize| *s.positions.add(i);
+        for block in blocks {
             let lanes = block * 8..(block * 8 + 8).min(n);
-            let own = self.own(block);
+            let own = b.own(block);
             for place in lanes.clone() {
                 let lane = place % 8;
                 let i = own[lane];
-                let p = s.positions[i];
+                let p = at(i);
                 new[lane] = p;
-                if s.awake.is_some_and(|(reach, k)| reach[i] > k) {
+                if s.awake.is_some_and(|(reach, k)| *reach.add(i) > k) {
                     continue;
                 }
                 let mut sum = Vec3A::ZERO;
                 // The fan's normal: its sum, first and last `d`.
                 let (mut fan, mut first, mut last) = (Vec3A::ZERO, Vec3A::ZERO, Vec3A::ZERO);
-                let s0 = self.start[block] as usize;
-                for slot in s0..self.start[block + 1] as usize {
+                let s0 = b.start[block] as usize;
+                for slot in s0..b.start[block + 1] as usize {
                     let o = slot * 8 + lane;
-                    let c = &self.coef[slot * 24..slot * 24 + 24];
+                    let c = &b.coef[slot * 24..slot * 24 + 24];
                     // (k, k l_r, the coincident length²).
                     let (k, k_rest, near) = (c[lane], 2.0 * c[8 + lane], c[16 + lane]);
-                    let d = s.positions[self.other[o] as usize / 4] - p;
+                    let d = at(b.other[o] as usize / 4) - p;
                     if s.normals.is_some() {
                         fan += last.cross(d);
                         if slot == s0 {
@@ -407,7 +673,7 @@ impl Blocks {
                     }
                     let lp2 = d.length_squared();
                     sum += if lp2 < near {
-                        Vec3A::new(self.push[0][o], self.push[1][o], self.push[2][o])
+                        Vec3A::new(b.push[0][o], b.push[1][o], b.push[2][o])
                     } else if lp2 > 0.0 {
                         (k - k_rest / lp2.sqrt()).max(s.floor) * d
                     } else {
@@ -415,59 +681,54 @@ impl Blocks {
                     };
                 }
                 // Virtual anchor: l_r = 0, so Dp = k P.
-                sum += s.anchor_k[place] * (s.virtual_world[i] - p);
-                let step = sum * (s.ksum[place] * s.gain);
+                sum += *s.anchor_k.add(place) * (*s.virtual_world.add(i) - p);
+                let step = sum * (*s.ksum.add(place) * s.gain);
                 let step = if step.is_finite() { step } else { Vec3A::ZERO };
                 let moved = step.length_squared();
                 sq += moved;
                 new[lane] = p + step; // eq. 17
-                if let Some(normals) = &mut s.normals {
+                if let Some(normals) = s.normals {
                     // As the SIMD path: a closed fan's last triangle, an
                     // open one's sum about the new position.
-                    fan += if self.closed[place] != 0 {
+                    fan += if b.closed[place] != 0 {
                         last.cross(first)
                     } else {
                         step.cross(first - last)
                     };
                     let l2 = fan.length_squared();
                     if l2 >= f32::MIN_POSITIVE && l2.is_finite() {
-                        normals[i] = (fan * super::inv_sqrt(l2)).into();
+                        *normals.add(i) = (fan * super::inv_sqrt(l2)).into();
                     }
                 }
-                if let Some((settled, settle)) = &mut s.settle {
-                    settled[i] = moved <= *settle;
+                if let Some((settled, settle)) = s.settle {
+                    *settled.add(i) = moved <= settle;
                 }
             }
             for place in lanes {
                 let i = own[place % 8];
                 let q = new[place % 8];
-                if let Some((older, w)) = &mut s.mix {
-                    older[i] = *w * (q - older[i]) + older[i];
+                if let Some((older, w)) = s.mix {
+                    let o = older.add(i);
+                    *o = w * (q - *o) + *o;
                 }
-                match &mut s.next {
-                    Some(next) => next[i] = q,
-                    None => s.positions[i] = q,
-                }
+                *s.next.unwrap_or(s.positions).add(i) = q;
             }
         }
-        sq
     }
+    sq
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn sweep_avx2<const NORMALS: bool>(b: &Blocks, s: &mut Sweep8) -> f32 {
+unsafe fn sweep_avx2<const NORMALS: bool>(b: &Blocks, s: &Raw, blocks: Range<usize>) -> f32 {
     use std::arch::x86_64::*;
     let n = b.points;
     // Vec3A is four f32 lanes (x, y, z, padding): point i's x is float 4i.
     // (One pointer for reading and, in place, writing.)
-    let here = s.positions.as_mut_ptr();
+    let here = s.positions;
     let base = here as *const f32;
-    let dst: *mut Vec3A = match &mut s.next {
-        Some(next) => next.as_mut_ptr(),
-        None => here,
-    };
-    let vbase = s.virtual_world.as_ptr() as *const f32;
+    let dst: *mut Vec3A = s.next.unwrap_or(here);
+    let vbase = s.virtual_world as *const f32;
     // Finite: `max` gives it for the NaN of padding lanes (l_p = 0, the
     // lane's own point), times their P = 0 it must be 0. (The wrinkles'
     // floor, −∞, never binds: a spring shorter than 10⁻⁶ l_r is
@@ -476,15 +737,15 @@ unsafe fn sweep_avx2<const NORMALS: bool>(b: &Blocks, s: &mut Sweep8) -> f32 {
     let (one, three) = (_mm256_set1_ps(1.0), _mm256_set1_ps(3.0));
     let gain = _mm256_set1_ps(s.gain);
     let zero = _mm256_setzero_ps();
-    let (omega, mixing) = match &s.mix {
-        Some((_, w)) => (_mm256_set1_ps(*w), *w != 1.0),
+    let (omega, mixing) = match s.mix {
+        Some((_, w)) => (_mm256_set1_ps(w), w != 1.0),
         None => (one, false),
     };
     let mut total = zero;
     let iterations = _mm256_set1_epi32(s.awake.map_or(0, |(_, k)| k.min(i32::MAX as u32) as i32));
     // With NORMALS, a block's `d` per slot (x, y, z).
     let mut fan = vec![zero; if NORMALS { 3 * b.width } else { 0 }];
-    for block in 0..n.div_ceil(8) {
+    for block in blocks {
         let i0 = block * 8;
         let full = i0 + 8 <= n;
         // In index order, the block's points are contiguous.
@@ -499,7 +760,8 @@ unsafe fn sweep_avx2<const NORMALS: bool>(b: &Blocks, s: &mut Sweep8) -> f32 {
             Some((reach, _)) => {
                 let mut r = [u32::MAX; 8];
                 for (r, &i) in r.iter_mut().zip(&own[..valid]) {
-                    *r = reach[i];
+                    // SAFETY: `i` is below `n`, and `reach` holds `n`.
+                    *r = unsafe { *reach.add(i) };
                 }
                 // SAFETY: eight u32s. (Signed compare: a reach is a few
                 // springs or `sleep::FAR`, u32::MAX like the padding,
@@ -570,12 +832,12 @@ unsafe fn sweep_avx2<const NORMALS: bool>(b: &Blocks, s: &mut Sweep8) -> f32 {
                     sz = _mm256_add_ps(sz, blend(dz, 2));
                 }
             }
-            let per_place = |v: &[f32]| {
+            let per_place = |v: *const f32| {
                 if full {
-                    _mm256_loadu_ps(v.as_ptr().add(i0))
+                    _mm256_loadu_ps(v.add(i0))
                 } else {
                     let mut t = [0.0f32; 8];
-                    t[..n - i0].copy_from_slice(&v[i0..n]);
+                    std::ptr::copy_nonoverlapping(v.add(i0), t.as_mut_ptr(), n - i0);
                     _mm256_loadu_ps(t.as_ptr())
                 }
             };
@@ -620,8 +882,7 @@ unsafe fn sweep_avx2<const NORMALS: bool>(b: &Blocks, s: &mut Sweep8) -> f32 {
                     scatter_vec3a(dst, &own, valid, x, y, z);
                 }
             };
-            if let Some((older, _)) = &mut s.mix {
-                let older = older.as_mut_ptr();
+            if let Some((older, _)) = s.mix {
                 if mixing {
                     // q_{k+1} = ω (Jacobi(q_k) − q_{k−1}) + q_{k−1}.
                     let (ox, oy, oz) = load8(older as *const f32, &own);
@@ -641,7 +902,7 @@ unsafe fn sweep_avx2<const NORMALS: bool>(b: &Blocks, s: &mut Sweep8) -> f32 {
             put(dst, qx, qy, qz);
             if NORMALS
                 && width > 0
-                && let Some(normals) = &mut s.normals
+                && let Some(normals) = s.normals
             {
                 // The fan's `Σ d_u × d_w` over consecutive slots (padding
                 // repeats the last: no area).
@@ -680,21 +941,20 @@ unsafe fn sweep_avx2<const NORMALS: bool>(b: &Blocks, s: &mut Sweep8) -> f32 {
                     _mm256_add_ps(az, pick(cz, oz)),
                 );
                 let (t, ok) = unit(x, y, z);
-                let normals = normals.as_mut_ptr();
                 for (k, &i) in own[..valid].iter().enumerate() {
                     if ok & (1 << k) != 0 {
                         *normals.add(i) = Vec3::from(t[k]);
                     }
                 }
             }
-            if let Some((settled, settle)) = &mut s.settle {
+            if let Some((settled, settle)) = s.settle {
                 let still =
-                    _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(moved, _mm256_set1_ps(*settle)));
+                    _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(moved, _mm256_set1_ps(settle)));
                 // Only points that relaxed settle (or not).
                 let relaxed = _mm256_movemask_ps(awake);
                 for (l, &i) in own[..valid].iter().enumerate() {
                     if relaxed & (1 << l) != 0 {
-                        settled[i] = still & (1 << l) != 0;
+                        *settled.add(i) = still & (1 << l) != 0;
                     }
                 }
             }

@@ -1116,3 +1116,104 @@ fn fans_give_each_point_its_triangles_normal_about_where_it_steps() {
         "springs on no triangle"
     );
 }
+
+/// Runs a job once on this thread and never on another (a valid, serial
+/// run), or not at all.
+struct Serial(bool);
+
+impl Workers for Serial {
+    fn run(&self, job: &(dyn Fn() + Sync)) {
+        if self.0 {
+            job();
+        }
+    }
+}
+
+#[test]
+fn no_block_of_a_phase_reads_or_writes_what_another_of_it_writes() {
+    let (_, skin) = setup();
+    let table = SpringTable::new(&skin);
+    let b = &table.colored.blocks;
+    let phases = b.phase_count();
+    // A handful a colour, not one a block.
+    assert!(
+        phases > 1 && phases < 4 * table.colors() as usize,
+        "{phases} phases, {} colours",
+        table.colors()
+    );
+    let n = skin.len();
+    for (first, end) in b.phase_ranges() {
+        let mut writer = vec![usize::MAX; n];
+        for block in first..end {
+            for i in b.points_of(block) {
+                writer[i] = block;
+            }
+        }
+        for block in first..end {
+            for j in b.reads_of(block) {
+                let w = writer[j];
+                assert!(
+                    w == usize::MAX || w == block,
+                    "block {block} reads point {j}, written by block {w} of its phase"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn shared_sweeps_step_every_point_as_one_thread_does() {
+    let (a, skin) = setup();
+    let poses = [bent(&a), a.rest_pose(), bent(&a), bent(&a)];
+    for (simd, sleep) in [(true, 1e-6), (false, 1e-6), (true, 0.0)] {
+        let settings = RelaxSettings {
+            simd,
+            sleep,
+            ..Default::default()
+        };
+        let mut one = SkinState::new(&skin, &a);
+        let mut many = one.clone();
+        let mut unrun = one.clone();
+        for (frame, pose) in poses.iter().enumerate() {
+            let state = AnatomyState::new(&a, pose);
+            let e = &state.ellipsoids;
+            let frame_of = |s: &mut SkinState, w: Option<&dyn Workers>| {
+                s.reproject(&skin, e);
+                let r = s.relax_with(&skin, e, &settings, w);
+                s.store_local(&skin, e);
+                s.refresh_normals(&skin);
+                r
+            };
+            let r1 = frame_of(&mut one, None);
+            let r3 = frame_of(&mut many, Some(&Threads(3)));
+            // A `Workers` that never runs the job: the caller does it all.
+            let r0 = frame_of(&mut unrun, Some(&Serial(false)));
+            let label = format!("simd {simd}, sleep {sleep}, frame {frame}");
+            for s in [&many, &unrun] {
+                assert_eq!(s.positions, one.positions, "{label}");
+                assert_eq!(s.normals, one.normals, "{label}");
+                assert_eq!(s.sleep.settled, one.sleep.settled, "{label}");
+                assert_eq!(s.residuals.len(), one.residuals.len(), "{label}");
+            }
+            for r in [r3, r0] {
+                assert!(
+                    (r - r1).abs() <= 1e-4 * r1.abs() + 1e-12,
+                    "{label}: {r} vs {r1}"
+                );
+            }
+        }
+        // The first frame moved the skin: the comparison was not of
+        // points that stood still.
+        assert!(one.residuals[0] > 0.0);
+    }
+    // Serial(true) runs it on this thread alone: the same again.
+    let state = AnatomyState::new(&a, &bent(&a));
+    let settings = RelaxSettings::default();
+    let mut one = SkinState::new(&skin, &a);
+    let mut serial = one.clone();
+    one.reproject(&skin, &state.ellipsoids);
+    serial.reproject(&skin, &state.ellipsoids);
+    one.relax(&skin, &state.ellipsoids, &settings);
+    serial.relax_on(&skin, &state.ellipsoids, &settings, &Serial(true));
+    assert_eq!(serial.positions, one.positions);
+}
