@@ -167,13 +167,23 @@ fn relax(
             state.refresh_normals(&v.skin);
         }
     };
-    let pool = Pool(ComputeTaskPool::get());
-    if pool.0.thread_num() > 1 && skins.iter().count() < pool.0.thread_num() {
-        for item in &mut skins {
-            step(item, Some(&pool));
+    // (Without Bevy's task pools, as in an app without `TaskPoolPlugin`,
+    // one skin after another on this thread.)
+    let pool = ComputeTaskPool::try_get();
+    let threads = pool.map_or(1, |p| p.thread_num());
+    match pool {
+        Some(p) if threads > 1 && skins.iter().count() < threads => {
+            let workers = Pool(p);
+            for item in &mut skins {
+                step(item, Some(&workers));
+            }
         }
-    } else {
-        skins.par_iter_mut().for_each(|item| step(item, None));
+        Some(_) => skins.par_iter_mut().for_each(|item| step(item, None)),
+        None => {
+            for item in &mut skins {
+                step(item, None);
+            }
+        }
     }
 }
 

@@ -167,15 +167,19 @@ impl HalfEdges {
         };
         let mut normals: Vec<Option<Vec3>> = triangles.iter().map(|&t| normal(t)).collect();
         // Each half-edge's angle between its triangle and its twin's
-        // (infinite where either has no normal: never flipped).
-        let mut bend: Vec<f32> = (0..self.twin.len())
-            .map(|h| match (normals[h / 3], self.twin[h]) {
-                (Some(n), g) if g != NONE => {
-                    normals[g as usize / 3].map_or(f32::INFINITY, |m| angle(n, m))
+        // (infinite where either has no normal: never flipped), made once
+        // an edge (`angle` is symmetric to the bit).
+        let mut bend = vec![f32::INFINITY; self.twin.len()];
+        for (h, &g) in self.twin.iter().enumerate() {
+            if g != NONE && (h as u32) < g {
+                let (n, m) = (normals[h / 3], normals[g as usize / 3]);
+                if let (Some(n), Some(m)) = (n, m) {
+                    let b = angle(n, m);
+                    bend[h] = b;
+                    bend[g as usize] = b;
                 }
-                _ => f32::INFINITY,
-            })
-            .collect();
+            }
+        }
         let mut queue: VecDeque<u32> = (0..self.twin.len() as u32)
             .filter(|&h| h < self.twin[h as usize])
             .collect();

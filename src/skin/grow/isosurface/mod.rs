@@ -159,22 +159,53 @@ pub fn extract(grid: &Grid, iso: f32) -> TriMesh {
         vec![u32::MAX; 3 * layer], // layer z + 1
     ];
     let slot = |x: i32, y: i32| ((x + 1) + (y + 1) * (cx + 1)) as usize;
+    // Per row of samples (y, z), whether any is inside: a row of cells
+    // whose four rows of corners have none is all air, and is skipped
+    // whole (most of the grid at fine resolutions; its cells make nothing).
+    let nx = d.x.max(0) as usize;
+    let rows: Vec<bool> = if nx == 0 {
+        Vec::new()
+    } else {
+        grid.values
+            .chunks_exact(nx)
+            .map(|row| row.iter().any(|&v| v > iso))
+            .collect()
+    };
+    let row_in =
+        |y: i32, z: i32| y >= 0 && z >= 0 && y < d.y && z < d.z && rows[(y + d.y * z) as usize];
     let mut mesh = TriMesh::default();
     let mut lo = 0usize;
     for z in -1..d.z {
         let hi = 1 - lo;
         cache[hi].fill(u32::MAX);
         for y in -1..d.y {
+            if !(row_in(y, z) || row_in(y + 1, z) || row_in(y, z + 1) || row_in(y + 1, z + 1)) {
+                continue;
+            }
+            // A cell's four corners at x + 1 are the next one's at x.
+            let face = |x: i32| {
+                [0, 2, 4, 6].map(|i| {
+                    let o = corner_offset(i).as_ivec3();
+                    value(x, y + o.y, z + o.z)
+                })
+            };
+            let mut left = face(-1);
             for x in -1..d.x {
+                let right = face(x + 1);
                 let mut v = [0.0f32; 8];
                 let mut mask = 0usize;
                 for (i, vi) in v.iter_mut().enumerate() {
-                    let o = corner_offset(i).as_ivec3();
-                    *vi = value(x + o.x, y + o.y, z + o.z);
+                    // Corner i: x offset bit 0, the rest as the face's.
+                    *vi = if i & 1 == 0 {
+                        left[i / 2]
+                    } else {
+                        right[i / 2]
+                    };
                     if *vi > iso {
                         mask |= 1 << i;
                     }
                 }
+                left = right;
                 if mask == 0 || mask == 255 {
                     continue;
                 }
