@@ -1239,71 +1239,67 @@ impl SkinState {
         // sleeping skin) and nothing moves the points after it.
         let fused =
             all_awake && !settings.contact && c.blocks.has_fans() && self.normals.len() == n;
-        if let Some(workers) = workers
-            && settings.iterations > 0
-        {
-            // Every sweep in one go: settling and the normals are the last
-            // one's.
-            let mut sweep = simd::Sweep8 {
-                positions: &mut self.work,
-                virtual_world: &self.virtual_world,
-                ksum: &c.inv_ksum,
-                anchor_k: &c.anchor_k,
-                next: None,
-                gain: settings.over_relaxation,
-                mix: None,
-                settle: settle.map(|t| (&mut self.sleep.settled[..], t)),
-                floor,
-                awake: (!all_awake).then_some((&self.sleep.reach[..], settings.iterations)),
-                normals: fused.then_some(&mut self.normals[..]),
-            };
-            let shared =
-                c.blocks
-                    .sweeps_on(&mut sweep, settings.iterations, settings.simd, workers);
-            if let Some(sums) = shared {
-                for sq in sums {
-                    last = (sq / n.max(1) as f32).sqrt();
-                    self.residuals.push(last);
-                }
-                self.normals_fresh = fused;
-                for (p, w) in self.positions.iter_mut().zip(&self.work) {
-                    *p = Vec3::from(*w);
-                }
-                return last;
+        // Every sweep in one go where workers share them (settling and the
+        // normals are the last one's), else one after another.
+        let shared = workers.filter(|_| settings.iterations > 0).and_then(|w| {
+            let mut sweep = self.sweep8(c, settings, floor, settle, all_awake, fused);
+            c.blocks
+                .sweeps_on(&mut sweep, settings.iterations, settings.simd, w)
+        });
+        if let Some(sums) = shared {
+            for sq in sums {
+                last = (sq / n.max(1) as f32).sqrt();
+                self.residuals.push(last);
             }
-        }
-        for iteration in 0..settings.iterations {
-            let final_sweep = iteration + 1 == settings.iterations;
-            let leave_normals = fused && final_sweep;
-            let mut sweep = simd::Sweep8 {
-                positions: &mut self.work,
-                virtual_world: &self.virtual_world,
-                ksum: &c.inv_ksum,
-                anchor_k: &c.anchor_k,
-                next: None,
-                gain: settings.over_relaxation,
-                mix: None,
-                settle: settle
-                    .filter(|_| final_sweep)
-                    .map(|t| (&mut self.sleep.settled[..], t)),
-                floor,
-                awake: (!all_awake).then_some((&self.sleep.reach[..], settings.iterations)),
-                normals: leave_normals.then_some(&mut self.normals[..]),
-            };
-            let fast = if settings.simd {
-                c.blocks.sweep(&mut sweep)
-            } else {
-                None
-            };
-            let sq = fast.unwrap_or_else(|| c.blocks.sweep_portable(&mut sweep));
-            last = (sq / n.max(1) as f32).sqrt();
-            self.residuals.push(last);
-            self.normals_fresh = leave_normals;
+            self.normals_fresh = fused;
+        } else {
+            for iteration in 0..settings.iterations {
+                let final_sweep = iteration + 1 == settings.iterations;
+                let leave_normals = fused && final_sweep;
+                let settle = settle.filter(|_| final_sweep);
+                let mut sweep = self.sweep8(c, settings, floor, settle, all_awake, leave_normals);
+                let fast = if settings.simd {
+                    c.blocks.sweep(&mut sweep)
+                } else {
+                    None
+                };
+                let sq = fast.unwrap_or_else(|| c.blocks.sweep_portable(&mut sweep));
+                last = (sq / n.max(1) as f32).sqrt();
+                self.residuals.push(last);
+                self.normals_fresh = leave_normals;
+            }
         }
         for (p, w) in self.positions.iter_mut().zip(&self.work) {
             *p = Vec3::from(*w);
         }
         last
+    }
+
+    /// A Gauss–Seidel sweep in place over `work`, in the order of `c`:
+    /// settling points below `settle` (squared), leaving the normals with
+    /// `normals`.
+    fn sweep8<'a>(
+        &'a mut self,
+        c: &'a Colored,
+        settings: &RelaxSettings,
+        floor: f32,
+        settle: Option<f32>,
+        all_awake: bool,
+        normals: bool,
+    ) -> simd::Sweep8<'a> {
+        simd::Sweep8 {
+            positions: &mut self.work,
+            virtual_world: &self.virtual_world,
+            ksum: &c.inv_ksum,
+            anchor_k: &c.anchor_k,
+            next: None,
+            gain: settings.over_relaxation,
+            mix: None,
+            settle: settle.map(|t| (&mut self.sleep.settled[..], t)),
+            floor,
+            awake: (!all_awake).then_some((&self.sleep.reach[..], settings.iterations)),
+            normals: normals.then_some(&mut self.normals[..]),
+        }
     }
 
     /// One Jacobi sweep from `work` into `next`: the summed squared steps,
