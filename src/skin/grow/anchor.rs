@@ -76,6 +76,9 @@ pub struct EllipsoidIndex {
     block: f32,
     dims: IVec3,
     lists: Vec<Vec<u32>>,
+    /// Per ellipsoid, the first block of its box (the lowest in z, y, x):
+    /// where a search whose blocks overlap its box meets it first.
+    first: Vec<IVec3>,
 }
 
 impl EllipsoidIndex {
@@ -104,6 +107,7 @@ impl EllipsoidIndex {
             block,
             dims,
             lists: vec![Vec::new(); (dims.x * dims.y * dims.z) as usize],
+            first: vec![IVec3::MAX; ellipsoids.len()],
         };
         for (i, e) in ellipsoids.iter().enumerate() {
             let (a, b) = e.world_bounds();
@@ -111,6 +115,7 @@ impl EllipsoidIndex {
                 continue;
             }
             let (a, b) = (index.cell(a), index.cell(b));
+            index.first[i] = a;
             for z in a.z..=b.z {
                 for y in a.y..=b.y {
                     for x in a.x..=b.x {
@@ -150,7 +155,15 @@ impl EllipsoidIndex {
                 for x in a.x..=b.x {
                     let k = (x + self.dims.x * (y + self.dims.y * z)) as usize;
                     for &i in &self.lists[k] {
-                        if !out.contains(&i) && lower_bound(&ellipsoids[i as usize], p) < radius {
+                        // Each ellipsoid once, in the first of the search's
+                        // blocks its box covers (where the scan meets it
+                        // first): the same order as looking at it in
+                        // every block, without its bound made again.
+                        let first = self.first[i as usize].max(a);
+                        if first == IVec3::new(x, y, z)
+                            && !out.contains(&i)
+                            && lower_bound(&ellipsoids[i as usize], p) < radius
+                        {
                             out.push(i);
                         }
                     }
