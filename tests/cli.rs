@@ -296,6 +296,41 @@ fn animate_json_reports_a_healthy_skin() {
     assert_eq!(h["herd"], 4);
     let herd = h["herd_frame_ms_median"].as_f64().unwrap();
     assert!(herd > 0.0 && herd.is_finite(), "{h}");
+    assert_eq!(h["herd_levels"], serde_json::Value::Null, "no --lod: {h}");
+    // Spread in front of a camera, level of detail on: every animal
+    // counted once by iterations and once by interval, near and far at
+    // different levels.
+    let out = fauna(&[
+        "animate", TWO_ARMED, "--frames", "8", "--herd", "4", "--lod", "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let h: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let levels = h["herd_levels"].as_object().expect("herd_levels");
+    let sum = |prefix: &str| {
+        levels
+            .iter()
+            .filter(|(k, _)| k.starts_with(prefix))
+            .map(|(_, v)| v.as_u64().unwrap())
+            .sum::<u64>()
+    };
+    assert_eq!(
+        sum("iterations_") + levels["unseen"].as_u64().unwrap(),
+        4,
+        "{h}"
+    );
+    assert_eq!(sum("every_") + levels["unseen"].as_u64().unwrap(), 4, "{h}");
+    let kinds = |prefix: &str| levels.keys().filter(|k| k.starts_with(prefix)).count();
+    assert!(
+        kinds("iterations_") >= 2 && kinds("every_") >= 2,
+        "near and far differ: {h}"
+    );
+    let out = fauna(&["animate", TWO_ARMED, "--lod"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--lod needs --herd N"));
     let out = fauna(&["animate", TWO_ARMED, "--herd", "many"]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--herd takes a number"));

@@ -1522,14 +1522,14 @@ fn level_of_detail_follows_the_camera_without_popping() {
     tick_app(&mut app, 40);
     let skin = app.world().get::<RigSkin>(e).unwrap().entity();
     let detail = |app: &App| *app.world().get::<SkinDetail>(skin).unwrap();
-    // Near: the full relaxation of the default settings.
+    // Near: the full relaxation of the default settings, every frame.
+    let near_detail = detail(&app);
     assert_eq!(
-        detail(&app),
-        SkinDetail {
-            iterations: bevy_fauna::skin::RelaxSettings::default().iterations,
-            seen: true
-        }
+        near_detail.iterations,
+        bevy_fauna::skin::RelaxSettings::default().iterations
     );
+    assert!(near_detail.seen && near_detail.moves);
+    assert_eq!(near_detail.interval, 1);
     let positions = |app: &App, a: Entity| {
         let s = app.world().get::<RigSkin>(a).unwrap().entity();
         app.world()
@@ -1592,6 +1592,136 @@ fn level_of_detail_follows_the_camera_without_popping() {
         later < 0.2 * first && later < 5e-4,
         "{later}: converges over a few frames"
     );
+}
+
+/// Level of detail's intervals: far skins move in turns (each once every
+/// `interval` frames, the herd's turns spread over the frames), their
+/// meshes untouched between turns, and each lags its anatomy by no more
+/// than its interval: near again, it moves every frame and is where a
+/// twin that was never far is.
+#[test]
+fn far_skins_move_in_turns_and_catch_up_with_their_anatomy() {
+    use bevy::camera::{PerspectiveProjection, Projection};
+    use bevy_fauna::detail::{AnimalLod, LevelOfDetail, SkinDetail};
+    let mut app = app();
+    app.world_mut().resource_mut::<FaunaSettings>().lod = Some(LevelOfDetail::default());
+    let handle: Handle<AnimalAsset> = app.world().resource::<AssetServer>().load(SPEC);
+    let herd: Vec<Entity> = (0..8)
+        .map(|i| {
+            let at = Transform::from_xyz(i as f32 * 3.0 - 10.5, 0.0, 0.0);
+            app.world_mut().spawn((Animal(handle.clone()), at)).id()
+        })
+        .collect();
+    // A twin off to the side that always relaxes fully, every frame.
+    let twin = app
+        .world_mut()
+        .spawn((
+            Animal(handle.clone()),
+            AnimalLod(None),
+            Transform::from_xyz(-10.5, 0.0, 0.0),
+        ))
+        .id();
+    let all: Vec<Entity> = herd.iter().copied().chain([twin]).collect();
+    tick_until(&mut app, |app| {
+        all.iter().all(|e| app.world().get::<RigSkin>(*e).is_some())
+    });
+    let far = Transform::from_xyz(0.0, 1.0, 400.0).looking_at(Vec3::new(0.0, 1.0, 0.0), Vec3::Y);
+    let camera = app
+        .world_mut()
+        .spawn((
+            far,
+            Projection::Perspective(PerspectiveProjection::default()),
+        ))
+        .id();
+    let rig = app.world().get::<AnimalRig>(herd[0]).unwrap().clone();
+    let elbow = rig.anatomy.tree.find("l_lower_arm").unwrap();
+    let mut frame = 0;
+    // Every frame a new pose (the elbow bending on), the same for all.
+    let mut step = |app: &mut App| {
+        frame += 1;
+        let mut pose = rig.anatomy.rest_pose();
+        pose.set(elbow, Quat::from_rotation_x(0.3 + 0.04 * frame as f32));
+        for e in &all {
+            app.world_mut()
+                .entity_mut(*e)
+                .insert(AnimalPose(pose.clone()));
+        }
+        app.update();
+    };
+    let skin_of = |app: &App, e: Entity| app.world().get::<RigSkin>(e).unwrap().entity();
+    let detail = |app: &App, e: Entity| *app.world().get::<SkinDetail>(skin_of(app, e)).unwrap();
+    let positions = |app: &App, e: Entity| {
+        let s = skin_of(app, e);
+        app.world()
+            .get::<SkinMotion>(s)
+            .unwrap()
+            .state
+            .positions
+            .clone()
+    };
+    for _ in 0..4 {
+        step(&mut app);
+    }
+    for e in &herd {
+        let d = detail(&app, *e);
+        assert_eq!((d.interval, d.iterations), (4, 0), "far: {d:?}");
+    }
+    let mut before: Vec<Vec<Vec3>> = herd.iter().map(|e| positions(&app, *e)).collect();
+    let mut meshes: Vec<Vec<Vec3>> = herd.iter().map(|e| mesh_positions(&app, *e)).collect();
+    let mut moved = vec![0usize; herd.len()];
+    for _ in 0..12 {
+        step(&mut app);
+        let mut this_frame = 0;
+        for (i, e) in herd.iter().enumerate() {
+            let now = positions(&app, *e);
+            let changed = now != before[i];
+            let mesh = mesh_positions(&app, *e);
+            assert_eq!(
+                detail(&app, *e).moves,
+                changed,
+                "a skin moves exactly on its turns"
+            );
+            if changed {
+                this_frame += 1;
+                moved[i] += 1;
+            } else {
+                assert_eq!(mesh, meshes[i], "a waiting skin's mesh is not touched");
+            }
+            before[i] = now;
+            meshes[i] = mesh;
+        }
+        assert_eq!(this_frame, 2, "eight skins every fourth frame: two a frame");
+    }
+    assert!(
+        moved.iter().all(|&m| m == 3),
+        "each moved on 3 of 12 frames: {moved:?}"
+    );
+    // Near again: every frame, fully relaxed, and caught up with the twin.
+    let near = Transform::from_xyz(-10.5, 1.0, 3.0).looking_at(Vec3::new(-10.5, 1.0, 0.0), Vec3::Y);
+    app.world_mut().entity_mut(camera).insert(near);
+    for _ in 0..2 {
+        step(&mut app);
+    }
+    let d = detail(&app, herd[0]);
+    assert!(d.moves && d.interval == 1, "near: {d:?}");
+    let (lo, hi) = bevy_fauna::skin::point_bounds(&positions(&app, twin));
+    let diagonal = (hi - lo).length();
+    let apart = |app: &App| {
+        positions(app, herd[0])
+            .iter()
+            .zip(positions(app, twin))
+            .map(|(a, b)| a.distance(b))
+            .fold(0.0f32, f32::max)
+            / diagonal
+    };
+    let first = apart(&app);
+    for _ in 0..10 {
+        step(&mut app);
+    }
+    let later = apart(&app);
+    println!("from the twin: {first:.5} of the diagonal when near, {later:.6} ten frames on");
+    assert!(first < 0.005, "{first} of the diagonal from the twin");
+    assert!(later < 5e-4, "{later}: converges with the twin");
 }
 
 /// The user's own material on the skin (`SkinMaterial<M>` on the animal,

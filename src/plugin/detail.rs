@@ -1,14 +1,16 @@
-//! Level of detail for the skin's relaxation (issue 14): an animal small on
-//! screen relaxes with fewer iterations, one no camera sees skips its
-//! skin's work entirely. Not in the paper; its §3.8 loop is unchanged, only
-//! how often it runs.
+//! Level of detail for the skin (issue 14): an animal small on screen
+//! relaxes with fewer iterations and moves its skin less often, one no
+//! camera sees skips its skin's work entirely. Not in the paper; its §3.8
+//! loop is unchanged, only how often it runs.
 //!
 //! Levels never pop: every level, 0 iterations included, carries each
 //! point's relaxed position in its ellipsoid's frame from frame to frame
 //! (step 6), so fewer iterations leave the skin where it was relaxed and
-//! more converge from there. An unseen animal keeps the state it had when
-//! last seen, valid in its anchors' frames whatever the pose since, and
-//! catches up in its first seen frame.
+//! more converge from there. A skin that moves only every few frames
+//! reprojects from the same state when its turn comes, so it lags its
+//! anatomy by those frames and no more. An unseen animal keeps the state
+//! it had when last seen, valid in its anchors' frames whatever the pose
+//! since, and catches up in its first seen frame.
 
 use super::FaunaSettings;
 use super::components::*;
@@ -16,6 +18,7 @@ use bevy::camera::{Camera, Projection};
 use bevy::ecs::prelude::*;
 use bevy::math::Vec3;
 use bevy::reflect::Reflect;
+use bevy::time::Time;
 use bevy::transform::components::GlobalTransform;
 
 /// Relaxation by screen size: put it in [`FaunaSettings::lod`] (off by
@@ -28,6 +31,14 @@ pub struct LevelOfDetail {
     /// smaller than every entry is only reprojected (0 iterations, about
     /// what linear-blend skinning costs).
     pub levels: Vec<(f32, u32)>,
+    /// `(fraction of the view's height, frames)`, largest fraction first:
+    /// an animal smaller than that fraction moves its skin once every that
+    /// many frames (the last entry it is smaller than), the herd's turns
+    /// spread evenly over the frames; its anatomy still moves every frame,
+    /// and the skin catches up with it on its turn. Empty: every frame.
+    /// The fewer frames a skin is worked on, the less its mesh is sent to
+    /// the GPU too.
+    pub intervals: Vec<(f32, u32)>,
     /// An animal must grow this factor past a level's size to move up to
     /// it (and shrink as much below to move down): no flicker between two
     /// levels at the boundary.
@@ -41,6 +52,10 @@ impl Default for LevelOfDetail {
     fn default() -> Self {
         Self {
             levels: vec![(0.25, u32::MAX), (0.08, 2), (0.02, 1)],
+            // Below 12 % of the view's height (86 pixels of 720) every
+            // other frame, down to every fourth below 3 %: a frame's
+            // motion there is about a pixel.
+            intervals: vec![(0.12, 2), (0.06, 3), (0.03, 4)],
             hysteresis: 1.15,
             cull_unseen: true,
         }
@@ -59,20 +74,45 @@ impl LevelOfDetail {
                 .map_or(0, |(_, it)| *it)
                 .min(full)
         };
+        self.banded(plain, fraction, previous.map(|p| p.min(full)))
+    }
+
+    /// The frames between skin moves for an animal `fraction` of the
+    /// view's height tall whose interval was `previous` (`None`: first
+    /// frame); at least 1.
+    pub fn interval(&self, fraction: f32, previous: Option<u32>) -> u32 {
+        let plain = |f: f32| {
+            self.intervals
+                .iter()
+                .rev()
+                .find(|(at, _)| f < *at)
+                .map_or(1, |(_, n)| (*n).max(1))
+        };
+        self.banded(plain, fraction, previous.map(|p| p.max(1)))
+    }
+
+    /// `plain(fraction)`, a step function of the size either way up, but
+    /// moved off `previous` only once past the band around the boundary:
+    /// the sizes `hysteresis` times smaller and larger must both give a
+    /// value on the same side of `previous`, and the nearer of the two is
+    /// taken (no flicker between two levels at the boundary).
+    fn banded(&self, plain: impl Fn(f32) -> u32, fraction: f32, previous: Option<u32>) -> u32 {
         let here = plain(fraction);
-        let Some(previous) = previous.map(|p| p.min(full)) else {
+        let Some(previous) = previous else {
             return here;
         };
         if here == previous {
             return here;
         }
-        // Move only once past the band around the boundary.
         let h = self.hysteresis.max(1.0);
-        let (up, down) = (plain(fraction / h), plain(fraction * h));
-        if here > previous && up > previous {
-            up
-        } else if here < previous && down < previous {
-            down
+        let (a, b) = (plain(fraction / h), plain(fraction * h));
+        let past = |v: u32| (v > previous) == (here > previous) && v != previous;
+        if past(a) && past(b) {
+            if a.abs_diff(previous) <= b.abs_diff(previous) {
+                a
+            } else {
+                b
+            }
         } else {
             previous
         }
@@ -86,14 +126,33 @@ impl LevelOfDetail {
 pub struct AnimalLod(pub Option<LevelOfDetail>);
 
 /// On a skin entity under level of detail (derived, each frame): its
-/// iterations this frame and whether a camera sees it.
-#[derive(Component, Reflect, Clone, Copy, Debug, PartialEq, Eq)]
+/// iterations, whether a camera sees it and whether its skin moves this
+/// frame.
+#[derive(Component, Reflect, Clone, Copy, Debug, PartialEq)]
 #[reflect(Component)]
 pub struct SkinDetail {
     /// Iterations this frame.
     pub iterations: u32,
     /// Whether any active camera's view holds the animal's bounds.
     pub seen: bool,
+    /// Frames between its skin's moves ([`LevelOfDetail::intervals`]).
+    pub interval: u32,
+    /// Whether its skin is worked on this frame: seen, and its turn.
+    pub moves: bool,
+    /// Seconds since its skin last moved, this frame's included (what a
+    /// jiggle steps by on its turn).
+    pub elapsed: f32,
+    /// Its place in the herd's turns (the order level of detail first
+    /// reached it): a skin moves in the frames whose count, plus this, an
+    /// interval divides.
+    pub turn: u32,
+}
+
+impl SkinDetail {
+    /// Whether its skin's work waits this frame (unseen, or not its turn).
+    pub fn waits(this: Option<&Self>) -> bool {
+        this.is_some_and(|d| !d.moves)
+    }
 }
 
 /// How large a sphere looks from each active camera: the largest fraction
@@ -148,8 +207,9 @@ pub fn view_size<'a>(
 
 /// Chooses each skin's [`SkinDetail`] from the cameras (before
 /// reprojection); takes it off when level of detail does not apply.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn choose_detail(
-    skins: Query<(Entity, &SkinOf, Option<&SkinDetail>)>,
+    mut skins: Query<(Entity, &SkinOf, Option<&mut SkinDetail>)>,
     animals: Query<(
         &RigState,
         &GlobalTransform,
@@ -158,15 +218,19 @@ pub(crate) fn choose_detail(
     )>,
     cameras: Query<(&GlobalTransform, &Projection, Option<&Camera>)>,
     settings: Res<FaunaSettings>,
+    time: Res<Time>,
+    mut frame: Local<u32>,
+    mut turns: Local<u32>,
     mut commands: Commands,
 ) {
+    *frame = frame.wrapping_add(1);
     let active = || {
         cameras
             .iter()
             .filter(|(_, _, c)| c.is_none_or(|c| c.is_active))
             .map(|(t, p, _)| (t, p))
     };
-    for (skin, of, detail) in &skins {
+    for (skin, of, mut detail) in &mut skins {
         let Ok((rig, at, lod, relax)) = animals.get(of.0) else {
             continue;
         };
@@ -189,12 +253,34 @@ pub(crate) fn choose_detail(
             continue;
         };
         let full = relax.map_or(&settings.relax, |r| &r.0).iterations;
+        let before = detail.as_deref().copied();
+        let seen = seen || !lod.cull_unseen;
+        let interval = lod.interval(fraction, before.map(|d| d.interval));
+        let turn = before.map_or_else(
+            || {
+                *turns = turns.wrapping_add(1);
+                *turns
+            },
+            |d| d.turn,
+        );
+        let waited = before.map_or(0.0, |d| if d.moves { 0.0 } else { d.elapsed });
+        // Its turn, or the first frame it is seen (again): caught up at
+        // once. A changed interval's next turn comes within the new one.
+        let due = before.is_none_or(|d| !d.seen) || frame.wrapping_add(turn) % interval == 0;
         let next = SkinDetail {
-            iterations: lod.iterations(full, fraction, detail.map(|d| d.iterations)),
-            seen: seen || !lod.cull_unseen,
+            iterations: lod.iterations(full, fraction, before.map(|d| d.iterations)),
+            seen,
+            interval,
+            moves: seen && due,
+            elapsed: waited + time.delta_secs(),
+            turn,
         };
-        if detail != Some(&next) {
-            commands.entity(skin).insert(next);
+        match detail.as_deref_mut() {
+            Some(d) if *d != next => *d = next,
+            Some(_) => {}
+            None => {
+                commands.entity(skin).insert(next);
+            }
         }
     }
 }
@@ -221,6 +307,34 @@ mod tests {
         assert_eq!(lod.iterations(4, 0.08 / 1.2, Some(2)), 1);
         // A jump across several levels lands on the new size's level.
         assert_eq!(lod.iterations(4, 0.001, Some(4)), 0);
+    }
+
+    #[test]
+    fn intervals_follow_size_with_a_band_against_flicker() {
+        let lod = LevelOfDetail::default();
+        assert_eq!(lod.interval(0.5, None), 1);
+        assert_eq!(lod.interval(0.1, None), 2);
+        assert_eq!(lod.interval(0.05, None), 3);
+        assert_eq!(lod.interval(0.001, None), 4);
+        // Just past a boundary: the interval holds until past the band.
+        assert_eq!(lod.interval(0.119, Some(1)), 1);
+        assert_eq!(lod.interval(0.12 / 1.2, Some(1)), 2);
+        assert_eq!(lod.interval(0.121, Some(2)), 2);
+        assert_eq!(lod.interval(0.12 * 1.2, Some(2)), 1);
+        // Across several: the new size's, nearest the old one's side.
+        assert_eq!(lod.interval(0.001, Some(1)), 4);
+        assert_eq!(lod.interval(0.9, Some(4)), 1);
+        // None asked for, or a nonsense 0: every frame.
+        let every = LevelOfDetail {
+            intervals: vec![(0.5, 0)],
+            ..LevelOfDetail::default()
+        };
+        assert_eq!(every.interval(0.1, None), 1);
+        let none = LevelOfDetail {
+            intervals: Vec::new(),
+            ..LevelOfDetail::default()
+        };
+        assert_eq!(none.interval(0.001, Some(4)), 1);
     }
 
     #[test]

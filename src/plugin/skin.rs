@@ -17,6 +17,7 @@ use super::{FaunaSettings, FaunaStep};
 use crate::skin::mesh::write_state;
 use bevy::app::{App, Plugin};
 use bevy::asset::Assets;
+use bevy::ecs::batching::BatchingStrategy;
 use bevy::ecs::intern::Interned;
 use bevy::ecs::prelude::*;
 use bevy::ecs::schedule::ScheduleLabel;
@@ -54,9 +55,13 @@ impl Plugin for FaunaSkinPlugin {
     }
 }
 
-/// Whether a skin's work is skipped this frame (no camera sees it).
-fn unseen(d: Option<&SkinDetail>) -> bool {
-    d.is_some_and(|d| !d.seen)
+/// How a skin system spreads skins over the compute threads: in small
+/// batches, so that threads that finish early take more. (Bevy's default
+/// gives each thread one batch of equal count; under level of detail the
+/// near skins, which relax fully every frame, come together in the
+/// query's order and one thread got them all.)
+fn per_skin() -> BatchingStrategy {
+    BatchingStrategy::new().batches_per_thread(16)
 }
 
 /// Skins the anatomy moves.
@@ -97,19 +102,22 @@ fn linear_blend(
     mut skins: Query<(&SkinOf, &mut LinearBlendSkin, &mut SkinMotion), Without<BakedPlayback>>,
     rigs: Query<&RigState>,
 ) {
-    skins.par_iter_mut().for_each(|(of, mut lbs, mut m)| {
-        let Ok(rig) = rigs.get(of.0) else {
-            return;
-        };
-        let (lbs, m) = (&mut lbs.0, &mut m.state);
-        if rig.present.frames.is_empty() || lbs.len() != m.positions.len() {
-            return;
-        }
-        lbs.pose(&rig.present.frames, &mut m.positions);
-        if lbs.normals.len() == m.normals.len() {
-            m.normals.copy_from_slice(&lbs.normals);
-        }
-    });
+    skins
+        .par_iter_mut()
+        .batching_strategy(per_skin())
+        .for_each(|(of, mut lbs, mut m)| {
+            let Ok(rig) = rigs.get(of.0) else {
+                return;
+            };
+            let (lbs, m) = (&mut lbs.0, &mut m.state);
+            if rig.present.frames.is_empty() || lbs.len() != m.positions.len() {
+                return;
+            }
+            lbs.pose(&rig.present.frames, &mut m.positions);
+            if lbs.normals.len() == m.normals.len() {
+                m.normals.copy_from_slice(&lbs.normals);
+            }
+        });
 }
 
 /// A relaxing skin, and whether it jiggles (its normals wait for the
@@ -137,7 +145,7 @@ fn relax(
     settings: Res<FaunaSettings>,
 ) {
     let step = |(of, v, mut m, d, jiggles): RelaxingItem, workers: Option<&Pool>| {
-        if unseen(d) {
+        if SkinDetail::waits(d) {
             return;
         }
         let Some(ellipsoids) = rigs.get(of.0).ok().and_then(|r| r.placed_ellipsoids()) else {
@@ -178,7 +186,10 @@ fn relax(
                 step(item, Some(&workers));
             }
         }
-        Some(_) => skins.par_iter_mut().for_each(|item| step(item, None)),
+        Some(_) => skins
+            .par_iter_mut()
+            .batching_strategy(per_skin())
+            .for_each(|item| step(item, None)),
         None => {
             for item in &mut skins {
                 step(item, None);
@@ -260,15 +271,21 @@ fn jiggle(
     time: Res<Time>,
 ) {
     let dt = time.delta_secs();
-    skins.par_iter_mut().for_each(|(v, mut m, mut j, d)| {
-        if unseen(d) {
-            // Its skin is not moved while unseen: swinging from where it
-            // was last seen would kick it. Start at rest when seen again.
-            j.0.reset();
-            return;
-        }
-        j.0.step(&v.skin, &mut m.state.positions, dt);
-    });
+    skins
+        .par_iter_mut()
+        .batching_strategy(per_skin())
+        .for_each(|(v, mut m, mut j, d)| {
+            match d {
+                // Its skin is not moved while unseen: swinging from where it
+                // was last seen would kick it. Start at rest when seen again.
+                Some(d) if !d.seen => j.0.reset(),
+                // Not its turn: the swing waits, and steps by the whole wait
+                // on its turn (the step is exact for any time).
+                Some(d) if !d.moves => {}
+                Some(d) => j.0.step(&v.skin, &mut m.state.positions, d.elapsed),
+                None => j.0.step(&v.skin, &mut m.state.positions, dt),
+            }
+        });
 }
 
 /// A skin's points and state, and its level of detail.
@@ -277,29 +294,35 @@ type Drawn<'a> = (&'a SkinVertices, &'a mut SkinMotion, Option<&'a SkinDetail>);
 /// Vertex normals of the skins that jiggle, after the jiggle moved them
 /// (the others got theirs in [`relax`]'s pass).
 fn compute_normals(mut skins: Query<Drawn, (Anatomical, With<SkinJiggle>)>) {
-    skins.par_iter_mut().for_each(|(v, mut m, d)| {
-        if !unseen(d) {
-            m.state.compute_normals(&v.skin);
-        }
-    });
+    skins
+        .par_iter_mut()
+        .batching_strategy(per_skin())
+        .for_each(|(v, mut m, d)| {
+            if !SkinDetail::waits(d) {
+                m.state.compute_normals(&v.skin);
+            }
+        });
 }
 
-/// Each seen skin's mesh positions and normals gathered, on every core,
+/// Each moving skin's mesh positions and normals gathered, on every core,
 /// for [`write_meshes`] to swap in.
 fn gather_vertices(mut skins: Query<Drawn>) {
-    skins.par_iter_mut().for_each(|(v, mut m, d)| {
-        if !unseen(d) {
-            let m = &mut *m;
-            m.vertices.fill(&m.state, v.drawing.as_deref());
-        }
-    });
+    skins
+        .par_iter_mut()
+        .batching_strategy(per_skin())
+        .for_each(|(v, mut m, d)| {
+            if !SkinDetail::waits(d) {
+                let m = &mut *m;
+                m.vertices.fill(&m.state, v.drawing.as_deref());
+            }
+        });
 }
 
 /// Positions and normals into the mesh's own buffers: the gathered ones
 /// swapped in, else copied.
 fn write_meshes(mut skins: Query<Drawn>, mut meshes: ResMut<Assets<Mesh>>) {
     for (v, mut m, d) in &mut skins {
-        if unseen(d) {
+        if SkinDetail::waits(d) {
             continue;
         }
         let m = &mut *m;

@@ -38,6 +38,11 @@ pub struct Args {
     /// its median frame (`herd_frame_ms_median`).
     #[arg(long, value_name = "N")]
     pub herd: Option<String>,
+    /// With `--herd`: the herd spread from 3 to 100 m in front of one
+    /// camera, level of detail on (`FaunaSettings::lod`, its defaults);
+    /// reports how many animals were at each level.
+    #[arg(long)]
+    pub lod: bool,
     /// Jiggle: the displayed skin swings about the relaxed one (mass and
     /// damping from the skin file, the defaults elsewhere); reports
     /// `jiggle_max_offset`.
@@ -158,11 +163,18 @@ pub fn run(args: &Args) -> Result<(), String> {
     }
     use bevy_fauna::skin::compare::median;
     let (median, lbs_median) = (median(times), median(lbs_times));
-    let herd_median = if herd > 0 {
-        Some(herd_frame_ms(spec, herd, &clip, frames, &settings)?)
+    if args.lod && herd == 0 {
+        return Err("--lod needs --herd N".into());
+    }
+    let herd_run = if herd > 0 {
+        Some(herd_frame_ms(
+            spec, herd, args.lod, &clip, frames, &settings,
+        )?)
     } else {
         None
     };
+    let herd_median = herd_run.as_ref().map(|h| h.median);
+    let herd_levels = herd_run.as_ref().and_then(|h| h.levels.clone());
     if args.json {
         out!(
             "{}",
@@ -178,6 +190,8 @@ pub fn run(args: &Args) -> Result<(), String> {
                 "lbs_frame_ms_median": lbs_median,
                 "herd": herd,
                 "herd_frame_ms_median": herd_median,
+                "herd_lod": args.lod,
+                "herd_levels": herd_levels.as_ref().map(|l| l.to_json()),
                 "max_dist_to_virtual_anchor": max_dist,
                 "nan_count": nan,
                 "volume_ratio_min": vmin,
@@ -209,6 +223,9 @@ pub fn run(args: &Args) -> Result<(), String> {
         if let Some(h) = herd_median {
             out!("  herd of {herd} (headless app)  {h:.3} ms a frame (median)");
         }
+        if let Some(l) = &herd_levels {
+            out!("  levels of detail, last frame  {}", l.describe());
+        }
         out!("  max distance to virtual anchor {max_dist:.4} of the diagonal");
         out!("  enclosed volume / rest         {vmin:.3} .. {vmax:.3}");
         out!("  last relaxation residual       {residual:.2e}");
@@ -224,17 +241,66 @@ pub fn run(args: &Args) -> Result<(), String> {
     Ok(())
 }
 
-/// The median frame of a headless Bevy app (all cores) running `n` copies
-/// of the animal at `spec`, each posed by `clip` (offset in time a little
-/// from the last) with `settings`.
+/// A herd's run: its median frame, and with level of detail how many
+/// skins were at each level in the last frame.
+struct HerdRun {
+    median: f64,
+    levels: Option<Levels>,
+}
+
+/// Skins per level of detail: seen ones by their iterations, and the
+/// unseen.
+#[derive(Clone, Default)]
+struct Levels {
+    iterations: std::collections::BTreeMap<u32, usize>,
+    intervals: std::collections::BTreeMap<u32, usize>,
+    unseen: usize,
+}
+
+impl Levels {
+    fn to_json(&self) -> serde_json::Value {
+        let mut m = serde_json::Map::new();
+        for (it, n) in &self.iterations {
+            m.insert(format!("iterations_{it}"), json!(n));
+        }
+        for (every, n) in &self.intervals {
+            m.insert(format!("every_{every}_frames"), json!(n));
+        }
+        m.insert("unseen".into(), json!(self.unseen));
+        serde_json::Value::Object(m)
+    }
+
+    fn describe(&self) -> String {
+        let mut parts: Vec<String> = self
+            .iterations
+            .iter()
+            .rev()
+            .map(|(it, n)| format!("{n} at {it} iterations"))
+            .collect();
+        parts.extend(
+            self.intervals
+                .iter()
+                .map(|(every, n)| format!("{n} every {every} frames")),
+        );
+        parts.push(format!("{} unseen", self.unseen));
+        parts.join(", ")
+    }
+}
+
+/// A headless Bevy app (all cores) running `n` copies of the animal at
+/// `spec`, each posed by `clip` (offset in time a little from the last)
+/// with `settings`; with `lod`, spread from 3 to 100 m in front of one
+/// camera under the default level of detail.
 fn herd_frame_ms(
     spec: &str,
     n: usize,
+    lod: bool,
     clip: &bevy_fauna::animation::JointClip,
     frames: usize,
     settings: &bevy_fauna::skin::RelaxSettings,
-) -> Result<f64, String> {
+) -> Result<HerdRun, String> {
     use bevy::prelude::*;
+    use bevy_fauna::detail::{LevelOfDetail, SkinDetail};
     use bevy_fauna::prelude::*;
     use std::time::{Duration, Instant};
     let path = std::path::Path::new(spec);
@@ -267,13 +333,27 @@ fn herd_frame_ms(
     let handle: Handle<AnimalAsset> = app.world().resource::<AssetServer>().load(file);
     let animals: Vec<Entity> = (0..n)
         .map(|i| {
-            let x = (i % 10) as f32 * 3.0;
-            let z = (i / 10) as f32 * 3.0;
+            let at = if lod {
+                // A few near, most far: rows of five widening with depth.
+                let depth = 97.0 * i as f32 / n.max(2).saturating_sub(1) as f32;
+                let x = ((i % 5) as f32 - 2.0) * 2.0 * (1.0 + depth / 20.0);
+                Vec3::new(x, 0.0, -3.0 - depth)
+            } else {
+                Vec3::new((i % 10) as f32 * 3.0, 0.0, (i / 10) as f32 * 3.0)
+            };
             app.world_mut()
-                .spawn((Animal(handle.clone()), Transform::from_xyz(x, 0.0, z)))
+                .spawn((Animal(handle.clone()), Transform::from_translation(at)))
                 .id()
         })
         .collect();
+    if lod {
+        use bevy::camera::{PerspectiveProjection, Projection};
+        app.world_mut().spawn((
+            Transform::from_xyz(0.0, 1.5, 0.0).looking_at(Vec3::new(0.0, 0.5, -50.0), Vec3::Y),
+            Projection::Perspective(PerspectiveProjection::default()),
+        ));
+        app.world_mut().resource_mut::<FaunaSettings>().lod = Some(LevelOfDetail::default());
+    }
     let start = Instant::now();
     while animals
         .iter()
@@ -301,5 +381,26 @@ fn herd_frame_ms(
         app.update();
         times.push(t.elapsed().as_secs_f64() * 1e3);
     }
-    Ok(bevy_fauna::skin::compare::median(times))
+    let levels = lod.then(|| {
+        let mut levels = Levels::default();
+        for e in &animals {
+            let detail = app
+                .world()
+                .get::<RigSkin>(*e)
+                .and_then(|s| app.world().get::<SkinDetail>(s.entity()));
+            match detail {
+                Some(d) if !d.seen => levels.unseen += 1,
+                Some(d) => {
+                    *levels.iterations.entry(d.iterations).or_default() += 1;
+                    *levels.intervals.entry(d.interval).or_default() += 1;
+                }
+                None => {}
+            }
+        }
+        levels
+    });
+    Ok(HerdRun {
+        median: bevy_fauna::skin::compare::median(times),
+        levels,
+    })
 }
