@@ -4,7 +4,8 @@
 
 use bevy_fauna::anatomy::Anatomy;
 use bevy_fauna::parts::load::AnimalParts;
-use bevy_fauna::skin::{SkinParams, grow};
+use bevy_fauna::skin::grow::grow_on;
+use bevy_fauna::skin::{SkinParams, Threads, grow};
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 
@@ -49,8 +50,15 @@ fn skin_build(c: &mut Criterion) {
             stats.extract_ms,
             stats.anchor_ms
         );
+        // The build as `grow` runs it (its stages shared among the
+        // machine's threads), and on one thread, as the table was made.
         group.bench_function(label, |b| {
             b.iter(|| grow(black_box(anatomy), black_box(&params)).expect("skin"))
+        });
+        group.bench_function(format!("{label}_one_thread"), |b| {
+            b.iter(|| {
+                grow_on(black_box(anatomy), black_box(&params), None, &Threads(1)).expect("skin")
+            })
         });
     }
     group.finish();

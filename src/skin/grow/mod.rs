@@ -3,13 +3,15 @@
 //! cubes; [`separate`] cuts the handles the filter made; smoothing and
 //! [`flip`]s; for an imported animal, a [`fit`] onto its model's surface),
 //! [`topology`] (edges, closedness), [`anchor`] (Newton closest points,
-//! eq. 5–15), joined by [`grow`].
+//! eq. 5–15), joined by [`grow`]; [`parallel`] shares the filter, the
+//! separation's contacts and the anchoring among threads.
 
 pub mod anchor;
 pub mod fit;
 pub mod flip;
 pub mod grid;
 pub mod isosurface;
+pub mod parallel;
 pub mod separate;
 pub mod topology;
 pub mod volume;
@@ -17,11 +19,11 @@ pub mod volume;
 use super::{Skin, SkinError, SkinParams};
 use crate::anatomy::{Anatomy, AnatomyState, Tissue};
 use anchor::{EllipsoidIndex, anchor_point, candidates, closest_point_error};
-use bevy::math::UVec3;
+use bevy::math::{UVec3, Vec3};
 use bevy::platform::time::Instant;
 use isosurface::{TriMesh, extract};
 use topology::Topology;
-use volume::{filter, layout, voxelize};
+use volume::{layout, voxelize};
 
 /// Isosurface pieces with fewer vertices than this fraction of the
 /// largest piece are dropped (see [`isosurface::TriMesh::drop_specks`]).
@@ -100,6 +102,19 @@ pub fn grow_onto(
     params: &SkinParams,
     model: Option<&TriMesh>,
 ) -> Result<(Skin, SkinStats), SkinError> {
+    grow_on(anatomy, params, model, &parallel::build_threads())
+}
+
+/// [`grow_onto`] with the filter and the anchoring shared among
+/// `workers`' threads ([`parallel`]; [`grow`] and [`grow_onto`] use the
+/// machine's, [`parallel::build_threads`]); the skin is bit for bit the
+/// one-thread build's (`Threads(1)`).
+pub fn grow_on(
+    anatomy: &Anatomy,
+    params: &SkinParams,
+    model: Option<&TriMesh>,
+    workers: &dyn crate::skin::Workers,
+) -> Result<(Skin, SkinStats), SkinError> {
     params.validate()?;
     let start = Instant::now();
     let state = AnatomyState::new(anatomy, &anatomy.rest_pose());
@@ -117,7 +132,12 @@ pub fn grow_onto(
     stats.voxelize_ms = ms(t);
 
     let t = Instant::now();
-    filter(&mut volume.grid, params.filter_iterations, params.decay);
+    volume::filter_on(
+        &mut volume.grid,
+        params.filter_iterations,
+        params.decay,
+        workers,
+    );
     stats.filter_ms = ms(t);
 
     let t = Instant::now();
@@ -132,7 +152,14 @@ pub fn grow_onto(
         let regions =
             separate::Regions::new(anatomy, params.separation).free_limbs(params.free_limbs);
         let level = SEPARATION_LEVEL * params.threshold;
-        let cut = separate::untangle(&mut volume, &regions, params.threshold, level, &mut mesh);
+        let cut = separate::untangle_on(
+            &mut volume,
+            &regions,
+            params.threshold,
+            level,
+            &mut mesh,
+            workers,
+        );
         stats.separated_samples = cut.held;
         stats.separated_pairs = cut.pairs;
     }
@@ -183,7 +210,6 @@ pub fn grow_onto(
     };
     let all: Vec<u32> = (0..state.ellipsoids.len() as u32).collect();
     let index = EllipsoidIndex::new(&state.ellipsoids, 4.0 * volume.grid.spacing);
-    let mut cand = Vec::new();
     // A skin fitted onto the model keeps the model's surface, as a bound
     // one does: nothing is pushed out (the bones were cleared above).
     let min_distance = if fitted {
@@ -191,23 +217,23 @@ pub fn grow_onto(
     } else {
         params.min_anchor_distance
     };
-    for &p in &mesh.positions {
+    let anchor = |p: Vec3, cand: &mut Vec<u32>| {
         // A point pushed out of one ellipsoid may land in a neighbour: anchor
         // again from there (with every ellipsoid containing it as a
         // candidate), a few times at most.
         let mut at = p;
         let mut anchoring = None;
         for _ in 0..8 {
-            candidates(&volume, at, &mut cand);
-            index.containing(&state.ellipsoids, at, &mut cand);
-            let list = if cand.is_empty() { &all } else { &cand };
+            candidates(&volume, at, cand);
+            index.containing(&state.ellipsoids, at, cand);
+            let list = if cand.is_empty() { &all } else { &*cand };
             let (mut a, mut moved) = anchor_point(&state.ellipsoids, list, at, min_distance)
                 .expect("an anatomy with a surface has ellipsoids");
             // The samples' claims miss an ellipsoid hidden under denser
             // tissue: any ellipsoid nearer than the anchor found has its box
             // within that distance, so one more pass with those is exact.
-            if !cand.is_empty() && index.near(&state.ellipsoids, at, a.length, &mut cand) {
-                (a, moved) = anchor_point(&state.ellipsoids, &cand, at, min_distance)
+            if !cand.is_empty() && index.near(&state.ellipsoids, at, a.length, cand) {
+                (a, moved) = anchor_point(&state.ellipsoids, cand, at, min_distance)
                     .expect("an anatomy with a surface has ellipsoids");
             }
             let again = a.pushed;
@@ -217,7 +243,17 @@ pub fn grow_onto(
                 break;
             }
         }
-        let a = anchoring.expect("anchored at least once");
+        (at, anchoring.expect("anchored at least once"))
+    };
+    // Each point's anchoring alone: shared out in chunks.
+    let anchored = parallel::map_chunks(workers, n, ANCHOR_CHUNK, |range| {
+        let mut cand = Vec::new();
+        mesh.positions[range]
+            .iter()
+            .map(|&p| anchor(p, &mut cand))
+            .collect()
+    });
+    for (&p, (at, a)) in mesh.positions.iter().zip(anchored) {
         stats.pushed_points += (at != p) as usize;
         skin.rest_positions.push(at);
         skin.ellipsoid.push(a.ellipsoid);
@@ -233,6 +269,9 @@ pub fn grow_onto(
     stats.build_ms = ms(start);
     Ok((skin, stats))
 }
+
+/// Points a thread anchors at a time ([`grow_on`]).
+const ANCHOR_CHUNK: usize = 256;
 
 /// Checks of a grown skin, kept out of [`grow`] (they cost as much as
 /// anchoring): how far each Newton anchor is from the true nearest surface

@@ -317,6 +317,9 @@ const CONTACT_LAST: f32 = 2.0 * MAX_DENSITY;
 /// tissue touches away from every joint between them, loop or none.
 pub const LOOSE_JOINTS: u32 = 2;
 
+/// Samples a thread looks at a time for their contacts ([`untangle_on`]).
+const FAR_CHUNK: usize = 1 << 14;
+
 /// At most this many times [`untangle`] widens its cuts to whole contacts
 /// and grows the inside again.
 pub const MAX_ROUNDS: usize = 4;
@@ -597,6 +600,26 @@ pub fn untangle(
     level: f32,
     mesh: &mut TriMesh,
 ) -> Untangled {
+    untangle_on(
+        volume,
+        regions,
+        threshold,
+        level,
+        mesh,
+        &crate::skin::Threads(1),
+    )
+}
+
+/// [`untangle`] with each sample's farthest contact found on `workers`'
+/// threads (in chunks of the grid): the same cut to the bit.
+pub fn untangle_on(
+    volume: &mut Volume,
+    regions: &Regions,
+    threshold: f32,
+    level: f32,
+    mesh: &mut TriMesh,
+    workers: &dyn crate::skin::Workers,
+) -> Untangled {
     let mut done = Untangled::default();
     if regions.separation == 0 {
         return done;
@@ -637,9 +660,12 @@ pub fn untangle(
         });
         best
     };
-    let far_of: Vec<Option<([u32; 2], u32)>> = (0..n)
-        .map(|i| if inside[i] { far(i) } else { None })
-        .collect();
+    let far_of: Vec<Option<([u32; 2], u32)>> =
+        super::parallel::map_chunks(workers, n, FAR_CHUNK, |range| {
+            range
+                .map(|i| if inside[i] { far(i) } else { None })
+                .collect()
+        });
     // Tissue of segments far apart in the tree touching away from every
     // joint between them (an arm hanging against the belly): cut whether
     // or not it makes a loop.

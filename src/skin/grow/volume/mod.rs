@@ -6,8 +6,10 @@
 mod tests;
 
 use super::grid::Grid;
+use super::parallel::fill_chunks;
 use crate::anatomy::Tissue;
 use crate::ellipsoid::PlacedEllipsoid;
+use crate::skin::Workers;
 use bevy::math::{Mat3, UVec3, Vec3};
 
 /// The largest number of samples a volume may have: 2²⁶ (about 406³), i.e.
@@ -158,72 +160,93 @@ pub fn voxelize(
 /// axis, so it runs as three 3-tap passes (9 multiply-adds per sample
 /// instead of 27) with the same result to rounding.
 pub fn filter(grid: &mut Grid, iterations: u32, decay: f32) {
+    filter_on(grid, iterations, decay, &crate::skin::Threads(1));
+}
+
+/// From this many samples [`filter_on`] shares its passes (the default
+/// resolution's grids, a few hundred thousand samples, filter in about
+/// what starting the threads for each of their 15 passes would cost).
+pub const SHARED_FILTER_SAMPLES: usize = 1 << 20;
+
+/// [`filter`] with each pass shared among `workers`' threads, slabs of
+/// the grid at a time: the same grid to the bit.
+pub fn filter_on(grid: &mut Grid, iterations: u32, decay: f32, workers: &dyn Workers) {
     if iterations == 0 {
         return;
     }
     let original = grid.values.clone();
     let mut tmp = vec![0.0f32; grid.len()];
     let d = grid.dims;
-    let (w_side, w_mid) = (1.0 / (decay + 2.0), decay / (decay + 2.0));
-    let strides = [1usize, d.x as usize, (d.x * d.y) as usize];
+    let weights = (1.0 / (decay + 2.0), decay / (decay + 2.0));
     let lens = [d.x as usize, d.y as usize, d.z as usize];
+    let slab = lens[0] * lens[1];
+    // Slabs enough for a few thousand samples a part.
+    let chunk = slab * (4096 / slab.max(1)).max(1);
+    // A small grid's passes are done before threads would have started.
+    let serial = crate::skin::Threads(1);
+    let workers = if grid.len() >= SHARED_FILTER_SAMPLES {
+        workers
+    } else {
+        &serial
+    };
     for _ in 0..iterations {
         for axis in 0..3 {
-            pass(&grid.values, &mut tmp, lens, strides, axis, w_side, w_mid);
+            let src = &grid.values;
+            fill_chunks(workers, &mut tmp, chunk, |start, out| {
+                pass(src, out, start / slab, lens, axis, weights);
+                if axis == 2 {
+                    for (v, o) in out.iter_mut().zip(&original[start..]) {
+                        *v = v.max(*o);
+                    }
+                }
+            });
             std::mem::swap(&mut grid.values, &mut tmp);
-        }
-        for (v, o) in grid.values.iter_mut().zip(&original) {
-            *v = v.max(*o);
         }
     }
 }
 
-/// One 3-tap pass along `axis`.
+/// One 3-tap pass along `axis` (weights `(side, middle)`) of the slabs of
+/// constant Z from `z0` that `dst` holds, reading `src`, the whole grid.
 fn pass(
     src: &[f32],
     dst: &mut [f32],
-    lens: [usize; 3],
-    strides: [usize; 3],
+    z0: usize,
+    [nx, ny, nz]: [usize; 3],
     axis: usize,
-    w_side: f32,
-    w_mid: f32,
+    (w_side, w_mid): (f32, f32),
 ) {
-    let n = lens[axis];
-    let s = strides[axis];
-    if axis == 0 {
-        // Contiguous rows.
-        for (row_src, row_dst) in src.chunks_exact(n).zip(dst.chunks_exact_mut(n)) {
-            for i in 0..n {
-                let l = if i > 0 { row_src[i - 1] } else { 0.0 };
-                let r = if i + 1 < n { row_src[i + 1] } else { 0.0 };
-                row_dst[i] = w_mid * row_src[i] + w_side * (l + r);
+    let slab = nx * ny;
+    for (dz, out_slab) in dst.chunks_exact_mut(slab).enumerate() {
+        let z = z0 + dz;
+        for (y, out) in out_slab.chunks_exact_mut(nx).enumerate() {
+            let base = z * slab + y * nx;
+            let mid = &src[base..base + nx];
+            if axis == 0 {
+                // Along the row itself.
+                for i in 0..nx {
+                    let l = if i > 0 { mid[i - 1] } else { 0.0 };
+                    let r = if i + 1 < nx { mid[i + 1] } else { 0.0 };
+                    out[i] = w_mid * mid[i] + w_side * (l + r);
+                }
+                continue;
             }
-        }
-        return;
-    }
-    // Whole rows of X at a time, shifted by the stride along `axis`.
-    let nx = lens[0];
-    let outer: usize = src.len() / (n * s);
-    for o in 0..outer {
-        for k in 0..n {
-            for inner in (0..s).step_by(nx) {
-                let base = o * n * s + k * s + inner;
-                let mid = &src[base..base + nx];
-                let out = &mut dst[base..base + nx];
-                for (i, v) in out.iter_mut().enumerate() {
-                    *v = w_mid * mid[i];
+            // The rows before and after along `axis`.
+            let (s, k, n) = if axis == 1 {
+                (nx, y, ny)
+            } else {
+                (slab, z, nz)
+            };
+            for (v, m) in out.iter_mut().zip(mid) {
+                *v = w_mid * m;
+            }
+            if k > 0 {
+                for (v, l) in out.iter_mut().zip(&src[base - s..base - s + nx]) {
+                    *v += w_side * l;
                 }
-                if k > 0 {
-                    let lo = &src[base - s..base - s + nx];
-                    for (v, l) in out.iter_mut().zip(lo) {
-                        *v += w_side * l;
-                    }
-                }
-                if k + 1 < n {
-                    let hi = &src[base + s..base + s + nx];
-                    for (v, h) in out.iter_mut().zip(hi) {
-                        *v += w_side * h;
-                    }
+            }
+            if k + 1 < n {
+                for (v, h) in out.iter_mut().zip(&src[base + s..base + s + nx]) {
+                    *v += w_side * h;
                 }
             }
         }

@@ -32,6 +32,11 @@ pub struct Threads(pub usize);
 
 impl Workers for Threads {
     fn run(&self, job: &(dyn Fn() + Sync)) {
+        // One: no thread is started (none can be on wasm without them).
+        if self.0 <= 1 {
+            job();
+            return;
+        }
         std::thread::scope(|s| {
             for _ in 1..self.0 {
                 s.spawn(job);
