@@ -47,8 +47,6 @@ use super::topology::Topology;
 use super::volume::{MAX_DENSITY, UNCLAIMED, Volume};
 use crate::anatomy::Anatomy;
 use bevy::math::{UVec3, Vec3};
-use std::cmp::Reverse;
-use std::collections::BinaryHeap;
 
 /// How far from a joint, as a fraction of the shorter of its two
 /// segments, their tissue counts as the joint's own junction and is never
@@ -379,58 +377,88 @@ impl Cube {
     }
 }
 
-/// Whether neighbour `bit` of [`Cube`] is a corner of the cube (not one
-/// of the 18-neighbours).
-fn corner(bit: u32) -> bool {
-    bit % 3 != 1 && (bit / 3) % 3 != 1 && bit / 9 != 1
-}
-
 /// Marks as inside the air the outside of the grid cannot reach through
 /// air (18-connected, as the surface connects it); returns how many.
+///
+/// A flood by runs of air along X: a run reached anywhere is reached
+/// whole (its samples are face neighbours), and from it the runs of the
+/// four rows beside it overlapping it widened by one (face and edge
+/// neighbours), and of the four rows diagonal to it in Y and Z
+/// overlapping it exactly (edge neighbours; the corners are not
+/// 18-neighbours). Most of a grid is air around the animal, a run or two
+/// a row: a sample at a time, the flood was a sixth of a fine build.
 fn fill_cavities(inside: &mut [bool], d: UVec3) -> usize {
-    let around = cube(d);
     let (nx, ny, nz) = (d.x as usize, d.y as usize, d.z as usize);
     let mut open = vec![false; inside.len()];
-    // The border's air samples, in index order, without a division each.
-    let mut queue: Vec<usize> = Vec::new();
+    // Runs reached, to spread from: (row, first, last).
+    let mut runs: Vec<(usize, usize, usize)> = Vec::new();
+    // Opens the air run of `row` through `x` (closed air, not yet open).
+    let reach = |row: usize, x: usize, open: &mut [bool], runs: &mut Vec<_>| {
+        let base = row * nx;
+        let air = |x: usize| !inside[base + x];
+        let (mut a, mut b) = (x, x);
+        while a > 0 && air(a - 1) {
+            a -= 1;
+        }
+        while b + 1 < nx && air(b + 1) {
+            b += 1;
+        }
+        open[base + a..=base + b].fill(true);
+        runs.push((row, a, b));
+    };
     for z in 0..nz {
         for y in 0..ny {
-            let row = nx * (y + ny * z);
-            if y == 0 || z == 0 || y + 1 == ny || z + 1 == nz {
-                queue.extend((row..row + nx).filter(|&i| !inside[i]));
+            let row = y + ny * z;
+            let border = y == 0 || z == 0 || y + 1 == ny || z + 1 == nz;
+            let xs: &[usize] = if border { &[] } else { &[0, nx - 1] };
+            let mut visit = |x: usize| {
+                let i = row * nx + x;
+                if !inside[i] && !open[i] {
+                    reach(row, x, &mut open, &mut runs);
+                }
+            };
+            if border {
+                (0..nx).for_each(&mut visit);
             } else {
-                // Its two ends (one when the rows are a sample long).
-                let ends = [row, row + nx - 1].into_iter().take(nx.min(2));
-                queue.extend(ends.filter(|&i| !inside[i]));
+                xs.iter().for_each(|&x| visit(x));
             }
         }
     }
-    for &i in &queue {
-        open[i] = true;
-    }
-    // The border's air is open from the start, so every sample the flood
-    // reaches from it lies off the border: its 18 neighbours are plain
-    // offsets, no bounds to check (the flood covers most of the grid, the
-    // air around the animal). Reachability does not depend on the order.
-    let mut reached = Vec::new();
-    for &i in &queue {
-        around.each(i, |bit, j| {
-            if !corner(bit) && !inside[j] && !open[j] {
-                open[j] = true;
-                reached.push(j as u32);
+    while let Some((row, a, b)) = runs.pop() {
+        let (y, z) = ((row % ny) as isize, (row / ny) as isize);
+        for (dy, dz) in [
+            (-1, 0),
+            (1, 0),
+            (0, -1),
+            (0, 1),
+            (-1, -1),
+            (-1, 1),
+            (1, -1),
+            (1, 1),
+        ] {
+            let (y2, z2) = (y + dy, z + dz);
+            if y2 < 0 || z2 < 0 || y2 >= ny as isize || z2 >= nz as isize {
+                continue;
             }
-        });
-    }
-    let step: Vec<isize> = (0..27u32)
-        .filter(|&bit| bit != 13 && !corner(bit))
-        .map(|bit| around.offsets[bit as usize])
-        .collect();
-    while let Some(i) = reached.pop() {
-        for &o in &step {
-            let j = (i as usize).wrapping_add_signed(o);
-            if !inside[j] && !open[j] {
-                open[j] = true;
-                reached.push(j as u32);
+            let next = y2 as usize + ny * z2 as usize;
+            // Face rows: one further either way along X.
+            let (lo, hi) = if dy == 0 || dz == 0 {
+                (a.saturating_sub(1), (b + 1).min(nx - 1))
+            } else {
+                (a, b)
+            };
+            let mut x = lo;
+            while x <= hi {
+                let i = next * nx + x;
+                if !inside[i] && !open[i] {
+                    reach(next, x, &mut open, &mut runs);
+                }
+                // Past this sample's run (or this sample): runs are opened
+                // whole, so the rest of it needs no look.
+                while x <= hi && !inside[next * nx + x] {
+                    x += 1;
+                }
+                x += 1;
             }
         }
     }
@@ -451,38 +479,129 @@ fn fill_cavities(inside: &mut [bool], d: UVec3) -> usize {
 /// sphere's inside with no cavity; what of `inside` it leaves out cuts
 /// each handle where the ranks around the loop are lowest.
 pub fn balls(inside: &[bool], rank: &[u32], d: UVec3) -> Vec<bool> {
+    balls_in(inside, &Growth::new(inside, rank), d)
+}
+
+/// The order [`balls`] grows samples in: highest rank first, the lowest
+/// index of equals, as positions in one sorted list, so its queue is a
+/// set of positions whose least is taken next ([`Queue`]) instead of a
+/// binary heap of millions of entries. Made once for the rounds of
+/// [`untangle`] (their insides are subsets of the first).
+struct Growth {
+    /// The samples, in growth order.
+    order: Vec<u32>,
+    /// Per sample, its place in `order` (`u32::MAX`: not in it).
+    place: Vec<u32>,
+}
+
+impl Growth {
+    fn new(inside: &[bool], rank: &[u32]) -> Self {
+        let mut order: Vec<u32> = (0..inside.len() as u32)
+            .filter(|&i| inside[i as usize])
+            .collect();
+        // Stable radix sort by descending rank, a byte at a time from the
+        // lowest: equals keep their index order.
+        let mut spare = vec![0u32; order.len()];
+        for shift in [0u32, 8, 16, 24] {
+            let key = |i: u32| 255 - ((rank[i as usize] >> shift) & 255) as usize;
+            let mut count = [0usize; 257];
+            for &i in &order {
+                count[key(i) + 1] += 1;
+            }
+            if count.contains(&order.len()) {
+                continue;
+            }
+            for b in 1..257 {
+                count[b] += count[b - 1];
+            }
+            for &i in &order {
+                let k = key(i);
+                spare[count[k]] = i;
+                count[k] += 1;
+            }
+            std::mem::swap(&mut order, &mut spare);
+        }
+        let mut place = vec![u32::MAX; inside.len()];
+        for (p, &i) in order.iter().enumerate() {
+            place[i as usize] = p as u32;
+        }
+        Self { order, place }
+    }
+}
+
+/// A set of positions below `n`, the least taken first: bits in three
+/// levels of 64-bit words, each bit of a level saying whether its word
+/// below has any.
+struct Queue {
+    levels: [Vec<u64>; 3],
+}
+
+impl Queue {
+    fn new(n: usize) -> Self {
+        let words = |n: usize| n.div_ceil(64).max(1);
+        let l0 = words(n);
+        let l1 = words(l0);
+        Self {
+            levels: [vec![0; l0], vec![0; l1], vec![0; words(l1)]],
+        }
+    }
+
+    fn insert(&mut self, p: u32) {
+        let mut at = p as usize;
+        for level in &mut self.levels {
+            level[at / 64] |= 1 << (at % 64);
+            at /= 64;
+        }
+    }
+
+    fn pop(&mut self) -> Option<u32> {
+        let [l0, l1, l2] = &mut self.levels;
+        let w2 = l2.iter().position(|&w| w != 0)?;
+        let w1 = 64 * w2 + l2[w2].trailing_zeros() as usize;
+        let w0 = 64 * w1 + l1[w1].trailing_zeros() as usize;
+        let p = 64 * w0 + l0[w0].trailing_zeros() as usize;
+        l0[w0] &= l0[w0] - 1;
+        if l0[w0] == 0 {
+            l1[w1] &= l1[w1] - 1;
+            if l1[w1] == 0 {
+                l2[w2] &= l2[w2] - 1;
+            }
+        }
+        Some(p as u32)
+    }
+}
+
+/// [`balls`] over `inside` (a subset of the samples `growth` orders).
+fn balls_in(inside: &[bool], growth: &Growth, d: UVec3) -> Vec<bool> {
     let n = inside.len();
     let around = cube(d);
     // One seed per 6-connected piece of the inside: its highest rank (the
-    // lowest sample of equals).
+    // lowest sample of equals), the first of its samples in growth order.
     let (piece_of, count) = pieces(inside, d);
     let mut seeds: Vec<usize> = vec![usize::MAX; count];
-    for (i, &p) in piece_of.iter().enumerate() {
-        if p != u32::MAX {
-            let best = &mut seeds[p as usize];
-            if *best == usize::MAX || rank[i] > rank[*best] {
-                *best = i;
-            }
+    for &i in &growth.order {
+        let p = piece_of[i as usize];
+        if p != u32::MAX && seeds[p as usize] == usize::MAX {
+            seeds[p as usize] = i as usize;
         }
     }
     let mut grown = vec![false; n];
     let mut queued = vec![false; n];
-    let mut heap = BinaryHeap::new();
-    type Heap = BinaryHeap<(u32, Reverse<u32>)>;
-    let grow = |i: usize, grown: &mut [bool], queued: &mut [bool], heap: &mut Heap| {
+    let mut queue = Queue::new(growth.order.len());
+    let grow = |i: usize, grown: &mut [bool], queued: &mut [bool], queue: &mut Queue| {
         grown[i] = true;
         around.each(i, |_, j| {
             if inside[j] && !grown[j] && !queued[j] {
                 queued[j] = true;
-                heap.push((rank[j], Reverse(j as u32)));
+                queue.insert(growth.place[j]);
             }
         });
     };
     for &s in &seeds {
-        grow(s, &mut grown, &mut queued, &mut heap);
+        grow(s, &mut grown, &mut queued, &mut queue);
     }
-    while let Some((_, Reverse(i))) = heap.pop() {
-        let i = i as usize;
+    while let Some(p) = queue.pop() {
+        let i = growth.order[p as usize] as usize;
         queued[i] = false;
         let mut bits = 0u32;
         around.each(i, |bit, j| {
@@ -494,7 +613,7 @@ pub fn balls(inside: &[bool], rank: &[u32], d: UVec3) -> Vec<bool> {
         // air of the animal's own: filled.
         let (t6, t18) = simple::numbers(bits);
         if t6 == 1 && t18 <= 1 {
-            grow(i, &mut grown, &mut queued, &mut heap);
+            grow(i, &mut grown, &mut queued, &mut queue);
         }
     }
     grown
@@ -702,7 +821,8 @@ pub fn untangle_on(
     // by side webbed. Grown again until no new pair is cut (the whole
     // contact of the shins cut, the feet's is the next loop's).
     let mut kept = free_loose_contacts(&inside, &loose, &far_of, d);
-    let mut grown = balls(&kept, &rank, d);
+    let growth = Growth::new(&inside, &rank);
+    let mut grown = balls_in(&kept, &growth, d);
     let mut cut_pairs: Vec<[u32; 2]> = Vec::new();
     for _ in 0..MAX_ROUNDS {
         let before = cut_pairs.len();
@@ -728,7 +848,7 @@ pub fn untangle_on(
                 *k = false;
             }
         }
-        grown = balls(&kept, &rank, d);
+        grown = balls_in(&kept, &growth, d);
     }
     let cut: Vec<usize> = (0..n).filter(|&i| inside[i] && !grown[i]).collect();
     let mut pairs: Vec<([u32; 2], u32)> = Vec::new();

@@ -303,6 +303,103 @@ fn balls_make_every_piece_a_sphere() {
     assert_eq!(balls(&ball, &rank, dims), ball);
 }
 
+/// The flood by runs fills exactly the air a sample-by-sample flood
+/// (18-connected, from every border sample of air) cannot reach, on
+/// random grids from mostly air to mostly inside; and the grown balls
+/// match a plain binary heap's order (highest rank, then lowest index).
+#[test]
+fn cavities_and_growth_order_match_plain_references() {
+    let mut rng = Rng(29);
+    for (dims, fill) in [
+        (UVec3::new(9, 7, 8), 0.3),
+        (UVec3::new(13, 6, 9), 0.5),
+        (UVec3::new(1, 9, 9), 0.4),
+        (UVec3::new(10, 11, 12), 0.65),
+    ] {
+        let (nx, ny, nz) = (dims.x as i32, dims.y as i32, dims.z as i32);
+        let n = (nx * ny * nz) as usize;
+        for _ in 0..10 {
+            let inside: Vec<bool> = (0..n).map(|_| rng.range(0.0, 1.0) < fill).collect();
+            // Reference: sample by sample from the border.
+            let at = |x: i32, y: i32, z: i32| (x + nx * (y + ny * z)) as usize;
+            let mut open = vec![false; n];
+            let mut stack = Vec::new();
+            for z in 0..nz {
+                for y in 0..ny {
+                    for x in 0..nx {
+                        let border =
+                            x == 0 || y == 0 || z == 0 || x == nx - 1 || y == ny - 1 || z == nz - 1;
+                        if border && !inside[at(x, y, z)] {
+                            open[at(x, y, z)] = true;
+                            stack.push((x, y, z));
+                        }
+                    }
+                }
+            }
+            while let Some((x, y, z)) = stack.pop() {
+                for dz in -1..=1 {
+                    for dy in -1..=1 {
+                        for dx in -1..=1i32 {
+                            let zeros = [dx, dy, dz].iter().filter(|&&o| o == 0).count();
+                            let (a, b, c) = (x + dx, y + dy, z + dz);
+                            if zeros == 0 || zeros == 3 || a < 0 || b < 0 || c < 0 {
+                                continue;
+                            }
+                            if a >= nx || b >= ny || c >= nz {
+                                continue;
+                            }
+                            let j = at(a, b, c);
+                            if !inside[j] && !open[j] {
+                                open[j] = true;
+                                stack.push((a, b, c));
+                            }
+                        }
+                    }
+                }
+            }
+            let want: Vec<bool> = inside.iter().zip(&open).map(|(i, o)| *i || !o).collect();
+            let mut filled = inside.clone();
+            let count = fill_cavities(&mut filled, dims);
+            assert_eq!(filled, want, "{dims} at {fill}");
+            assert_eq!(
+                count,
+                want.iter()
+                    .zip(&inside)
+                    .filter(|(w, i)| **w && !**i)
+                    .count()
+            );
+            // The growth order: as a binary heap pops it.
+            let rank: Vec<u32> = (0..n).map(|_| rng.range(0.0, 50.0) as u32).collect();
+            let growth = Growth::new(&filled, &rank);
+            let mut heap: std::collections::BinaryHeap<(u32, std::cmp::Reverse<u32>)> = (0..n)
+                .filter(|&i| filled[i])
+                .map(|i| (rank[i], std::cmp::Reverse(i as u32)))
+                .collect();
+            let mut popped = Vec::new();
+            while let Some((_, std::cmp::Reverse(i))) = heap.pop() {
+                popped.push(i);
+            }
+            assert_eq!(growth.order, popped);
+            let mut queue = Queue::new(n);
+            for p in [5u32, 0, 4095, 64, 4096, 3] {
+                if (p as usize) < n {
+                    queue.insert(p);
+                }
+            }
+            let mut out = Vec::new();
+            while let Some(p) = queue.pop() {
+                out.push(p);
+            }
+            let mut sorted: Vec<u32> = [5u32, 0, 4095, 64, 4096, 3]
+                .into_iter()
+                .filter(|&p| (p as usize) < n)
+                .collect();
+            sorted.sort();
+            assert_eq!(out, sorted);
+        }
+    }
+}
+
 /// A handle is cut where its ranks are lowest: a ring of samples whose
 /// ranks fall towards one side loses samples only on that side.
 #[test]
