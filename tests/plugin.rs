@@ -1724,6 +1724,79 @@ fn far_skins_move_in_turns_and_catch_up_with_their_anatomy() {
     assert!(later < 5e-4, "{later}: converges with the twin");
 }
 
+/// A jiggling skin under level of detail's intervals swings on its turns
+/// only, by the whole wait (its step is exact for any time): far, it
+/// moves every fourth frame, its swing bounded and finite; near again,
+/// every frame.
+#[test]
+fn a_far_jiggling_skin_swings_on_its_turns() {
+    use bevy::camera::{PerspectiveProjection, Projection};
+    use bevy_fauna::components::SkinJiggle;
+    use bevy_fauna::detail::{LevelOfDetail, SkinDetail};
+    let mut app = app();
+    {
+        let mut settings = app.world_mut().resource_mut::<FaunaSettings>();
+        settings.lod = Some(LevelOfDetail::default());
+        settings.jiggle = true;
+    }
+    let e = spawn(&mut app);
+    let far = Transform::from_xyz(0.0, 1.0, 400.0).looking_at(Vec3::new(0.0, 1.0, 0.0), Vec3::Y);
+    let camera = app
+        .world_mut()
+        .spawn((
+            far,
+            Projection::Perspective(PerspectiveProjection::default()),
+        ))
+        .id();
+    let rig = app.world().get::<AnimalRig>(e).unwrap().clone();
+    let elbow = rig.anatomy.tree.find("l_lower_arm").unwrap();
+    let skin = app.world().get::<RigSkin>(e).unwrap().entity();
+    let mut frame = 0;
+    let mut step = |app: &mut App| {
+        frame += 1;
+        let mut pose = rig.anatomy.rest_pose();
+        // A fast swing of the forearm: the jiggle has something to follow.
+        pose.set(
+            elbow,
+            Quat::from_rotation_x(1.0 + 0.8 * (frame as f32 * 0.3).sin()),
+        );
+        app.world_mut().entity_mut(e).insert(AnimalPose(pose));
+        app.update();
+    };
+    for _ in 0..8 {
+        step(&mut app);
+    }
+    let positions = |app: &App| mesh_positions(app, e);
+    let mut before = positions(&app);
+    let mut moved = 0;
+    for _ in 0..16 {
+        step(&mut app);
+        let d = *app.world().get::<SkinDetail>(skin).unwrap();
+        assert_eq!(d.interval, 4, "far: {d:?}");
+        let now = positions(&app);
+        assert!(now.iter().all(|p| p.is_finite()), "no NaN reaches the mesh");
+        assert_eq!(now != before, d.moves, "it swings on its turns only");
+        moved += usize::from(d.moves);
+        before = now;
+    }
+    assert_eq!(moved, 4, "every fourth frame");
+    let (lo, hi) = bevy_fauna::skin::point_bounds(&before);
+    let diagonal = (hi - lo).length();
+    let swing = app.world().get::<SkinJiggle>(skin).unwrap().0.max_offset();
+    assert!(
+        swing.is_finite() && swing < 0.05 * diagonal,
+        "{swing} of {diagonal}"
+    );
+    // Near: every frame.
+    let near = Transform::from_xyz(0.0, 1.0, 3.0).looking_at(Vec3::new(0.0, 1.0, 0.0), Vec3::Y);
+    app.world_mut().entity_mut(camera).insert(near);
+    for _ in 0..3 {
+        step(&mut app);
+        let d = *app.world().get::<SkinDetail>(skin).unwrap();
+        assert!(d.moves && d.interval == 1, "near: {d:?}");
+    }
+}
+
 /// The user's own material on the skin (`SkinMaterial<M>` on the animal,
 /// `FaunaMaterialPlugin::<M>`): on the skin entity instead of the default,
 /// and again on the new skin entity after a hot reload rebuilt it. With
