@@ -1482,13 +1482,24 @@ fn linear_blend_skinning_is_the_models_own_blend_and_can_be_switched() {
     let _ = std::fs::remove_dir_all(&root);
 }
 
+/// A camera at `eye` looking at `target` with Bevy's default perspective
+/// (enough for level of detail: no render plugins).
+fn spawn_camera(app: &mut App, eye: Vec3, target: Vec3) -> Entity {
+    use bevy::camera::{PerspectiveProjection, Projection};
+    app.world_mut()
+        .spawn((
+            Transform::from_translation(eye).looking_at(target, Vec3::Y),
+            Projection::Perspective(PerspectiveProjection::default()),
+        ))
+        .id()
+}
+
 /// Level of detail: near the camera the skin relaxes fully; far, it is
 /// only reprojected; the switch does not move the skin (the relaxed state
 /// is carried in the ellipsoid frames); unseen, its work stops, and the
 /// first frame it is seen again it is where a fully relaxed twin is.
 #[test]
 fn level_of_detail_follows_the_camera_without_popping() {
-    use bevy::camera::{PerspectiveProjection, Projection};
     use bevy_fauna::detail::{AnimalLod, LevelOfDetail, SkinDetail};
     let mut app = app();
     app.world_mut().resource_mut::<FaunaSettings>().lod = Some(LevelOfDetail::default());
@@ -1503,13 +1514,7 @@ fn level_of_detail_follows_the_camera_without_popping() {
         tick_until(&mut app, |app| app.world().get::<RigSkin>(t).is_some());
         t
     };
-    let camera = app
-        .world_mut()
-        .spawn((
-            Transform::from_xyz(0.0, 1.0, 3.0).looking_at(Vec3::new(0.0, 1.0, 0.0), Vec3::Y),
-            Projection::Perspective(PerspectiveProjection::default()),
-        ))
-        .id();
+    let camera = spawn_camera(&mut app, Vec3::new(0.0, 1.0, 3.0), Vec3::new(0.0, 1.0, 0.0));
     let rig = app.world().get::<AnimalRig>(e).unwrap().clone();
     let elbow = rig.anatomy.tree.find("l_lower_arm").unwrap();
     let mut pose = rig.anatomy.rest_pose();
@@ -1601,7 +1606,6 @@ fn level_of_detail_follows_the_camera_without_popping() {
 /// twin that was never far is.
 #[test]
 fn far_skins_move_in_turns_and_catch_up_with_their_anatomy() {
-    use bevy::camera::{PerspectiveProjection, Projection};
     use bevy_fauna::detail::{AnimalLod, LevelOfDetail, SkinDetail};
     let mut app = app();
     app.world_mut().resource_mut::<FaunaSettings>().lod = Some(LevelOfDetail::default());
@@ -1625,14 +1629,11 @@ fn far_skins_move_in_turns_and_catch_up_with_their_anatomy() {
     tick_until(&mut app, |app| {
         all.iter().all(|e| app.world().get::<RigSkin>(*e).is_some())
     });
-    let far = Transform::from_xyz(0.0, 1.0, 400.0).looking_at(Vec3::new(0.0, 1.0, 0.0), Vec3::Y);
-    let camera = app
-        .world_mut()
-        .spawn((
-            far,
-            Projection::Perspective(PerspectiveProjection::default()),
-        ))
-        .id();
+    let camera = spawn_camera(
+        &mut app,
+        Vec3::new(0.0, 1.0, 400.0),
+        Vec3::new(0.0, 1.0, 0.0),
+    );
     let rig = app.world().get::<AnimalRig>(herd[0]).unwrap().clone();
     let elbow = rig.anatomy.tree.find("l_lower_arm").unwrap();
     let mut frame = 0;
@@ -1730,7 +1731,6 @@ fn far_skins_move_in_turns_and_catch_up_with_their_anatomy() {
 /// every frame.
 #[test]
 fn a_far_jiggling_skin_swings_on_its_turns() {
-    use bevy::camera::{PerspectiveProjection, Projection};
     use bevy_fauna::components::SkinJiggle;
     use bevy_fauna::detail::{LevelOfDetail, SkinDetail};
     let mut app = app();
@@ -1740,14 +1740,11 @@ fn a_far_jiggling_skin_swings_on_its_turns() {
         settings.jiggle = true;
     }
     let e = spawn(&mut app);
-    let far = Transform::from_xyz(0.0, 1.0, 400.0).looking_at(Vec3::new(0.0, 1.0, 0.0), Vec3::Y);
-    let camera = app
-        .world_mut()
-        .spawn((
-            far,
-            Projection::Perspective(PerspectiveProjection::default()),
-        ))
-        .id();
+    let camera = spawn_camera(
+        &mut app,
+        Vec3::new(0.0, 1.0, 400.0),
+        Vec3::new(0.0, 1.0, 0.0),
+    );
     let rig = app.world().get::<AnimalRig>(e).unwrap().clone();
     let elbow = rig.anatomy.tree.find("l_lower_arm").unwrap();
     let skin = app.world().get::<RigSkin>(e).unwrap().entity();
