@@ -62,6 +62,13 @@ fn spawn(app: &mut App) -> Entity {
     e
 }
 
+/// The relaxed skin's points of `animal` (its skin state, not the mesh).
+fn state_positions(app: &App, animal: Entity) -> Vec<Vec3> {
+    let skin = app.world().get::<RigSkin>(animal).unwrap().entity();
+    let motion = app.world().get::<SkinMotion>(skin).unwrap();
+    motion.state.positions.clone()
+}
+
 fn mesh_positions(app: &App, animal: Entity) -> Vec<Vec3> {
     let skin = app.world().get::<RigSkin>(animal).unwrap().entity();
     let motion = app.world().get::<SkinMotion>(skin).unwrap();
@@ -1535,15 +1542,7 @@ fn level_of_detail_follows_the_camera_without_popping() {
     );
     assert!(near_detail.seen && near_detail.moves);
     assert_eq!(near_detail.interval, 1);
-    let positions = |app: &App, a: Entity| {
-        let s = app.world().get::<RigSkin>(a).unwrap().entity();
-        app.world()
-            .get::<SkinMotion>(s)
-            .unwrap()
-            .state
-            .positions
-            .clone()
-    };
+    let positions = state_positions;
     let worst = |a: &[Vec3], b: &[Vec3]| {
         a.iter()
             .zip(b)
@@ -1651,15 +1650,7 @@ fn far_skins_move_in_turns_and_catch_up_with_their_anatomy() {
     };
     let skin_of = |app: &App, e: Entity| app.world().get::<RigSkin>(e).unwrap().entity();
     let detail = |app: &App, e: Entity| *app.world().get::<SkinDetail>(skin_of(app, e)).unwrap();
-    let positions = |app: &App, e: Entity| {
-        let s = skin_of(app, e);
-        app.world()
-            .get::<SkinMotion>(s)
-            .unwrap()
-            .state
-            .positions
-            .clone()
-    };
+    let positions = state_positions;
     for _ in 0..4 {
         step(&mut app);
     }
