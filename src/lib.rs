@@ -134,6 +134,18 @@ pub mod prelude {
 
 #[cfg(test)]
 pub(crate) mod test_util {
+    /// Runs a job once on this thread and never on another (a valid,
+    /// serial run), or not at all: the `Workers` edge cases.
+    pub struct Serial(pub bool);
+
+    impl crate::skin::Workers for Serial {
+        fn run(&self, job: &(dyn Fn() + Sync)) {
+            if self.0 {
+                job();
+            }
+        }
+    }
+
     /// A small deterministic generator (SplitMix64) for randomized tests.
     pub struct Rng(pub u64);
 

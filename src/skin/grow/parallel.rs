@@ -91,16 +91,7 @@ pub fn fill_chunks<T: Send>(
 mod tests {
     use super::*;
 
-    /// Runs the job on the calling thread only, or not at all.
-    struct Calls(bool);
-
-    impl Workers for Calls {
-        fn run(&self, job: &(dyn Fn() + Sync)) {
-            if self.0 {
-                job();
-            }
-        }
-    }
+    use crate::test_util::Serial as Calls;
 
     #[test]
     fn chunks_come_out_in_order_whoever_runs_them() {

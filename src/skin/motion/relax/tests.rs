@@ -1117,17 +1117,7 @@ fn fans_give_each_point_its_triangles_normal_about_where_it_steps() {
     );
 }
 
-/// Runs a job once on this thread and never on another (a valid, serial
-/// run), or not at all.
-struct Serial(bool);
-
-impl Workers for Serial {
-    fn run(&self, job: &(dyn Fn() + Sync)) {
-        if self.0 {
-            job();
-        }
-    }
-}
+use crate::test_util::Serial;
 
 #[test]
 fn no_block_of_a_phase_reads_or_writes_what_another_of_it_writes() {
