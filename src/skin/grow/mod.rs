@@ -176,7 +176,7 @@ pub fn grow_on(
     } else {
         Vec::new()
     };
-    stats.flipped_edges = mesh.smooth_and_flip(params.smoothing, &kept);
+    stats.flipped_edges = mesh.smooth_and_flip_on(params.smoothing, &kept, workers);
     stats.extract_ms += ms(t);
 
     let fitted = model.is_some();

@@ -23,8 +23,10 @@
 #[cfg(test)]
 mod tests;
 
-use super::isosurface::TriMesh;
+use super::isosurface::{SHARED_SMOOTH_POINTS, TriMesh};
+use super::parallel::map_chunks;
 use super::topology::{Adjacency, Topology, edge_pairs};
+use crate::skin::{Threads, Workers};
 use bevy::math::Vec3;
 use std::collections::VecDeque;
 
@@ -52,6 +54,8 @@ pub const CREASE_BAND: f32 = 0.5;
 const MIN_GAIN: f32 = 1e-3;
 /// No twin: the edge lies on a hole's border or on more than two triangles.
 const NONE: u32 = u32::MAX;
+/// Triangles (or half-edges) a thread measures at a time.
+const SHARED_CHUNK: usize = 8192;
 
 /// The angle between two unit vectors: Abramowitz and Stegun's 4.4.45
 /// for the arc cosine (about 1e-4 rad off in `f32`), as the criterion needs
@@ -157,7 +161,7 @@ impl HalfEdges {
 
     /// One greedy pass of flips over every edge, until none is left that
     /// lowers the angles; returns how many were flipped.
-    fn flip(&mut self, mesh: &mut TriMesh, kept: &[bool]) -> usize {
+    fn flip(&mut self, mesh: &mut TriMesh, kept: &[bool], workers: &dyn Workers) -> usize {
         let p = &mesh.positions;
         let triangles = &mut mesh.triangles;
         let corners = |t: [u32; 3]| t.map(|v| p[v as usize]);
@@ -165,21 +169,36 @@ impl HalfEdges {
             let [a, b, c] = corners(t);
             (b - a).cross(c - a).try_normalize()
         };
-        let mut normals: Vec<Option<Vec3>> = triangles.iter().map(|&t| normal(t)).collect();
+        // The normals and angles before any flip are each their own
+        // element's: shared out on a large mesh, the same bits.
+        let chunk = if p.len() >= SHARED_SMOOTH_POINTS {
+            SHARED_CHUNK
+        } else {
+            usize::MAX
+        };
+        let tris: &[[u32; 3]] = triangles;
+        let mut normals: Vec<Option<Vec3>> = map_chunks(workers, tris.len(), chunk, |r| {
+            tris[r].iter().map(|&t| normal(t)).collect()
+        });
         // Each half-edge's angle between its triangle and its twin's
-        // (infinite where either has no normal: never flipped), made once
-        // an edge (`angle` is symmetric to the bit).
-        let mut bend = vec![f32::INFINITY; self.twin.len()];
-        for (h, &g) in self.twin.iter().enumerate() {
-            if g != NONE && (h as u32) < g {
-                let (n, m) = (normals[h / 3], normals[g as usize / 3]);
-                if let (Some(n), Some(m)) = (n, m) {
-                    let b = angle(n, m);
-                    bend[h] = b;
-                    bend[g as usize] = b;
+        // (infinite where either has no normal: never flipped), the lower
+        // half-edge's triangle first (`angle` is symmetric to the bit).
+        let twin = &self.twin;
+        let normals_ref = &normals;
+        let mut bend: Vec<f32> = map_chunks(workers, twin.len(), chunk, |r| {
+            r.map(|h| {
+                let g = twin[h];
+                if g == NONE {
+                    return f32::INFINITY;
                 }
-            }
-        }
+                let (lo, hi) = (h.min(g as usize), h.max(g as usize));
+                match (normals_ref[lo / 3], normals_ref[hi / 3]) {
+                    (Some(n), Some(m)) => angle(n, m),
+                    _ => f32::INFINITY,
+                }
+            })
+            .collect()
+        });
         let mut queue: VecDeque<u32> = (0..self.twin.len() as u32)
             .filter(|&h| h < self.twin[h as usize])
             .collect();
@@ -312,7 +331,7 @@ impl TriMesh {
 
     /// [`TriMesh::flip_edges`], never at a vertex `kept` marks.
     pub(in crate::skin::grow) fn flip_except(&mut self, kept: &[bool]) -> usize {
-        HalfEdges::new(self.positions.len(), &self.triangles).flip(self, kept)
+        HalfEdges::new(self.positions.len(), &self.triangles).flip(self, kept, &Threads(1))
     }
 
     /// `pairs` of Taubin's passes ([`TriMesh::smooth`]) in up to
@@ -321,6 +340,19 @@ impl TriMesh {
     /// marks (an empty slice keeps none); returns the flips. No pairs, no
     /// flips: the surface as extracted (one pair: smoothed, no flips).
     pub fn smooth_and_flip(&mut self, pairs: u32, kept: &[bool]) -> usize {
+        self.smooth_and_flip_on(pairs, kept, &Threads(1))
+    }
+
+    /// [`TriMesh::smooth_and_flip`] with the smoothing passes and the
+    /// flips' measuring shared among `workers`' threads on a large mesh
+    /// ([`SHARED_SMOOTH_POINTS`]); the same mesh bit for bit (the flips
+    /// themselves stay in one thread's order).
+    pub fn smooth_and_flip_on(
+        &mut self,
+        pairs: u32,
+        kept: &[bool],
+        workers: &dyn Workers,
+    ) -> usize {
         if pairs == 0 || self.positions.is_empty() {
             return 0;
         }
@@ -330,9 +362,9 @@ impl TriMesh {
         let mut flips = 0;
         for run in 0..runs {
             let share = pairs / runs + u32::from(run < pairs % runs);
-            self.smooth_over(&half.adjacency(n, &self.triangles), share);
+            self.smooth_on(&half.adjacency(n, &self.triangles), share, workers);
             if run + 1 < runs {
-                flips += half.flip(self, kept);
+                flips += half.flip(self, kept, workers);
             }
         }
         flips

@@ -227,3 +227,38 @@ fn the_angle_approximation_is_within_its_bound() {
         );
     }
 }
+
+/// A surface large enough to share its smoothing passes and the flips'
+/// measuring among threads comes out bit for bit as one thread makes it.
+#[test]
+fn shared_smoothing_and_flips_match_one_thread_bit_for_bit() {
+    use crate::skin::grow::isosurface::SHARED_SMOOTH_POINTS;
+    // A lumpy ball of about 50,000 points.
+    let n = 150;
+    let s = 2.4 / (n - 1) as f32;
+    let grid = Grid::from_fn(UVec3::splat(n), Vec3::splat(-1.2), s, |p| {
+        0.95 - p.length() + 0.05 * (7.0 * p.x).sin() * (5.0 * p.y).cos()
+    });
+    let raw = extract(&grid, 0.0);
+    assert!(
+        raw.positions.len() >= SHARED_SMOOTH_POINTS,
+        "{}",
+        raw.positions.len()
+    );
+    let kept: Vec<bool> = raw.positions.iter().map(|p| p.z > 0.8).collect();
+    let mut one = raw.clone();
+    let one_flips = one.smooth_and_flip_on(10, &kept, &Threads(1));
+    let mut three = raw.clone();
+    let three_flips = three.smooth_and_flip_on(10, &kept, &Threads(3));
+    assert!(one_flips > 0);
+    assert_eq!(three_flips, one_flips);
+    assert_eq!(three.triangles, one.triangles);
+    let bits = |m: &TriMesh| -> Vec<[u32; 3]> {
+        m.positions
+            .iter()
+            .map(|p| p.to_array().map(f32::to_bits))
+            .collect()
+    };
+    assert!(bits(&three) == bits(&one), "the points differ");
+    assert_ne!(one, raw, "smoothed and flipped");
+}

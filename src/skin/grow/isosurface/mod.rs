@@ -38,6 +38,16 @@ pub const TAUBIN_LAMBDA: f32 = 0.5;
 /// See [`TAUBIN_LAMBDA`].
 pub const TAUBIN_MU: f32 = -0.53;
 
+/// Meshes with at least this many points share their smoothing passes
+/// (and the flips' normals and angles) among the build's threads; below
+/// it, starting threads for each pass costs more than it saves (a
+/// 256-cell skin has about 50,000 points, the menagerie's 3,000 to
+/// 18,000).
+pub const SHARED_SMOOTH_POINTS: usize = 1 << 15;
+
+/// Points a thread smooths at a time.
+const SMOOTH_CHUNK: usize = 4096;
+
 /// Corner `i` of a cell is at offset `(i & 1, (i >> 1) & 1, (i >> 2) & 1)`.
 fn corner_offset(i: usize) -> UVec3 {
     UVec3::new((i & 1) as u32, ((i >> 1) & 1) as u32, ((i >> 2) & 1) as u32)
@@ -322,24 +332,43 @@ impl TriMesh {
         ring: &super::topology::Adjacency,
         pairs: u32,
     ) {
+        self.smooth_on(ring, pairs, &crate::skin::Threads(1));
+    }
+
+    /// [`TriMesh::smooth_over`] with each pass shared among `workers`'
+    /// threads on a mesh of [`SHARED_SMOOTH_POINTS`] or more (each point's
+    /// move reads only the previous pass: the same points bit for bit).
+    pub(in crate::skin::grow) fn smooth_on(
+        &mut self,
+        ring: &super::topology::Adjacency,
+        pairs: u32,
+        workers: &dyn crate::skin::Workers,
+    ) {
+        let n = self.positions.len();
+        let chunk = if n >= SHARED_SMOOTH_POINTS {
+            SMOOTH_CHUNK
+        } else {
+            n
+        };
         let mut next = self.positions.clone();
         for _ in 0..pairs {
             for factor in [TAUBIN_LAMBDA, TAUBIN_MU] {
-                for (i, out) in next.iter_mut().enumerate() {
-                    let around = ring.of(i);
-                    let p = self.positions[i];
-                    if around.is_empty() {
-                        *out = p;
-                        continue;
+                let from = &self.positions;
+                super::parallel::fill_chunks(workers, &mut next, chunk, |start, part| {
+                    for (k, out) in part.iter_mut().enumerate() {
+                        let i = start + k;
+                        let around = ring.of(i);
+                        let p = from[i];
+                        if around.is_empty() {
+                            *out = p;
+                            continue;
+                        }
+                        let mean = around.iter().map(|&j| from[j as usize]).sum::<Vec3>()
+                            / around.len() as f32;
+                        let q = p + factor * (mean - p);
+                        *out = if q.is_finite() { q } else { p };
                     }
-                    let mean = around
-                        .iter()
-                        .map(|&j| self.positions[j as usize])
-                        .sum::<Vec3>()
-                        / around.len() as f32;
-                    let q = p + factor * (mean - p);
-                    *out = if q.is_finite() { q } else { p };
-                }
+                });
                 std::mem::swap(&mut self.positions, &mut next);
             }
         }
