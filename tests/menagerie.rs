@@ -236,3 +236,83 @@ fn default_relaxation_is_at_least_as_converged_as_five_jacobi_iterations() {
         );
     }
 }
+
+/// The adaptive density (on in every grown skin by default): against the
+/// same skin with even cells, at most a tenth more points, the most bent
+/// edges shorter against the flattest than they were, the 95th
+/// percentile of the angles between neighbouring triangles lower, the
+/// mean about the same, the volume the same, still closed and genus 0,
+/// folded through itself nowhere even cells were not.
+/// Skins fitted onto their model are not adapted (the fit sets them).
+#[test]
+fn adaptive_density_gathers_points_where_the_skin_bends() {
+    use bevy::math::Vec3;
+    // Mean length of the fifth of edges that bend most, over that of the
+    // fifth that bend least (the angle between the ends' normals).
+    fn bent_over_flat(skin: &bevy_fauna::skin::Skin) -> f32 {
+        let p = &skin.rest_positions;
+        let mut normals = vec![Vec3::ZERO; p.len()];
+        for t in &skin.triangles {
+            let [a, b, c] = t.map(|v| p[v as usize]);
+            for &v in t {
+                normals[v as usize] += (b - a).cross(c - a);
+            }
+        }
+        let normals: Vec<Vec3> = normals.iter().map(|n| n.normalize_or_zero()).collect();
+        let mut edges: Vec<(f32, f32)> = Topology::of(&skin.triangles)
+            .edges
+            .iter()
+            .map(|&[a, b]| {
+                let (a, b) = (a as usize, b as usize);
+                ((normals[a] - normals[b]).length(), p[a].distance(p[b]))
+            })
+            .collect();
+        edges.sort_by(|x, y| x.0.total_cmp(&y.0));
+        let fifth = edges.len() / 5;
+        let mean = |e: &[(f32, f32)]| e.iter().map(|x| x.1).sum::<f32>() / e.len() as f32;
+        mean(&edges[edges.len() - fifth..]) / mean(&edges[..fifth])
+    }
+    let mut adapted = 0;
+    for (name, parts) in animals() {
+        if parts.fit_target.is_some() {
+            continue;
+        }
+        let anatomy = Anatomy::try_from(&parts).unwrap();
+        let (skin, _) = load_or_grow(&anatomy, &parts).unwrap().unwrap();
+        let mut even_parts = parts.clone();
+        let file = even_parts.skin.as_mut().expect("a skin file");
+        assert!(file.value.params.adaptive, "{name}: adaptive by default");
+        file.value.params.adaptive = false;
+        let (even, _) = load_or_grow(&anatomy, &even_parts).unwrap().unwrap();
+        let count = skin.len() as f32 / even.len() as f32;
+        assert!((1.0..=1.1).contains(&count), "{name}: {count}× the points");
+        let (r0, r1) = (bent_over_flat(&even), bent_over_flat(&skin));
+        assert!(
+            r1 < 0.85 * r0,
+            "{name}: bent / flat edge length {r0} → {r1}"
+        );
+        let (m0, p0) = dihedral_angles(&even.rest_positions, &even.triangles);
+        let (m1, p1) = dihedral_angles(&skin.rest_positions, &skin.triangles);
+        assert!(
+            p1 < p0 && m1 < 1.1 * m0,
+            "{name}: {m0}° ({p0}°) → {m1}° ({p1}°)"
+        );
+        let v = skin.enclosed_volume(&skin.rest_positions)
+            / even.enclosed_volume(&even.rest_positions)
+            - 1.0;
+        assert!(v.abs() < 0.01, "{name}: volume off by {v}");
+        let t = Topology::of(&skin.triangles);
+        assert!(t.is_closed_manifold(), "{name}");
+        assert_eq!(t.euler(skin.len(), skin.triangles.len()), 2, "{name}");
+        // No fold through itself that even cells did not have.
+        use bevy_fauna::skin::intersect::self_intersections;
+        let crossings =
+            |s: &bevy_fauna::skin::Skin| self_intersections(&s.rest_positions, &s.triangles);
+        assert!(
+            crossings(&skin) <= crossings(&even),
+            "{name}: folds at rest"
+        );
+        adapted += 1;
+    }
+    assert_eq!(adapted, 6, "the grown skins");
+}

@@ -563,6 +563,7 @@ mod wire {
         smoothing: u32,
         separation: u32,
         free_limbs: bool,
+        adaptive: bool,
     }
 }
 

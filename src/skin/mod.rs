@@ -78,6 +78,12 @@ pub struct SkinParams {
     /// upper limbs lie inside its trunk's skin, and a toad's legs fold
     /// into its flanks.
     pub free_limbs: bool,
+    /// Gather the smoothed surface's points where it bends and thin them
+    /// where it is flat, at about the same count ([`grow::adapt`]); off:
+    /// the marching cubes' even cells (the paper's). Needs `smoothing`
+    /// (none: the surface as extracted), and is not used by a skin fitted
+    /// onto its model (the fit sets its points).
+    pub adaptive: bool,
 }
 
 impl Default for SkinParams {
@@ -93,6 +99,7 @@ impl Default for SkinParams {
             smoothing: DEFAULT_SMOOTHING,
             separation: DEFAULT_SEPARATION,
             free_limbs: false,
+            adaptive: true,
         }
     }
 }

@@ -382,7 +382,12 @@ fn smoothing_flattens_the_facets_and_keeps_the_volume() {
         ..paper_params()
     };
     let (plain, _) = grow(&a, &rough).unwrap();
-    let (smooth, mut stats) = grow(&a, &paper_params()).unwrap();
+    // Without the adaptive density (which moves points in and out).
+    let even = SkinParams {
+        adaptive: false,
+        ..paper_params()
+    };
+    let (smooth, mut stats) = grow(&a, &even).unwrap();
     diagnose(&a, &smooth, &mut stats);
     assert!(stats.topology.is_closed_manifold(), "{:?}", stats.topology);
     assert_eq!(

@@ -499,6 +499,12 @@ fn skin_section(
                     "free limbs (cut far tissue touching)",
                 )
                 .changed();
+            c |= ui
+                .checkbox(
+                    &mut s.params.adaptive,
+                    "adaptive density (fine where it curves)",
+                )
+                .changed();
             if c {
                 act.edits.push(Edit::SetSkin(s));
             }

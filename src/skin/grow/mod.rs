@@ -1,11 +1,12 @@
 //! Growing a skin from an anatomy (paper §3.5–3.6), in pipeline order:
 //! [`volume`] (voxelize, then the filter of eq. 4), [`isosurface`] (marching
 //! cubes; [`separate`] cuts the handles the filter made; smoothing and
-//! [`flip`]s; for an imported animal, a [`fit`] onto its model's surface),
+//! [`flip`]s; [`adapt`]ive density; for an imported animal, a [`fit`] onto its model's surface),
 //! [`topology`] (edges, closedness), [`anchor`] (Newton closest points,
 //! eq. 5–15), joined by [`grow`]; [`parallel`] shares the filter, the
 //! separation's contacts and the anchoring among threads.
 
+pub mod adapt;
 pub mod anchor;
 pub mod fit;
 pub mod flip;
@@ -82,6 +83,11 @@ pub struct SkinStats {
     pub fitted_points: usize,
     /// Time spent fitting the skin onto the model, ms.
     pub fit_ms: f64,
+    /// What the adaptive density did ([`adapt`]; nothing with
+    /// [`SkinParams::adaptive`] off).
+    pub adapted: adapt::Adapted,
+    /// Time spent adapting the density, ms.
+    pub adapt_ms: f64,
 }
 
 fn ms(t: Instant) -> f64 {
@@ -167,47 +173,21 @@ pub fn grow_on(
 
     let t = Instant::now();
     stats.dropped_specks = mesh.drop_specks(SPECK_FRACTION);
-    let kept = if params.smoothing > 0 {
+    let creases = |mesh: &TriMesh| {
         crate::skin::motion::contact::near_creases(
             anatomy,
             &mesh.positions,
             flip::CREASE_BAND * volume.grid.spacing,
         )
+    };
+    let kept = if params.smoothing > 0 {
+        creases(&mesh)
     } else {
         Vec::new()
     };
     stats.flipped_edges = mesh.smooth_and_flip_on(params.smoothing, &kept, workers);
     stats.extract_ms += ms(t);
-
     let fitted = model.is_some();
-    if let Some(model) = model {
-        let t = Instant::now();
-        let spacing = volume.grid.spacing;
-        let target = fit::subdivided(model, fit::SUBDIVISION);
-        // Cells a third of the grid's: a query looks at fewer triangles.
-        let surface = fit::Surface::new(&target.positions, &target.triangles, spacing / 3.0);
-        stats.fitted_points = mesh.fit(&surface, fit::REACH * spacing).fitted;
-        let bones: Vec<_> = (state.ellipsoids.iter().zip(&tissues))
-            .filter(|(_, t)| **t == Tissue::Bone)
-            .map(|(e, _)| *e)
-            .collect();
-        mesh.clear_bones(&bones, fit::BONE_CLEARANCE * params.min_anchor_distance);
-        stats.flipped_edges += mesh.flip_except(&kept);
-        stats.fit_ms = ms(t);
-    }
-
-    let t = Instant::now();
-    let n = mesh.positions.len();
-    let mut skin = Skin {
-        rest_positions: Vec::with_capacity(n),
-        triangles: mesh.triangles,
-        ellipsoid: Vec::with_capacity(n),
-        anchor: Vec::with_capacity(n),
-        virtual_anchor: Vec::with_capacity(n),
-        anchor_length: Vec::with_capacity(n),
-        anchor_stiffness: vec![params.anchor_stiffness; n],
-        ..Default::default()
-    };
     let all: Vec<u32> = (0..state.ellipsoids.len() as u32).collect();
     let index = EllipsoidIndex::new(&state.ellipsoids, 4.0 * volume.grid.spacing);
     // A skin fitted onto the model keeps the model's surface, as a bound
@@ -244,6 +224,71 @@ pub fn grow_on(
             }
         }
         (at, anchoring.expect("anchored at least once"))
+    };
+    // Adaptive density on the smoothed surface only (no smoothing: the
+    // paper's surface as extracted); a skin fitted onto its model takes
+    // the model's surface (below), so its density is the fit's.
+    if params.adaptive && params.smoothing > 0 && !fitted {
+        let t = Instant::now();
+        // Not where anchoring pushes the skin out of tissue (§3.6), nor
+        // beside it: along their normals over a split's finer triangles,
+        // such pushes fold the surface through itself. So the points are
+        // pushed first (anchored once more below, where they then stay).
+        let pushed = parallel::map_chunks(workers, mesh.positions.len(), ANCHOR_CHUNK, |range| {
+            let mut cand = Vec::new();
+            mesh.positions[range]
+                .iter()
+                .map(|&p| anchor(p, &mut cand).0)
+                .collect()
+        });
+        let mut held: Vec<bool> = (0..pushed.len())
+            .map(|v| kept.get(v) == Some(&true))
+            .collect();
+        for (v, at) in pushed.into_iter().enumerate() {
+            if at != mesh.positions[v] {
+                held[v] = true;
+                mesh.positions[v] = at;
+                stats.pushed_points += 1;
+            }
+        }
+        let mut ring = held.clone();
+        for t in &mesh.triangles {
+            if t.iter().any(|&v| held[v as usize]) {
+                t.iter().for_each(|&v| ring[v as usize] = true);
+            }
+        }
+        stats.adapted = mesh.adapt(&ring);
+        stats.flipped_edges += stats.adapted.flips;
+        stats.adapt_ms = ms(t);
+    }
+
+    if let Some(model) = model {
+        let t = Instant::now();
+        let spacing = volume.grid.spacing;
+        let target = fit::subdivided(model, fit::SUBDIVISION);
+        // Cells a third of the grid's: a query looks at fewer triangles.
+        let surface = fit::Surface::new(&target.positions, &target.triangles, spacing / 3.0);
+        stats.fitted_points = mesh.fit(&surface, fit::REACH * spacing).fitted;
+        let bones: Vec<_> = (state.ellipsoids.iter().zip(&tissues))
+            .filter(|(_, t)| **t == Tissue::Bone)
+            .map(|(e, _)| *e)
+            .collect();
+        mesh.clear_bones(&bones, fit::BONE_CLEARANCE * params.min_anchor_distance);
+        stats.flipped_edges += mesh.flip_except(&kept);
+        stats.fit_ms = ms(t);
+    }
+
+    let t = Instant::now();
+    let n = mesh.positions.len();
+    let mut skin = Skin {
+        rest_positions: Vec::with_capacity(n),
+        triangles: mesh.triangles,
+        ellipsoid: Vec::with_capacity(n),
+        anchor: Vec::with_capacity(n),
+        virtual_anchor: Vec::with_capacity(n),
+        anchor_length: Vec::with_capacity(n),
+        anchor_stiffness: vec![params.anchor_stiffness; n],
+        ..Default::default()
     };
     // Each point's anchoring alone: shared out in chunks.
     let anchored = parallel::map_chunks(workers, n, ANCHOR_CHUNK, |range| {

@@ -77,7 +77,7 @@ fn angle(n: Vec3, m: Vec3) -> f32 {
 /// Twice the area over the longest side squared: 0 for a sliver, about
 /// 0.87 for an equilateral triangle.
 #[inline]
-fn quality([a, b, c]: [Vec3; 3]) -> f32 {
+pub(super) fn quality([a, b, c]: [Vec3; 3]) -> f32 {
     let area2 = (b - a).cross(c - a).length();
     let longest = (b - a)
         .length_squared()
@@ -87,12 +87,12 @@ fn quality([a, b, c]: [Vec3; 3]) -> f32 {
 }
 
 /// Half-edge `3 t + k` runs from `triangles[t][k]` to the next corner.
-fn next(h: u32) -> u32 {
+pub(super) fn next(h: u32) -> u32 {
     if h % 3 == 2 { h - 2 } else { h + 1 }
 }
 
 /// Where half-edge `h` starts.
-fn corner(triangles: &[[u32; 3]], h: u32) -> u32 {
+pub(super) fn corner(triangles: &[[u32; 3]], h: u32) -> u32 {
     triangles[h as usize / 3][h as usize % 3]
 }
 
