@@ -16,8 +16,8 @@
 //! cross-section gets rounder with its new points, not a finer polygon of
 //! the same corners), at most [`MAX_SPLITS`] of the points; then up to
 //! [`COLLAPSE_SHARE`] as many edges bending less than [`COLLAPSE_ANGLE`]
-//! are collapsed into their midpoints, flattest first, where the surface
-//! around stays as it faces. Points the caller keeps (near a limb
+//! are collapsed onto the curve between their ends, flattest first,
+//! where the surface around stays as it faces. Points the caller keeps (near a limb
 //! joint's crease plane) are never split at nor collapsed: the cells'
 //! triangles fold there as the crease contact was made for. A curved
 //! split that pokes through a close sheet goes back to its straight
@@ -47,13 +47,17 @@ pub const COLLAPSE_ANGLE: f32 = 0.06;
 /// Most points the splits add, as a fraction of the points there were.
 pub const MAX_SPLITS: f32 = 0.2;
 /// Collapses made for each split, at most. Not one for one: a collapse
-/// takes a nearly flat edge out of the surface, so the mean angle over
-/// all edges rises with it although no edge bends more (measured on the
-/// menagerie: at one for one the mean rose by up to 11 % on the bird, at
-/// three for four by up to 8 %, for 3–5 % more points).
+/// takes a nearly flat edge out of the mean angle over all edges, which
+/// then rises though no edge bends more, and the coarser trunk converges
+/// slower under the relaxation (one for one, on the shipped skins: the
+/// bird's mean 2.5 % higher, the toad's 3 %, and the toad's worst point
+/// after the default sweeps 1.28× five Jacobi iterations' off the
+/// converged skin, over the 1.25× the menagerie's test allows). Three
+/// for four gives 5–8 % more points.
 pub const COLLAPSE_SHARE: f32 = 0.75;
 /// Split passes: each splits the bending edges whose triangles no other
-/// split of the pass touched.
+/// split of the pass touched (one reaches the budget on every shipped
+/// skin; a second is for a mesh where it does not).
 const SPLIT_PASSES: u32 = 2;
 /// Collapse passes at most: each collapses at most one edge in any
 /// point's neighbourhood.
