@@ -1,10 +1,11 @@
 //! Growing a skin from an anatomy (paper §3.5–3.6), in pipeline order:
 //! [`volume`] (voxelize, then the filter of eq. 4), [`isosurface`] (marching
 //! cubes; [`separate`] cuts the handles the filter made; smoothing and
-//! [`flip`]s; [`adapt`]ive density; for an imported animal, a [`fit`] onto its model's surface),
-//! [`topology`] (edges, closedness), [`anchor`] (Newton closest points,
-//! eq. 5–15), joined by [`grow`]; [`parallel`] shares the filter, the
-//! separation's contacts and the anchoring among threads.
+//! [`flip`]s; [`adapt`]ive density; for an imported animal, a [`fit`] onto
+//! its model's surface), [`topology`] (edges, closedness), [`anchor`]
+//! (Newton closest points, eq. 5–15), joined by [`grow`]; [`parallel`]
+//! shares the filter, the separation's contacts and the anchoring among
+//! threads.
 
 pub mod adapt;
 pub mod anchor;
