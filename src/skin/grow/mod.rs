@@ -174,15 +174,12 @@ pub fn grow_on(
 
     let t = Instant::now();
     stats.dropped_specks = mesh.drop_specks(SPECK_FRACTION);
-    let creases = |mesh: &TriMesh| {
+    let kept = if params.smoothing > 0 {
         crate::skin::motion::contact::near_creases(
             anatomy,
             &mesh.positions,
             flip::CREASE_BAND * volume.grid.spacing,
         )
-    };
-    let kept = if params.smoothing > 0 {
-        creases(&mesh)
     } else {
         Vec::new()
     };

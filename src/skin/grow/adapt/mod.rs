@@ -131,10 +131,23 @@ fn bends(
         .collect()
 }
 
+/// Each point's outgoing half-edges (`outgoing[start[v]..start[v + 1]]`,
+/// in triangle order).
+struct Outgoing {
+    start: Vec<u32>,
+    outgoing: Vec<u32>,
+}
+
+impl Outgoing {
+    fn of(&self, v: u32) -> &[u32] {
+        &self.outgoing[self.start[v as usize] as usize..self.start[v as usize + 1] as usize]
+    }
+}
+
 /// The consistently wound pairs of half-edges (each edge's two, the lower
-/// first) and each point's neighbours: matched through each point's
-/// outgoing half-edges, with no sort (this runs every pass).
-fn rings(vertices: usize, triangles: &[[u32; 3]]) -> (Vec<[u32; 2]>, Adjacency) {
+/// first), each point's neighbours and its outgoing half-edges: matched
+/// through those, with no sort (this runs every pass).
+fn rings(vertices: usize, triangles: &[[u32; 3]]) -> (Vec<[u32; 2]>, Adjacency, Outgoing) {
     let mut start = vec![0u32; vertices + 1];
     for t in triangles {
         for &v in t {
@@ -155,14 +168,14 @@ fn rings(vertices: usize, triangles: &[[u32; 3]]) -> (Vec<[u32; 2]>, Adjacency) 
     // The mesh is a closed manifold (checked before the first pass, kept
     // by every split and collapse): each half-edge a → b has one twin
     // b → a among b's outgoing ones.
+    let out = Outgoing { start, outgoing };
     let mut pairs = Vec::with_capacity(3 * triangles.len() / 2);
     for h in 0..3 * triangles.len() as u32 {
         let (a, b) = (corner(triangles, h), corner(triangles, next(h)));
         if b < a {
             continue;
         }
-        let from_b = &outgoing[start[b as usize] as usize..start[b as usize + 1] as usize];
-        if let Some(&g) = from_b.iter().find(|&&g| corner(triangles, next(g)) == a) {
+        if let Some(&g) = out.of(b).iter().find(|&&g| corner(triangles, next(g)) == a) {
             pairs.push(if h < g { [h, g] } else { [g, h] });
         }
     }
@@ -170,7 +183,7 @@ fn rings(vertices: usize, triangles: &[[u32; 3]]) -> (Vec<[u32; 2]>, Adjacency) 
         .iter()
         .map(|&[h, _]| [corner(triangles, h), corner(triangles, next(h))])
         .collect();
-    (pairs, Adjacency::new(vertices, &edges))
+    (pairs, Adjacency::new(vertices, &edges), out)
 }
 
 /// The midpoint of the cubic curve from `p` to `q` whose tangents at the
@@ -230,10 +243,11 @@ impl TriMesh {
         // points back at their edges' straight midpoints, and else as it
         // was, whichever first crosses itself nowhere it did not.
         let crosses = |m: &TriMesh| intersecting_pairs(&m.positions, &m.triangles);
-        let mut crossing = crosses(self);
-        if let Some(unflipped) = unflipped
-            && !crossing.is_empty()
-        {
+        if let Some(unflipped) = unflipped {
+            let mut crossing = crosses(self);
+            if crossing.is_empty() {
+                return out;
+            }
             let allowed = crosses(&before).len();
             if crossing.len() > allowed {
                 *self = unflipped;
@@ -261,7 +275,7 @@ impl TriMesh {
     /// most bent first, at most `budget`.
     fn split_bends(&mut self, marks: &mut Marks, budget: usize) -> usize {
         let normals = point_normals(&self.positions, &self.triangles);
-        let (pairs, ring) = rings(self.positions.len(), &self.triangles);
+        let (pairs, ring, _) = rings(self.positions.len(), &self.triangles);
         let mut valence: Vec<u32> = (0..self.positions.len())
             .map(|v| ring.of(v).len() as u32)
             .collect();
@@ -334,26 +348,9 @@ impl TriMesh {
     fn collapse_flats(&mut self, marks: &mut Marks, budget: usize) -> usize {
         let n = self.positions.len();
         let normals = point_normals(&self.positions, &self.triangles);
-        let (pairs, ring) = rings(n, &self.triangles);
-        // Each point's triangles.
-        let mut start = vec![0u32; n + 1];
-        for t in &self.triangles {
-            for &v in t {
-                start[v as usize + 1] += 1;
-            }
-        }
-        for i in 0..n {
-            start[i + 1] += start[i];
-        }
-        let mut fill = start.clone();
-        let mut around = vec![0u32; 3 * self.triangles.len()];
-        for (t, tri) in self.triangles.iter().enumerate() {
-            for &v in tri {
-                around[fill[v as usize] as usize] = t as u32;
-                fill[v as usize] += 1;
-            }
-        }
-        let fan = |v: u32| &around[start[v as usize] as usize..start[v as usize + 1] as usize];
+        let (pairs, ring, outgoing) = rings(n, &self.triangles);
+        // Each point's triangles: those of its outgoing half-edges.
+        let fan = |v: u32| outgoing.of(v).iter().map(|&h| h as usize / 3);
         let mut flat = bends(&self.triangles, &pairs, &normals, |b| b < COLLAPSE_ANGLE);
         flat.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         let mut locked = vec![false; n];
@@ -393,8 +390,7 @@ impl TriMesh {
             let (pp, qp) = (self.positions[pu], self.positions[qu]);
             let m = curved_midpoint(pp, qp, normals[pu], normals[qu]);
             let m = if m.is_finite() { m } else { 0.5 * (pp + qp) };
-            let ok = fan(p).iter().chain(fan(q)).all(|&t| {
-                let t = t as usize;
+            let ok = fan(p).chain(fan(q)).all(|t| {
                 if t == t1 || t == t2 {
                     return true;
                 }
@@ -420,8 +416,8 @@ impl TriMesh {
             }
             self.positions[pu] = m;
             marks.straight[pu] = m;
-            for &t in fan(q) {
-                for v in &mut self.triangles[t as usize] {
+            for t in fan(q) {
+                for v in &mut self.triangles[t] {
                     if *v == q {
                         *v = p;
                     }
