@@ -41,13 +41,15 @@ fn skin_build(c: &mut Criterion) {
         };
         let (skin, stats) = grow(anatomy, &params).expect("skin");
         println!(
-            "{label}: {} vertices, {} triangles, volume {:?}; stages ms: voxelize {:.2} filter {:.2} extract {:.2} anchor {:.2}",
+            "{label}: {} vertices, {} triangles, volume {:?}; stages ms: voxelize {:.2} filter {:.2} separate {:.2} extract {:.2} adapt {:.2} anchor {:.2}",
             skin.len(),
             skin.triangles.len(),
             stats.resolution.to_array(),
             stats.voxelize_ms,
             stats.filter_ms,
+            stats.separate_ms,
             stats.extract_ms,
+            stats.adapt_ms,
             stats.anchor_ms
         );
         // The build as `grow` runs it (its stages shared among the

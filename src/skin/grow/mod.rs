@@ -20,7 +20,7 @@ pub mod volume;
 
 use super::{Skin, SkinError, SkinParams};
 use crate::anatomy::{Anatomy, AnatomyState, Tissue};
-use anchor::{EllipsoidIndex, anchor_point, candidates, closest_point_error};
+use anchor::{Anchoring, EllipsoidIndex, anchor_point, candidates, closest_point_error};
 use bevy::math::{UVec3, Vec3};
 use bevy::platform::time::Instant;
 use isosurface::{TriMesh, extract};
@@ -226,24 +226,25 @@ pub fn grow_on(
     // Adaptive density on the smoothed surface only (no smoothing: the
     // paper's surface as extracted); a skin fitted onto its model takes
     // the model's surface (below), so its density is the fit's.
+    let mut first = None;
     if params.adaptive && params.smoothing > 0 && !fitted {
         let t = Instant::now();
         // Not where anchoring pushes the skin out of tissue (§3.6), nor
         // beside it: along their normals over a split's finer triangles,
         // such pushes fold the surface through itself. So the points are
-        // pushed first (anchored once more below, where they then stay).
-        let pushed = parallel::map_chunks(workers, mesh.positions.len(), ANCHOR_CHUNK, |range| {
+        // pushed first; below, only those pushed or moved since are
+        // anchored again.
+        let anchored = parallel::map_chunks(workers, mesh.positions.len(), ANCHOR_CHUNK, |range| {
             let mut cand = Vec::new();
             mesh.positions[range]
                 .iter()
-                .map(|&p| anchor(p, &mut cand).0)
+                .map(|&p| anchor(p, &mut cand))
                 .collect()
         });
-        let mut held: Vec<bool> = (0..pushed.len())
-            .map(|v| kept.get(v) == Some(&true))
-            .collect();
-        for (v, at) in pushed.into_iter().enumerate() {
-            if at != mesh.positions[v] {
+        let was = mesh.positions.clone();
+        let mut held: Vec<bool> = (0..was.len()).map(|v| kept.get(v) == Some(&true)).collect();
+        for (v, &(at, _)) in anchored.iter().enumerate() {
+            if at != was[v] {
                 held[v] = true;
                 mesh.positions[v] = at;
                 stats.pushed_points += 1;
@@ -255,9 +256,15 @@ pub fn grow_on(
                 t.iter().for_each(|&v| ring[v as usize] = true);
             }
         }
-        stats.adapted = mesh.adapt(&ring);
+        let (adapted, origin) = mesh.adapt_tracked(&ring);
+        stats.adapted = adapted;
         stats.flipped_edges += stats.adapted.flips;
         stats.adapt_ms = ms(t);
+        first = Some(Anchored {
+            was,
+            anchored,
+            origin,
+        });
     }
 
     if let Some(model) = model {
@@ -288,12 +295,17 @@ pub fn grow_on(
         anchor_stiffness: vec![params.anchor_stiffness; n],
         ..Default::default()
     };
-    // Each point's anchoring alone: shared out in chunks.
+    // Each point's anchoring alone: shared out in chunks. A point the
+    // adaptive density left where anchoring found it (neither pushed nor
+    // moved since) keeps that anchoring: the same bits, as anchoring is a
+    // function of the point's place alone.
     let anchored = parallel::map_chunks(workers, n, ANCHOR_CHUNK, |range| {
         let mut cand = Vec::new();
-        mesh.positions[range]
-            .iter()
-            .map(|&p| anchor(p, &mut cand))
+        range
+            .map(|v| {
+                let p = mesh.positions[v];
+                (first.as_ref().and_then(|f| f.still(v, p))).unwrap_or_else(|| anchor(p, &mut cand))
+            })
             .collect()
     });
     for (&p, (at, a)) in mesh.positions.iter().zip(anchored) {
@@ -311,6 +323,24 @@ pub fn grow_on(
     stats.extract_ms += ms(t);
     stats.build_ms = ms(start);
     Ok((skin, stats))
+}
+
+/// Each point's anchoring before the adaptive density (by its index
+/// then), with where it was and each point's index then.
+struct Anchored {
+    was: Vec<Vec3>,
+    anchored: Vec<(Vec3, Anchoring)>,
+    origin: Vec<u32>,
+}
+
+impl Anchored {
+    /// Point `v`'s anchoring if it was there then and anchoring left it
+    /// there (not pushed).
+    fn still(&self, v: usize, p: Vec3) -> Option<(Vec3, Anchoring)> {
+        let o = *self.origin.get(v)? as usize;
+        let &(at, a) = self.anchored.get(o)?;
+        (at == self.was[o] && p == at).then_some((at, a))
+    }
 }
 
 /// Points a thread anchors at a time ([`grow_on`]).

@@ -128,6 +128,111 @@ impl Adjacency {
     }
 }
 
+/// No twin ([`Rings::twins`]).
+pub(super) const NO_TWIN: u32 = u32::MAX;
+
+/// Each point's outgoing half-edges (half-edge `3 t + k` runs from
+/// `triangles[t][k]` to the next corner), in triangle order, and beside
+/// each the point it runs to: on a closed manifold those are the point's
+/// neighbours, once each. Made in two linear passes, with no sort (the
+/// flips and the adaptive density make them on every pass).
+pub(super) struct Rings {
+    start: Vec<u32>,
+    outgoing: Vec<u32>,
+    ends: Vec<u32>,
+}
+
+impl Rings {
+    /// The rings of `vertices` points under `triangles` (every index below
+    /// `vertices`).
+    pub(super) fn of(vertices: usize, triangles: &[[u32; 3]]) -> Self {
+        let mut start = vec![0u32; vertices + 1];
+        for t in triangles {
+            for &v in t {
+                start[v as usize + 1] += 1;
+            }
+        }
+        for i in 0..vertices {
+            start[i + 1] += start[i];
+        }
+        let mut fill = start.clone();
+        let mut outgoing = vec![0u32; 3 * triangles.len()];
+        let mut ends = vec![0u32; 3 * triangles.len()];
+        for (t, &[a, b, c]) in triangles.iter().enumerate() {
+            for (k, (v, w)) in [(a, b), (b, c), (c, a)].into_iter().enumerate() {
+                let at = &mut fill[v as usize];
+                outgoing[*at as usize] = (3 * t + k) as u32;
+                ends[*at as usize] = w;
+                *at += 1;
+            }
+        }
+        Self {
+            start,
+            outgoing,
+            ends,
+        }
+    }
+
+    /// How many points.
+    pub(super) fn points(&self) -> u32 {
+        self.start.len() as u32 - 1
+    }
+
+    fn range(&self, v: u32) -> std::ops::Range<usize> {
+        self.start[v as usize] as usize..self.start[v as usize + 1] as usize
+    }
+
+    /// `v`'s outgoing half-edges.
+    pub(super) fn out(&self, v: u32) -> &[u32] {
+        &self.outgoing[self.range(v)]
+    }
+
+    /// Where each of `v`'s outgoing half-edges runs: its neighbours.
+    pub(super) fn around(&self, v: u32) -> &[u32] {
+        &self.ends[self.range(v)]
+    }
+
+    /// The half-edge `b → a`, twin of `a → b` on a closed manifold (or
+    /// [`NO_TWIN`]).
+    pub(super) fn twin(&self, a: u32, b: u32) -> u32 {
+        let r = self.range(b);
+        match self.ends[r.clone()].iter().position(|&e| e == a) {
+            Some(i) => self.outgoing[r.start + i],
+            None => NO_TWIN,
+        }
+    }
+
+    /// Each half-edge's twin, where its edge has exactly two half-edges
+    /// wound oppositely (the pairs [`edge_pairs`] finds, less those wound
+    /// the same way), else [`NO_TWIN`]; the same array however it is made.
+    /// None is [`NO_TWIN`] exactly when the mesh is a closed manifold with
+    /// no triangle repeating a vertex ([`Topology::is_closed_manifold`]).
+    pub(super) fn twins(&self) -> Vec<u32> {
+        let mut twin = vec![NO_TWIN; self.outgoing.len()];
+        for a in 0..self.points() {
+            let (ends, r) = (self.around(a), self.range(a));
+            for (i, &b) in ends.iter().enumerate() {
+                // a → b once (a look along a's own ring), then b → a once
+                // (one look along b's).
+                if a == b || ends.iter().filter(|&&e| e == b).count() != 1 {
+                    continue;
+                }
+                let back = self.range(b);
+                let mut found = (0, NO_TWIN);
+                for (j, &e) in self.ends[back.clone()].iter().enumerate() {
+                    if e == a {
+                        found = (found.0 + 1, self.outgoing[back.start + j]);
+                    }
+                }
+                if found.0 == 1 {
+                    twin[self.outgoing[r.start + i] as usize] = found.1;
+                }
+            }
+        }
+        twin
+    }
+}
+
 /// The pairs of half-edges on the edges that exactly two triangles share
 /// (half-edge `3 t + k` runs from `triangles[t][k]` to the next corner),
 /// however they are wound.

@@ -3,8 +3,8 @@
 //! where the inner skin of two segments meets; the paper's relaxation has
 //! no skin–skin contact).
 //!
-//! Broad phase: each triangle's bounding box into a uniform hash grid of
-//! cells about two mean edges wide; a pair is tested once, in the cell
+//! Broad phase: each triangle's bounding box into a uniform grid of
+//! cells about two mean edges wide, over the mesh's box; a pair is tested once, in the cell
 //! holding the low corner of the overlap of their boxes. Narrow phase: two
 //! triangles that share no vertex intersect when an edge of either crosses
 //! the other (Möller–Trumbore, both ways); coplanar pairs, which a skin in
@@ -14,8 +14,7 @@
 #[cfg(test)]
 mod tests;
 
-use bevy::math::{IVec3, Vec3};
-use std::collections::HashMap;
+use bevy::math::{UVec3, Vec3};
 
 /// The number of pairs of triangles of `triangles` (over `positions`) that
 /// intersect and share no vertex.
@@ -23,8 +22,8 @@ pub fn self_intersections(positions: &[Vec3], triangles: &[[u32; 3]]) -> usize {
     intersecting_pairs(positions, triangles).len()
 }
 
-/// The pairs of triangles (indices into `triangles`, lower first, in no
-/// particular order) that intersect and share no vertex: where the skin
+/// The pairs of triangles (indices into `triangles`, lower first, in the
+/// grid's order) that intersect and share no vertex: where the skin
 /// passes through itself.
 pub fn intersecting_pairs(positions: &[Vec3], triangles: &[[u32; 3]]) -> Vec<[u32; 2]> {
     let n = positions.len();
@@ -46,7 +45,6 @@ pub fn intersecting_pairs(positions: &[Vec3], triangles: &[[u32; 3]]) -> Vec<[u3
         let [a, b, c] = t.map(|v| positions[v as usize]);
         total += (b - a).length() + (c - b).length() + (a - c).length();
     }
-    let cell = (2.0 * total / (3 * tris.len()) as f32).max(1e-6);
     let boxes: Vec<(Vec3, Vec3)> = tris
         .iter()
         .map(|t| {
@@ -54,29 +52,67 @@ pub fn intersecting_pairs(positions: &[Vec3], triangles: &[[u32; 3]]) -> Vec<[u3
             (a.min(b).min(c), a.max(b).max(c))
         })
         .collect();
-    let key = |p: Vec3| (p / cell).floor().as_ivec3();
-    let mut grid: HashMap<IVec3, Vec<u32>> = HashMap::new();
-    for (i, (lo, hi)) in boxes.iter().enumerate() {
-        let (l, h) = (key(*lo), key(*hi));
-        for z in l.z..=h.z {
-            for y in l.y..=h.y {
-                for x in l.x..=h.x {
-                    grid.entry(IVec3::new(x, y, z)).or_default().push(i as u32);
-                }
-            }
+    let (lo, hi) = boxes
+        .iter()
+        .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), b| {
+            (lo.min(b.0), hi.max(b.1))
+        });
+    // Cells about two mean edges wide, fewer than eight for each triangle
+    // (a stray far point would make a dense grid of mostly empty cells:
+    // wider cells then, the same pairs).
+    let extent = (hi - lo).max(Vec3::splat(1e-6));
+    let mut cell = (1.0 * total / (3 * tris.len()) as f32).max(1e-6);
+    let dims = |cell: f32| (extent / cell).floor().as_uvec3() + 1;
+    let most = 8 * tris.len() as u64;
+    while dims(cell).as_u64vec3().element_product() > most {
+        cell *= 1.25;
+    }
+    let d = dims(cell);
+    let per = 1.0 / cell;
+    let key = |p: Vec3| ((p - lo) * per).floor().as_uvec3().min(d - 1);
+    let flat = |k: UVec3| (k.x + d.x * (k.y + d.y * k.z)) as usize;
+    // Each cell's triangles, in one array (counted, then filled).
+    let mut start = vec![0u32; flat(d - 1) + 2];
+    let cells = |b: &(Vec3, Vec3)| {
+        let (l, h) = (key(b.0), key(b.1));
+        (l.z..=h.z).flat_map(move |z| {
+            (l.y..=h.y).flat_map(move |y| (l.x..=h.x).map(move |x| flat(UVec3::new(x, y, z))))
+        })
+    };
+    for b in &boxes {
+        for c in cells(b) {
+            start[c + 1] += 1;
+        }
+    }
+    for c in 1..start.len() {
+        start[c] += start[c - 1];
+    }
+    let mut fill = start.clone();
+    let mut members = vec![0u32; start[start.len() - 1] as usize];
+    for (i, b) in boxes.iter().enumerate() {
+        for c in cells(b) {
+            members[fill[c] as usize] = i as u32;
+            fill[c] += 1;
         }
     }
     let mut pairs = Vec::new();
-    for (&at, list) in &grid {
+    for at in 0..start.len() - 1 {
+        let list = &members[start[at] as usize..start[at + 1] as usize];
         for (k, &i) in list.iter().enumerate() {
+            let (bi, ti) = (boxes[i as usize], tris[i as usize]);
             for &j in &list[k + 1..] {
-                let (ti, tj) = (tris[i as usize], tris[j as usize]);
-                if ti.iter().any(|v| tj.contains(v)) {
+                let bj = boxes[j as usize];
+                let low = bi.0.max(bj.0);
+                if low.cmpgt(bi.1.min(bj.1)).any() {
                     continue;
                 }
-                let (bi, bj) = (boxes[i as usize], boxes[j as usize]);
-                let lo = bi.0.max(bj.0);
-                if lo.cmpgt(bi.1.min(bj.1)).any() || key(lo) != at {
+                let tj = tris[j as usize];
+                // Without branches: most pairs whose boxes overlap are
+                // neighbours, not a pattern a branch predicts.
+                let shares = ti.iter().fold(false, |s, &v| {
+                    s | (v == tj[0]) | (v == tj[1]) | (v == tj[2])
+                });
+                if shares || flat(key(low)) != at {
                     continue;
                 }
                 let p = ti.map(|v| positions[v as usize]);

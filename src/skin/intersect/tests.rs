@@ -62,3 +62,63 @@ fn a_grown_skin_is_clean_and_a_fold_through_it_is_found() {
     bent[0] = Vec3::NAN;
     let _ = self_intersections(&bent, &skin.triangles);
 }
+
+/// Every pair of a crumpled soup of triangles, tested each against each:
+/// the grid finds the same pairs, also when a stray point far away makes
+/// its cells wider.
+#[test]
+fn the_grid_finds_what_testing_every_pair_finds() {
+    let mut seed = 0x2545_f491_4f6c_dd1d_u64;
+    let mut random = move || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        (seed >> 40) as f32 / (1u64 << 24) as f32
+    };
+    let mut positions: Vec<Vec3> = (0..300).map(|_| v(random(), random(), random())).collect();
+    // Small triangles, each from a point and two close to it.
+    let triangles: Vec<[u32; 3]> = (0..300u32)
+        .step_by(3)
+        .map(|i| {
+            let a = positions[i as usize];
+            for k in 1..3 {
+                positions[(i + k) as usize] = a + 0.15 * (positions[(i + k) as usize] - a);
+            }
+            [i, i + 1, i + 2]
+        })
+        .chain((0..60u32).map(|i| [i, (i * 7 + 3) % 300, (i * 13 + 5) % 300]))
+        .collect();
+    let every = |positions: &[Vec3]| {
+        let mut pairs = Vec::new();
+        for (i, a) in triangles.iter().enumerate() {
+            for (j, b) in triangles.iter().enumerate().skip(i + 1) {
+                if a.iter().any(|v| b.contains(v)) {
+                    continue;
+                }
+                let corners = |t: &[u32; 3]| t.map(|v| positions[v as usize]);
+                if triangles_intersect(corners(a), corners(b)) {
+                    pairs.push([i as u32, j as u32]);
+                }
+            }
+        }
+        pairs
+    };
+    let sorted = |mut pairs: Vec<[u32; 2]>| {
+        pairs.sort_unstable();
+        pairs
+    };
+    let want = every(&positions);
+    assert!(
+        want.len() > 20,
+        "a soup that crosses itself: {}",
+        want.len()
+    );
+    assert_eq!(sorted(intersecting_pairs(&positions, &triangles)), want);
+    // A stray point a thousand boxes away (its triangle long and thin).
+    positions.push(v(1000.0, -800.0, 500.0));
+    let mut with_stray = triangles.clone();
+    with_stray.push([0, 150, 300]);
+    let far = sorted(intersecting_pairs(&positions, &with_stray));
+    let near: Vec<[u32; 2]> = far.iter().copied().filter(|p| p[1] < 160).collect();
+    assert_eq!(near, want);
+}

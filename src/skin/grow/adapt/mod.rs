@@ -34,9 +34,10 @@ mod tests;
 
 use super::flip::{MAX_VALENCE, MIN_QUALITY, MIN_VALENCE, corner, next, quality};
 use super::isosurface::TriMesh;
-use super::topology::{Adjacency, Topology};
+use super::topology::{NO_TWIN, Rings};
 use crate::skin::intersect::intersecting_pairs;
 use bevy::math::Vec3;
+use std::f32::consts::PI;
 
 /// Edges whose ends' normals differ by more than this (radians, 9°) are
 /// split.
@@ -66,13 +67,17 @@ const COLLAPSE_PASSES: u32 = 6;
 /// collapse moves its corner (about 8°): the surface around stays flat.
 const COLLAPSE_TURN: f32 = 0.99;
 
-/// Per point: kept (never split at nor collapsed), and where it would be
+/// Per point: kept (never split at nor collapsed), where it would be
 /// without the curve (a split's straight midpoint; any other point's own
-/// place).
+/// place), and its index before ([`NEW`] for a split's).
 struct Marks {
     kept: Vec<bool>,
     straight: Vec<Vec3>,
+    origin: Vec<u32>,
 }
+
+/// A point [`TriMesh::adapt_tracked`] added.
+pub const NEW: u32 = u32::MAX;
 
 /// What one adaptation did.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -107,83 +112,47 @@ fn point_normals(positions: &[Vec3], triangles: &[[u32; 3]]) -> Vec<Vec3> {
 /// an edge is never collapsed, and split only if its ends are apart).
 fn bend(a: Vec3, b: Vec3) -> f32 {
     if a == Vec3::ZERO || b == Vec3::ZERO {
-        return std::f32::consts::PI;
+        return PI;
     }
     // Half the chord's length is the sine of half the angle: accurate for
     // small angles, where the dot product's arc cosine is not.
     2.0 * (0.5 * (a - b).length()).min(1.0).asin()
 }
 
-/// The edges (as pairs of half-edges) whose bend `wanted` takes, with it.
-fn bends(
-    triangles: &[[u32; 3]],
-    pairs: &[[u32; 2]],
-    normals: &[Vec3],
-    wanted: impl Fn(f32) -> bool,
-) -> Vec<(f32, [u32; 2])> {
-    pairs
-        .iter()
-        .filter_map(|&[h, g]| {
-            let (p, q) = (corner(triangles, h), corner(triangles, g));
-            let b = bend(normals[p as usize], normals[q as usize]);
-            wanted(b).then_some((b, [h, g]))
-        })
-        .collect()
-}
-
-/// Each point's outgoing half-edges (`outgoing[start[v]..start[v + 1]]`,
-/// in triangle order).
-struct Outgoing {
-    start: Vec<u32>,
-    outgoing: Vec<u32>,
-}
-
-impl Outgoing {
-    fn of(&self, v: u32) -> &[u32] {
-        &self.outgoing[self.start[v as usize] as usize..self.start[v as usize + 1] as usize]
-    }
-}
-
-/// The consistently wound pairs of half-edges (each edge's two, the lower
-/// first), each point's neighbours and its outgoing half-edges: matched
-/// through those, with no sort (this runs every pass).
-fn rings(vertices: usize, triangles: &[[u32; 3]]) -> (Vec<[u32; 2]>, Adjacency, Outgoing) {
-    let mut start = vec![0u32; vertices + 1];
-    for t in triangles {
-        for &v in t {
-            start[v as usize + 1] += 1;
+/// The edges (as pairs of half-edges, the lower first) bending by more
+/// than `above` and less than `below`, with their bends. The arc sine
+/// only for edges whose normals' chord is near that range: most of a
+/// surface is far from it.
+fn bends(ring: &Rings, normals: &[Vec3], above: f32, below: f32) -> Vec<(f32, [u32; 2])> {
+    // The chord between unit normals an angle apart, squared, loosened by
+    // a percent so that rounding never keeps out an edge the exact test
+    // takes.
+    let chord2 = |x: f32| (2.0 * (0.5 * x.clamp(0.0, PI)).sin()).powi(2);
+    let lo = 0.99 * chord2(above);
+    let hi = if below < PI {
+        1.01 * chord2(below)
+    } else {
+        f32::INFINITY
+    };
+    let mut out = Vec::new();
+    for a in 0..ring.points() {
+        for (&h, &b) in ring.out(a).iter().zip(ring.around(a)) {
+            if b < a {
+                continue;
+            }
+            let (na, nb) = (normals[a as usize], normals[b as usize]);
+            let whole = na != Vec3::ZERO && nb != Vec3::ZERO;
+            if whole && !(lo..=hi).contains(&(na - nb).length_squared()) {
+                continue;
+            }
+            let x = bend(na, nb);
+            if x > above && x < below {
+                let g = ring.twin(a, b);
+                out.push((x, if h < g { [h, g] } else { [g, h] }));
+            }
         }
     }
-    for i in 0..vertices {
-        start[i + 1] += start[i];
-    }
-    let mut fill = start.clone();
-    let mut outgoing = vec![0u32; 3 * triangles.len()];
-    for (t, tri) in triangles.iter().enumerate() {
-        for (k, &v) in tri.iter().enumerate() {
-            outgoing[fill[v as usize] as usize] = (3 * t + k) as u32;
-            fill[v as usize] += 1;
-        }
-    }
-    // The mesh is a closed manifold (checked before the first pass, kept
-    // by every split and collapse): each half-edge a → b has one twin
-    // b → a among b's outgoing ones.
-    let out = Outgoing { start, outgoing };
-    let mut pairs = Vec::with_capacity(3 * triangles.len() / 2);
-    for h in 0..3 * triangles.len() as u32 {
-        let (a, b) = (corner(triangles, h), corner(triangles, next(h)));
-        if b < a {
-            continue;
-        }
-        if let Some(&g) = out.of(b).iter().find(|&&g| corner(triangles, next(g)) == a) {
-            pairs.push(if h < g { [h, g] } else { [g, h] });
-        }
-    }
-    let edges: Vec<[u32; 2]> = pairs
-        .iter()
-        .map(|&[h, _]| [corner(triangles, h), corner(triangles, next(h))])
-        .collect();
-    (pairs, Adjacency::new(vertices, &edges), out)
+    out
 }
 
 /// The midpoint of the cubic curve from `p` to `q` whose tangents at the
@@ -202,14 +171,23 @@ impl TriMesh {
     /// splits at nor collapses a point `kept` marks (an empty slice keeps
     /// none). A mesh that is not a closed manifold is left as it is.
     pub fn adapt(&mut self, kept: &[bool]) -> Adapted {
+        self.adapt_tracked(kept).0
+    }
+
+    /// [`TriMesh::adapt`], with each point's index before it ([`NEW`] for
+    /// a split's): a caller can keep what it knew of a point that is
+    /// still where it was.
+    pub fn adapt_tracked(&mut self, kept: &[bool]) -> (Adapted, Vec<u32>) {
         let mut out = Adapted::default();
         let n = self.positions.len();
-        if n == 0 || !Topology::of(&self.triangles).is_closed_manifold() {
-            return out;
+        let unchanged = (0..n as u32).collect();
+        if n == 0 || Rings::of(n, &self.triangles).twins().contains(&NO_TWIN) {
+            return (out, unchanged);
         }
         let mut marks = Marks {
             kept: (0..n).map(|v| kept.get(v) == Some(&true)).collect(),
             straight: self.positions.clone(),
+            origin: unchanged,
         };
         let before = self.clone();
         let budget = (MAX_SPLITS * n as f32) as usize;
@@ -246,7 +224,7 @@ impl TriMesh {
         if let Some(unflipped) = unflipped {
             let mut crossing = crosses(self);
             if crossing.is_empty() {
-                return out;
+                return (out, marks.origin);
             }
             let allowed = crosses(&before).len();
             if crossing.len() > allowed {
@@ -264,22 +242,22 @@ impl TriMesh {
                 }
                 if crosses(self).len() > allowed {
                     *self = before;
-                    return Adapted::default();
+                    return (Adapted::default(), (0..n as u32).collect());
                 }
             }
         }
-        out
+        (out, marks.origin)
     }
 
     /// One pass of splits of the edges bending more than [`SPLIT_ANGLE`],
     /// most bent first, at most `budget`.
     fn split_bends(&mut self, marks: &mut Marks, budget: usize) -> usize {
         let normals = point_normals(&self.positions, &self.triangles);
-        let (pairs, ring, _) = rings(self.positions.len(), &self.triangles);
-        let mut valence: Vec<u32> = (0..self.positions.len())
-            .map(|v| ring.of(v).len() as u32)
+        let ring = Rings::of(self.positions.len(), &self.triangles);
+        let mut valence: Vec<u32> = (0..self.positions.len() as u32)
+            .map(|v| ring.around(v).len() as u32)
             .collect();
-        let mut bent = bends(&self.triangles, &pairs, &normals, |b| b > SPLIT_ANGLE);
+        let mut bent = bends(&ring, &normals, SPLIT_ANGLE, f32::INFINITY);
         bent.sort_unstable_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
         let mut touched = vec![false; self.triangles.len()];
         let mut splits = 0;
@@ -327,6 +305,7 @@ impl TriMesh {
             }
             marks.kept.push(false);
             marks.straight.push(0.5 * (pp + qp));
+            marks.origin.push(NEW);
             valence.push(4);
             valence[c as usize] += 1;
             valence[d as usize] += 1;
@@ -348,10 +327,10 @@ impl TriMesh {
     fn collapse_flats(&mut self, marks: &mut Marks, budget: usize) -> usize {
         let n = self.positions.len();
         let normals = point_normals(&self.positions, &self.triangles);
-        let (pairs, ring, outgoing) = rings(n, &self.triangles);
+        let ring = Rings::of(n, &self.triangles);
         // Each point's triangles: those of its outgoing half-edges.
-        let fan = |v: u32| outgoing.of(v).iter().map(|&h| h as usize / 3);
-        let mut flat = bends(&self.triangles, &pairs, &normals, |b| b < COLLAPSE_ANGLE);
+        let fan = |v: u32| ring.out(v).iter().map(|&h| h as usize / 3);
+        let mut flat = bends(&ring, &normals, f32::NEG_INFINITY, COLLAPSE_ANGLE);
         flat.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         let mut locked = vec![false; n];
         let mut gone = vec![false; n];
@@ -370,7 +349,7 @@ impl TriMesh {
             if locked[pu] || locked[qu] || marks.kept[pu] || marks.kept[qu] || c == d {
                 continue;
             }
-            let val = |v: u32| ring.of(v as usize).len() as u32;
+            let val = |v: u32| ring.around(v).len() as u32;
             if val(c) <= MIN_VALENCE
                 || val(d) <= MIN_VALENCE
                 || val(p) + val(q) < 4 + MIN_VALENCE
@@ -379,8 +358,8 @@ impl TriMesh {
                 continue;
             }
             // The link condition: p and q share exactly c and d.
-            let shared = (ring.of(pu).iter())
-                .filter(|v| ring.of(qu).contains(v))
+            let shared = (ring.around(p).iter())
+                .filter(|v| ring.around(q).contains(v))
                 .count();
             if shared != 2 {
                 continue;
@@ -426,7 +405,7 @@ impl TriMesh {
             dead[t1] = true;
             dead[t2] = true;
             gone[qu] = true;
-            for &w in ring.of(pu).iter().chain(ring.of(qu)) {
+            for &w in ring.around(p).iter().chain(ring.around(q)) {
                 locked[w as usize] = true;
             }
             locked[pu] = true;
@@ -442,12 +421,14 @@ impl TriMesh {
                     self.positions[k] = self.positions[v];
                     marks.kept[k] = marks.kept[v];
                     marks.straight[k] = marks.straight[v];
+                    marks.origin[k] = marks.origin[v];
                     k += 1;
                 }
             }
             self.positions.truncate(k);
             marks.kept.truncate(k);
             marks.straight.truncate(k);
+            marks.origin.truncate(k);
             let mut t = 0;
             self.triangles.retain(|_| {
                 t += 1;

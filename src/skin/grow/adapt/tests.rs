@@ -1,7 +1,7 @@
 use super::*;
 use crate::skin::grow::grid::Grid;
 use crate::skin::grow::isosurface::extract;
-use crate::skin::grow::topology::dihedral_angles;
+use crate::skin::grow::topology::{Adjacency, Topology, dihedral_angles};
 use bevy::math::UVec3;
 
 /// A ball of radius 0.5 with a tail of radius 0.08 along +X (positive

@@ -25,7 +25,7 @@ mod tests;
 
 use super::isosurface::{SHARED_SMOOTH_POINTS, TriMesh};
 use super::parallel::map_chunks;
-use super::topology::{Adjacency, Topology, edge_pairs};
+use super::topology::{Adjacency, NO_TWIN, Rings, Topology};
 use crate::skin::{Threads, Workers};
 use bevy::math::Vec3;
 use std::collections::VecDeque;
@@ -53,7 +53,7 @@ pub const CREASE_BAND: f32 = 0.5;
 /// (radians), so rounding cannot flip an edge back and forth.
 const MIN_GAIN: f32 = 1e-3;
 /// No twin: the edge lies on a hole's border or on more than two triangles.
-const NONE: u32 = u32::MAX;
+const NONE: u32 = NO_TWIN;
 /// Triangles (or half-edges) a thread measures at a time.
 const SHARED_CHUNK: usize = 8192;
 
@@ -108,16 +108,12 @@ struct HalfEdges {
 
 impl HalfEdges {
     fn new(vertices: usize, triangles: &[[u32; 3]]) -> Self {
-        let corner = |h: u32| corner(triangles, h);
-        let mut twin = vec![NONE; 3 * triangles.len()];
+        // Two triangles on each edge, wound oppositely.
+        let twin = Rings::of(vertices, triangles).twins();
         let mut valence = vec![0u32; vertices];
-        // Two triangles on the edge, wound oppositely.
-        for [h, g] in edge_pairs(triangles) {
-            if corner(h) != corner(g) {
-                twin[h as usize] = g;
-                twin[g as usize] = h;
-                valence[corner(h) as usize] += 1;
-                valence[corner(g) as usize] += 1;
+        for (h, &g) in twin.iter().enumerate() {
+            if g != NONE {
+                valence[corner(triangles, h as u32) as usize] += 1;
             }
         }
         let closed = !twin.contains(&NONE);

@@ -262,3 +262,49 @@ fn shared_smoothing_and_flips_match_one_thread_bit_for_bit() {
     assert!(bits(&three) == bits(&one), "the points differ");
     assert_ne!(one, raw, "smoothed and flipped");
 }
+
+/// The twins as the sorted edge list pairs them (two half-edges on an
+/// edge, wound oppositely): what the rings must give without sorting.
+fn sorted_twins(vertices: usize, triangles: &[[u32; 3]]) -> Vec<u32> {
+    let mut twin = vec![NONE; 3 * triangles.len()];
+    for [h, g] in crate::skin::grow::topology::edge_pairs(triangles) {
+        if corner(triangles, h) != corner(triangles, g) {
+            twin[h as usize] = g;
+            twin[g as usize] = h;
+        }
+    }
+    assert!(triangles.iter().flatten().all(|&v| (v as usize) < vertices));
+    twin
+}
+
+#[test]
+fn the_rings_twins_are_the_sorted_edges_on_any_mesh() {
+    let closed = capsule();
+    let n = closed.positions.len();
+    let mut meshes = vec![closed.triangles.clone()];
+    // A hole: two triangles gone.
+    meshes.push(closed.triangles[2..].to_vec());
+    // Three triangles on one edge (a fin), a triangle wound the wrong way
+    // round and one repeating a vertex.
+    let [a, b, _] = closed.triangles[0];
+    let mut odd = closed.triangles.clone();
+    odd.push([b, a, (a + 7) % n as u32]);
+    odd[5] = [odd[5][1], odd[5][0], odd[5][2]];
+    odd.push([a, a, b]);
+    meshes.push(odd);
+    for tris in &meshes {
+        let rings = Rings::of(n, tris);
+        let twins = rings.twins();
+        assert_eq!(twins, sorted_twins(n, tris));
+        let closed = Topology::of(tris).is_closed_manifold();
+        assert_eq!(!twins.contains(&NONE), closed);
+        // Each point's ring: the ends of its outgoing half-edges.
+        for v in 0..n as u32 {
+            for (&h, &w) in rings.out(v).iter().zip(rings.around(v)) {
+                assert_eq!(corner(tris, h), v);
+                assert_eq!(corner(tris, next(h)), w);
+            }
+        }
+    }
+    assert!(Topology::of(&meshes[0]).is_closed_manifold());
+}
