@@ -20,6 +20,7 @@ pub mod volume;
 
 use super::{Skin, SkinError, SkinParams};
 use crate::anatomy::{Anatomy, AnatomyState, Tissue};
+use adapt::NEW;
 use anchor::{Anchoring, EllipsoidIndex, anchor_point, candidates, closest_point_error};
 use bevy::math::{UVec3, Vec3};
 use bevy::platform::time::Instant;
@@ -58,7 +59,7 @@ pub struct SkinStats {
     /// point, relative to the anchor ellipsoid's smallest axis (set by
     /// [`diagnose`]).
     pub max_closest_point_error: f32,
-    /// Points pushed out (§3.6).
+    /// Points pushed out (§3.6), each once.
     pub pushed_points: usize,
     /// Points left inside any ellipsoid after pushing out (set by
     /// [`diagnose`]).
@@ -247,7 +248,6 @@ pub fn grow_on(
             if at != was[v] {
                 held[v] = true;
                 mesh.positions[v] = at;
-                stats.pushed_points += 1;
             }
         }
         let mut ring = held.clone();
@@ -256,7 +256,7 @@ pub fn grow_on(
                 t.iter().for_each(|&v| ring[v as usize] = true);
             }
         }
-        let (adapted, origin) = mesh.adapt_tracked(&ring);
+        let (adapted, origin) = mesh.adapt_tracked(&ring, workers);
         stats.adapted = adapted;
         stats.flipped_edges += stats.adapted.flips;
         stats.adapt_ms = ms(t);
@@ -308,8 +308,10 @@ pub fn grow_on(
             })
             .collect()
     });
-    for (&p, (at, a)) in mesh.positions.iter().zip(anchored) {
-        stats.pushed_points += (at != p) as usize;
+    for (v, (&p, (at, a))) in mesh.positions.iter().zip(anchored).enumerate() {
+        // Once a point, whichever anchoring pushed it.
+        let before = first.as_ref().is_some_and(|f| f.pushed(v));
+        stats.pushed_points += (at != p || before) as usize;
         skin.rest_positions.push(at);
         skin.ellipsoid.push(a.ellipsoid);
         skin.anchor.push(a.anchor);
@@ -334,6 +336,12 @@ struct Anchored {
 }
 
 impl Anchored {
+    /// Whether point `v` was pushed before the adaptive density.
+    fn pushed(&self, v: usize) -> bool {
+        let o = self.origin.get(v).map_or(NEW, |&o| o);
+        o != NEW && self.anchored[o as usize].0 != self.was[o as usize]
+    }
+
     /// Point `v`'s anchoring if it was there then and anchoring left it
     /// there (not pushed).
     fn still(&self, v: usize, p: Vec3) -> Option<(Vec3, Anchoring)> {

@@ -14,7 +14,13 @@
 #[cfg(test)]
 mod tests;
 
+use crate::skin::grow::parallel::map_chunks;
+use crate::skin::{Threads, Workers};
 use bevy::math::{UVec3, Vec3};
+
+/// Fewest cells a thread looks through at a time
+/// ([`intersecting_pairs_on`]; else a 32nd of them).
+const SHARED_CELLS: usize = 512;
 
 /// The number of pairs of triangles of `triangles` (over `positions`) that
 /// intersect and share no vertex.
@@ -26,6 +32,16 @@ pub fn self_intersections(positions: &[Vec3], triangles: &[[u32; 3]]) -> usize {
 /// grid's order) that intersect and share no vertex: where the skin
 /// passes through itself.
 pub fn intersecting_pairs(positions: &[Vec3], triangles: &[[u32; 3]]) -> Vec<[u32; 2]> {
+    intersecting_pairs_on(positions, triangles, &Threads(1))
+}
+
+/// [`intersecting_pairs`] with the grid's cells shared among `workers`'
+/// threads in runs: the same pairs in the same order.
+pub fn intersecting_pairs_on(
+    positions: &[Vec3],
+    triangles: &[[u32; 3]],
+    workers: &dyn Workers,
+) -> Vec<[u32; 2]> {
     let n = positions.len();
     // (index, triangle) of those that can be tested.
     let (index, tris): (Vec<u32>, Vec<[u32; 3]>) = triangles
@@ -95,36 +111,45 @@ pub fn intersecting_pairs(positions: &[Vec3], triangles: &[[u32; 3]]) -> Vec<[u3
             fill[c] += 1;
         }
     }
-    let mut pairs = Vec::new();
-    for at in 0..start.len() - 1 {
-        let list = &members[start[at] as usize..start[at + 1] as usize];
-        for (k, &i) in list.iter().enumerate() {
-            let (bi, ti) = (boxes[i as usize], tris[i as usize]);
-            for &j in &list[k + 1..] {
-                let bj = boxes[j as usize];
-                let low = bi.0.max(bj.0);
-                if low.cmpgt(bi.1.min(bj.1)).any() {
-                    continue;
-                }
-                let tj = tris[j as usize];
-                // Without branches: most pairs whose boxes overlap are
-                // neighbours, not a pattern a branch predicts.
-                let shares = ti.iter().fold(false, |s, &v| {
-                    s | (v == tj[0]) | (v == tj[1]) | (v == tj[2])
-                });
-                if shares || flat(key(low)) != at {
-                    continue;
-                }
-                let p = ti.map(|v| positions[v as usize]);
-                let q = tj.map(|v| positions[v as usize]);
-                if triangles_intersect(p, q) {
-                    let (a, b) = (index[i as usize], index[j as usize]);
-                    pairs.push([a.min(b), a.max(b)]);
+    let cells_in = |run: std::ops::Range<usize>| {
+        let mut pairs = Vec::new();
+        for at in run {
+            let list = &members[start[at] as usize..start[at + 1] as usize];
+            for (k, &i) in list.iter().enumerate() {
+                let (bi, ti) = (boxes[i as usize], tris[i as usize]);
+                for &j in &list[k + 1..] {
+                    let bj = boxes[j as usize];
+                    let low = bi.0.max(bj.0);
+                    if low.cmpgt(bi.1.min(bj.1)).any() {
+                        continue;
+                    }
+                    let tj = tris[j as usize];
+                    // Without branches: most pairs whose boxes overlap are
+                    // neighbours, not a pattern a branch predicts.
+                    let shares = ti.iter().fold(false, |s, &v| {
+                        s | (v == tj[0]) | (v == tj[1]) | (v == tj[2])
+                    });
+                    if shares || flat(key(low)) != at {
+                        continue;
+                    }
+                    let p = ti.map(|v| positions[v as usize]);
+                    let q = tj.map(|v| positions[v as usize]);
+                    if triangles_intersect(p, q) {
+                        let (a, b) = (index[i as usize], index[j as usize]);
+                        pairs.push([a.min(b), a.max(b)]);
+                    }
                 }
             }
         }
-    }
-    pairs
+        pairs
+    };
+    let cells = start.len() - 1;
+    map_chunks(
+        workers,
+        cells,
+        cells.div_ceil(32).max(SHARED_CELLS),
+        cells_in,
+    )
 }
 
 /// Whether two triangles intersect (an edge of either crosses the other).

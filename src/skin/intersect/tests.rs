@@ -57,7 +57,14 @@ fn a_grown_skin_is_clean_and_a_fold_through_it_is_found() {
         })
         .unwrap();
     bent[far] = centre - (bent[far] - centre);
-    assert!(self_intersections(&bent, &skin.triangles) > 0);
+    let one = intersecting_pairs(&bent, &skin.triangles);
+    assert!(!one.is_empty());
+    // Shared among threads (the grid's cells in several runs): the same
+    // pairs in the same order.
+    assert_eq!(
+        intersecting_pairs_on(&bent, &skin.triangles, &crate::skin::Threads(3)),
+        one
+    );
     // NaN points are left out, never counted or panicked on.
     bent[0] = Vec3::NAN;
     let _ = self_intersections(&bent, &skin.triangles);

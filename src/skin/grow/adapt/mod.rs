@@ -35,7 +35,8 @@ mod tests;
 use super::flip::{MAX_VALENCE, MIN_QUALITY, MIN_VALENCE, corner, next, quality};
 use super::isosurface::TriMesh;
 use super::topology::{NO_TWIN, Rings};
-use crate::skin::intersect::intersecting_pairs;
+use crate::skin::intersect::intersecting_pairs_on;
+use crate::skin::{Threads, Workers};
 use bevy::math::Vec3;
 use std::f32::consts::PI;
 
@@ -155,6 +156,53 @@ fn bends(ring: &Rings, normals: &[Vec3], above: f32, below: f32) -> Vec<(f32, [u
     out
 }
 
+/// Items in the order `order` sorts them, sorted only as far as they are
+/// taken: a chunk's smallest selected and sorted, the next chunk twice
+/// as large (a pass on a fine surface takes a few thousand of its
+/// hundred thousand flat edges). The same order as one sort when `order`
+/// is a total order (no two items equal).
+struct Sorted<T, F> {
+    items: Vec<T>,
+    taken: usize,
+    sorted: usize,
+    chunk: usize,
+    order: F,
+}
+
+impl<T: Copy, F: Fn(&T, &T) -> std::cmp::Ordering> Sorted<T, F> {
+    fn new(items: Vec<T>, first: usize, order: F) -> Self {
+        Self {
+            items,
+            taken: 0,
+            sorted: 0,
+            chunk: first.max(64),
+            order,
+        }
+    }
+}
+
+impl<T: Copy, F: Fn(&T, &T) -> std::cmp::Ordering> Iterator for Sorted<T, F> {
+    type Item = T;
+
+    fn next(&mut self) -> Option<T> {
+        if self.taken == self.sorted {
+            let rest = &mut self.items[self.taken..];
+            if rest.is_empty() {
+                return None;
+            }
+            let k = self.chunk.min(rest.len());
+            if k < rest.len() {
+                rest.select_nth_unstable_by(k, &self.order);
+            }
+            rest[..k].sort_unstable_by(&self.order);
+            self.sorted += k;
+            self.chunk *= 2;
+        }
+        self.taken += 1;
+        Some(self.items[self.taken - 1])
+    }
+}
+
 /// The midpoint of the cubic curve from `p` to `q` whose tangents at the
 /// ends lie in the planes of their normals `np`, `nq` (PN triangles' edge
 /// curve at ½): `(p + q)/2 − (w_pq n_p + w_qp n_q)/8`, `w_pq = (q − p)·n_p`.
@@ -171,13 +219,14 @@ impl TriMesh {
     /// splits at nor collapses a point `kept` marks (an empty slice keeps
     /// none). A mesh that is not a closed manifold is left as it is.
     pub fn adapt(&mut self, kept: &[bool]) -> Adapted {
-        self.adapt_tracked(kept).0
+        self.adapt_tracked(kept, &Threads(1)).0
     }
 
     /// [`TriMesh::adapt`], with each point's index before it ([`NEW`] for
     /// a split's): a caller can keep what it knew of a point that is
-    /// still where it was.
-    pub fn adapt_tracked(&mut self, kept: &[bool]) -> (Adapted, Vec<u32>) {
+    /// still where it was. The checks for a surface crossing itself are
+    /// shared among `workers` (the same result).
+    pub fn adapt_tracked(&mut self, kept: &[bool], workers: &dyn Workers) -> (Adapted, Vec<u32>) {
         let mut out = Adapted::default();
         let n = self.positions.len();
         let unchanged = (0..n as u32).collect();
@@ -220,7 +269,7 @@ impl TriMesh {
         // poke through the other: without the flips, then with those
         // points back at their edges' straight midpoints, and else as it
         // was, whichever first crosses itself nowhere it did not.
-        let crosses = |m: &TriMesh| intersecting_pairs(&m.positions, &m.triangles);
+        let crosses = |m: &TriMesh| intersecting_pairs_on(&m.positions, &m.triangles, workers);
         if let Some(unflipped) = unflipped {
             let mut crossing = crosses(self);
             if crossing.is_empty() {
@@ -257,8 +306,10 @@ impl TriMesh {
         let mut valence: Vec<u32> = (0..self.positions.len() as u32)
             .map(|v| ring.around(v).len() as u32)
             .collect();
-        let mut bent = bends(&ring, &normals, SPLIT_ANGLE, f32::INFINITY);
-        bent.sort_unstable_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+        let bent = bends(&ring, &normals, SPLIT_ANGLE, f32::INFINITY);
+        let bent = Sorted::new(bent, 4 * budget, |a, b| {
+            b.0.total_cmp(&a.0).then(a.1.cmp(&b.1))
+        });
         let mut touched = vec![false; self.triangles.len()];
         let mut splits = 0;
         for (_, [h, g]) in bent {
@@ -330,8 +381,10 @@ impl TriMesh {
         let ring = Rings::of(n, &self.triangles);
         // Each point's triangles: those of its outgoing half-edges.
         let fan = |v: u32| ring.out(v).iter().map(|&h| h as usize / 3);
-        let mut flat = bends(&ring, &normals, f32::NEG_INFINITY, COLLAPSE_ANGLE);
-        flat.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let flat = bends(&ring, &normals, f32::NEG_INFINITY, COLLAPSE_ANGLE);
+        let flat = Sorted::new(flat, 4 * budget, |a, b| {
+            a.0.total_cmp(&b.0).then(a.1.cmp(&b.1))
+        });
         let mut locked = vec![false; n];
         let mut gone = vec![false; n];
         let mut dead = vec![false; self.triangles.len()];

@@ -141,3 +141,28 @@ fn kept_points_are_never_collapsed_and_an_open_mesh_is_left_alone() {
     assert_eq!(open.adapt(&[]), Adapted::default());
     assert_eq!(open, before);
 }
+
+/// Sorting as far as taken gives one sort's order, whatever the first
+/// chunk, taken whole or stopped early.
+#[test]
+fn sorted_as_taken_is_sorted() {
+    let mut seed = 0x9e37_79b9_7f4a_7c15_u64;
+    let items: Vec<(f32, [u32; 2])> = (0..5000u32)
+        .map(|i| {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            // Few distinct keys: ties broken by the pair, as the passes do.
+            (((seed >> 40) % 97) as f32 * 0.01, [i % 13, i])
+        })
+        .collect();
+    let order = |a: &(f32, [u32; 2]), b: &(f32, [u32; 2])| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
+    let mut all = items.clone();
+    all.sort_unstable_by(order);
+    for first in [0, 1, 100, 1000, 4999, 5000, 100_000] {
+        let taken: Vec<_> = Sorted::new(items.clone(), first, order).collect();
+        assert_eq!(taken, all, "first chunk {first}");
+        let some: Vec<_> = Sorted::new(items.clone(), first, order).take(700).collect();
+        assert_eq!(some, all[..700], "first chunk {first}, 700 taken");
+    }
+}
