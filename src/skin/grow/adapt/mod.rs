@@ -217,7 +217,8 @@ impl TriMesh {
     /// Gathers the points where the surface bends and thins them where it
     /// is flat, at about the same count (see the [module](self)); never
     /// splits at nor collapses a point `kept` marks (an empty slice keeps
-    /// none). A mesh that is not a closed manifold is left as it is.
+    /// none). A mesh that is not a closed manifold (or names a point it
+    /// does not have) is left as it is.
     pub fn adapt(&mut self, kept: &[bool]) -> Adapted {
         self.adapt_tracked(kept, &Threads(1)).0
     }
@@ -230,7 +231,8 @@ impl TriMesh {
         let mut out = Adapted::default();
         let n = self.positions.len();
         let unchanged = (0..n as u32).collect();
-        if n == 0 || Rings::of(n, &self.triangles).twins().contains(&NO_TWIN) {
+        let outside = self.triangles.iter().flatten().any(|&v| v as usize >= n);
+        if n == 0 || outside || Rings::of(n, &self.triangles).twins().contains(&NO_TWIN) {
             return (out, unchanged);
         }
         let mut marks = Marks {

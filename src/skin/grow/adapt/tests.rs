@@ -140,6 +140,14 @@ fn kept_points_are_never_collapsed_and_an_open_mesh_is_left_alone() {
     let before = open.clone();
     assert_eq!(open.adapt(&[]), Adapted::default());
     assert_eq!(open, before);
+    // A triangle naming a point the mesh does not have: left alone, no
+    // panic.
+    let mut named = ball_and_tail();
+    let n = named.positions.len() as u32;
+    named.triangles[0][1] = n + 5;
+    let before = named.clone();
+    assert_eq!(named.adapt(&[]), Adapted::default());
+    assert_eq!(named, before);
 }
 
 /// Sorting as far as taken gives one sort's order, whatever the first
