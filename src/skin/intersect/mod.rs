@@ -3,9 +3,9 @@
 //! where the inner skin of two segments meets; the paper's relaxation has
 //! no skin–skin contact).
 //!
-//! Broad phase: each triangle's bounding box into a uniform grid of
-//! cells about two mean edges wide, over the mesh's box; a pair is tested once, in the cell
-//! holding the low corner of the overlap of their boxes. Narrow phase: two
+//! Broad phase: each triangle's bounding box into a uniform grid over
+//! the mesh's box, of cells about one mean edge wide; a pair is tested
+//! once, in the cell holding the low corner of the overlap of their boxes. Narrow phase: two
 //! triangles that share no vertex intersect when an edge of either crosses
 //! the other (Möller–Trumbore, both ways); coplanar pairs, which a skin in
 //! motion never holds exactly, count as apart. Triangles that share a
@@ -73,11 +73,11 @@ pub fn intersecting_pairs_on(
         .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), b| {
             (lo.min(b.0), hi.max(b.1))
         });
-    // Cells about two mean edges wide, fewer than eight for each triangle
+    // Cells about one mean edge wide, fewer than eight for each triangle
     // (a stray far point would make a dense grid of mostly empty cells:
     // wider cells then, the same pairs).
     let extent = (hi - lo).max(Vec3::splat(1e-6));
-    let mut cell = (1.0 * total / (3 * tris.len()) as f32).max(1e-6);
+    let mut cell = (total / (3 * tris.len()) as f32).max(1e-6);
     let dims = |cell: f32| (extent / cell).floor().as_uvec3() + 1;
     let most = 8 * tris.len() as u64;
     while dims(cell).as_u64vec3().element_product() > most {
