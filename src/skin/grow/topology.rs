@@ -231,6 +231,26 @@ impl Rings {
         }
         twin
     }
+
+    /// How many undirected edges (an edge's half-edges counted once,
+    /// whichever way and however often they run; a triangle repeating a
+    /// point gives that point an edge to itself): the `edges` of
+    /// [`Topology::of`] counted in a pass over the rings, with no sort.
+    pub(super) fn edge_count(&self) -> usize {
+        let mut count = 0;
+        for a in 0..self.points() {
+            let ends = self.around(a);
+            for (i, &b) in ends.iter().enumerate() {
+                // Each end once, from the lower point, or from the higher
+                // where the lower has no half-edge back.
+                let first = !ends[..i].contains(&b);
+                if first && (a <= b || !self.around(b).contains(&a)) {
+                    count += 1;
+                }
+            }
+        }
+        count
+    }
 }
 
 /// The pairs of half-edges on the edges that exactly two triangles share

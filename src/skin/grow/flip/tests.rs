@@ -296,6 +296,8 @@ fn the_rings_twins_are_the_sorted_edges_on_any_mesh() {
         let rings = Rings::of(n, tris);
         let twins = rings.twins();
         assert_eq!(twins, sorted_twins(n, tris));
+        // Edges counted over the rings: the sorted list's.
+        assert_eq!(rings.edge_count(), Topology::of(tris).edges.len());
         let closed = Topology::of(tris).is_closed_manifold();
         assert_eq!(!twins.contains(&NONE), closed);
         // Each point's ring: the ends of its outgoing half-edges.

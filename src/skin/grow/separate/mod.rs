@@ -43,7 +43,7 @@ pub mod simple;
 mod tests;
 
 use super::isosurface::{TriMesh, extract};
-use super::topology::Topology;
+use super::topology::{Rings, Topology};
 use super::volume::{MAX_DENSITY, UNCLAIMED, Volume};
 use crate::anatomy::Anatomy;
 use bevy::math::{UVec3, Vec3};
@@ -277,9 +277,17 @@ pub struct Shape {
 impl Shape {
     /// The shape of `mesh`.
     pub fn of(mesh: &TriMesh) -> Self {
+        let n = mesh.positions.len();
+        // The rings need every index in range; a mesh naming a point it
+        // lacks is counted by the sorted edge list.
+        let edges = if mesh.triangles.iter().flatten().all(|&v| (v as usize) < n) {
+            Rings::of(n, &mesh.triangles).edge_count()
+        } else {
+            Topology::of(&mesh.triangles).edges.len()
+        };
         Self {
             pieces: mesh.pieces().1,
-            euler: Topology::of(&mesh.triangles).euler(mesh.positions.len(), mesh.triangles.len()),
+            euler: mesh.positions.len() as i64 - edges as i64 + mesh.triangles.len() as i64,
         }
     }
 
@@ -479,7 +487,7 @@ fn fill_cavities(inside: &mut [bool], d: UVec3) -> usize {
 /// sphere's inside with no cavity; what of `inside` it leaves out cuts
 /// each handle where the ranks around the loop are lowest.
 pub fn balls(inside: &[bool], rank: &[u32], d: UVec3) -> Vec<bool> {
-    balls_in(inside, &Growth::new(inside, rank), d)
+    balls_in(inside, &Growth::new(inside, |i| rank[i]), d)
 }
 
 /// The order [`balls`] grows samples in: highest rank first, the lowest
@@ -495,18 +503,21 @@ struct Growth {
 }
 
 impl Growth {
-    fn new(inside: &[bool], rank: &[u32]) -> Self {
-        let mut order: Vec<u32> = (0..inside.len() as u32)
+    fn new(inside: &[bool], rank: impl Fn(usize) -> u32) -> Self {
+        let samples: Vec<u32> = (0..inside.len() as u32)
             .filter(|&i| inside[i as usize])
             .collect();
-        // Stable radix sort by descending rank, a byte at a time from the
-        // lowest: equals keep their index order.
+        let rank: Vec<u32> = samples.iter().map(|&i| rank(i as usize)).collect();
+        // Stable radix sort of the samples' places in `samples` by
+        // descending rank, a byte at a time from the lowest: equals keep
+        // their index order.
+        let mut order: Vec<u32> = (0..samples.len() as u32).collect();
         let mut spare = vec![0u32; order.len()];
         for shift in [0u32, 8, 16, 24] {
-            let key = |i: u32| 255 - ((rank[i as usize] >> shift) & 255) as usize;
+            let key = |k: u32| 255 - ((rank[k as usize] >> shift) & 255) as usize;
             let mut count = [0usize; 257];
-            for &i in &order {
-                count[key(i) + 1] += 1;
+            for &k in &order {
+                count[key(k) + 1] += 1;
             }
             if count.contains(&order.len()) {
                 continue;
@@ -514,12 +525,15 @@ impl Growth {
             for b in 1..257 {
                 count[b] += count[b - 1];
             }
-            for &i in &order {
-                let k = key(i);
-                spare[count[k]] = i;
-                count[k] += 1;
+            for &k in &order {
+                let b = key(k);
+                spare[count[b]] = k;
+                count[b] += 1;
             }
             std::mem::swap(&mut order, &mut spare);
+        }
+        for k in &mut order {
+            *k = samples[*k as usize];
         }
         let mut place = vec![u32::MAX; inside.len()];
         for (p, &i) in order.iter().enumerate() {
@@ -573,50 +587,72 @@ impl Queue {
 
 /// [`balls`] over `inside` (a subset of the samples `growth` orders).
 fn balls_in(inside: &[bool], growth: &Growth, d: UVec3) -> Vec<bool> {
-    let n = inside.len();
     let around = cube(d);
+    // Per sample whether it is inside, grown or queued (one byte, one
+    // look per neighbour); per sample in growth order its grown
+    // neighbours' bits, kept as they grow, so a pop reads one word.
+    const INSIDE: u8 = 1;
+    const GROWN: u8 = 2;
+    const QUEUED: u8 = 4;
+    const SEEN: u8 = 8;
+    let mut state: Vec<u8> = inside.iter().map(|&i| u8::from(i)).collect();
     // One seed per 6-connected piece of the inside: its highest rank (the
-    // lowest sample of equals), the first of its samples in growth order.
-    let (piece_of, count) = pieces(inside, d);
-    let mut seeds: Vec<usize> = vec![usize::MAX; count];
-    for &i in &growth.order {
-        let p = piece_of[i as usize];
-        if p != u32::MAX && seeds[p as usize] == usize::MAX {
-            seeds[p as usize] = i as usize;
+    // lowest sample of equals), the first of its samples in growth order;
+    // grown in the order of each piece's lowest sample.
+    let mut seeds: Vec<(usize, usize)> = Vec::new();
+    let mut stack = Vec::new();
+    for &start in &growth.order {
+        let start = start as usize;
+        if state[start] & (INSIDE | SEEN) != INSIDE {
+            continue;
         }
+        state[start] |= SEEN;
+        stack.push(start);
+        let mut lowest = start;
+        while let Some(i) = stack.pop() {
+            lowest = lowest.min(i);
+            around.each(i, |bit, j| {
+                let face = matches!(bit, 4 | 10 | 12 | 14 | 16 | 22);
+                if face && state[j] & (INSIDE | SEEN) == INSIDE {
+                    state[j] |= SEEN;
+                    stack.push(j);
+                }
+            });
+        }
+        seeds.push((lowest, start));
     }
-    let mut grown = vec![false; n];
-    let mut queued = vec![false; n];
+    seeds.sort_unstable();
+    let mut near = vec![0u32; growth.order.len()];
     let mut queue = Queue::new(growth.order.len());
-    let grow = |i: usize, grown: &mut [bool], queued: &mut [bool], queue: &mut Queue| {
-        grown[i] = true;
-        around.each(i, |_, j| {
-            if inside[j] && !grown[j] && !queued[j] {
-                queued[j] = true;
-                queue.insert(growth.place[j]);
+    let grow = |i: usize, state: &mut [u8], near: &mut [u32], queue: &mut Queue| {
+        state[i] |= GROWN;
+        around.each(i, |bit, j| {
+            let s = state[j];
+            if s & INSIDE != 0 {
+                let at = growth.place[j];
+                // `i` seen from `j`: the opposite bit.
+                near[at as usize] |= 1 << (26 - bit);
+                if s & (GROWN | QUEUED) == 0 {
+                    state[j] = s | QUEUED;
+                    queue.insert(at);
+                }
             }
         });
     };
-    for &s in &seeds {
-        grow(s, &mut grown, &mut queued, &mut queue);
+    for &(_, s) in &seeds {
+        grow(s, &mut state, &mut near, &mut queue);
     }
+    let mut verdicts = simple::Remembered::new();
     while let Some(p) = queue.pop() {
         let i = growth.order[p as usize] as usize;
-        queued[i] = false;
-        let mut bits = 0u32;
-        around.each(i, |bit, j| {
-            if grown[j] {
-                bits |= 1 << bit;
-            }
-        });
+        state[i] &= !QUEUED;
         // A lone air sample enclosed by grown samples (T18 = 0) is inside
         // air of the animal's own: filled.
-        let (t6, t18) = simple::numbers(bits);
-        if t6 == 1 && t18 <= 1 {
-            grow(i, &mut grown, &mut queued, &mut queue);
+        if verdicts.grows(near[p as usize]) {
+            grow(i, &mut state, &mut near, &mut queue);
         }
     }
-    grown
+    state.iter().map(|&s| s & GROWN != 0).collect()
 }
 
 /// The 6-connected pieces of `inside`: per sample its piece
@@ -654,7 +690,7 @@ fn pieces(inside: &[bool], d: UVec3) -> (Vec<u32>, usize) {
 fn free_loose_contacts(
     inside: &[bool],
     loose: &[bool],
-    far_of: &[Option<([u32; 2], u32)>],
+    far_of: &dyn Fn(usize) -> Option<([u32; 2], u32)>,
     d: UVec3,
 ) -> Vec<bool> {
     let mut kept: Vec<bool> = inside.iter().zip(loose).map(|(&i, &l)| i && !l).collect();
@@ -666,18 +702,18 @@ fn free_loose_contacts(
         return kept;
     }
     let mut pairs: Vec<[u32; 2]> = Vec::new();
-    for (f, _) in far_of.iter().zip(loose).filter(|(_, l)| **l) {
-        if let Some((pair, _)) = f
-            && !pairs.contains(pair)
+    for i in (0..loose.len()).filter(|&i| loose[i]) {
+        if let Some((pair, _)) = far_of(i)
+            && !pairs.contains(&pair)
         {
-            pairs.push(*pair);
+            pairs.push(pair);
         }
     }
     kept = inside.to_vec();
     for pair in pairs {
         let mut trial = kept.clone();
         for i in 0..trial.len() {
-            if loose[i] && far_of[i].is_some_and(|(p, _)| p == pair) {
+            if loose[i] && far_of(i).is_some_and(|(p, _)| p == pair) {
                 trial[i] = false;
             }
         }
@@ -759,39 +795,53 @@ pub fn untangle_on(
     }
     let label = labels(volume);
     // The farthest region a sample touches (26 neighbours): a pair of
-    // segments at least `separation` joints apart, or a fold.
+    // segments at least `separation` joints apart, or a fold. Kept as
+    // that neighbour's region (`UNCLAIMED`: none), from which the pair
+    // and its joints are had again at four looks: a grid of pairs was
+    // 16 bytes a sample, most of a fine build's separation in page
+    // faults.
     let far = |i: usize| {
         let own = label[i];
-        let mut best: Option<([u32; 2], u32)> = None;
+        let mut best: Option<(u32, u32)> = None;
         if own == UNCLAIMED {
-            return best;
+            return UNCLAIMED;
         }
+        // Neighbours mostly share a region: each one's answer is the
+        // last's where its region is the last's.
+        let mut last = own;
         around.each(i, |_, j| {
             let other = label[j];
-            if other != own && other != UNCLAIMED {
+            if other != last && other != UNCLAIMED {
+                last = other;
                 let (pair, joints) = regions.pair(own, other);
                 let wanted = joints >= regions.separation
                     || (joints == 1 && regions.off_joint(pair, volume.grid.position_at(i)));
                 if wanted && best.is_none_or(|b| joints > b.1) {
-                    best = Some((pair, joints));
+                    best = Some((other, joints));
                 }
             }
         });
-        best
+        best.map_or(UNCLAIMED, |b| b.0)
     };
-    let far_of: Vec<Option<([u32; 2], u32)>> =
-        super::parallel::map_chunks(workers, n, FAR_CHUNK, |range| {
-            range
-                .map(|i| if inside[i] { far(i) } else { None })
-                .collect()
-        });
+    let mut far_region = vec![UNCLAIMED; n];
+    super::parallel::fill_chunks(workers, &mut far_region, FAR_CHUNK, |start, part| {
+        for (k, f) in part.iter_mut().enumerate() {
+            if inside[start + k] {
+                *f = far(start + k);
+            }
+        }
+    });
+    let far_of = |i: usize| {
+        let other = far_region[i];
+        (other != UNCLAIMED).then(|| regions.pair(label[i], other))
+    };
     // Tissue of segments far apart in the tree touching away from every
     // joint between them (an arm hanging against the belly): cut whether
     // or not it makes a loop.
     let loose: Vec<bool> = (0..n)
         .map(|i| {
             regions.free
-                && far_of[i].is_some_and(|(pair, joints)| {
+                && far_of(i).is_some_and(|(pair, joints)| {
                     joints >= LOOSE_JOINTS.max(regions.separation)
                         // Air the filter spread between them, not tissue.
                         && volume.claims[i] == UNCLAIMED
@@ -802,34 +852,29 @@ pub fn untangle_on(
     if !handles && done.filled == 0 && !loose.contains(&true) {
         return done;
     }
-    let rank: Vec<u32> = (0..n)
-        .map(|i| {
-            if !inside[i] {
-                return 0;
-            }
-            let v = volume.grid.values[i].max(0.0);
-            let order = if far_of[i].is_some() {
-                v
-            } else {
-                v + CONTACT_LAST
-            };
-            order.to_bits()
-        })
-        .collect();
+    let rank = |i: usize| {
+        let v = volume.grid.values[i].max(0.0);
+        let order = if far_region[i] != UNCLAIMED {
+            v
+        } else {
+            v + CONTACT_LAST
+        };
+        order.to_bits()
+    };
     // A cut through a contact takes every contact of that pair: one
     // membrane where the fronts met would leave the rest of two legs side
     // by side webbed. Grown again until no new pair is cut (the whole
     // contact of the shins cut, the feet's is the next loop's).
     let mut kept = free_loose_contacts(&inside, &loose, &far_of, d);
-    let growth = Growth::new(&inside, &rank);
+    let growth = Growth::new(&inside, rank);
     let mut grown = balls_in(&kept, &growth, d);
     let mut cut_pairs: Vec<[u32; 2]> = Vec::new();
     for _ in 0..MAX_ROUNDS {
         let before = cut_pairs.len();
         for i in 0..n {
-            if let Some((pair, _)) = far_of[i]
-                && kept[i]
+            if kept[i]
                 && !grown[i]
+                && let Some((pair, _)) = far_of(i)
                 && !cut_pairs.contains(&pair)
             {
                 cut_pairs.push(pair);
@@ -840,8 +885,9 @@ pub fn untangle_on(
         }
         // Never a joint's own junction (a `separation` of 1 makes a parent
         // and its child far): cutting that would take a limb off.
-        for (i, (k, f)) in kept.iter_mut().zip(&far_of).enumerate() {
-            if let Some((pair, joints)) = *f
+        for (i, k) in kept.iter_mut().enumerate() {
+            if *k
+                && let Some((pair, joints)) = far_of(i)
                 && cut_pairs.contains(&pair)
                 && (joints >= 2 || regions.off_joint(pair, volume.grid.position_at(i)))
             {
@@ -852,7 +898,7 @@ pub fn untangle_on(
     }
     let cut: Vec<usize> = (0..n).filter(|&i| inside[i] && !grown[i]).collect();
     let mut pairs: Vec<([u32; 2], u32)> = Vec::new();
-    for p in cut.iter().filter_map(|&i| far_of[i]) {
+    for p in cut.iter().filter_map(|&i| far_of(i)) {
         if !pairs.contains(&p) {
             pairs.push(p);
         }

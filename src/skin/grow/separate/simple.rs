@@ -149,3 +149,44 @@ pub fn numbers(inside: u32) -> (u32, u32) {
     let members = air18 | (air & reach);
     (t6, pieces(members, members, &m.adj18))
 }
+
+/// Slots of [`Remembered`] (a power of two): 64 Ki of 8 bytes, half the
+/// L2 cache of most CPUs.
+const REMEMBERED: usize = 1 << 16;
+
+/// [`numbers`]' verdict for a growing ball ([`super::balls`]: joins one
+/// piece, `T6 = 1`, and closes no handle, `T18 ≤ 1`), remembered per
+/// neighbourhood in a direct-mapped table. A growing front meets the same
+/// few thousand neighbourhoods again and again (measured on the cat at 256
+/// cells: four pops in five found theirs), and each is the same answer
+/// bit for bit, so only the time changes.
+pub(super) struct Remembered {
+    /// Per slot the neighbourhood and a set bit 63 (0 for empty) in the
+    /// high half, the verdict in bit 0.
+    slots: Vec<u64>,
+}
+
+impl Remembered {
+    pub(super) fn new() -> Self {
+        Self {
+            slots: vec![0; REMEMBERED],
+        }
+    }
+
+    /// Whether the centre of `inside` may join the ball: `T6 = 1` and
+    /// `T18 ≤ 1` (a lone air sample enclosed by the ball fills too).
+    #[inline]
+    pub(super) fn grows(&mut self, inside: u32) -> bool {
+        let key = (u64::from(inside) | 1 << 31) << 32;
+        // Fibonacci hashing: the high bits of the product.
+        let slot = (inside.wrapping_mul(0x9E37_79B1) >> 16) as usize % REMEMBERED;
+        let entry = self.slots[slot];
+        if entry & !1 == key {
+            return entry & 1 == 1;
+        }
+        let (t6, t18) = numbers(inside);
+        let grows = t6 == 1 && t18 <= 1;
+        self.slots[slot] = key | u64::from(grows);
+        grows
+    }
+}

@@ -303,6 +303,112 @@ fn balls_make_every_piece_a_sphere() {
     assert_eq!(balls(&ball, &rank, dims), ball);
 }
 
+/// The growth as first written: seeds from the pieces' labels, each pop's
+/// neighbourhood read from the grown samples, every verdict from
+/// [`simple::numbers`], and a sorted set for the queue.
+fn plain_balls(inside: &[bool], rank: &[u32], dims: UVec3) -> Vec<bool> {
+    let n = inside.len();
+    let growth = Growth::new(inside, |i| rank[i]);
+    let (piece_of, count) = pieces(inside, dims);
+    let mut seeds = vec![usize::MAX; count];
+    for &i in &growth.order {
+        let p = piece_of[i as usize];
+        if p != u32::MAX && seeds[p as usize] == usize::MAX {
+            seeds[p as usize] = i as usize;
+        }
+    }
+    let around = |i: usize| {
+        let d = dims.as_ivec3();
+        let p = bevy::math::IVec3::new(
+            i as i32 % d.x,
+            (i as i32 / d.x) % d.y,
+            i as i32 / (d.x * d.y),
+        );
+        (0..27).filter_map(move |bit| {
+            let q = p + bevy::math::IVec3::new(bit % 3 - 1, (bit / 3) % 3 - 1, bit / 9 - 1);
+            (q.cmpge(bevy::math::IVec3::ZERO).all() && q.cmplt(d).all())
+                .then(|| (q.x + d.x * (q.y + d.y * q.z)) as usize)
+        })
+    };
+    let (mut grown, mut queued) = (vec![false; n], vec![false; n]);
+    let mut queue = std::collections::BTreeSet::new();
+    let grow = |i: usize,
+                grown: &mut [bool],
+                queued: &mut [bool],
+                queue: &mut std::collections::BTreeSet<u32>| {
+        grown[i] = true;
+        for j in around(i) {
+            if inside[j] && !grown[j] && !queued[j] {
+                queued[j] = true;
+                queue.insert(growth.place[j]);
+            }
+        }
+    };
+    for &s in &seeds {
+        grow(s, &mut grown, &mut queued, &mut queue);
+    }
+    while let Some(p) = queue.pop_first() {
+        let i = growth.order[p as usize] as usize;
+        queued[i] = false;
+        let (t6, t18) = simple::numbers(neighbourhood(dims, &grown, i));
+        if t6 == 1 && t18 <= 1 {
+            grow(i, &mut grown, &mut queued, &mut queue);
+        }
+    }
+    grown
+}
+
+/// The growth as it runs (seeds by a flood in growth order, each
+/// sample's grown neighbours kept as they grow, verdicts remembered) is
+/// the plain one's to the sample, on random grids and ranks, and on a
+/// subset of the samples ordered (as [`untangle`]'s later rounds grow);
+/// the remembered verdicts are [`simple::numbers`]' on random
+/// neighbourhoods, many more than the table has slots.
+#[test]
+fn the_growth_is_the_plain_one() {
+    let mut rng = Rng(41);
+    let mut cut = 0;
+    for (dims, fill) in [
+        (UVec3::new(9, 7, 8), 0.45),
+        (UVec3::new(13, 6, 9), 0.6),
+        (UVec3::new(1, 9, 9), 0.5),
+        (UVec3::new(10, 11, 12), 0.7),
+    ] {
+        let n = (dims.x * dims.y * dims.z) as usize;
+        for _ in 0..6 {
+            let inside: Vec<bool> = (0..n).map(|_| rng.range(0.0, 1.0) < fill).collect();
+            let rank: Vec<u32> = (0..n).map(|_| rng.range(0.0, 40.0) as u32).collect();
+            let want = plain_balls(&inside, &rank, dims);
+            assert_eq!(balls(&inside, &rank, dims), want, "{dims}");
+            cut += usize::from(want.iter().zip(&inside).any(|(w, i)| *i && !*w));
+            let fewer: Vec<bool> = inside
+                .iter()
+                .map(|&i| i && rng.range(0.0, 1.0) < 0.9)
+                .collect();
+            let growth = Growth::new(&inside, |i| rank[i]);
+            let keep: Vec<u32> = (0..n).map(|i| if fewer[i] { rank[i] } else { 0 }).collect();
+            // The same order restricted to the subset: the plain growth of
+            // the subset with the subset's ranks.
+            assert_eq!(
+                balls_in(&fewer, &growth, dims),
+                plain_balls(&fewer, &keep, dims)
+            );
+        }
+    }
+    // Most grids have something left out (the growth is not trivial).
+    assert!(cut >= 18, "{cut} of 24 grids cut");
+    let mut verdicts = simple::Remembered::new();
+    let masks: Vec<u32> = (0..100_000)
+        .map(|_| rng.range(0.0, (1u32 << 27) as f64) as u32)
+        .collect();
+    for _ in 0..2 {
+        for &m in masks.iter().chain(&masks[..5000]) {
+            let (t6, t18) = simple::numbers(m);
+            assert_eq!(verdicts.grows(m), t6 == 1 && t18 <= 1, "{m:027b}");
+        }
+    }
+}
+
 /// The flood by runs fills exactly the air a sample-by-sample flood
 /// (18-connected, from every border sample of air) cannot reach, on
 /// random grids from mostly air to mostly inside; and the grown balls
@@ -370,7 +476,7 @@ fn cavities_and_growth_order_match_plain_references() {
             );
             // The growth order: as a binary heap pops it.
             let rank: Vec<u32> = (0..n).map(|_| rng.range(0.0, 50.0) as u32).collect();
-            let growth = Growth::new(&filled, &rank);
+            let growth = Growth::new(&filled, |i| rank[i]);
             let mut heap: std::collections::BinaryHeap<(u32, std::cmp::Reverse<u32>)> = (0..n)
                 .filter(|&i| filled[i])
                 .map(|i| (rank[i], std::cmp::Reverse(i as u32)))
