@@ -238,10 +238,12 @@ pub(crate) fn choose_detail(
             Some(l) => l.0.as_ref(),
             None => settings.lod.as_ref(),
         };
-        let (lo, hi) = rig.present.bounds();
+        // The bounds only with a level of detail (a sweep over every
+        // ellipsoid: without one, a herd's largest serial cost here).
         let sized = lod
-            .filter(|_| lo.is_finite() && hi.is_finite())
-            .and_then(|lod| {
+            .map(|lod| (lod, rig.present.bounds()))
+            .filter(|(_, (lo, hi))| lo.is_finite() && hi.is_finite())
+            .and_then(|(lod, (lo, hi))| {
                 let scale = at.compute_transform().scale.abs().max_element();
                 let center = at.transform_point((lo + hi) * 0.5);
                 view_size(center, (hi - lo).length() * 0.5 * scale, active()).map(|v| (lod, v))

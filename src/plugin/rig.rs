@@ -92,30 +92,35 @@ fn segment_frames(
 }
 
 /// Copies each muscle entity's [`MuscleActivation`] (set by a clip or by
-/// the game) into its animal's state, where reshaping reads it.
+/// the game) into its animal's state, where reshaping reads it: animal by
+/// animal on every core, through its [`RigParts`] (a herd of cats has
+/// some 20,000 muscles; one by one on one thread they were a serial
+/// stretch of every frame).
 fn gather_activations(
     muscles: Query<(&PartOf, &MuscleActivation), With<AuthoredMuscle>>,
-    mut rigs: Query<(&AnimalRig, &mut RigState)>,
+    mut rigs: Query<(&AnimalRig, &RigParts, &mut RigState)>,
 ) {
-    for (part, a) in &muscles {
-        let Ok((rig, mut state)) = rigs.get_mut(part.animal) else {
-            continue;
-        };
+    rigs.par_iter_mut().for_each(|(rig, parts, mut state)| {
         let anatomy = &rig.anatomy;
-        // Muscles' ellipsoids follow the bones', three each.
-        let Some(i) = (part.first as usize)
-            .checked_sub(3 * anatomy.bones.len())
-            .map(|f| f / 3)
-            .filter(|&i| i < anatomy.muscles.len())
-        else {
-            continue;
-        };
         let activations = &mut state.bypass_change_detection().present.activations;
-        if activations.len() != anatomy.muscles.len() {
-            activations.resize(anatomy.muscles.len(), 0.0);
+        for part in parts.iter() {
+            let Ok((part, a)) = muscles.get(part) else {
+                continue;
+            };
+            // Muscles' ellipsoids follow the bones', three each.
+            let Some(i) = (part.first as usize)
+                .checked_sub(3 * anatomy.bones.len())
+                .map(|f| f / 3)
+                .filter(|&i| i < anatomy.muscles.len())
+            else {
+                continue;
+            };
+            if activations.len() != anatomy.muscles.len() {
+                activations.resize(anatomy.muscles.len(), 0.0);
+            }
+            activations[i] = a.0;
         }
-        activations[i] = a.0;
-    }
+    });
 }
 
 /// Reshapes every muscle for the present frames (eq. 1–3), tensing those

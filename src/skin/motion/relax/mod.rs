@@ -80,7 +80,8 @@ pub enum SweepOrder {
     /// default): points step in place, eight at a time, in the order of a
     /// greedy colouring of the skin's edges (no edge joins two points of a
     /// colour, so the eight of a block never read each other but where a
-    /// block spans two colours), each reading the neighbours already
+    /// block spans two colours; within a colour by valence, so a block's
+    /// points have as many springs), each reading the neighbours already
     /// stepped in this sweep, and each step carried
     /// [`RelaxSettings::over_relaxation`] times as far (successive
     /// over-relaxation). Same fixed point and the same work per sweep as
@@ -269,8 +270,13 @@ impl Colored {
             }
             color[i] = taken.iter().position(|t| !t).unwrap_or(taken.len()) as u32;
         }
+        // Within a colour by valence: a block's eight points then have as
+        // many springs each, so it pads few slots (the cat: 19 % of its
+        // slots were padding, 0.6 % so). Points of a colour never read
+        // each other, so only a block spanning two colours sees the
+        // order within them.
         let mut order: Vec<u32> = (0..n as u32).collect();
-        order.sort_by_key(|&i| (color[i as usize], i));
+        order.sort_by_key(|&i| (color[i as usize], adj.range(i as usize).len(), i));
         let by_place = |v: &[f32]| -> Vec<f32> {
             order
                 .iter()

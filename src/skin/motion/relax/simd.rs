@@ -433,6 +433,13 @@ impl Blocks {
 
     /// Whether each point's slots follow its fan (a sweep can leave the
     /// normals, [`Sweep8::normals`]).
+    /// How many slots the blocks hold (eight springs each, padding
+    /// included).
+    #[cfg(test)]
+    pub(super) fn slots(&self) -> usize {
+        self.start.last().map_or(0, |&s| s as usize)
+    }
+
     pub(super) fn has_fans(&self) -> bool {
         self.fans
     }

@@ -309,6 +309,25 @@ fn point_step(skin: &Skin, positions: &[Vec3], virtual_world: &[Vec3], i: usize)
     }
 }
 
+/// The Gauss–Seidel order takes a colour's points by valence: a block's
+/// eight points have as many springs, so few of its slots are padding
+/// (19 % of the cat's were, by index within a colour; the colouring
+/// itself: `gauss_seidel_reaches_the_fixed_point_sooner`).
+#[test]
+fn the_sweep_order_pads_few_slots() {
+    let (_, skin) = setup();
+    let table = SpringTable::new(&skin);
+    let c = &table.colored;
+    let ends = skin.adjacency.neighbors.len();
+    let slots = 8 * c.blocks.slots();
+    assert!(slots >= ends);
+    assert!(
+        (slots - ends) as f64 <= 0.03 * slots as f64,
+        "{} of {slots} slots are padding",
+        slots - ends
+    );
+}
+
 #[test]
 fn the_edge_wise_sweep_matches_the_point_wise_equations() {
     let (a, mut skin) = setup();
@@ -875,9 +894,10 @@ fn gauss_seidel_reaches_the_fixed_point_sooner() {
         let i = order[r] as usize;
         if r > 0 {
             let prev = order[r - 1] as usize;
-            // A new colour starts where the index falls (indices ascend
-            // within a colour).
-            if i < prev {
+            // A new colour starts where (valence, index) falls (they
+            // ascend within a colour).
+            let key = |i: usize| (skin.adjacency.of(i).len(), i);
+            if key(i) < key(prev) {
                 c += 1;
             }
         }
