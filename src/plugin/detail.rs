@@ -238,8 +238,8 @@ pub(crate) fn choose_detail(
             Some(l) => l.0.as_ref(),
             None => settings.lod.as_ref(),
         };
-        // The bounds only with a level of detail (a sweep over every
-        // ellipsoid: without one, a herd's largest serial cost here).
+        // The bounds only with a level of detail: a sweep over every
+        // ellipsoid of every skin, on one thread, each frame.
         let sized = lod
             .map(|lod| (lod, rig.present.bounds()))
             .filter(|(_, (lo, hi))| lo.is_finite() && hi.is_finite())

@@ -431,8 +431,6 @@ impl Blocks {
         r
     }
 
-    /// Whether each point's slots follow its fan (a sweep can leave the
-    /// normals, [`Sweep8::normals`]).
     /// How many slots the blocks hold (eight springs each, padding
     /// included).
     #[cfg(test)]
@@ -440,6 +438,8 @@ impl Blocks {
         self.start.last().map_or(0, |&s| s as usize)
     }
 
+    /// Whether each point's slots follow its fan (a sweep can leave the
+    /// normals, [`Sweep8::normals`]).
     pub(super) fn has_fans(&self) -> bool {
         self.fans
     }
