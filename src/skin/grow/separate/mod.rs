@@ -383,6 +383,20 @@ impl Cube {
             }
         }
     }
+
+    /// Visits the 6-connected piece around `start`: each face neighbour
+    /// `take` takes (it marks what it takes) is visited in turn; `stack`
+    /// is a spare, left empty.
+    fn flood(&self, start: usize, stack: &mut Vec<usize>, mut take: impl FnMut(usize) -> bool) {
+        stack.push(start);
+        while let Some(i) = stack.pop() {
+            self.each(i, |bit, j| {
+                if matches!(bit, 4 | 10 | 12 | 14 | 16 | 22) && take(j) {
+                    stack.push(j);
+                }
+            });
+        }
+    }
 }
 
 /// Marks as inside the air the outside of the grid cannot reach through
@@ -607,18 +621,15 @@ fn balls_in(inside: &[bool], growth: &Growth, d: UVec3) -> Vec<bool> {
             continue;
         }
         state[start] |= SEEN;
-        stack.push(start);
         let mut lowest = start;
-        while let Some(i) = stack.pop() {
-            lowest = lowest.min(i);
-            around.each(i, |bit, j| {
-                let face = matches!(bit, 4 | 10 | 12 | 14 | 16 | 22);
-                if face && state[j] & (INSIDE | SEEN) == INSIDE {
-                    state[j] |= SEEN;
-                    stack.push(j);
-                }
-            });
-        }
+        around.flood(start, &mut stack, |j| {
+            let take = state[j] & (INSIDE | SEEN) == INSIDE;
+            if take {
+                state[j] |= SEEN;
+                lowest = lowest.min(j);
+            }
+            take
+        });
         seeds.push((lowest, start));
     }
     seeds.sort_unstable();
@@ -670,16 +681,13 @@ fn pieces(inside: &[bool], d: UVec3) -> (Vec<u32>, usize) {
         let id = count as u32;
         count += 1;
         piece_of[start] = id;
-        stack.push(start);
-        while let Some(i) = stack.pop() {
-            around.each(i, |bit, j| {
-                let face = matches!(bit, 4 | 10 | 12 | 14 | 16 | 22);
-                if face && inside[j] && piece_of[j] == u32::MAX {
-                    piece_of[j] = id;
-                    stack.push(j);
-                }
-            });
-        }
+        around.flood(start, &mut stack, |j| {
+            let take = inside[j] && piece_of[j] == u32::MAX;
+            if take {
+                piece_of[j] = id;
+            }
+            take
+        });
     }
     (piece_of, count)
 }
