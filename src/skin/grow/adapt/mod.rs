@@ -232,9 +232,15 @@ impl TriMesh {
         let n = self.positions.len();
         let unchanged = (0..n as u32).collect();
         let outside = self.triangles.iter().flatten().any(|&v| v as usize >= n);
-        if n == 0 || outside || Rings::of(n, &self.triangles).twins().contains(&NO_TWIN) {
+        if n == 0 || outside {
             return (out, unchanged);
         }
+        let rings = Rings::of(n, &self.triangles);
+        if rings.twins().contains(&NO_TWIN) {
+            return (out, unchanged);
+        }
+        // The closed-manifold check's rings are the first split pass's.
+        let mut rings = Some(rings);
         let mut marks = Marks {
             kept: (0..n).map(|v| kept.get(v) == Some(&true)).collect(),
             straight: self.positions.clone(),
@@ -243,7 +249,7 @@ impl TriMesh {
         let before = self.clone();
         let budget = (MAX_SPLITS * n as f32) as usize;
         for _ in 0..SPLIT_PASSES {
-            let s = self.split_bends(&mut marks, budget - out.splits);
+            let s = self.split_bends(&mut marks, budget - out.splits, rings.take());
             out.splits += s;
             if s == 0 || out.splits >= budget {
                 break;
@@ -301,10 +307,11 @@ impl TriMesh {
     }
 
     /// One pass of splits of the edges bending more than [`SPLIT_ANGLE`],
-    /// most bent first, at most `budget`.
-    fn split_bends(&mut self, marks: &mut Marks, budget: usize) -> usize {
+    /// most bent first, at most `budget`; `ring` the mesh's rings if made
+    /// already.
+    fn split_bends(&mut self, marks: &mut Marks, budget: usize, ring: Option<Rings>) -> usize {
         let normals = point_normals(&self.positions, &self.triangles);
-        let ring = Rings::of(self.positions.len(), &self.triangles);
+        let ring = ring.unwrap_or_else(|| Rings::of(self.positions.len(), &self.triangles));
         let mut valence: Vec<u32> = (0..self.positions.len() as u32)
             .map(|v| ring.around(v).len() as u32)
             .collect();
