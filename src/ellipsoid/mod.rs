@@ -231,7 +231,7 @@ pub fn newton_closest_point(axes: DVec3, p0: DVec3) -> NewtonResult {
 /// when it is valid: finite, on the surface, and with `t` on the branch
 /// `t > −min(a², b², c²)/2` where the root of `f(t) = 1` is unique and is the
 /// true nearest point. Otherwise (the inside-point cases the literal
-/// iteration cannot handle) it uses [`closest_point_reference`].
+/// iteration cannot handle) it uses [`closest_point_bracketed`].
 pub fn closest_point(axes: DVec3, p0: DVec3) -> DVec3 {
     let r = newton_closest_point(axes, p0);
     let a2min = (axes * axes).min_element();
@@ -239,7 +239,7 @@ pub fn closest_point(axes: DVec3, p0: DVec3) -> DVec3 {
     if r.t.is_finite() && r.point.is_finite() && 2.0 * r.t > -a2min && on_surface {
         r.point
     } else {
-        closest_point_reference(axes, p0)
+        closest_point_bracketed(axes, p0)
     }
 }
 
@@ -247,77 +247,172 @@ pub fn closest_point(axes: DVec3, p0: DVec3) -> DVec3 {
 /// same Lagrange parameter, to full `f64` precision; handles every
 /// degenerate case (centre, axes, symmetry planes, spheres).
 ///
-/// Slower than Newton (about 100 halvings); used as the fallback of
-/// [`closest_point`] and as the reference its accuracy is measured against.
+/// Slow (about 60 halvings of three divisions each): the reference the
+/// accuracy of [`closest_point`] and [`closest_point_bracketed`] is
+/// measured against.
 pub fn closest_point_reference(axes: DVec3, p0: DVec3) -> DVec3 {
-    let sign = DVec3::new(
-        if p0.x < 0.0 { -1.0 } else { 1.0 },
-        if p0.y < 0.0 { -1.0 } else { 1.0 },
-        if p0.z < 0.0 { -1.0 } else { 1.0 },
-    );
-    let q = p0.abs();
-    let a2 = axes * axes;
-    // With s = 2t the near point is x_i = q_i a_i² / (a_i² + s), and the
-    // nearest one has s > −a_min² (second-order condition).
-    let a2min = a2.min_element();
-    let imin = if a2.x == a2min {
-        0
-    } else if a2.y == a2min {
-        1
-    } else {
-        2
-    };
-    let g = |s: f64| {
-        let d = a2 + DVec3::splat(s);
+    Lagrange::new(axes, p0).solve(|l, mut lo, mut hi| {
+        for _ in 0..200 {
+            let mid = 0.5 * (lo + hi);
+            if mid <= lo || mid >= hi {
+                break;
+            }
+            if l.g(mid) > 0.0 {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        0.5 * (lo + hi)
+    })
+}
+
+/// Nearest point on the ellipsoid surface by Newton's method on the
+/// Lagrange parameter from the left end of its bracket (where the
+/// function is positive, decreasing and convex, so the steps rise
+/// monotonically to the root and never overshoot), halving the bracket
+/// instead where rounding would step outside it; the fallback of
+/// [`closest_point`] for the points inside, where the paper's iteration
+/// from `t = 0` starts on the wrong side of the root. The degenerate cases
+/// as [`closest_point_reference`], and the same point to rounding
+/// (tested), in about ten evaluations instead of sixty.
+pub fn closest_point_bracketed(axes: DVec3, p0: DVec3) -> DVec3 {
+    Lagrange::new(axes, p0).solve(|l, mut lo, mut hi| {
+        // Each axis alone reaches the surface at s = a_i q_i − a_i², so g
+        // is positive at the largest of those (or at the pole).
+        for i in 0..3 {
+            if l.q[i] > 0.0 {
+                let s = axes[i] * l.q[i] - l.a2[i];
+                if s > lo && s < hi {
+                    lo = s;
+                }
+            }
+        }
+        let (mut g_lo, mut slope_lo) = l.g_and_slope(lo);
+        if g_lo <= 0.0 {
+            return lo;
+        }
+        for _ in 0..100 {
+            let newton = lo - g_lo / slope_lo;
+            let s = if newton > lo && newton < hi {
+                newton
+            } else {
+                0.5 * (lo + hi)
+            };
+            if s <= lo || s >= hi {
+                // A Newton step of less than an ulp, or a bracket of two
+                // neighbouring numbers: lo is the root to rounding.
+                return lo;
+            }
+            let (g, slope) = l.g_and_slope(s);
+            if g > 0.0 {
+                (lo, g_lo, slope_lo) = (s, g, slope);
+            } else if s == newton {
+                // Newton from the left passes the root only by rounding.
+                return s;
+            } else {
+                hi = s;
+            }
+        }
+        lo
+    })
+}
+
+/// The nearest-point problem in the positive octant, written with
+/// `s = 2t`: the near point is `x_i = q_i a_i² / (a_i² + s)` (eq. 8–10),
+/// and the nearest one has `s > −a_min²` (the second-order condition).
+struct Lagrange {
+    sign: DVec3,
+    q: DVec3,
+    axes: DVec3,
+    a2: DVec3,
+}
+
+impl Lagrange {
+    fn new(axes: DVec3, p0: DVec3) -> Self {
+        let sign = DVec3::new(
+            if p0.x < 0.0 { -1.0 } else { 1.0 },
+            if p0.y < 0.0 { -1.0 } else { 1.0 },
+            if p0.z < 0.0 { -1.0 } else { 1.0 },
+        );
+        Self {
+            sign,
+            q: p0.abs(),
+            axes,
+            a2: axes * axes,
+        }
+    }
+
+    /// `f(s/2) − 1` (eq. 11): positive left of the root, negative right.
+    fn g(&self, s: f64) -> f64 {
+        let d = self.a2 + DVec3::splat(s);
         let mut sum = 0.0;
         for i in 0..3 {
-            if q[i] > 0.0 {
-                let v = axes[i] * q[i] / d[i];
+            if self.q[i] > 0.0 {
+                let v = self.axes[i] * self.q[i] / d[i];
                 sum += v * v;
             }
         }
         sum - 1.0
-    };
-    // Degenerate case: no component along the smallest axis, so g stays
-    // finite at the pole; if it is already ≤ 0 there, the nearest point has
-    // s = −a_min² and leaves the plane of the other axes.
-    let smallest_zero = (0..3).all(|i| a2[i] != a2min || q[i] == 0.0);
-    if smallest_zero {
-        let mut x = DVec3::ZERO;
-        let mut sum = 0.0;
+    }
+
+    /// [`Lagrange::g`] and its derivative in `s` (eq. 12, halved).
+    fn g_and_slope(&self, s: f64) -> (f64, f64) {
+        let d = self.a2 + DVec3::splat(s);
+        let (mut sum, mut slope) = (0.0, 0.0);
         for i in 0..3 {
-            if a2[i] != a2min {
-                x[i] = q[i] * a2[i] / (a2[i] - a2min);
-                sum += (x[i] / axes[i]).powi(2);
+            if self.q[i] > 0.0 {
+                let v = self.axes[i] * self.q[i] / d[i];
+                sum += v * v;
+                slope -= 2.0 * v * v / d[i];
             }
         }
-        if sum <= 1.0 {
-            x[imin] = axes[imin] * (1.0 - sum).max(0.0).sqrt();
-            return x * sign;
-        }
+        (sum - 1.0, slope)
     }
-    let mut lo = -a2min;
-    let mut hi = (axes.max_element() * q.length()).max(0.0);
-    if g(hi) > 0.0 {
-        hi = hi * 2.0 + a2.max_element();
-    }
-    for _ in 0..200 {
-        let mid = 0.5 * (lo + hi);
-        if mid <= lo || mid >= hi {
-            break;
-        }
-        if g(mid) > 0.0 {
-            lo = mid;
+
+    /// The nearest point, with `root(self, lo, hi)` finding `s` in the
+    /// bracket `(lo, hi)` where `g` falls from positive to not.
+    fn solve(&self, root: impl Fn(&Self, f64, f64) -> f64) -> DVec3 {
+        let (q, axes, a2) = (self.q, self.axes, self.a2);
+        let a2min = a2.min_element();
+        let imin = if a2.x == a2min {
+            0
+        } else if a2.y == a2min {
+            1
         } else {
-            hi = mid;
+            2
+        };
+        // Degenerate case: no component along the smallest axis, so g
+        // stays finite at the pole; if it is already ≤ 0 there, the
+        // nearest point has s = −a_min² and leaves the plane of the other
+        // axes.
+        let smallest_zero = (0..3).all(|i| a2[i] != a2min || q[i] == 0.0);
+        if smallest_zero {
+            let mut x = DVec3::ZERO;
+            let mut sum = 0.0;
+            for i in 0..3 {
+                if a2[i] != a2min {
+                    x[i] = q[i] * a2[i] / (a2[i] - a2min);
+                    sum += (x[i] / axes[i]).powi(2);
+                }
+            }
+            if sum <= 1.0 {
+                x[imin] = axes[imin] * (1.0 - sum).max(0.0).sqrt();
+                return x * self.sign;
+            }
         }
+        let lo = -a2min;
+        let mut hi = (axes.max_element() * q.length()).max(0.0);
+        if self.g(hi) > 0.0 {
+            hi = hi * 2.0 + a2.max_element();
+        }
+        let s = root(self, lo, hi);
+        let x = q * a2 / (a2 + DVec3::splat(s));
+        // Snap onto the surface: removes the last rounding of the solve.
+        let k = (x / axes).length();
+        let x = if k > 0.0 { x / k } else { x };
+        x * self.sign
     }
-    let s = 0.5 * (lo + hi);
-    let x = q * a2 / (a2 + DVec3::splat(s));
-    // Snap onto the surface: removes the last rounding of the bisection.
-    let k = (x / axes).length();
-    let x = if k > 0.0 { x / k } else { x };
-    x * sign
 }
 
 /// Outward unit normal of the ellipsoid surface at a surface point (ellipsoid

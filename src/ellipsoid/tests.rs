@@ -110,6 +110,45 @@ fn newton_matches_brute_force_outside_and_inside() {
 }
 
 #[test]
+fn bracketed_newton_is_the_bisection_to_rounding() {
+    // Inside and outside, on symmetry planes and axes, with tied axes:
+    // the same distance as the bisection, and the same point where it is
+    // the only nearest one.
+    let mut rng = Rng(11);
+    for k in 0..4000 {
+        let mut axes = random_axes(&mut rng);
+        match k % 5 {
+            1 => axes.y = axes.x,
+            2 => axes = DVec3::splat(axes.x),
+            _ => {}
+        }
+        let scale = [0.3, 0.9, 0.999, 1.5, 4.0][k % 5];
+        let mut p = DVec3::new(
+            rng.range(-scale, scale) * axes.x,
+            rng.range(-scale, scale) * axes.y,
+            rng.range(-scale, scale) * axes.z,
+        );
+        if k % 7 == 3 {
+            p[k % 3] = 0.0;
+        }
+        if k % 11 == 5 {
+            p[(k + 1) % 3] = 0.0;
+        }
+        let fast = closest_point_bracketed(axes, p);
+        let slow = closest_point_reference(axes, p);
+        let unit = axes.max_element();
+        assert!(((fast / axes).length_squared() - 1.0).abs() < 1e-12);
+        assert!(
+            ((fast - p).length() - (slow - p).length()).abs() < 1e-12 * unit,
+            "axes {axes} p {p}: {fast} vs {slow}"
+        );
+        if p.abs().min_element() > 1e-3 * unit && axes.x != axes.y {
+            assert!((fast - slow).length() < 1e-9 * unit, "{fast} vs {slow}");
+        }
+    }
+}
+
+#[test]
 fn literal_newton_is_exact_outside() {
     // The case the paper relies on: every outside point converges from t = 0.
     let mut rng = Rng(4);

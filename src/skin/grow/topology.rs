@@ -212,9 +212,10 @@ impl Rings {
         for a in 0..self.points() {
             let (ends, r) = (self.around(a), self.range(a));
             for (i, &b) in ends.iter().enumerate() {
-                // a → b once (a look along a's own ring), then b → a once
-                // (one look along b's).
-                if a == b || ends.iter().filter(|&&e| e == b).count() != 1 {
+                // The rule is symmetric in a and b, so each pair once,
+                // from its lower point: a → b once along a's ring, b → a
+                // once along b's.
+                if b <= a || ends.iter().filter(|&&e| e == b).count() != 1 {
                     continue;
                 }
                 let back = self.range(b);
@@ -225,7 +226,9 @@ impl Rings {
                     }
                 }
                 if found.0 == 1 {
-                    twin[self.outgoing[r.start + i] as usize] = found.1;
+                    let h = self.outgoing[r.start + i];
+                    twin[h as usize] = found.1;
+                    twin[found.1 as usize] = h;
                 }
             }
         }

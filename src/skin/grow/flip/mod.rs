@@ -181,20 +181,27 @@ impl HalfEdges {
         // half-edge's triangle first (`angle` is symmetric to the bit).
         let twin = &self.twin;
         let normals_ref = &normals;
+        // Measured from the lower half-edge only, then copied to the
+        // higher (after it, so the copy reads a measured one).
         let mut bend: Vec<f32> = map_chunks(workers, twin.len(), chunk, |r| {
             r.map(|h| {
                 let g = twin[h];
-                if g == NONE {
+                if g == NONE || (g as usize) < h {
                     return f32::INFINITY;
                 }
-                let (lo, hi) = (h.min(g as usize), h.max(g as usize));
-                match (normals_ref[lo / 3], normals_ref[hi / 3]) {
+                match (normals_ref[h / 3], normals_ref[g as usize / 3]) {
                     (Some(n), Some(m)) => angle(n, m),
                     _ => f32::INFINITY,
                 }
             })
             .collect()
         });
+        for h in 0..bend.len() {
+            let g = twin[h];
+            if g != NONE && (g as usize) < h {
+                bend[h] = bend[g as usize];
+            }
+        }
         let mut queue: VecDeque<u32> = (0..self.twin.len() as u32)
             .filter(|&h| h < self.twin[h as usize])
             .collect();
