@@ -136,8 +136,9 @@ type Relaxing<'a> = (
 /// ellipsoid frames for the next frame, and, unless it jiggles, its
 /// normals. A herd shares out whole skins among the compute pool's
 /// threads; fewer skins than threads (one large animal alone) go one after
-/// another, each large one's sweeps shared by the threads
-/// ([`SkinState::relax_on`](crate::skin::SkinState::relax_on)).
+/// another, each large one's reprojection and sweeps shared by the threads
+/// ([`SkinState::reproject_on`](crate::skin::SkinState::reproject_on),
+/// [`SkinState::relax_on`](crate::skin::SkinState::relax_on)).
 fn relax(
     mut skins: Query<Relaxing, Anatomical>,
     rigs: Query<&RigState>,
@@ -165,10 +166,15 @@ fn relax(
             _ => s,
         };
         let state = &mut m.state;
-        state.reproject(&v.skin, ellipsoids);
         match workers.filter(|_| v.skin.len() >= settings.shared_sweep_points) {
-            Some(w) => state.relax_on(&v.skin, ellipsoids, s, w),
-            None => state.relax(&v.skin, ellipsoids, s),
+            Some(w) => {
+                state.reproject_on(&v.skin, ellipsoids, w);
+                state.relax_on(&v.skin, ellipsoids, s, w)
+            }
+            None => {
+                state.reproject(&v.skin, ellipsoids);
+                state.relax(&v.skin, ellipsoids, s)
+            }
         };
         state.store_local(&v.skin, ellipsoids);
         if !jiggles {
@@ -351,7 +357,7 @@ mod tests {
     use bevy::tasks::TaskPoolBuilder;
 
     #[test]
-    fn a_task_pool_shares_the_sweeps_to_the_same_skin() {
+    fn a_task_pool_shares_reprojection_and_sweeps_to_the_same_skin() {
         let (a, skin) = crate::test_util::two_armed_skin();
         let threads = TaskPoolBuilder::new().num_threads(3).build();
         let mut pose = a.rest_pose();
@@ -365,10 +371,15 @@ mod tests {
         let mut shared = one.clone();
         for _ in 0..3 {
             for (s, pool) in [(&mut one, None), (&mut shared, Some(Pool(&threads)))] {
-                s.reproject(&skin, &state.ellipsoids);
                 match &pool {
-                    Some(p) => s.relax_on(&skin, &state.ellipsoids, &settings, p),
-                    None => s.relax(&skin, &state.ellipsoids, &settings),
+                    Some(p) => {
+                        s.reproject_on(&skin, &state.ellipsoids, p);
+                        s.relax_on(&skin, &state.ellipsoids, &settings, p)
+                    }
+                    None => {
+                        s.reproject(&skin, &state.ellipsoids);
+                        s.relax(&skin, &state.ellipsoids, &settings)
+                    }
                 };
                 s.store_local(&skin, &state.ellipsoids);
             }

@@ -63,27 +63,34 @@ pub fn fill_chunks<T: Send>(
     f: impl Fn(usize, &mut [T]) + Sync,
 ) {
     let chunk = chunk.max(1);
-    // Taken from the end of the list: reversed, so the first part goes first.
-    let mut parts: Vec<(usize, &mut [T])> = out
+    let parts = out
         .chunks_mut(chunk)
         .enumerate()
         .map(|(i, p)| (i * chunk, p))
         .collect();
+    fill_parts(workers, parts, |(start, p)| f(start, p));
+}
+
+/// `f` on each of `parts` (disjoint pieces of the outputs, each with
+/// whatever says where it lies), taken by `workers`' threads in turn,
+/// the first first. A part no run took is done here.
+pub fn fill_parts<P: Send>(workers: &dyn Workers, mut parts: Vec<P>, f: impl Fn(P) + Sync) {
+    // Taken from the end of the list: reversed, so the first part goes first.
     parts.reverse();
     if parts.len() > 1 {
         let queue = Mutex::new(&mut parts);
         workers.run(&|| {
             loop {
                 let part = queue.lock().map(|mut q| q.pop()).unwrap_or(None);
-                let Some((start, p)) = part else {
+                let Some(p) = part else {
                     break;
                 };
-                f(start, p);
+                f(p);
             }
         });
     }
-    for (start, p) in parts.into_iter().rev() {
-        f(start, p);
+    for p in parts.into_iter().rev() {
+        f(p);
     }
 }
 

@@ -10,6 +10,7 @@ mod tests;
 use crate::anatomy::{Anatomy, SegmentId};
 use crate::ellipsoid::{PlacedEllipsoid, closest_point};
 use crate::skin::Skin;
+use crate::skin::grow::parallel::fill_parts;
 use bevy::math::{Affine3A, DVec3, Vec3, Vec3A};
 use bevy::reflect::Reflect;
 
@@ -52,6 +53,9 @@ impl Workers for Threads {
 /// sharing saves. The plugin's default for
 /// `FaunaSettings::shared_sweep_points`.
 pub const SHARED_SWEEP_POINTS: usize = 8192;
+
+/// Points a thread places at a time in [`SkinState::reproject_on`].
+pub const PLACE_CHUNK: usize = 512;
 
 /// How the per-edge displacements of eq. 16 are combined into a step.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Reflect)]
@@ -443,7 +447,41 @@ struct Placing<'a> {
     offset: &'a [Vec3A],
 }
 
+/// `s` from `start` on (empty where `s` is shorter).
+fn tail<T>(s: &[T], start: usize) -> &[T] {
+    s.get(start..).unwrap_or(&[])
+}
+
 impl Placing<'_> {
+    /// The same reads for the points from `start` on.
+    fn from(&self, start: usize) -> Placing<'_> {
+        Placing {
+            to_world: self.to_world,
+            slot: tail(self.slot, start),
+            carry: self.carry,
+            carried: tail(self.carried, start),
+            initial: tail(self.initial, start),
+            virtual_anchor: tail(self.virtual_anchor, start),
+            offset: tail(self.offset, start),
+        }
+    }
+
+    /// [`Self::place`] with `CARRIED` and `FOLLOWS` chosen at run time.
+    fn place_as(
+        &self,
+        (carried, follows): (bool, bool),
+        fma: bool,
+        positions: &mut [Vec3],
+        virtual_world: &mut [Vec3A],
+    ) {
+        match (carried, follows) {
+            (true, true) => self.place::<true, true>(fma, positions, virtual_world),
+            (true, false) => self.place::<true, false>(fma, positions, virtual_world),
+            (false, true) => self.place::<false, true>(fma, positions, virtual_world),
+            (false, false) => self.place::<false, false>(fma, positions, virtual_world),
+        }
+    }
+
     /// [`Self::run`], in fused multiply-adds where `fma` and the CPU has
     /// them.
     fn place<const CARRIED: bool, const FOLLOWS: bool>(
@@ -911,6 +949,28 @@ impl SkinState {
     /// Step 4 (§3.8): each point's last local position mapped to the animal
     /// frame with its ellipsoid's new matrix; virtual anchors likewise.
     pub fn reproject(&mut self, skin: &Skin, ellipsoids: &[PlacedEllipsoid]) {
+        self.reproject_with(skin, ellipsoids, None);
+    }
+
+    /// [`Self::reproject`] with the points shared among `workers` in runs
+    /// of [`PLACE_CHUNK`]: for one large animal alone, as
+    /// [`Self::relax_on`]. The same positions bit for bit.
+    pub fn reproject_on(
+        &mut self,
+        skin: &Skin,
+        ellipsoids: &[PlacedEllipsoid],
+        workers: &dyn Workers,
+    ) {
+        self.reproject_with(skin, ellipsoids, Some(workers));
+    }
+
+    /// [`Self::reproject`], the points placed by `workers` if any.
+    fn reproject_with(
+        &mut self,
+        skin: &Skin,
+        ellipsoids: &[PlacedEllipsoid],
+        workers: Option<&dyn Workers>,
+    ) {
         self.normals_fresh = false;
         let table = SpringTable::of(skin);
         let table = &*table;
@@ -991,12 +1051,20 @@ impl SkinState {
         let (virtual_world, positions) = (&mut self.virtual_world[..n], &mut self.positions[..n]);
         // Fused multiply-adds where the CPU has them (the portable loop
         // otherwise, or with `RelaxSettings::simd` off last frame).
-        let fma = !self.portable;
-        match (carried, follows) {
-            (true, true) => placing.place::<true, true>(fma, positions, virtual_world),
-            (true, false) => placing.place::<true, false>(fma, positions, virtual_world),
-            (false, true) => placing.place::<false, true>(fma, positions, virtual_world),
-            (false, false) => placing.place::<false, false>(fma, positions, virtual_world),
+        let (fma, form) = (!self.portable, (carried, follows));
+        match workers {
+            // Each point alone: runs of points shared out, the same bits.
+            Some(w) if n > PLACE_CHUNK => {
+                let parts = (positions.chunks_mut(PLACE_CHUNK))
+                    .zip(virtual_world.chunks_mut(PLACE_CHUNK))
+                    .enumerate()
+                    .map(|(k, (p, v))| (k * PLACE_CHUNK, p, v))
+                    .collect();
+                fill_parts(w, parts, |(start, p, v)| {
+                    placing.from(start).place_as(form, fma, p, v);
+                });
+            }
+            _ => placing.place_as(form, fma, positions, virtual_world),
         }
         self.sleep.observe(ellipsoids);
     }

@@ -1174,6 +1174,8 @@ fn no_block_of_a_phase_reads_or_writes_what_another_of_it_writes() {
 #[test]
 fn shared_sweeps_step_every_point_as_one_thread_does() {
     let (a, skin) = setup();
+    // Reprojection shares runs of points: several of them.
+    assert!(skin.len() > 2 * super::PLACE_CHUNK, "{} points", skin.len());
     let poses = [bent(&a), a.rest_pose(), bent(&a), bent(&a)];
     for (simd, sleep) in [(true, 1e-6), (false, 1e-6), (true, 0.0)] {
         let settings = RelaxSettings {
@@ -1188,7 +1190,7 @@ fn shared_sweeps_step_every_point_as_one_thread_does() {
             let state = AnatomyState::new(&a, pose);
             let e = &state.ellipsoids;
             let frame_of = |s: &mut SkinState, w: Option<&dyn Workers>| {
-                s.reproject(&skin, e);
+                s.reproject_with(&skin, e, w);
                 let r = s.relax_with(&skin, e, &settings, w);
                 s.store_local(&skin, e);
                 s.refresh_normals(&skin);
@@ -1200,6 +1202,7 @@ fn shared_sweeps_step_every_point_as_one_thread_does() {
             let r0 = frame_of(&mut unrun, Some(&Serial(false)));
             let label = format!("simd {simd}, sleep {sleep}, frame {frame}");
             for s in [&many, &unrun] {
+                assert_eq!(s.virtual_world, one.virtual_world, "{label}");
                 assert_eq!(s.positions, one.positions, "{label}");
                 assert_eq!(s.normals, one.normals, "{label}");
                 assert_eq!(s.sleep.settled, one.sleep.settled, "{label}");
