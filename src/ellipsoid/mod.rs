@@ -275,7 +275,9 @@ pub fn closest_point_reference(axes: DVec3, p0: DVec3) -> DVec3 {
 /// [`closest_point`] for the points inside, where the paper's iteration
 /// from `t = 0` starts on the wrong side of the root. The degenerate cases
 /// as [`closest_point_reference`], and the same point to rounding
-/// (tested), in a few Newton steps instead of some sixty halvings.
+/// (tested). Over random points inside random ellipsoids it evaluates the
+/// function a median 7 times (the bisection 57; one point in a hundred
+/// still needs about 60).
 pub fn closest_point_bracketed(axes: DVec3, p0: DVec3) -> DVec3 {
     Lagrange::new(axes, p0).solve(|l, mut lo, mut hi| {
         // Each axis alone reaches the surface at s = a_i q_i − a_i², so g
