@@ -347,15 +347,7 @@ impl Lagrange {
 
     /// `f(s/2) − 1` (eq. 11): positive left of the root, negative right.
     fn g(&self, s: f64) -> f64 {
-        let d = self.a2 + DVec3::splat(s);
-        let mut sum = 0.0;
-        for i in 0..3 {
-            if self.q[i] > 0.0 {
-                let v = self.axes[i] * self.q[i] / d[i];
-                sum += v * v;
-            }
-        }
-        sum - 1.0
+        self.g_and_slope(s).0
     }
 
     /// [`Lagrange::g`] and its derivative in `s` (eq. 12, halved).

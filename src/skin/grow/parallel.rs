@@ -1,7 +1,8 @@
 //! The build's stages shared among threads (not in the paper: §3.5–3.6
-//! unchanged): work is cut into chunks that read shared inputs and write
-//! only their own outputs, so the skin is bit for bit the one-thread
-//! build's whatever the threads or their timing (tested).
+//! unchanged; one large animal's reprojection uses [`fill_parts`] too):
+//! work is cut into chunks that read shared inputs and write only their
+//! own outputs, so the skin is bit for bit the one-thread build's
+//! whatever the threads or their timing (tested).
 
 use crate::skin::{Threads, Workers};
 use std::ops::Range;
