@@ -7,7 +7,7 @@ use bevy::math::Vec3;
 use bevy_fauna::anatomy::{Anatomy, AnatomyState, Pose};
 use bevy_fauna::animation::JointClip;
 use bevy_fauna::parts::load::AnimalParts;
-use bevy_fauna::skin::lbs::LinearBlend;
+use bevy_fauna::skin::blend::BlendSkinning;
 use bevy_fauna::skin::{RelaxSettings, SkinParams, SkinState, SweepOrder, grow};
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
@@ -116,7 +116,7 @@ fn frame(c: &mut Criterion) {
         group.bench_function(format!("two_armed_{n}v_held_still"), |b| {
             b.iter(|| black_box(sim.step(&skin, e, &settings)))
         });
-        let mut lbs = LinearBlend::nearest_segments(&anatomy, &skin.rest_positions);
+        let mut lbs = BlendSkinning::nearest_segments(&anatomy, &skin.rest_positions);
         let mut pose = Pose::rest(&anatomy.tree);
         let mut frames = Vec::new();
         let mut out = vec![Vec3::ZERO; skin.len()];
@@ -323,11 +323,20 @@ fn model(c: &mut Criterion) {
     group.bench_function(format!("husky_{n}v_step_default"), |b| {
         b.iter(|| black_box(sim.step(skin, e, &settings)))
     });
-    let mut lbs = LinearBlend::new(anatomy, &skin.rest_positions, &bound.bound.point_weights);
+    let mut lbs = BlendSkinning::new(anatomy, &skin.rest_positions, &bound.bound.point_weights);
     let mut out = Vec::new();
     group.bench_function(format!("husky_{n}v_lbs"), |b| {
         b.iter(|| {
             lbs.pose(&state.frames, &mut out);
+            black_box(&out);
+        })
+    });
+    let mut dqs = lbs
+        .clone()
+        .with_method(bevy_fauna::skin::blend::BlendMethod::DualQuaternion);
+    group.bench_function(format!("husky_{n}v_dqs"), |b| {
+        b.iter(|| {
+            dqs.pose(&state.frames, &mut out);
             black_box(&out);
         })
     });

@@ -21,7 +21,7 @@ use bevy_fauna::prelude::*;
 
 #[path = "common/mod.rs"]
 mod common;
-use common::{Capture, Orbit, capture, orbit_camera, spawn_stage};
+use common::{Capture, LoadFailures, Orbit, capture, keep_load_failure, orbit_camera, spawn_stage};
 use std::path::PathBuf;
 
 #[derive(Resource, Clone, Debug)]
@@ -117,6 +117,8 @@ fn main() {
             count: 1,
         })
         .insert_resource(options)
+        .init_resource::<LoadFailures>()
+        .add_observer(keep_load_failure)
         .add_systems(Startup, setup)
         .add_systems(
             Update,

@@ -10,12 +10,13 @@
 //! Options: `--only NAME` one animal; `--layers LIST` the layers shown at
 //! start (`skin,wireframe,bones,muscles,stuffing,anchors`, `anatomy`, `all`);
 //! `--screenshot PATH` save the window after `--frames N` frames and exit;
-//! `--yaw DEGREES` camera angle; `--size WxH` window size; `--clip NAME` play
+//! `--yaw DEGREES` camera angle; `--focus SEGMENT` the camera on that
+//! segment's joint, `--zoom Z` that much nearer than the whole view; `--size WxH` window size; `--clip NAME` play
 //! that clip instead of the first (`--clip rest`: hold the rest pose);
 //! `--skin grown` grown skins for the husky and horse (default: their own
-//! meshes, from `assets/models/<name>.animal.ron`); `--skinning lbs` the
-//! same meshes by linear-blend skinning (what a game engine does) instead
-//! of the anatomy; `--at SECONDS` hold the clip at that time; `--record N`
+//! meshes, from `assets/models/<name>.animal.ron`); `--skinning lbs` (or
+//! `dqs`) the same meshes by linear-blend (or dual-quaternion) skinning,
+//! what a game engine does, instead of the anatomy; `--at SECONDS` hold the clip at that time; `--record N`
 //! save N frames in a row from `--frames` on (`PATH`'s name with `_000`,
 //! `_001`, ...); `--fps F` a fixed clock of F frames a second (for even
 //! recordings whatever the render rate; a recording hides the key list).
@@ -32,7 +33,7 @@ use bevy_fauna::debug::DisplayLayers;
 #[path = "common/mod.rs"]
 mod common;
 use bevy_fauna::prelude::*;
-use common::{Capture, Orbit, capture, orbit_camera, spawn_stage};
+use common::{Capture, LoadFailures, Orbit, capture, keep_load_failure, orbit_camera, spawn_stage};
 use std::path::Path;
 
 /// The repository's assets, wherever the example is run from.
@@ -50,8 +51,12 @@ struct Options {
     /// Grown skins for the animals made from models (default: their own
     /// meshes).
     grown: bool,
-    /// Linear-blend skinning instead of the anatomy (the comparison).
-    lbs: bool,
+    /// The skinning at start: the anatomy, or a baseline (`--skinning`).
+    skinning: Skinning,
+    /// A segment the camera looks at (`--focus NAME`: a close-up of a
+    /// joint), from the herd's distance divided by `zoom` (`--zoom Z`).
+    focus: Option<String>,
+    zoom: f32,
     /// Jiggle on from the start (`--jiggle`; key J toggles it).
     jiggle: bool,
     /// Crease contact on from the start (`--contact`; key K toggles it).
@@ -70,6 +75,7 @@ fn options() -> Result<Options, String> {
         frames: 300,
         record: 1,
         size: (1280, 720),
+        zoom: 1.0,
         ..Default::default()
     };
     let mut args = std::env::args().skip(1);
@@ -86,11 +92,14 @@ fn options() -> Result<Options, String> {
                 }
             }
             "--skinning" => {
-                o.lbs = match value()?.as_str() {
-                    "lbs" => true,
-                    "anatomy" => false,
+                o.skinning = match value()?.as_str() {
+                    "lbs" => Skinning::LinearBlend,
+                    "dqs" => Skinning::DualQuaternion,
+                    "anatomy" => Skinning::Anatomy,
                     other => {
-                        return Err(format!("--skinning takes anatomy or lbs, got {other:?}"));
+                        return Err(format!(
+                            "--skinning takes anatomy, lbs or dqs, got {other:?}"
+                        ));
                     }
                 }
             }
@@ -111,6 +120,14 @@ fn options() -> Result<Options, String> {
             "--frames" => o.frames = value()?.parse().map_err(|_| "--frames takes a number")?,
             "--layers" => o.layers = Some(DisplayLayers::parse(&value()?)?),
             "--yaw" => o.yaw = Some(value()?.parse().map_err(|_| "--yaw takes degrees")?),
+            "--focus" => o.focus = Some(value()?),
+            "--zoom" => {
+                o.zoom = value()?
+                    .parse()
+                    .ok()
+                    .filter(|z: &f32| z.is_finite() && *z > 0.0)
+                    .ok_or("--zoom takes a positive factor")?
+            }
             "--size" => {
                 let v = value()?;
                 let (w, h) = v.split_once('x').ok_or("--size takes WIDTHxHEIGHT")?;
@@ -176,6 +193,8 @@ fn main() {
             count: options.record,
         })
         .insert_resource(options)
+        .init_resource::<LoadFailures>()
+        .add_observer(keep_load_failure)
         .insert_resource(ClearColor(Color::srgb(0.62, 0.7, 0.78)))
         .init_resource::<Relayout>()
         .init_resource::<View>()
@@ -190,6 +209,7 @@ fn main() {
                 frame_herd,
                 close_ups,
                 place_labels.after(orbit_camera),
+                focus_segment.after(frame_herd).before(orbit_camera),
                 overlay,
                 capture,
             ),
@@ -275,11 +295,7 @@ fn setup(
                 Animal(assets.load(spec.clone())),
                 Transform::from_xyz(x, 0.0, 0.0),
                 Slot(i),
-                if options.lbs {
-                    Skinning::LinearBlend
-                } else {
-                    Skinning::Anatomy
-                },
+                options.skinning,
             ))
             .id();
         if specs.len() > 1 {
@@ -420,6 +436,26 @@ fn frame_herd(
     {
         o.focus = (lo + hi) / 2.0;
         o.distance = distance.max(0.5);
+    }
+}
+
+/// `--focus NAME [--zoom Z]`: the camera on that segment's joint (of the
+/// first animal that has one), nearer by the zoom factor.
+fn focus_segment(
+    options: Res<Options>,
+    view: Res<View>,
+    segments: Query<(&Name, &GlobalTransform), With<SegmentOf>>,
+    mut orbit: Query<&mut Orbit>,
+) {
+    let (Some(name), Some((_, distance))) = (&options.focus, view.herd) else {
+        return;
+    };
+    if let (Some((_, at)), Ok(mut o)) = (
+        segments.iter().find(|(n, _)| n.as_str() == name),
+        orbit.single_mut(),
+    ) {
+        o.focus = at.translation();
+        o.distance = distance / options.zoom.max(1e-3);
     }
 }
 
@@ -577,10 +613,7 @@ fn keys(
     }
     if input.just_pressed(KeyCode::KeyL) {
         for mut s in &mut skinning {
-            *s = match *s {
-                Skinning::Anatomy => Skinning::LinearBlend,
-                Skinning::LinearBlend => Skinning::Anatomy,
-            };
+            *s = s.next();
         }
     }
     let l = &mut *layers;
@@ -678,10 +711,10 @@ fn overlay(
             "[J] jiggle {} | [R] reflexes {} | [F] flex | [L] skinning: {}",
             on(settings.jiggle),
             on(settings.reflex),
-            if skinning.iter().any(|s| *s == Skinning::LinearBlend) {
-                "linear blend"
-            } else {
-                "anatomy"
+            match skinning.iter().next() {
+                Some(Skinning::LinearBlend) => "linear blend",
+                Some(Skinning::DualQuaternion) => "dual quaternion",
+                _ => "anatomy",
             },
         ),
     ];

@@ -796,13 +796,20 @@ fn compare_reports_the_skin_against_linear_blend_skinning() {
         "vertices",
         "lbs_volume_ratio_min",
         "lbs_volume_ratio_max",
+        "dqs_volume_ratio_min",
+        "dqs_volume_ratio_max",
         "fauna_volume_ratio_min",
         "fauna_volume_ratio_max",
         "deviation_mean",
         "deviation_max",
         "nan_count",
         "lbs_frame_ms",
+        "dqs_frame_ms",
         "fauna_frame_ms",
+        "joints",
+        "surface_change_p95_deg",
+        "surface_change_p99_deg",
+        "crossings_max",
     ];
     let run = |args: &[&str]| {
         let out = fauna(args);
@@ -880,11 +887,23 @@ fn compare_reports_the_skin_against_linear_blend_skinning() {
         "90",
         "--json",
     ]);
-    let (l, f) = (
-        bent["joint_volume_ratio_lbs"].as_f64().unwrap(),
-        bent["joint_volume_ratio_fauna"].as_f64().unwrap(),
+    let elbow = &bent["joints"][0];
+    assert_eq!(elbow["joint"], "l_lower_arm", "{bent}");
+    // At least the 120° key (the clip's spline overshoots it a little).
+    let bend = elbow["bend_deg"].as_f64().unwrap();
+    assert!((120.0..135.0).contains(&bend), "{bend}");
+    let k = |m: &str| elbow["collapse_p5"][m].as_f64().unwrap();
+    assert!(
+        k("fauna") > k("lbs") + 0.05 && k("dqs") > k("lbs"),
+        "the inner side of the elbow: {elbow}"
     );
-    assert!(f > l + 0.1, "local volume at the elbow: LBS {l}, fauna {f}");
+    for m in ["lbs", "dqs", "fauna"] {
+        let (p95, p99) = (
+            bent["surface_change_p95_deg"][m].as_f64().unwrap(),
+            bent["surface_change_p99_deg"][m].as_f64().unwrap(),
+        );
+        assert!((0.0..=180.0).contains(&p95) && p95 <= p99, "{bent}");
+    }
     for (args, expect) in [
         (
             &["compare", TWO_ARMED, "--clip", "nope"][..],

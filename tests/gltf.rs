@@ -555,7 +555,7 @@ fn a_rig_from_another_source_imports_too() {
             w[0]
         );
     }
-    let mut lbs = bevy_fauna::skin::lbs::LinearBlend::new(
+    let lbs = bevy_fauna::skin::blend::BlendSkinning::new(
         &bound.anatomy,
         &skin.rest_positions,
         &bound.bound.point_weights,
@@ -563,11 +563,14 @@ fn a_rig_from_another_source_imports_too() {
     let c = bevy_fauna::skin::compare::compare(
         &bound.anatomy,
         skin,
-        &mut lbs,
-        &bound.clips[0],
-        60,
-        60.0,
-        &RelaxSettings::default(),
+        &lbs,
+        &bevy_fauna::skin::compare::CompareRun {
+            clip: &bound.clips[0],
+            frames: 60,
+            fps: 60.0,
+            settings: &RelaxSettings::default(),
+            joint: None,
+        },
     );
     assert_eq!(c.nan_count, 0);
     assert!(c.deviation.0 < 0.01, "follows the rig: {:?}", c.deviation);
@@ -581,8 +584,8 @@ fn a_rig_from_another_source_imports_too() {
 /// further and the surface stretches more (the rump tears in the jump).
 #[test]
 fn the_models_own_meshes_follow_their_clips_within_the_targets() {
-    use bevy_fauna::skin::compare::compare;
-    use bevy_fauna::skin::lbs::LinearBlend;
+    use bevy_fauna::skin::blend::BlendSkinning;
+    use bevy_fauna::skin::compare::{CompareRun, compare};
     for (file, scale) in [("Husky.gltf", 0.3), ("Horse.gltf", 0.45)] {
         let mut m = model(file);
         m.scale(scale);
@@ -602,18 +605,25 @@ fn the_models_own_meshes_follow_their_clips_within_the_targets() {
             let clip = b.clips.iter().find(|c| c.name == name).unwrap();
             let frames = (clip.duration * 60.0).round() as usize;
             let run = |skin: &bevy_fauna::skin::Skin| {
-                let mut lbs =
-                    LinearBlend::new(&b.anatomy, &skin.rest_positions, &b.bound.point_weights);
-                compare(&b.anatomy, skin, &mut lbs, clip, frames, 60.0, &settings)
+                let lbs =
+                    BlendSkinning::new(&b.anatomy, &skin.rest_positions, &b.bound.point_weights);
+                let run = CompareRun {
+                    clip,
+                    frames,
+                    fps: 60.0,
+                    settings: &settings,
+                    joint: None,
+                };
+                compare(&b.anatomy, skin, &lbs, &run)
             };
             let c = run(skin);
             println!(
                 "{file} {name}: volume LBS {:.3} fauna {:.3}, from LBS {:.4} / {:.4}",
-                c.lbs_volume_ratio.0, c.fauna_volume_ratio.0, c.deviation.0, c.deviation.1
+                c.volume_ratio.lbs.0, c.volume_ratio.fauna.0, c.deviation.0, c.deviation.1
             );
             assert_eq!(c.nan_count, 0, "{file} {name}");
             assert!(
-                c.fauna_volume_ratio.0 >= c.lbs_volume_ratio.0,
+                c.volume_ratio.fauna.0 >= c.volume_ratio.lbs.0,
                 "{file} {name}: {c:?}"
             );
             assert!(c.deviation.0 <= 0.01, "{file} {name}: {c:?}");

@@ -1406,8 +1406,9 @@ fn a_model_of_lines_is_an_error_and_one_without_clips_loads() {
 }
 
 /// `Skinning::LinearBlend` on an animal: its skin is the linear blend of
-/// the model's own weights over the same points (what the game had), and
-/// back to the anatomy when taken off.
+/// the model's own weights over the same points (what the game had);
+/// `Skinning::DualQuaternion` their dual-quaternion blend; and back to the
+/// anatomy when taken off.
 #[test]
 fn linear_blend_skinning_is_the_models_own_blend_and_can_be_switched() {
     use bevy_fauna::prelude::Skinning;
@@ -1438,7 +1439,7 @@ fn linear_blend_skinning_is_the_models_own_blend_and_can_be_switched() {
     let v = app.world().get::<SkinVertices>(skin).unwrap().clone();
     let weights = v.weights.clone().expect("the model's own weights");
     let mut lbs =
-        bevy_fauna::skin::lbs::LinearBlend::new(&rig.anatomy, &v.skin.rest_positions, &weights);
+        bevy_fauna::skin::blend::BlendSkinning::new(&rig.anatomy, &v.skin.rest_positions, &weights);
     let state = bevy_fauna::anatomy::AnatomyState::new(&rig.anatomy, &pose);
     let mut expected = Vec::new();
     lbs.pose(&state.frames, &mut expected);
@@ -1461,12 +1462,40 @@ fn linear_blend_skinning_is_the_models_own_blend_and_can_be_switched() {
     for (vertex, &p) in drawing.vertex_point.iter().enumerate() {
         assert!(mesh[vertex].distance(live[p as usize]) < 1e-6);
     }
+    // Dual quaternions: the same weights blended as rigid transforms, off
+    // the linear blend where a point is shared by the bent joint.
+    app.world_mut()
+        .entity_mut(e)
+        .insert(Skinning::DualQuaternion);
+    tick_app(&mut app, 3);
+    let mut dqs = lbs.with_method(bevy_fauna::skin::blend::BlendMethod::DualQuaternion);
+    let mut expected_dqs = Vec::new();
+    dqs.pose(&state.frames, &mut expected_dqs);
+    let live_dqs = app
+        .world()
+        .get::<SkinMotion>(skin)
+        .unwrap()
+        .state
+        .positions
+        .clone();
+    let worst = live_dqs
+        .iter()
+        .zip(&expected_dqs)
+        .map(|(a, b)| a.distance(*b))
+        .fold(0.0f32, f32::max);
+    assert!(worst < 1e-5, "{worst} from the model's own weights as DQS");
+    let off = live_dqs
+        .iter()
+        .zip(&live)
+        .map(|(a, b)| a.distance(*b))
+        .fold(0.0f32, f32::max);
+    assert!(off > 1e-3, "DQS is not LBS at a bent joint: {off}");
     // Back to the anatomy: relaxed over the ellipsoids, not the blend.
     app.world_mut().entity_mut(e).insert(Skinning::Anatomy);
     tick_app(&mut app, 5);
     assert!(
         app.world()
-            .get::<bevy_fauna::components::LinearBlendSkin>(skin)
+            .get::<bevy_fauna::components::BlendedSkin>(skin)
             .is_none()
     );
     let relaxed = app

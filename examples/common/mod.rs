@@ -106,14 +106,30 @@ impl Capture {
     }
 }
 
+/// The messages of animals whose asset failed to load: a headless capture
+/// ([`capture`]) exits with an error when there is one, so CI fails on an
+/// animal that does not show (not only on a missing file).
+#[derive(Resource, Default, Debug)]
+pub struct LoadFailures(pub Vec<String>);
+
+/// Keeps each [`AnimalLoadFailed`](bevy_fauna::prelude::AnimalLoadFailed)
+/// in [`LoadFailures`] (add it with `init_resource::<LoadFailures>()`).
+pub fn keep_load_failure(
+    failed: On<bevy_fauna::prelude::AnimalLoadFailed>,
+    mut failures: ResMut<LoadFailures>,
+) {
+    failures.0.push(failed.message.clone());
+}
+
 /// Screenshots whose save observer has run (written or failed, logged).
 #[derive(Default)]
 pub struct Saved(std::sync::Arc<std::sync::atomic::AtomicU32>);
 
 /// Saves the window after `frames` frames (and the `count - 1` frames
 /// after it) and exits as soon as the last save has run: with success if
-/// every file is on disk, with an error if one is not or if the renderer
-/// never delivers the frames. (Under Mesa's software renderer a frame
+/// every file is on disk and no animal failed to load ([`LoadFailures`]),
+/// with an error if one is not, if one failed, or if the renderer never
+/// delivers the frames. (Under Mesa's software renderer a frame
 /// takes seconds, so waiting a fixed number of frames beyond the save was
 /// most of a CI step.)
 pub fn capture(
@@ -121,6 +137,7 @@ pub fn capture(
     capture: Res<Capture>,
     mut frame: Local<u32>,
     saved: Local<Saved>,
+    failures: Option<Res<LoadFailures>>,
     mut exit: MessageWriter<AppExit>,
 ) {
     use bevy::render::view::screenshot::{Screenshot, ScreenshotCaptured, save_to_disk};
@@ -146,7 +163,15 @@ pub fn capture(
             .map(|i| capture.path_of(path, i))
             .filter(|p| !std::path::Path::new(p).exists())
             .collect();
-        if missing.is_empty() {
+        let failed = failures.as_ref().map_or(&[][..], |f| &f.0[..]);
+        if !failed.is_empty() {
+            error!(
+                "{} animal(s) failed to load: {}",
+                failed.len(),
+                failed.join("; ")
+            );
+            exit.write(AppExit::error());
+        } else if missing.is_empty() {
             exit.write(AppExit::Success);
         } else {
             error!("screenshot {} was not written", missing.join(", "));

@@ -54,7 +54,7 @@ pub struct AnimalAsset {
     pub drawing: Option<Arc<crate::skin::mesh::Drawing>>,
     /// The model's own skin weights per skin point (a model's mesh as the
     /// skin): what [`crate::components::Skinning::LinearBlend`] blends by.
-    pub weights: Option<Arc<Vec<crate::skin::lbs::SegmentWeights>>>,
+    pub weights: Option<Arc<Vec<crate::skin::blend::SegmentWeights>>>,
     /// The model's own material for its skin, when its skinned mesh has one
     /// material: colour, metallic/roughness, emissive, and its textures
     /// decoded by Bevy's image support (labeled assets of this one).
@@ -250,7 +250,7 @@ fn needs_gltf(spec_path: &str) -> FaunaError {
 struct Worn {
     skin: Arc<Skin>,
     drawing: Arc<crate::skin::mesh::Drawing>,
-    weights: Arc<Vec<crate::skin::lbs::SegmentWeights>>,
+    weights: Arc<Vec<crate::skin::blend::SegmentWeights>>,
     #[cfg(feature = "render")]
     material: Option<Handle<bevy::pbr::StandardMaterial>>,
 }

@@ -10,7 +10,7 @@ use crate::anatomy::Anatomy;
 use crate::animation::JointClip;
 use crate::parts::load::AnimalParts;
 use crate::skin::bind::{BindMesh, BoundSkin, bind};
-use crate::skin::lbs::SegmentWeights;
+use crate::skin::blend::SegmentWeights;
 use std::collections::HashMap;
 
 /// The anchor springs of a model's own mesh are this many times the skin

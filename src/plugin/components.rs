@@ -82,18 +82,45 @@ pub struct SkinJiggle(pub crate::skin::motion::jiggle::JiggleState);
 pub struct CustomSkinMaterial;
 
 /// How an animal's skin follows its anatomy. Put it on the [`Animal`] (it
-/// may change at any time). `LinearBlend` is the comparison a game
-/// developer wants on screen: the same mesh skinned the way their engine
-/// already does, by the model's own joint weights (a grown skin: the four
-/// nearest segments, as `fauna compare` does), with no anatomy under it.
+/// may change at any time). `LinearBlend` and `DualQuaternion` are the
+/// comparisons a game developer wants on screen: the same mesh skinned the
+/// way their engine already can, by the model's own joint weights (a grown
+/// skin: the four nearest segments, as `fauna compare` does), with no
+/// anatomy under it.
 #[derive(Component, Reflect, Clone, Copy, Debug, Default, PartialEq, Eq)]
 #[reflect(Component)]
+#[non_exhaustive]
 pub enum Skinning {
     /// Reprojected from the ellipsoids and relaxed (§3.8): the paper's way.
     #[default]
     Anatomy,
-    /// Linear-blend skinning of the same points (the baseline).
+    /// Linear-blend skinning of the same points (the first baseline).
     LinearBlend,
+    /// Dual-quaternion skinning of the same points (the second baseline:
+    /// Kavan et al. 2007).
+    DualQuaternion,
+}
+
+impl Skinning {
+    /// The blend this mode skins by; `None` for the anatomy.
+    pub fn blend(self) -> Option<crate::skin::blend::BlendMethod> {
+        use crate::skin::blend::BlendMethod;
+        match self {
+            Skinning::Anatomy => None,
+            Skinning::LinearBlend => Some(BlendMethod::Linear),
+            Skinning::DualQuaternion => Some(BlendMethod::DualQuaternion),
+        }
+    }
+
+    /// The next mode in the order anatomy → LBS → DQS → anatomy (the
+    /// menagerie's `L` key).
+    pub fn next(self) -> Self {
+        match self {
+            Skinning::Anatomy => Skinning::LinearBlend,
+            Skinning::LinearBlend => Skinning::DualQuaternion,
+            Skinning::DualQuaternion => Skinning::Anatomy,
+        }
+    }
 }
 
 /// Built by the plugin on an [`Animal`] once its asset is ready (and again
@@ -258,15 +285,16 @@ pub struct SkinVertices {
     #[reflect(ignore)]
     pub drawing: Option<Arc<crate::skin::mesh::Drawing>>,
     /// The model's own skin weights per point (a bound skin), for
-    /// [`Skinning::LinearBlend`].
+    /// [`Skinning::LinearBlend`] and [`Skinning::DualQuaternion`].
     #[reflect(ignore)]
-    pub weights: Option<Arc<Vec<crate::skin::lbs::SegmentWeights>>>,
+    pub weights: Option<Arc<Vec<crate::skin::blend::SegmentWeights>>>,
 }
 
-/// On a skin entity while its animal has [`Skinning::LinearBlend`]: the
-/// blend over its rest points (derived, made when the mode is chosen).
+/// On a skin entity while its animal has [`Skinning::LinearBlend`] or
+/// [`Skinning::DualQuaternion`]: the blend over its rest points (derived,
+/// made when the mode is chosen).
 #[derive(Component, Clone, Debug)]
-pub struct LinearBlendSkin(pub crate::skin::lbs::LinearBlend);
+pub struct BlendedSkin(pub crate::skin::blend::BlendSkinning);
 
 /// The skin's moving state (derived): present positions, local positions in
 /// the anchor ellipsoids, normals; and the mesh it writes.

@@ -42,7 +42,7 @@ impl Plugin for FaunaSkinPlugin {
         )
         .add_systems(
             s,
-            (relax, play_baked, linear_blend).in_set(FaunaStep::Relax),
+            (relax, play_baked, blend_skinning).in_set(FaunaStep::Relax),
         )
         .add_systems(s, jiggle.in_set(FaunaStep::Jiggle))
         .add_systems(s, compute_normals.in_set(FaunaStep::Normals))
@@ -65,12 +65,13 @@ fn per_skin() -> BatchingStrategy {
 }
 
 /// Skins the anatomy moves.
-type Anatomical = (Without<BakedPlayback>, Without<LinearBlendSkin>);
+type Anatomical = (Without<BakedPlayback>, Without<BlendedSkin>);
 
-/// Gives a skin its [`LinearBlendSkin`] when its animal's [`Skinning`]
-/// asks for it, and takes it off when not.
+/// Gives a skin its [`BlendedSkin`] when its animal's [`Skinning`] asks
+/// for a blend (or another blend than the one it has), and takes it off
+/// when not.
 fn choose_skinning(
-    skins: Query<(Entity, &SkinOf, &SkinVertices, Has<LinearBlendSkin>)>,
+    skins: Query<(Entity, &SkinOf, &SkinVertices, Option<&BlendedSkin>)>,
     animals: Query<(&AnimalRig, Option<&Skinning>)>,
     mut commands: Commands,
 ) {
@@ -78,44 +79,49 @@ fn choose_skinning(
         let Ok((rig, mode)) = animals.get(of.0) else {
             continue;
         };
-        let want = mode == Some(&Skinning::LinearBlend);
-        if want && !blended {
-            use crate::skin::lbs::LinearBlend;
+        let want = mode.and_then(|m| m.blend());
+        let have = blended.map(|b| b.0.method);
+        if want == have {
+            continue;
+        }
+        if let Some(method) = want {
+            use crate::skin::blend::BlendSkinning;
             let rest = &v.skin.rest_positions;
-            let lbs = match &v.weights {
-                Some(w) => LinearBlend::new(&rig.anatomy, rest, w),
-                None => LinearBlend::nearest_segments(&rig.anatomy, rest),
+            let blend = match &v.weights {
+                Some(w) => BlendSkinning::new(&rig.anatomy, rest, w),
+                None => BlendSkinning::nearest_segments(&rig.anatomy, rest),
             };
             let normals = crate::skin::SkinState::new(&v.skin, &rig.anatomy).normals;
-            commands
-                .entity(e)
-                .insert(LinearBlendSkin(lbs.with_normals(&normals)));
-        } else if !want && blended {
-            commands.entity(e).remove::<LinearBlendSkin>();
+            commands.entity(e).insert(BlendedSkin(
+                blend.with_method(method).with_normals(&normals),
+            ));
+        } else {
+            commands.entity(e).remove::<BlendedSkin>();
         }
     }
 }
 
-/// Linear-blend skinning of the same points by the segment frames
-/// ([`Skinning::LinearBlend`]): positions and normals, no relaxation.
-fn linear_blend(
-    mut skins: Query<(&SkinOf, &mut LinearBlendSkin, &mut SkinMotion), Without<BakedPlayback>>,
+/// Blend skinning of the same points by the segment frames
+/// ([`Skinning::LinearBlend`], [`Skinning::DualQuaternion`]): positions
+/// and normals, no relaxation.
+fn blend_skinning(
+    mut skins: Query<(&SkinOf, &mut BlendedSkin, &mut SkinMotion), Without<BakedPlayback>>,
     rigs: Query<&RigState>,
 ) {
     skins
         .par_iter_mut()
         .batching_strategy(per_skin())
-        .for_each(|(of, mut lbs, mut m)| {
+        .for_each(|(of, mut blend, mut m)| {
             let Ok(rig) = rigs.get(of.0) else {
                 return;
             };
-            let (lbs, m) = (&mut lbs.0, &mut m.state);
-            if rig.present.frames.is_empty() || lbs.len() != m.positions.len() {
+            let (blend, m) = (&mut blend.0, &mut m.state);
+            if rig.present.frames.is_empty() || blend.len() != m.positions.len() {
                 return;
             }
-            lbs.pose(&rig.present.frames, &mut m.positions);
-            if lbs.normals.len() == m.normals.len() {
-                m.normals.copy_from_slice(&lbs.normals);
+            blend.pose(&rig.present.frames, &mut m.positions);
+            if blend.normals.len() == m.normals.len() {
+                m.normals.copy_from_slice(&blend.normals);
             }
         });
 }

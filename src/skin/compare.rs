@@ -1,13 +1,82 @@
-//! The skin against linear-blend skinning on the same points and the same
-//! clip, in one run: volume kept, how far the skin strays from LBS, NaN, and
-//! the cost of a frame of each (what `fauna compare` prints).
+//! The skin against the skinning a game already has, linear-blend (LBS)
+//! and dual-quaternion (DQS), on the same points and the same clip, in one
+//! run: volume kept, how each holds its most bent joints, how much the
+//! surface creases, how far the skin strays from LBS, NaN, and the cost of
+//! a frame of each (what `fauna compare` prints).
+//!
+//! The joint measure ([`JointFigure`]) and the surface measure
+//! ([`Comparison::surface_change_deg`]) are defined on any triangle mesh
+//! and any segment tree, so a model's own mesh, a grown skin and a mesh
+//! measured by another implementation compare on the same terms.
 
-use super::lbs::LinearBlend;
+use super::blend::{BlendMethod, BlendSkinning};
 use super::{RelaxSettings, Skin, SkinState};
-use crate::anatomy::{Anatomy, AnatomyState};
+use crate::anatomy::{Anatomy, AnatomyState, SegmentId};
 use crate::animation::JointClip;
-use bevy::math::Vec3;
+use bevy::math::{Isometry3d, Vec3, Vec3A};
+use bevy::platform::collections::HashMap;
 use bevy::platform::time::Instant;
+
+/// One figure under each of the three skinnings of the same points.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct BySkinning<T> {
+    /// Linear-blend skinning.
+    pub lbs: T,
+    /// Dual-quaternion skinning.
+    pub dqs: T,
+    /// The skin (reprojected and relaxed).
+    pub fauna: T,
+}
+
+impl<T> BySkinning<T> {
+    /// The figure made by `f` for each skinning.
+    fn each(mut f: impl FnMut() -> T) -> Self {
+        Self {
+            lbs: f(),
+            dqs: f(),
+            fauna: f(),
+        }
+    }
+
+    /// `f` of each figure.
+    pub fn map<U>(self, mut f: impl FnMut(T) -> U) -> BySkinning<U> {
+        BySkinning {
+            lbs: f(self.lbs),
+            dqs: f(self.dqs),
+            fauna: f(self.fauna),
+        }
+    }
+
+    /// The three as (LBS, DQS, skin) mutable references.
+    fn each_mut(&mut self) -> [&mut T; 3] {
+        [&mut self.lbs, &mut self.dqs, &mut self.fauna]
+    }
+}
+
+/// How one bent joint holds under each skinning.
+///
+/// At joint J (the origin of `segment`, C, whose parent is P), the region
+/// is the skin points within 0.6 |C − J| of J at rest (|C − J| the child
+/// bone's length, J to C's far end). For each of them d0 is its rest
+/// distance to the nearer of the rest bone segments P→J and J→C, d the
+/// same for the posed points and bone segments: `collapse_p5` is the 5th
+/// percentile of d/d0 over the region's points and the clip's frames
+/// (where a bend folds the inner side onto the bone it falls), `bulge_p95`
+/// the 95th (where the outer side balloons it rises).
+#[derive(Clone, Debug, PartialEq)]
+pub struct JointFigure {
+    /// The child segment whose origin is the joint.
+    pub segment: SegmentId,
+    /// The largest bend over the clip, degrees: the angle the child bone
+    /// swings away from where the parent's motion alone would carry it.
+    pub bend_deg: f32,
+    /// Points in the region.
+    pub points: usize,
+    /// 5th percentile of d/d0.
+    pub collapse_p5: BySkinning<f32>,
+    /// 95th percentile of d/d0.
+    pub bulge_p95: BySkinning<f32>,
+}
 
 /// Figures of one comparison.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -16,71 +85,41 @@ pub struct Comparison {
     pub frames: usize,
     /// Skin points.
     pub vertices: usize,
-    /// Enclosed volume over rest volume under LBS, smallest and largest.
-    pub lbs_volume_ratio: (f32, f32),
-    /// The same for the skin (reprojected and relaxed).
-    pub fauna_volume_ratio: (f32, f32),
+    /// Enclosed volume over rest volume, smallest and largest.
+    pub volume_ratio: BySkinning<(f32, f32)>,
     /// Per point and frame, the skin's distance from LBS's point, over the
     /// rest bounding-box diagonal: mean and largest.
     pub deviation: (f32, f32),
-    /// Non-finite coordinates seen (skin and LBS).
+    /// Non-finite coordinates seen (all three).
     pub nan_count: usize,
-    /// Median milliseconds per frame of the LBS pass (positions and
-    /// normals, matrices blended per point as a skinning shader does).
-    pub lbs_frame_ms: f64,
-    /// Median milliseconds per frame of the skin (reproject, relax, store,
-    /// normals).
-    pub fauna_frame_ms: f64,
-    /// Median milliseconds per frame of the anatomy both read: segment
-    /// frames (all LBS needs), muscles reshaped and every ellipsoid placed.
+    /// Median milliseconds per frame: the LBS and DQS passes (positions and
+    /// normals, as a skinning shader does) and the skin (reproject, relax,
+    /// store, normals).
+    pub frame_ms: BySkinning<f64>,
+    /// Median milliseconds per frame of the anatomy all read: segment
+    /// frames (all the blends need), muscles reshaped and every ellipsoid
+    /// placed.
     pub anatomy_frame_ms: f64,
-    /// With a joint to watch ([`compare_at_joint`]): the smallest local
-    /// volume at it over its rest value, under LBS and for the skin.
-    pub joint_volume_ratio: Option<(f32, f32)>,
+    /// The clip's four most bent joints with at least
+    /// [`MIN_JOINT_POINTS`] region points, most bent first (and a joint
+    /// asked for by name first of all).
+    pub joints: Vec<JointFigure>,
+    /// How much the surface creases: per interior edge (two triangles) of
+    /// the skin and per frame, the change of its dihedral angle (between
+    /// the two triangles' normals) from rest, in degrees; the 95th and the
+    /// 99th percentile over every edge and frame (to 0.01°).
+    pub surface_change_deg: BySkinning<(f32, f32)>,
+    /// The most pairs of triangles that cross each other
+    /// ([`intersecting_pairs`](super::intersect::intersecting_pairs)) on
+    /// any one frame.
+    pub crossings_max: BySkinning<usize>,
 }
 
-/// The skin's local volume at a joint: the signed volume of the cones from
-/// the joint's present position to the triangles that lay within `radius`
-/// of it at rest. Where the skin folds in at a bent joint, that surface
-/// comes nearer the joint and the volume falls.
-#[derive(Clone, Debug, PartialEq)]
-pub struct JointVolume {
-    /// The segment whose joint (its origin) is watched.
-    pub segment: crate::anatomy::SegmentId,
-    /// Triangles within the radius at rest.
-    pub triangles: Vec<[u32; 3]>,
-}
+/// Fewest region points for a joint to be measured.
+pub const MIN_JOINT_POINTS: usize = 10;
 
-impl JointVolume {
-    /// The triangles of `skin` within one segment length of `segment`'s
-    /// joint at rest (all three corners).
-    pub fn new(anatomy: &Anatomy, skin: &Skin, segment: crate::anatomy::SegmentId) -> Self {
-        let s = anatomy.tree.get(segment);
-        let center = Vec3::from(s.rest_world.translation);
-        let radius = s.length.max(1e-6);
-        let near = |v: u32| skin.rest_positions[v as usize].distance(center) <= radius;
-        Self {
-            segment,
-            triangles: skin
-                .triangles
-                .iter()
-                .filter(|t| t.iter().all(|&v| near(v)))
-                .copied()
-                .collect(),
-        }
-    }
-
-    /// The local volume of `positions` with the joint at `apex`.
-    pub fn volume(&self, positions: &[Vec3], apex: Vec3) -> f32 {
-        self.triangles
-            .iter()
-            .map(|t| {
-                let [a, b, c] = t.map(|v| positions[v as usize] - apex);
-                a.dot(b.cross(c)) / 6.0
-            })
-            .sum()
-    }
-}
+/// Joints measured when none is named: the clip's most bent.
+pub const MEASURED_JOINTS: usize = 4;
 
 /// The median of `v` (the upper one of an even count; 0 when empty).
 pub fn median(mut v: Vec<f64>) -> f64 {
@@ -88,37 +127,284 @@ pub fn median(mut v: Vec<f64>) -> f64 {
     v.get(v.len() / 2).copied().unwrap_or(0.0)
 }
 
-/// Runs `clip` for `frames` frames at `fps` through both.
+/// The `q` quantile of `v` (0 ≤ q ≤ 1; nearest rank; 0 when empty).
+fn quantile(v: &mut [f32], q: f32) -> f32 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    let k = ((v.len() - 1) as f32 * q).round() as usize;
+    *v.select_nth_unstable_by(k, f32::total_cmp).1
+}
+
+/// Distance from `p` to the segment `a`→`b`.
+fn to_segment(p: Vec3, a: Vec3, b: Vec3) -> f32 {
+    let ab = b - a;
+    let t = ((p - a).dot(ab) / ab.length_squared().max(1e-12)).clamp(0.0, 1.0);
+    p.distance(a + ab * t)
+}
+
+/// A joint's bone segments P→J and J→C in the frames given.
+fn bones(anatomy: &Anatomy, frames: &[Isometry3d], child: SegmentId) -> Option<[Vec3; 3]> {
+    let c = anatomy.tree.get(child);
+    let parent = c.parent?;
+    let (fc, fp) = (frames.get(child.index())?, frames.get(parent.index())?);
+    let j = Vec3::from(fc.translation);
+    Some([
+        Vec3::from(fp.translation),
+        j,
+        Vec3::from(fc.transform_point(Vec3::Z * c.length)),
+    ])
+}
+
+/// The bend of `child`'s joint in `frames`, radians (see
+/// [`JointFigure::bend_deg`]).
+fn bend(anatomy: &Anatomy, frames: &[Isometry3d], child: SegmentId) -> f32 {
+    let c = anatomy.tree.get(child);
+    let Some(parent) = c.parent else {
+        return 0.0;
+    };
+    let p = anatomy.tree.get(parent);
+    let carried = frames[parent.index()].rotation
+        * p.rest_world.rotation.inverse()
+        * c.rest_world.rotation
+        * Vec3A::Z;
+    let present = frames[child.index()].rotation * Vec3A::Z;
+    carried.dot(present).clamp(-1.0, 1.0).acos()
+}
+
+/// A joint being measured: its region's points and their rest distances.
+struct Region {
+    segment: SegmentId,
+    bend: f32,
+    points: Vec<u32>,
+    d0: Vec<f32>,
+    /// d/d0 per point and frame, per skinning.
+    ratios: BySkinning<Vec<f32>>,
+}
+
+impl Region {
+    fn new(anatomy: &Anatomy, skin: &Skin, rest: &[Isometry3d], child: SegmentId) -> Option<Self> {
+        let [p, j, c] = bones(anatomy, rest, child)?;
+        let radius = 0.6 * j.distance(c);
+        let (lo, hi) = super::point_bounds(&skin.rest_positions);
+        let floor = 1e-4 * (hi - lo).length();
+        let (mut points, mut d0) = (Vec::new(), Vec::new());
+        for (i, x) in skin.rest_positions.iter().enumerate() {
+            let d = to_segment(*x, p, j).min(to_segment(*x, j, c));
+            if x.distance(j) <= radius && d > floor {
+                points.push(i as u32);
+                d0.push(d);
+            }
+        }
+        Some(Self {
+            segment: child,
+            bend: 0.0,
+            points,
+            d0,
+            ratios: BySkinning::each(Vec::new),
+        })
+    }
+
+    fn record(&mut self, anatomy: &Anatomy, frames: &[Isometry3d], posed: [&[Vec3]; 3]) {
+        let Some([p, j, c]) = bones(anatomy, frames, self.segment) else {
+            return;
+        };
+        for (out, points) in self.ratios.each_mut().into_iter().zip(posed) {
+            out.extend(self.points.iter().zip(&self.d0).map(|(&i, d0)| {
+                let x = points[i as usize];
+                to_segment(x, p, j).min(to_segment(x, j, c)) / d0
+            }));
+        }
+    }
+
+    fn figure(mut self) -> JointFigure {
+        let [l, d, f] = self.ratios.each_mut();
+        let p = |v: &mut Vec<f32>, q| quantile(v, q);
+        JointFigure {
+            segment: self.segment,
+            bend_deg: self.bend.to_degrees(),
+            points: self.points.len(),
+            collapse_p5: BySkinning {
+                lbs: p(l, 0.05),
+                dqs: p(d, 0.05),
+                fauna: p(f, 0.05),
+            },
+            bulge_p95: BySkinning {
+                lbs: p(l, 0.95),
+                dqs: p(d, 0.95),
+                fauna: p(f, 0.95),
+            },
+        }
+    }
+}
+
+/// The skin's interior edges as pairs of triangles, with their rest
+/// dihedral angles, and a histogram of the angles' change per skinning.
+struct Creases {
+    pairs: Vec<[u32; 2]>,
+    rest: Vec<f32>,
+    histogram: BySkinning<Vec<u64>>,
+    normals: Vec<Vec3>,
+}
+
+/// Histogram bins a degree (0.01° resolution).
+const BINS_PER_DEGREE: f32 = 100.0;
+
+/// Per pair of triangles, the angle between their normals in `points`
+/// (degrees; NaN where one is degenerate). `normals` is scratch.
+fn angles<'a>(
+    pairs: &'a [[u32; 2]],
+    normals: &'a mut Vec<Vec3>,
+    skin: &Skin,
+    points: &[Vec3],
+) -> impl Iterator<Item = f32> + use<'a> {
+    normals.clear();
+    normals.extend(skin.triangles.iter().map(|t| {
+        let [a, b, c] = t.map(|v| points[v as usize]);
+        let n = (b - a).cross(c - a);
+        let l = n.length();
+        if l > 1e-20 { n / l } else { Vec3::NAN }
+    }));
+    let normals = &*normals;
+    pairs.iter().map(move |[s, t]| {
+        let d = normals[*s as usize].dot(normals[*t as usize]);
+        d.clamp(-1.0, 1.0).acos().to_degrees()
+    })
+}
+
+impl Creases {
+    fn new(skin: &Skin) -> Self {
+        let mut edges: HashMap<(u32, u32), Vec<u32>> = HashMap::default();
+        for (t, tri) in skin.triangles.iter().enumerate() {
+            for k in 0..3 {
+                let (a, b) = (tri[k], tri[(k + 1) % 3]);
+                edges
+                    .entry((a.min(b), a.max(b)))
+                    .or_default()
+                    .push(t as u32);
+            }
+        }
+        let mut pairs: Vec<[u32; 2]> = edges
+            .into_values()
+            .filter(|t| t.len() == 2)
+            .map(|t| [t[0], t[1]])
+            .collect();
+        pairs.sort_unstable();
+        let mut normals = Vec::new();
+        let rest = angles(&pairs, &mut normals, skin, &skin.rest_positions).collect();
+        Self {
+            pairs,
+            rest,
+            histogram: BySkinning::each(|| vec![0; (180.0 * BINS_PER_DEGREE) as usize + 1]),
+            normals,
+        }
+    }
+
+    fn record(&mut self, skin: &Skin, posed: [&[Vec3]; 3]) {
+        let Self {
+            pairs,
+            rest,
+            histogram,
+            normals,
+        } = self;
+        for (histogram, points) in histogram.each_mut().into_iter().zip(posed) {
+            for (a, r) in angles(pairs, normals, skin, points).zip(rest.iter()) {
+                let change = (a - r).abs();
+                if change.is_finite() {
+                    histogram[(change * BINS_PER_DEGREE).round() as usize] += 1;
+                }
+            }
+        }
+    }
+
+    /// The 95th and 99th percentiles of each histogram.
+    fn figures(&self) -> BySkinning<(f32, f32)> {
+        let at = |h: &Vec<u64>, q: f64| {
+            let total: u64 = h.iter().sum();
+            let want = (total as f64 * q).ceil() as u64;
+            let mut seen = 0;
+            for (bin, n) in h.iter().enumerate() {
+                seen += n;
+                if seen >= want.max(1) {
+                    return bin as f32 / BINS_PER_DEGREE;
+                }
+            }
+            0.0
+        };
+        self.histogram.clone().map(|h| (at(&h, 0.95), at(&h, 0.99)))
+    }
+}
+
+/// What to run: the clip, how long, how the skin relaxes, and a joint to
+/// measure whatever its bend.
+#[derive(Clone, Copy, Debug)]
+pub struct CompareRun<'a> {
+    /// The clip played.
+    pub clip: &'a JointClip,
+    /// Frames run.
+    pub frames: usize,
+    /// Frames a second.
+    pub fps: f32,
+    /// The skin's relaxation.
+    pub settings: &'a RelaxSettings,
+    /// A joint measured first, besides the clip's most bent.
+    pub joint: Option<SegmentId>,
+}
+
+/// The joints measured: `named` first, then the most bent over the clip
+/// with enough region points, [`MEASURED_JOINTS`] of those.
+fn choose_joints(anatomy: &Anatomy, skin: &Skin, run: &CompareRun) -> Vec<Region> {
+    let mut pose = anatomy.rest_pose();
+    let mut frames = Vec::new();
+    let n = anatomy.tree.len();
+    let mut most = vec![0.0f32; n];
+    for f in 0..run.frames {
+        run.clip.sample(f as f32 / run.fps, &mut pose);
+        anatomy.tree.frames(&pose, &mut frames);
+        for (i, m) in most.iter_mut().enumerate() {
+            *m = m.max(bend(anatomy, &frames, SegmentId(i as u32)));
+        }
+    }
+    let rest: Vec<Isometry3d> = anatomy
+        .tree
+        .segments()
+        .iter()
+        .map(|s| s.rest_world)
+        .collect();
+    let mut regions: Vec<Region> = (0..n as u32)
+        .filter_map(|i| {
+            let mut r = Region::new(anatomy, skin, &rest, SegmentId(i))?;
+            r.bend = most[i as usize];
+            Some(r)
+        })
+        .collect();
+    let named = run
+        .joint
+        .and_then(|j| regions.iter().position(|r| r.segment == j))
+        .map(|k| regions.swap_remove(k));
+    regions.retain(|r| r.points.len() >= MIN_JOINT_POINTS && r.bend > 0.0);
+    regions.sort_by(|a, b| b.bend.total_cmp(&a.bend));
+    regions.truncate(MEASURED_JOINTS);
+    named.into_iter().chain(regions).collect()
+}
+
+/// Runs `f`, its milliseconds pushed onto `into`.
+fn timed<T>(into: &mut Vec<f64>, f: impl FnOnce() -> T) -> T {
+    let t = Instant::now();
+    let out = f();
+    into.push(t.elapsed().as_secs_f64() * 1e3);
+    out
+}
+
+/// Runs the clip through the skin, through LBS by `weights`' weights and
+/// through DQS by the same weights.
 pub fn compare(
     anatomy: &Anatomy,
     skin: &Skin,
-    lbs: &mut LinearBlend,
-    clip: &JointClip,
-    frames: usize,
-    fps: f32,
-    settings: &RelaxSettings,
-) -> Comparison {
-    compare_at_joint(anatomy, skin, lbs, clip, frames, fps, settings, None)
-}
-
-/// [`compare`], also watching the local volume at one joint.
-#[allow(clippy::too_many_arguments)]
-pub fn compare_at_joint(
-    anatomy: &Anatomy,
-    skin: &Skin,
-    lbs: &mut LinearBlend,
-    clip: &JointClip,
-    frames: usize,
-    fps: f32,
-    settings: &RelaxSettings,
-    joint: Option<&JointVolume>,
+    weights: &BlendSkinning,
+    run: &CompareRun,
 ) -> Comparison {
     let (lo, hi) = super::point_bounds(&skin.rest_positions);
-    let joint_rest = joint.map(|j| {
-        let apex = Vec3::from(anatomy.tree.get(j.segment).rest_world.translation);
-        j.volume(&skin.rest_positions, apex)
-    });
-    let mut joint_ratio = (f32::INFINITY, f32::INFINITY);
     let diagonal = (hi - lo).length().max(1e-9);
     let rest_volume = skin.enclosed_volume(&skin.rest_positions);
     let ratio = |p: &[Vec3]| {
@@ -128,54 +414,59 @@ pub fn compare_at_joint(
             1.0
         }
     };
+    let frames = run.frames;
     let mut out = Comparison {
         frames,
         vertices: skin.len(),
-        lbs_volume_ratio: (f32::INFINITY, f32::NEG_INFINITY),
-        fauna_volume_ratio: (f32::INFINITY, f32::NEG_INFINITY),
+        volume_ratio: BySkinning::each(|| (f32::INFINITY, f32::NEG_INFINITY)),
         ..Default::default()
     };
+    let mut regions = choose_joints(anatomy, skin, run);
+    let mut creases = Creases::new(skin);
     let mut pose = anatomy.rest_pose();
     let mut state = AnatomyState::default();
     let mut sim = SkinState::new(skin, anatomy);
-    // Both produce positions and normals.
-    if lbs.rest_normals.len() != skin.len() {
-        lbs.rest_normals = sim.normals.clone();
+    // All three produce positions and normals.
+    let mut blend = weights.clone();
+    if blend.rest_normals.len() != skin.len() {
+        blend.rest_normals = sim.normals.clone();
     }
-    let mut lbs_points = Vec::with_capacity(skin.len());
-    let (mut lbs_ms, mut fauna_ms, mut anatomy_ms) = (Vec::new(), Vec::new(), Vec::new());
+    let mut lbs = blend.clone().with_method(BlendMethod::Linear);
+    let mut dqs = blend.with_method(BlendMethod::DualQuaternion);
+    let (mut lbs_points, mut dqs_points) = (Vec::new(), Vec::new());
+    let mut ms = BySkinning::each(Vec::new);
+    let mut anatomy_ms = Vec::new();
     let mut sum = 0.0f64;
     for f in 0..frames {
-        clip.sample(f as f32 / fps, &mut pose);
+        let t = f as f32 / run.fps;
+        run.clip.sample(t, &mut pose);
         state.activations.resize(anatomy.muscles.len(), 0.0);
-        clip.sample_activations(f as f32 / fps, &mut state.activations);
-        let t = Instant::now();
-        state.update(anatomy, &pose);
-        anatomy_ms.push(t.elapsed().as_secs_f64() * 1e3);
-        let t = Instant::now();
-        lbs.pose(&state.frames, &mut lbs_points);
-        lbs_ms.push(t.elapsed().as_secs_f64() * 1e3);
-        let t = Instant::now();
-        sim.step(skin, &state.ellipsoids, settings);
-        fauna_ms.push(t.elapsed().as_secs_f64() * 1e3);
+        run.clip.sample_activations(t, &mut state.activations);
+        timed(&mut anatomy_ms, || state.update(anatomy, &pose));
+        timed(&mut ms.lbs, || lbs.pose(&state.frames, &mut lbs_points));
+        timed(&mut ms.dqs, || dqs.pose(&state.frames, &mut dqs_points));
+        timed(&mut ms.fauna, || {
+            sim.step(skin, &state.ellipsoids, run.settings)
+        });
         out.nan_count += sim.nan_count()
-            + lbs_points
+            + [&lbs_points, &lbs.normals, &dqs_points, &dqs.normals]
                 .iter()
-                .chain(&lbs.normals)
-                .filter(|p| !p.is_finite())
-                .count();
-        let (l, s) = (ratio(&lbs_points), ratio(&sim.positions));
-        out.lbs_volume_ratio = (out.lbs_volume_ratio.0.min(l), out.lbs_volume_ratio.1.max(l));
-        out.fauna_volume_ratio = (
-            out.fauna_volume_ratio.0.min(s),
-            out.fauna_volume_ratio.1.max(s),
-        );
-        if let (Some(j), Some(rest)) = (joint, joint_rest)
-            && rest.abs() > 0.0
-        {
-            let apex = Vec3::from(state.frames[j.segment.index()].translation);
-            joint_ratio.0 = joint_ratio.0.min(j.volume(&lbs_points, apex) / rest);
-            joint_ratio.1 = joint_ratio.1.min(j.volume(&sim.positions, apex) / rest);
+                .map(|v| v.iter().filter(|p| !p.is_finite()).count())
+                .sum::<usize>();
+        let posed = [&lbs_points[..], &dqs_points[..], &sim.positions[..]];
+        for (range, points) in out.volume_ratio.each_mut().into_iter().zip(posed) {
+            let v = ratio(points);
+            *range = (range.0.min(v), range.1.max(v));
+        }
+        for r in &mut regions {
+            r.record(anatomy, &state.frames, posed);
+        }
+        creases.record(skin, posed);
+        for (most, points) in out.crossings_max.each_mut().into_iter().zip(posed) {
+            *most = (*most).max(super::intersect::self_intersections(
+                points,
+                &skin.triangles,
+            ));
         }
         for (p, q) in sim.positions.iter().zip(&lbs_points) {
             let d = p.distance(*q) / diagonal;
@@ -184,21 +475,24 @@ pub fn compare_at_joint(
         }
     }
     out.deviation.0 = (sum / (frames * skin.len()).max(1) as f64) as f32;
-    out.lbs_frame_ms = median(lbs_ms);
-    out.fauna_frame_ms = median(fauna_ms);
+    out.frame_ms = ms.map(median);
     out.anatomy_frame_ms = median(anatomy_ms);
-    out.joint_volume_ratio = joint.map(|_| joint_ratio);
+    out.joints = regions.into_iter().map(Region::figure).collect();
+    out.surface_change_deg = creases.figures();
     out
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use bevy::math::Quat;
 
-    /// The joint-collapse figure: the two-armed elbow bent 120°, LBS folds
-    /// in (its local volume falls by half) and the skin keeps most of it.
+    /// The joint-collapse figure: the two-armed elbow bent 120°, LBS
+    /// folds the inner side onto the bone, DQS less, and the skin, held by
+    /// its tissue, least (0.39, 0.43, 0.47 when written); the bend
+    /// measured is the one put in.
     #[test]
-    fn a_bent_elbow_keeps_more_local_volume_than_lbs() {
+    fn a_bent_elbow_holds_better_than_blend_skinning() {
         let a = crate::test_util::two_armed();
         let params = crate::skin::SkinParams {
             resolution: 40,
@@ -207,25 +501,100 @@ mod tests {
         };
         let (skin, _) = crate::skin::grow(&a, &params).unwrap();
         let elbow = a.tree.find("l_lower_arm").unwrap();
-        let watched = JointVolume::new(&a, &skin, elbow);
-        assert!(watched.triangles.len() > 20, "{}", watched.triangles.len());
-        let apex = Vec3::from(a.tree.get(elbow).rest_world.translation);
-        assert!(watched.volume(&skin.rest_positions, apex) > 0.0);
-        let mut lbs = LinearBlend::nearest_segments(&a, &skin.rest_positions);
+        let weights = BlendSkinning::nearest_segments(&a, &skin.rest_positions);
         let clip = JointClip::bend(elbow, 120.0);
         let settings = RelaxSettings::default();
-        let c = compare_at_joint(
+        let c = compare(
             &a,
             &skin,
-            &mut lbs,
-            &clip,
-            90,
-            60.0,
-            &settings,
-            Some(&watched),
+            &weights,
+            &CompareRun {
+                clip: &clip,
+                frames: 90,
+                fps: 60.0,
+                settings: &settings,
+                joint: Some(elbow),
+            },
         );
-        let (l, f) = c.joint_volume_ratio.unwrap();
-        assert!(l < 0.8 && f > l + 0.1, "LBS {l}, fauna {f}");
+        let j = &c.joints[0];
+        eprintln!("{j:?}\n{:?}", c.surface_change_deg);
+        assert_eq!(j.segment, elbow);
+        // The clip's own largest turn about X (its spline overshoots the
+        // 120° key on its way to the hold), perpendicular to the bone.
+        let mut pose = a.rest_pose();
+        let turned = (0..90)
+            .map(|f| {
+                clip.sample(f as f32 / 60.0, &mut pose);
+                pose.get(elbow).angle_between(Quat::IDENTITY).to_degrees()
+            })
+            .fold(0.0f32, f32::max);
+        assert!(turned > 120.0, "{turned}");
+        assert!(
+            (j.bend_deg - turned).abs() < 0.1,
+            "{} vs {turned}",
+            j.bend_deg
+        );
+        assert!(j.points >= MIN_JOINT_POINTS, "{}", j.points);
+        let k = j.collapse_p5;
+        assert!(k.lbs < 0.8, "LBS collapses: {k:?}");
+        assert!(k.dqs > k.lbs, "DQS holds better than LBS: {k:?}");
+        assert!(k.fauna > k.lbs + 0.05, "the skin holds: {k:?}");
         assert_eq!(c.nan_count, 0);
+        // The rest pose's creases: none changed.
+        let still = compare(
+            &a,
+            &skin,
+            &weights,
+            &CompareRun {
+                clip: &JointClip::bend(elbow, 0.0),
+                frames: 2,
+                fps: 60.0,
+                settings: &settings,
+                joint: None,
+            },
+        );
+        assert!(
+            still.joints.is_empty(),
+            "no joint bends: {:?}",
+            still.joints
+        );
+        assert!(
+            still.surface_change_deg.lbs.1 < 0.02,
+            "{:?}",
+            still.surface_change_deg
+        );
+        assert!(
+            c.surface_change_deg.lbs.1 > 1.0,
+            "{:?}",
+            c.surface_change_deg
+        );
+    }
+
+    /// The measure's parts on a case worked by hand: a point beside a
+    /// straight joint at distance 1 from both bones; the bend of a child
+    /// turned 90° about its joint, and not of one turned with its parent.
+    #[test]
+    fn the_joint_measure_by_hand() {
+        assert!((to_segment(Vec3::new(0.0, 1.0, 0.5), Vec3::ZERO, Vec3::Z) - 1.0).abs() < 1e-6);
+        assert!((to_segment(Vec3::new(0.0, 0.0, 3.0), Vec3::ZERO, Vec3::Z) - 2.0).abs() < 1e-6);
+        let a = crate::test_util::two_armed();
+        let elbow = a.tree.find("l_lower_arm").unwrap();
+        let upper = a.tree.get(elbow).parent.unwrap();
+        let mut pose = a.rest_pose();
+        let mut frames = Vec::new();
+        pose.set(upper, Quat::from_rotation_x(0.7));
+        a.tree.frames(&pose, &mut frames);
+        assert!(
+            bend(&a, &frames, elbow) < 1e-4,
+            "carried by its parent alone"
+        );
+        pose.set(elbow, Quat::from_rotation_y(std::f32::consts::FRAC_PI_2));
+        a.tree.frames(&pose, &mut frames);
+        let b = bend(&a, &frames, elbow).to_degrees();
+        assert!((b - 90.0).abs() < 0.01, "{b}");
+        let mut v = vec![5.0, 1.0, 4.0, 2.0, 3.0];
+        assert_eq!(quantile(&mut v, 0.0), 1.0);
+        assert_eq!(quantile(&mut v, 0.5), 3.0);
+        assert_eq!(quantile(&mut v, 1.0), 5.0);
     }
 }

@@ -11,16 +11,16 @@
 //! Beside the pipeline: [`bind`] (a model's own mesh as the skin instead of
 //! a grown one: welded, anchored by its skin weights), [`bake`] (the skin
 //! saved so it loads without growing), [`coat`] (solid-texture colour) and
-//! [`lbs`] (linear-blend skinning, the baseline measured against). Plain data and functions;
-//! no Bevy `App` needed.
+//! [`blend`] (linear-blend and dual-quaternion skinning, the baselines
+//! measured against). Plain data and functions; no Bevy `App` needed.
 
 pub mod bake;
 pub mod bind;
+pub mod blend;
 pub mod coat;
 pub mod compare;
 pub mod grow;
 pub mod intersect;
-pub mod lbs;
 pub mod mesh;
 pub mod modify;
 pub mod motion;

@@ -117,8 +117,8 @@ pub fn run(args: &Args) -> Result<(), String> {
     // normals (a model's own weights; a grown skin's four nearest
     // segments).
     let mut lbs = match &loaded.weights {
-        Some(w) => bevy_fauna::skin::lbs::LinearBlend::new(&a, &skin.rest_positions, w),
-        None => bevy_fauna::skin::lbs::LinearBlend::nearest_segments(&a, &skin.rest_positions),
+        Some(w) => bevy_fauna::skin::blend::BlendSkinning::new(&a, &skin.rest_positions, w),
+        None => bevy_fauna::skin::blend::BlendSkinning::nearest_segments(&a, &skin.rest_positions),
     }
     .with_normals(&sim.normals);
     let mut jiggle = args

@@ -1,16 +1,18 @@
-//! `fauna compare`: the skin against linear-blend skinning on the same mesh
-//! and the same clip, in one run.
+//! `fauna compare`: the skin against linear-blend and dual-quaternion
+//! skinning on the same mesh and the same clip, in one run.
 
 use crate::{load_animal, number};
 use bevy_fauna::animation::JointClip;
 use bevy_fauna::skin::RelaxSettings;
-use bevy_fauna::skin::compare::{JointVolume, compare_at_joint};
-use bevy_fauna::skin::lbs::LinearBlend;
+use bevy_fauna::skin::blend::BlendSkinning;
+use bevy_fauna::skin::compare::{BySkinning, CompareRun, compare};
 use serde_json::json;
 use std::path::Path;
 
-/// Runs a clip through the skin and through linear-blend skinning of the
-/// same points: volume, deviation, NaN and frame cost of each. A glTF model
+/// Runs a clip through the skin and through linear-blend (LBS) and
+/// dual-quaternion (DQS) skinning of the same points: volume, the most
+/// bent joints, the surface's creasing, deviation, NaN and frame cost of
+/// each. A glTF model
 /// is imported and its own mesh bound as the skin, with its own weights for
 /// LBS (likewise a spec naming a model); a grown skin gets LBS weights from
 /// the four nearest segments.
@@ -35,14 +37,21 @@ pub struct Args {
     /// says its own).
     #[arg(long, value_name = "N")]
     pub subdivision: Option<String>,
-    /// Also report the local volume at this segment's joint (the skin within
-    /// one segment length of it), LBS against the skin.
+    /// Also measure the joint at this segment's origin (besides the clip's
+    /// four most bent), whatever its bend.
     #[arg(long, value_name = "SEGMENT")]
     pub joint: Option<String>,
     /// Instead of a clip: bend the `--joint` this many degrees about its X
     /// axis over a second, then hold it.
     #[arg(long, value_name = "DEG")]
     pub bend: Option<String>,
+    /// The tissue floor on a model's own mesh (no point nearer a bone of
+    /// its segments than its floor; off by default).
+    #[arg(long)]
+    pub tissue_floor: bool,
+    /// Crease contact on ([`RelaxSettings::contact`]).
+    #[arg(long)]
+    pub contact: bool,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -54,7 +63,7 @@ pub fn run(args: &Args) -> Result<(), String> {
     let is_model = [".glb", ".gltf"]
         .iter()
         .any(|e| spec.to_ascii_lowercase().ends_with(e));
-    let (anatomy, skin, mut lbs, clips, kind) = if is_model {
+    let (anatomy, skin, lbs, clips, kind) = if is_model {
         use bevy_fauna::gltf::{ImportOptions, Model, bind::bind_model};
         let scale: f32 = number("--scale", args.scale.as_deref(), 1.0)?;
         if !(scale.is_finite() && scale > 0.0) {
@@ -86,7 +95,7 @@ pub fn run(args: &Args) -> Result<(), String> {
             subdivision,
         )
         .map_err(|e| format!("{spec}: {e}"))?;
-        let lbs = LinearBlend::new(
+        let lbs = BlendSkinning::new(
             &b.anatomy,
             &b.bound.skin.rest_positions,
             &b.bound.point_weights,
@@ -97,11 +106,11 @@ pub fn run(args: &Args) -> Result<(), String> {
         let clips = l.parts.joint_clips(&l.anatomy).map_err(|e| e.to_string())?;
         let (lbs, kind) = match &l.weights {
             Some(w) => (
-                LinearBlend::new(&l.anatomy, &l.skin.rest_positions, w),
+                BlendSkinning::new(&l.anatomy, &l.skin.rest_positions, w),
                 "model",
             ),
             None => (
-                LinearBlend::nearest_segments(&l.anatomy, &l.skin.rest_positions),
+                BlendSkinning::nearest_segments(&l.anatomy, &l.skin.rest_positions),
                 "grown",
             ),
         };
@@ -155,21 +164,38 @@ pub fn run(args: &Args) -> Result<(), String> {
             args.iterations.as_deref(),
             RelaxSettings::default().iterations,
         )?,
+        tissue_floor: args.tissue_floor,
+        contact: args.contact,
         ..Default::default()
     };
-    let watched = joint.map(|j| JointVolume::new(&anatomy, &skin, j));
-    let c = compare_at_joint(
+    let c = compare(
         &anatomy,
         &skin,
-        &mut lbs,
-        &clip,
-        frames,
-        fps,
-        &settings,
-        watched.as_ref(),
+        &lbs,
+        &CompareRun {
+            clip: &clip,
+            frames,
+            fps,
+            settings: &settings,
+            joint,
+        },
     );
-    let (joint_lbs, joint_fauna) = c.joint_volume_ratio.unzip();
+    let each = |b: BySkinning<f32>| json!({"lbs": b.lbs, "dqs": b.dqs, "fauna": b.fauna});
+    let name = |s: bevy_fauna::anatomy::SegmentId| anatomy.tree.get(s).name.clone();
     if args.json {
+        let joints: Vec<_> = c
+            .joints
+            .iter()
+            .map(|j| {
+                json!({
+                    "joint": name(j.segment),
+                    "bend_deg": j.bend_deg,
+                    "points": j.points,
+                    "collapse_p5": each(j.collapse_p5),
+                    "bulge_p95": each(j.bulge_p95),
+                })
+            })
+            .collect();
         out!(
             "{}",
             json!({
@@ -180,19 +206,29 @@ pub fn run(args: &Args) -> Result<(), String> {
                 "vertices": c.vertices,
                 "iterations": settings.iterations,
                 "sweep_order": format!("{:?}", settings.order),
-                "lbs_volume_ratio_min": c.lbs_volume_ratio.0,
-                "lbs_volume_ratio_max": c.lbs_volume_ratio.1,
-                "fauna_volume_ratio_min": c.fauna_volume_ratio.0,
-                "fauna_volume_ratio_max": c.fauna_volume_ratio.1,
+                "tissue_floor": settings.tissue_floor,
+                "contact": settings.contact,
+                "lbs_volume_ratio_min": c.volume_ratio.lbs.0,
+                "lbs_volume_ratio_max": c.volume_ratio.lbs.1,
+                "dqs_volume_ratio_min": c.volume_ratio.dqs.0,
+                "dqs_volume_ratio_max": c.volume_ratio.dqs.1,
+                "fauna_volume_ratio_min": c.volume_ratio.fauna.0,
+                "fauna_volume_ratio_max": c.volume_ratio.fauna.1,
+                "joints": joints,
+                "surface_change_p95_deg": each(c.surface_change_deg.map(|s| s.0)),
+                "surface_change_p99_deg": each(c.surface_change_deg.map(|s| s.1)),
+                "crossings_max": {
+                    "lbs": c.crossings_max.lbs,
+                    "dqs": c.crossings_max.dqs,
+                    "fauna": c.crossings_max.fauna,
+                },
                 "deviation_mean": c.deviation.0,
                 "deviation_max": c.deviation.1,
                 "nan_count": c.nan_count,
-                "lbs_frame_ms": c.lbs_frame_ms,
-                "fauna_frame_ms": c.fauna_frame_ms,
+                "lbs_frame_ms": c.frame_ms.lbs,
+                "dqs_frame_ms": c.frame_ms.dqs,
+                "fauna_frame_ms": c.frame_ms.fauna,
                 "anatomy_frame_ms": c.anatomy_frame_ms,
-                "joint": args.joint,
-                "joint_volume_ratio_lbs": joint_lbs,
-                "joint_volume_ratio_fauna": joint_fauna,
             })
         );
     } else {
@@ -204,28 +240,63 @@ pub fn run(args: &Args) -> Result<(), String> {
             c.frames,
             settings.iterations
         );
+        let v = c.volume_ratio;
         out!(
-            "  volume / rest     LBS {:.3} .. {:.3}   fauna {:.3} .. {:.3}",
-            c.lbs_volume_ratio.0,
-            c.lbs_volume_ratio.1,
-            c.fauna_volume_ratio.0,
-            c.fauna_volume_ratio.1
+            "  volume / rest     LBS {:.3} .. {:.3}   DQS {:.3} .. {:.3}   fauna {:.3} .. {:.3}",
+            v.lbs.0,
+            v.lbs.1,
+            v.dqs.0,
+            v.dqs.1,
+            v.fauna.0,
+            v.fauna.1
+        );
+        out!("  joints            collapse p5 (LBS / DQS / fauna), bulge p95 (the same)");
+        for j in &c.joints {
+            let (k, b) = (j.collapse_p5, j.bulge_p95);
+            out!(
+                "    {:<16} {:>5.1}° {:>5} points   {:.3} / {:.3} / {:.3}   {:.3} / {:.3} / {:.3}",
+                name(j.segment),
+                j.bend_deg,
+                j.points,
+                k.lbs,
+                k.dqs,
+                k.fauna,
+                b.lbs,
+                b.dqs,
+                b.fauna
+            );
+        }
+        let s = c.surface_change_deg;
+        out!(
+            "  creasing p95/p99  LBS {:.1}° / {:.1}°   DQS {:.1}° / {:.1}°   fauna {:.1}° / {:.1}°",
+            s.lbs.0,
+            s.lbs.1,
+            s.dqs.0,
+            s.dqs.1,
+            s.fauna.0,
+            s.fauna.1
+        );
+        let x = c.crossings_max;
+        out!(
+            "  crossing pairs    LBS {}   DQS {}   fauna {} (most on a frame)",
+            x.lbs,
+            x.dqs,
+            x.fauna
         );
         out!(
             "  fauna from LBS    mean {:.4}, max {:.4} of the diagonal",
             c.deviation.0,
             c.deviation.1
         );
+        let ms = c.frame_ms;
         out!(
-            "  frame (median)    LBS {:.3} ms, fauna {:.3} ms ({:.1}x); anatomy {:.3} ms",
-            c.lbs_frame_ms,
-            c.fauna_frame_ms,
-            c.fauna_frame_ms / c.lbs_frame_ms.max(1e-9),
+            "  frame (median)    LBS {:.3} ms, DQS {:.3} ms, fauna {:.3} ms ({:.1}x LBS); anatomy {:.3} ms",
+            ms.lbs,
+            ms.dqs,
+            ms.fauna,
+            ms.fauna / ms.lbs.max(1e-9),
             c.anatomy_frame_ms
         );
-        if let (Some(name), Some((l, f))) = (&args.joint, c.joint_volume_ratio) {
-            out!("  at joint {name:<8} local volume / rest, worst: LBS {l:.3}, fauna {f:.3}");
-        }
         out!("  NaN               {}", c.nan_count);
     }
     if c.nan_count > 0 {

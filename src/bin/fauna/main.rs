@@ -22,7 +22,7 @@ use bevy_fauna::anatomy::Anatomy;
 use bevy_fauna::parts::load::AnimalParts;
 use bevy_fauna::parts::save::write_atomic;
 use bevy_fauna::skin::Skin;
-use bevy_fauna::skin::lbs::SegmentWeights;
+use bevy_fauna::skin::blend::SegmentWeights;
 use clap::{Parser, Subcommand};
 use std::path::Path;
 use std::process::ExitCode;

@@ -36,8 +36,8 @@ pub mod subdivide;
 mod tests;
 
 use super::Skin;
+use super::blend::SegmentWeights;
 use super::grow::anchor::anchor_point;
-use super::lbs::SegmentWeights;
 use crate::anatomy::{Anatomy, AnatomyState, Tissue};
 use bevy::math::{IVec3, Vec3};
 use std::collections::HashMap;

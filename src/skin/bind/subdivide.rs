@@ -11,7 +11,7 @@
 //! borders meet stays. Skin weights follow the same stencils (then the four
 //! largest, renormalised); a new point is rigid when all it is made from is.
 
-use crate::skin::lbs::SegmentWeights;
+use crate::skin::blend::SegmentWeights;
 use bevy::math::Vec3;
 use std::collections::HashMap;
 

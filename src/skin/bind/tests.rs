@@ -1,7 +1,7 @@
 use super::*;
 use crate::anatomy::{Pose, SegmentId};
+use crate::skin::blend::BlendSkinning;
 use crate::skin::grow::topology::Topology;
-use crate::skin::lbs::LinearBlend;
 use crate::skin::{RelaxSettings, SkinState};
 use crate::test_util::two_armed;
 use bevy::math::Quat;
@@ -210,7 +210,7 @@ fn a_bent_elbow_keeps_more_volume_than_linear_blend_skinning() {
     assert!(Topology::of(&skin.triangles).is_closed_manifold());
     let rest_volume = skin.enclosed_volume(&skin.rest_positions);
     assert!(rest_volume > 0.0);
-    let mut lbs = LinearBlend::new(&a, &skin.rest_positions, &bound.point_weights);
+    let mut lbs = BlendSkinning::new(&a, &skin.rest_positions, &bound.point_weights);
     let mut sim = SkinState::new(skin, &a);
     let mut state = AnatomyState::default();
     let mut pose: Pose = a.rest_pose();
@@ -429,4 +429,110 @@ fn follow_terms_are_offsets_for_shared_points_only() {
         }
     }
     assert!(shared > 0, "the tube's elbow points share two segments");
+}
+
+/// The tissue floor on the bound tube, its elbow bent 115°: every held
+/// point ends at least its floor from each of its bones
+/// (measured from the anatomy's segment frames, not the ellipsoids the
+/// floor reads), and the inner side of the bend holds better than without
+/// the floor and than both blends (the joint measure of `fauna compare`).
+/// A grown skin holds nothing.
+#[test]
+fn the_tissue_floor_keeps_the_bent_elbow_off_its_bones() {
+    use crate::animation::JointClip;
+    use crate::skin::compare::{CompareRun, compare};
+    use crate::skin::motion::floor::TissueFloor;
+    let a = two_armed();
+    let (mesh, _, lower) = arm_tube(&a);
+    let bound = bind(&a, &mesh, 1.0, 1.0).unwrap();
+    let skin = &bound.skin;
+    let floor = TissueFloor::new(skin, &a);
+    assert!(
+        floor.len() > skin.len() / 2,
+        "{} of {}",
+        floor.len(),
+        skin.len()
+    );
+    let mut sim = SkinState::new(skin, &a);
+    let mut state = AnatomyState::default();
+    let mut pose: Pose = a.rest_pose();
+    let settings = RelaxSettings {
+        tissue_floor: true,
+        ..Default::default()
+    };
+    let mut floored = 0;
+    for f in 0..=60 {
+        pose.set(
+            lower,
+            Quat::from_rotation_x((2.0f32 * f as f32 / 60.0).min(2.1)),
+        );
+        state.update(&a, &pose);
+        sim.step(skin, &state.ellipsoids, &settings);
+        floored = floored.max(sim.floored_count());
+    }
+    assert!(floored > 0, "the bend pushes some points out");
+    let bone = |s: u32| {
+        let seg = a.tree.get(crate::anatomy::SegmentId(s));
+        let f = state.frames[s as usize];
+        (
+            Vec3::from(f.translation),
+            Vec3::from(f.transform_point(Vec3::Z * seg.length)),
+        )
+    };
+    let to_bone = |p: Vec3, (x, y): (Vec3, Vec3)| {
+        let t = ((p - x).dot(y - x) / (y - x).length_squared()).clamp(0.0, 1.0);
+        p.distance(x + (y - x) * t)
+    };
+    let mut checked = 0;
+    for i in 0..skin.len() as u32 {
+        let Some(bones) = floor.of(i) else {
+            continue;
+        };
+        let p = sim.positions[i as usize];
+        for &(s, rest) in bones {
+            let d = to_bone(p, bone(s));
+            // To 1 % (a crease between two floors converges by pushes).
+            assert!(
+                d >= rest * 0.99,
+                "point {i}: {d} from bone {s}, floor {rest}; its floors {bones:?}, at {p}, bone {:?}",
+                bone(s)
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked > 0);
+    let weights = BlendSkinning::new(&a, &skin.rest_positions, &bound.point_weights);
+    let clip = JointClip::bend(lower, 120.0);
+    let run = |tissue_floor| {
+        let settings = RelaxSettings {
+            tissue_floor,
+            ..Default::default()
+        };
+        compare(
+            &a,
+            skin,
+            &weights,
+            &CompareRun {
+                clip: &clip,
+                frames: 90,
+                fps: 60.0,
+                settings: &settings,
+                joint: Some(lower),
+            },
+        )
+        .joints[0]
+            .clone()
+    };
+    let (on, off) = (run(true), run(false));
+    eprintln!("floor on {on:?}\nfloor off {off:?}");
+    let (k, k_off) = (on.collapse_p5, off.collapse_p5);
+    assert!(k.fauna > k_off.fauna + 0.05, "{k:?} vs {k_off:?}");
+    assert!(k.fauna > k.dqs && k.fauna > k.lbs, "{k:?}");
+    // A grown skin's tissue fills it: no floor.
+    let params = crate::skin::SkinParams {
+        resolution: 30,
+        ..Default::default()
+    };
+    let (grown, _) = crate::skin::grow(&a, &params).unwrap();
+    assert!(TissueFloor::new(&grown, &a).is_empty());
 }

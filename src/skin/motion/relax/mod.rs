@@ -162,6 +162,14 @@ pub struct RelaxSettings {
     /// frame. Only with the normalised sum, [`SweepOrder::Jacobi`] and
     /// without `collide`; off is the plain Jacobi form.
     pub chebyshev: bool,
+    /// The tissue floor on a model's own mesh ([`super::floor`]): after
+    /// relaxing, no point comes nearer to a bone of its segments than its
+    /// floor, so a bent joint's inner side presses instead of folding onto
+    /// the bone. Off by default: it holds the joints and the volume better
+    /// than both blends, but the pressed patches still crease and cross
+    /// (the module says by how much). Grown skins hold nothing (their
+    /// tissue fills them).
+    pub tissue_floor: bool,
 }
 
 impl Default for RelaxSettings {
@@ -177,6 +185,7 @@ impl Default for RelaxSettings {
             sleep: 1e-6,
             simd: true,
             chebyshev: true,
+            tissue_floor: false,
         }
     }
 }
@@ -864,6 +873,12 @@ pub struct SkinState {
     motion: Vec<Option<bevy::math::Isometry3d>>,
     /// Points put back by crease contact in the last frame.
     held: usize,
+    /// The bones each point of a model's own mesh keeps its distance from
+    /// ([`RelaxSettings::tissue_floor`]).
+    #[reflect(ignore)]
+    floor: super::floor::TissueFloor,
+    /// Points put back on their tissue floor in the last frame.
+    floored: usize,
     /// Per triangle, its area-weighted normal (the SIMD normals' scratch).
     #[reflect(ignore)]
     faces: Vec<Vec3A>,
@@ -915,6 +930,8 @@ impl SkinState {
             creases: super::contact::Creases::new(skin, anatomy),
             motion: Vec::new(),
             held: 0,
+            floor: super::floor::TissueFloor::new(skin, anatomy),
+            floored: 0,
             follow_ref,
             segment_motion: Vec::new(),
             offset: Vec::new(),
@@ -1092,6 +1109,40 @@ impl SkinState {
         self.held
     }
 
+    /// What follows the sweeps: crease contact and the tissue floor, as
+    /// `settings` ask.
+    fn hold(&mut self, skin: &Skin, ellipsoids: &[PlacedEllipsoid], settings: &RelaxSettings) {
+        self.hold_floor(skin, ellipsoids, settings);
+        if settings.contact {
+            self.hold_creases(ellipsoids);
+            self.normals_fresh = false;
+        }
+    }
+
+    /// The tissue floor ([`RelaxSettings::tissue_floor`]) on the present
+    /// positions.
+    fn hold_floor(
+        &mut self,
+        skin: &Skin,
+        ellipsoids: &[PlacedEllipsoid],
+        settings: &RelaxSettings,
+    ) {
+        self.floored = 0;
+        if settings.tissue_floor && !self.floor.is_empty() {
+            self.observe_segments(ellipsoids);
+            self.floored = self.floor.apply(skin, &self.motion, &mut self.positions);
+            if self.floored > 0 {
+                self.normals_fresh = false;
+            }
+        }
+    }
+
+    /// How many points the tissue floor put back in the last frame
+    /// ([`RelaxSettings::tissue_floor`]).
+    pub fn floored_count(&self) -> usize {
+        self.floored
+    }
+
     /// How many points relaxed in the last frame (the rest slept; see
     /// [`RelaxSettings::sleep`]).
     pub fn awake_count(&self) -> usize {
@@ -1171,9 +1222,7 @@ impl SkinState {
         if self.awake == 0 {
             // All asleep: the reprojected positions stand.
             self.residuals.resize(iterations as usize, 0.0);
-            if settings.contact {
-                self.hold_creases(ellipsoids);
-            }
+            self.hold(skin, ellipsoids, settings);
             return 0.0;
         }
         let table = SpringTable::of(skin);
@@ -1202,10 +1251,7 @@ impl SkinState {
                 all_awake,
                 workers,
             );
-            if settings.contact {
-                self.hold_creases(ellipsoids);
-                self.normals_fresh = false;
-            }
+            self.hold(skin, ellipsoids, settings);
             return last;
         }
         self.work.clear();
@@ -1289,9 +1335,7 @@ impl SkinState {
         for (p, w) in self.positions.iter_mut().zip(&self.work) {
             *p = Vec3::from(*w);
         }
-        if settings.contact {
-            self.hold_creases(ellipsoids);
-        }
+        self.hold(skin, ellipsoids, settings);
         last
     }
 
