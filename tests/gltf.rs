@@ -641,3 +641,136 @@ fn the_models_own_meshes_follow_their_clips_within_the_targets() {
         }
     }
 }
+
+/// Damaged models, as a broken export or a truncated download has them:
+/// each is an error that names what is wrong (never a panic inside the glTF
+/// reader, never minutes of work on absurd coordinates) from reading the
+/// model, which `fauna import` and `compare`, binding and the asset loader
+/// all go through.
+#[test]
+fn damaged_models_are_errors_naming_what_is_wrong() {
+    use base64::Engine;
+    use serde_json::{Value, json};
+    type Damage = Box<dyn Fn(&mut Value, &mut Vec<u8>)>;
+    let text = std::fs::read_to_string(Path::new(ROOT).join("assets/models/Husky.gltf")).unwrap();
+    let doc: Value = serde_json::from_str(&text).unwrap();
+    let b64 = base64::engine::general_purpose::STANDARD;
+    let uri = doc["buffers"][0]["uri"].as_str().unwrap();
+    let blob = b64.decode(uri.split_once(";base64,").unwrap().1).unwrap();
+    // Where element `k` of accessor `a` starts in the buffer (the file's
+    // accessors are tightly packed).
+    let at = |doc: &Value, a: usize, k: usize, size: usize| {
+        let acc = &doc["accessors"][a];
+        let view = &doc["bufferViews"][acc["bufferView"].as_u64().unwrap() as usize];
+        view["byteOffset"].as_u64().unwrap_or(0) as usize
+            + acc["byteOffset"].as_u64().unwrap_or(0) as usize
+            + k * size
+    };
+    let put = move |doc: &Value, blob: &mut Vec<u8>, a: usize, k: usize, x: f32| {
+        let o = at(doc, a, k, 4);
+        blob[o..o + 4].copy_from_slice(&x.to_le_bytes());
+    };
+    let prim = &doc["meshes"][0]["primitives"][0];
+    let attr = |name: &str| prim["attributes"][name].as_u64().unwrap() as usize;
+    let (positions, joints, weights) = (attr("POSITION"), attr("JOINTS_0"), attr("WEIGHTS_0"));
+    let indices = prim["indices"].as_u64().unwrap() as usize;
+    let matrices = doc["skins"][0]["inverseBindMatrices"].as_u64().unwrap() as usize;
+    let sampler = &doc["animations"][0]["samplers"][0];
+    let (times, count) = (
+        sampler["input"].as_u64().unwrap() as usize,
+        doc["accessors"][sampler["input"].as_u64().unwrap() as usize]["count"]
+            .as_u64()
+            .unwrap() as usize,
+    );
+    let rotation = doc["animations"][0]["channels"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["target"]["path"] == "rotation")
+        .map(|c| {
+            doc["animations"][0]["samplers"][c["sampler"].as_u64().unwrap() as usize]["output"]
+                .as_u64()
+                .unwrap() as usize
+        })
+        .unwrap();
+    let weights_view = doc["accessors"][weights]["bufferView"].as_u64().unwrap() as usize;
+    let cases: Vec<(&str, Damage, Vec<String>)> = vec![
+        (
+            "joints of floats",
+            Box::new(move |d, _| d["accessors"][joints]["componentType"] = json!(5126)),
+            vec![
+                format!("accessor {joints}"),
+                "JOINTS_0".into(),
+                "must be".into(),
+            ],
+        ),
+        (
+            "indices of floats",
+            Box::new(move |d, _| d["accessors"][indices]["componentType"] = json!(5126)),
+            vec!["indices".into(), "must be".into()],
+        ),
+        (
+            "no positions",
+            Box::new(move |d, _| d["accessors"][positions]["count"] = json!(0)),
+            vec!["POSITION".into(), "no elements".into()],
+        ),
+        (
+            "positions past their view",
+            Box::new(move |d, _| d["accessors"][positions]["byteOffset"] = json!(4_000_000_000u64)),
+            vec!["POSITION".into(), "run past".into()],
+        ),
+        (
+            "a view past its buffer",
+            Box::new(move |d, _| d["bufferViews"][weights_view]["byteOffset"] = json!(1_436_000)),
+            vec!["WEIGHTS_0".into(), "runs past its buffer".into()],
+        ),
+        (
+            "rotation keys of scalars",
+            Box::new(move |d, _| d["accessors"][rotation]["type"] = json!("SCALAR")),
+            vec!["animation".into(), "must be".into()],
+        ),
+        (
+            "a vertex at 1e30",
+            Box::new(move |d, b| put(d, b, positions, 15, 1e30)),
+            vec!["vertex 5".into(), "more than".into()],
+        ),
+        (
+            "a node far away",
+            Box::new(move |d, _| d["nodes"][0]["translation"] = json!([1e30, 0.0, 0.0])),
+            vec!["translation".into(), "more than".into()],
+        ),
+        (
+            "a key at 1e30 s",
+            Box::new(move |d, b| put(d, b, times, count - 1, 1e30)),
+            vec!["animation".into(), "3600".into()],
+        ),
+        (
+            "a singular bind matrix",
+            Box::new(move |d, b| {
+                for k in 0..16 {
+                    put(d, b, matrices, k, 0.0);
+                }
+            }),
+            vec!["inverse bind matrix of joint 0".into()],
+        ),
+    ];
+    for (name, damage, expect) in cases {
+        let (mut d, mut b) = (doc.clone(), blob.clone());
+        damage(&mut d, &mut b);
+        d["buffers"][0]["uri"] = json!(format!(
+            "data:application/octet-stream;base64,{}",
+            b64.encode(&b)
+        ));
+        let bytes = d.to_string();
+        let err = match Model::from_slice(bytes.as_bytes(), Path::new(ROOT)) {
+            Ok(m) => panic!(
+                "{name}: read without an error ({} vertices)",
+                m.positions.len()
+            ),
+            Err(e) => e.to_string(),
+        };
+        for e in &expect {
+            assert!(err.contains(e.as_str()), "{name}: {e:?} in {err:?}");
+        }
+    }
+}

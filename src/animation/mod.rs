@@ -16,6 +16,11 @@ use bevy::math::{Quat, Vec3};
 use bevy::prelude::{Name, Transform};
 use bevy::reflect::Reflect;
 
+/// The longest a clip may run, seconds (an hour): clip files and models
+/// with a key beyond it are errors, so that no conversion sizes its samples
+/// by an absurd duration.
+pub const MAX_CLIP_SECONDS: f32 = 3600.0;
+
 /// One joint's keys.
 #[derive(Clone, Debug, PartialEq, Reflect)]
 pub struct Channel {

@@ -227,14 +227,28 @@ pub fn export_glb(
         data.push(0);
     }
     let total = 12 + 8 + json_bytes.len() + 8 + data.len();
+    // A GLB states its lengths in 32 bits: a larger file is an error, not
+    // a truncated length.
+    let length = |n: usize| {
+        u32::try_from(n).map_err(|_| {
+            GltfError::Invalid(format!(
+                "the baked clip needs {total} bytes, more than a GLB file can hold (4 GiB): export fewer frames"
+            ))
+        })
+    };
+    let (total_len, json_len, data_len) = (
+        length(total)?,
+        length(json_bytes.len())?,
+        length(data.len())?,
+    );
     let mut out = Vec::with_capacity(total);
     out.extend_from_slice(b"glTF");
     out.extend_from_slice(&2u32.to_le_bytes());
-    out.extend_from_slice(&(total as u32).to_le_bytes());
-    out.extend_from_slice(&(json_bytes.len() as u32).to_le_bytes());
+    out.extend_from_slice(&total_len.to_le_bytes());
+    out.extend_from_slice(&json_len.to_le_bytes());
     out.extend_from_slice(b"JSON");
     out.extend_from_slice(&json_bytes);
-    out.extend_from_slice(&(data.len() as u32).to_le_bytes());
+    out.extend_from_slice(&data_len.to_le_bytes());
     out.extend_from_slice(b"BIN\0");
     out.extend_from_slice(&data);
     Ok((out, baked))

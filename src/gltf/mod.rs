@@ -8,6 +8,9 @@ pub mod bind;
 pub mod export;
 pub mod import;
 pub mod model;
+mod validate;
+
+pub use validate::MAX_COORDINATE;
 
 pub use import::{ImportOptions, ImportReport, import_gltf};
 pub use model::{Model, ModelImage, ModelMaterial};

@@ -3,6 +3,7 @@
 //! the animation channels, sampled as glTF defines them.
 
 use super::GltfError;
+use super::validate;
 use base64::Engine;
 use bevy::math::{Affine3A, Mat4, Quat, Vec3, Vec4};
 use std::path::Path;
@@ -183,6 +184,45 @@ fn read_material(m: &gltf::Material) -> ModelMaterial {
     }
 }
 
+/// Checks a triangle primitive's accessors before they are read: its
+/// positions, texture coordinates and indices, and for a skinned one its
+/// joints and weights.
+fn check_primitive(
+    prim: &gltf::Primitive,
+    buffers: &[Vec<u8>],
+    skinned: bool,
+) -> Result<(), GltfError> {
+    use gltf::Semantic;
+    validate::each(
+        [prim.get(&Semantic::Positions)],
+        "POSITION",
+        validate::POSITIONS,
+        buffers,
+    )?;
+    validate::each(
+        [prim.get(&Semantic::TexCoords(0))],
+        "TEXCOORD_0",
+        validate::TEX_COORDS,
+        buffers,
+    )?;
+    validate::each([prim.indices()], "indices", validate::INDICES, buffers)?;
+    if skinned {
+        validate::each(
+            [prim.get(&Semantic::Joints(0))],
+            "JOINTS_0",
+            validate::JOINTS,
+            buffers,
+        )?;
+        validate::each(
+            [prim.get(&Semantic::Weights(0))],
+            "WEIGHTS_0",
+            validate::WEIGHTS,
+            buffers,
+        )?;
+    }
+    Ok(())
+}
+
 /// Where an image's bytes are: a file, a buffer view, or a `data:` URI.
 fn read_image(image: &gltf::Image, buffers: &[Vec<u8>]) -> Result<ModelImage, GltfError> {
     let bad = |what: String| GltfError::Invalid(format!("image {}: {what}", image.index()));
@@ -191,9 +231,10 @@ fn read_image(image: &gltf::Image, buffers: &[Vec<u8>]) -> Result<ModelImage, Gl
             let data = buffers
                 .get(view.buffer().index())
                 .ok_or_else(|| bad("its buffer is missing".into()))?;
-            let range = view.offset()..view.offset() + view.length();
-            let bytes = data
-                .get(range)
+            let bytes = view
+                .offset()
+                .checked_add(view.length())
+                .and_then(|end| data.get(view.offset()..end))
                 .ok_or_else(|| bad("its view runs past its buffer".into()))?;
             Ok(ModelImage::Embedded {
                 bytes: bytes.to_vec(),
@@ -322,6 +363,16 @@ impl Model {
                 }
             })
             .collect();
+        for n in &nodes {
+            let (t, r, s) = n.trs;
+            validate::coordinate(t, || format!("node {:?}'s translation", n.name))?;
+            if !(r.is_finite() && s.is_finite() && s.abs().min_element() > 0.0) {
+                return Err(GltfError::Invalid(format!(
+                    "node {:?}'s rotation or scale is not finite or scales to nothing",
+                    n.name
+                )));
+            }
+        }
         for n in doc.nodes() {
             for c in n.children() {
                 nodes[c.index()].parent = Some(n.index());
@@ -353,6 +404,12 @@ impl Model {
             })?;
         let skin = skinned.skin().unwrap();
         let joints: Vec<usize> = skin.joints().map(|j| j.index()).collect();
+        validate::each(
+            [skin.inverse_bind_matrices()],
+            "inverse bind matrices",
+            validate::MATRICES,
+            &buffers,
+        )?;
         let inverse_bind: Vec<Mat4> = match skin.reader(get).read_inverse_bind_matrices() {
             Some(m) => m.map(|m| Mat4::from_cols_array_2d(&m)).collect(),
             None => vec![Mat4::IDENTITY; joints.len()],
@@ -361,6 +418,14 @@ impl Model {
             return Err(GltfError::Invalid(
                 "the skin has a different number of inverse bind matrices and joints".into(),
             ));
+        }
+        if let Some(k) = inverse_bind
+            .iter()
+            .position(|m| !(m.is_finite() && m.determinant().abs() > 1e-12))
+        {
+            return Err(GltfError::Invalid(format!(
+                "the inverse bind matrix of joint {k} is not finite or is singular"
+            )));
         }
         let mut model = Model {
             nodes,
@@ -395,11 +460,15 @@ impl Model {
                 other_modes.push(format!("{:?}", prim.mode()));
                 continue;
             }
+            check_primitive(&prim, &buffers, true)?;
             let reader = prim.reader(get);
             let Some(pos) = reader.read_positions() else {
                 continue;
             };
             let pos: Vec<Vec3> = pos.map(Vec3::from).collect();
+            for (k, p) in pos.iter().enumerate() {
+                validate::coordinate(*p, || format!("vertex {k} of the skinned mesh"))?;
+            }
             let js: Vec<[u16; 4]> = match reader.read_joints(0) {
                 Some(j) => j.into_u16().collect(),
                 None => {
@@ -458,11 +527,9 @@ impl Model {
                 } else {
                     *p
                 };
-                if !q.is_finite() {
-                    return Err(GltfError::Invalid(
-                        "a vertex skins to a non-finite position".into(),
-                    ));
-                }
+                validate::coordinate(q, || {
+                    "a vertex of the skinned mesh, in the rest pose,".into()
+                })?;
                 model.positions.push(q);
                 model.weights.push(entry);
                 model.rigid.push(total <= 0.0);
@@ -493,6 +560,7 @@ impl Model {
                 if prim.mode() != gltf::mesh::Mode::Triangles {
                     continue;
                 }
+                check_primitive(&prim, &buffers, false)?;
                 let reader = prim.reader(get);
                 let Some(pos) = reader.read_positions() else {
                     continue;
@@ -500,11 +568,10 @@ impl Model {
                 let pos: Vec<Vec3> = pos
                     .map(|p| to_world.transform_point3(Vec3::from(p)))
                     .collect();
-                if pos.iter().any(|p| !p.is_finite()) {
-                    return Err(GltfError::Invalid(format!(
-                        "mesh node {:?} has a non-finite vertex",
-                        model.nodes[node.index()].name
-                    )));
+                for p in &pos {
+                    validate::coordinate(*p, || {
+                        format!("a vertex of mesh node {:?}", model.nodes[node.index()].name)
+                    })?;
                 }
                 let color = prim.material().pbr_metallic_roughness().base_color_factor();
                 let material = read_material(&prim.material());
@@ -564,6 +631,13 @@ impl Model {
                     gltf::animation::Interpolation::Linear => Interpolation::Linear,
                     gltf::animation::Interpolation::CubicSpline => Interpolation::CubicSpline,
                 };
+                let what = format!("animation {:?}'s keys", anim.name().unwrap_or("?"));
+                validate::accessor(&ch.sampler().input(), &what, validate::TIMES, &buffers)?;
+                let outputs = match path {
+                    Path3::Rotation => validate::ROTATIONS,
+                    Path3::Translation | Path3::Scale => validate::VECTORS,
+                };
+                validate::accessor(&ch.sampler().output(), &what, outputs, &buffers)?;
                 let reader = ch.reader(get);
                 let Some(times) = reader.read_inputs() else {
                     continue;
@@ -596,7 +670,16 @@ impl Model {
                         anim.name().unwrap_or("?")
                     )));
                 }
-                duration = duration.max(*times.last().unwrap());
+                let last = *times.last().unwrap_or(&0.0);
+                if last > validate::MAX_CLIP_SECONDS || times[0] < 0.0 {
+                    return Err(GltfError::Invalid(format!(
+                        "animation {}: a channel's keys run from {}s to {last}s (a clip lies within 0 to {}s)",
+                        anim.name().unwrap_or("?"),
+                        times[0],
+                        validate::MAX_CLIP_SECONDS
+                    )));
+                }
+                duration = duration.max(last);
                 channels.push(Channel {
                     node: ch.target().node().index(),
                     path,

@@ -84,6 +84,17 @@ fn checked(
                 )),
             ));
         }
+        if k.time > crate::animation::MAX_CLIP_SECONDS {
+            return Err(file.invalid(
+                &c.name,
+                Problem::Other(format!(
+                    "clip \"{}\": a key at {:e} s (a clip lasts at most {} s)",
+                    c.name,
+                    k.time,
+                    crate::animation::MAX_CLIP_SECONDS
+                )),
+            ));
+        }
         last = k.time;
         for (joint, angles) in k.joints.iter() {
             // The root may be keyed too: its rotation turns the whole

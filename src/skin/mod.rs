@@ -134,6 +134,13 @@ impl SkinParams {
                 self.resolution
             ));
         }
+        if self.resolution > grow::volume::MAX_RESOLUTION {
+            return bad(format!(
+                "resolution must be at most {}, got {}",
+                grow::volume::MAX_RESOLUTION,
+                self.resolution
+            ));
+        }
         if self.filter_iterations > 64 {
             return bad(format!(
                 "filter_iterations must be at most 64, got {}",

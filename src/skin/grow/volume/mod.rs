@@ -60,6 +60,9 @@ pub enum VolumeError {
     Empty,
 }
 
+/// The most cells along a grid's longest side (and the most margin).
+pub const MAX_RESOLUTION: u32 = 4096;
+
 /// The grid layout for `ellipsoids`: cubic cells, `resolution` cells along
 /// the longest side of their bounding box, and `margin` extra cells on
 /// every side (room for the filter to spread and the surface to close).
@@ -70,6 +73,11 @@ pub fn layout(
 ) -> Result<(UVec3, Vec3, f32), VolumeError> {
     if resolution < 2 {
         return Err(VolumeError::Resolution(resolution));
+    }
+    if resolution > MAX_RESOLUTION || margin > MAX_RESOLUTION {
+        // Before any arithmetic on it: cells near `u32::MAX` overflow.
+        let r = u64::from(resolution.max(margin));
+        return Err(VolumeError::TooLarge(r, r, r));
     }
     let (lo, hi) = ellipsoids
         .iter()
@@ -89,7 +97,7 @@ pub fn layout(
     let cells = (size / spacing).ceil().as_uvec3();
     let dims = cells + UVec3::splat(1 + 2 * margin);
     let d = dims.as_u64vec3();
-    if d.x * d.y * d.z > MAX_SAMPLES || resolution > 4096 {
+    if d.x * d.y * d.z > MAX_SAMPLES {
         return Err(VolumeError::TooLarge(d.x, d.y, d.z));
     }
     let origin = lo - Vec3::splat(margin as f32 * spacing);

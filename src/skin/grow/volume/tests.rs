@@ -115,4 +115,15 @@ fn bad_resolutions_are_errors() {
         Err(VolumeError::TooLarge(..))
     ));
     assert_eq!(layout(&[], 10, 2), Err(VolumeError::Empty));
+    // Near `u32::MAX` (resolution or margin): an error before any
+    // arithmetic on it, which overflowed in debug builds.
+    for (resolution, margin) in [(u32::MAX, 2), (u32::MAX - 1, 0), (40, u32::MAX)] {
+        assert!(
+            matches!(
+                layout(&e, resolution, margin),
+                Err(VolumeError::TooLarge(..))
+            ),
+            "{resolution}, {margin}"
+        );
+    }
 }
