@@ -521,7 +521,10 @@ fn screen_text(
 
 /// Text `size` pixels high anchored (`anchor` as in [`Gizmos::text`]) at
 /// viewport pixel `at`, `depth` metres along the view ray.
-#[allow(clippy::too_many_arguments)]
+#[expect(
+    clippy::too_many_arguments,
+    reason = "the text, its place and its look, as `Gizmos::text` takes them"
+)]
 fn text_at_depth(
     gizmos: &mut Gizmos,
     (camera, eye): (&Camera, &GlobalTransform),
@@ -658,7 +661,10 @@ fn keys(
 }
 
 /// The key list and frame rate at the top left (not in a recording).
-#[allow(clippy::too_many_arguments)]
+#[expect(
+    clippy::too_many_arguments,
+    reason = "a Bevy system: each argument is one query or resource"
+)]
 fn overlay(
     cameras: Query<(&Camera, &GlobalTransform)>,
     time: Res<Time<Real>>,

@@ -20,7 +20,10 @@ fn animals() -> Vec<(String, AnimalParts)> {
         let name = dir.file_name().unwrap().to_string_lossy().to_string();
         let spec = dir.join(format!("{name}.animal.ron"));
         if spec.exists() {
-            #[cfg_attr(not(feature = "gltf"), allow(unused_mut))]
+            #[cfg_attr(
+                not(feature = "gltf"),
+                expect(unused_mut, reason = "only `gltf` changes it")
+            )]
             let mut parts = AnimalParts::load(&spec).unwrap_or_else(|e| panic!("{e}"));
             #[cfg(feature = "gltf")]
             bevy_fauna::gltf::read_fit_target(&mut parts).unwrap_or_else(|e| panic!("{e}"));

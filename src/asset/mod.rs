@@ -126,7 +126,10 @@ impl AssetLoader for AnimalAssetLoader {
             source,
             spec: Some((spec_path.clone(), bytes)),
         };
-        #[cfg_attr(not(feature = "gltf"), allow(unused_mut))]
+        #[cfg_attr(
+            not(feature = "gltf"),
+            expect(unused_mut, reason = "only `gltf` changes it")
+        )]
         let mut parts = AnimalParts::read(&spec_path, &mut src).await?;
         #[cfg(feature = "gltf")]
         crate::gltf::read_fit_target(&mut parts)?;
@@ -423,10 +426,21 @@ impl AnimalAssetLoader {
     #[cfg(feature = "gltf")]
     async fn worn(
         &self,
-        #[cfg_attr(not(feature = "render"), allow(unused_variables))]
+        #[cfg_attr(
+            not(feature = "render"),
+            expect(unused_variables, reason = "read for `render`")
+        )]
         load_context: &mut LoadContext<'_>,
-        #[cfg_attr(not(feature = "render"), allow(unused_variables))] model_path: &str,
-        #[cfg_attr(not(feature = "render"), allow(unused_variables))] model: &crate::gltf::Model,
+        #[cfg_attr(
+            not(feature = "render"),
+            expect(unused_variables, reason = "read for `render`")
+        )]
+        model_path: &str,
+        #[cfg_attr(
+            not(feature = "render"),
+            expect(unused_variables, reason = "read for `render`")
+        )]
+        model: &crate::gltf::Model,
         bound: crate::skin::bind::BoundSkin,
     ) -> Result<Worn, String> {
         #[cfg(feature = "render")]

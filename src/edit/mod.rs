@@ -144,7 +144,10 @@ where
 impl Document {
     /// Opens the animal whose spec is at `spec` on disk.
     pub fn open(spec: impl AsRef<Path>) -> Result<Self, FaunaError> {
-        #[cfg_attr(not(feature = "gltf"), allow(unused_mut))]
+        #[cfg_attr(
+            not(feature = "gltf"),
+            expect(unused_mut, reason = "only `gltf` changes it")
+        )]
         let mut parts = AnimalParts::load(spec)?;
         #[cfg(feature = "gltf")]
         crate::gltf::read_fit_target(&mut parts)?;

@@ -46,7 +46,6 @@ fn hit(e: &crate::ellipsoid::PlacedEllipsoid, origin: Vec3, dir: Vec3) -> Option
 
 /// Clicking an ellipsoid in the 3D view selects its part; with the brush
 /// on, clicking the skin places the brush there.
-#[allow(clippy::too_many_arguments)]
 pub(super) fn pick(
     mut editor: ResMut<Editor>,
     mut contexts: EguiContexts,

@@ -207,7 +207,10 @@ pub fn view_size<'a>(
 
 /// Chooses each skin's [`SkinDetail`] from the cameras (before
 /// reprojection); takes it off when level of detail does not apply.
-#[allow(clippy::too_many_arguments)]
+#[expect(
+    clippy::too_many_arguments,
+    reason = "a Bevy system: each argument is one query or resource"
+)]
 pub(crate) fn choose_detail(
     mut skins: Query<(Entity, &SkinOf, Option<&mut SkinDetail>)>,
     animals: Query<(

@@ -44,7 +44,10 @@ use components::AnimalRelax;
 #[derive(Clone, Copy, Debug)]
 pub struct FaunaPlugins {
     schedule: Interned<dyn ScheduleLabel>,
-    #[cfg_attr(not(feature = "render"), allow(dead_code))]
+    #[cfg_attr(
+        not(feature = "render"),
+        expect(dead_code, reason = "the debug layers need feature `render`")
+    )]
     debug: bool,
 }
 

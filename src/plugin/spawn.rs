@@ -126,7 +126,10 @@ fn record_load_errors(
 struct Spawner<'w, 's> {
     commands: Commands<'w, 's>,
     meshes: ResMut<'w, Assets<Mesh>>,
-    #[cfg_attr(not(feature = "render"), allow(dead_code))]
+    #[cfg_attr(
+        not(feature = "render"),
+        expect(dead_code, reason = "read by the default material, feature `render`")
+    )]
     settings: Res<'w, super::FaunaSettings>,
     #[cfg(feature = "render")]
     materials: Option<ResMut<'w, Assets<bevy::pbr::StandardMaterial>>>,
@@ -201,7 +204,11 @@ impl Spawner<'_, '_> {
         asset: &AnimalAsset,
         pose: Option<&AnimalPose>,
         has_player: bool,
-        #[cfg_attr(not(feature = "render"), allow(unused_variables))] custom_material: bool,
+        #[cfg_attr(
+            not(feature = "render"),
+            expect(unused_variables, reason = "read for `render`")
+        )]
+        custom_material: bool,
     ) {
         let anatomy = asset.anatomy.clone();
         let tree = &anatomy.tree;
@@ -246,7 +253,10 @@ impl Spawner<'_, '_> {
                 asset.coat.is_some() || drawing.as_ref().is_some_and(|d| !d.colors.is_empty());
             #[cfg(feature = "render")]
             let own_material = asset.material.clone().filter(|_| drawing.is_some());
-            #[cfg_attr(not(feature = "render"), allow(unused_mut, unused_variables))]
+            #[cfg_attr(
+                not(feature = "render"),
+                expect(unused_mut, unused_variables, reason = "only `render` adds to it")
+            )]
             let mut entity = self.commands.spawn((
                 Name::new("skin"),
                 SkinOf(e),

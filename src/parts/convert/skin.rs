@@ -13,9 +13,10 @@ use bevy::math::Vec3;
 
 /// Where a loaded skin came from.
 #[derive(Clone, Debug, PartialEq)]
-// Returned once per load, never held in bulk: boxing the stats would buy
-// nothing.
-#[allow(clippy::large_enum_variant)]
+#[expect(
+    clippy::large_enum_variant,
+    reason = "returned once per load, never held in bulk: boxing the stats would buy nothing"
+)]
 pub enum SkinOrigin {
     /// Read from the baked file, which matched the anatomy and parameters.
     Baked,

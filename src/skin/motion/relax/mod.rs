@@ -683,6 +683,7 @@ fn inv_sqrt(x: f32) -> f32 {
         use std::arch::x86_64::{_mm_cvtss_f32, _mm_rsqrt_ss, _mm_set_ss};
         // SAFETY: SSE is part of every x86_64 target (and required above
         // for x86).
+        #[expect(unsafe_code, reason = "the SSE reciprocal square root")]
         let y = unsafe { _mm_cvtss_f32(_mm_rsqrt_ss(_mm_set_ss(x))) };
         y * (1.5 - 0.5 * x * y * y)
     }
@@ -1612,6 +1613,10 @@ impl SkinState {
         if valid {
             for t in &skin.triangles {
                 let [a, b, c] = t.map(|i| i as usize);
+                #[expect(
+                    unsafe_code,
+                    reason = "unchecked indices in the portable normals' loop, checked once per skin"
+                )]
                 // SAFETY: every index is below `n` (checked once per skin,
                 // `triangles_valid`), and both slices hold `n` points.
                 unsafe {

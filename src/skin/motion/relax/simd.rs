@@ -25,6 +25,11 @@
 //! same gathered neighbours ([`Sweep8::normals`]; see
 //! [`super::SkinState::refresh_normals`]).
 
+#![expect(
+    unsafe_code,
+    reason = "AVX2 and FMA intrinsics over raw pointers shared by the sweep's threads; each block says why it holds"
+)]
+
 use bevy::math::{Vec3, Vec3A};
 use std::ops::Range;
 use std::sync::atomic::{AtomicU32, AtomicUsize, Ordering};
@@ -643,7 +648,7 @@ unsafe fn portable(b: &Blocks, s: &Raw, blocks: Range<usize>) -> f32 {
     let n = b.points;
     let mut sq = 0.0;
     let mut new = [Vec3A::ZERO; 8];
-    // SAFETY (whole loop): every index is below `n`, and every per-point
+    // SAFETY: (the whole loop) every index is below `n`, and every per-point
     // or per-place pointer is valid for `n` (the caller's).
     unsafe {
         let at = |i: usize| *s.positions.add(i);
@@ -725,6 +730,11 @@ unsafe fn portable(b: &Blocks, s: &Raw, blocks: Range<usize>) -> f32 {
     sq
 }
 
+/// One sweep of `blocks` eight points at a time (with `NORMALS`, the
+/// normals of the points it steps too).
+///
+/// # Safety
+/// As [`portable`], and AVX2 and FMA must be available.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn sweep_avx2<const NORMALS: bool>(b: &Blocks, s: &Raw, blocks: Range<usize>) -> f32 {
@@ -782,7 +792,7 @@ unsafe fn sweep_avx2<const NORMALS: bool>(b: &Blocks, s: &Raw, blocks: Range<usi
             }
         };
         let any_awake = _mm256_movemask_ps(awake) != 0;
-        // SAFETY (whole block): every gathered index is below `n` (the
+        // SAFETY: (the whole block) every gathered index is below `n` (the
         // lane indices are clamped to the last point, the blocks' indices
         // were made so), the per-slot arrays hold `8 · start[last]` floats,
         // and the per-point arrays at least `n` (checked by the caller).
@@ -1033,7 +1043,10 @@ unsafe fn load8_at(
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 #[inline]
-#[allow(clippy::too_many_arguments)]
+#[expect(
+    clippy::too_many_arguments,
+    reason = "the kernel's pointers and lane masks, kept in registers"
+)]
 fn transpose(
     r0: std::arch::x86_64::__m128,
     r1: std::arch::x86_64::__m128,
@@ -1327,6 +1340,13 @@ impl Corners {
     }
 }
 
+/// The area-weighted normals of `triangles` over `positions`, eight
+/// triangles at a time, into `normals` (through `faces`).
+///
+/// # Safety
+/// AVX2 and FMA must be available; every index of `triangles` must be
+/// below the point count of `b`, which `positions` and `normals` hold, and
+/// `faces` must hold the corner offsets `b` was made with.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn normals_avx2(
@@ -1342,7 +1362,7 @@ unsafe fn normals_avx2(
     // A `Vec3` is three floats: load those, never the fourth (past the
     // last point).
     let xyz = _mm_setr_epi32(-1, -1, -1, 0);
-    // SAFETY (whole function): every triangle index is below `n`, so
+    // SAFETY: (the whole function) every triangle index is below `n`, so
     // `base + 3 i` is valid for the three floats the masked load reads;
     // `faces` holds `8 · ceil((m + 1) / 8)` entries, every face offset in
     // the blocks is at most `4 m`, `normals` holds `n`.
