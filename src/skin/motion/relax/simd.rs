@@ -490,7 +490,7 @@ impl Blocks {
             return None;
         }
         #[cfg(target_arch = "x86_64")]
-        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+        if available() {
             // SAFETY: AVX2 and FMA were detected; every slice holds the
             // points the blocks were made for (above), and every index in
             // the blocks is below that count.
@@ -540,8 +540,7 @@ impl Blocks {
             ..last
         };
         #[cfg(target_arch = "x86_64")]
-        let fast =
-            simd && std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma");
+        let fast = simd && available();
         #[cfg(not(target_arch = "x86_64"))]
         let fast = {
             let _ = simd;
@@ -607,6 +606,26 @@ impl Blocks {
     }
 }
 
+/// Whether this CPU runs the AVX2 and FMA kernels (detected at run time;
+/// never on other architectures).
+#[cfg_attr(
+    not(any(target_arch = "x86_64", test)),
+    expect(dead_code, reason = "the kernels are x86_64's only")
+)]
+pub(crate) fn available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    return std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma");
+    #[cfg(not(target_arch = "x86_64"))]
+    false
+}
+
+#[cfg(test)]
+thread_local! {
+    /// Runs of the AVX2 sweep on this thread (tests: that the fast path
+    /// was taken, not the portable loop twice).
+    pub(super) static AVX2_SWEEPS: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
+}
+
 /// [`sweep_avx2`] (with `fast`) or [`portable`] over `blocks`.
 ///
 /// # Safety
@@ -629,6 +648,8 @@ unsafe fn kernel(b: &Blocks, s: &Raw, blocks: Range<usize>, fast: bool) -> f32 {
 /// As [`portable`], and AVX2 and FMA must be available.
 #[cfg(target_arch = "x86_64")]
 unsafe fn avx2(b: &Blocks, s: &Raw, blocks: Range<usize>) -> f32 {
+    #[cfg(test)]
+    AVX2_SWEEPS.with(|c| c.set(c.get() + 1));
     // SAFETY: the caller's.
     unsafe {
         if s.normals.is_some() {
@@ -1326,7 +1347,7 @@ impl Corners {
             return false;
         }
         #[cfg(target_arch = "x86_64")]
-        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+        if available() {
             // Whole blocks of eight, and the zero normal padding names.
             faces.resize((triangles.len() + 1).div_ceil(8) * 8, Vec3A::ZERO);
             // SAFETY: AVX2 and FMA were detected; the blocks were made for
@@ -1455,7 +1476,7 @@ impl super::FollowGroup {
     /// written) otherwise.
     pub(super) fn run_fma(&self, motion: &[bevy::math::Affine3A], offset: &mut [Vec3A]) -> bool {
         #[cfg(target_arch = "x86_64")]
-        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+        if available() {
             // SAFETY: AVX2 and FMA were detected.
             unsafe {
                 match self.count {
@@ -1509,7 +1530,7 @@ impl super::Placing<'_> {
         virtual_world: &mut [Vec3A],
     ) -> bool {
         #[cfg(target_arch = "x86_64")]
-        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+        if available() {
             // SAFETY: AVX2 and FMA were detected.
             unsafe { self.place_fma::<CARRIED, FOLLOWS>(positions, virtual_world) };
             return true;

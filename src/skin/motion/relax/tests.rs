@@ -633,11 +633,20 @@ fn the_simd_sweep_matches_the_portable_one_point_by_point() {
     }
 }
 
+/// The AVX2 sweep against the portable loop over a clip. Where the CPU has
+/// AVX2 and FMA the fast path must have run (counted), else the test says
+/// that it compared the portable loop with itself.
 #[test]
 fn simd_and_portable_relaxation_agree_over_a_clip() {
     let (a, skin) = setup();
     let clip = crate::animation::JointClip::sweep(&a, 60.0, 0.25);
     let scale = diagonal(&skin);
+    let simd = super::simd::available();
+    if !simd {
+        eprintln!(
+            "this CPU has no AVX2 and FMA: the SIMD sweep cannot run here, the portable loop is compared with itself"
+        );
+    }
     // Every point relaxing, and sleeping skin (the masked sweep); both
     // orders.
     for (sleep, order) in [0.0, 1e-6]
@@ -659,6 +668,7 @@ fn simd_and_portable_relaxation_agree_over_a_clip() {
         let (mut worst, mut worst_normal) = (0.0f32, 0.0f32);
         let mut partly_asleep = 0;
         let wrist = a.tree.find("l_hand").unwrap();
+        let fast_before = super::simd::AVX2_SWEEPS.with(|c| c.get());
         for f in 0..180 {
             if f < 120 {
                 clip.sample(f as f32 / 60.0, &mut pose);
@@ -694,6 +704,15 @@ fn simd_and_portable_relaxation_agree_over_a_clip() {
         );
         if sleep > 0.0 {
             assert!(partly_asleep > 10, "{partly_asleep} frames partly asleep");
+        }
+        let fast_runs = super::simd::AVX2_SWEEPS.with(|c| c.get()) - fast_before;
+        if simd {
+            assert!(
+                fast_runs >= 100,
+                "the AVX2 sweep ran {fast_runs} times in 180 frames (sleep {sleep}, {order:?})"
+            );
+        } else {
+            assert_eq!(fast_runs, 0);
         }
     }
 }
