@@ -570,6 +570,7 @@ fn a_rig_from_another_source_imports_too() {
             fps: 60.0,
             settings: &RelaxSettings::default(),
             joint: None,
+            authored: None,
         },
     );
     assert_eq!(c.nan_count, 0);
@@ -613,6 +614,7 @@ fn the_models_own_meshes_follow_their_clips_within_the_targets() {
                     fps: 60.0,
                     settings: &settings,
                     joint: None,
+                    authored: None,
                 };
                 compare(&b.anatomy, skin, &lbs, &run)
             };
@@ -773,4 +775,122 @@ fn damaged_models_are_errors_naming_what_is_wrong() {
             assert!(err.contains(e.as_str()), "{name}: {e:?} in {err:?}");
         }
     }
+}
+
+/// The reference of `pose_deviation`: where the model's own animation puts
+/// the points riding one joint. With no channel every point is at rest;
+/// a clip that only slides the model's top node moves every one of them by
+/// that slide (root motion, which the resampled clips drop: the husky's own
+/// jump strays further from it than its idle).
+#[test]
+fn the_models_own_animation_places_the_points_riding_one_joint() {
+    use bevy_fauna::gltf::model::{Animation, Channel, Interpolation, Path3};
+    use bevy_fauna::skin::blend::BlendSkinning;
+    use bevy_fauna::skin::compare::{CompareRun, compare};
+    let mut m = model("Husky.gltf");
+    m.scale(0.3);
+    let b = bevy_fauna::gltf::bind::bind_model(
+        &m,
+        "husky",
+        &bevy_fauna::gltf::ImportOptions {
+            scale: 0.3,
+            ..Default::default()
+        },
+        0,
+    )
+    .unwrap();
+    let skin = &b.bound.skin;
+    let weights = &b.bound.point_weights;
+    let top = (0..m.nodes.len())
+        .find(|&n| {
+            m.nodes[n].parent.is_none()
+                && m.joints.iter().any(|&j| {
+                    let mut at = Some(j);
+                    while let Some(x) = at {
+                        if x == n {
+                            return true;
+                        }
+                        at = m.nodes[x].parent;
+                    }
+                    false
+                })
+        })
+        .unwrap();
+    let t0 = m.nodes[top].trs.0;
+    let slide = Vec3::new(0.5, 0.0, 0.0);
+    let mut moved = m.clone();
+    moved.animations = vec![
+        Animation {
+            name: "still".into(),
+            channels: Vec::new(),
+            duration: 1.0,
+        },
+        Animation {
+            name: "slide".into(),
+            channels: vec![Channel {
+                node: top,
+                path: Path3::Translation,
+                interpolation: Interpolation::Linear,
+                times: vec![0.0, 1.0],
+                values: vec![t0.extend(0.0), (t0 + slide).extend(0.0)],
+            }],
+            duration: 1.0,
+        },
+    ];
+    let still = bevy_fauna::gltf::bind::authored(&moved, "still", &b.anatomy, skin, weights)
+        .expect("points ride one joint");
+    // A fifth of the husky's points (its weights are smooth).
+    assert!(
+        still.points.len() > skin.len() / 8,
+        "{} of {}",
+        still.points.len(),
+        skin.len()
+    );
+    let mut at = vec![Vec3::ZERO; still.points.len()];
+    (still.at)(0.7, &mut at);
+    for (&i, p) in still.points.iter().zip(&at) {
+        assert!(
+            p.distance(skin.rest_positions[i as usize]) < 1e-4,
+            "point {i}"
+        );
+    }
+    let slid =
+        bevy_fauna::gltf::bind::authored(&moved, "slide", &b.anatomy, skin, weights).unwrap();
+    (slid.at)(1.0, &mut at);
+    // The top node's own frame may scale the slide (the file's units).
+    let shift = at[0] - skin.rest_positions[slid.points[0] as usize];
+    assert!(shift.length() > 0.01, "{shift}");
+    for (&i, p) in slid.points.iter().zip(&at) {
+        let d = *p - skin.rest_positions[i as usize];
+        assert!(d.distance(shift) < 1e-3, "point {i}: {d} vs {shift}");
+    }
+    assert!(bevy_fauna::gltf::bind::authored(&moved, "nope", &b.anatomy, skin, weights).is_none());
+    // On the husky's own clips: its jump leaves the ground (root motion
+    // the resampled clip does not carry), its idle stays where it stands.
+    let lbs = BlendSkinning::new(&b.anatomy, &skin.rest_positions, weights);
+    let deviation = |name: &str| {
+        let clip = b.clips.iter().find(|c| c.name == name).unwrap();
+        let reference = bevy_fauna::gltf::bind::authored(&m, name, &b.anatomy, skin, weights);
+        let settings = RelaxSettings::default();
+        compare(
+            &b.anatomy,
+            skin,
+            &lbs,
+            &CompareRun {
+                clip,
+                frames: (clip.duration * 60.0) as usize,
+                fps: 60.0,
+                settings: &settings,
+                joint: None,
+                authored: reference.as_ref(),
+            },
+        )
+        .pose_deviation
+        .unwrap()
+    };
+    let (idle, jump) = (deviation("Idle"), deviation("Gallop_Jump"));
+    assert!(
+        idle.lbs < 0.01 && jump.lbs > 2.0 * idle.lbs,
+        "{idle:?} {jump:?}"
+    );
 }

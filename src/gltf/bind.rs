@@ -178,3 +178,59 @@ pub fn segment_weights(model: &Model, anatomy: &Anatomy) -> Vec<SegmentWeights> 
         })
         .collect()
 }
+
+/// Least share of a point's skin weight on one segment for it to count as
+/// riding that joint ([`authored`]).
+pub const RIDING_WEIGHT: f32 = 0.95;
+
+/// Where `model`'s own animation `clip` puts the points of `skin` that
+/// ride one joint (at least [`RIDING_WEIGHT`] of their `weights` on one
+/// segment named like a model node): each carried by that node's motion
+/// from rest, as the glTF plays it (translations, scales and the nodes
+/// the imported tree dropped included). The reference of `fauna
+/// compare`'s `pose_deviation`. `None` when the model has no such clip or
+/// no point rides one joint.
+pub fn authored<'a>(
+    model: &'a Model,
+    clip: &str,
+    anatomy: &Anatomy,
+    skin: &crate::skin::Skin,
+    weights: &[SegmentWeights],
+) -> Option<crate::skin::compare::Authored<'a>> {
+    let animation = model.animations.iter().find(|a| a.name == clip)?;
+    let node_of: HashMap<&str, usize> = model
+        .nodes
+        .iter()
+        .enumerate()
+        .map(|(i, n)| (n.name.as_str(), i))
+        .collect();
+    let (mut points, mut nodes, mut rest) = (Vec::new(), Vec::new(), Vec::new());
+    for (i, (w, p)) in weights.iter().zip(&skin.rest_positions).enumerate() {
+        let Some(&(s, x)) = w.iter().max_by(|a, b| a.1.total_cmp(&b.1)) else {
+            continue;
+        };
+        let segment = anatomy.tree.segments().get(s as usize);
+        let node = segment.and_then(|seg| node_of.get(seg.name.as_str()));
+        if let Some(&node) = node
+            && x >= RIDING_WEIGHT
+        {
+            points.push(i as u32);
+            nodes.push(node);
+            rest.push(*p);
+        }
+    }
+    if points.is_empty() {
+        return None;
+    }
+    let rest_world = model.world_transforms(&model.rest_locals());
+    let from_rest: Vec<bevy::math::Affine3A> = rest_world.iter().map(|m| m.inverse()).collect();
+    Some(crate::skin::compare::Authored {
+        points,
+        at: Box::new(move |t, out| {
+            let world = model.world_transforms(&model.locals_at(animation, t));
+            for ((o, &n), p) in out.iter_mut().zip(&nodes).zip(&rest) {
+                *o = (world[n] * from_rest[n]).transform_point3(*p);
+            }
+        }),
+    })
+}

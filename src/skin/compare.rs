@@ -113,6 +113,35 @@ pub struct Comparison {
     /// ([`intersecting_pairs`](super::intersect::intersecting_pairs)) on
     /// any one frame.
     pub crossings_max: BySkinning<usize>,
+    /// With the model's own animation ([`CompareRun::authored`]): the
+    /// median distance, over the points riding one joint and the frames,
+    /// of each point from where the model's animation puts it, over the
+    /// diagonal; for LBS and DQS (by the segment frames the clip sets:
+    /// what resampling the clip onto the segment tree loses) and for the
+    /// skin. `None` without the model's animation.
+    pub pose_deviation: Option<BySkinning<f32>>,
+}
+
+/// Writes the positions of [`Authored::points`] at a time (seconds), one
+/// per point, in the animal frame.
+pub type PlaceAt<'a> = Box<dyn Fn(f32, &mut [Vec3]) + 'a>;
+
+/// Where a model's own animation puts some of the skin's points (those
+/// riding one joint): the reference for [`Comparison::pose_deviation`].
+pub struct Authored<'a> {
+    /// The points (indices into the skin's points).
+    pub points: Vec<u32>,
+    /// Writes their positions at a time (seconds), one per point, in the
+    /// animal frame.
+    pub at: PlaceAt<'a>,
+}
+
+impl std::fmt::Debug for Authored<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Authored")
+            .field("points", &self.points.len())
+            .finish_non_exhaustive()
+    }
 }
 
 /// Fewest region points for a joint to be measured.
@@ -349,6 +378,8 @@ pub struct CompareRun<'a> {
     pub settings: &'a RelaxSettings,
     /// A joint measured first, besides the clip's most bent.
     pub joint: Option<SegmentId>,
+    /// The model's own animation of the clip, where there is one.
+    pub authored: Option<&'a Authored<'a>>,
 }
 
 /// The joints measured: `named` first, then the most bent over the clip
@@ -437,6 +468,8 @@ pub fn compare(
     let mut ms = BySkinning::each(Vec::new);
     let mut anatomy_ms = Vec::new();
     let mut sum = 0.0f64;
+    let mut reference = Vec::new();
+    let mut posed_from = BySkinning::each(Vec::new);
     for f in 0..frames {
         let t = f as f32 / run.fps;
         run.clip.sample(t, &mut pose);
@@ -473,7 +506,22 @@ pub fn compare(
             sum += d as f64;
             out.deviation.1 = out.deviation.1.max(d);
         }
+        if let Some(a) = run.authored {
+            reference.resize(a.points.len(), Vec3::ZERO);
+            (a.at)(t, &mut reference);
+            for (from, points) in posed_from.each_mut().into_iter().zip(posed) {
+                from.extend(
+                    a.points
+                        .iter()
+                        .zip(&reference)
+                        .map(|(&i, r)| points[i as usize].distance(*r) / diagonal),
+                );
+            }
+        }
     }
+    out.pose_deviation = run
+        .authored
+        .map(|_| posed_from.map(|mut v| quantile(&mut v, 0.5)));
     out.deviation.0 = (sum / (frames * skin.len()).max(1) as f64) as f32;
     out.frame_ms = ms.map(median);
     out.anatomy_frame_ms = median(anatomy_ms);
@@ -514,6 +562,7 @@ mod tests {
                 fps: 60.0,
                 settings: &settings,
                 joint: Some(elbow),
+                authored: None,
             },
         );
         let j = &c.joints[0];
@@ -551,6 +600,7 @@ mod tests {
                 fps: 60.0,
                 settings: &settings,
                 joint: None,
+                authored: None,
             },
         );
         assert!(

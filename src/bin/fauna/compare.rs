@@ -63,7 +63,7 @@ pub fn run(args: &Args) -> Result<(), String> {
     let is_model = [".glb", ".gltf"]
         .iter()
         .any(|e| spec.to_ascii_lowercase().ends_with(e));
-    let (anatomy, skin, lbs, clips, kind) = if is_model {
+    let (anatomy, skin, lbs, clips, kind, model) = if is_model {
         use bevy_fauna::gltf::{ImportOptions, Model, bind::bind_model};
         let scale: f32 = number("--scale", args.scale.as_deref(), 1.0)?;
         if !(scale.is_finite() && scale > 0.0) {
@@ -100,7 +100,7 @@ pub fn run(args: &Args) -> Result<(), String> {
             &b.bound.skin.rest_positions,
             &b.bound.point_weights,
         );
-        (b.anatomy, b.bound.skin, lbs, b.clips, "model")
+        (b.anatomy, b.bound.skin, lbs, b.clips, "model", Some(model))
     } else {
         let l = load_animal(spec)?;
         let clips = l.parts.joint_clips(&l.anatomy).map_err(|e| e.to_string())?;
@@ -114,7 +114,7 @@ pub fn run(args: &Args) -> Result<(), String> {
                 "grown",
             ),
         };
-        (l.anatomy, l.skin, lbs, clips, kind)
+        (l.anatomy, l.skin, lbs, clips, kind, l.model)
     };
     let joint = match &args.joint {
         Some(name) => Some(
@@ -168,6 +168,11 @@ pub fn run(args: &Args) -> Result<(), String> {
         contact: args.contact,
         ..Default::default()
     };
+    // Where the model's own animation of the clip puts the points riding
+    // one joint (a model's own mesh only).
+    let authored = model.as_ref().and_then(|m| {
+        bevy_fauna::gltf::bind::authored(m, &clip.name, &anatomy, &skin, &lbs.weights)
+    });
     let c = compare(
         &anatomy,
         &skin,
@@ -178,6 +183,7 @@ pub fn run(args: &Args) -> Result<(), String> {
             fps,
             settings: &settings,
             joint,
+            authored: authored.as_ref(),
         },
     );
     let each = |b: BySkinning<f32>| json!({"lbs": b.lbs, "dqs": b.dqs, "fauna": b.fauna});
@@ -217,6 +223,8 @@ pub fn run(args: &Args) -> Result<(), String> {
                 "joints": joints,
                 "surface_change_p95_deg": each(c.surface_change_deg.map(|s| s.0)),
                 "surface_change_p99_deg": each(c.surface_change_deg.map(|s| s.1)),
+                "pose_deviation": c.pose_deviation.map(|d| d.fauna),
+                "pose_deviation_by": c.pose_deviation.map(each),
                 "crossings_max": {
                     "lbs": c.crossings_max.lbs,
                     "dqs": c.crossings_max.dqs,
@@ -276,6 +284,14 @@ pub fn run(args: &Args) -> Result<(), String> {
             s.fauna.0,
             s.fauna.1
         );
+        if let Some(d) = c.pose_deviation {
+            out!(
+                "  pose deviation    LBS {:.4}   DQS {:.4}   fauna {:.4} of the diagonal (median, points on one joint, from the model's own animation)",
+                d.lbs,
+                d.dqs,
+                d.fauna
+            );
+        }
         let x = c.crossings_max;
         out!(
             "  crossing pairs    LBS {}   DQS {}   fauna {} (most on a frame)",

@@ -113,6 +113,9 @@ pub(crate) struct Loaded {
     /// A model's own skin weights per skin point (its own mesh as the
     /// skin); `None` for a grown skin.
     pub weights: Option<Vec<SegmentWeights>>,
+    /// The model whose mesh is the skin (scaled to metres), for what reads
+    /// its own animation; `None` for a grown skin.
+    pub model: Option<bevy_fauna::gltf::Model>,
 }
 
 /// The text of `spec` when it is a spec naming a model.
@@ -131,7 +134,7 @@ fn load_model_spec(spec: &str, text: String) -> Result<Loaded, String> {
         .map_err(|e| e.to_string())?;
     let path = resolve(spec, &part.value.model);
     let model = Model::read(Path::new(&path)).map_err(|e| format!("{path}: {e}"))?;
-    let (_, b, warning) = bind_spec(&part.value, model).map_err(|e| format!("{path}: {e}"))?;
+    let (model, b, warning) = bind_spec(&part.value, model).map_err(|e| format!("{path}: {e}"))?;
     if let Some(w) = warning {
         eprintln!("fauna: warning: {spec}: {w}");
     }
@@ -141,6 +144,7 @@ fn load_model_spec(spec: &str, text: String) -> Result<Loaded, String> {
             anatomy: b.anatomy,
             skin: b.bound.skin,
             weights: Some(b.bound.point_weights),
+            model: Some(model),
         }),
         SkinSource::Grown => {
             let (skin, _) = bevy_fauna::parts::convert::load_or_grow(&b.anatomy, &b.parts)
@@ -151,6 +155,7 @@ fn load_model_spec(spec: &str, text: String) -> Result<Loaded, String> {
                 anatomy: b.anatomy,
                 skin,
                 weights: None,
+                model: None,
             })
         }
     }
@@ -178,6 +183,7 @@ pub(crate) fn load_animal(spec: &str) -> Result<Loaded, String> {
             anatomy,
             skin: bound.skin,
             weights: Some(bound.point_weights),
+            model: Some(model),
         });
     }
     let (skin, _) = bevy_fauna::parts::convert::load_or_grow(&anatomy, &parts)
@@ -188,6 +194,7 @@ pub(crate) fn load_animal(spec: &str) -> Result<Loaded, String> {
         anatomy,
         skin,
         weights: None,
+        model: None,
     })
 }
 

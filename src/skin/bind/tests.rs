@@ -518,6 +518,7 @@ fn the_tissue_floor_keeps_the_bent_elbow_off_its_bones() {
                 fps: 60.0,
                 settings: &settings,
                 joint: Some(lower),
+                authored: None,
             },
         )
         .joints[0]
