@@ -780,8 +780,8 @@ fn damaged_models_are_errors_naming_what_is_wrong() {
 /// The reference of `pose_deviation`: where the model's own animation puts
 /// the points riding one joint. With no channel every point is at rest;
 /// a clip that only slides the model's top node moves every one of them by
-/// that slide (root motion, which the resampled clips drop: the husky's own
-/// jump strays further from it than its idle).
+/// that slide; and the husky's own clips, resampled with their root motion,
+/// keep those points within 0.3 % of the diagonal of it.
 #[test]
 fn the_models_own_animation_places_the_points_riding_one_joint() {
     use bevy_fauna::gltf::model::{Animation, Channel, Interpolation, Path3};
@@ -865,12 +865,13 @@ fn the_models_own_animation_places_the_points_riding_one_joint() {
         assert!(d.distance(shift) < 1e-3, "point {i}: {d} vs {shift}");
     }
     assert!(bevy_fauna::gltf::bind::authored(&moved, "nope", &b.anatomy, skin, weights).is_none());
-    // On the husky's own clips: its jump leaves the ground (root motion
-    // the resampled clip does not carry), its idle stays where it stands.
+    // On the husky's own clips, resampled onto the segment tree with their
+    // root motion: within 0.3 % of the diagonal, the idle and the jump
+    // alike; the jump without its root motion (as the clips were before)
+    // strays by several per cent.
     let lbs = BlendSkinning::new(&b.anatomy, &skin.rest_positions, weights);
-    let deviation = |name: &str| {
-        let clip = b.clips.iter().find(|c| c.name == name).unwrap();
-        let reference = bevy_fauna::gltf::bind::authored(&m, name, &b.anatomy, skin, weights);
+    let deviation = |clip: &bevy_fauna::animation::JointClip| {
+        let reference = bevy_fauna::gltf::bind::authored(&m, &clip.name, &b.anatomy, skin, weights);
         let settings = RelaxSettings::default();
         compare(
             &b.anatomy,
@@ -888,9 +889,17 @@ fn the_models_own_animation_places_the_points_riding_one_joint() {
         .pose_deviation
         .unwrap()
     };
-    let (idle, jump) = (deviation("Idle"), deviation("Gallop_Jump"));
-    assert!(
-        idle.lbs < 0.01 && jump.lbs > 2.0 * idle.lbs,
-        "{idle:?} {jump:?}"
-    );
+    let clip = |name: &str| b.clips.iter().find(|c| c.name == name).unwrap().clone();
+    let (idle, jump) = (deviation(&clip("Idle")), deviation(&clip("Gallop_Jump")));
+    for d in [idle, jump] {
+        assert!(
+            d.fauna <= 0.003 && d.lbs <= 0.003 && d.dqs <= 0.003,
+            "{idle:?} {jump:?}"
+        );
+    }
+    let mut grounded = clip("Gallop_Jump");
+    assert!(!grounded.root.is_empty(), "the jump has root motion");
+    grounded.root.clear();
+    let lost = deviation(&grounded);
+    assert!(lost.lbs > 0.02, "{lost:?}");
 }

@@ -1,6 +1,6 @@
 //! The segment tree and its rest geometry (paper §3, figure 1).
 
-use bevy::math::{Isometry3d, Quat};
+use bevy::math::{Isometry3d, Quat, Vec3};
 use bevy::reflect::Reflect;
 
 /// Index of a segment in its [`Tree`].
@@ -47,11 +47,15 @@ pub struct Tree {
 
 /// The state transform of every joint (§3): each segment's rotation about
 /// its joint from the rest orientation, in its rest frame. The root's entry
-/// turns the whole animal about the root joint.
+/// turns the whole animal about the root joint, and the root may also move
+/// from its rest place (root motion: a model's own clips carry it).
 #[derive(Clone, Debug, Default, PartialEq, Reflect)]
 pub struct Pose {
     /// One rotation per segment, by [`SegmentId`].
     pub rotations: Vec<Quat>,
+    /// The root joint's translation from its rest place, in the animal
+    /// frame (metres; zero at rest).
+    pub root_offset: Vec3,
 }
 
 impl Pose {
@@ -59,6 +63,7 @@ impl Pose {
     pub fn rest(tree: &Tree) -> Self {
         Self {
             rotations: vec![Quat::IDENTITY; tree.len()],
+            root_offset: Vec3::ZERO,
         }
     }
 
@@ -152,12 +157,22 @@ impl Tree {
         Isometry3d::new(s.rest.translation, s.rest.rotation * rotation)
     }
 
+    /// [`Self::local_frame`] for `pose`: its rotation of `id`, and for the
+    /// root its [`Pose::root_offset`] too.
+    pub fn posed_local_frame(&self, id: SegmentId, pose: &Pose) -> Isometry3d {
+        let mut f = self.local_frame(id, pose.get(id));
+        if self.get(id).parent.is_none() && pose.root_offset.is_finite() {
+            f.translation += bevy::math::Vec3A::from(pose.root_offset);
+        }
+        f
+    }
+
     /// Every segment's frame in the animal frame for `pose`, into `out`
     /// (resized; no allocation once it has the capacity).
     pub fn frames(&self, pose: &Pose, out: &mut Vec<Isometry3d>) {
         out.clear();
         for (i, s) in self.segments.iter().enumerate() {
-            let local = self.local_frame(SegmentId(i as u32), pose.get(SegmentId(i as u32)));
+            let local = self.posed_local_frame(SegmentId(i as u32), pose);
             let frame = match s.parent {
                 Some(p) => out[p.index()] * local,
                 None => local,

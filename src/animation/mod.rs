@@ -60,6 +60,10 @@ pub struct JointClip {
     pub channels: Vec<Channel>,
     /// One channel per keyed muscle activation.
     pub muscles: Vec<MuscleChannel>,
+    /// Root motion: (time, the root joint's translation from its rest
+    /// place in the animal frame, metres), Hermite-interpolated like the
+    /// joints; empty, the root stays where it rests.
+    pub root: Vec<(f32, Vec3)>,
 }
 
 impl JointClip {
@@ -93,6 +97,7 @@ impl JointClip {
             looping: true,
             channels,
             muscles: Vec::new(),
+            root: Vec::new(),
         }
     }
 
@@ -112,6 +117,7 @@ impl JointClip {
                 ],
             }],
             muscles: Vec::new(),
+            root: Vec::new(),
         }
     }
 
@@ -128,6 +134,9 @@ impl JointClip {
                 ch.segment,
                 degrees_to_quat(hermite(&ch.keys, t, self.looping)),
             );
+        }
+        if !self.root.is_empty() {
+            pose.root_offset = hermite(&self.root, t, self.looping);
         }
     }
 
@@ -150,7 +159,8 @@ impl JointClip {
     /// A Bevy [`AnimationClip`] animating each segment's `Transform` rotation
     /// (rest rotation × state, so it composes with the rest geometry the way
     /// the segment entities do), sampled at `fps` and interpolated between
-    /// samples by Bevy (slerp), and each keyed muscle's
+    /// samples by Bevy (slerp), the root's `Transform` translation where
+    /// the clip has root motion, and each keyed muscle's
     /// [`MuscleActivation`]. `targets[i]` is segment `i`'s target id,
     /// `muscle_targets[m]` muscle `m`'s.
     pub fn to_animation_clip(
@@ -176,6 +186,24 @@ impl JointClip {
                 clip.add_curve_to_target(
                     targets[ch.segment.index()],
                     AnimatableCurve::new(animated_field!(Transform::rotation), curve),
+                );
+            }
+        }
+        if !self.root.is_empty() {
+            let root = tree.root();
+            let rest = Vec3::from(tree.get(root).rest.translation);
+            let samples: Vec<Vec3> = (0..=frames)
+                .map(|f| {
+                    let t = self.duration * f as f32 / frames as f32;
+                    rest + hermite(&self.root, t, self.looping)
+                })
+                .collect();
+            let interval = bevy::math::curve::Interval::new(0.0, self.duration.max(1e-3))
+                .expect("a positive duration");
+            if let Ok(curve) = SampleAutoCurve::new(interval, samples) {
+                clip.add_curve_to_target(
+                    targets[root.index()],
+                    AnimatableCurve::new(animated_field!(Transform::translation), curve),
                 );
             }
         }

@@ -59,3 +59,48 @@ fn bevy_clip_matches_the_sampled_pose() {
     ids.dedup();
     assert_eq!(ids.len(), a.tree.len());
 }
+
+/// Root motion: a clip's root keys move the root's frame, and every
+/// segment with it, by the interpolated offset, the joints' rotations
+/// untouched; the Bevy clip animates the root's translation too.
+#[test]
+fn root_motion_moves_the_whole_animal() {
+    let a = crate::test_util::two_armed();
+    let root = a.tree.root();
+    let clip = JointClip {
+        name: "slide".into(),
+        duration: 2.0,
+        looping: false,
+        channels: Vec::new(),
+        muscles: Vec::new(),
+        root: vec![(0.0, Vec3::ZERO), (2.0, Vec3::new(0.4, 0.2, 0.0))],
+    };
+    let (mut pose, mut rest, mut moved) = (a.rest_pose(), Vec::new(), Vec::new());
+    a.tree.frames(&pose, &mut rest);
+    clip.sample(2.0, &mut pose);
+    assert!((pose.root_offset - Vec3::new(0.4, 0.2, 0.0)).length() < 1e-6);
+    a.tree.frames(&pose, &mut moved);
+    for (r, m) in rest.iter().zip(&moved) {
+        let d = Vec3::from(m.translation - r.translation);
+        assert!((d - Vec3::new(0.4, 0.2, 0.0)).length() < 1e-5, "{d}");
+        assert!(r.rotation.angle_between(m.rotation) < 1e-5);
+    }
+    clip.sample(1.0, &mut pose);
+    assert!(pose.root_offset.x > 0.0 && pose.root_offset.x < 0.4);
+    // Without root keys a clip leaves the offset as it was.
+    let still = JointClip {
+        root: Vec::new(),
+        ..clip.clone()
+    };
+    still.sample(0.5, &mut pose);
+    assert!(pose.root_offset.x > 0.0);
+    let targets = segment_target_ids(&a.tree);
+    let bevy = clip.to_animation_clip(&a.tree, &targets, &[], 30.0);
+    assert!(bevy.curves_for_target(targets[root.index()]).is_some());
+    assert!(
+        still
+            .to_animation_clip(&a.tree, &targets, &[], 30.0)
+            .curves_for_target(targets[root.index()])
+            .is_none()
+    );
+}

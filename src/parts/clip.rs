@@ -50,6 +50,12 @@ pub struct KeyFrame {
     /// is interpolated between the keys that name it.
     #[serde(default, skip_serializing_if = "NamedMap::is_empty")]
     pub muscles: NamedMap<f32>,
+    /// Root motion: the root joint's translation from its rest place,
+    /// metres in the animal frame (`fauna import` writes the model's own).
+    /// Left out of a key, it is interpolated between the keys that have
+    /// it; left out of every key, the root stays where it rests.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub root: Option<V3>,
 }
 
 /// Checks a clip file against `tree`: joints exist, times are finite and
@@ -74,6 +80,7 @@ fn checked(
     let mut keyed: Vec<MuscleChannel> = Vec::new();
     let mut channels: Vec<Channel> = Vec::new();
     let mut last = f32::NEG_INFINITY;
+    let mut root: Vec<(f32, Vec3)> = Vec::new();
     for k in &c.keys {
         if !k.time.is_finite() || k.time < 0.0 || k.time <= last {
             return Err(file.invalid(
@@ -96,6 +103,19 @@ fn checked(
             ));
         }
         last = k.time;
+        if let Some(offset) = k.root {
+            let v = Vec3::new(offset.0, offset.1, offset.2);
+            if let Some(bad) = crate::parts::bad_component(offset) {
+                return Err(file.invalid(
+                    &c.name,
+                    Problem::NotFinite {
+                        what: format!("clip \"{}\" root offset at {} s", c.name, k.time),
+                        value: bad,
+                    },
+                ));
+            }
+            root.push((k.time, v));
+        }
         for (joint, angles) in k.joints.iter() {
             // The root may be keyed too: its rotation turns the whole
             // animal about the root joint.
@@ -163,6 +183,7 @@ fn checked(
         looping: c.looping,
         channels,
         muscles: keyed,
+        root,
     })
 }
 

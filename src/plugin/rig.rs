@@ -51,8 +51,7 @@ fn apply_pose(
             if let Ok((of, mut t)) = segments.get_mut(seg)
                 && of.segment.index() < tree.len()
             {
-                let want =
-                    Transform::from_isometry(tree.local_frame(of.segment, pose.0.get(of.segment)));
+                let want = Transform::from_isometry(tree.posed_local_frame(of.segment, &pose.0));
                 if *t != want {
                     *t = want;
                 }
