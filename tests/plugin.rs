@@ -1438,23 +1438,27 @@ fn linear_blend_skinning_is_the_models_own_blend_and_can_be_switched() {
     let skin = app.world().get::<RigSkin>(e).unwrap().entity();
     let v = app.world().get::<SkinVertices>(skin).unwrap().clone();
     let weights = v.weights.clone().expect("the model's own weights");
+    let live_positions = |app: &App| {
+        app.world()
+            .get::<SkinMotion>(skin)
+            .unwrap()
+            .state
+            .positions
+            .clone()
+    };
+    let farthest = |a: &[Vec3], b: &[Vec3]| {
+        a.iter()
+            .zip(b)
+            .map(|(p, q)| p.distance(*q))
+            .fold(0.0f32, f32::max)
+    };
     let mut lbs =
         bevy_fauna::skin::blend::BlendSkinning::new(&rig.anatomy, &v.skin.rest_positions, &weights);
     let state = bevy_fauna::anatomy::AnatomyState::new(&rig.anatomy, &pose);
     let mut expected = Vec::new();
     lbs.pose(&state.frames, &mut expected);
-    let live = app
-        .world()
-        .get::<SkinMotion>(skin)
-        .unwrap()
-        .state
-        .positions
-        .clone();
-    let worst = live
-        .iter()
-        .zip(&expected)
-        .map(|(a, b)| a.distance(*b))
-        .fold(0.0f32, f32::max);
+    let live = live_positions(&app);
+    let worst = farthest(&live, &expected);
     assert!(worst < 1e-5, "{worst} from the model's own blend");
     // Mesh drawn from it.
     let drawing = v.drawing.clone().unwrap();
@@ -1471,24 +1475,10 @@ fn linear_blend_skinning_is_the_models_own_blend_and_can_be_switched() {
     let mut dqs = lbs.with_method(bevy_fauna::skin::blend::BlendMethod::DualQuaternion);
     let mut expected_dqs = Vec::new();
     dqs.pose(&state.frames, &mut expected_dqs);
-    let live_dqs = app
-        .world()
-        .get::<SkinMotion>(skin)
-        .unwrap()
-        .state
-        .positions
-        .clone();
-    let worst = live_dqs
-        .iter()
-        .zip(&expected_dqs)
-        .map(|(a, b)| a.distance(*b))
-        .fold(0.0f32, f32::max);
+    let live_dqs = live_positions(&app);
+    let worst = farthest(&live_dqs, &expected_dqs);
     assert!(worst < 1e-5, "{worst} from the model's own weights as DQS");
-    let off = live_dqs
-        .iter()
-        .zip(&live)
-        .map(|(a, b)| a.distance(*b))
-        .fold(0.0f32, f32::max);
+    let off = farthest(&live_dqs, &live);
     assert!(off > 1e-3, "DQS is not LBS at a bent joint: {off}");
     // Back to the anatomy: relaxed over the ellipsoids, not the blend.
     app.world_mut().entity_mut(e).insert(Skinning::Anatomy);
@@ -1498,19 +1488,9 @@ fn linear_blend_skinning_is_the_models_own_blend_and_can_be_switched() {
             .get::<bevy_fauna::components::BlendedSkin>(skin)
             .is_none()
     );
-    let relaxed = app
-        .world()
-        .get::<SkinMotion>(skin)
-        .unwrap()
-        .state
-        .positions
-        .clone();
+    let relaxed = live_positions(&app);
     assert!(relaxed.iter().all(|p| p.is_finite()));
-    let apart = relaxed
-        .iter()
-        .zip(&expected)
-        .map(|(a, b)| a.distance(*b))
-        .fold(0.0f32, f32::max);
+    let apart = farthest(&relaxed, &expected);
     assert!(
         apart > 1e-3,
         "the anatomy moves the skin otherwise ({apart})"
