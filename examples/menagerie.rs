@@ -19,12 +19,14 @@
 //! what a game engine does, instead of the anatomy; `--at SECONDS` hold the clip at that time; `--record N`
 //! save N frames in a row from `--frames` on (`PATH`'s name with `_000`,
 //! `_001`, ...); `--fps F` a fixed clock of F frames a second (for even
-//! recordings whatever the render rate; a recording hides the key list).
+//! recordings whatever the render rate; a recording hides the key list);
+//! `--contact`, `--tissue-floor` those settings on.
 //!
 //! Keys: 1 skin, 2 wireframe, 3 bones and tendons, 4 muscles, 5 stuffing,
-//! 6 anchor vectors; Up/Down relaxation iterations; C collision; L
-//! linear-blend skinning on/off; Tab a close-up of the next animal, Escape
-//! the whole herd; Space pause. Drag with the left mouse button to orbit, wheel to zoom.
+//! 6 anchor vectors; Up/Down relaxation iterations; C collision; K crease
+//! contact; T the tissue floor; L the skinning (anatomy, linear-blend,
+//! dual-quaternion); Tab a close-up of the next animal, Escape the whole
+//! herd; Space pause. Drag with the left mouse button to orbit, wheel to zoom.
 
 use bevy::prelude::*;
 use bevy::time::TimeUpdateStrategy;
@@ -61,6 +63,9 @@ struct Options {
     jiggle: bool,
     /// Crease contact on from the start (`--contact`; key K toggles it).
     contact: bool,
+    /// The tissue floor on from the start (`--tissue-floor`; key T
+    /// toggles it).
+    tissue_floor: bool,
     /// Hold the clip at this time (seconds).
     at: Option<f32>,
     /// Frames saved in a row from `--screenshot` on (`--record N`).
@@ -105,6 +110,7 @@ fn options() -> Result<Options, String> {
             }
             "--jiggle" => o.jiggle = true,
             "--contact" => o.contact = true,
+            "--tissue-floor" => o.tissue_floor = true,
             "--at" => o.at = Some(value()?.parse().map_err(|_| "--at takes seconds")?),
             "--screenshot" => o.screenshot = Some(value()?),
             "--record" => o.record = value()?.parse().map_err(|_| "--record takes a number")?,
@@ -181,6 +187,7 @@ fn main() {
             jiggle: options.jiggle,
             relax: RelaxSettings {
                 contact: options.contact,
+                tissue_floor: options.tissue_floor,
                 ..Default::default()
             },
             ..Default::default()
@@ -645,6 +652,9 @@ fn keys(
     if input.just_pressed(KeyCode::KeyK) {
         r.contact = !r.contact;
     }
+    if input.just_pressed(KeyCode::KeyT) {
+        r.tissue_floor = !r.tissue_floor;
+    }
     if input.just_pressed(KeyCode::KeyJ) {
         settings.jiggle = !settings.jiggle;
     }
@@ -708,10 +718,11 @@ fn overlay(
             on(layers.anchors),
         ),
         format!(
-            "[up/down] iterations {} | [C] collision {} | [K] crease contact {}",
+            "[up/down] iterations {} | [C] collision {} | [K] crease contact {} | [T] tissue floor {}",
             settings.relax.iterations,
             on(settings.relax.collide),
             on(settings.relax.contact),
+            on(settings.relax.tissue_floor),
         ),
         format!(
             "[J] jiggle {} | [R] reflexes {} | [F] flex | [L] skinning: {}",
