@@ -148,7 +148,13 @@ fn mutated_part_files_give_errors_not_panics() {
                 let parts = read_from(&spec, &files)?;
                 let anatomy = Anatomy::try_from(&parts)?;
                 let clips = parts.joint_clips(&anatomy)?;
-                Ok::<_, bevy_fauna::parts::FaunaError>((anatomy, clips))
+                // The (maybe mutated) skin file's parameters.
+                let params = parts
+                    .skin
+                    .as_ref()
+                    .map(|f| f.value.params.clone())
+                    .unwrap_or_default();
+                Ok::<_, bevy_fauna::parts::FaunaError>((anatomy, clips, params))
             }));
             match result {
                 Err(_) => panic!("{animal} round {round}: panicked on a mutated {target}"),
@@ -158,15 +164,25 @@ fn mutated_part_files_give_errors_not_panics() {
                     assert!(msg.starts_with("animals/"), "error names no file: {msg}");
                     assert!(!e.path().is_empty());
                 }
-                Ok(Ok((anatomy, _))) => {
-                    // Accepted input must still be sane, and skin: a coarse
-                    // skin (24 cells) grows, or fails with an error, and a
+                Ok(Ok((anatomy, _, params))) => {
+                    // Accepted input must still be sane, and skin: the skin
+                    // file's parameters (at most 24 cells, for time) either
+                    // fail their check with an error or grow a skin, and a
                     // frame of motion on it stays finite.
                     let params = bevy_fauna::skin::SkinParams {
-                        resolution: 24,
-                        ..Default::default()
+                        resolution: params.resolution.min(24),
+                        ..params
                     };
-                    if let Ok((skin, _)) = bevy_fauna::skin::grow(&anatomy, &params) {
+                    if params.validate().is_err() {
+                        errors += 1;
+                    } else {
+                        let (skin, _) =
+                            bevy_fauna::skin::grow(&anatomy, &params).unwrap_or_else(|e| {
+                                panic!(
+                                    "{animal} round {round}: a mutated {target} was accepted but does not grow: {e}\n{}",
+                                    String::from_utf8_lossy(&files[target])
+                                )
+                            });
                         let state =
                             bevy_fauna::anatomy::AnatomyState::new(&anatomy, &anatomy.rest_pose());
                         let mut sim = bevy_fauna::skin::SkinState::new(&skin, &anatomy);

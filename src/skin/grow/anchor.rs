@@ -30,8 +30,13 @@ pub struct Anchoring {
 pub fn candidates(volume: &Volume, p: Vec3, out: &mut Vec<u32>) {
     out.clear();
     let g = &volume.grid;
-    let c = ((p - g.origin) / g.spacing).round().as_ivec3();
     let dims = g.dims.as_ivec3();
+    // A point off the grid (or not finite) starts from its nearest sample:
+    // its cell as read would overflow the shells' bounds.
+    let c = ((p - g.origin) / g.spacing)
+        .round()
+        .as_ivec3()
+        .clamp(IVec3::ZERO, (dims - 1).max(IVec3::ZERO));
     let max_r = dims.max_element();
     let mut r = 1;
     let mut inner = -1; // the radius already scanned

@@ -157,28 +157,41 @@ fn compressed_edges_push_nothing_unless_wrinkles() {
     assert!((t.positions[v] - before).length() > 1e-5);
 }
 
+/// Collision: the bent pose leaves skin points inside the ellipsoids of
+/// their own and neighbouring segments without it (so the check below can
+/// fail), and none with it.
 #[test]
 fn collision_pushes_points_out_of_nearby_ellipsoids() {
     let (a, skin) = setup();
     let state = AnatomyState::new(&a, &bent(&a));
-    let mut s = SkinState::new(&skin, &a);
-    let settings = RelaxSettings {
-        iterations: 3,
-        collide: true,
-        ..Default::default()
-    };
-    s.step(&skin, &state.ellipsoids, &settings);
     let tags = a.ellipsoid_tags();
-    let inside = (0..skin.len())
-        .filter(|&i| {
-            let seg = tags[skin.ellipsoid[i] as usize].segment;
-            s.nearby[seg.index()].iter().any(|&e| {
-                state.ellipsoids[e as usize].equation_world(Vec3A::from(s.positions[i]))
-                    < 1.0 - 1e-3
+    let inside = |s: &SkinState| {
+        (0..skin.len())
+            .filter(|&i| {
+                let seg = tags[skin.ellipsoid[i] as usize].segment;
+                s.nearby[seg.index()].iter().any(|&e| {
+                    state.ellipsoids[e as usize].equation_world(Vec3A::from(s.positions[i]))
+                        < 1.0 - 1e-3
+                })
             })
-        })
-        .count();
-    assert_eq!(inside, 0);
+            .count()
+    };
+    let run = |collide| {
+        let mut s = SkinState::new(&skin, &a);
+        let settings = RelaxSettings {
+            iterations: 3,
+            collide,
+            ..Default::default()
+        };
+        s.step(&skin, &state.ellipsoids, &settings);
+        s
+    };
+    let without = inside(&run(false));
+    assert!(
+        without > 0,
+        "no point inside without collision: nothing to test"
+    );
+    assert_eq!(inside(&run(true)), 0, "{without} inside without collision");
 }
 
 #[test]
