@@ -1,5 +1,5 @@
 //! The tissue floor: on a model's own mesh, no skin point sinks nearer
-//! to a bone than it lay at rest. Beyond the paper, for bound meshes
+//! to a bone than its floor (its rest distance, or less). Beyond the paper, for bound meshes
 //! ([`crate::skin::bind`]): §3.8 reprojects each point from one anchor
 //! ellipsoid and relaxes it, and the points the artist shared between
 //! segments follow the model's blend ([`crate::skin::Skin::follow`]), so
@@ -20,11 +20,11 @@
 //! point in a crease, inside two, goes out between them); half of each
 //! push is carried to the neighbours not pushed themselves, so the
 //! surface rises smoothly round a pressed patch; last, a point still
-//! inside a floor goes out of the deepest, up to eight times. The inner side of a bend then presses
-//! flat on the other limb's core, as flesh does, instead of collapsing,
-//! and the skins of the two limbs end on the same cores, not through each
-//! other: the idea of implicit skinning (Vaillant et al. 2013), with
-//! capsules about the bones for its fields.
+//! inside a floor goes out of the deepest, up to eight times. The inner
+//! side of a bend then presses on the other limb's core instead of
+//! collapsing onto the bone: the idea of implicit skinning (Vaillant et
+//! al. 2013), with capsules about the bones for its fields. (The two
+//! limbs' skins still cross where their cores differ: below.)
 //!
 //! Nothing moves at a straight joint or on the outer side of a bend (the
 //! skin is further from the bones there), nor a rigid part (no springs).
