@@ -63,7 +63,7 @@ pub struct BlendSkinning {
     pub normals: Vec<Vec3>,
     /// Per segment: the inverse of its rest frame in the animal frame.
     rest_inv: Vec<Isometry3d>,
-    /// Scratch: per segment, present frame × inverse rest frame.
+    /// Scratch: per segment, present frame × inverse rest frame (LBS only).
     skinning: Vec<Affine3A>,
     /// Scratch: the same as dual quaternions (DQS only).
     dual: Vec<DualQuat>,
@@ -174,24 +174,24 @@ impl BlendSkinning {
     /// point's heaviest one (so the blend takes the short way round), then
     /// normalised (Kavan et al. 2007, §3).
     pub fn pose(&mut self, frames: &[Isometry3d], out: &mut Vec<Vec3>) {
-        self.skinning.clear();
-        self.skinning
-            .extend(frames.iter().zip(&self.rest_inv).map(|(f, r)| {
-                let m = *f * *r;
-                Affine3A::from_rotation_translation(m.rotation, m.translation.into())
-            }));
         let n = self.rest.len();
         out.resize(n, Vec3::ZERO);
         let with_normals = self.rest_normals.len() == n;
         self.normals
             .resize(if with_normals { n } else { 0 }, Vec3::Y);
         match self.method {
-            BlendMethod::Linear => self.pose_linear(out, with_normals),
+            BlendMethod::Linear => self.pose_linear(frames, out, with_normals),
             BlendMethod::DualQuaternion => self.pose_dual(frames, out, with_normals),
         }
     }
 
-    fn pose_linear(&mut self, out: &mut [Vec3], with_normals: bool) {
+    fn pose_linear(&mut self, frames: &[Isometry3d], out: &mut [Vec3], with_normals: bool) {
+        self.skinning.clear();
+        self.skinning
+            .extend(frames.iter().zip(&self.rest_inv).map(|(f, r)| {
+                let m = *f * *r;
+                Affine3A::from_rotation_translation(m.rotation, m.translation.into())
+            }));
         let zero = Affine3A::from_cols(Vec3A::ZERO, Vec3A::ZERO, Vec3A::ZERO, Vec3A::ZERO);
         for (i, (o, w)) in out.iter_mut().zip(&self.weights).enumerate() {
             let mut m = zero;
