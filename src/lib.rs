@@ -128,6 +128,8 @@ pub mod prelude {
     pub use crate::material::{FaunaMaterialPlugin, SkinMaterial};
     pub use crate::parts::FaunaError;
     pub use crate::parts::load::AnimalParts;
+    #[cfg(feature = "gltf")]
+    pub use crate::plugin::scene::AnatomySkin;
     pub use crate::skin::{RelaxSettings, SpringSum, SweepOrder};
     pub use crate::{FaunaPlugins, FaunaSettings, FaunaStep, FaunaSystems};
 }

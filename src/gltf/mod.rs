@@ -8,6 +8,7 @@ pub mod bind;
 pub mod export;
 pub mod import;
 pub mod model;
+pub mod scene;
 mod validate;
 
 pub use validate::MAX_COORDINATE;

@@ -7,6 +7,8 @@
 //!   muscle reshaping (eq. 1–3) → ellipsoid matrices (§3.1).
 //! - [`skin::FaunaSkinPlugin`]: every frame, reproject → relax (eq. 16–17)
 //!   → store local → normals → mesh (§3.8).
+//! - [`scene::FaunaScenePlugin`] (feature `gltf`): a glTF scene spawned
+//!   the Bevy way, taken over by [`scene::AnatomySkin`].
 //! - [`debug::FaunaDebugPlugin`] (feature `render`, opt in): the paper's
 //!   display layers.
 
@@ -17,6 +19,8 @@ pub mod detail;
 #[cfg(feature = "render")]
 pub mod material;
 pub mod rig;
+#[cfg(feature = "gltf")]
+pub mod scene;
 pub mod skin;
 pub mod spawn;
 
@@ -83,6 +87,8 @@ impl PluginGroup for FaunaPlugins {
             .add(spawn::FaunaAssetPlugin)
             .add(rig::FaunaRigPlugin { schedule: s })
             .add(skin::FaunaSkinPlugin { schedule: s });
+        #[cfg(feature = "gltf")]
+        let group = group.add(scene::FaunaScenePlugin { schedule: s });
         #[cfg(feature = "render")]
         let group = if self.debug {
             group.add(debug::FaunaDebugPlugin { schedule: s })

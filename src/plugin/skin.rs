@@ -92,11 +92,11 @@ fn choose_skinning(
                 None => BlendSkinning::nearest_segments(&rig.anatomy, rest),
             };
             let normals = crate::skin::SkinState::new(&v.skin, &rig.anatomy).normals;
-            commands.entity(e).insert(BlendedSkin(
+            commands.entity(e).try_insert(BlendedSkin(
                 blend.with_method(method).with_normals(&normals),
             ));
         } else {
-            commands.entity(e).remove::<BlendedSkin>();
+            commands.entity(e).try_remove::<BlendedSkin>();
         }
     }
 }
@@ -300,6 +300,13 @@ fn jiggle(
         });
 }
 
+/// Skins drawn in a mesh of their own (not a taken-over scene's meshes,
+/// which [`crate::plugin::scene`] writes).
+#[cfg(feature = "gltf")]
+type OwnMesh = Without<super::scene::DrawnByScene>;
+#[cfg(not(feature = "gltf"))]
+type OwnMesh = ();
+
 /// A skin's points and state, and its level of detail.
 type Drawn<'a> = (&'a SkinVertices, &'a mut SkinMotion, Option<&'a SkinDetail>);
 
@@ -318,7 +325,7 @@ fn compute_normals(mut skins: Query<Drawn, (Anatomical, With<SkinJiggle>)>) {
 
 /// Each moving skin's mesh positions and normals gathered, on every core,
 /// for [`write_meshes`] to swap in.
-fn gather_vertices(mut skins: Query<Drawn>) {
+fn gather_vertices(mut skins: Query<Drawn, OwnMesh>) {
     skins
         .par_iter_mut()
         .batching_strategy(per_skin())
@@ -332,7 +339,7 @@ fn gather_vertices(mut skins: Query<Drawn>) {
 
 /// Positions and normals into the mesh's own buffers: the gathered ones
 /// swapped in, else copied.
-fn write_meshes(mut skins: Query<Drawn>, mut meshes: ResMut<Assets<Mesh>>) {
+fn write_meshes(mut skins: Query<Drawn, OwnMesh>, mut meshes: ResMut<Assets<Mesh>>) {
     for (v, mut m, d) in &mut skins {
         if SkinDetail::waits(d) {
             continue;
