@@ -8,7 +8,10 @@
 //! cargo run --release --example your_model -- PATH.glb [--clip NAME]
 //! ```
 //!
-//! Flags: `--clip NAME` (default: the model's first clip), `--skinning
+//! Flags: `--clip NAME` (default: the model's first clip), `--anatomy
+//! SPEC` (part files of your own in place of the automatic fit, e.g. `fauna
+//! import --skin model` of the model, edited; the path relative to the
+//! model's directory), `--skinning
 //! anatomy|lbs|dqs` (`lbs` gives the meshes back to Bevy's own GPU
 //! skinning), `--size WxH`; headless: `--frames N` (frames after the
 //! takeover), `--screenshot PNG` (saves the window then and exits),
@@ -41,6 +44,7 @@ struct Options {
     frames: u32,
     screenshot: Option<String>,
     report: Option<String>,
+    anatomy: Option<String>,
     size: (u32, u32),
 }
 
@@ -53,6 +57,7 @@ fn options() -> Result<Options, String> {
         frames: 60,
         screenshot: None,
         report: None,
+        anatomy: None,
         size: (1280, 720),
     };
     let value = |flag: &str, args: &mut dyn Iterator<Item = String>| {
@@ -69,6 +74,7 @@ fn options() -> Result<Options, String> {
             }
             "--screenshot" => o.screenshot = Some(value("--screenshot", &mut args)?),
             "--report" => o.report = Some(value("--report", &mut args)?),
+            "--anatomy" => o.anatomy = Some(value("--anatomy", &mut args)?),
             "--skinning" => {
                 o.skinning = match value("--skinning", &mut args)?.as_str() {
                     "anatomy" => Skinning::Anatomy,
@@ -202,6 +208,11 @@ fn setup(
             Name::new(file),
         ))
         .id();
+    if let Some(spec) = &options.anatomy {
+        commands
+            .entity(root)
+            .insert(SceneAnatomy(assets.load(spec.clone())));
+    }
     model.root = Some(root);
     commands.spawn((
         Camera3d::default(),

@@ -129,7 +129,7 @@ pub mod prelude {
     pub use crate::parts::FaunaError;
     pub use crate::parts::load::AnimalParts;
     #[cfg(feature = "gltf")]
-    pub use crate::plugin::scene::AnatomySkin;
+    pub use crate::plugin::scene::{AnatomySkin, SceneAnatomy};
     pub use crate::skin::{RelaxSettings, SpringSum, SweepOrder};
     pub use crate::{FaunaPlugins, FaunaSettings, FaunaStep, FaunaSystems};
 }

@@ -853,3 +853,74 @@ fn a_scene_that_cannot_be_taken_over_is_an_error_and_left_as_bevy_made_it() {
     assert_eq!(world.get::<Mesh3d>(skinned).unwrap().0, mesh);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn part_files_named_on_the_root_replace_the_automatic_fit() {
+    use bevy_fauna::gltf::{ImportOptions, import_gltf};
+    let dir = temp_dir("parts");
+    write_leg(&dir, "leg", true);
+    // `fauna import --skin model --scale 2` of the same file: part files
+    // in other units than the scene.
+    let options = ImportOptions {
+        skin: bevy_fauna::parts::SkinSource::Model,
+        scale: 2.0,
+        ..Default::default()
+    };
+    import_gltf(&dir.join("leg.gltf"), &dir.join("parts"), &options).unwrap();
+    let mut app = app(&dir);
+    let server = app.world().resource::<AssetServer>().clone();
+    let parts: Handle<AnimalAsset> = server.load("parts/leg.animal.ron");
+    let scene = server.load(GltfAssetLabel::Scene(0).from_asset("leg.gltf"));
+    let root = app
+        .world_mut()
+        .spawn((
+            WorldAssetRoot(scene),
+            AnatomySkin,
+            SceneAnatomy(parts.clone()),
+        ))
+        .id();
+    until(&mut app, "the takeover", |w| {
+        matches!(
+            state_of(w, root),
+            Some(AnatomySkinState::Active | AnatomySkinState::Failed)
+        )
+    });
+    let failures = &app.world().resource::<Failures>().0;
+    assert!(failures.is_empty(), "{failures:?}");
+    for _ in 0..3 {
+        app.update();
+    }
+    let world = app.world_mut();
+    let scene = world.get::<SceneSkin>(root).unwrap().clone();
+    let binding = scene.binding().unwrap();
+    let asset = world.resource::<Assets<AnimalAsset>>().get(&parts).unwrap();
+    assert!(
+        std::sync::Arc::ptr_eq(&binding.anatomy, &asset.anatomy),
+        "the part files' anatomy, not a fit of its own"
+    );
+    assert!(
+        (binding.scale - 2.0).abs() < 1e-3,
+        "their scale read from the segments: {}",
+        binding.scale
+    );
+    // At rest (no clip), the skin lies where Bevy's skinning puts the mesh.
+    let taken: Vec<(TakenOverMesh, Entity)> = world
+        .query::<(&TakenOverMesh, &ChildOf)>()
+        .iter(world)
+        .map(|(t, p)| (t.clone(), p.parent()))
+        .collect();
+    assert_eq!(taken.len(), 2);
+    let written = written(world, root);
+    for (t, parent) in taken {
+        let name = world.get::<Name>(parent).unwrap().to_string();
+        let mesh = world.resource::<Assets<Mesh>>().get(&t.original).unwrap();
+        let reference = bevy_skinned(world, mesh, &t.skinned);
+        let worst = written[&name]
+            .iter()
+            .zip(&reference)
+            .map(|(p, r)| p.distance(*r))
+            .fold(0.0f32, f32::max);
+        assert!(worst < 0.01, "{name}: {worst} from the mesh at rest");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -98,8 +98,10 @@ pub struct SceneBinding {
     pub rest_frames: Vec<Isometry3d>,
     /// Per node: the inverse of its rest transform relative to the root.
     pub rest_inverse: Vec<Affine3A>,
-    /// Metres per scene unit: 1 unless the scene's span says it is in
-    /// centimetres or millimetres ([`super::likely_unit`]).
+    /// Anatomy units per scene unit: for the automatic fit 1 unless the
+    /// scene's span says it is in centimetres or millimetres
+    /// ([`super::likely_unit`]: the anatomy is in metres); for the user's
+    /// part files, as [`SceneModel::bind_to`] reads it.
     pub scale: f32,
 }
 
@@ -303,7 +305,7 @@ impl SceneModel {
     /// What [`Self::to_model`] finds, and an anatomy that cannot be made
     /// or bound (no joint carries weight, no ellipsoid, ...).
     pub fn bind(&self, name: &str) -> Result<SceneBinding, GltfError> {
-        let (mut model, ranges, mut normals) = self.to_model()?;
+        let (mut model, ranges, normals) = self.to_model()?;
         let (lo, hi) = crate::skin::point_bounds(&model.positions);
         let scale = match super::likely_unit((hi - lo).max_element()) {
             Some("millimetres") => 0.001,
@@ -317,7 +319,76 @@ impl SceneModel {
             ..Default::default()
         };
         let bound = bind_model(&model, name, &options, 0)?;
-        let anatomy = bound.anatomy;
+        self.finish(
+            &model,
+            ranges,
+            normals,
+            scale,
+            Arc::new(bound.anatomy),
+            bound.bound,
+        )
+    }
+
+    /// The scene's primitives bound to an anatomy of the user's (part
+    /// files made by `fauna import` from the same model and edited: their
+    /// segments keep the joints' names), in place of the automatic fit.
+    /// Its scale against the scene's units is read from the segments'
+    /// places: the spread of the segment origins over the spread of their
+    /// joints at rest (so part files imported with `--scale` fit).
+    ///
+    /// # Errors
+    /// What [`Self::to_model`] finds; no segment named like a joint; a
+    /// mesh that cannot be bound to the anatomy.
+    pub fn bind_to(&self, anatomy: Arc<Anatomy>) -> Result<SceneBinding, GltfError> {
+        let (mut model, ranges, normals) = self.to_model()?;
+        let world = self.rest_world();
+        let rest = AnatomyState::new(&anatomy, &anatomy.rest_pose()).frames;
+        let pairs: Vec<(Vec3, Vec3)> = anatomy
+            .tree
+            .segments()
+            .iter()
+            .zip(&rest)
+            .filter_map(|(s, f)| {
+                let n = self.nodes.iter().position(|n| n.name == s.name)?;
+                Some((Vec3::from(f.translation), world[n].translation.into()))
+            })
+            .collect();
+        if pairs.is_empty() {
+            return Err(GltfError::Invalid(format!(
+                "none of {}'s segments names a joint of the scene (the part files must keep the joints' names)",
+                anatomy.name
+            )));
+        }
+        let n = pairs.len() as f32;
+        let (ca, cm) = pairs
+            .iter()
+            .fold((Vec3::ZERO, Vec3::ZERO), |(a, m), (pa, pm)| {
+                (a + *pa / n, m + *pm / n)
+            });
+        let spread_a: f32 = pairs.iter().map(|(a, _)| a.distance(ca)).sum();
+        let spread_m: f32 = pairs.iter().map(|(_, m)| m.distance(cm)).sum();
+        let scale = if spread_a > 0.0 && spread_m > 0.0 {
+            spread_a / spread_m
+        } else {
+            1.0
+        };
+        model.scale(scale);
+        let bound =
+            super::bind::bind_with(&model, &anatomy, &crate::skin::SkinParams::default(), 0)?;
+        self.finish(&model, ranges, normals, scale, anatomy, bound)
+    }
+
+    /// The binding from the bound skin: each segment's node, rest frames,
+    /// the points' rest normals.
+    fn finish(
+        &self,
+        model: &Model,
+        ranges: Vec<Range<usize>>,
+        mut normals: SceneNormals,
+        scale: f32,
+        anatomy: Arc<Anatomy>,
+        bound: crate::skin::bind::BoundSkin,
+    ) -> Result<SceneBinding, GltfError> {
         let node_of = |segment: &str| model.nodes.iter().position(|n| n.name == segment);
         let mut segment_nodes = Vec::with_capacity(anatomy.tree.len());
         for s in anatomy.tree.segments() {
@@ -330,13 +401,13 @@ impl SceneModel {
         }
         let rest_frames = AnatomyState::new(&anatomy, &anatomy.rest_pose()).frames;
         let rest_inverse = self.rest_world().iter().map(|w| w.inverse()).collect();
-        let mut vertex_point = bound.bound.vertex_point;
+        let mut vertex_point = bound.vertex_point;
         vertex_point.truncate(model.positions.len());
-        normals.point = crate::skin::SkinState::new(&bound.bound.skin, &anatomy).normals;
+        normals.point = crate::skin::SkinState::new(&bound.skin, &anatomy).normals;
         Ok(SceneBinding {
-            weights: Arc::new(bound.bound.point_weights),
-            skin: Arc::new(bound.bound.skin),
-            anatomy: Arc::new(anatomy),
+            weights: Arc::new(bound.point_weights),
+            skin: Arc::new(bound.skin),
+            anatomy,
             vertex_point: Arc::new(vertex_point),
             rest_normals: Arc::new(normals),
             ranges,

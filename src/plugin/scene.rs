@@ -74,6 +74,28 @@ use std::sync::Arc;
 #[reflect(Component)]
 pub struct AnatomySkin;
 
+/// Beside [`AnatomySkin`]: the anatomy from part files of your own in place
+/// of the automatic fit: `fauna import` of the same model (`--skin model`
+/// keeps its loading light), edited in the editor. Its segments must keep
+/// the model's joint names; its scale against the scene's is read from
+/// the segments' places ([`SceneModel::bind_to`]). Only its anatomy is
+/// used: the skin is the scene's own meshes.
+///
+/// ```no_run
+/// # use bevy::prelude::*;
+/// # use bevy_fauna::prelude::*;
+/// fn spawn(mut commands: Commands, assets: Res<AssetServer>) {
+///     commands.spawn((
+///         WorldAssetRoot(assets.load(GltfAssetLabel::Scene(0).from_asset("Husky.glb"))),
+///         AnatomySkin,
+///         SceneAnatomy(assets.load("husky/husky.animal.ron")),
+///     ));
+/// }
+/// ```
+#[derive(Component, Reflect, Clone, Debug, Default)]
+#[reflect(Component)]
+pub struct SceneAnatomy(pub Handle<crate::asset::AnimalAsset>);
+
 /// Where a root with [`AnatomySkin`] stands (derived).
 #[derive(Component, Clone, Debug)]
 #[non_exhaustive]
@@ -147,6 +169,8 @@ pub(crate) struct DrawnByScene;
 /// nodes with their rest transforms (bit for bit).
 #[derive(Clone, Debug, PartialEq, Eq, Hash)]
 struct SceneKey {
+    /// The user's part files ([`SceneAnatomy`]), if any.
+    anatomy: Option<AssetId<crate::asset::AnimalAsset>>,
     primitives: Vec<(
         AssetId<Mesh>,
         AssetId<SkinnedMeshInverseBindposes>,
@@ -180,6 +204,7 @@ impl Plugin for FaunaScenePlugin {
         }
         app.init_resource::<SceneFits>()
             .register_type::<AnatomySkin>()
+            .register_type::<SceneAnatomy>()
             .add_systems(
                 PostUpdate,
                 (find_scenes, finish_fits, follow_skinning)
@@ -346,6 +371,7 @@ impl Finder<'_, '_> {
             });
         }
         let mut key = SceneKey {
+            anatomy: None,
             primitives: Vec::new(),
             nodes: model
                 .nodes
@@ -475,32 +501,84 @@ fn read_primitive(
 /// Roots with [`AnatomySkin`] not yet found.
 type Unfound = (With<AnatomySkin>, Without<AnatomySkinState>);
 
-/// Reads each new root's scene once it is there, and starts its fit (or
-/// takes it over at once with a fit already made for the same scene).
+/// The user's part files of a root ([`SceneAnatomy`]), once loaded.
+#[derive(bevy::ecs::system::SystemParam)]
+struct Parts<'w, 's> {
+    wanted: Query<'w, 's, &'static SceneAnatomy>,
+    assets: Res<'w, Assets<crate::asset::AnimalAsset>>,
+    server: Option<Res<'w, bevy::asset::AssetServer>>,
+}
+
+impl Parts<'_, '_> {
+    /// `Ok(None)`: no part files named; `Err(None)`: still loading;
+    /// `Err(Some(why))`: they failed to load.
+    #[expect(clippy::type_complexity, reason = "three outcomes, one caller")]
+    fn of(
+        &self,
+        root: Entity,
+    ) -> Result<
+        Option<(
+            AssetId<crate::asset::AnimalAsset>,
+            Arc<crate::anatomy::Anatomy>,
+        )>,
+        Option<String>,
+    > {
+        let Ok(wanted) = self.wanted.get(root) else {
+            return Ok(None);
+        };
+        if let Some(asset) = self.assets.get(&wanted.0) {
+            return Ok(Some((wanted.0.id(), asset.anatomy.clone())));
+        }
+        let failed = self
+            .server
+            .as_ref()
+            .and_then(|s| s.get_load_state(&wanted.0))
+            .and_then(|state| match state {
+                bevy::asset::LoadState::Failed(e) => Some(e.to_string()),
+                _ => None,
+            });
+        Err(failed.map(|e| format!("its part files (SceneAnatomy) failed to load: {e}")))
+    }
+}
+
+/// Reads each new root's scene once it is there (and its part files, if
+/// it names them), and starts its fit (or takes it over at once with a
+/// fit already made for the same scene).
 fn find_scenes(
     roots: Query<(Entity, Has<InstanceSpawned>), Unfound>,
     finder: Finder,
+    parts: Parts,
     mut fits: ResMut<SceneFits>,
     mut commands: Commands,
 ) {
     for (root, spawned) in &roots {
-        let (model, key, nodes, primitives) = match finder.read(root, spawned) {
-            Ok(found) => found,
-            Err(NotYet::Wait) => continue,
-            Err(NotYet::Fail(why)) => {
-                fail(
-                    &mut commands,
-                    root,
-                    &scene_name(root, &finder.names, &finder.scene_roots),
-                    &why,
-                );
+        let name = || scene_name(root, &finder.names, &finder.scene_roots);
+        let anatomy = match parts.of(root) {
+            Ok(a) => a,
+            Err(None) => continue,
+            Err(Some(why)) => {
+                fail(&mut commands, root, &name(), &why);
                 continue;
             }
         };
+        let (model, mut key, nodes, primitives) = match finder.read(root, spawned) {
+            Ok(found) => found,
+            Err(NotYet::Wait) => continue,
+            Err(NotYet::Fail(why)) => {
+                fail(&mut commands, root, &name(), &why);
+                continue;
+            }
+        };
+        key.anatomy = anatomy.as_ref().map(|(id, _)| *id);
         let key = Arc::new(key);
         if !fits.done.contains_key(&key) && !fits.pending.contains_key(&key) {
-            let name = scene_name(root, &finder.names, &finder.scene_roots);
-            let fit = move || model.bind("scene").map_err(|e| e.to_string());
+            let fit = move || {
+                match anatomy {
+                    Some((_, anatomy)) => model.bind_to(anatomy),
+                    None => model.bind("scene"),
+                }
+                .map_err(|e| e.to_string())
+            };
             match AsyncComputeTaskPool::try_get() {
                 Some(pool) => {
                     let task = pool.spawn(async move { fit() });
@@ -508,7 +586,6 @@ fn find_scenes(
                 }
                 None => {
                     let done = fit().map(Arc::new);
-                    let _ = name;
                     fits.done.insert(key.clone(), done);
                 }
             }
