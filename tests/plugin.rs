@@ -314,9 +314,7 @@ fn hot_reload_updates_the_live_animal_and_survives_a_broken_file() {
     let stuffing = root.join("animals/two_armed/two_armed.stuffing.ron");
     let text = std::fs::read_to_string(&stuffing).unwrap();
     let before = hand_axes(&app, e);
-    // Give the watcher a moment, then edit.
     tick_app(&mut app, 5);
-    std::thread::sleep(Duration::from_millis(300));
     std::fs::write(
         &stuffing,
         text.replace("(0.08, 0.045, 0.13)", "(0.1, 0.05, 0.15)"),
@@ -328,7 +326,6 @@ fn hot_reload_updates_the_live_animal_and_survives_a_broken_file() {
 
     // A broken edit: logged (waited for: the error arrives, so the edit
     // was processed), and the animal stays as it was.
-    std::thread::sleep(Duration::from_millis(300));
     std::fs::write(&stuffing, "(stuffings: [(name: \"x\", segment: \"tail\"").unwrap();
     tick_until(&mut app, |app| load_error(app, e).is_some());
     assert_eq!(hand_axes(&app, e), grown);
@@ -344,16 +341,6 @@ fn load_error(app: &App, e: Entity) -> Option<String> {
     app.world().get::<AnimalLoadError>(e).map(|m| m.0.clone())
 }
 
-/// Runs frames for `secs` of wall time (the file watcher works in real
-/// time).
-fn tick_for(app: &mut App, secs: f32) {
-    let start = std::time::Instant::now();
-    while start.elapsed() < Duration::from_secs_f32(secs) {
-        app.update();
-        std::thread::sleep(Duration::from_millis(5));
-    }
-}
-
 #[test]
 fn hot_reload_faults_keep_the_last_good_animal() {
     let root = temp_assets("faults");
@@ -366,7 +353,6 @@ fn hot_reload_faults_keep_the_last_good_animal() {
     // 1e-4 m), so "where it was" is a fixed place.
     tick_app(&mut app, 120);
     let mesh = mesh_positions(&app, e);
-    std::thread::sleep(Duration::from_millis(300));
     let skin = app.world().get::<RigSkin>(e).unwrap().entity();
     let unchanged = |app: &App| {
         assert_eq!(hand_axes(app, e), good);
@@ -383,11 +369,13 @@ fn hot_reload_faults_keep_the_last_good_animal() {
         assert!(moved < 1e-3, "the skin moved by {moved}");
     };
 
-    // Deleted: Bevy's watcher reloads nothing on a deletion, so there is
-    // no error and the animal stays as it was (README says so) until the
-    // file comes back. Nothing arrives to wait for: a fixed wait.
+    // Deleted: Bevy's watcher reports nothing on a deletion (no reload, no
+    // error: nothing to wait for), so what is observable is the file
+    // coming back: a broken one below is reported as that file's error,
+    // not a missing file's, and the animal is the one it was before the
+    // deletion.
     std::fs::remove_file(&stuffing).unwrap();
-    tick_for(&mut app, 2.0);
+    tick_app(&mut app, 3);
     assert!(load_error(&app, e).is_none());
     unchanged(&app);
 
@@ -402,7 +390,6 @@ fn hot_reload_faults_keep_the_last_good_animal() {
     unchanged(&app);
 
     // Replaced with garbage bytes.
-    std::thread::sleep(Duration::from_millis(300));
     std::fs::write(&stuffing, b"\x00\xff\x89PNG\r\n\x1a\n garbage").unwrap();
     tick_until(&mut app, |app| {
         load_error(app, e).is_some_and(|m| m.contains("not UTF-8"))
@@ -410,7 +397,6 @@ fn hot_reload_faults_keep_the_last_good_animal() {
     unchanged(&app);
 
     // A later good file is picked up and clears the error.
-    std::thread::sleep(Duration::from_millis(300));
     std::fs::write(
         &stuffing,
         text.replace("(0.08, 0.045, 0.13)", "(0.1, 0.05, 0.15)"),
@@ -761,7 +747,6 @@ fn a_spec_naming_a_model_spawns_it_with_its_own_mesh() {
         (hi - lo).max_element()
     };
     let before = extent(&rest);
-    std::thread::sleep(Duration::from_millis(300));
     std::fs::write(
         root.join("animals/husky.animal.ron"),
         spec.replace("0.3", "0.6"),
@@ -933,14 +918,12 @@ fn lifecycle_events_reach_observers() {
     assert_eq!(*log.lock().unwrap(), vec!["ready".to_string()]);
     let stuffing = root.join("animals/two_armed/two_armed.stuffing.ron");
     let text = std::fs::read_to_string(&stuffing).unwrap();
-    std::thread::sleep(Duration::from_millis(300));
     std::fs::write(
         &stuffing,
         text.replace("(0.08, 0.045, 0.13)", "(0.1, 0.05, 0.15)"),
     )
     .unwrap();
     tick_until(&mut app, |_| count(&log, "reloaded") >= 1);
-    std::thread::sleep(Duration::from_millis(300));
     std::fs::write(&stuffing, &text[..text.len() / 2]).unwrap();
     // (The watcher may see the write twice: at least one failure.)
     tick_until(&mut app, |_| count(&log, "failed") >= 1);
@@ -1364,7 +1347,6 @@ fn part_files_naming_a_model_wear_its_mesh_and_reload_with_it() {
         app.world_mut().remove_resource::<Editor>();
     }
     // The model gains an eye: the animal reloads with four more points.
-    std::thread::sleep(Duration::from_millis(300));
     std::fs::write(&model_path, textured_tube_gltf(image, true)).unwrap();
     tick_until(&mut app, |app| skin_points(app).0 == points + 4);
     assert!(load_error(&app, e).is_none());
@@ -1508,6 +1490,70 @@ fn spawn_camera(app: &mut App, eye: Vec3, target: Vec3) -> Entity {
             Projection::Perspective(PerspectiveProjection::default()),
         ))
         .id()
+}
+
+/// Level of detail counts what Bevy's visibility saw, not only the
+/// cameras' view cones: a skin no camera sees but whose shadow is in a
+/// light's view (Bevy then marks its `ViewVisibility`) still moves. And the
+/// skin's bounds follow its anatomy while the skin waits, so that culling
+/// never tests a stale box.
+#[test]
+fn a_skin_seen_only_by_its_shadow_moves_and_its_bounds_follow_the_anatomy() {
+    use bevy::camera::primitives::Aabb;
+    use bevy::camera::visibility::ViewVisibility;
+    use bevy_fauna::detail::{LevelOfDetail, SkinDetail};
+    let mut app = app();
+    app.world_mut().resource_mut::<FaunaSettings>().lod = Some(LevelOfDetail::default());
+    let e = spawn(&mut app);
+    // The camera looks away from the animal.
+    spawn_camera(
+        &mut app,
+        Vec3::new(0.0, 1.0, 3.0),
+        Vec3::new(0.0, 1.0, 10.0),
+    );
+    tick_app(&mut app, 3);
+    let skin = app.world().get::<RigSkin>(e).unwrap().entity();
+    let detail = |app: &App| *app.world().get::<SkinDetail>(skin).unwrap();
+    assert!(!detail(&app).seen, "no camera sees it");
+    let still = state_positions(&app, e);
+    let rig = app.world().get::<AnimalRig>(e).unwrap().clone();
+    let elbow = rig.anatomy.tree.find("l_lower_arm").unwrap();
+    let mut pose = rig.anatomy.rest_pose();
+    pose.set(elbow, Quat::from_rotation_x(1.2));
+    app.world_mut()
+        .entity_mut(e)
+        .insert(AnimalPose(pose.clone()));
+    tick_app(&mut app, 3);
+    assert_eq!(still, state_positions(&app, e), "unseen: not worked on");
+    // Its bounds hold the anatomy as it is now, not the skin as it was.
+    let (lo, hi) = app.world().get::<RigState>(e).unwrap().present.bounds();
+    let aabb = *app.world().get::<Aabb>(skin).expect("the skin has bounds");
+    let (min, max) = (Vec3::from(aabb.min()), Vec3::from(aabb.max()));
+    assert!(
+        min.cmple(lo + 1e-4).all() && max.cmpge(hi - 1e-4).all(),
+        "bounds {min}..{max} hold the anatomy's {lo}..{hi}"
+    );
+    // A light's view marks it visible (its shadow is on screen): it moves.
+    app.world_mut()
+        .entity_mut(skin)
+        .insert(ViewVisibility::VISIBLE);
+    tick_app(&mut app, 2);
+    assert!(detail(&app).seen && detail(&app).moves);
+    let moved = state_positions(&app, e);
+    let far = still
+        .iter()
+        .zip(&moved)
+        .map(|(a, b)| a.distance(*b))
+        .fold(0.0f32, f32::max);
+    assert!(far > 0.05, "seen by its shadow, the skin caught up ({far})");
+    // Once moved, its bounds hold every point of it.
+    let aabb = *app.world().get::<Aabb>(skin).unwrap();
+    let (min, max) = (Vec3::from(aabb.min()), Vec3::from(aabb.max()));
+    assert!(
+        moved
+            .iter()
+            .all(|p| p.cmpge(min - 1e-4).all() && p.cmple(max + 1e-4).all())
+    );
 }
 
 /// Level of detail: near the camera the skin relaxes fully; far, it is
@@ -1838,7 +1884,6 @@ fn the_users_own_material_is_worn_and_survives_a_hot_reload() {
     let stuffing = root.join("animals/two_armed/two_armed.stuffing.ron");
     let text = std::fs::read_to_string(&stuffing).unwrap();
     tick_app(&mut app, 5);
-    std::thread::sleep(Duration::from_millis(300));
     std::fs::write(
         &stuffing,
         text.replace("(0.08, 0.045, 0.13)", "(0.1, 0.05, 0.15)"),

@@ -212,7 +212,12 @@ pub fn view_size<'a>(
     reason = "a Bevy system: each argument is one query or resource"
 )]
 pub(crate) fn choose_detail(
-    mut skins: Query<(Entity, &SkinOf, Option<&mut SkinDetail>)>,
+    mut skins: Query<(
+        Entity,
+        &SkinOf,
+        Option<&mut SkinDetail>,
+        Option<&bevy::camera::visibility::ViewVisibility>,
+    )>,
     animals: Query<(
         &RigState,
         &GlobalTransform,
@@ -233,7 +238,7 @@ pub(crate) fn choose_detail(
             .filter(|(_, _, c)| c.is_none_or(|c| c.is_active))
             .map(|(t, p, _)| (t, p))
     };
-    for (skin, of, mut detail) in &mut skins {
+    for (skin, of, mut detail, visibility) in &mut skins {
         let Ok((rig, at, lod, relax)) = animals.get(of.0) else {
             continue;
         };
@@ -259,7 +264,10 @@ pub(crate) fn choose_detail(
         };
         let full = relax.map_or(&settings.relax, |r| &r.0).iterations;
         let before = detail.as_deref().copied();
-        let seen = seen || !lod.cull_unseen;
+        // Seen by a camera now (the view-cone test), or by any view last
+        // frame as Bevy's visibility found it: its shadow in a light's
+        // view counts.
+        let seen = seen || visibility.is_some_and(|v| v.get()) || !lod.cull_unseen;
         let interval = lod.interval(fraction, before.map(|d| d.interval));
         let turn = before.map_or_else(
             || {

@@ -272,5 +272,12 @@ impl Plugin for FaunaSetsPlugin {
                 .in_set(FaunaSystems::Skin),
         )
         .configure_sets(s, (Normals, WriteMesh).chain().in_set(FaunaSystems::Mesh));
+        // The skins' meshes and bounds are written before Bevy computes
+        // bounds and visibility from them (same frame).
+        #[cfg(feature = "render")]
+        app.configure_sets(
+            s,
+            FaunaSystems::Mesh.before(bevy::camera::visibility::VisibilitySystems::CalculateBounds),
+        );
     }
 }

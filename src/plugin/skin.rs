@@ -52,6 +52,83 @@ impl Plugin for FaunaSkinPlugin {
                 .chain()
                 .in_set(FaunaStep::WriteMesh),
         );
+        #[cfg(feature = "render")]
+        app.add_systems(
+            s,
+            skin_bounds.after(write_meshes).in_set(FaunaStep::WriteMesh),
+        );
+    }
+}
+
+/// How far a skin reaches beyond its anatomy's box, measured whenever it
+/// moves (derived, on the skin entity): its bounds are the anatomy's
+/// present box grown by this, so they follow the animal even while its
+/// skin waits (unseen, or not its turn) and the box is never stale for
+/// Bevy's culling of views and shadows.
+#[cfg(feature = "render")]
+#[derive(Component, Clone, Copy, Debug, Default)]
+pub(crate) struct SkinReach(f32);
+
+/// A skin drawn in its own mesh, with its level of detail and reach.
+#[cfg(feature = "render")]
+type Bounded<'a> = (
+    Entity,
+    &'a SkinOf,
+    &'a SkinMotion,
+    Option<&'a SkinDetail>,
+    Option<&'a mut SkinReach>,
+);
+
+/// Each skin's bounds for Bevy's visibility (its `Aabb`, in the animal's
+/// frame like the mesh): the anatomy's present box grown by the skin's
+/// [`SkinReach`], itself measured from the points whenever the skin moved
+/// this frame. Written before Bevy's bounds calculation, which leaves it
+/// (`NoAutoAabb`).
+#[cfg(feature = "render")]
+fn skin_bounds(
+    mut skins: Query<Bounded, OwnMesh>,
+    rigs: Query<&RigState>,
+    mut boxes: Query<&mut bevy::camera::primitives::Aabb>,
+    mut commands: Commands,
+) {
+    for (e, of, m, d, reach) in &mut skins {
+        let Ok(rig) = rigs.get(of.0) else { continue };
+        let (alo, ahi) = rig.present.bounds();
+        if !(alo.is_finite() && ahi.is_finite()) {
+            continue;
+        }
+        let measured = if SkinDetail::waits(d) {
+            None
+        } else {
+            let (lo, hi) = crate::skin::point_bounds(&m.state.positions);
+            let r = (alo - lo).max(hi - ahi).max_element().max(0.0);
+            r.is_finite().then_some(r)
+        };
+        let r = match (reach, measured) {
+            (Some(mut have), Some(r)) => {
+                have.0 = r;
+                r
+            }
+            (Some(have), None) => have.0,
+            (None, r) => {
+                let r = r.unwrap_or(0.0);
+                commands.entity(e).try_insert(SkinReach(r));
+                r
+            }
+        };
+        let aabb = bevy::camera::primitives::Aabb::from_min_max(alo - r, ahi + r);
+        match boxes.get_mut(e) {
+            Ok(mut b) => {
+                if *b != aabb {
+                    *b = aabb;
+                }
+            }
+            Err(_) => {
+                commands
+                    .entity(e)
+                    .try_insert((aabb, bevy::camera::visibility::NoAutoAabb));
+            }
+        }
     }
 }
 
