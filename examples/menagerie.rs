@@ -20,7 +20,8 @@
 //! save N frames in a row from `--frames` on (`PATH`'s name with `_000`,
 //! `_001`, ...); `--fps F` a fixed clock of F frames a second (for even
 //! recordings whatever the render rate; a recording hides the key list);
-//! `--contact`, `--tissue-floor` those settings on.
+//! `--contact`, `--tissue-floor` those settings on; `--mush N` Delta Mush
+//! with N passes on the models' own meshes (`RelaxSettings::mush`).
 //!
 //! Keys: 1 skin, 2 wireframe, 3 bones and tendons, 4 muscles, 5 stuffing,
 //! 6 anchor vectors; Up/Down relaxation iterations; C collision; K crease
@@ -66,6 +67,8 @@ struct Options {
     /// The tissue floor on from the start (`--tissue-floor`; key T
     /// toggles it).
     tissue_floor: bool,
+    /// Delta Mush passes (`--mush N`; 0 off).
+    mush: u32,
     /// Hold the clip at this time (seconds).
     at: Option<f32>,
     /// Frames saved in a row from `--screenshot` on (`--record N`).
@@ -111,6 +114,7 @@ fn options() -> Result<Options, String> {
             "--jiggle" => o.jiggle = true,
             "--contact" => o.contact = true,
             "--tissue-floor" => o.tissue_floor = true,
+            "--mush" => o.mush = value()?.parse().map_err(|_| "--mush takes a number")?,
             "--at" => o.at = Some(value()?.parse().map_err(|_| "--at takes seconds")?),
             "--screenshot" => o.screenshot = Some(value()?),
             "--record" => o.record = value()?.parse().map_err(|_| "--record takes a number")?,
@@ -188,6 +192,7 @@ fn main() {
             relax: RelaxSettings {
                 contact: options.contact,
                 tissue_floor: options.tissue_floor,
+                mush: options.mush,
                 ..Default::default()
             },
             ..Default::default()

@@ -306,18 +306,19 @@ fn every_broken_file_in_the_corpus_gives_its_error() {
             }
         }
     }
-    // Every file of the folder ran, as many as the README says there are.
+    // Every file of the folder ran, as many as the docs say there are.
     let readme =
-        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md")).unwrap();
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/robustness.md"))
+            .unwrap();
     let claimed: usize = readme
         .split("is a corpus of ")
         .nth(1)
         .and_then(|r| r.split_whitespace().next())
         .and_then(|n| n.parse().ok())
-        .expect("README: `is a corpus of N broken part files`");
+        .expect("docs/robustness.md: `is a corpus of N broken part files`");
     assert_eq!(
         count, claimed,
-        "README says {claimed} broken files, the folder has {count}"
+        "docs/robustness.md says {claimed} broken files, the folder has {count}"
     );
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }

@@ -605,19 +605,20 @@ fn the_models_own_meshes_follow_their_clips_within_the_targets() {
         for name in ["Gallop_Jump", "Walk"] {
             let clip = b.clips.iter().find(|c| c.name == name).unwrap();
             let frames = (clip.duration * 60.0).round() as usize;
-            let run = |skin: &bevy_fauna::skin::Skin| {
+            let run_with = |skin: &bevy_fauna::skin::Skin, settings: &RelaxSettings| {
                 let lbs =
                     BlendSkinning::new(&b.anatomy, &skin.rest_positions, &b.bound.point_weights);
                 let run = CompareRun {
                     clip,
                     frames,
                     fps: 60.0,
-                    settings: &settings,
+                    settings,
                     joint: None,
                     authored: None,
                 };
                 compare(&b.anatomy, skin, &lbs, &run)
             };
+            let run = |skin: &bevy_fauna::skin::Skin| run_with(skin, &settings);
             let c = run(skin);
             println!(
                 "{file} {name}: volume LBS {:.3} fauna {:.3}, from LBS {:.4} / {:.4}",
@@ -631,6 +632,29 @@ fn the_models_own_meshes_follow_their_clips_within_the_targets() {
             assert!(c.deviation.0 <= 0.01, "{file} {name}: {c:?}");
             assert!(c.deviation.1 <= 0.05, "{file} {name}: {c:?}");
             if file == "Husky.gltf" && name == "Gallop_Jump" {
+                // Delta Mush with the tissue floor: as smooth as LBS (the
+                // issue's margins: +1 degree at p95, +5 at p99), where the
+                // relaxed skin alone is not, and more volume than either
+                // blend.
+                let held = RelaxSettings {
+                    mush: 3,
+                    tissue_floor: true,
+                    ..RelaxSettings::default()
+                };
+                let m = run_with(skin, &held);
+                let (lbs, fauna) = (m.surface_change_deg.lbs, m.surface_change_deg.fauna);
+                println!(
+                    "mush and floor: surface {fauna:?} against LBS {lbs:?}, volume {:?}",
+                    m.volume_ratio
+                );
+                assert!(
+                    c.surface_change_deg.fauna.1 > c.surface_change_deg.lbs.1 + 5.0,
+                    "{c:?}"
+                );
+                assert!(fauna.0 <= lbs.0 + 1.0 && fauna.1 <= lbs.1 + 5.0, "{m:?}");
+                let best = m.volume_ratio.lbs.0.max(m.volume_ratio.dqs.0);
+                assert!(m.volume_ratio.fauna.0 >= best, "{m:?}");
+                assert_eq!(m.nan_count, 0);
                 let mut rigid = skin.clone();
                 rigid.follow_first.clear();
                 rigid.follow.clear();

@@ -1,4 +1,4 @@
-//! The crate's layers (README, "Layout") hold: no top-level module of
+//! The crate's layers (docs/architecture.md) hold: no top-level module of
 //! `src/` uses one above it, so there is no import cycle; and every module
 //! with files of its own is a folder with `mod.rs`, never `name.rs` beside a
 //! `name/` folder.
@@ -86,9 +86,9 @@ fn no_module_uses_a_layer_above_it() {
         let Some(module) = module_of(&src, file) else {
             continue;
         };
-        let own = *rank
-            .get(module.as_str())
-            .unwrap_or_else(|| panic!("{module} is in no layer: add it to LAYERS and README"));
+        let own = *rank.get(module.as_str()).unwrap_or_else(|| {
+            panic!("{module} is in no layer: add it to LAYERS and docs/architecture.md")
+        });
         seen.insert(module.clone());
         let text = std::fs::read_to_string(file).unwrap();
         for used in uses(&text) {

@@ -86,6 +86,7 @@ pub struct AnimalAssetLoader {
 
 /// Why an animal could not be loaded.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum AnimalAssetLoaderError {
     /// A part file is missing, malformed or inconsistent (names the file,
     /// line and column).

@@ -85,6 +85,7 @@ pub enum Edit {
 
 /// Why an edit was refused.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum EditError {
     /// No part of that name.
     #[error("no bone, muscle or stuffing is called \"{0}\"")]

@@ -18,6 +18,7 @@ pub use model::{Model, ModelImage, ModelMaterial};
 
 /// What can go wrong reading or writing glTF.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum GltfError {
     /// A file could not be read or written.
     #[error("{0}")]

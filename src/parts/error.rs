@@ -78,6 +78,7 @@ pub fn find_nth_position(text: &str, needle: &str, n: usize) -> Option<(usize, u
 
 /// Anything that can go wrong reading an animal's part files.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum FaunaError {
     /// The file could not be read.
     #[error("{path}: cannot read: {message}")]
@@ -136,6 +137,7 @@ impl FaunaError {
 
 /// What is wrong in a part file that parsed.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[non_exhaustive]
 pub enum Problem {
     /// A segment name that the tree file does not define.
     #[error("unknown segment \"{0}\"")]

@@ -260,6 +260,7 @@ fn relax(
             }
         };
         state.store_local(&v.skin, ellipsoids);
+        state.mush(&v.skin, s);
         if !jiggles {
             state.refresh_normals(&v.skin);
         }

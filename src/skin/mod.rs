@@ -112,6 +112,7 @@ pub const DEFAULT_SEPARATION: u32 = 2;
 
 /// Why a skin cannot be grown.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[non_exhaustive]
 pub enum SkinError {
     /// The volume cannot be made.
     #[error(transparent)]
@@ -268,6 +269,13 @@ impl std::fmt::Debug for Derived {
 }
 
 impl Skin {
+    /// Whether this is a model's own mesh bound to an anatomy
+    /// ([`bind`]: it carries the model's skin weights, [`Self::follow`]),
+    /// not a grown skin.
+    pub fn is_bound(&self) -> bool {
+        self.follow_first.len() == self.len() + 1
+    }
+
     /// Number of skin points.
     pub fn len(&self) -> usize {
         self.rest_positions.len()

@@ -52,6 +52,9 @@ pub struct Args {
     /// Crease contact on ([`RelaxSettings::contact`]).
     #[arg(long)]
     pub contact: bool,
+    /// Delta Mush passes on the skin ([`RelaxSettings::mush`]; 0: off).
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub mush: u32,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -166,6 +169,7 @@ pub fn run(args: &Args) -> Result<(), String> {
         )?,
         tissue_floor: args.tissue_floor,
         contact: args.contact,
+        mush: args.mush,
         ..Default::default()
     };
     // Where the model's own animation of the clip puts the points riding
@@ -214,6 +218,7 @@ pub fn run(args: &Args) -> Result<(), String> {
                 "sweep_order": format!("{:?}", settings.order),
                 "tissue_floor": settings.tissue_floor,
                 "contact": settings.contact,
+                "mush": settings.mush,
                 "lbs_volume_ratio_min": c.volume_ratio.lbs.0,
                 "lbs_volume_ratio_max": c.volume_ratio.lbs.1,
                 "dqs_volume_ratio_min": c.volume_ratio.dqs.0,

@@ -91,6 +91,7 @@ pub struct BoundSkin {
 
 /// Why a mesh cannot be bound.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[non_exhaustive]
 pub enum BindError {
     /// The mesh has no triangle.
     #[error("the mesh has no triangles")]

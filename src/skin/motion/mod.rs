@@ -9,5 +9,6 @@
 pub mod contact;
 pub mod floor;
 pub mod jiggle;
+pub mod mush;
 pub mod playback;
 pub mod relax;

@@ -46,6 +46,7 @@ pub struct Volume {
 
 /// Why a volume cannot be made.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[non_exhaustive]
 pub enum VolumeError {
     /// Resolution 0 or 1.
     #[error("resolution must be at least 2, got {0}")]

@@ -59,6 +59,7 @@ pub const PLACE_CHUNK: usize = 512;
 
 /// How the per-edge displacements of eq. 16 are combined into a step.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Reflect)]
+#[non_exhaustive]
 pub enum SpringSum {
     /// `P += Σ Dp_i / Σ k_i`: the literal sum divided by the total spring
     /// constant of the point's edges (virtual anchor included). Each step
@@ -76,6 +77,7 @@ pub enum SpringSum {
 /// by the sum of its edges' displacements, eq. 17, not which positions of
 /// its neighbours it reads).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Reflect)]
+#[non_exhaustive]
 pub enum SweepOrder {
     /// Jacobi: every point reads its neighbours' positions of the previous
     /// iteration. The form [`RelaxSettings::chebyshev`] accelerates.
@@ -170,6 +172,15 @@ pub struct RelaxSettings {
     /// (the module says by how much). Grown skins hold nothing (their
     /// tissue fills them).
     pub tissue_floor: bool,
+    /// Delta Mush passes on a model's own mesh ([`super::mush`]; 0, the
+    /// default, is off; 3 is what the module measured): the relaxed skin
+    /// smoothed this many times and each point's rest offset from the
+    /// smoothed rest skin put back, so the lumps neighbouring points make
+    /// between them go and the artist's surface stays. A display filter
+    /// after the state is stored, not in the paper. With
+    /// [`Self::tissue_floor`] the two alternate
+    /// ([`super::mush::FLOOR_ROUNDS`] times).
+    pub mush: u32,
 }
 
 impl Default for RelaxSettings {
@@ -186,6 +197,7 @@ impl Default for RelaxSettings {
             simd: true,
             chebyshev: true,
             tissue_floor: false,
+            mush: 0,
         }
     }
 }
@@ -880,6 +892,12 @@ pub struct SkinState {
     floor: super::floor::TissueFloor,
     /// Points put back on their tissue floor in the last frame.
     floored: usize,
+    /// The rest offsets of Delta Mush ([`RelaxSettings::mush`]), made on
+    /// first use.
+    #[reflect(ignore)]
+    mush: Option<super::mush::DeltaMush>,
+    #[reflect(ignore)]
+    mush_scratch: super::mush::MushScratch,
     /// Per triangle, its area-weighted normal (the SIMD normals' scratch).
     #[reflect(ignore)]
     faces: Vec<Vec3A>,
@@ -933,6 +951,8 @@ impl SkinState {
             held: 0,
             floor: super::floor::TissueFloor::new(skin, anatomy),
             floored: 0,
+            mush: None,
+            mush_scratch: Default::default(),
             follow_ref,
             segment_motion: Vec::new(),
             offset: Vec::new(),
@@ -1660,8 +1680,40 @@ impl SkinState {
         self.reproject(skin, ellipsoids);
         let r = self.relax(skin, ellipsoids, settings);
         self.store_local(skin, ellipsoids);
+        self.mush(skin, settings);
         self.refresh_normals(skin);
         r
+    }
+
+    /// Delta Mush on the displayed positions ([`RelaxSettings::mush`]),
+    /// after [`Self::store_local`] (the next frame relaxes from the skin as
+    /// relaxed). Nothing when `settings.mush` is 0.
+    pub fn mush(&mut self, skin: &Skin, settings: &RelaxSettings) {
+        // A model's own mesh only: a grown skin is a smooth isosurface.
+        if settings.mush == 0 || !skin.is_bound() {
+            return;
+        }
+        if !self
+            .mush
+            .as_ref()
+            .is_some_and(|m| m.fits(skin, settings.mush))
+        {
+            self.mush = Some(super::mush::DeltaMush::new(skin, settings.mush));
+        }
+        // Smoothing pulls a bent joint's inner side in again, the floor
+        // pushes it out in patches: alternated, the displayed skin is both
+        // smooth and held.
+        let floor = settings.tissue_floor && !self.floor.is_empty() && !self.motion.is_empty();
+        let rounds = if floor { super::mush::FLOOR_ROUNDS } else { 1 };
+        for _ in 0..rounds {
+            if let Some(m) = &self.mush {
+                m.apply(skin, &mut self.positions, &mut self.mush_scratch);
+                self.normals_fresh = false;
+            }
+            if floor {
+                self.floored += self.floor.apply(skin, &self.motion, &mut self.positions);
+            }
+        }
     }
 
     /// Largest distance of any point from its virtual anchor.
