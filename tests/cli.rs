@@ -596,6 +596,15 @@ fn import_with_the_models_own_mesh_writes_part_files_naming_it() {
     assert_eq!(v["skin"], "model");
     // The model's own surface: its vertices are the skin's points.
     assert!(v["silhouette_error"].as_f64().unwrap() < 1e-4, "{v}");
+    // How far the model's surface rests from the imported tissue: near it
+    // for most points (the stuffing is fitted to the mesh), further at
+    // the tail and ears.
+    let median = v["tissue_distance_median"].as_f64().unwrap();
+    let p95 = v["tissue_distance_p95"].as_f64().unwrap();
+    assert!(
+        median > 0.0 && median < 0.02 && p95 >= median && p95 < 0.1,
+        "{v}"
+    );
     let points = v["vertices"].as_u64().unwrap();
     assert!((800..1200).contains(&points), "{v}");
     let spec = out_dir.join("dog.animal.ron");

@@ -269,6 +269,27 @@ impl std::fmt::Debug for Derived {
 }
 
 impl Skin {
+    /// How far the points rest from their tissue: the median and 95th
+    /// percentile of each point's rest distance to its anchor on its
+    /// ellipsoid ([`Self::anchor_length`]), over the rest skin's
+    /// bounding-box diagonal. `(0, 0)` for an empty skin.
+    pub fn tissue_distance(&self) -> (f32, f32) {
+        let (lo, hi) = point_bounds(&self.rest_positions);
+        let diagonal = (hi - lo).length();
+        let mut d: Vec<f32> = self
+            .anchor_length
+            .iter()
+            .copied()
+            .filter(|x| x.is_finite())
+            .collect();
+        if d.is_empty() || diagonal.is_nan() || diagonal <= 0.0 {
+            return (0.0, 0.0);
+        }
+        d.sort_by(f32::total_cmp);
+        let at = |q: f32| d[((d.len() - 1) as f32 * q).round() as usize] / diagonal;
+        (at(0.5), at(0.95))
+    }
+
     /// Whether this is a model's own mesh bound to an anatomy
     /// ([`bind`]: it carries the model's skin weights, [`Self::follow`]),
     /// not a grown skin.

@@ -99,6 +99,7 @@ pub fn run(args: &Args) -> Result<(), String> {
         &skin.rest_positions,
         &skin.triangles,
     );
+    let (tissue_median, tissue_p95) = skin.tissue_distance();
     if args.json {
         out!(
             "{}",
@@ -117,6 +118,10 @@ pub fn run(args: &Args) -> Result<(), String> {
                 "silhouette_error": silhouette,
                 // The name the grown-skin issue measures it by.
                 "mean_model_distance": silhouette,
+                // How far the skin rests from its tissue (anchor lengths
+                // over the diagonal).
+                "tissue_distance_median": tissue_median,
+                "tissue_distance_p95": tissue_p95,
                 "warning": warning,
             })
         );
@@ -138,6 +143,9 @@ pub fn run(args: &Args) -> Result<(), String> {
             skin.len(),
             topology.euler(skin.len(), skin.triangles.len()),
             silhouette
+        );
+        out!(
+            "  tissue: the skin rests {tissue_median:.4} (median) and {tissue_p95:.4} (p95) of the diagonal from it"
         );
         out!("  wrote {spec} and its part files");
     }

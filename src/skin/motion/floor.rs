@@ -283,6 +283,11 @@ impl TissueFloor {
         // floor: out of the deepest, up to eight times (in a crease, a push
         // out of one may end inside the other).
         for (k, &i) in self.points.iter().enumerate() {
+            // A point neither pushed nor carried has not moved since the
+            // first pass found it outside every floor.
+            if self.carried.get(i as usize).is_none_or(|c| c.1 == 0) {
+                continue;
+            }
             let bones = &self.segments[self.first[k] as usize..self.first[k + 1] as usize];
             let Some(slot) = positions.get_mut(i as usize) else {
                 continue;
