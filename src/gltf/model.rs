@@ -301,7 +301,58 @@ fn decode_buffers(
     Ok(out)
 }
 
+/// A vertex's rest blend: its joints' rest matrices (`mats`, by the
+/// primitive's joint index) weighted and normalised, the model's
+/// `(joint, weight)` entries (`joint_of` maps the primitive's joint index
+/// to the model's) and the total weight. Joints out of range and weights
+/// that are not finite and positive are skipped; with no weight left the
+/// matrix is the identity (a rigid part).
+pub(crate) fn rest_blend(
+    mats: &[Mat4],
+    joints: &[u16; 4],
+    weights: &[f32; 4],
+    joint_of: impl Fn(usize) -> u16,
+) -> (Mat4, [(u16, f32); 4], f32) {
+    let mut m = Mat4::ZERO;
+    let mut entry = [(0u16, 0.0f32); 4];
+    let mut total = 0.0;
+    for k in 0..4 {
+        let (j, w) = (joints[k] as usize, weights[k]);
+        if j >= mats.len() || !w.is_finite() || w <= 0.0 {
+            continue;
+        }
+        m += mats[j] * w;
+        total += w;
+        entry[k] = (joint_of(j), w);
+    }
+    let m = if total > 0.0 {
+        m * (1.0 / total)
+    } else {
+        Mat4::IDENTITY
+    };
+    (m, entry, total)
+}
+
 impl Model {
+    /// A model of `nodes` and the skin's `joints` with their inverse bind
+    /// matrices, and no mesh, clip, material or image yet.
+    pub(crate) fn skeleton(nodes: Vec<Node>, joints: Vec<usize>, inverse_bind: Vec<Mat4>) -> Self {
+        Self {
+            nodes,
+            joints,
+            inverse_bind,
+            positions: Vec::new(),
+            weights: Vec::new(),
+            triangles: Vec::new(),
+            colors: Vec::new(),
+            uvs: Vec::new(),
+            animations: Vec::new(),
+            materials: Vec::new(),
+            rigid: Vec::new(),
+            images: Vec::new(),
+        }
+    }
+
     /// Reads a `.gltf` (with embedded or external buffers) or `.glb` file.
     pub fn read(path: &Path) -> Result<Self, GltfError> {
         let bytes =
@@ -427,23 +478,11 @@ impl Model {
                 "the inverse bind matrix of joint {k} is not finite or is singular"
             )));
         }
-        let mut model = Model {
-            nodes,
-            joints,
-            inverse_bind,
-            positions: Vec::new(),
-            weights: Vec::new(),
-            triangles: Vec::new(),
-            colors: Vec::new(),
-            uvs: Vec::new(),
-            animations: Vec::new(),
-            materials: Vec::new(),
-            rigid: Vec::new(),
-            images: doc
-                .images()
-                .map(|image| read_image(&image, &buffers))
-                .collect::<Result<_, _>>()?,
-        };
+        let mut model = Model::skeleton(nodes, joints, inverse_bind);
+        model.images = doc
+            .images()
+            .map(|image| read_image(&image, &buffers))
+            .collect::<Result<_, _>>()?;
         let mut any_uvs = false;
         // The mesh in the rest pose: linear blend skinning with the rest
         // joint matrices (world × inverse bind), as a glTF viewer shows it.
@@ -510,23 +549,8 @@ impl Model {
             }
             let base = model.positions.len() as u32;
             for ((p, j), w) in pos.iter().zip(&js).zip(&ws) {
-                let mut m = Mat4::ZERO;
-                let mut entry = [(0u16, 0.0f32); 4];
-                let mut total = 0.0;
-                for k in 0..4 {
-                    let ji = j[k] as usize;
-                    if ji >= joint_mats.len() || !w[k].is_finite() || w[k] <= 0.0 {
-                        continue;
-                    }
-                    m += joint_mats[ji] * w[k];
-                    total += w[k];
-                    entry[k] = (j[k], w[k]);
-                }
-                let q = if total > 0.0 {
-                    (m * (1.0 / total)).transform_point3(*p)
-                } else {
-                    *p
-                };
+                let (m, entry, total) = rest_blend(&joint_mats, j, w, |k| k as u16);
+                let q = m.transform_point3(*p);
                 validate::coordinate(q, || {
                     "a vertex of the skinned mesh, in the rest pose,".into()
                 })?;

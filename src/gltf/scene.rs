@@ -176,20 +176,7 @@ impl SceneModel {
                 }
             })
             .collect();
-        let mut model = Model {
-            nodes,
-            joints: Vec::new(),
-            inverse_bind: Vec::new(),
-            positions: Vec::new(),
-            weights: Vec::new(),
-            triangles: Vec::new(),
-            colors: Vec::new(),
-            uvs: Vec::new(),
-            animations: Vec::new(),
-            materials: Vec::new(),
-            rigid: Vec::new(),
-            images: Vec::new(),
-        };
+        let mut model = Model::skeleton(nodes, Vec::new(), Vec::new());
         let mut ranges = Vec::with_capacity(self.primitives.len());
         let mut normals = SceneNormals::default();
         for p in &self.primitives {
@@ -239,23 +226,8 @@ impl SceneModel {
                 .zip(&p.weights)
                 .enumerate()
             {
-                let mut m = Mat4::ZERO;
-                let mut total = 0.0;
-                let mut entry = [(0u16, 0.0f32); 4];
-                for k in 0..4 {
-                    let (j, w) = (js[k] as usize, ws[k]);
-                    if j >= mats.len() || !w.is_finite() || w <= 0.0 {
-                        continue;
-                    }
-                    m += mats[j] * w;
-                    total += w;
-                    entry[k] = (local_joint[j] as u16, w);
-                }
-                let m = if total > 0.0 {
-                    m * (1.0 / total)
-                } else {
-                    Mat4::IDENTITY
-                };
+                let (m, entry, total) =
+                    super::model::rest_blend(&mats, js, ws, |j| local_joint[j] as u16);
                 let q = m.transform_point3(*v);
                 let turn = |d: Vec3| m.transform_vector3(d).normalize_or_zero();
                 let n = p.normals.get(k).map_or(Vec3::ZERO, |&n| turn(n));
