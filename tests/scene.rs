@@ -435,13 +435,13 @@ fn written_normals(world: &mut World, root: Entity, name: &str) -> Vec<Vec3> {
     panic!("no mesh {name}")
 }
 
-/// Where the hip joint below `root` is (world).
-fn hip(world: &mut World, root: Entity) -> Vec3 {
+/// Where the node named `name` below `root` is (world).
+fn node_at(world: &mut World, root: Entity, name: &str) -> Vec3 {
     let mut below = world.query::<&Children>();
     let mut stack = vec![root];
     let mut found = None;
     while let Some(e) = stack.pop() {
-        if world.get::<Name>(e).is_some_and(|n| n.as_str() == "Hip") {
+        if world.get::<Name>(e).is_some_and(|n| n.as_str() == name) {
             found = Some(e);
         }
         if let Ok(c) = below.get(world, e) {
@@ -449,9 +449,17 @@ fn hip(world: &mut World, root: Entity) -> Vec3 {
         }
     }
     world
-        .get::<GlobalTransform>(found.expect("a hip"))
+        .get::<GlobalTransform>(found.expect("the node"))
         .unwrap()
         .translation()
+}
+
+fn hip(world: &mut World, root: Entity) -> Vec3 {
+    node_at(world, root, "Hip")
+}
+
+fn ball(world: &mut World, root: Entity) -> Vec3 {
+    node_at(world, root, "Ball")
 }
 
 /// Bevy's own skinning of `mesh` (original, with its `SkinnedMesh`) in
@@ -608,6 +616,7 @@ fn a_gltf_scene_spawned_the_bevy_way_is_taken_over_whole() {
     }
     let rest_a = written(world, a);
     let hip_rest = hip(world, a);
+    let ball_rest = ball(world, a);
     for _ in 0..30 {
         app.update();
     }
@@ -652,6 +661,10 @@ fn a_gltf_scene_spawned_the_bevy_way_is_taken_over_whole() {
         "the skin follows the joints as Bevy's skinning does (mean {mean})"
     );
     assert!(worst > 1e-4, "and is not Bevy's skinning (worst {worst})");
+
+    // The ball on the knee, Bevy's own mesh, went with its joint.
+    let ball_moved = ball(world, a).distance(ball_rest);
+    assert!(ball_moved > 0.3, "the ball follows the knee ({ball_moved})");
 
     // Root motion: the hip's own ring went where the hip went.
     let hip_now = hip(world, a);
