@@ -312,7 +312,10 @@ async fn read_model(
     Model::from_slice_with(&model_bytes, &mut |uri| {
         external
             .remove(uri)
-            .ok_or_else(|| crate::gltf::GltfError::Io(format!("{uri}: not read")))
+            .ok_or_else(|| crate::gltf::GltfError::MissingBuffer {
+                uri: uri.to_string(),
+                why: "not read".into(),
+            })
     })
     .map_err(|e| format!("{model_path}: {e}"))
 }

@@ -21,8 +21,23 @@ pub use model::{Model, ModelImage, ModelMaterial};
 #[non_exhaustive]
 pub enum GltfError {
     /// A file could not be read or written.
-    #[error("{0}")]
-    Io(String),
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: std::path::PathBuf,
+        /// Why.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A buffer the model keeps in another file could not be had (its URI
+    /// and why).
+    #[error("{uri}: {why}")]
+    MissingBuffer {
+        /// The buffer's URI, as the model names it.
+        uri: String,
+        /// Why it is missing.
+        why: String,
+    },
     /// The glTF file is malformed or is not a rigged model.
     #[error("{0}")]
     Invalid(String),
@@ -62,9 +77,10 @@ pub fn read_fit_target(
     };
     let scale = skin.value.fit.as_ref().map_or(1.0, |f| f.scale);
     let mut model = Model::from_slice_with(&bytes, &mut |uri| {
-        Err(GltfError::Io(format!(
-            "{uri}: a fitted skin's model must hold its buffers (.glb or embedded)"
-        )))
+        Err(GltfError::MissingBuffer {
+            uri: uri.to_string(),
+            why: "a fitted skin's model must hold its buffers (.glb or embedded)".into(),
+        })
     })
     .map_err(|e| FaunaError::Invalid {
         location: SourceLocation::find(&skin.path, &skin.text, "fit:"),

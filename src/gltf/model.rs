@@ -355,8 +355,10 @@ impl Model {
 
     /// Reads a `.gltf` (with embedded or external buffers) or `.glb` file.
     pub fn read(path: &Path) -> Result<Self, GltfError> {
-        let bytes =
-            std::fs::read(path).map_err(|e| GltfError::Io(format!("{}: {e}", path.display())))?;
+        let bytes = std::fs::read(path).map_err(|source| GltfError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
         let dir = path.parent().unwrap_or(Path::new("."));
         Self::from_slice(&bytes, dir)
     }
@@ -366,7 +368,7 @@ impl Model {
     pub fn from_slice(bytes: &[u8], dir: &Path) -> Result<Self, GltfError> {
         Self::from_slice_with(bytes, &mut |uri| {
             let path = dir.join(uri);
-            std::fs::read(&path).map_err(|e| GltfError::Io(format!("{}: {e}", path.display())))
+            std::fs::read(&path).map_err(|source| GltfError::Io { path, source })
         })
     }
 

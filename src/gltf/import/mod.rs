@@ -285,8 +285,10 @@ pub fn import_gltf(
         )
     });
     let mut imported = import(&model, &name, options)?;
-    std::fs::create_dir_all(out_dir)
-        .map_err(|e| GltfError::Io(format!("{}: {e}", out_dir.display())))?;
+    std::fs::create_dir_all(out_dir).map_err(|source| GltfError::Io {
+        path: out_dir.to_path_buf(),
+        source,
+    })?;
     if options.skin == crate::parts::SkinSource::Model {
         // The spec names the model where it is, relative to itself.
         let model_skin = crate::parts::ModelSkin {
@@ -317,8 +319,10 @@ pub fn import_gltf(
     let mut report = imported.report;
     for (file, text) in &imported.files {
         let p = out_dir.join(file);
-        write_atomic(&p, text.as_bytes())
-            .map_err(|e| GltfError::Io(format!("{}: {e}", p.display())))?;
+        write_atomic(&p, text.as_bytes()).map_err(|source| GltfError::Io {
+            path: p.clone(),
+            source,
+        })?;
         report.files.push(p);
     }
     Ok(report)
