@@ -354,6 +354,21 @@ impl Model {
     }
 
     /// Reads a `.gltf` (with embedded or external buffers) or `.glb` file.
+    ///
+    /// # Errors
+    /// [`GltfError::Io`] when a file cannot be read,
+    /// [`GltfError::Invalid`] naming the accessor, node, key or matrix that
+    /// is wrong in a damaged or unrigged model (every accessor is checked
+    /// before it is read: never a panic).
+    ///
+    /// # Example
+    /// ```no_run
+    /// # use bevy_fauna::gltf::Model;
+    /// let mut model = Model::read("assets/models/Husky.gltf".as_ref())?;
+    /// model.scale(0.3);
+    /// println!("{} vertices, {} clips", model.positions.len(), model.animations.len());
+    /// # Ok::<(), bevy_fauna::gltf::GltfError>(())
+    /// ```
     pub fn read(path: &Path) -> Result<Self, GltfError> {
         let bytes = std::fs::read(path).map_err(|source| GltfError::Io {
             path: path.to_path_buf(),

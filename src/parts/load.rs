@@ -262,6 +262,20 @@ fn named_at(e: FaunaError, path: &str, text: &str, rel: &str) -> FaunaError {
 
 impl AnimalParts {
     /// Reads a spec file and the part files it names from disk.
+    ///
+    /// # Errors
+    /// [`FaunaError`]: a file that cannot be
+    /// read, or that does not parse or is invalid, located as
+    /// `file:line:col: problem`.
+    ///
+    /// # Example
+    /// ```no_run
+    /// # use bevy_fauna::prelude::*;
+    /// let parts = AnimalParts::load("assets/animals/cat/cat.animal.ron")?;
+    /// let anatomy = Anatomy::try_from(&parts)?;
+    /// assert!(anatomy.tree.find("l_lower_arm").is_some());
+    /// # Ok::<(), FaunaError>(())
+    /// ```
     pub fn load(spec_path: impl AsRef<Path>) -> Result<Self> {
         let spec_path = spec_path.as_ref().to_string_lossy().into_owned();
         Self::read_with(&spec_path, |p| std::fs::read(p).map_err(|e| e.to_string()))

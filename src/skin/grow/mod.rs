@@ -98,6 +98,24 @@ fn ms(t: Instant) -> f64 {
 
 /// Grows the skin of `anatomy` in its rest pose (§3.5: "skin should always be
 /// extracted from the resting position of the animal"). Deterministic.
+///
+/// # Errors
+/// [`SkinError`]: a parameter out of range (named), a volume too large to
+/// make, or a threshold that leaves no surface around the anatomy.
+///
+/// # Example
+/// ```no_run
+/// # use bevy_fauna::prelude::*;
+/// # use bevy_fauna::skin::{SkinParams, SkinState, grow::grow};
+/// let parts = AnimalParts::load("assets/animals/cat/cat.animal.ron")?;
+/// let anatomy = Anatomy::try_from(&parts)?;
+/// let (skin, stats) = grow(&anatomy, &SkinParams::default())?;
+/// let mut state = SkinState::new(&skin, &anatomy);
+/// let placed = AnatomyState::new(&anatomy, &anatomy.rest_pose());
+/// state.step(&skin, &placed.ellipsoids, &RelaxSettings::default());
+/// println!("{} points on a {} grid", skin.len(), stats.resolution);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 pub fn grow(anatomy: &Anatomy, params: &SkinParams) -> Result<(Skin, SkinStats), SkinError> {
     grow_onto(anatomy, params, None)
 }

@@ -911,7 +911,11 @@ pub struct SkinState {
 }
 
 impl SkinState {
-    /// The rest state of `skin`.
+    /// The rest state of `skin` on `anatomy` (the anatomy it was grown or
+    /// bound on). Each frame then: [`Self::reproject`] (or
+    /// [`Self::reproject_on`]), [`Self::relax`], [`Self::store_local`],
+    /// [`Self::mush`] and [`Self::refresh_normals`], or [`Self::step`] for
+    /// all of them.
     pub fn new(skin: &Skin, anatomy: &Anatomy) -> Self {
         let n = skin.len();
         let tags = anatomy.ellipsoid_tags();
