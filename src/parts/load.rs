@@ -271,7 +271,7 @@ impl AnimalParts {
     /// # Example
     /// ```no_run
     /// # use bevy_fauna::prelude::*;
-    /// let parts = AnimalParts::load("assets/animals/cat/cat.animal.ron")?;
+    /// let parts = AnimalParts::load("assets/animals/two_armed/two_armed.animal.ron")?;
     /// let anatomy = Anatomy::try_from(&parts)?;
     /// assert!(anatomy.tree.find("l_lower_arm").is_some());
     /// # Ok::<(), FaunaError>(())
