@@ -117,6 +117,8 @@ pub struct SceneSkin {
     key: Arc<SceneKey>,
     /// The joints and their ancestors, parents first ([`SceneModel::nodes`]).
     nodes: Vec<Entity>,
+    /// Each node's parent among them (`None`: a child of the root).
+    parents: Vec<Option<usize>>,
     /// The skinned primitives, in [`SceneModel::primitives`] order.
     primitives: Vec<Entity>,
     /// The fit, once ready.
@@ -382,6 +384,16 @@ impl Finder<'_, '_> {
                 })
                 .collect(),
         };
+        // Every mesh and its bind matrices loaded before any is copied.
+        let loaded = |p: Entity| {
+            self.skinned.get(p).is_ok_and(|(skinned, mesh3d)| {
+                self.meshes.contains(&mesh3d.0)
+                    && self.bindposes.contains(&skinned.inverse_bindposes)
+            })
+        };
+        if !primitives.iter().all(|&p| loaded(p)) {
+            return Err(NotYet::Wait);
+        }
         for &p in &primitives {
             let (skinned, mesh3d) = self.skinned.get(p).map_err(|_| NotYet::Wait)?;
             let Some(mesh) = self.meshes.get(&mesh3d.0) else {
@@ -570,6 +582,7 @@ fn find_scenes(
             }
         };
         key.anatomy = anatomy.as_ref().map(|(id, _)| *id);
+        let parents = model.nodes.iter().map(|n| n.parent).collect();
         let key = Arc::new(key);
         if !fits.done.contains_key(&key) && !fits.pending.contains_key(&key) {
             let fit = move || {
@@ -595,6 +608,7 @@ fn find_scenes(
             SceneSkin {
                 key,
                 nodes,
+                parents,
                 primitives,
                 binding: None,
                 skin: None,
@@ -815,11 +829,7 @@ fn give_back_on_remove(
 /// Each taken-over root's segment frames from its joint entities'
 /// transforms relative to the root (composed here from their `Transform`s:
 /// this runs after Bevy's animation, before transform propagation).
-fn follow_joints(
-    mut roots: Query<(&SceneSkin, &mut RigState)>,
-    transforms: Query<&Transform>,
-    parents: Query<&ChildOf>,
-) {
+fn follow_joints(mut roots: Query<(&SceneSkin, &mut RigState)>, transforms: Query<&Transform>) {
     roots.par_iter_mut().for_each(|(scene, mut state)| {
         let Some(binding) = &scene.binding else {
             return;
@@ -827,22 +837,12 @@ fn follow_joints(
         if scene.skin.is_none() {
             return;
         }
-        let index: HashMap<Entity, usize> = scene
-            .nodes
-            .iter()
-            .enumerate()
-            .map(|(i, &e)| (e, i))
-            .collect();
         let mut world: Vec<Affine3A> = Vec::with_capacity(scene.nodes.len());
-        for &e in &scene.nodes {
+        for (&e, parent) in scene.nodes.iter().zip(&scene.parents) {
             let local = transforms
                 .get(e)
                 .map_or(Affine3A::IDENTITY, |t| t.compute_affine());
-            let parent = parents
-                .get(e)
-                .ok()
-                .and_then(|c| index.get(&c.parent()))
-                .map_or(Affine3A::IDENTITY, |&p| world[p]);
+            let parent = parent.map_or(Affine3A::IDENTITY, |p| world[p]);
             world.push(parent * local);
         }
         binding.frames(&world, &mut state.present.frames);
@@ -906,19 +906,25 @@ fn write_primitives(
         // Each vertex's own normal and tangent, turned as its point's
         // normal turned (hard edges and normal maps as authored).
         let normals = &binding.rest_normals;
-        let turned = |k: usize, p: u32| {
-            let now = state.normals.get(p as usize).copied().unwrap_or(Vec3::ZERO);
-            normals.turned(range.start + k, p as usize, now)
-        };
         let local = |d: Vec3| to_local.transform_vector3(d).normalize_or_zero();
+        // Once per vertex, for both attributes.
+        let turned: Vec<(Vec3, Vec4)> = points
+            .iter()
+            .enumerate()
+            .map(|(k, &p)| {
+                let now = state.normals.get(p as usize).copied().unwrap_or(Vec3::ZERO);
+                let (n, t) = normals.turned(range.start + k, p as usize, now);
+                (local(n), local(t.truncate()).extend(t.w))
+            })
+            .collect();
+        let usable = |d: Vec3| d != Vec3::ZERO && d.is_finite();
         if let Ok(Some(VertexAttributeValues::Float32x3(out))) =
             mesh.try_attribute_mut_option(Mesh::ATTRIBUTE_NORMAL)
             && out.len() == points.len()
         {
-            for (k, (o, &p)) in out.iter_mut().zip(points).enumerate() {
-                let n = local(turned(k, p).0);
-                if n != Vec3::ZERO && n.is_finite() {
-                    *o = n.into();
+            for (o, (n, _)) in out.iter_mut().zip(&turned) {
+                if usable(*n) {
+                    *o = (*n).into();
                 }
             }
         }
@@ -926,11 +932,9 @@ fn write_primitives(
             mesh.try_attribute_mut_option(Mesh::ATTRIBUTE_TANGENT)
             && out.len() == points.len()
         {
-            for (k, (o, &p)) in out.iter_mut().zip(points).enumerate() {
-                let t = turned(k, p).1;
-                let d = local(t.truncate());
-                if d != Vec3::ZERO && d.is_finite() {
-                    *o = d.extend(t.w).into();
+            for (o, (_, t)) in out.iter_mut().zip(&turned) {
+                if usable(t.truncate()) {
+                    *o = (*t).into();
                 }
             }
         }
