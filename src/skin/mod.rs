@@ -360,6 +360,23 @@ impl Skin {
     }
 }
 
+/// Area-weighted vertex normals of `triangles` over `positions` (unit;
+/// zero where no triangle has area). Every index must be in range.
+pub(crate) fn vertex_normals(positions: &[Vec3], triangles: &[[u32; 3]]) -> Vec<Vec3> {
+    let mut normals = vec![Vec3::ZERO; positions.len()];
+    for &t in triangles {
+        let [a, b, c] = t.map(|v| positions[v as usize]);
+        let n = (b - a).cross(c - a);
+        for v in t {
+            normals[v as usize] += n;
+        }
+    }
+    for n in &mut normals {
+        *n = n.normalize_or_zero();
+    }
+    normals
+}
+
 /// The axis-aligned box around `points`: `(min, max)`, or
 /// `(Vec3::MAX, Vec3::MIN)` (not finite) when there are none.
 pub fn point_bounds(points: &[Vec3]) -> (Vec3, Vec3) {

@@ -50,7 +50,7 @@ impl DeltaMush {
         let mut smooth = rest.clone();
         let mut scratch = Vec::new();
         smooth_in_place(skin, &mut smooth, &mut scratch, iterations);
-        let normals = normals_of(skin, &smooth);
+        let normals = crate::skin::vertex_normals(&smooth, &skin.triangles);
         let deltas = (0..rest.len())
             .map(|i| match frame(skin, &smooth, &normals, i) {
                 Some((t, b, n)) => {
@@ -83,7 +83,7 @@ impl DeltaMush {
         smooth.clear();
         smooth.extend_from_slice(positions);
         smooth_in_place(skin, smooth, &mut scratch.next, self.iterations);
-        let normals = normals_of(skin, smooth);
+        let normals = crate::skin::vertex_normals(smooth, &skin.triangles);
         for (i, p) in positions.iter_mut().enumerate() {
             if let Some((t, b, n)) = frame(skin, smooth, &normals, i) {
                 let d = self.deltas[i];
@@ -119,22 +119,6 @@ fn smooth_in_place(skin: &Skin, p: &mut Vec<Vec3>, next: &mut Vec<Vec3>, iterati
         }));
         std::mem::swap(p, next);
     }
-}
-
-/// Area-weighted vertex normals of the skin's triangles over `p`.
-fn normals_of(skin: &Skin, p: &[Vec3]) -> Vec<Vec3> {
-    let mut n = vec![Vec3::ZERO; p.len()];
-    for t in &skin.triangles {
-        let [a, b, c] = t.map(|v| v as usize);
-        if a >= p.len() || b >= p.len() || c >= p.len() {
-            continue;
-        }
-        let f = (p[b] - p[a]).cross(p[c] - p[a]);
-        n[a] += f;
-        n[b] += f;
-        n[c] += f;
-    }
-    n
 }
 
 /// Point `i`'s frame on the smoothed surface: its normal, the direction to

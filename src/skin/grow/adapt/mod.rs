@@ -96,19 +96,6 @@ fn face_normal(p: &[Vec3], t: [u32; 3]) -> Option<Vec3> {
     (b - a).cross(c - a).try_normalize()
 }
 
-/// Each point's normal: its triangles' area-weighted normals summed.
-fn point_normals(positions: &[Vec3], triangles: &[[u32; 3]]) -> Vec<Vec3> {
-    let mut n = vec![Vec3::ZERO; positions.len()];
-    for &t in triangles {
-        let [a, b, c] = t.map(|v| positions[v as usize]);
-        let w = (b - a).cross(c - a);
-        for v in t {
-            n[v as usize] += w;
-        }
-    }
-    n.iter().map(|v| v.normalize_or_zero()).collect()
-}
-
 /// The angle between two unit normals (π where either is missing: such
 /// an edge is never collapsed, and split only if its ends are apart).
 fn bend(a: Vec3, b: Vec3) -> f32 {
@@ -310,7 +297,7 @@ impl TriMesh {
     /// most bent first, at most `budget`; `ring` the mesh's rings if made
     /// already.
     fn split_bends(&mut self, marks: &mut Marks, budget: usize, ring: Option<Rings>) -> usize {
-        let normals = point_normals(&self.positions, &self.triangles);
+        let normals = crate::skin::vertex_normals(&self.positions, &self.triangles);
         let ring = ring.unwrap_or_else(|| Rings::of(self.positions.len(), &self.triangles));
         let mut valence: Vec<u32> = (0..self.positions.len() as u32)
             .map(|v| ring.around(v).len() as u32)
@@ -386,7 +373,7 @@ impl TriMesh {
     /// in any point's neighbourhood.
     fn collapse_flats(&mut self, marks: &mut Marks, budget: usize) -> usize {
         let n = self.positions.len();
-        let normals = point_normals(&self.positions, &self.triangles);
+        let normals = crate::skin::vertex_normals(&self.positions, &self.triangles);
         let ring = Rings::of(n, &self.triangles);
         // Each point's triangles: those of its outgoing half-edges.
         let fan = |v: u32| ring.out(v).iter().map(|&h| h as usize / 3);

@@ -433,7 +433,7 @@ impl TriMesh {
     /// towards its neighbours' mean, less the part along its normal, so
     /// points bunched by a projection spread without leaving the model.
     fn slide(&mut self, ring: &Adjacency) {
-        let normals = vertex_normals(&self.positions, &self.triangles);
+        let normals = crate::skin::vertex_normals(&self.positions, &self.triangles);
         let next: Vec<Vec3> = (0..self.positions.len())
             .map(|i| {
                 let p = self.positions[i];
@@ -521,24 +521,4 @@ fn smooth_moves(ring: &Adjacency, passes: u32, moves: &mut [Vec3]) {
         }
         moves.copy_from_slice(&next);
     }
-}
-
-/// Area-weighted vertex normals (unit; zero where no triangle has area).
-fn vertex_normals(positions: &[Vec3], triangles: &[[u32; 3]]) -> Vec<Vec3> {
-    let mut normals = vec![Vec3::ZERO; positions.len()];
-    for &[a, b, c] in triangles {
-        let (pa, pb, pc) = (
-            positions[a as usize],
-            positions[b as usize],
-            positions[c as usize],
-        );
-        let n = (pb - pa).cross(pc - pa);
-        for v in [a, b, c] {
-            normals[v as usize] += n;
-        }
-    }
-    for n in &mut normals {
-        *n = n.normalize_or_zero();
-    }
-    normals
 }
