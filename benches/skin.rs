@@ -5,7 +5,7 @@
 use bevy_fauna::anatomy::Anatomy;
 use bevy_fauna::parts::load::AnimalParts;
 use bevy_fauna::skin::grow::grow_on;
-use bevy_fauna::skin::{SkinParams, Threads, grow};
+use bevy_fauna::skin::{Serial, SkinParams, grow};
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 
@@ -58,9 +58,7 @@ fn skin_build(c: &mut Criterion) {
             b.iter(|| grow(black_box(anatomy), black_box(&params)).expect("skin"))
         });
         group.bench_function(format!("{label}_one_thread"), |b| {
-            b.iter(|| {
-                grow_on(black_box(anatomy), black_box(&params), None, &Threads(1)).expect("skin")
-            })
+            b.iter(|| grow_on(black_box(anatomy), black_box(&params), None, &Serial).expect("skin"))
         });
     }
     group.finish();

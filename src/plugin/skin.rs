@@ -228,7 +228,7 @@ fn relax(
     overrides: Query<&AnimalRelax>,
     settings: Res<FaunaSettings>,
 ) {
-    let step = |(of, v, mut m, d, jiggles): RelaxingItem, workers: Option<&Pool>| {
+    let step = |(of, v, mut m, d, jiggles): RelaxingItem, workers: Option<&TaskPool>| {
         if SkinDetail::waits(d) {
             return;
         }
@@ -271,9 +271,9 @@ fn relax(
     let threads = pool.map_or(1, |p| p.thread_num());
     match pool {
         Some(p) if threads > 1 && skins.iter().count() < threads => {
-            let workers = Pool(p);
+            let workers: &TaskPool = p;
             for item in &mut skins {
-                step(item, Some(&workers));
+                step(item, Some(workers));
             }
         }
         Some(_) => skins
@@ -289,22 +289,6 @@ fn relax(
 }
 
 type RelaxingItem<'a> = <Relaxing<'a> as bevy::ecs::query::QueryData>::Item<'a, 'a>;
-
-/// A Bevy task pool (the compute pool's) as the
-/// [`Workers`](crate::skin::Workers) of a skin's sweeps: the calling thread
-/// and a task for each other thread.
-struct Pool<'a>(&'a TaskPool);
-
-impl crate::skin::Workers for Pool<'_> {
-    fn run(&self, job: &(dyn Fn() + Sync)) {
-        self.0.scope(|s| {
-            for _ in 1..self.0.thread_num() {
-                s.spawn(async move { job() });
-            }
-            job();
-        });
-    }
-}
 
 /// Copies the baked frame for the playback time (skins with a
 /// [`BakedPlayback`]).
@@ -438,51 +422,4 @@ pub fn skin_mut(v: &mut SkinVertices) -> &mut crate::skin::Skin {
     // The caller edits it: what relaxation derived from it is stale.
     skin.changed();
     skin
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::anatomy::AnatomyState;
-    use crate::skin::{RelaxSettings, SkinState};
-    use bevy::tasks::TaskPoolBuilder;
-
-    #[test]
-    fn a_task_pool_shares_reprojection_and_sweeps_to_the_same_skin() {
-        let (a, skin) = crate::test_util::two_armed_skin();
-        let threads = TaskPoolBuilder::new().num_threads(3).build();
-        let mut pose = a.rest_pose();
-        pose.set(
-            a.tree.find("l_lower_arm").unwrap(),
-            bevy::math::Quat::from_rotation_x(1.5),
-        );
-        let state = AnatomyState::new(&a, &pose);
-        let settings = RelaxSettings::default();
-        let mut one = SkinState::new(&skin, &a);
-        let mut shared = one.clone();
-        for _ in 0..3 {
-            for (s, pool) in [(&mut one, None), (&mut shared, Some(Pool(&threads)))] {
-                match &pool {
-                    Some(p) => {
-                        s.reproject_on(&skin, &state.ellipsoids, p);
-                        s.relax_on(&skin, &state.ellipsoids, &settings, p)
-                    }
-                    None => {
-                        s.reproject(&skin, &state.ellipsoids);
-                        s.relax(&skin, &state.ellipsoids, &settings)
-                    }
-                };
-                s.store_local(&skin, &state.ellipsoids);
-            }
-            assert_eq!(shared.positions, one.positions);
-            assert_eq!(shared.normals, one.normals);
-        }
-        let moved = one
-            .positions
-            .iter()
-            .zip(&skin.rest_positions)
-            .filter(|(p, r)| p.distance(**r) > 0.02)
-            .count();
-        assert!(moved > 50, "the elbow moved the skin ({moved} points)");
-    }
 }

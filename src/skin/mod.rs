@@ -24,15 +24,16 @@ pub mod intersect;
 pub mod mesh;
 pub mod modify;
 pub mod motion;
+pub mod parallel;
 
 #[cfg(test)]
 mod tests;
 
 pub use grow::{SkinStats, diagnose, grow, grow_onto};
 pub use motion::relax::{
-    RelaxSettings, SHARED_SWEEP_POINTS, SkinState, SpringSum, SpringTable, SweepOrder, Threads,
-    Workers,
+    RelaxSettings, SHARED_SWEEP_POINTS, SkinState, SpringSum, SpringTable, SweepOrder,
 };
+pub use parallel::{Serial, Workers};
 
 use bevy::math::Vec3;
 use bevy::reflect::Reflect;

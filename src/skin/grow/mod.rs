@@ -3,9 +3,9 @@
 //! cubes; [`separate`] cuts the handles the filter made; smoothing and
 //! [`flip`]s; [`adapt`]ive density; for an imported animal, a [`fit`] onto
 //! its model's surface), [`topology`] (edges, closedness), [`anchor`]
-//! (Newton closest points, eq. 5–15), joined by [`grow`]; [`parallel`]
-//! shares the filter, the separation's contacts and the anchoring among
-//! threads.
+//! (Newton closest points, eq. 5–15), joined by [`grow`];
+//! [`crate::skin::parallel`] shares the filter, the separation's contacts
+//! and the anchoring among threads.
 
 pub mod adapt;
 pub mod anchor;
@@ -13,7 +13,6 @@ pub mod fit;
 pub mod flip;
 pub mod grid;
 pub mod isosurface;
-pub mod parallel;
 pub mod separate;
 pub mod topology;
 pub mod volume;
@@ -128,13 +127,13 @@ pub fn grow_onto(
     params: &SkinParams,
     model: Option<&TriMesh>,
 ) -> Result<(Skin, SkinStats), SkinError> {
-    grow_on(anatomy, params, model, &parallel::build_threads())
+    grow_on(anatomy, params, model, crate::skin::parallel::build_pool())
 }
 
 /// [`grow_onto`] with the filter and the anchoring shared among
-/// `workers`' threads ([`parallel`]; [`grow`] and [`grow_onto`] use the
-/// machine's, [`parallel::build_threads`]); the skin is bit for bit the
-/// one-thread build's (`Threads(1)`).
+/// `workers`' threads ([`crate::skin::parallel`]; [`grow`] and
+/// [`grow_onto`] use [`build_pool`](crate::skin::parallel::build_pool));
+/// the skin is bit for bit the one-thread build's ([`Serial`](crate::skin::Serial)).
 pub fn grow_on(
     anatomy: &Anatomy,
     params: &SkinParams,
@@ -253,13 +252,18 @@ pub fn grow_on(
         // such pushes fold the surface through itself. So the points are
         // pushed first; below, only those pushed or moved since are
         // anchored again.
-        let anchored = parallel::map_chunks(workers, mesh.positions.len(), ANCHOR_CHUNK, |range| {
-            let mut cand = Vec::new();
-            mesh.positions[range]
-                .iter()
-                .map(|&p| anchor(p, &mut cand))
-                .collect()
-        });
+        let anchored = crate::skin::parallel::map_chunks(
+            workers,
+            mesh.positions.len(),
+            ANCHOR_CHUNK,
+            |range| {
+                let mut cand = Vec::new();
+                mesh.positions[range]
+                    .iter()
+                    .map(|&p| anchor(p, &mut cand))
+                    .collect()
+            },
+        );
         let was = mesh.positions.clone();
         let mut held: Vec<bool> = (0..was.len()).map(|v| kept.get(v) == Some(&true)).collect();
         for (v, &(at, _)) in anchored.iter().enumerate() {
@@ -317,7 +321,7 @@ pub fn grow_on(
     // adaptive density left where anchoring found it (neither pushed nor
     // moved since) keeps that anchoring: the same bits, as anchoring is a
     // function of the point's place alone.
-    let anchored = parallel::map_chunks(workers, n, ANCHOR_CHUNK, |range| {
+    let anchored = crate::skin::parallel::map_chunks(workers, n, ANCHOR_CHUNK, |range| {
         let mut cand = Vec::new();
         range
             .map(|v| {

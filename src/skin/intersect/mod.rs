@@ -14,8 +14,8 @@
 #[cfg(test)]
 mod tests;
 
-use crate::skin::grow::parallel::map_chunks;
-use crate::skin::{Threads, Workers};
+use crate::skin::parallel::map_chunks;
+use crate::skin::{Serial, Workers};
 use bevy::math::{UVec3, Vec3};
 
 /// Fewest cells a thread looks through at a time
@@ -32,7 +32,7 @@ pub fn self_intersections(positions: &[Vec3], triangles: &[[u32; 3]]) -> usize {
 /// grid's order) that intersect and share no vertex: where the skin
 /// passes through itself.
 pub fn intersecting_pairs(positions: &[Vec3], triangles: &[[u32; 3]]) -> Vec<[u32; 2]> {
-    intersecting_pairs_on(positions, triangles, &Threads(1))
+    intersecting_pairs_on(positions, triangles, &Serial)
 }
 
 /// [`intersecting_pairs`] with the grid's cells shared among `workers`'

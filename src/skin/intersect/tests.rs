@@ -62,7 +62,11 @@ fn a_grown_skin_is_clean_and_a_fold_through_it_is_found() {
     // Shared among threads (the grid's cells in several runs): the same
     // pairs in the same order.
     assert_eq!(
-        intersecting_pairs_on(&bent, &skin.triangles, &crate::skin::Threads(3)),
+        intersecting_pairs_on(
+            &bent,
+            &skin.triangles,
+            &bevy::tasks::TaskPoolBuilder::new().num_threads(3).build()
+        ),
         one
     );
     // NaN points are left out, never counted or panicked on.

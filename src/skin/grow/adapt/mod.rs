@@ -36,7 +36,7 @@ use super::flip::{MAX_VALENCE, MIN_QUALITY, MIN_VALENCE, corner, next, quality};
 use super::isosurface::TriMesh;
 use super::topology::{NO_TWIN, Rings};
 use crate::skin::intersect::intersecting_pairs_on;
-use crate::skin::{Threads, Workers};
+use crate::skin::{Serial, Workers};
 use bevy::math::Vec3;
 use std::f32::consts::PI;
 
@@ -207,7 +207,7 @@ impl TriMesh {
     /// none). A mesh that is not a closed manifold (or names a point it
     /// does not have) is left as it is.
     pub fn adapt(&mut self, kept: &[bool]) -> Adapted {
-        self.adapt_tracked(kept, &Threads(1)).0
+        self.adapt_tracked(kept, &Serial).0
     }
 
     /// [`TriMesh::adapt`], with each point's index before it ([`NEW`] for

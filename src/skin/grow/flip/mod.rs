@@ -24,9 +24,9 @@
 mod tests;
 
 use super::isosurface::{SHARED_SMOOTH_POINTS, TriMesh};
-use super::parallel::map_chunks;
 use super::topology::{Adjacency, NO_TWIN, Rings, Topology};
-use crate::skin::{Threads, Workers};
+use crate::skin::parallel::map_chunks;
+use crate::skin::{Serial, Workers};
 use bevy::math::Vec3;
 use std::collections::VecDeque;
 
@@ -334,7 +334,7 @@ impl TriMesh {
 
     /// [`TriMesh::flip_edges`], never at a vertex `kept` marks.
     pub(in crate::skin::grow) fn flip_except(&mut self, kept: &[bool]) -> usize {
-        HalfEdges::new(self.positions.len(), &self.triangles).flip(self, kept, &Threads(1))
+        HalfEdges::new(self.positions.len(), &self.triangles).flip(self, kept, &Serial)
     }
 
     /// `pairs` of Taubin's passes ([`TriMesh::smooth`]) in up to
@@ -343,7 +343,7 @@ impl TriMesh {
     /// marks (an empty slice keeps none); returns the flips. No pairs, no
     /// flips: the surface as extracted (one pair: smoothed, no flips).
     pub fn smooth_and_flip(&mut self, pairs: u32, kept: &[bool]) -> usize {
-        self.smooth_and_flip_on(pairs, kept, &Threads(1))
+        self.smooth_and_flip_on(pairs, kept, &Serial)
     }
 
     /// [`TriMesh::smooth_and_flip`] with the smoothing passes and the

@@ -247,9 +247,13 @@ fn shared_smoothing_and_flips_match_one_thread_bit_for_bit() {
     );
     let kept: Vec<bool> = raw.positions.iter().map(|p| p.z > 0.8).collect();
     let mut one = raw.clone();
-    let one_flips = one.smooth_and_flip_on(10, &kept, &Threads(1));
+    let one_flips = one.smooth_and_flip_on(10, &kept, &crate::skin::Serial);
     let mut three = raw.clone();
-    let three_flips = three.smooth_and_flip_on(10, &kept, &Threads(3));
+    let three_flips = three.smooth_and_flip_on(
+        10,
+        &kept,
+        &bevy::tasks::TaskPoolBuilder::new().num_threads(3).build(),
+    );
     assert!(one_flips > 0);
     assert_eq!(three_flips, one_flips);
     assert_eq!(three.triangles, one.triangles);

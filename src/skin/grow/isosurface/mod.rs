@@ -332,7 +332,7 @@ impl TriMesh {
         ring: &super::topology::Adjacency,
         pairs: u32,
     ) {
-        self.smooth_on(ring, pairs, &crate::skin::Threads(1));
+        self.smooth_on(ring, pairs, &crate::skin::Serial);
     }
 
     /// [`TriMesh::smooth_over`] with each pass shared among `workers`'
@@ -354,7 +354,7 @@ impl TriMesh {
         for _ in 0..pairs {
             for factor in [TAUBIN_LAMBDA, TAUBIN_MU] {
                 let from = &self.positions;
-                super::parallel::fill_chunks(workers, &mut next, chunk, |start, part| {
+                crate::skin::parallel::fill_chunks(workers, &mut next, chunk, |start, part| {
                     for (k, out) in part.iter_mut().enumerate() {
                         let i = start + k;
                         let around = ring.of(i);

@@ -769,7 +769,7 @@ pub fn untangle(
         threshold,
         level,
         mesh,
-        &crate::skin::Threads(1),
+        &crate::skin::Serial,
     )
 }
 
@@ -832,7 +832,7 @@ pub fn untangle_on(
         best.map_or(UNCLAIMED, |b| b.0)
     };
     let mut far_region = vec![UNCLAIMED; n];
-    super::parallel::fill_chunks(workers, &mut far_region, FAR_CHUNK, |start, part| {
+    crate::skin::parallel::fill_chunks(workers, &mut far_region, FAR_CHUNK, |start, part| {
         for (k, f) in part.iter_mut().enumerate() {
             if inside[start + k] {
                 *f = far(start + k);

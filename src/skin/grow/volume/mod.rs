@@ -6,10 +6,10 @@
 mod tests;
 
 use super::grid::Grid;
-use super::parallel::fill_chunks;
 use crate::anatomy::Tissue;
 use crate::ellipsoid::PlacedEllipsoid;
 use crate::skin::Workers;
+use crate::skin::parallel::fill_chunks;
 use bevy::math::{Mat3, UVec3, Vec3};
 
 /// The largest number of samples a volume may have: 2²⁶ (about 406³), i.e.
@@ -169,7 +169,7 @@ pub fn voxelize(
 /// axis, so it runs as three 3-tap passes (9 multiply-adds per sample
 /// instead of 27) with the same result to rounding.
 pub fn filter(grid: &mut Grid, iterations: u32, decay: f32) {
-    filter_on(grid, iterations, decay, &crate::skin::Threads(1));
+    filter_on(grid, iterations, decay, &crate::skin::Serial);
 }
 
 /// From this many samples [`filter_on`] shares its passes (the default
@@ -192,7 +192,7 @@ pub fn filter_on(grid: &mut Grid, iterations: u32, decay: f32, workers: &dyn Wor
     // Slabs enough for a few thousand samples a part.
     let chunk = slab * (4096 / slab.max(1)).max(1);
     // A small grid's passes are done before threads would have started.
-    let serial = crate::skin::Threads(1);
+    let serial = crate::skin::Serial;
     let workers = if grid.len() >= SHARED_FILTER_SAMPLES {
         workers
     } else {

@@ -34,7 +34,7 @@ use bevy::math::{Vec3, Vec3A};
 use std::ops::Range;
 use std::sync::atomic::{AtomicU32, AtomicUsize, Ordering};
 
-use super::Workers;
+use crate::skin::Workers;
 
 /// A spring whose squared length is below this share of its squared rest
 /// length has coincident ends (as in the portable loop).

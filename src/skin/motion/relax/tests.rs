@@ -1169,7 +1169,7 @@ fn fans_give_each_point_its_triangles_normal_about_where_it_steps() {
     );
 }
 
-use crate::test_util::Serial;
+use crate::test_util::Calls;
 
 #[test]
 fn no_block_of_a_phase_reads_or_writes_what_another_of_it_writes() {
@@ -1229,12 +1229,18 @@ fn shared_sweeps_step_every_point_as_one_thread_does() {
                 r
             };
             let r1 = frame_of(&mut one, None);
-            let r3 = frame_of(&mut many, Some(&Threads(3)));
+            let r3 = frame_of(
+                &mut many,
+                Some(&bevy::tasks::TaskPoolBuilder::new().num_threads(3).build()),
+            );
             // A `Workers` that never runs the job: the caller does it all.
-            let r0 = frame_of(&mut unrun, Some(&Serial(false)));
+            let r0 = frame_of(&mut unrun, Some(&Calls(false)));
             let label = format!("simd {simd}, sleep {sleep}, frame {frame}");
             for s in [&many, &unrun] {
-                assert_eq!(s.virtual_world, one.virtual_world, "{label}");
+                assert_eq!(
+                    s.scratch.virtual_world, one.scratch.virtual_world,
+                    "{label}"
+                );
                 assert_eq!(s.positions, one.positions, "{label}");
                 assert_eq!(s.normals, one.normals, "{label}");
                 assert_eq!(s.sleep.settled, one.sleep.settled, "{label}");
@@ -1251,7 +1257,7 @@ fn shared_sweeps_step_every_point_as_one_thread_does() {
         // points that stood still.
         assert!(one.residuals[0] > 0.0);
     }
-    // Serial(true) runs it on this thread alone: the same again.
+    // Calls(true) runs it on this thread alone: the same again.
     let state = AnatomyState::new(&a, &bent(&a));
     let settings = RelaxSettings::default();
     let mut one = SkinState::new(&skin, &a);
@@ -1259,6 +1265,6 @@ fn shared_sweeps_step_every_point_as_one_thread_does() {
     one.reproject(&skin, &state.ellipsoids);
     serial.reproject(&skin, &state.ellipsoids);
     one.relax(&skin, &state.ellipsoids, &settings);
-    serial.relax_on(&skin, &state.ellipsoids, &settings, &Serial(true));
+    serial.relax_on(&skin, &state.ellipsoids, &settings, &Calls(true));
     assert_eq!(serial.positions, one.positions);
 }
