@@ -32,8 +32,8 @@ fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
     }
 }
 
-/// The top-level module a file of `src/` belongs to (`None` for `lib.rs`
-/// and the binary).
+/// The top-level module a file of `src/` belongs to (`None` for `lib.rs`,
+/// the unit tests' helpers and the binary).
 fn module_of(src: &Path, file: &Path) -> Option<String> {
     let rel = file.strip_prefix(src).unwrap();
     let first = rel
@@ -43,7 +43,7 @@ fn module_of(src: &Path, file: &Path) -> Option<String> {
         .to_string_lossy()
         .into_owned();
     match first.as_str() {
-        "lib.rs" | "bin" => None,
+        "lib.rs" | "test_util.rs" | "bin" => None,
         f => Some(f.trim_end_matches(".rs").to_string()),
     }
 }

@@ -243,9 +243,10 @@ fn finish(
 fn needs_gltf(spec_path: &str) -> FaunaError {
     FaunaError::Invalid {
         location: crate::parts::SourceLocation::file(spec_path),
-        problem: crate::parts::Problem::Other(
-            "the spec names a model: build bevy_fauna with the `gltf` feature".into(),
-        ),
+        problem: crate::parts::Problem::NeedsFeature {
+            what: "the spec names a model",
+            feature: "gltf",
+        },
     }
 }
 
@@ -334,7 +335,9 @@ impl AnimalAssetLoader {
         use crate::parts::{ModelSpecFile, Problem, SkinSource, load::Part, load::resolve};
         let text = String::from_utf8(bytes).map_err(|e| FaunaError::Invalid {
             location: crate::parts::SourceLocation::file(spec_path),
-            problem: Problem::Other(format!("not UTF-8: {e}")),
+            problem: Problem::NotUtf8 {
+                byte: e.as_bytes()[e.utf8_error().valid_up_to()],
+            },
         })?;
         let spec: Part<ModelSpecFile> = Part::parse(spec_path, text)?;
         let invalid = |problem: String| -> AnimalAssetLoaderError {

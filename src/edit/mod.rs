@@ -407,7 +407,7 @@ impl Document {
                 };
                 skin.params
                     .validate()
-                    .map_err(|e| unlocated(crate::parts::Problem::Other(e.to_string())))?;
+                    .map_err(|e| unlocated(crate::parts::Problem::Skin(e)))?;
                 // Segment names and brush values, checked on an empty skin.
                 skin.apply(
                     &self.anatomy,

@@ -84,7 +84,10 @@ pub fn read_fit_target(
     })
     .map_err(|e| FaunaError::Invalid {
         location: SourceLocation::find(&skin.path, &skin.text, "fit:"),
-        problem: Problem::Other(format!("{path}: {e}")),
+        problem: Problem::Model {
+            path: path.clone(),
+            why: e.to_string(),
+        },
     })?;
     model.scale(scale);
     parts.fit_target = Some(crate::skin::grow::isosurface::TriMesh {

@@ -85,21 +85,21 @@ fn checked(
         if !k.time.is_finite() || k.time < 0.0 || k.time <= last {
             return Err(file.invalid(
                 &c.name,
-                Problem::Other(format!(
-                    "clip \"{}\": key times must be finite, non-negative and increasing; got {} after {last}",
-                    c.name, k.time
-                )),
+                Problem::KeyTime {
+                    clip: c.name.clone(),
+                    time: k.time,
+                    after: last,
+                },
             ));
         }
         if k.time > crate::animation::MAX_CLIP_SECONDS {
             return Err(file.invalid(
                 &c.name,
-                Problem::Other(format!(
-                    "clip \"{}\": a key at {:e} s (a clip lasts at most {} s)",
-                    c.name,
-                    k.time,
-                    crate::animation::MAX_CLIP_SECONDS
-                )),
+                Problem::KeyTooLate {
+                    clip: c.name.clone(),
+                    time: k.time,
+                    max: crate::animation::MAX_CLIP_SECONDS,
+                },
             ));
         }
         last = k.time;
@@ -143,23 +143,21 @@ fn checked(
         for (name, &a) in k.muscles.iter() {
             let found = muscles.and_then(|ms| ms.iter().position(|m| m.name == name));
             let Some(m) = found else {
-                let why = if muscles.is_some() {
-                    format!("clip \"{}\": unknown muscle \"{name}\"", c.name)
-                } else {
-                    format!(
-                        "clip \"{}\" keys muscle \"{name}\" but was read without its anatomy",
-                        c.name
-                    )
+                let why = Problem::UnknownMuscle {
+                    clip: c.name.clone(),
+                    muscle: name.to_string(),
+                    anatomy: muscles.is_some(),
                 };
-                return Err(file.invalid(name, Problem::Other(why)));
+                return Err(file.invalid(name, why));
             };
             if !(a.is_finite() && (0.0..=1.0).contains(&a)) {
                 return Err(file.invalid(
                     name,
-                    Problem::Other(format!(
-                        "clip \"{}\" muscle \"{name}\": activation must be between 0 and 1, got {a}",
-                        c.name
-                    )),
+                    Problem::Activation {
+                        clip: c.name.clone(),
+                        muscle: name.to_string(),
+                        value: a,
+                    },
                 ));
             }
             match keyed.iter_mut().find(|ch| ch.muscle == m as u32) {
@@ -172,10 +170,7 @@ fn checked(
         }
     }
     if c.keys.is_empty() {
-        return Err(file.invalid(
-            &c.name,
-            Problem::Other(format!("clip \"{}\" has no keys", c.name)),
-        ));
+        return Err(file.invalid(&c.name, Problem::NoKeys(c.name.clone())));
     }
     Ok(JointClip {
         name: c.name.clone(),

@@ -208,6 +208,101 @@ pub enum Problem {
     /// A muscle's origin and insertion coincide in the rest pose.
     #[error("muscle \"{0}\": origin and insertion coincide in the rest pose")]
     ZeroLengthMuscle(String),
+    /// A bone is three ellipsoids (§2.2).
+    #[error("bone \"{bone}\" must have exactly 3 ellipsoids, it has {count}")]
+    BoneEllipsoids {
+        /// The bone.
+        bone: String,
+        /// How many it has.
+        count: usize,
+    },
+    /// A muscle's shape proportions (eq. 1–3) must sum to 1.
+    #[error("muscle \"{muscle}\": shape proportions must sum to 1, they sum to {sum}")]
+    ProportionsSum {
+        /// The muscle.
+        muscle: String,
+        /// What they sum to.
+        sum: f32,
+    },
+    /// A clip's key times must be finite, non-negative and increasing.
+    #[error(
+        "clip \"{clip}\": key times must be finite, non-negative and increasing; got {time} after {after}"
+    )]
+    KeyTime {
+        /// The clip.
+        clip: String,
+        /// The key's time.
+        time: f32,
+        /// The time of the key before it (−∞ for the first).
+        after: f32,
+    },
+    /// A key later than a clip may last ([`crate::animation::MAX_CLIP_SECONDS`]).
+    #[error("clip \"{clip}\": a key at {time:e} s (a clip lasts at most {max} s)")]
+    KeyTooLate {
+        /// The clip.
+        clip: String,
+        /// The key's time.
+        time: f32,
+        /// The longest a clip may last, in seconds.
+        max: f32,
+    },
+    /// A clip with no keys.
+    #[error("clip \"{0}\" has no keys")]
+    NoKeys(String),
+    /// A muscle's activation in a clip key must be between 0 and 1.
+    #[error("clip \"{clip}\" muscle \"{muscle}\": activation must be between 0 and 1, got {value}")]
+    Activation {
+        /// The clip.
+        clip: String,
+        /// The muscle.
+        muscle: String,
+        /// The activation given.
+        value: f32,
+    },
+    /// A clip keys a muscle its anatomy does not have (or was read without
+    /// an anatomy).
+    #[error("clip \"{clip}\": unknown muscle \"{muscle}\"{}", if *.anatomy { "" } else { " (read without its anatomy)" })]
+    UnknownMuscle {
+        /// The clip.
+        clip: String,
+        /// The muscle named.
+        muscle: String,
+        /// Whether the clip was read with an anatomy to find it in.
+        anatomy: bool,
+    },
+    /// The skin's parameters cannot grow a skin.
+    #[error(transparent)]
+    Skin(#[from] crate::skin::SkinError),
+    /// A part file that is not UTF-8 text.
+    #[error("not UTF-8 text: byte 0x{byte:02x} is not a character")]
+    NotUtf8 {
+        /// The first byte that is not part of a character.
+        byte: u8,
+    },
+    /// A chain of `base` files that loops or is too deep.
+    #[error("its chain of base files loops or is deeper than {max} (at {at})")]
+    BaseChain {
+        /// The base file the chain was at.
+        at: String,
+        /// The deepest chain allowed.
+        max: usize,
+    },
+    /// A model a part file names cannot be used.
+    #[error("{path}: {why}")]
+    Model {
+        /// The model's path.
+        path: String,
+        /// What is wrong with it.
+        why: String,
+    },
+    /// Something this build of the crate leaves out (a cargo feature).
+    #[error("{what}: build bevy_fauna with the `{feature}` feature")]
+    NeedsFeature {
+        /// What needs it.
+        what: &'static str,
+        /// The feature.
+        feature: &'static str,
+    },
     /// Any other rule a value breaks.
     #[error("{0}")]
     Other(String),

@@ -183,9 +183,10 @@ pub async fn read_part<T: Inherit, S: PartSource>(src: &mut S, path: String) -> 
         if chain.len() >= MAX_BASE_DEPTH || p == part.path || chain.iter().any(|(q, ..)| *q == p) {
             return Err(FaunaError::Invalid {
                 location: SourceLocation::file(&part.path),
-                problem: Problem::Other(format!(
-                    "its chain of base files loops or is deeper than {MAX_BASE_DEPTH} (at {p})"
-                )),
+                problem: Problem::BaseChain {
+                    at: p,
+                    max: MAX_BASE_DEPTH,
+                },
             });
         }
         let t = read_text(src, &p)
@@ -326,7 +327,10 @@ impl AnimalParts {
             let path = resolve(&skin.path, &fit.model);
             let invalid = |problem: String| FaunaError::Invalid {
                 location: SourceLocation::find(&skin.path, &skin.text, "fit:"),
-                problem: Problem::Other(format!("{path}: {problem}")),
+                problem: Problem::Model {
+                    path: path.clone(),
+                    why: problem,
+                },
             };
             if !(fit.scale.is_finite() && fit.scale > 0.0) {
                 return Err(invalid(format!(
@@ -360,10 +364,7 @@ fn text(path: &str, bytes: Vec<u8>) -> Result<String> {
                 path: path.to_string(),
                 position: Some((line, col)),
             },
-            problem: Problem::Other(format!(
-                "not UTF-8 text: byte 0x{:02x} is not a character",
-                bytes[at]
-            )),
+            problem: Problem::NotUtf8 { byte: bytes[at] },
         }
     })
 }

@@ -113,6 +113,11 @@ pub struct Comparison {
     /// ([`intersecting_pairs`](super::intersect::intersecting_pairs)) on
     /// any one frame.
     pub crossings_max: BySkinning<usize>,
+    /// Where the skin crosses itself on its worst frame: the pairs of
+    /// segments (of the points anchoring each crossing pair of triangles'
+    /// first corners, each pair's names in tree order) with how many
+    /// crossing pairs, most first.
+    pub crossings_at: Vec<(String, String, usize)>,
     /// With the model's own animation ([`CompareRun::authored`]): the
     /// median distance, over the points riding one joint and the frames,
     /// of each point from where the model's animation puts it, over the
@@ -427,6 +432,36 @@ fn timed<T>(into: &mut Vec<f64>, f: impl FnOnce() -> T) -> T {
     out
 }
 
+/// Crossing triangle pairs counted by the segments anchoring their first
+/// corners (see [`Comparison::crossings_at`]).
+fn crossings_by_segment(
+    anatomy: &Anatomy,
+    skin: &Skin,
+    pairs: &[[u32; 2]],
+) -> Vec<(String, String, usize)> {
+    let tags = anatomy.ellipsoid_tags();
+    let segment = |t: u32| {
+        let v = skin.triangles.get(t as usize)?[0] as usize;
+        let e = *skin.ellipsoid.get(v)? as usize;
+        Some(tags.get(e)?.segment)
+    };
+    let mut counts: std::collections::BTreeMap<(u32, u32), usize> = Default::default();
+    for &[a, b] in pairs {
+        if let (Some(a), Some(b)) = (segment(a), segment(b)) {
+            *counts.entry((a.0.min(b.0), a.0.max(b.0))).or_default() += 1;
+        }
+    }
+    let mut out: Vec<(String, String, usize)> = counts
+        .into_iter()
+        .map(|((a, b), n)| {
+            let name = |s: u32| anatomy.tree.get(SegmentId(s)).name.clone();
+            (name(a), name(b), n)
+        })
+        .collect();
+    out.sort_by(|x, y| y.2.cmp(&x.2));
+    out
+}
+
 /// Runs the clip through the skin, through LBS by `weights`' weights and
 /// through DQS by the same weights.
 pub fn compare(
@@ -495,11 +530,17 @@ pub fn compare(
             r.record(anatomy, &state.frames, posed);
         }
         creases.record(skin, posed);
-        for (most, points) in out.crossings_max.each_mut().into_iter().zip(posed) {
+        for (most, points) in out.crossings_max.each_mut().into_iter().zip(&posed[..2]) {
             *most = (*most).max(super::intersect::self_intersections(
                 points,
                 &skin.triangles,
             ));
+        }
+        let pairs = super::intersect::intersecting_pairs(&sim.positions, &skin.triangles);
+        if pairs.len() > out.crossings_max.fauna || out.crossings_at.is_empty() && !pairs.is_empty()
+        {
+            out.crossings_max.fauna = out.crossings_max.fauna.max(pairs.len());
+            out.crossings_at = crossings_by_segment(anatomy, skin, &pairs);
         }
         for (p, q) in sim.positions.iter().zip(&lbs_points) {
             let d = p.distance(*q) / diagonal;

@@ -235,6 +235,7 @@ pub fn run(args: &Args) -> Result<(), String> {
                     "dqs": c.crossings_max.dqs,
                     "fauna": c.crossings_max.fauna,
                 },
+                "crossings_at": c.crossings_at.iter().take(8).map(|(a, b, n)| json!({"segments": [a, b], "pairs": n})).collect::<Vec<_>>(),
                 "deviation_mean": c.deviation.0,
                 "deviation_max": c.deviation.1,
                 "nan_count": c.nan_count,

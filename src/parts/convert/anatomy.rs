@@ -148,11 +148,10 @@ fn build_bones(tree: &Tree, parts: &AnimalParts, file: &Part<BonesFile>) -> Resu
         if b.ellipsoids.len() != 3 {
             return Err(file.invalid(
                 &b.name,
-                Problem::Other(format!(
-                    "bone \"{}\" must have exactly 3 ellipsoids, it has {}",
-                    b.name,
-                    b.ellipsoids.len()
-                )),
+                Problem::BoneEllipsoids {
+                    bone: b.name.clone(),
+                    count: b.ellipsoids.len(),
+                },
             ));
         }
         let mut ellipsoids = [Ellipsoid::default(); 3];
@@ -232,10 +231,10 @@ fn build_muscles(
         if (sum - 1.0).abs() > 1e-3 {
             return Err(file.invalid(
                 &m.name,
-                Problem::Other(format!(
-                    "muscle \"{}\": shape proportions must sum to 1, they sum to {sum}",
-                    m.name
-                )),
+                Problem::ProportionsSum {
+                    muscle: m.name.clone(),
+                    sum,
+                },
             ));
         }
         let shape = MuscleShape {

@@ -58,9 +58,9 @@ impl SkinFile {
             // The volume's size follows from the resolution.
             SkinError::Volume(_) => FaunaError::Invalid {
                 location: SourceLocation::find(&file.path, &file.text, "resolution:"),
-                problem: Problem::Other(e.to_string()),
+                problem: Problem::Skin(e),
             },
-            e => parameter_error(file, e.to_string()),
+            e => parameter_error(file, e),
         })?;
         self.apply(anatomy, &mut skin, file)?;
         Ok((skin, stats))
@@ -202,11 +202,12 @@ fn positive_mass(mass: Option<f32>) -> Result<(), String> {
 
 /// A skin-parameter error, located at the parameter its message starts
 /// with (`resolution must be ...` points at `resolution:`).
-fn parameter_error(file: &Part<SkinFile>, message: String) -> FaunaError {
+fn parameter_error(file: &Part<SkinFile>, e: SkinError) -> FaunaError {
+    let message = e.to_string();
     let field = message.split_whitespace().next().unwrap_or_default();
     FaunaError::Invalid {
         location: SourceLocation::find(&file.path, &file.text, &format!("{field}:")),
-        problem: Problem::Other(message),
+        problem: Problem::Skin(e),
     }
 }
 
@@ -226,7 +227,7 @@ pub fn load_or_grow(
     file.value
         .params
         .validate()
-        .map_err(|e| parameter_error(file, e.to_string()))?;
+        .map_err(|e| parameter_error(file, e))?;
     let hash = file.value.input_hash(anatomy);
     if let Some((path, bytes)) = &parts.baked_skin {
         let (skin, baked_hash) =

@@ -14,7 +14,11 @@
 //! that carry it (its anchor's segment, a muscle's origin and insertion,
 //! the segments of its follow terms) and of their parents and children:
 //! from each, by its rest distance to it or that bone's core radius,
-//! whichever is less (so at rest nothing moves). After relaxation (and
+//! whichever is less (so at rest nothing moves); from the bones of the
+//! limb segments carrying it (a chain: its parent has no other child, it
+//! has at most one) by at least [`OWN_SHARE`] of its rest distance, so
+//! the flesh of a bent knee keeps its thickness and not only the core's.
+//! After relaxation (and
 //! crease contact) a point inside floors is pushed out of each radially
 //! from its bone by its depth, the pushes averaged, up to four times (a
 //! point in a crease, inside two, goes out between them); half of each
@@ -57,6 +61,18 @@ const PUSHES: usize = 4;
 
 /// A bone's core radius: this quantile of its own points' distances.
 const CORE_QUANTILE: f32 = 0.2;
+
+/// From the bone of a limb segment carrying it, a point keeps at least
+/// this share of its rest distance. Measured with Delta Mush on every
+/// clip of the husky and horse (`fauna compare --mush 3 --tissue-floor`,
+/// 2026-12-23, against none): the husky's front knees in `Gallop_Jump`
+/// 0.63 / 0.66 → 0.73 / 0.74 of their distance (DQS 0.58 / 0.67), its
+/// crossing pairs 759 → 660, the horse's in `Gallop` 161 → 65, its volume
+/// at most 1.046 (DQS's 1.050); 0.75 held the knees at 0.75 but inflated the
+/// husky to 1.10 and creased it beyond LBS's p99 + 5°. Torso and
+/// branching segments keep the core alone: held so, the belly of a
+/// bending spine inflates.
+pub const OWN_SHARE: f32 = 0.68;
 
 /// Per point, the bones it keeps its rest distance from.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -138,6 +154,16 @@ impl TissueFloor {
                 *d.select_nth_unstable_by(k, f32::total_cmp).1
             })
             .collect();
+        // Limb segments: a chain, its own parent with no other child and
+        // itself with at most one.
+        let limb: Vec<bool> = tree
+            .segments()
+            .iter()
+            .map(|seg| {
+                seg.children.len() <= 1
+                    && seg.parent.is_some_and(|p| tree.get(p).children.len() == 1)
+            })
+            .collect();
         let mut out = Self {
             first: vec![0],
             ..Default::default()
@@ -174,7 +200,12 @@ impl TissueFloor {
             near.dedup();
             let start = out.segments.len();
             out.segments.extend(near.iter().filter_map(|&s| {
-                let floor = distance(i, s as usize)?.min(core[s as usize]);
+                let rest = distance(i, s as usize)?;
+                let floor = if own.contains(&s) && limb[s as usize] {
+                    rest.min(core[s as usize]).max(rest * OWN_SHARE)
+                } else {
+                    rest.min(core[s as usize])
+                };
                 (floor.is_finite() && floor > 0.0).then_some((s, floor))
             }));
             if out.segments.len() > start {
