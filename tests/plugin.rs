@@ -847,11 +847,25 @@ fn the_animation_player_path_matches_the_sampled_clip_and_the_bake() {
 
 /// Bad models give errors naming the file and what is wrong, and the app
 /// keeps running: a buffer file that is not there, a file that is not
-/// glTF, a glTF with no skinned mesh.
+/// glTF, a glTF with no skinned mesh, and the husky damaged as
+/// `tests/broken_gltf.rs` damages it (a channel of a node that is not
+/// there, which panicked inside the glTF reader; a vertex a light year
+/// away).
 #[test]
 fn bad_models_are_located_errors() {
     let root = model_assets("bad", "(name: \"husky\", model: \"../models/broken.gltf\")");
-    let cases: [(&str, &[u8], &str); 3] = [
+    let husky: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/Husky.gltf"))
+            .unwrap(),
+    )
+    .unwrap();
+    let mut lost_node = husky.clone();
+    lost_node["animations"][0]["channels"][0]["target"]["node"] = serde_json::json!(5125);
+    let lost_node = lost_node.to_string().into_bytes();
+    let mut far = husky;
+    far["nodes"][0]["translation"] = serde_json::json!([1e30, 0.0, 0.0]);
+    let far = far.to_string().into_bytes();
+    let cases: [(&str, &[u8], &str); 5] = [
         (
             "broken.gltf",
             br#"{"asset": {"version": "2.0"}, "buffers": [{"uri": "missing.bin", "byteLength": 12}]}"#,
@@ -863,6 +877,8 @@ fn bad_models_are_located_errors() {
             br#"{"asset": {"version": "2.0"}}"#,
             "no skinned mesh",
         ),
+        ("broken.gltf", &lost_node, "targets node 5125"),
+        ("broken.gltf", &far, "translation"),
     ];
     for (file, bytes, expect) in cases {
         std::fs::write(root.join("models").join(file), bytes).unwrap();

@@ -411,6 +411,7 @@ impl Model {
     ) -> Result<Self, GltfError> {
         let gltf = gltf::Gltf::from_slice(bytes).map_err(|e| GltfError::Invalid(e.to_string()))?;
         let doc = &gltf.document;
+        validate::animation_targets(doc)?;
         let buffers = decode_buffers(doc, gltf.blob.as_deref(), external)?;
         let get = |b: gltf::Buffer| buffers.get(b.index()).map(|d| d.as_slice());
 

@@ -230,3 +230,22 @@ mod tests {
         assert!(!fits(0, 4, 0, 4, 100));
     }
 }
+
+/// Every animation channel targets a node of the file. (The `gltf` crate
+/// checks a channel's sampler but not its node, and panics reading a
+/// channel whose node is not there.)
+pub(super) fn animation_targets(doc: &gltf::Document) -> Result<(), GltfError> {
+    let json = doc.as_json();
+    for (a, animation) in json.animations.iter().enumerate() {
+        for (c, channel) in animation.channels.iter().enumerate() {
+            let node = channel.target.node.value();
+            if node >= json.nodes.len() {
+                return Err(GltfError::Invalid(format!(
+                    "animation {a} channel {c} targets node {node}, and the file has {} nodes",
+                    json.nodes.len()
+                )));
+            }
+        }
+    }
+    Ok(())
+}
