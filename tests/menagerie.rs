@@ -108,19 +108,24 @@ fn every_animal_moves_through_its_clips() {
         );
         // The grown-skin issue's targets: the mean angle between
         // neighbouring triangles and its 95th percentile at most 80 % of
-        // the skins' before it (unsmoothed, as the marching cubes cut
-        // them: mean, p95 in degrees), at the same vertex count.
-        let before = match name.as_str() {
-            "two_armed" => (7.2, 22.0),
-            "cat" => (9.4, 25.7),
-            "toad" => (7.9, 21.8),
-            "lizard" => (9.7, 26.6),
-            "bird" => (10.6, 28.7),
-            "human" => (8.9, 23.6),
-            "husky" => (12.6, 36.3),
-            "horse" => (11.6, 31.8),
-            other => panic!("no figures for {other}"),
-        };
+        // the skin's as the marching cubes cut it: regrown here at the
+        // same resolution with no smoothing, no adaptive density and no
+        // fit onto a model (the paper's isosurface).
+        let params = parts
+            .skin
+            .as_ref()
+            .map(|s| s.value.params.clone())
+            .unwrap_or_default();
+        let (cut, _) = bevy_fauna::skin::grow(
+            &anatomy,
+            &bevy_fauna::skin::SkinParams {
+                smoothing: 0,
+                adaptive: false,
+                ..params
+            },
+        )
+        .unwrap_or_else(|e| panic!("{name}: {e}"));
+        let before = dihedral_angles(&cut.rest_positions, &cut.triangles);
         let (mean, p95) = dihedral_angles(&skin.rest_positions, &skin.triangles);
         assert!(
             mean <= 0.8 * before.0 && p95 <= 0.8 * before.1,
