@@ -333,7 +333,7 @@ fn animate_json_reports_a_healthy_skin() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("--lod needs --herd N"));
     let out = fauna(&["animate", TWO_ARMED, "--herd", "many"]);
     assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--herd takes a number"));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("invalid value 'many' for '--herd <N>'"));
     // --sleep reaches the relaxation: on a held pose the default lets the
     // whole skin sleep; 0 relaxes every point every frame.
     let clip = std::env::temp_dir().join(format!("fauna-hold-{}.clip.ron", std::process::id()));
@@ -392,7 +392,9 @@ fn animate_exports_one_obj_per_frame_and_takes_clips_by_name() {
     let out = fauna(&["animate", TWO_ARMED, "--clip", "nope"]);
     assert!(!out.status.success());
     let out = fauna(&["animate", TWO_ARMED, "--frames", "many"]);
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--frames takes a number"));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("invalid value 'many' for '--frames <N>'")
+    );
     std::fs::remove_dir_all(&dir).ok();
 }
 

@@ -213,24 +213,6 @@ pub(super) fn coordinate(
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// The bounds check in checked arithmetic: what fits, what runs one
-    /// byte past, what overflows, no element.
-    #[test]
-    fn fits_is_exact_and_never_overflows() {
-        assert!(fits(0, 12, 10, 12, 120));
-        assert!(!fits(0, 12, 10, 12, 119));
-        assert!(fits(4, 16, 2, 12, 32));
-        assert!(!fits(5, 16, 2, 12, 32));
-        assert!(!fits(usize::MAX, 1, 1, 1, usize::MAX));
-        assert!(!fits(0, usize::MAX, 3, 4, usize::MAX));
-        assert!(!fits(0, 4, 0, 4, 100));
-    }
-}
-
 /// Every animation channel targets a node of the file. (The `gltf` crate
 /// checks a channel's sampler but not its node, and panics reading a
 /// channel whose node is not there.)
@@ -248,4 +230,22 @@ pub(super) fn animation_targets(doc: &gltf::Document) -> Result<(), GltfError> {
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The bounds check in checked arithmetic: what fits, what runs one
+    /// byte past, what overflows, no element.
+    #[test]
+    fn fits_is_exact_and_never_overflows() {
+        assert!(fits(0, 12, 10, 12, 120));
+        assert!(!fits(0, 12, 10, 12, 119));
+        assert!(fits(4, 16, 2, 12, 32));
+        assert!(!fits(5, 16, 2, 12, 32));
+        assert!(!fits(usize::MAX, 1, 1, 1, usize::MAX));
+        assert!(!fits(0, usize::MAX, 3, 4, usize::MAX));
+        assert!(!fits(0, 4, 0, 4, 100));
+    }
 }

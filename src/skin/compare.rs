@@ -458,7 +458,7 @@ fn crossings_by_segment(
             (name(a), name(b), n)
         })
         .collect();
-    out.sort_by(|x, y| y.2.cmp(&x.2));
+    out.sort_by_key(|x| std::cmp::Reverse(x.2));
     out
 }
 

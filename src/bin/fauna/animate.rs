@@ -1,7 +1,7 @@
 //! `fauna animate`: the motion run headless at 60 frames per second, with a
 //! report on the skin.
 
-use crate::{load_animal, number, write_obj};
+use crate::{load_animal, write_obj};
 use serde_json::json;
 use std::path::PathBuf;
 
@@ -17,27 +17,24 @@ pub struct Args {
     pub clip: Option<String>,
     /// Frames to run (default: the clip's length).
     #[arg(long, value_name = "N")]
-    pub frames: Option<String>,
-    /// Relaxation iterations per frame.
-    #[arg(long, value_name = "K")]
-    pub iterations: Option<String>,
+    pub frames: Option<usize>,
+    /// How the skin relaxes.
+    #[command(flatten)]
+    pub relax: crate::flags::Relax,
     /// Skin–ellipsoid collision.
     #[arg(long)]
     pub collide: bool,
-    /// Crease contact: skin at bent joints kept out of its own crease.
-    #[arg(long)]
-    pub contact: bool,
     /// Sleep threshold in metres (0 relaxes every point every frame;
     /// default 1e-6: still skin sleeps).
     #[arg(long, value_name = "METRES")]
-    pub sleep: Option<String>,
+    pub sleep: Option<f32>,
     /// Write one OBJ per frame into DIR.
     #[arg(long, value_name = "DIR")]
     pub export_obj: Option<String>,
     /// Also run N copies in a headless Bevy app on all cores and report
     /// its median frame (`herd_frame_ms_median`).
     #[arg(long, value_name = "N")]
-    pub herd: Option<String>,
+    pub herd: Option<usize>,
     /// With `--herd`: the herd spread from 3 to 100 m in front of one
     /// camera, level of detail on (`FaunaSettings::lod`, its defaults);
     /// reports how many animals were at each level.
@@ -63,7 +60,7 @@ pub fn run(args: &Args) -> Result<(), String> {
 
     let spec = args.spec.as_str();
     let loaded = load_animal(spec)?;
-    let herd: usize = number("--herd", args.herd.as_deref(), 0)?;
+    let herd = args.herd.unwrap_or(0);
     let (parts, a, skin) = (loaded.parts, loaded.anatomy, loaded.skin);
     let clip = match args.clip.as_deref() {
         None => JointClip::sweep(&a, 60.0, 0.5),
@@ -86,21 +83,12 @@ pub fn run(args: &Args) -> Result<(), String> {
     };
     let fps = 60.0;
     let default_frames = ((clip.duration * fps).round() as usize).max(1);
-    let frames: usize = number("--frames", args.frames.as_deref(), default_frames)?;
+    let frames = args.frames.unwrap_or(default_frames);
+    let relaxed = args.relax.settings();
     let settings = RelaxSettings {
-        iterations: number(
-            "--iterations",
-            args.iterations.as_deref(),
-            RelaxSettings::default().iterations,
-        )?,
         collide: args.collide,
-        contact: args.contact,
-        sleep: number(
-            "--sleep",
-            args.sleep.as_deref(),
-            RelaxSettings::default().sleep,
-        )?,
-        ..Default::default()
+        sleep: args.sleep.unwrap_or(relaxed.sleep),
+        ..relaxed
     };
     let export = args.export_obj.as_deref().map(PathBuf::from);
     if let Some(dir) = &export {

@@ -1,9 +1,8 @@
 //! `fauna compare`: the skin against linear-blend and dual-quaternion
 //! skinning on the same mesh and the same clip, in one run.
 
-use crate::{load_animal, number};
+use crate::load_animal;
 use bevy_fauna::animation::JointClip;
-use bevy_fauna::skin::RelaxSettings;
 use bevy_fauna::skin::blend::BlendSkinning;
 use bevy_fauna::skin::compare::{BySkinning, CompareRun, compare};
 use serde_json::json;
@@ -26,35 +25,21 @@ pub struct Args {
     pub clip: Option<String>,
     /// Frames to run at 60 per second (default: the clip's length).
     #[arg(long, value_name = "N")]
-    pub frames: Option<String>,
-    /// Relaxation iterations per frame.
-    #[arg(long, value_name = "K")]
-    pub iterations: Option<String>,
-    /// A model's scale to metres (glTF only).
-    #[arg(long, value_name = "S")]
-    pub scale: Option<String>,
-    /// Levels of Loop subdivision of a model's own mesh (glTF only; a spec
-    /// says its own).
-    #[arg(long, value_name = "N")]
-    pub subdivision: Option<String>,
+    pub frames: Option<usize>,
+    /// How a glTF model is read (a spec says its own).
+    #[command(flatten)]
+    pub model: crate::flags::Model,
     /// Also measure the joint at this segment's origin (besides the clip's
     /// four most bent), whatever its bend.
     #[arg(long, value_name = "SEGMENT")]
     pub joint: Option<String>,
     /// Instead of a clip: bend the `--joint` this many degrees about its X
     /// axis over a second, then hold it.
-    #[arg(long, value_name = "DEG")]
-    pub bend: Option<String>,
-    /// The tissue floor on a model's own mesh (no point nearer a bone of
-    /// its segments than its floor; off by default).
-    #[arg(long)]
-    pub tissue_floor: bool,
-    /// Crease contact on ([`RelaxSettings::contact`]).
-    #[arg(long)]
-    pub contact: bool,
-    /// Delta Mush passes on the skin ([`RelaxSettings::mush`]; 0: off).
-    #[arg(long, value_name = "N", default_value_t = 0)]
-    pub mush: u32,
+    #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
+    pub bend: Option<f32>,
+    /// How the skin relaxes.
+    #[command(flatten)]
+    pub relax: crate::flags::Relax,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -68,26 +53,14 @@ pub fn run(args: &Args) -> Result<(), String> {
         .any(|e| spec.to_ascii_lowercase().ends_with(e));
     let (anatomy, skin, lbs, clips, kind, model) = if is_model {
         use bevy_fauna::gltf::{ImportOptions, Model, bind::bind_model};
-        let scale: f32 = number("--scale", args.scale.as_deref(), 1.0)?;
-        if !(scale.is_finite() && scale > 0.0) {
-            return Err(format!("--scale must be positive, got {scale}"));
-        }
+        args.model.check()?;
+        let scale = args.model.scale;
         let mut model = Model::read(Path::new(spec)).map_err(|e| format!("{spec}: {e}"))?;
         model.scale(scale);
         let name = Path::new(spec)
             .file_stem()
             .map_or("model".into(), |s| s.to_string_lossy().to_lowercase());
-        let subdivision: u32 = number(
-            "--subdivision",
-            args.subdivision.as_deref(),
-            bevy_fauna::parts::DEFAULT_SUBDIVISION,
-        )?;
-        if subdivision > bevy_fauna::skin::bind::MAX_SUBDIVISION {
-            return Err(format!(
-                "--subdivision must be at most {}, got {subdivision}",
-                bevy_fauna::skin::bind::MAX_SUBDIVISION
-            ));
-        }
+        let subdivision = args.model.subdivision;
         let b = bind_model(
             &model,
             &name,
@@ -128,10 +101,7 @@ pub fn run(args: &Args) -> Result<(), String> {
         ),
         None => None,
     };
-    let bend: Option<f32> = match &args.bend {
-        Some(v) => Some(number("--bend", Some(v), 0.0)?),
-        None => None,
-    };
+    let bend = args.bend;
     let clip = match (&args.clip, bend) {
         (Some(_), Some(_)) => return Err("--clip and --bend exclude each other".into()),
         (None, Some(degrees)) => JointClip::bend(joint.ok_or("--bend needs --joint")?, degrees),
@@ -156,22 +126,10 @@ pub fn run(args: &Args) -> Result<(), String> {
         },
     };
     let fps = 60.0;
-    let frames: usize = number(
-        "--frames",
-        args.frames.as_deref(),
-        ((clip.duration * fps).round() as usize).max(1),
-    )?;
-    let settings = RelaxSettings {
-        iterations: number(
-            "--iterations",
-            args.iterations.as_deref(),
-            RelaxSettings::default().iterations,
-        )?,
-        tissue_floor: args.tissue_floor,
-        contact: args.contact,
-        mush: args.mush,
-        ..Default::default()
-    };
+    let frames = args
+        .frames
+        .unwrap_or(((clip.duration * fps).round() as usize).max(1));
+    let settings = args.relax.settings();
     // Where the model's own animation of the clip puts the points riding
     // one joint (a model's own mesh only).
     let authored = model.as_ref().and_then(|m| {

@@ -1,7 +1,7 @@
 //! `fauna export`: the relaxed skin over a clip, baked into a glTF binary
 //! and/or OBJ files.
 
-use crate::{load_skinned, number, write_obj};
+use crate::{load_skinned, write_obj};
 use bevy_fauna::parts::save::write_atomic;
 use std::path::Path;
 
@@ -22,17 +22,16 @@ pub struct Args {
     #[arg(long, value_name = "DIR")]
     pub obj_dir: Option<String>,
     /// Frames per second of the bake.
-    #[arg(long, value_name = "F")]
-    pub fps: Option<String>,
-    /// Relaxation iterations per frame.
-    #[arg(long, value_name = "K")]
-    pub iterations: Option<String>,
+    #[arg(long, value_name = "F", default_value_t = 30.0)]
+    pub fps: f32,
+    /// How the skin relaxes.
+    #[command(flatten)]
+    pub relax: crate::flags::Relax,
 }
 
 /// Runs the command.
 pub fn run(args: &Args) -> Result<(), String> {
     use bevy_fauna::gltf::export::{ExportOptions, export_glb};
-    use bevy_fauna::skin::RelaxSettings;
     let spec = args.spec.as_str();
     let (parts, a, skin) = load_skinned(spec)?;
     let name = args.clip.as_str();
@@ -46,15 +45,8 @@ pub fn run(args: &Args) -> Result<(), String> {
         return Err("export needs --gltf OUT.glb or --obj-dir DIR".to_string());
     }
     let options = ExportOptions {
-        fps: number("--fps", args.fps.as_deref(), 30.0)?,
-        relax: RelaxSettings {
-            iterations: number(
-                "--iterations",
-                args.iterations.as_deref(),
-                RelaxSettings::default().iterations,
-            )?,
-            ..Default::default()
-        },
+        fps: args.fps,
+        relax: args.relax.settings(),
     };
     let coat = parts.skin.as_ref().and_then(|s| s.value.coat.clone());
     let progress = crate::progress::spinner(&format!("baking {name}"));

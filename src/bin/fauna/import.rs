@@ -1,6 +1,6 @@
 //! `fauna import`: an animal made from a rigged glTF model.
 
-use crate::{load_skinned, number};
+use crate::load_skinned;
 use serde_json::json;
 use std::path::Path;
 
@@ -20,17 +20,14 @@ pub struct Args {
     pub name: Option<String>,
     /// Skin resolution (cells along the longest side).
     #[arg(long, value_name = "N")]
-    pub resolution: Option<String>,
-    /// Scale to metres (0.01 for a model in centimetres).
-    #[arg(long, value_name = "S")]
-    pub scale: Option<String>,
+    pub resolution: Option<u32>,
+    /// How the model is read.
+    #[command(flatten)]
+    pub model: crate::flags::Model,
     /// Which skin the animal wears: `model` (the model's own mesh, named
     /// by the spec; the default) or `grown` (grown over the anatomy).
     #[arg(long, value_name = "model|grown", default_value = "model")]
     pub skin: String,
-    /// Levels of smooth subdivision of the model's own mesh (0–3).
-    #[arg(long, value_name = "N")]
-    pub subdivision: Option<String>,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -43,26 +40,19 @@ pub fn run(args: &Args) -> Result<(), String> {
     let out = args.out.as_str();
     let options = ImportOptions {
         name: args.name.as_deref().map(str::to_string),
-        resolution: number(
-            "--resolution",
-            args.resolution.as_deref(),
-            ImportOptions::default().resolution,
-        )?,
-        scale: number("--scale", args.scale.as_deref(), 1.0)?,
+        resolution: args
+            .resolution
+            .unwrap_or(ImportOptions::default().resolution),
+        scale: args.model.scale,
         skin: match args.skin.as_str() {
             "model" => bevy_fauna::parts::SkinSource::Model,
             "grown" => bevy_fauna::parts::SkinSource::Grown,
             other => return Err(format!("--skin takes model or grown, got {other:?}")),
         },
-        subdivision: number(
-            "--subdivision",
-            args.subdivision.as_deref(),
-            bevy_fauna::parts::DEFAULT_SUBDIVISION,
-        )?,
+        subdivision: args.model.subdivision,
         ..Default::default()
     };
-    bevy_fauna::parts::check_model_numbers(options.scale, options.subdivision)
-        .map_err(|(field, problem)| format!("--{}: {problem}", field.trim_end_matches(':')))?;
+    args.model.check()?;
     let progress = crate::progress::spinner(&format!("importing {model}"));
     let report = import_gltf(Path::new(model), Path::new(out), &options)
         .map_err(|e| format!("{model}: {e}"))?;

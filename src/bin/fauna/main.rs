@@ -13,6 +13,7 @@ mod bake;
 mod compare;
 mod explicit;
 mod export;
+mod flags;
 mod import;
 mod inspect;
 mod progress;
@@ -202,21 +203,6 @@ pub(crate) fn load_animal(spec: &str) -> Result<Loaded, String> {
 pub(crate) fn load_skinned(spec: &str) -> Result<(AnimalParts, Anatomy, Skin), String> {
     let l = load_animal(spec)?;
     Ok((l.parts, l.anatomy, l.skin))
-}
-
-/// The number given for `flag` (as typed: errors say "--frames takes a
-/// number, got ..."), or `default`.
-pub(crate) fn number<T: std::str::FromStr>(
-    flag: &str,
-    value: Option<&str>,
-    default: T,
-) -> Result<T, String> {
-    match value {
-        Some(v) => v
-            .parse()
-            .map_err(|_| format!("{flag} takes a number, got {v:?}")),
-        None => Ok(default),
-    }
 }
 
 /// One OBJ file: positions, normals and triangles.

@@ -1,7 +1,7 @@
 //! `fauna soak`: every animal animated through random poses, checked every
 //! frame for NaN, with the memory at the start and the end.
 
-use crate::{load_skinned, number};
+use crate::load_skinned;
 use bevy_fauna::anatomy::Anatomy;
 use serde_json::json;
 use std::path::Path;
@@ -16,11 +16,11 @@ pub struct Args {
     #[arg(value_name = "SPEC.animal.ron")]
     pub specs: Vec<String>,
     /// Frames in total (default 1,000,000).
-    #[arg(long, value_name = "N")]
-    pub frames: Option<String>,
+    #[arg(long, value_name = "N", default_value_t = 1_000_000)]
+    pub frames: usize,
     /// Seed of the random poses.
-    #[arg(long, value_name = "S")]
-    pub seed: Option<String>,
+    #[arg(long, value_name = "S", default_value_t = 0x5EED_F00D)]
+    pub seed: u64,
     /// Skin–ellipsoid collision.
     #[arg(long)]
     pub collide: bool,
@@ -74,8 +74,8 @@ pub fn run(args: &Args) -> Result<(), String> {
         }
         specs.sort();
     }
-    let total: usize = number("--frames", args.frames.as_deref(), 1_000_000)?;
-    let mut rng: u64 = number("--seed", args.seed.as_deref(), 0x5EED_F00Du64)?.max(1);
+    let total = args.frames;
+    let mut rng = args.seed.max(1);
     let mut random = move || {
         rng ^= rng << 13;
         rng ^= rng >> 7;
