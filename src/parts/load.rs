@@ -118,7 +118,7 @@ pub struct AnimalParts {
     /// The surface of that model (animal frame, metres) the grown skin is
     /// fitted onto; `None` until read, and without the `gltf` feature
     /// (the skin then grows unfitted, with a warning).
-    pub fit_target: Option<crate::skin::grow::isosurface::TriMesh>,
+    pub fit_target: Option<crate::skin::grow::TriMesh>,
 }
 
 /// Where part files come from: the disk, memory, or Bevy's asset sources.

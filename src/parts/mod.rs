@@ -471,7 +471,7 @@ pub struct SkinFile {
     /// when the anatomy or these settings changed since it was baked.
     pub baked: Option<String>,
     /// The model the anatomy was imported from, whose surface the grown
-    /// skin is fitted onto ([`crate::skin::grow::fit`]); `fauna import
+    /// skin is fitted onto (`crate::skin::grow::fit`); `fauna import
     /// --skin grown` writes it.
     pub fit: Option<SkinFit>,
 }

@@ -66,7 +66,7 @@ pub struct SkinParams {
     /// paper's isosurface as it is).
     pub smoothing: u32,
     /// Segments at least this many joints apart in the tree are kept apart
-    /// where their tissue makes a handle ([`grow::separate`]: an arm grown
+    /// where their tissue makes a handle (`grow::separate`: an arm grown
     /// into the torso, a folded foot against its thigh), and every piece of
     /// the skin is made a sphere; 0: the paper's way, whatever the filter
     /// bridges merges. The default 2 lets any two segments but a parent and
@@ -74,13 +74,13 @@ pub struct SkinParams {
     pub separation: u32,
     /// Tissue of segments at least `separation` (and two) joints apart is
     /// cut wherever it touches away from every joint between them, loop
-    /// or none ([`grow::separate::Regions::free_limbs`]): a human's arms
+    /// or none (`grow::separate::Regions::free_limbs`): a human's arms
     /// hang free of its belly and hips. Off by default: a quadruped's
     /// upper limbs lie inside its trunk's skin, and a toad's legs fold
     /// into its flanks.
     pub free_limbs: bool,
     /// Gather the smoothed surface's points where it bends and thin them
-    /// where it is flat, at about the same count ([`grow::adapt`]); off:
+    /// where it is flat, at about the same count (`grow::adapt`); off:
     /// the marching cubes' even cells (the paper's). Needs `smoothing`
     /// (none: the surface as extracted), and is not used by a skin fitted
     /// onto its model (the fit sets its points).

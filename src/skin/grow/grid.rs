@@ -28,6 +28,7 @@ impl Grid {
     }
 
     /// A grid filled by `f(position)`.
+    #[cfg(test)]
     pub fn from_fn(dims: UVec3, origin: Vec3, spacing: f32, f: impl Fn(Vec3) -> f32) -> Self {
         let mut g = Self::zeros(dims, origin, spacing);
         for z in 0..dims.z {
@@ -44,11 +45,6 @@ impl Grid {
     /// Number of samples.
     pub fn len(&self) -> usize {
         self.values.len()
-    }
-
-    /// Whether the grid has no sample.
-    pub fn is_empty(&self) -> bool {
-        self.values.is_empty()
     }
 
     /// Flat index of sample `(x, y, z)`.

@@ -1,21 +1,24 @@
 //! Growing a skin from an anatomy (paper §3.5–3.6), in pipeline order:
-//! [`volume`] (voxelize, then the filter of eq. 4), [`isosurface`] (marching
-//! cubes; [`separate`] cuts the handles the filter made; smoothing and
-//! [`flip`]s; [`adapt`]ive density; for an imported animal, a [`fit`] onto
-//! its model's surface), [`topology`] (edges, closedness), [`anchor`]
+//! `volume` (voxelize, then the filter of eq. 4), `isosurface` (marching
+//! cubes; `separate` cuts the handles the filter made; smoothing and
+//! `flip`s; `adapt`ive density; for an imported animal, a `fit` onto
+//! its model's surface), [`topology`] (edges, closedness), `anchor`
 //! (Newton closest points, eq. 5–15), joined by [`grow`];
 //! [`crate::skin::parallel`] shares the filter, the separation's contacts
 //! and the anchoring among threads.
 
-pub mod adapt;
-pub mod anchor;
-pub mod fit;
-pub mod flip;
-pub mod grid;
-pub mod isosurface;
-pub mod separate;
+pub(crate) mod adapt;
+pub(crate) mod anchor;
+pub(crate) mod fit;
+pub(crate) mod flip;
+pub(crate) mod grid;
+pub(crate) mod isosurface;
+pub(crate) mod separate;
 pub mod topology;
-pub mod volume;
+pub(crate) mod volume;
+
+pub use isosurface::TriMesh;
+pub use volume::{MAX_DENSITY, MAX_SAMPLES};
 
 use super::{Skin, SkinError, SkinParams};
 use crate::anatomy::{Anatomy, AnatomyState, Tissue};
@@ -23,7 +26,7 @@ use adapt::NEW;
 use anchor::{Anchoring, EllipsoidIndex, anchor_point, candidates, closest_point_error};
 use bevy::math::{UVec3, Vec3};
 use bevy::platform::time::Instant;
-use isosurface::{TriMesh, extract};
+use isosurface::extract;
 use topology::Topology;
 use volume::{layout, voxelize};
 
@@ -31,7 +34,7 @@ use volume::{layout, voxelize};
 /// largest piece are dropped (see [`isosurface::TriMesh::drop_specks`]).
 pub const SPECK_FRACTION: f32 = 0.02;
 
-/// Where [`separate::untangle`] holds the density of the samples that cut
+/// Where `separate::untangle_on` holds the density of the samples that cut
 /// a handle, as a fraction of the threshold: low enough that the two
 /// surfaces stay a cell apart, high enough that they stay where the filter
 /// put them elsewhere.
@@ -46,7 +49,7 @@ pub struct SkinStats {
     pub voxelize_ms: f64,
     /// Filter time.
     pub filter_ms: f64,
-    /// Time spent cutting handles ([`separate::untangle`]).
+    /// Time spent cutting handles (`separate::untangle_on`).
     pub separate_ms: f64,
     /// Isosurface and edge-list time.
     pub extract_ms: f64,
@@ -68,13 +71,13 @@ pub struct SkinStats {
     /// Vertices of isosurface specks dropped ([`SPECK_FRACTION`]).
     pub dropped_specks: usize,
     /// Samples held below the threshold to cut handles
-    /// ([`separate::untangle`]).
+    /// (`separate::untangle_on`).
     pub separated_samples: usize,
-    /// The segment pairs [`separate::untangle`] cut apart (indices into the
+    /// The segment pairs `separate::untangle_on` cut apart (indices into the
     /// tree, lower first, the farthest apart first); a handle cut within
     /// one segment's tissue adds none.
     pub separated_pairs: Vec<[u32; 2]>,
-    /// Edges flipped to smooth the surface ([`flip`]).
+    /// Edges flipped to smooth the surface (`flip`).
     pub flipped_edges: usize,
     /// Of [`SkinStats::inside_points`], those inside a bone (a skin fitted
     /// onto its model may lie inside soft tissue, never inside a bone).
@@ -84,7 +87,7 @@ pub struct SkinStats {
     pub fitted_points: usize,
     /// Time spent fitting the skin onto the model, ms.
     pub fit_ms: f64,
-    /// What the adaptive density did ([`adapt`]; nothing with
+    /// What the adaptive density did (`adapt`; nothing with
     /// [`SkinParams::adaptive`] off).
     pub adapted: adapt::Adapted,
     /// Time spent adapting the density, ms.
@@ -121,7 +124,7 @@ pub fn grow(anatomy: &Anatomy, params: &SkinParams) -> Result<(Skin, SkinStats),
 
 /// [`grow`], with the smoothed surface then fitted onto `model` (the
 /// surface of the model the anatomy was imported from, in the animal
-/// frame at rest; see [`fit`]) before it is anchored. Deterministic.
+/// frame at rest; see `fit`) before it is anchored. Deterministic.
 pub fn grow_onto(
     anatomy: &Anatomy,
     params: &SkinParams,

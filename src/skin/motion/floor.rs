@@ -218,6 +218,7 @@ impl TissueFloor {
     }
 
     /// Points held (those with a floor).
+    #[cfg(test)]
     pub fn len(&self) -> usize {
         self.points.len()
     }

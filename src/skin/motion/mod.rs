@@ -3,12 +3,16 @@
 //! virtual-anchor springs (eq. 16–17); points that moved rigidly and settled
 //! sleep. A baked clip replays relaxed frames instead (§4). Optionally the
 //! displayed skin jiggles about the relaxed one ([`jiggle`]), and skin at
-//! bent joints keeps out of its own crease ([`contact`]); on a model's own
-//! mesh no point sinks nearer a bone than it lay at rest ([`floor`]).
+//! bent joints keeps out of its own crease (`contact`); on a model's own
+//! mesh no point sinks nearer a bone than it lay at rest (`floor`).
 
-pub mod contact;
-pub mod floor;
+pub(crate) mod contact;
+pub(crate) mod floor;
 pub mod jiggle;
-pub mod mush;
+pub(crate) mod mush;
 pub mod playback;
 pub mod relax;
+
+pub use contact::{CREASE_MARGIN, INNER, MIN_BEND};
+pub use floor::OWN_SHARE;
+pub use mush::FLOOR_ROUNDS;

@@ -202,7 +202,7 @@ fn curved_midpoint(p: Vec3, q: Vec3, np: Vec3, nq: Vec3) -> Vec3 {
 
 impl TriMesh {
     /// Gathers the points where the surface bends and thins them where it
-    /// is flat, at about the same count (see the [module](self)); never
+    /// is flat, at about the same count (see the module); never
     /// splits at nor collapses a point `kept` marks (an empty slice keeps
     /// none). A mesh that is not a closed manifold (or names a point it
     /// does not have) is left as it is.
@@ -210,7 +210,7 @@ impl TriMesh {
         self.adapt_tracked(kept, &Serial).0
     }
 
-    /// [`TriMesh::adapt`], with each point's index before it ([`NEW`] for
+    /// [`TriMesh::adapt`], with each point's index before it (`NEW` for
     /// a split's): a caller can keep what it knew of a point that is
     /// still where it was. The checks for a surface crossing itself are
     /// shared among `workers` (the same result).

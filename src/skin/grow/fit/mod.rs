@@ -330,9 +330,9 @@ fn weld_tolerance(model: &TriMesh) -> f32 {
 }
 
 impl TriMesh {
-    /// Moves the points onto `surface` (see [`fit`](self)): each within
+    /// Moves the points onto `surface` (see `fit`): each within
     /// `reach` of it to its nearest point there, the others by their
-    /// neighbours' moves, over the rounds of [`MOVE_SMOOTHING`].
+    /// neighbours' moves, over the rounds of `MOVE_SMOOTHING`.
     pub fn fit(&mut self, surface: &Surface, reach: f32) -> Fit {
         let n = self.positions.len();
         if surface.is_empty() || n == 0 || reach.is_nan() || reach <= 0.0 {
@@ -366,8 +366,8 @@ impl TriMesh {
 
     /// Moves the points out of every one of `bones` they are inside or
     /// nearer than `clearance` to, onto `clearance` outside it, over
-    /// [`CLEAR_ROUNDS`] rounds whose moves (all but the last's) are
-    /// smoothed [`CLEAR_SMOOTHING`] times, so the skin drapes over a bone
+    /// `CLEAR_ROUNDS` rounds whose moves (all but the last's) are
+    /// smoothed `CLEAR_SMOOTHING` times, so the skin drapes over a bone
     /// instead of taking its shape. Returns the points moved in the last
     /// round.
     pub fn clear_bones(&mut self, bones: &[PlacedEllipsoid], clearance: f32) -> usize {

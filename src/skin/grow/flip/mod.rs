@@ -324,7 +324,7 @@ impl HalfEdges {
 
 impl TriMesh {
     /// Flips edges while a flip lowers the angles between the normals of
-    /// neighbouring triangles (see [`flip`](self)); returns how many were
+    /// neighbouring triangles (see `flip`); returns how many were
     /// flipped. Edges on a border or shared by more than two triangles
     /// are left alone, and the fans of vertices on a border; a closed,
     /// consistently wound manifold stays one, with the same vertices.
@@ -338,7 +338,7 @@ impl TriMesh {
     }
 
     /// `pairs` of Taubin's passes ([`TriMesh::smooth`]) in up to
-    /// [`ROUNDS`]` + 1` runs, the edges flipped as by
+    /// `ROUNDS`` + 1` runs, the edges flipped as by
     /// [`TriMesh::flip_edges`] between them, never at a vertex `kept`
     /// marks (an empty slice keeps none); returns the flips. No pairs, no
     /// flips: the surface as extracted (one pair: smoothed, no flips).
@@ -348,7 +348,7 @@ impl TriMesh {
 
     /// [`TriMesh::smooth_and_flip`] with the smoothing passes and the
     /// flips' measuring shared among `workers`' threads on a large mesh
-    /// ([`SHARED_SMOOTH_POINTS`]); the same mesh bit for bit (the flips
+    /// (`SHARED_SMOOTH_POINTS`); the same mesh bit for bit (the flips
     /// themselves stay in one thread's order).
     pub fn smooth_and_flip_on(
         &mut self,

@@ -297,7 +297,7 @@ impl Shape {
     }
 }
 
-/// What [`untangle`] did.
+/// What [`untangle_on`] did.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Untangled {
     /// The segment pairs the cut lies between, the farthest apart first
@@ -326,7 +326,7 @@ pub const LOOSE_JOINTS: u32 = 2;
 /// Samples a thread looks at a time for their contacts ([`untangle_on`]).
 const FAR_CHUNK: usize = 1 << 14;
 
-/// At most this many times [`untangle`] widens its cuts to whole contacts
+/// At most this many times [`untangle_on`] widens its cuts to whole contacts
 /// and grows the inside again.
 pub const MAX_ROUNDS: usize = 4;
 
@@ -500,6 +500,7 @@ fn fill_cavities(inside: &mut [bool], d: UVec3) -> usize {
 /// enclosed by grown ones is filled). Every piece of the result is a
 /// sphere's inside with no cavity; what of `inside` it leaves out cuts
 /// each handle where the ranks around the loop are lowest.
+#[cfg(test)]
 pub fn balls(inside: &[bool], rank: &[u32], d: UVec3) -> Vec<bool> {
     balls_in(inside, &Growth::new(inside, |i| rank[i]), d)
 }
@@ -508,7 +509,7 @@ pub fn balls(inside: &[bool], rank: &[u32], d: UVec3) -> Vec<bool> {
 /// index of equals, as positions in one sorted list, so its queue is a
 /// set of positions whose least is taken next ([`Queue`]) instead of a
 /// binary heap of millions of entries. Made once for the rounds of
-/// [`untangle`] (their insides are subsets of the first).
+/// [`untangle_on`] (their insides are subsets of the first).
 struct Growth {
     /// The samples, in growth order.
     order: Vec<u32>,
@@ -756,25 +757,9 @@ fn free_loose_contacts(
 /// away from their joints is left out first, handle or none (a piece it
 /// would cut off keeps its contact). The samples left out are held at
 /// `level`; air enclosed by the inside is filled first.
-pub fn untangle(
-    volume: &mut Volume,
-    regions: &Regions,
-    threshold: f32,
-    level: f32,
-    mesh: &mut TriMesh,
-) -> Untangled {
-    untangle_on(
-        volume,
-        regions,
-        threshold,
-        level,
-        mesh,
-        &crate::skin::Serial,
-    )
-}
-
-/// [`untangle`] with each sample's farthest contact found on `workers`'
-/// threads (in chunks of the grid): the same cut to the bit.
+///
+/// Each sample's farthest contact is found on `workers`' threads (in
+/// chunks of the grid): the same cut to the bit, whatever the threads.
 pub fn untangle_on(
     volume: &mut Volume,
     regions: &Regions,

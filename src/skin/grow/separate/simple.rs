@@ -110,6 +110,7 @@ fn pieces(members: u32, seeds: u32, adj: &[u32; 27]) -> u32 {
 /// Whether the centre of `inside` (bit `x + 3y + 9z` set for inside
 /// samples; samples beyond the grid are air) is simple: turning it inside
 /// changes no piece, handle or cavity of the surface.
+#[cfg(test)]
 pub fn is_simple(inside: u32) -> bool {
     numbers(inside) == (1, 1)
 }

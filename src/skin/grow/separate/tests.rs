@@ -361,7 +361,7 @@ fn plain_balls(inside: &[bool], rank: &[u32], dims: UVec3) -> Vec<bool> {
 /// The growth as it runs (seeds by a flood in growth order, each
 /// sample's grown neighbours kept as they grow, verdicts remembered) is
 /// the plain one's to the sample, on random grids and ranks, and on a
-/// subset of the samples ordered (as [`untangle`]'s later rounds grow);
+/// subset of the samples ordered (as [`untangle_on`]'s later rounds grow);
 /// the remembered verdicts are [`simple::numbers`]' on random
 /// neighbourhoods, many more than the table has slots.
 #[test]

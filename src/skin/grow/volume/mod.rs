@@ -168,6 +168,7 @@ pub fn voxelize(
 /// The stencil is the product of `[1, decay, 1] / (decay + 2)` along each
 /// axis, so it runs as three 3-tap passes (9 multiply-adds per sample
 /// instead of 27) with the same result to rounding.
+#[cfg(test)]
 pub fn filter(grid: &mut Grid, iterations: u32, decay: f32) {
     filter_on(grid, iterations, decay, &crate::skin::Serial);
 }
@@ -264,6 +265,7 @@ fn pass(
 
 /// The literal 27-point stencil of eq. 4, one iteration, for testing the
 /// separable [`filter`] against.
+#[cfg(test)]
 pub fn filter_reference(grid: &Grid, decay: f32) -> Vec<f32> {
     let d = grid.dims.as_ivec3();
     let norm = (decay + 2.0).powi(3);

@@ -232,12 +232,8 @@ impl Creases {
         Self { creases }
     }
 
-    /// Number of joints with points to hold.
-    pub fn len(&self) -> usize {
-        self.creases.len()
-    }
-
     /// Whether no joint holds a point.
+    #[cfg(test)]
     pub fn is_empty(&self) -> bool {
         self.creases.is_empty()
     }

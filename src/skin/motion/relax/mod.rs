@@ -27,6 +27,26 @@ use springs::{Colored, Pass, Sweep, inv_sqrt};
 /// The moving state of one skin: where every point is now, in the animal
 /// frame and in its anchor ellipsoid's frame (parameterised by the axes).
 /// Buffers are reused from frame to frame: stepping allocates nothing.
+///
+/// # Example
+/// A frame of the paper's two-armed structure with its elbow bent, without
+/// an app (the plugin does this for every animal, `FaunaSystems::Skin`):
+/// ```no_run
+/// # use bevy_fauna::prelude::*;
+/// use bevy_fauna::anatomy::AnatomyState;
+/// use bevy_fauna::skin::{SkinParams, SkinState, grow};
+/// let parts = AnimalParts::load("assets/animals/two_armed/two_armed.animal.ron")?;
+/// let anatomy = Anatomy::try_from(&parts)?;
+/// let (skin, _) = grow(&anatomy, &SkinParams::default())?;
+/// let mut state = SkinState::new(&skin, &anatomy);
+/// let mut pose = anatomy.rest_pose();
+/// let elbow = anatomy.tree.find("l_lower_arm").expect("a segment of the file");
+/// pose.set(elbow, bevy::math::Quat::from_rotation_x(1.2));
+/// let placed = AnatomyState::new(&anatomy, &pose);
+/// state.step(&skin, &placed.ellipsoids, &RelaxSettings::default());
+/// assert!(state.nan_count() == 0);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[derive(Clone, Debug, Default, PartialEq, Reflect)]
 pub struct SkinState {
     /// Present positions, animal frame.

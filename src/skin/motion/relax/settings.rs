@@ -4,7 +4,7 @@
 use bevy::reflect::Reflect;
 
 /// From about this many points a skin's sweeps pay for being shared
-/// among threads ([`SkinState::relax_on`]; the toad has 18,220): below it,
+/// among threads ([`SkinState::relax_on`](super::SkinState::relax_on); the toad has 18,220): below it,
 /// waiting for the other threads at every run of blocks costs about what
 /// sharing saves. The plugin's default for
 /// `FaunaSettings::shared_sweep_points`.
@@ -84,7 +84,7 @@ pub struct RelaxSettings {
     /// Push skin points out of the ellipsoids of their own and neighbouring
     /// segments after each iteration.
     pub collide: bool,
-    /// Crease contact ([`super::contact`]): after relaxing, skin near a
+    /// Crease contact (`skin::motion::contact`): after relaxing, skin near a
     /// bent limb joint that crossed the joint's crease plane on the inner
     /// side is put back, so the inner skin of the two segments stays out
     /// of itself (but for a few pairs at the joint's sides; the module
@@ -110,14 +110,14 @@ pub struct RelaxSettings {
     /// the normalised sum. Iterate `k + 1` is
     /// `ω_{k+1} (Jacobi(q_k) − q_{k−1}) + q_{k−1}` with `ω_1 = 1`,
     /// `ω_2 = 2 / (2 − ρ²)`, `ω_{k+1} = 4 / (4 − ρ² ω_k)`, `ρ` the bound of
-    /// [`SpringTable`] on the iteration's spectral radius: the same fixed
+    /// [`SpringTable`](super::SpringTable) on the iteration's spectral radius: the same fixed
     /// point, reached in fewer iterations. Where an extrapolation overshoots
     /// (the residual would rise; the springs are not linear) the sequence
     /// restarts from the plain step, so the residual falls within every
     /// frame. Only with the normalised sum, [`SweepOrder::Jacobi`] and
     /// without `collide`; off is the plain Jacobi form.
     pub chebyshev: bool,
-    /// The tissue floor on a model's own mesh ([`super::floor`]): after
+    /// The tissue floor on a model's own mesh (`skin::motion::floor`): after
     /// relaxing, no point comes nearer to a bone of its segments than its
     /// floor, so a bent joint's inner side presses instead of folding onto
     /// the bone. Off by default: it holds the joints and the volume better
@@ -125,14 +125,14 @@ pub struct RelaxSettings {
     /// (the module says by how much). Grown skins hold nothing (their
     /// tissue fills them).
     pub tissue_floor: bool,
-    /// Delta Mush passes on a model's own mesh ([`super::mush`]; 0, the
+    /// Delta Mush passes on a model's own mesh (`skin::motion::mush`; 0, the
     /// default, is off; 3 is what the module measured): the relaxed skin
     /// smoothed this many times and each point's rest offset from the
     /// smoothed rest skin put back, so the lumps neighbouring points make
     /// between them go and the artist's surface stays. A display filter
     /// after the state is stored, not in the paper. With
     /// [`Self::tissue_floor`] the two alternate
-    /// ([`super::mush::FLOOR_ROUNDS`] times).
+    /// ([`FLOOR_ROUNDS`](crate::skin::motion::FLOOR_ROUNDS) times).
     pub mush: u32,
 }
 
@@ -156,7 +156,7 @@ impl Default for RelaxSettings {
 }
 
 /// The Chebyshev weights are made from this share of the spectral-radius
-/// bound ([`SpringTable`]). Springs pull only when stretched, so the
+/// bound ([`SpringTable`](super::SpringTable)). Springs pull only when stretched, so the
 /// linearised bound overshoots: with all of it the cat's points strayed
 /// further from the converged skin than under plain Jacobi, and at 0.9 the
 /// first extrapolation made the residual rise in nearly every frame (the
