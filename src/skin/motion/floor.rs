@@ -59,6 +59,10 @@ const SLACK: f32 = 1e-4;
 /// Pushes per point and frame.
 const PUSHES: usize = 4;
 
+/// Points this near their floor (distance over floor) at a full pass are
+/// the ones [`TissueFloor::apply_near`] holds again in the same frame.
+const NEAR: f32 = 1.25;
+
 /// A bone's core radius: this quantile of its own points' distances.
 const CORE_QUANTILE: f32 = 0.2;
 
@@ -88,12 +92,42 @@ pub struct TissueFloor {
     /// floor: how near to that bone it may come.
     segments: Vec<(u32, f32)>,
     /// Scratch: per segment, its bone this frame.
-    present: Vec<Option<[Vec3A; 2]>>,
+    present: Vec<Option<Bone>>,
+    /// The held points (indices into `points`) within [`NEAR`] of a floor
+    /// at the last [`Self::apply`].
+    near: Vec<u32>,
     /// Scratch: the points pushed this frame and their pushes.
     pushes: Vec<(u32, Vec3A)>,
     /// Scratch: per point, the pushes of its pushed neighbours and their
     /// count (`u32::MAX`: pushed itself).
     carried: Vec<(Vec3A, u32)>,
+}
+
+/// A bone this frame, ready for nearest points: its joint, its axis and
+/// the axis's inverse squared length.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Bone {
+    a: Vec3A,
+    ab: Vec3A,
+    inverse: f32,
+}
+
+impl Bone {
+    fn new([a, b]: [Vec3A; 2]) -> Self {
+        let ab = b - a;
+        Self {
+            a,
+            ab,
+            inverse: 1.0 / ab.length_squared().max(1e-12),
+        }
+    }
+
+    /// The nearest point to `p` on the bone.
+    #[inline]
+    fn nearest(&self, p: Vec3A) -> Vec3A {
+        let t = ((p - self.a).dot(self.ab) * self.inverse).clamp(0.0, 1.0);
+        self.a + self.ab * t
+    }
 }
 
 /// The nearest point to `p` on the segment `a`→`b`.
@@ -240,6 +274,30 @@ impl TissueFloor {
         motion: &[Option<Isometry3d>],
         positions: &mut [Vec3],
     ) -> usize {
+        self.hold(skin, motion, positions, false)
+    }
+
+    /// [`Self::apply`] again within a frame, to the points that were near
+    /// their floor at its last full pass (within [`NEAR`] of it): what
+    /// smoothing moved since (a few millimetres) cannot bring the others
+    /// to theirs. Between the smoothing rounds of Delta Mush
+    /// ([`crate::skin::RelaxSettings::mush`]), at a fraction of the cost.
+    pub fn apply_near(
+        &mut self,
+        skin: &Skin,
+        motion: &[Option<Isometry3d>],
+        positions: &mut [Vec3],
+    ) -> usize {
+        self.hold(skin, motion, positions, true)
+    }
+
+    fn hold(
+        &mut self,
+        skin: &Skin,
+        motion: &[Option<Isometry3d>],
+        positions: &mut [Vec3],
+        near_only: bool,
+    ) -> usize {
         if self.points.is_empty() {
             return 0;
         }
@@ -247,31 +305,58 @@ impl TissueFloor {
         self.present
             .extend(self.bones.iter().enumerate().map(|(s, b)| {
                 let (b, m) = ((*b)?, (*motion.get(s)?)?);
-                Some([m.transform_point(b[0]), m.transform_point(b[1])])
+                Some(Bone::new([
+                    m.transform_point(b[0]),
+                    m.transform_point(b[1]),
+                ]))
             }));
         self.pushes.clear();
-        for (k, &i) in self.points.iter().enumerate() {
-            let Some(&start) = positions.get(i as usize) else {
+        let mut near = std::mem::take(&mut self.near);
+        let held = if near_only {
+            near.len()
+        } else {
+            near.clear();
+            self.points.len()
+        };
+        for index in 0..held {
+            let k = if near_only {
+                near[index] as usize
+            } else {
+                index
+            };
+            let Some(&start) = self.points.get(k).and_then(|&i| positions.get(i as usize)) else {
                 continue;
             };
+            let i = self.points[k];
             let bones = &self.segments[self.first[k] as usize..self.first[k + 1] as usize];
             let mut p = Vec3A::from(start);
-            for _ in 0..PUSHES {
+            for push in 0..PUSHES {
                 // Each floor the point is inside pushes it out radially
                 // from its bone by its depth; the pushes are averaged (a
                 // point in a crease, inside two, goes out between them).
                 let (mut sum, mut count) = (Vec3A::ZERO, 0u32);
+                let mut near_one = false;
                 for &(s, floor) in bones {
-                    let Some(bone) = self.present[s as usize] else {
+                    let Some(bone) = &self.present[s as usize] else {
                         continue;
                     };
-                    let q = nearest_on(p, bone);
-                    let d = p.distance(q);
-                    // On the bone's axis itself no direction is known.
-                    if d < floor * (1.0 - SLACK) && d > 1e-9 * floor {
-                        sum += (p - q) * ((floor - d) / d);
-                        count += 1;
+                    let q = bone.nearest(p);
+                    // Squared distances first: most points are outside
+                    // every floor and need no root.
+                    let d2 = p.distance_squared(q);
+                    near_one |= d2 < (NEAR * floor) * (NEAR * floor);
+                    let inside = floor * (1.0 - SLACK);
+                    if d2 < inside * inside {
+                        let d = d2.sqrt();
+                        // On the bone's axis itself no direction is known.
+                        if d > 1e-9 * floor {
+                            sum += (p - q) * ((floor - d) / d);
+                            count += 1;
+                        }
                     }
+                }
+                if push == 0 && !near_only && near_one {
+                    near.push(k as u32);
                 }
                 if count == 0 {
                     break;
@@ -284,6 +369,7 @@ impl TissueFloor {
                 self.pushes.push((i, push));
             }
         }
+        self.near = near;
         // Half of the mean push of its pushed neighbours to each point
         // next to the pushed ones (marked first, so a pushed point takes
         // nothing).
@@ -329,7 +415,7 @@ impl TissueFloor {
                 let deepest = bones
                     .iter()
                     .filter_map(|&(s, floor)| {
-                        let q = nearest_on(p, self.present[s as usize]?);
+                        let q = self.present[s as usize]?.nearest(p);
                         let d = p.distance(q);
                         Some((1.0 - d / floor, d, floor, q))
                     })

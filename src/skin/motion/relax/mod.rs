@@ -972,9 +972,9 @@ impl SkinState {
                 self.normals_fresh = false;
             }
             if floor {
-                self.floored += self
-                    .floor
-                    .apply(skin, &self.scratch.motion, &mut self.positions);
+                self.floored +=
+                    self.floor
+                        .apply_near(skin, &self.scratch.motion, &mut self.positions);
             }
         }
     }
