@@ -7,6 +7,10 @@
 //! failure reproduces (the round is in the message).
 #![cfg(feature = "gltf")]
 
+mod common;
+
+use common::Rng;
+
 use base64::Engine;
 use bevy_fauna::gltf::{ImportOptions, Model, bind::bind_model};
 use bevy_fauna::skin::RelaxSettings;
@@ -22,19 +26,6 @@ const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 /// bound and moved (each takes about a second in a debug build).
 const ROUNDS: usize = 160;
 const MOVED: usize = 8;
-
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        self.0
-    }
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n.max(1) as u64) as usize
-    }
-}
 
 /// Every number of the document outside `buffers` (whose URI holds the
 /// data), by its path of keys and indices.

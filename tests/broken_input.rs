@@ -3,23 +3,14 @@
 //! building must return an error naming a file, never panic. Deterministic,
 //! so a failure reproduces.
 
+mod common;
+
+use common::Rng;
+
 use bevy_fauna::anatomy::Anatomy;
 use bevy_fauna::parts::load::AnimalParts;
 use std::collections::HashMap;
 use std::panic::{AssertUnwindSafe, catch_unwind};
-
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        self.0
-    }
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n.max(1) as u64) as usize
-    }
-}
 
 fn files(animal: &str) -> HashMap<String, Vec<u8>> {
     let root = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/animals");

@@ -413,56 +413,8 @@ impl Model {
         let doc = &gltf.document;
         validate::animation_targets(doc)?;
         let buffers = decode_buffers(doc, gltf.blob.as_deref(), external)?;
-        let get = |b: gltf::Buffer| buffers.get(b.index()).map(|d| d.as_slice());
 
-        let mut nodes: Vec<Node> = doc
-            .nodes()
-            .map(|n| {
-                let (t, r, s) = n.transform().decomposed();
-                Node {
-                    name: n
-                        .name()
-                        .map_or_else(|| format!("node{}", n.index()), str::to_string),
-                    parent: None,
-                    trs: (
-                        Vec3::from(t),
-                        Quat::from_array(r).normalize(),
-                        Vec3::from(s),
-                    ),
-                }
-            })
-            .collect();
-        for n in &nodes {
-            let (t, r, s) = n.trs;
-            validate::coordinate(t, || format!("node {:?}'s translation", n.name))?;
-            if !(r.is_finite() && s.is_finite() && s.abs().min_element() > 0.0) {
-                return Err(GltfError::Invalid(format!(
-                    "node {:?}'s rotation or scale is not finite or scales to nothing",
-                    n.name
-                )));
-            }
-        }
-        for n in doc.nodes() {
-            for c in n.children() {
-                nodes[c.index()].parent = Some(n.index());
-            }
-        }
-        // Parents must not loop (a malformed file could say so).
-        for i in 0..nodes.len() {
-            let mut at = nodes[i].parent;
-            let mut steps = 0;
-            while let Some(p) = at {
-                steps += 1;
-                if steps > nodes.len() {
-                    return Err(GltfError::Invalid(format!(
-                        "node {} is its own ancestor",
-                        nodes[i].name
-                    )));
-                }
-                at = nodes[p].parent;
-            }
-        }
-
+        let nodes = read_nodes(doc)?;
         let skinned = doc
             .nodes()
             .find(|n| n.skin().is_some() && n.mesh().is_some())
@@ -471,179 +423,18 @@ impl Model {
                     "no skinned mesh: the model has no node with both a mesh and a skin".into(),
                 )
             })?;
-        let skin = skinned.skin().unwrap();
-        let joints: Vec<usize> = skin.joints().map(|j| j.index()).collect();
-        validate::each(
-            [skin.inverse_bind_matrices()],
-            "inverse bind matrices",
-            validate::MATRICES,
-            &buffers,
-        )?;
-        let inverse_bind: Vec<Mat4> = match skin.reader(get).read_inverse_bind_matrices() {
-            Some(m) => m.map(|m| Mat4::from_cols_array_2d(&m)).collect(),
-            None => vec![Mat4::IDENTITY; joints.len()],
-        };
-        if inverse_bind.len() != joints.len() {
-            return Err(GltfError::Invalid(
-                "the skin has a different number of inverse bind matrices and joints".into(),
-            ));
-        }
-        if let Some(k) = inverse_bind
-            .iter()
-            .position(|m| !(m.is_finite() && m.determinant().abs() > 1e-12))
-        {
-            return Err(GltfError::Invalid(format!(
-                "the inverse bind matrix of joint {k} is not finite or is singular"
-            )));
-        }
+        let (joints, inverse_bind) = read_skin(skinned.skin().unwrap(), &buffers)?;
         let mut model = Model::skeleton(nodes, joints, inverse_bind);
         model.images = doc
             .images()
             .map(|image| read_image(&image, &buffers))
             .collect::<Result<_, _>>()?;
-        let mut any_uvs = false;
         // The mesh in the rest pose: linear blend skinning with the rest
         // joint matrices (world × inverse bind), as a glTF viewer shows it.
         let world = model.world_transforms(&model.rest_locals());
-        let joint_mats: Vec<Mat4> = model
-            .joints
-            .iter()
-            .zip(&model.inverse_bind)
-            .map(|(&j, ib)| Mat4::from(world[j]) * *ib)
-            .collect();
-        let mut other_modes = Vec::new();
-        for prim in skinned.mesh().unwrap().primitives() {
-            if prim.mode() != gltf::mesh::Mode::Triangles {
-                other_modes.push(format!("{:?}", prim.mode()));
-                continue;
-            }
-            check_primitive(&prim, &buffers, true)?;
-            let reader = prim.reader(get);
-            let Some(pos) = reader.read_positions() else {
-                continue;
-            };
-            let pos: Vec<Vec3> = pos.map(Vec3::from).collect();
-            for (k, p) in pos.iter().enumerate() {
-                validate::coordinate(*p, || format!("vertex {k} of the skinned mesh"))?;
-            }
-            let js: Vec<[u16; 4]> = match reader.read_joints(0) {
-                Some(j) => j.into_u16().collect(),
-                None => {
-                    return Err(GltfError::Invalid(
-                        "a skinned primitive has no JOINTS_0".into(),
-                    ));
-                }
-            };
-            let ws: Vec<[f32; 4]> = match reader.read_weights(0) {
-                Some(w) => w.into_f32().collect(),
-                None => {
-                    return Err(GltfError::Invalid(
-                        "a skinned primitive has no WEIGHTS_0".into(),
-                    ));
-                }
-            };
-            if js.len() != pos.len() || ws.len() != pos.len() {
-                return Err(GltfError::Invalid(
-                    "JOINTS_0/WEIGHTS_0 and POSITION differ in length".into(),
-                ));
-            }
-            let color = prim.material().pbr_metallic_roughness().base_color_factor();
-            let material = read_material(&prim.material());
-            if !model.materials.contains(&material) {
-                model.materials.push(material);
-            }
-            let uvs: Vec<[f32; 2]> = match reader.read_tex_coords(0) {
-                Some(t) => t.into_f32().collect(),
-                None => Vec::new(),
-            };
-            any_uvs |= uvs.len() == pos.len();
-            for k in 0..pos.len() {
-                model.uvs.push(
-                    uvs.get(k)
-                        .copied()
-                        .filter(|u| u.iter().all(|x| x.is_finite()))
-                        .unwrap_or([0.0; 2]),
-                );
-            }
-            let base = model.positions.len() as u32;
-            for ((p, j), w) in pos.iter().zip(&js).zip(&ws) {
-                let (m, entry, total) = rest_blend(&joint_mats, j, w, |k| k as u16);
-                let q = m.transform_point3(*p);
-                validate::coordinate(q, || {
-                    "a vertex of the skinned mesh, in the rest pose,".into()
-                })?;
-                model.positions.push(q);
-                model.weights.push(entry);
-                model.rigid.push(total <= 0.0);
-                model.colors.push(Vec3::new(color[0], color[1], color[2]));
-            }
-            push_triangles(&mut model.triangles, reader.read_indices(), base, pos.len());
-        }
-        // Unskinned meshes under a joint (eyes, a collar): carried rigidly
-        // by that joint.
-        for node in doc.nodes() {
-            if node.skin().is_some() || node.index() == skinned.index() {
-                continue;
-            }
-            let Some(mesh) = node.mesh() else { continue };
-            let mut at = Some(node.index());
-            let joint = loop {
-                match at {
-                    Some(i) => match model.joints.iter().position(|&j| j == i) {
-                        Some(j) => break Some(j),
-                        None => at = model.nodes[i].parent,
-                    },
-                    None => break None,
-                }
-            };
-            let Some(joint) = joint else { continue };
-            let to_world = world[node.index()];
-            for prim in mesh.primitives() {
-                if prim.mode() != gltf::mesh::Mode::Triangles {
-                    continue;
-                }
-                check_primitive(&prim, &buffers, false)?;
-                let reader = prim.reader(get);
-                let Some(pos) = reader.read_positions() else {
-                    continue;
-                };
-                let pos: Vec<Vec3> = pos
-                    .map(|p| to_world.transform_point3(Vec3::from(p)))
-                    .collect();
-                for p in &pos {
-                    validate::coordinate(*p, || {
-                        format!("a vertex of mesh node {:?}", model.nodes[node.index()].name)
-                    })?;
-                }
-                let color = prim.material().pbr_metallic_roughness().base_color_factor();
-                let material = read_material(&prim.material());
-                if !model.materials.contains(&material) {
-                    model.materials.push(material);
-                }
-                let uvs: Vec<[f32; 2]> = reader
-                    .read_tex_coords(0)
-                    .map(|t| t.into_f32().collect())
-                    .unwrap_or_default();
-                any_uvs |= uvs.len() == pos.len();
-                let base = model.positions.len() as u32;
-                let n = pos.len() as u32;
-                for (k, p) in pos.into_iter().enumerate() {
-                    model.positions.push(p);
-                    model
-                        .weights
-                        .push([(joint as u16, 1.0), (0, 0.0), (0, 0.0), (0, 0.0)]);
-                    model.rigid.push(true);
-                    model.colors.push(Vec3::new(color[0], color[1], color[2]));
-                    model.uvs.push(uvs.get(k).copied().unwrap_or([0.0; 2]));
-                }
-                push_triangles(
-                    &mut model.triangles,
-                    reader.read_indices(),
-                    base,
-                    n as usize,
-                );
-            }
-        }
+        let (mut any_uvs, other_modes) =
+            read_skinned_mesh(&mut model, skinned.mesh().unwrap(), &world, &buffers)?;
+        any_uvs |= read_rigid_meshes(&mut model, doc, skinned.index(), &world, &buffers)?;
         if !any_uvs {
             model.uvs.clear();
         }
@@ -658,86 +449,7 @@ impl Model {
             }));
         }
 
-        for (ai, anim) in doc.animations().enumerate() {
-            let mut channels = Vec::new();
-            let mut duration = 0.0f32;
-            for ch in anim.channels() {
-                let path = match ch.target().property() {
-                    gltf::animation::Property::Translation => Path3::Translation,
-                    gltf::animation::Property::Rotation => Path3::Rotation,
-                    gltf::animation::Property::Scale => Path3::Scale,
-                    gltf::animation::Property::MorphTargetWeights => continue,
-                };
-                let interpolation = match ch.sampler().interpolation() {
-                    gltf::animation::Interpolation::Step => Interpolation::Step,
-                    gltf::animation::Interpolation::Linear => Interpolation::Linear,
-                    gltf::animation::Interpolation::CubicSpline => Interpolation::CubicSpline,
-                };
-                let what = format!("animation {:?}'s keys", anim.name().unwrap_or("?"));
-                validate::accessor(&ch.sampler().input(), &what, validate::TIMES, &buffers)?;
-                let outputs = match path {
-                    Path3::Rotation => validate::ROTATIONS,
-                    Path3::Translation | Path3::Scale => validate::VECTORS,
-                };
-                validate::accessor(&ch.sampler().output(), &what, outputs, &buffers)?;
-                let reader = ch.reader(get);
-                let Some(times) = reader.read_inputs() else {
-                    continue;
-                };
-                let times: Vec<f32> = times.collect();
-                let values: Vec<Vec4> = match reader.read_outputs() {
-                    Some(gltf::animation::util::ReadOutputs::Translations(t)) => {
-                        t.map(|v| Vec3::from(v).extend(0.0)).collect()
-                    }
-                    Some(gltf::animation::util::ReadOutputs::Scales(t)) => {
-                        t.map(|v| Vec3::from(v).extend(0.0)).collect()
-                    }
-                    Some(gltf::animation::util::ReadOutputs::Rotations(r)) => {
-                        r.into_f32().map(Vec4::from).collect()
-                    }
-                    _ => continue,
-                };
-                let per_key = if interpolation == Interpolation::CubicSpline {
-                    3
-                } else {
-                    1
-                };
-                if times.is_empty()
-                    || values.len() != times.len() * per_key
-                    || times.windows(2).any(|w| w[1] < w[0])
-                    || times.iter().any(|t| !t.is_finite())
-                {
-                    return Err(GltfError::Invalid(format!(
-                        "animation {}: a channel's keys are malformed",
-                        anim.name().unwrap_or("?")
-                    )));
-                }
-                let last = *times.last().unwrap_or(&0.0);
-                if last > validate::MAX_CLIP_SECONDS || times[0] < 0.0 {
-                    return Err(GltfError::Invalid(format!(
-                        "animation {}: a channel's keys run from {}s to {last}s (a clip lies within 0 to {}s)",
-                        anim.name().unwrap_or("?"),
-                        times[0],
-                        validate::MAX_CLIP_SECONDS
-                    )));
-                }
-                duration = duration.max(last);
-                channels.push(Channel {
-                    node: ch.target().node().index(),
-                    path,
-                    interpolation,
-                    times,
-                    values,
-                });
-            }
-            model.animations.push(Animation {
-                name: anim
-                    .name()
-                    .map_or_else(|| format!("clip{ai}"), str::to_string),
-                channels,
-                duration,
-            });
-        }
+        model.animations = read_animations(doc, &buffers)?;
         Ok(model)
     }
 
@@ -871,4 +583,344 @@ impl Channel {
             }
         }
     }
+}
+
+/// The file's nodes with their rest transforms and parents (parents that
+/// loop are an error).
+fn read_nodes(doc: &gltf::Document) -> Result<Vec<Node>, GltfError> {
+    let mut nodes: Vec<Node> = doc
+        .nodes()
+        .map(|n| {
+            let (t, r, s) = n.transform().decomposed();
+            Node {
+                name: n
+                    .name()
+                    .map_or_else(|| format!("node{}", n.index()), str::to_string),
+                parent: None,
+                trs: (
+                    Vec3::from(t),
+                    Quat::from_array(r).normalize(),
+                    Vec3::from(s),
+                ),
+            }
+        })
+        .collect();
+    for n in &nodes {
+        let (t, r, s) = n.trs;
+        validate::coordinate(t, || format!("node {:?}'s translation", n.name))?;
+        if !(r.is_finite() && s.is_finite() && s.abs().min_element() > 0.0) {
+            return Err(GltfError::Invalid(format!(
+                "node {:?}'s rotation or scale is not finite or scales to nothing",
+                n.name
+            )));
+        }
+    }
+    for n in doc.nodes() {
+        for c in n.children() {
+            nodes[c.index()].parent = Some(n.index());
+        }
+    }
+    // Parents must not loop (a malformed file could say so).
+    for i in 0..nodes.len() {
+        let mut at = nodes[i].parent;
+        let mut steps = 0;
+        while let Some(p) = at {
+            steps += 1;
+            if steps > nodes.len() {
+                return Err(GltfError::Invalid(format!(
+                    "node {} is its own ancestor",
+                    nodes[i].name
+                )));
+            }
+            at = nodes[p].parent;
+        }
+    }
+    Ok(nodes)
+}
+
+/// A skin's joints (node indices) and their inverse bind matrices,
+/// checked.
+fn read_skin(skin: gltf::Skin, buffers: &[Vec<u8>]) -> Result<(Vec<usize>, Vec<Mat4>), GltfError> {
+    let get = |b: gltf::Buffer| buffers.get(b.index()).map(|d| d.as_slice());
+    let joints: Vec<usize> = skin.joints().map(|j| j.index()).collect();
+    validate::each(
+        [skin.inverse_bind_matrices()],
+        "inverse bind matrices",
+        validate::MATRICES,
+        buffers,
+    )?;
+    let inverse_bind: Vec<Mat4> = match skin.reader(get).read_inverse_bind_matrices() {
+        Some(m) => m.map(|m| Mat4::from_cols_array_2d(&m)).collect(),
+        None => vec![Mat4::IDENTITY; joints.len()],
+    };
+    if inverse_bind.len() != joints.len() {
+        return Err(GltfError::Invalid(
+            "the skin has a different number of inverse bind matrices and joints".into(),
+        ));
+    }
+    if let Some(k) = inverse_bind
+        .iter()
+        .position(|m| !(m.is_finite() && m.determinant().abs() > 1e-12))
+    {
+        return Err(GltfError::Invalid(format!(
+            "the inverse bind matrix of joint {k} is not finite or is singular"
+        )));
+    }
+    Ok((joints, inverse_bind))
+}
+
+/// The skinned mesh's triangle primitives into `model`, each vertex
+/// blended into the rest pose by its weights (`world`: each node's rest
+/// transform); whether any had texture coordinates, and the modes of
+/// the primitives that were not triangles.
+fn read_skinned_mesh(
+    model: &mut Model,
+    mesh: gltf::Mesh,
+    world: &[Affine3A],
+    buffers: &[Vec<u8>],
+) -> Result<(bool, Vec<String>), GltfError> {
+    let get = |b: gltf::Buffer| buffers.get(b.index()).map(|d| d.as_slice());
+    let mut any_uvs = false;
+    let joint_mats: Vec<Mat4> = model
+        .joints
+        .iter()
+        .zip(&model.inverse_bind)
+        .map(|(&j, ib)| Mat4::from(world[j]) * *ib)
+        .collect();
+    let mut other_modes = Vec::new();
+    for prim in mesh.primitives() {
+        if prim.mode() != gltf::mesh::Mode::Triangles {
+            other_modes.push(format!("{:?}", prim.mode()));
+            continue;
+        }
+        check_primitive(&prim, buffers, true)?;
+        let reader = prim.reader(get);
+        let Some(pos) = reader.read_positions() else {
+            continue;
+        };
+        let pos: Vec<Vec3> = pos.map(Vec3::from).collect();
+        for (k, p) in pos.iter().enumerate() {
+            validate::coordinate(*p, || format!("vertex {k} of the skinned mesh"))?;
+        }
+        let js: Vec<[u16; 4]> = match reader.read_joints(0) {
+            Some(j) => j.into_u16().collect(),
+            None => {
+                return Err(GltfError::Invalid(
+                    "a skinned primitive has no JOINTS_0".into(),
+                ));
+            }
+        };
+        let ws: Vec<[f32; 4]> = match reader.read_weights(0) {
+            Some(w) => w.into_f32().collect(),
+            None => {
+                return Err(GltfError::Invalid(
+                    "a skinned primitive has no WEIGHTS_0".into(),
+                ));
+            }
+        };
+        if js.len() != pos.len() || ws.len() != pos.len() {
+            return Err(GltfError::Invalid(
+                "JOINTS_0/WEIGHTS_0 and POSITION differ in length".into(),
+            ));
+        }
+        let color = prim.material().pbr_metallic_roughness().base_color_factor();
+        let material = read_material(&prim.material());
+        if !model.materials.contains(&material) {
+            model.materials.push(material);
+        }
+        let uvs: Vec<[f32; 2]> = match reader.read_tex_coords(0) {
+            Some(t) => t.into_f32().collect(),
+            None => Vec::new(),
+        };
+        any_uvs |= uvs.len() == pos.len();
+        for k in 0..pos.len() {
+            model.uvs.push(
+                uvs.get(k)
+                    .copied()
+                    .filter(|u| u.iter().all(|x| x.is_finite()))
+                    .unwrap_or([0.0; 2]),
+            );
+        }
+        let base = model.positions.len() as u32;
+        for ((p, j), w) in pos.iter().zip(&js).zip(&ws) {
+            let (m, entry, total) = rest_blend(&joint_mats, j, w, |k| k as u16);
+            let q = m.transform_point3(*p);
+            validate::coordinate(q, || {
+                "a vertex of the skinned mesh, in the rest pose,".into()
+            })?;
+            model.positions.push(q);
+            model.weights.push(entry);
+            model.rigid.push(total <= 0.0);
+            model.colors.push(Vec3::new(color[0], color[1], color[2]));
+        }
+        push_triangles(&mut model.triangles, reader.read_indices(), base, pos.len());
+    }
+    Ok((any_uvs, other_modes))
+}
+
+/// The unskinned meshes of `doc` under a joint into `model`, each carried
+/// rigidly by that joint; whether any had texture coordinates.
+fn read_rigid_meshes(
+    model: &mut Model,
+    doc: &gltf::Document,
+    skinned: usize,
+    world: &[Affine3A],
+    buffers: &[Vec<u8>],
+) -> Result<bool, GltfError> {
+    let get = |b: gltf::Buffer| buffers.get(b.index()).map(|d| d.as_slice());
+    let mut any_uvs = false;
+    // Unskinned meshes under a joint (eyes, a collar): carried rigidly
+    // by that joint.
+    for node in doc.nodes() {
+        if node.skin().is_some() || node.index() == skinned {
+            continue;
+        }
+        let Some(mesh) = node.mesh() else { continue };
+        let mut at = Some(node.index());
+        let joint = loop {
+            match at {
+                Some(i) => match model.joints.iter().position(|&j| j == i) {
+                    Some(j) => break Some(j),
+                    None => at = model.nodes[i].parent,
+                },
+                None => break None,
+            }
+        };
+        let Some(joint) = joint else { continue };
+        let to_world = world[node.index()];
+        for prim in mesh.primitives() {
+            if prim.mode() != gltf::mesh::Mode::Triangles {
+                continue;
+            }
+            check_primitive(&prim, buffers, false)?;
+            let reader = prim.reader(get);
+            let Some(pos) = reader.read_positions() else {
+                continue;
+            };
+            let pos: Vec<Vec3> = pos
+                .map(|p| to_world.transform_point3(Vec3::from(p)))
+                .collect();
+            for p in &pos {
+                validate::coordinate(*p, || {
+                    format!("a vertex of mesh node {:?}", model.nodes[node.index()].name)
+                })?;
+            }
+            let color = prim.material().pbr_metallic_roughness().base_color_factor();
+            let material = read_material(&prim.material());
+            if !model.materials.contains(&material) {
+                model.materials.push(material);
+            }
+            let uvs: Vec<[f32; 2]> = reader
+                .read_tex_coords(0)
+                .map(|t| t.into_f32().collect())
+                .unwrap_or_default();
+            any_uvs |= uvs.len() == pos.len();
+            let base = model.positions.len() as u32;
+            let n = pos.len() as u32;
+            for (k, p) in pos.into_iter().enumerate() {
+                model.positions.push(p);
+                model
+                    .weights
+                    .push([(joint as u16, 1.0), (0, 0.0), (0, 0.0), (0, 0.0)]);
+                model.rigid.push(true);
+                model.colors.push(Vec3::new(color[0], color[1], color[2]));
+                model.uvs.push(uvs.get(k).copied().unwrap_or([0.0; 2]));
+            }
+            push_triangles(
+                &mut model.triangles,
+                reader.read_indices(),
+                base,
+                n as usize,
+            );
+        }
+    }
+    Ok(any_uvs)
+}
+
+/// The file's animations (translation, rotation and scale channels),
+/// their keys checked.
+fn read_animations(doc: &gltf::Document, buffers: &[Vec<u8>]) -> Result<Vec<Animation>, GltfError> {
+    let get = |b: gltf::Buffer| buffers.get(b.index()).map(|d| d.as_slice());
+    let mut animations = Vec::new();
+    for (ai, anim) in doc.animations().enumerate() {
+        let mut channels = Vec::new();
+        let mut duration = 0.0f32;
+        for ch in anim.channels() {
+            let path = match ch.target().property() {
+                gltf::animation::Property::Translation => Path3::Translation,
+                gltf::animation::Property::Rotation => Path3::Rotation,
+                gltf::animation::Property::Scale => Path3::Scale,
+                gltf::animation::Property::MorphTargetWeights => continue,
+            };
+            let interpolation = match ch.sampler().interpolation() {
+                gltf::animation::Interpolation::Step => Interpolation::Step,
+                gltf::animation::Interpolation::Linear => Interpolation::Linear,
+                gltf::animation::Interpolation::CubicSpline => Interpolation::CubicSpline,
+            };
+            let what = format!("animation {:?}'s keys", anim.name().unwrap_or("?"));
+            validate::accessor(&ch.sampler().input(), &what, validate::TIMES, buffers)?;
+            let outputs = match path {
+                Path3::Rotation => validate::ROTATIONS,
+                Path3::Translation | Path3::Scale => validate::VECTORS,
+            };
+            validate::accessor(&ch.sampler().output(), &what, outputs, buffers)?;
+            let reader = ch.reader(get);
+            let Some(times) = reader.read_inputs() else {
+                continue;
+            };
+            let times: Vec<f32> = times.collect();
+            let values: Vec<Vec4> = match reader.read_outputs() {
+                Some(gltf::animation::util::ReadOutputs::Translations(t)) => {
+                    t.map(|v| Vec3::from(v).extend(0.0)).collect()
+                }
+                Some(gltf::animation::util::ReadOutputs::Scales(t)) => {
+                    t.map(|v| Vec3::from(v).extend(0.0)).collect()
+                }
+                Some(gltf::animation::util::ReadOutputs::Rotations(r)) => {
+                    r.into_f32().map(Vec4::from).collect()
+                }
+                _ => continue,
+            };
+            let per_key = if interpolation == Interpolation::CubicSpline {
+                3
+            } else {
+                1
+            };
+            if times.is_empty()
+                || values.len() != times.len() * per_key
+                || times.windows(2).any(|w| w[1] < w[0])
+                || times.iter().any(|t| !t.is_finite())
+            {
+                return Err(GltfError::Invalid(format!(
+                    "animation {}: a channel's keys are malformed",
+                    anim.name().unwrap_or("?")
+                )));
+            }
+            let last = *times.last().unwrap_or(&0.0);
+            if last > validate::MAX_CLIP_SECONDS || times[0] < 0.0 {
+                return Err(GltfError::Invalid(format!(
+                    "animation {}: a channel's keys run from {}s to {last}s (a clip lies within 0 to {}s)",
+                    anim.name().unwrap_or("?"),
+                    times[0],
+                    validate::MAX_CLIP_SECONDS
+                )));
+            }
+            duration = duration.max(last);
+            channels.push(Channel {
+                node: ch.target().node().index(),
+                path,
+                interpolation,
+                times,
+                values,
+            });
+        }
+        animations.push(Animation {
+            name: anim
+                .name()
+                .map_or_else(|| format!("clip{ai}"), str::to_string),
+            channels,
+            duration,
+        });
+    }
+    Ok(animations)
 }
