@@ -24,7 +24,7 @@ pub mod intersect;
 pub mod mesh;
 pub mod modify;
 pub mod motion;
-pub mod parallel;
+pub(crate) mod parallel;
 
 #[cfg(test)]
 mod tests;
@@ -33,7 +33,7 @@ pub use grow::{SkinStats, diagnose, grow, grow_onto};
 pub use motion::relax::{
     RelaxSettings, SHARED_SWEEP_POINTS, SkinState, SpringSum, SpringTable, SweepOrder,
 };
-pub use parallel::{Serial, Workers};
+pub use parallel::{MAX_BUILD_THREADS, Serial, Workers, build_pool};
 
 use bevy::math::Vec3;
 use bevy::reflect::Reflect;

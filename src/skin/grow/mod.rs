@@ -4,7 +4,7 @@
 //! `flip`s; `adapt`ive density; for an imported animal, a `fit` onto
 //! its model's surface), [`topology`] (edges, closedness), `anchor`
 //! (Newton closest points, eq. 5–15), joined by [`grow`];
-//! [`crate::skin::parallel`] shares the filter, the separation's contacts
+//! `skin::parallel` shares the filter, the separation's contacts
 //! and the anchoring among threads.
 
 pub(crate) mod adapt;
@@ -134,8 +134,8 @@ pub fn grow_onto(
 }
 
 /// [`grow_onto`] with the filter and the anchoring shared among
-/// `workers`' threads ([`crate::skin::parallel`]; [`grow`] and
-/// [`grow_onto`] use [`build_pool`](crate::skin::parallel::build_pool));
+/// `workers`' threads ([`Workers`](crate::skin::Workers); [`grow`] and
+/// [`grow_onto`] use [`build_pool`](crate::skin::build_pool));
 /// the skin is bit for bit the one-thread build's ([`Serial`](crate::skin::Serial)).
 pub fn grow_on(
     anatomy: &Anatomy,
