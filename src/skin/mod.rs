@@ -31,7 +31,8 @@ mod tests;
 
 pub use grow::{SkinStats, diagnose, grow, grow_onto};
 pub use motion::relax::{
-    RelaxSettings, SHARED_SWEEP_POINTS, SkinState, SpringSum, SpringTable, SweepOrder,
+    CHEBYSHEV_MARGIN, PLACE_CHUNK, RelaxSettings, SHARED_SWEEP_POINTS, SkinState, SpringSum,
+    SpringTable, SweepOrder,
 };
 pub use parallel::{MAX_BUILD_THREADS, Serial, Workers, build_pool};
 

@@ -130,13 +130,6 @@ impl Bone {
     }
 }
 
-/// The nearest point to `p` on the segment `a`→`b`.
-fn nearest_on(p: Vec3A, [a, b]: [Vec3A; 2]) -> Vec3A {
-    let ab = b - a;
-    let t = ((p - a).dot(ab) / ab.length_squared().max(1e-12)).clamp(0.0, 1.0);
-    a + ab * t
-}
-
 impl TissueFloor {
     /// The floor of `skin` on `anatomy`: empty (nothing held) for a skin
     /// with no follow terms (a grown skin, whose tissue fills it).
@@ -167,7 +160,7 @@ impl TissueFloor {
         };
         let distance = |i: usize, s: usize| {
             let p = Vec3A::from(skin.rest_positions[i]);
-            bones[s].map(|b| p.distance(nearest_on(p, b)))
+            bones[s].map(|b| p.distance(Bone::new(b).nearest(p)))
         };
         // Each bone's core: a low quantile of its own points' distances.
         let mut own_distances: Vec<Vec<f32>> = vec![Vec::new(); tree.len()];
@@ -281,7 +274,7 @@ impl TissueFloor {
     /// their floor at its last full pass (within [`NEAR`] of it): what
     /// smoothing moved since (a few millimetres) cannot bring the others
     /// to theirs. Between the smoothing rounds of Delta Mush
-    /// ([`crate::skin::RelaxSettings::mush`]), at a fraction of the cost.
+    /// ([`crate::skin::RelaxSettings::mush`]).
     pub fn apply_near(
         &mut self,
         skin: &Skin,

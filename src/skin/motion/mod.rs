@@ -11,7 +11,7 @@ pub(crate) mod floor;
 pub mod jiggle;
 pub(crate) mod mush;
 pub mod playback;
-pub mod relax;
+pub(crate) mod relax;
 
 pub use contact::{CREASE_MARGIN, INNER, MIN_BEND};
 pub use floor::OWN_SHARE;
