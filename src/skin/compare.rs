@@ -537,9 +537,10 @@ pub fn compare(
             ));
         }
         let pairs = super::intersect::intersecting_pairs(&sim.positions, &skin.triangles);
-        if pairs.len() > out.crossings_max.fauna || out.crossings_at.is_empty() && !pairs.is_empty()
-        {
-            out.crossings_max.fauna = out.crossings_max.fauna.max(pairs.len());
+        // A new worst frame (crossings_at is empty until the first frame
+        // that crosses at all).
+        if pairs.len() > out.crossings_max.fauna {
+            out.crossings_max.fauna = pairs.len();
             out.crossings_at = crossings_by_segment(anatomy, skin, &pairs);
         }
         for (p, q) in sim.positions.iter().zip(&lbs_points) {

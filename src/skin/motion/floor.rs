@@ -317,10 +317,10 @@ impl TissueFloor {
             } else {
                 index
             };
-            let Some(&start) = self.points.get(k).and_then(|&i| positions.get(i as usize)) else {
+            let i = self.points[k];
+            let Some(&start) = positions.get(i as usize) else {
                 continue;
             };
-            let i = self.points[k];
             let bones = &self.segments[self.first[k] as usize..self.first[k + 1] as usize];
             let mut p = Vec3A::from(start);
             for push in 0..PUSHES {
