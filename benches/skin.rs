@@ -4,7 +4,7 @@
 
 use bevy_fauna::anatomy::Anatomy;
 use bevy_fauna::parts::load::AnimalParts;
-use bevy_fauna::skin::grow::grow_on;
+use bevy_fauna::skin::grow_on;
 use bevy_fauna::skin::{Serial, SkinParams, grow};
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;

@@ -16,7 +16,8 @@
 use bevy::prelude::*;
 use bevy_egui::EguiContexts;
 use bevy_fauna::debug::DisplayLayers;
-use bevy_fauna::editor::{Editor, FaunaEditorPlugin, Selection};
+use bevy_fauna::edit::{Editor, Selection};
+use bevy_fauna::editor::FaunaEditorPlugin;
 use bevy_fauna::prelude::*;
 
 #[path = "common/mod.rs"]
@@ -66,7 +67,7 @@ fn options() -> Result<Options, String> {
                     .map_err(|_| "--brush takes X,Y,Z,R")?;
                 o.brush = Some(v.try_into().map_err(|_| "--brush takes X,Y,Z,R")?);
             }
-            "--layers" => o.layers = DisplayLayers::parse(&value()?)?,
+            "--layers" => o.layers = DisplayLayers::parse(&value()?).map_err(|e| e.to_string())?,
             "--screenshot" => o.screenshot = Some(value()?),
             "--frames" => o.frames = value()?.parse().map_err(|_| "--frames takes a number")?,
             other if other.starts_with("--") => return Err(format!("unknown option {other}")),

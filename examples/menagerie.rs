@@ -128,7 +128,9 @@ fn options() -> Result<Options, String> {
                 o.fps = Some(f);
             }
             "--frames" => o.frames = value()?.parse().map_err(|_| "--frames takes a number")?,
-            "--layers" => o.layers = Some(DisplayLayers::parse(&value()?)?),
+            "--layers" => {
+                o.layers = Some(DisplayLayers::parse(&value()?).map_err(|e| e.to_string())?)
+            }
             "--yaw" => o.yaw = Some(value()?.parse().map_err(|_| "--yaw takes degrees")?),
             "--focus" => o.focus = Some(value()?),
             "--zoom" => {

@@ -30,8 +30,8 @@ use bevy::mesh::skinning::SkinnedMesh;
 use bevy::prelude::*;
 use bevy::time::TimeUpdateStrategy;
 use bevy::world_serialization::WorldInstanceReady;
-use bevy_fauna::plugin::scene::{AnatomySkinState, TakenOverMesh};
 use bevy_fauna::prelude::*;
+use bevy_fauna::scene::{AnatomySkinState, TakenOverMesh};
 use common::{Capture, LoadFailures, Orbit, capture, keep_load_failure, orbit_camera, spawn_stage};
 use std::collections::HashMap;
 

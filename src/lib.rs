@@ -67,8 +67,11 @@
 //! - [`skin`]: the skin grown (§3.5), anchored (§3.6) and moved (§3.8).
 //! - [`parts`]: the RON part files, their located errors and saving.
 //! - [`asset`]: the `.animal.ron` asset and its loader.
-//! - [`plugin`]: [`FaunaPlugins`], its schedule sets ([`FaunaSystems`],
-//!   [`FaunaStep`]), [`components`], level of [`detail`].
+//! - the plugins: [`FaunaPlugins`] (its members [`FaunaAssetPlugin`],
+//!   [`FaunaRigPlugin`], [`FaunaSkinPlugin`], `scene::FaunaScenePlugin`),
+//!   its schedule sets ([`FaunaSystems`], [`FaunaStep`]), [`components`],
+//!   level of [`detail`], and with feature `gltf` a glTF scene taken over
+//!   (`scene`).
 //! - [`edit`]: an editing session over part files (what the editor and the
 //!   CLI use).
 //!
@@ -94,17 +97,23 @@ pub mod gltf;
 
 pub mod asset;
 
-pub mod plugin;
+mod plugin;
 
 pub mod edit;
 #[cfg(feature = "editor")]
 pub mod editor;
 
+// The plugin's members have one path each: their modules and plugins
+// at the root (the `plugin` module itself is private).
 #[cfg(feature = "render")]
 pub use plugin::debug;
 #[cfg(feature = "render")]
 pub use plugin::material;
-pub use plugin::skin::skin_mut;
+pub use plugin::rig::FaunaRigPlugin;
+#[cfg(feature = "gltf")]
+pub use plugin::scene;
+pub use plugin::skin::{FaunaSkinPlugin, skin_mut};
+pub use plugin::spawn::FaunaAssetPlugin;
 pub use plugin::{FaunaPlugins, FaunaSettings, FaunaStep, FaunaSystems, components, detail};
 
 /// The README's code blocks, compiled as doctests (the README is the
@@ -116,12 +125,13 @@ pub struct ReadmeDoctests;
 /// The types most users need.
 pub mod prelude {
     pub use crate::anatomy::{Anatomy, AnatomyState, Pose, SegmentId, Tissue};
+    pub use crate::animation::MuscleActivation;
     pub use crate::asset::AnimalAsset;
     pub use crate::components::{
         Animal, AnimalJiggle, AnimalLoadError, AnimalLoadFailed, AnimalPose, AnimalReady,
-        AnimalReflex, AnimalRelax, AnimalReloaded, AnimalRig, BakedPlayback, MuscleActivation,
-        PartOf, RigParts, RigSegments, RigSkin, RigState, SegmentOf, SkinJiggle, SkinMotion,
-        SkinOf, SkinVertices, Skinning,
+        AnimalReflex, AnimalRelax, AnimalReloaded, AnimalRig, BakedPlayback, PartOf, RigParts,
+        RigSegments, RigSkin, RigState, SegmentOf, SkinJiggle, SkinMotion, SkinOf, SkinVertices,
+        Skinning,
     };
     pub use crate::ellipsoid::{Ellipsoid, PlacedEllipsoid};
     #[cfg(feature = "render")]
@@ -129,7 +139,7 @@ pub mod prelude {
     pub use crate::parts::FaunaError;
     pub use crate::parts::load::AnimalParts;
     #[cfg(feature = "gltf")]
-    pub use crate::plugin::scene::{AnatomySkin, SceneAnatomy};
+    pub use crate::scene::{AnatomySkin, SceneAnatomy};
     pub use crate::skin::{RelaxSettings, SpringSum, SweepOrder};
     pub use crate::{FaunaPlugins, FaunaSettings, FaunaStep, FaunaSystems};
 }

@@ -935,3 +935,25 @@ fn compare_reports_the_skin_against_linear_blend_skinning() {
         assert!(err.contains(expect), "{expect:?} in {err}");
     }
 }
+
+/// The exit status says what kind of failure it was: 2 for flags that are
+/// wrong or do not go together (as the argument parser's own), 1 for
+/// input that cannot be used.
+#[test]
+fn usage_errors_exit_with_2_and_bad_input_with_1() {
+    let code = |args: &[&str]| {
+        let out = fauna(args);
+        (
+            out.status.code(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    };
+    let (c, err) = code(&["animate", TWO_ARMED, "--herd", "many"]);
+    assert_eq!(c, Some(2), "{err}");
+    let (c, err) = code(&["compare", TWO_ARMED, "--bend", "30"]);
+    assert_eq!(c, Some(2), "{err}");
+    assert!(err.contains("--bend needs --joint"), "{err}");
+    let (c, err) = code(&["inspect", "assets/animals/none/none.animal.ron"]);
+    assert_eq!(c, Some(1), "{err}");
+    assert!(err.contains("none.animal.ron"), "{err}");
+}

@@ -5,10 +5,10 @@
 
 use bevy::math::Vec3;
 use bevy_fauna::anatomy::{Anatomy, AnatomyState};
-use bevy_fauna::gltf::import::{ImportOptions, import, silhouette_error};
+use bevy_fauna::gltf::{ImportOptions, import, silhouette_error};
 use bevy_fauna::gltf::{Model, export::ExportOptions, export::export_glb};
 use bevy_fauna::parts::load::AnimalParts;
-use bevy_fauna::skin::grow::topology::Topology;
+use bevy_fauna::skin::topology::Topology;
 use bevy_fauna::{
     parts::convert::load_or_grow,
     skin::{RelaxSettings, SkinState},
@@ -808,7 +808,7 @@ fn damaged_models_are_errors_naming_what_is_wrong() {
 /// keep those points within 0.3 % of the diagonal of it.
 #[test]
 fn the_models_own_animation_places_the_points_riding_one_joint() {
-    use bevy_fauna::gltf::model::{Animation, Channel, Interpolation, Path3};
+    use bevy_fauna::gltf::{Animation, Channel, Interpolation, Path3};
     use bevy_fauna::skin::blend::BlendSkinning;
     use bevy_fauna::skin::compare::{CompareRun, compare};
     let mut m = model("Husky.gltf");

@@ -121,14 +121,19 @@ fn no_module_uses_a_layer_above_it() {
 }
 
 /// The root re-exports name modules only through their layers: `lib.rs`
-/// declares each top-level module in LAYERS order.
+/// declares each top-level module (public or not) in LAYERS order.
 #[test]
 fn lib_declares_the_modules_in_layer_order() {
     let lib = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/src/lib.rs")).unwrap();
     let declared: Vec<&str> = lib
         .lines()
-        .filter_map(|l| l.trim().strip_prefix("pub mod "))
+        .filter_map(|l| {
+            let l = l.trim();
+            l.strip_prefix("pub mod ")
+                .or_else(|| l.strip_prefix("mod "))
+        })
         .filter_map(|l| l.strip_suffix(';'))
+        .filter(|m| *m != "test_util")
         .collect();
     assert!(declared.len() >= 8, "{declared:?}");
     let order: Vec<&str> = LAYERS.iter().flat_map(|l| l.iter().copied()).collect();

@@ -6,7 +6,7 @@
 use bevy::math::Vec3;
 use bevy_fauna::anatomy::{Anatomy, AnatomyState, sweep_muscles};
 use bevy_fauna::parts::load::AnimalParts;
-use bevy_fauna::skin::grow::topology::{Topology, dihedral_angles};
+use bevy_fauna::skin::topology::{Topology, dihedral_angles};
 use bevy_fauna::{
     parts::convert::load_or_grow,
     skin::{RelaxSettings, SkinState, SweepOrder},
@@ -79,7 +79,7 @@ fn every_animal_moves_through_its_clips() {
             // issue's target for the distance from the model's vertices.
             #[cfg(feature = "gltf")]
             Some(model) => {
-                let d = bevy_fauna::gltf::import::silhouette_error(
+                let d = bevy_fauna::gltf::silhouette_error(
                     &model.positions,
                     &skin.rest_positions,
                     &skin.triangles,

@@ -433,7 +433,8 @@ fn muscle_entry(
     origin: (&str, bevy_fauna::parts::V3),
     insertion: (&str, bevy_fauna::parts::V3),
 ) -> bevy_fauna::parts::MuscleEntry {
-    use bevy_fauna::parts::{Attachment, MuscleEntry, MuscleShape};
+    use bevy_fauna::anatomy::MuscleShape;
+    use bevy_fauna::parts::{Attachment, MuscleEntry};
     let at = |(segment, point): (&str, bevy_fauna::parts::V3)| Attachment {
         segment: segment.into(),
         point,

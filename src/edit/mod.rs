@@ -17,18 +17,19 @@ mod tests;
 
 pub use session::{Editor, FaunaEditPlugin, Selection, SkinBrushTool};
 
-use crate::anatomy::{Anatomy, Pose};
+use crate::anatomy::{Anatomy, MuscleShape, Pose};
 use crate::parts::load::{AnimalParts, Part};
 use crate::parts::save::write_atomic;
 use crate::parts::{
-    BoneEntry, BonesFile, Defaults, FaunaError, MuscleEntry, MuscleShape, MusclesFile, SkinFile,
-    StuffingEntry, StuffingFile, V3, to_ron,
+    BoneEntry, BonesFile, Defaults, FaunaError, MuscleEntry, MusclesFile, SkinFile, StuffingEntry,
+    StuffingFile, V3, to_ron,
 };
 use bevy::math::{EulerRot, Quat};
 use std::path::{Path, PathBuf};
 
 /// One edit of an animal.
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub enum Edit {
     /// Sets a joint's rotation from rest (Euler degrees X, Y, Z, as clips).
     Pose {
@@ -144,6 +145,11 @@ where
 
 impl Document {
     /// Opens the animal whose spec is at `spec` on disk.
+    ///
+    /// # Errors
+    ///
+    /// [`FaunaError`]: a part file that cannot be read, parses badly or is
+    /// invalid (located), or a skin file's `fit:` model that cannot be read.
     pub fn open(spec: impl AsRef<Path>) -> Result<Self, FaunaError> {
         #[cfg_attr(
             not(feature = "gltf"),
@@ -156,6 +162,10 @@ impl Document {
     }
 
     /// Starts editing loaded parts.
+    ///
+    /// # Errors
+    ///
+    /// [`FaunaError`]: parts that do not make an anatomy (located).
     pub fn from_parts(parts: AnimalParts) -> Result<Self, FaunaError> {
         let anatomy = Anatomy::try_from(&parts)?;
         let pose = anatomy.rest_pose();
@@ -301,6 +311,11 @@ impl Document {
     }
 
     /// Applies an edit. A refused edit changes nothing.
+    ///
+    /// # Errors
+    ///
+    /// [`EditError`]: a name the anatomy lacks, a value out of range, or an
+    /// edit that leaves no valid anatomy; the document is then unchanged.
     pub fn apply(&mut self, edit: Edit) -> Result<(), EditError> {
         let mut s = self.current.clone();
         match edit {
@@ -464,6 +479,11 @@ impl Document {
     /// the previous version kept as `.bak`), and the spec when it did not
     /// name all of them yet. Paths are as loaded (relative to the working
     /// directory for [`Document::open`]). Returns the files written.
+    ///
+    /// # Errors
+    ///
+    /// The first file that cannot be written; the files before it are
+    /// written, it and those after keep their previous contents.
     pub fn save(&mut self) -> std::io::Result<Vec<PathBuf>> {
         let (bones, muscles, stuffing) = self.paths();
         let header = "// Written by the bevy_fauna editor: every part explicit.\n";

@@ -8,8 +8,9 @@
 use super::{Document, Edit};
 use crate::asset::AnimalAsset;
 use crate::components::{Animal, AnimalPose, AnimalRig};
-use crate::parts::{SkinBrush, SkinFile};
+use crate::parts::SkinFile;
 use crate::skin::Skin;
+use crate::skin::modify::SkinBrush;
 use bevy::ecs::prelude::*;
 use bevy::platform::time::Instant;
 use bevy::prelude::{App, Assets, Plugin, Update};

@@ -199,7 +199,8 @@ fn temp_copy(tag: &str) -> std::path::PathBuf {
 /// saved in the skin file, and give the same skin after reloading.
 #[test]
 fn skin_brush_and_segment_settings_undo_save_and_reload() {
-    use crate::parts::{SegmentSkin, SkinBrush};
+    use crate::parts::SegmentSkin;
+    use crate::skin::modify::SkinBrush;
     let dir = temp_copy("brush");
     let spec = dir.join("two_armed.animal.ron");
     let mut d = Document::open(&spec).unwrap();
@@ -268,7 +269,8 @@ fn skin_brush_and_segment_settings_undo_save_and_reload() {
 /// Bad skin settings are refused with what is wrong, and change nothing.
 #[test]
 fn bad_skin_settings_are_refused() {
-    use crate::parts::{SegmentSkin, SkinBrush};
+    use crate::parts::SegmentSkin;
+    use crate::skin::modify::SkinBrush;
     let mut d = open();
     let good = d.skin().unwrap().clone();
     let mut f = good.clone();

@@ -15,7 +15,7 @@
 mod panel;
 pub mod picking;
 
-pub use crate::edit::{Editor, FaunaEditPlugin, Selection, SkinBrushTool};
+use crate::edit::{Editor, FaunaEditPlugin};
 
 use bevy::ecs::prelude::*;
 use bevy::gizmos::AppGizmoBuilder;

@@ -5,7 +5,7 @@
 #[cfg(test)]
 mod tests;
 
-pub mod eigen;
+mod eigen;
 
 pub use eigen::symmetric_eigen;
 

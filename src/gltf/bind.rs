@@ -37,6 +37,11 @@ pub struct BoundModel {
 
 /// Imports `model` (already in metres) as `name` and binds its mesh,
 /// subdivided `subdivision` times.
+///
+/// # Errors
+///
+/// [`GltfError`]: a model with no skinned mesh or no usable skeleton, or a
+/// mesh that cannot be bound to the anatomy made from it.
 pub fn bind_model(
     model: &Model,
     name: &str,
@@ -66,6 +71,12 @@ pub fn bind_model(
 /// `model`'s mesh (in metres) bound to the anatomy of `parts` (its
 /// segments named like the model's joints, as `fauna import` names them),
 /// with the stiffness of their skin file, subdivided `subdivision` times.
+///
+/// # Errors
+///
+/// [`GltfError`]: a mesh that cannot be bound to `anatomy` (a joint the
+/// parts do not name, no triangles), or a skin file setting that names a
+/// segment the anatomy lacks.
 pub fn bind_parts(
     model: &Model,
     parts: &AnimalParts,
@@ -87,6 +98,10 @@ pub fn bind_parts(
 }
 
 /// [`bind_parts`] with the skin parameters given.
+///
+/// # Errors
+///
+/// [`GltfError`]: as [`bind_parts`].
 pub fn bind_with(
     model: &Model,
     anatomy: &Anatomy,
@@ -125,6 +140,11 @@ pub fn bind_with(
 /// The animal a model spec names, from the model as read: scaled to
 /// metres, imported and bound. Also the warning to give when the scaled
 /// model's span says it is in another unit ([`super::likely_unit`]).
+///
+/// # Errors
+///
+/// [`GltfError`]: as [`bind_model`] (the spec's `scale` and `subdivision`
+/// are checked where it is read, [`check_model_numbers_in`](crate::parts::check_model_numbers_in)).
 pub fn bind_spec(
     spec: &crate::parts::ModelSpecFile,
     mut model: Model,

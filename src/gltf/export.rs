@@ -118,6 +118,11 @@ impl Bin {
 
 /// Bakes `clip` over the animal's relaxed skin and returns the `.glb`
 /// bytes and the bake (for comparison, or for OBJ export).
+///
+/// # Errors
+///
+/// [`GltfError::Invalid`]: a skin with no points, or a bake with a
+/// non-finite point (naming its frame).
 pub fn export_glb(
     anatomy: &Anatomy,
     skin: &Skin,

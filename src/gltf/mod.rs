@@ -6,15 +6,18 @@
 
 pub mod bind;
 pub mod export;
-pub mod import;
-pub mod model;
+mod import;
+mod model;
 pub mod scene;
 mod validate;
 
 pub use validate::MAX_COORDINATE;
 
-pub use import::{ImportOptions, ImportReport, import_gltf};
-pub use model::{Model, ModelImage, ModelMaterial};
+pub use import::{
+    ImportOptions, ImportReport, ImportedAnimal, closest_on_triangle, import, import_gltf,
+    silhouette_error,
+};
+pub use model::{Animation, Channel, Interpolation, Model, ModelImage, ModelMaterial, Node, Path3};
 
 /// What can go wrong reading or writing glTF.
 #[derive(Debug, thiserror::Error)]
@@ -65,6 +68,11 @@ pub fn likely_unit(span: f32) -> Option<&'static str> {
 /// the surface is all the skin needs). A model that does not parse, or
 /// that keeps its buffers in other files, is an error at the skin file's
 /// `fit:`.
+///
+/// # Errors
+///
+/// [`FaunaError`](crate::parts::FaunaError) located at the skin file's
+/// `fit:`, as above.
 pub fn read_fit_target(
     parts: &mut crate::parts::load::AnimalParts,
 ) -> Result<(), crate::parts::FaunaError> {

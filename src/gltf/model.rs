@@ -96,6 +96,7 @@ pub struct ModelMaterial {
 /// An image a material uses: a file beside the model, or bytes the model
 /// carries (a buffer view or a `data:` URI).
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub enum ModelImage {
     /// A file, by its URI relative to the model.
     File(String),
@@ -380,6 +381,10 @@ impl Model {
 
     /// Reads a model from the bytes of a `.gltf` or `.glb` file; external
     /// buffers are read relative to `dir`.
+    ///
+    /// # Errors
+    ///
+    /// As [`Model::read`], without the file's own I/O.
     pub fn from_slice(bytes: &[u8], dir: &Path) -> Result<Self, GltfError> {
         Self::from_slice_with(bytes, &mut |uri| {
             let path = dir.join(uri);
@@ -389,6 +394,10 @@ impl Model {
 
     /// The external buffer files (`uri`s that are not data URIs) a `.gltf`
     /// names, for readers that fetch them first (the asset loader).
+    ///
+    /// # Errors
+    ///
+    /// [`GltfError::Invalid`]: bytes that are not glTF JSON or GLB.
     pub fn external_buffers(bytes: &[u8]) -> Result<Vec<String>, GltfError> {
         let gltf = gltf::Gltf::from_slice(bytes).map_err(|e| GltfError::Invalid(e.to_string()))?;
         Ok(gltf
@@ -405,6 +414,10 @@ impl Model {
 
     /// Reads a model from its bytes, with `external` giving the bytes of each
     /// external buffer by its `uri`.
+    ///
+    /// # Errors
+    ///
+    /// As [`Model::read`]; an error from `external` is returned as it is.
     pub fn from_slice_with(
         bytes: &[u8],
         external: &mut dyn FnMut(&str) -> Result<Vec<u8>, GltfError>,

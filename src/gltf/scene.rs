@@ -1,6 +1,6 @@
 //! A model as Bevy spawned it (its glTF scene's nodes, skinned meshes and
 //! inverse bind matrices, read from the ECS by
-//! [`AnatomySkin`](crate::plugin::scene::AnatomySkin)) made into an animal
+//! [`AnatomySkin`](crate::scene::AnatomySkin)) made into an animal
 //! whose skin is every skinned primitive of the scene, welded into one.
 //!
 //! The same import as `fauna import` ([`super::import`]: the joints that

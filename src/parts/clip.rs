@@ -61,12 +61,23 @@ pub struct KeyFrame {
 /// Checks a clip file against `tree`: joints exist, times are finite and
 /// increasing, angles finite. A clip that keys muscles needs the anatomy
 /// ([`clip_for`]).
+///
+/// # Errors
+///
+/// [`FaunaError`](crate::parts::FaunaError) located in the clip file: an unknown joint, a key time
+/// that is not finite, not increasing or past the longest clip, a
+/// non-finite angle, or a muscle key (which needs [`clip_for`]).
 pub fn joint_clip(file: &Part<ClipFile>, tree: &Tree) -> Result<JointClip> {
     checked(file, tree, None)
 }
 
 /// [`joint_clip`] with muscle activations: muscles exist, activations are
 /// finite and within 0 … 1.
+///
+/// # Errors
+///
+/// As [`joint_clip`], and an unknown muscle or an activation outside
+/// 0 … 1.
 pub fn clip_for(file: &Part<ClipFile>, anatomy: &Anatomy) -> Result<JointClip> {
     checked(file, &anatomy.tree, Some(&anatomy.muscles))
 }
@@ -184,6 +195,10 @@ fn checked(
 
 impl AnimalParts {
     /// The clips, checked against the anatomy's tree; names must be unique.
+    ///
+    /// # Errors
+    ///
+    /// As [`clip_for`], and a clip name used twice.
     pub fn joint_clips(&self, anatomy: &Anatomy) -> Result<Vec<JointClip>> {
         let mut out: Vec<JointClip> = Vec::new();
         for part in &self.clips {

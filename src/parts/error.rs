@@ -273,6 +273,9 @@ pub enum Problem {
     /// The skin's parameters cannot grow a skin.
     #[error(transparent)]
     Skin(#[from] crate::skin::SkinError),
+    /// A baked skin file that cannot be read.
+    #[error(transparent)]
+    Baked(#[from] crate::skin::bake::BakeError),
     /// A part file that is not UTF-8 text.
     #[error("not UTF-8 text: byte 0x{byte:02x} is not a character")]
     NotUtf8 {

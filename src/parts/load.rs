@@ -29,6 +29,10 @@ pub const INHERITED_DEFAULTS: &str = "\u{0}defaults";
 
 impl<T: for<'de> Deserialize<'de>> Part<T> {
     /// Parses `text`, read from `path`.
+    ///
+    /// # Errors
+    ///
+    /// [`FaunaError::Syntax`], located: text that does not parse as `T`.
     pub fn parse(path: impl Into<String>, text: impl Into<String>) -> Result<Self> {
         let (path, text) = (path.into(), text.into());
         let value = parse(&path, &text)?;
@@ -118,7 +122,7 @@ pub struct AnimalParts {
     /// The surface of that model (animal frame, metres) the grown skin is
     /// fitted onto; `None` until read, and without the `gltf` feature
     /// (the skin then grows unfitted, with a warning).
-    pub fit_target: Option<crate::skin::grow::TriMesh>,
+    pub fit_target: Option<crate::skin::TriMesh>,
 }
 
 /// Where part files come from: the disk, memory, or Bevy's asset sources.
@@ -284,6 +288,10 @@ impl AnimalParts {
 
     /// Reads a spec file and its part files with `read`, which maps a path to
     /// the file's bytes or an error message.
+    ///
+    /// # Errors
+    ///
+    /// As [`AnimalParts::load`]; an error from `read` names the file.
     pub fn read_with(
         spec_path: &str,
         read: impl FnMut(&str) -> std::result::Result<Vec<u8>, String> + Send,

@@ -22,10 +22,10 @@ mod error;
 pub mod load;
 pub mod save;
 
-pub use crate::anatomy::MuscleShape;
-pub use crate::skin::SkinParams;
-pub use crate::skin::coat::Coat;
-pub use crate::skin::modify::SkinBrush;
+use crate::anatomy::MuscleShape;
+use crate::skin::SkinParams;
+use crate::skin::coat::Coat;
+use crate::skin::modify::SkinBrush;
 pub use error::{FaunaError, Problem, Result, SourceLocation, find_nth_position, find_position};
 
 use serde::de::{MapAccess, Visitor};
@@ -161,6 +161,10 @@ fn is_one(v: &f32) -> bool {
 
 /// Why a model's `scale` or `subdivision` cannot be used: the field's name
 /// and the problem.
+///
+/// # Errors
+///
+/// The field (`scale:` or `subdivision:`) and what is wrong with it.
 pub fn check_model_numbers(scale: f32, subdivision: u32) -> Result<(), (&'static str, String)> {
     if !(scale.is_finite() && scale > 0.0 && scale <= MAX_COORDINATE) {
         return Err(("scale:", format!("scale must be positive, got {scale}")));
@@ -176,6 +180,10 @@ pub fn check_model_numbers(scale: f32, subdivision: u32) -> Result<(), (&'static
 }
 
 /// [`check_model_numbers`] as an error located in the spec giving them.
+///
+/// # Errors
+///
+/// [`FaunaError::Invalid`] located at the field in `spec`.
 pub fn check_model_numbers_in<T>(spec: &load::Part<T>, scale: f32, subdivision: u32) -> Result<()> {
     check_model_numbers(scale, subdivision).map_err(|(field, problem)| FaunaError::Invalid {
         location: SourceLocation::find(&spec.path, &spec.text, field),
@@ -672,6 +680,10 @@ pub fn ron_options() -> ron::Options {
 }
 
 /// Parses one part file, mapping RON errors to [`FaunaError::Syntax`].
+///
+/// # Errors
+///
+/// [`FaunaError::Syntax`], located at the line and column RON reports.
 pub fn parse<T: for<'de> Deserialize<'de>>(path: &str, text: &str) -> Result<T> {
     ron_options()
         .from_str(text)

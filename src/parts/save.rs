@@ -8,6 +8,11 @@ use std::path::Path;
 /// flushed to disk, then renamed over the target. A reader (or a crash, or
 /// a failed write) sees the old file or the new one, never a part. The
 /// previous version is kept as `<path>.bak`.
+///
+/// # Errors
+///
+/// The I/O error of the stage that failed; the target then still holds
+/// its previous contents (the temporary file is removed).
 pub fn write_atomic(path: &Path, contents: &[u8]) -> std::io::Result<()> {
     write_atomic_with(path, contents, &mut |_| Ok(()))
 }
@@ -28,6 +33,10 @@ pub enum SaveStage {
 
 /// [`write_atomic`] with a hook called at every stage; an error from the
 /// hook is treated as a failure of the write at that point.
+///
+/// # Errors
+///
+/// As [`write_atomic`], or the hook's error.
 #[doc(hidden)]
 pub fn write_atomic_with(
     path: &Path,

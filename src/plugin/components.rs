@@ -54,8 +54,6 @@ pub struct AnimalPose(pub Pose);
 #[reflect(Component)]
 pub struct AnimalRelax(pub RelaxSettings);
 
-pub use crate::animation::MuscleActivation;
-
 /// Muscle reflexes on or off for one animal, overriding
 /// [`crate::FaunaSettings::reflex`].
 #[derive(Component, Reflect, Clone, Copy, Debug, Default, PartialEq, Eq)]

@@ -56,8 +56,12 @@ impl Default for DisplayLayers {
 impl DisplayLayers {
     /// Parses a comma-separated list of layer names (`skin`, `wireframe`,
     /// `bones`, `muscles`, `stuffing`, `anchors`, `anatomy` for the three
-    /// tissue layers, `all`).
-    pub fn parse(list: &str) -> Result<Self, String> {
+    /// tissue layers, `all`); also `list.parse::<DisplayLayers>()`.
+    ///
+    /// # Errors
+    ///
+    /// [`UnknownLayer`] naming the first name that is none of these.
+    pub fn parse(list: &str) -> Result<Self, UnknownLayer> {
         let mut l = Self {
             skin: false,
             ..Default::default()
@@ -81,12 +85,26 @@ impl DisplayLayers {
                         anchors: true,
                     }
                 }
-                other => return Err(format!("unknown display layer {other:?}")),
+                other => return Err(UnknownLayer(other.to_string())),
             }
         }
         Ok(l)
     }
 }
+
+impl std::str::FromStr for DisplayLayers {
+    type Err = UnknownLayer;
+    fn from_str(list: &str) -> Result<Self, UnknownLayer> {
+        Self::parse(list)
+    }
+}
+
+/// A display layer name [`DisplayLayers::parse`] does not know.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "unknown display layer {0:?} (skin, wireframe, bones, muscles, stuffing, anchors, anatomy, all)"
+)]
+pub struct UnknownLayer(pub String);
 
 /// Draws the display layers, in [`FaunaSystems::Last`](crate::FaunaSystems::Last)
 /// of the group's schedule. Needs a renderer (`DefaultPlugins`); added by

@@ -40,11 +40,28 @@ use components::AnimalRelax;
 /// Needs Bevy's `AssetPlugin` and, to play clips, `AnimationPlugin` (both
 /// in `DefaultPlugins`).
 ///
+/// # Example
+///
+/// An animal from its spec, and a rigged glTF scene spawned the Bevy way
+/// and taken over (feature `gltf`):
+///
 /// ```no_run
 /// # use bevy::prelude::*;
+/// # use bevy::world_serialization::WorldAssetRoot;
 /// # use bevy_fauna::prelude::*;
-/// App::new().add_plugins((DefaultPlugins, FaunaPlugins::default()));
+/// App::new()
+///     .add_plugins((DefaultPlugins, FaunaPlugins::default()))
+///     .add_systems(Startup, |mut commands: Commands, assets: Res<AssetServer>| {
+///         commands.spawn(Animal(assets.load("models/husky.animal.ron")));
+///         commands.spawn((
+///             WorldAssetRoot(assets.load(GltfAssetLabel::Scene(0).from_asset("models/Husky.gltf"))),
+///             AnatomySkin,
+///             Transform::from_xyz(2.0, 0.0, 0.0),
+///         ));
+///     })
+///     .run();
 /// ```
+
 #[derive(Clone, Copy, Debug)]
 pub struct FaunaPlugins {
     schedule: Interned<dyn ScheduleLabel>,
@@ -133,6 +150,7 @@ pub enum FaunaSystems {
 
 /// The fine steps inside [`FaunaSystems`], in the order they run.
 #[derive(SystemSet, Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[non_exhaustive]
 pub enum FaunaStep {
     /// An [`AnimalPose`](components::AnimalPose) that changed is written to
     /// the segment transforms.
@@ -191,7 +209,7 @@ pub struct FaunaSettings {
     /// Muscle reflexes for animals without an
     /// [`AnimalReflex`](components::AnimalReflex): each muscle tenses while
     /// it shortens ([`crate::anatomy::reflex_activation`]), on top of its
-    /// [`MuscleActivation`](components::MuscleActivation); off by default.
+    /// [`MuscleActivation`](crate::animation::MuscleActivation); off by default.
     pub reflex: bool,
     /// With fewer relaxing skins than the compute pool has threads (one
     /// large animal alone), a skin of at least this many points shares each

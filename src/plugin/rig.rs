@@ -5,6 +5,7 @@
 use super::FaunaStep;
 use super::components::*;
 use crate::anatomy::SegmentId;
+use crate::animation::MuscleActivation;
 use bevy::app::{App, Plugin};
 use bevy::ecs::intern::Interned;
 use bevy::ecs::prelude::*;

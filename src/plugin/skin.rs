@@ -363,7 +363,7 @@ fn jiggle(
 }
 
 /// Skins drawn in a mesh of their own (not a taken-over scene's meshes,
-/// which [`crate::plugin::scene`] writes).
+/// which [`crate::scene`] writes).
 #[cfg(feature = "gltf")]
 type OwnMesh = Without<super::scene::DrawnByScene>;
 #[cfg(not(feature = "gltf"))]

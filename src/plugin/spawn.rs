@@ -3,6 +3,7 @@
 
 use super::components::*;
 use crate::anatomy::{Anatomy, SegmentId};
+use crate::animation::MuscleActivation;
 use crate::animation::segment_target_ids;
 use crate::asset::{AnimalAsset, AnimalAssetLoader};
 use crate::skin::SkinState;

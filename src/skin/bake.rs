@@ -105,34 +105,90 @@ pub fn encode(skin: &Skin, hash: u64) -> Vec<u8> {
     out
 }
 
+/// What is wrong with a baked skin file ([`decode`]); the message names the
+/// byte or the element.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum BakeError {
+    /// The file ends before what its header promises.
+    #[error("truncated at byte {0}")]
+    Truncated(usize),
+    /// A NaN or infinity where a number is stored.
+    #[error("non-finite number at byte {0}")]
+    NonFinite(usize),
+    /// Not a baked bevy_fauna skin.
+    #[error("not a baked bevy_fauna skin (bad magic)")]
+    Magic,
+    /// Baked by a version of the format this one does not read.
+    #[error("unsupported baked skin version {0}")]
+    Version(u32),
+    /// The counts in the header do not match the file's length.
+    #[error(
+        "size mismatch: {vertices} vertices, {triangles} triangles and {half_edges} half-edges need {need} bytes, the file has {len}"
+    )]
+    Size {
+        /// Vertices in the header.
+        vertices: usize,
+        /// Triangles in the header.
+        triangles: usize,
+        /// Half-edges in the header.
+        half_edges: usize,
+        /// The bytes those counts need.
+        need: usize,
+        /// The file's length.
+        len: usize,
+    },
+    /// A vertex anchored to an ellipsoid the anatomy does not have.
+    #[error("vertex {vertex} anchored to ellipsoid {ellipsoid}, but the anatomy has {ellipsoids}")]
+    Ellipsoid {
+        /// The vertex.
+        vertex: usize,
+        /// The ellipsoid it names.
+        ellipsoid: u32,
+        /// The anatomy's ellipsoid count.
+        ellipsoids: usize,
+    },
+    /// A triangle naming a vertex past the last.
+    #[error("triangle {0} has a vertex out of range")]
+    Triangle(usize),
+    /// A stiffness count that is not the triangles' half-edge count.
+    #[error("{stored} half-edge stiffnesses for a mesh with {mesh} half-edges")]
+    HalfEdges {
+        /// Stiffnesses stored.
+        stored: usize,
+        /// Half-edges of the stored triangles.
+        mesh: usize,
+    },
+}
+
 struct Reader<'a> {
     bytes: &'a [u8],
     at: usize,
 }
 
 impl Reader<'_> {
-    fn take<const N: usize>(&mut self) -> Result<[u8; N], String> {
+    fn take<const N: usize>(&mut self) -> Result<[u8; N], BakeError> {
         let end = self.at + N;
         let s = self
             .bytes
             .get(self.at..end)
-            .ok_or_else(|| format!("truncated at byte {}", self.at))?;
+            .ok_or(BakeError::Truncated(self.at))?;
         self.at = end;
         Ok(s.try_into().expect("slice of N bytes"))
     }
-    fn u32(&mut self) -> Result<u32, String> {
+    fn u32(&mut self) -> Result<u32, BakeError> {
         Ok(u32::from_le_bytes(self.take()?))
     }
-    fn f32(&mut self) -> Result<f32, String> {
+    fn f32(&mut self) -> Result<f32, BakeError> {
         let at = self.at;
         let f = f32::from_le_bytes(self.take()?);
         if f.is_finite() {
             Ok(f)
         } else {
-            Err(format!("non-finite number at byte {at}"))
+            Err(BakeError::NonFinite(at))
         }
     }
-    fn v3(&mut self) -> Result<Vec3, String> {
+    fn v3(&mut self) -> Result<Vec3, BakeError> {
         Ok(Vec3::new(self.f32()?, self.f32()?, self.f32()?))
     }
 }
@@ -140,14 +196,20 @@ impl Reader<'_> {
 /// Decodes a baked skin for an anatomy with `ellipsoids` ellipsoids,
 /// checking every count, index and number. Returns the skin and the hash it
 /// was baked with.
-pub fn decode(bytes: &[u8], ellipsoids: usize) -> Result<(Skin, u64), String> {
+///
+/// # Errors
+///
+/// A [`BakeError`] for a file that is not a baked skin, of another version,
+/// truncated or padded, with a non-finite number, or with an index out of
+/// range (an ellipsoid the anatomy lacks, a vertex past the last).
+pub fn decode(bytes: &[u8], ellipsoids: usize) -> Result<(Skin, u64), BakeError> {
     let mut r = Reader { bytes, at: 0 };
     if &r.take::<8>()? != MAGIC {
-        return Err("not a baked bevy_fauna skin (bad magic)".into());
+        return Err(BakeError::Magic);
     }
     let version = r.u32()?;
     if version != VERSION {
-        return Err(format!("unsupported baked skin version {version}"));
+        return Err(BakeError::Version(version));
     }
     let hash = u64::from_le_bytes(r.take()?);
     let (n, t, h) = (r.u32()? as usize, r.u32()? as usize, r.u32()? as usize);
@@ -156,20 +218,24 @@ pub fn decode(bytes: &[u8], ellipsoids: usize) -> Result<(Skin, u64), String> {
         .saturating_add(t.saturating_mul(12))
         .saturating_add(h.saturating_mul(4));
     if need != bytes.len() {
-        return Err(format!(
-            "size mismatch: {n} vertices, {t} triangles and {h} half-edges need {need} bytes, the file has {}",
-            bytes.len()
-        ));
+        return Err(BakeError::Size {
+            vertices: n,
+            triangles: t,
+            half_edges: h,
+            need,
+            len: bytes.len(),
+        });
     }
     let mut skin = Skin::default();
     for _ in 0..n {
         skin.rest_positions.push(r.v3()?);
         let e = r.u32()?;
         if e as usize >= ellipsoids {
-            return Err(format!(
-                "vertex {} anchored to ellipsoid {e}, but the anatomy has {ellipsoids}",
-                skin.ellipsoid.len()
-            ));
+            return Err(BakeError::Ellipsoid {
+                vertex: skin.ellipsoid.len(),
+                ellipsoid: e,
+                ellipsoids,
+            });
         }
         skin.ellipsoid.push(e);
         skin.anchor.push(r.v3()?);
@@ -180,10 +246,7 @@ pub fn decode(bytes: &[u8], ellipsoids: usize) -> Result<(Skin, u64), String> {
     for _ in 0..t {
         let tri = [r.u32()?, r.u32()?, r.u32()?];
         if tri.iter().any(|&i| i as usize >= n) {
-            return Err(format!(
-                "triangle {} has a vertex out of range",
-                skin.triangles.len()
-            ));
+            return Err(BakeError::Triangle(skin.triangles.len()));
         }
         skin.triangles.push(tri);
     }
@@ -193,10 +256,10 @@ pub fn decode(bytes: &[u8], ellipsoids: usize) -> Result<(Skin, u64), String> {
     }
     skin.rebuild_edges(1.0);
     if skin.edge_stiffness.len() != h {
-        return Err(format!(
-            "{h} half-edge stiffnesses for a mesh with {} half-edges",
-            skin.edge_stiffness.len()
-        ));
+        return Err(BakeError::HalfEdges {
+            stored: h,
+            mesh: skin.edge_stiffness.len(),
+        });
     }
     skin.edge_stiffness = k;
     skin.changed();

@@ -31,6 +31,7 @@ fn default_scale() -> f32 {
 
 /// Coat patterns.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Reflect)]
+#[non_exhaustive]
 pub enum Pattern {
     /// The ground colour only.
     Plain,

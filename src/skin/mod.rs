@@ -1,6 +1,6 @@
 //! The skin (paper §3.4–3.8), read as a pipeline:
 //!
-//! 1. [`grow`](mod@grow): the rest skin from the anatomy (§3.5–3.6): voxelize,
+//! 1. [`grow()`]: the rest skin from the anatomy (§3.5–3.6): voxelize,
 //!    filter, extract the isosurface, build the edges, anchor every point.
 //! 2. [`modify`]: the user's settings over it (§3.7): per-segment spring
 //!    constants, moved points, brush strokes.
@@ -19,7 +19,7 @@ pub mod bind;
 pub mod blend;
 pub mod coat;
 pub mod compare;
-pub mod grow;
+pub(crate) mod grow;
 pub mod intersect;
 pub mod mesh;
 pub mod modify;
@@ -29,7 +29,10 @@ pub(crate) mod parallel;
 #[cfg(test)]
 mod tests;
 
-pub use grow::{SkinStats, diagnose, grow, grow_onto};
+pub use grow::{
+    MAX_DENSITY, MAX_SAMPLES, SEPARATION_LEVEL, SPECK_FRACTION, SkinStats, TriMesh, diagnose, grow,
+    grow_on, grow_onto, topology,
+};
 pub use motion::relax::{
     CHEBYSHEV_MARGIN, PLACE_CHUNK, RelaxSettings, SHARED_SWEEP_POINTS, SkinState, SpringSum,
     SpringTable, SweepOrder,
@@ -129,6 +132,10 @@ pub enum SkinError {
 
 impl SkinParams {
     /// Checks every parameter, naming the bad one.
+    ///
+    /// # Errors
+    ///
+    /// [`SkinError::Parameter`], naming the first parameter out of range.
     pub fn validate(&self) -> Result<(), SkinError> {
         let bad = |m: String| Err(SkinError::Parameter(m));
         if self.resolution < 2 {

@@ -17,7 +17,7 @@ use std::sync::OnceLock;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// Threads work may be shared among ([`crate::skin::SkinState::relax_on`],
-/// [`crate::skin::grow::grow_on`]): a Bevy [`TaskPool`] or [`Serial`].
+/// [`crate::skin::grow_on`]): a Bevy [`TaskPool`] or [`Serial`].
 pub trait Workers: Sync {
     /// Runs `job` on each of the workers' threads, the calling one among
     /// them, and returns once every run has returned. Running it once on
@@ -61,7 +61,7 @@ impl Workers for TaskPool {
 pub const MAX_BUILD_THREADS: usize = 8;
 
 /// The pool a build shares its stages among by default
-/// ([`crate::skin::grow()`], [`crate::skin::grow::grow_onto`]): Bevy's
+/// ([`crate::skin::grow()`], [`crate::skin::grow_onto`]): Bevy's
 /// [`AsyncComputeTaskPool`] (in an app, the one `TaskPoolPlugin` made:
 /// builds run beside the frames, off the compute pool the systems use);
 /// outside an app, that pool made here with the machine's threads (at most

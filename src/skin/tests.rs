@@ -184,12 +184,16 @@ fn baked_skin_round_trips_and_detects_staleness() {
     // Damage is an error, never a panic.
     assert!(bake::decode(&bytes[..bytes.len() - 3], a.ellipsoid_count()).is_err());
     assert!(bake::decode(b"FAUNASKN", a.ellipsoid_count()).is_err());
-    assert!(bake::decode(&bytes, 3).unwrap_err().contains("ellipsoid"));
+    assert!(matches!(
+        bake::decode(&bytes, 3),
+        Err(bake::BakeError::Ellipsoid { ellipsoids: 3, .. })
+    ));
     let mut bad = bytes.clone();
     bad[0] = b'X';
     assert!(
         bake::decode(&bad, a.ellipsoid_count())
             .unwrap_err()
+            .to_string()
             .contains("magic")
     );
     let mut nan = bytes.clone();
@@ -197,6 +201,7 @@ fn baked_skin_round_trips_and_detects_staleness() {
     assert!(
         bake::decode(&nan, a.ellipsoid_count())
             .unwrap_err()
+            .to_string()
             .contains("non-finite")
     );
 }

@@ -1,6 +1,7 @@
 //! `fauna animate`: the motion run headless at 60 frames per second, with a
 //! report on the skin.
 
+use crate::CliError;
 use crate::{load_animal, write_obj};
 use serde_json::json;
 use std::path::PathBuf;
@@ -51,7 +52,7 @@ pub struct Args {
 }
 
 /// Runs the command.
-pub fn run(args: &Args) -> Result<(), String> {
+pub fn run(args: &Args) -> crate::Result<()> {
     use bevy_fauna::anatomy::AnatomyState;
     use bevy_fauna::parts::load::Part;
     use bevy_fauna::skin::{RelaxSettings, SkinState};
@@ -65,18 +66,17 @@ pub fn run(args: &Args) -> Result<(), String> {
     let clip = match args.clip.as_deref() {
         None => JointClip::sweep(&a, 60.0, 0.5),
         Some(name) => {
-            let clips = parts.joint_clips(&a).map_err(|e| e.to_string())?;
+            let clips = parts.joint_clips(&a)?;
             match clips.into_iter().find(|c| c.name == name) {
                 Some(c) => c,
                 None => {
                     let text = std::fs::read_to_string(name).map_err(|e| {
-                        format!(
+                        CliError::Input(format!(
                             "{name}: no such clip in the spec, and cannot read it as a file: {e}"
-                        )
+                        ))
                     })?;
-                    let part: Part<ClipFile> =
-                        Part::parse(name, text).map_err(|e| e.to_string())?;
-                    bevy_fauna::parts::clip::clip_for(&part, &a).map_err(|e| e.to_string())?
+                    let part: Part<ClipFile> = Part::parse(name, text)?;
+                    bevy_fauna::parts::clip::clip_for(&part, &a)?
                 }
             }
         }
@@ -92,7 +92,7 @@ pub fn run(args: &Args) -> Result<(), String> {
     };
     let export = args.export_obj.as_deref().map(PathBuf::from);
     if let Some(dir) = &export {
-        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+        std::fs::create_dir_all(dir).map_err(CliError::io(dir.display()))?;
     }
     let (lo, hi) = bevy_fauna::skin::point_bounds(&skin.rest_positions);
     let diagonal = (hi - lo).length().max(1e-9);
@@ -146,13 +146,13 @@ pub fn run(args: &Args) -> Result<(), String> {
         if let Some(dir) = &export {
             let path = dir.join(format!("{}_{f:05}.obj", a.name));
             write_obj(&path, &sim.positions, &sim.normals, &skin.triangles)
-                .map_err(|e| format!("{}: {e}", path.display()))?;
+                .map_err(CliError::io(path.display()))?;
         }
     }
     use bevy_fauna::skin::compare::median;
     let (median, lbs_median) = (median(times), median(lbs_times));
     if args.lod && herd == 0 {
-        return Err("--lod needs --herd N".into());
+        return Err(CliError::Usage("--lod needs --herd N".into()));
     }
     let herd_run = if herd > 0 {
         Some(herd_frame_ms(
@@ -224,7 +224,7 @@ pub fn run(args: &Args) -> Result<(), String> {
         out!("  NaN                            {nan}");
     }
     if nan > 0 {
-        return Err(format!("{nan} non-finite coordinates"));
+        return Err(CliError::Failed(format!("{nan} non-finite coordinates")));
     }
     Ok(())
 }
@@ -286,18 +286,18 @@ fn herd_frame_ms(
     clip: &bevy_fauna::animation::JointClip,
     frames: usize,
     settings: &bevy_fauna::skin::RelaxSettings,
-) -> Result<HerdRun, String> {
+) -> crate::Result<HerdRun> {
     use bevy::prelude::*;
     use bevy_fauna::detail::{LevelOfDetail, SkinDetail};
     use bevy_fauna::prelude::*;
     use std::time::{Duration, Instant};
     let path = std::path::Path::new(spec);
     let root = std::fs::canonicalize(path.parent().unwrap_or(std::path::Path::new(".")))
-        .map_err(|e| format!("{spec}: {e}"))?;
+        .map_err(CliError::io(spec))?;
     let file = path
         .file_name()
         .map(|f| f.to_string_lossy().into_owned())
-        .ok_or_else(|| format!("{spec}: not a file"))?;
+        .ok_or_else(|| CliError::Input(format!("{spec}: not a file")))?;
     let mut app = App::new();
     // Bevy's default split gives the compute pool one thread on two
     // cores; ask for enough that the herd uses every core.
@@ -348,10 +348,12 @@ fn herd_frame_ms(
         .any(|e| app.world().get::<AnimalRig>(*e).is_none())
     {
         if let Some(err) = app.world().get::<AnimalLoadError>(animals[0]) {
-            return Err(err.0.clone());
+            return Err(CliError::Input(err.0.clone()));
         }
         if start.elapsed() > Duration::from_secs(300) {
-            return Err(format!("{spec}: the herd did not load in 300 s"));
+            return Err(CliError::Failed(format!(
+                "{spec}: the herd did not load in 300 s"
+            )));
         }
         app.update();
     }

@@ -1,6 +1,7 @@
 //! `fauna bake`: grows the skin and writes it beside the skin file, naming
 //! it there so the skin loads without growing.
 
+use crate::CliError;
 use crate::load;
 use bevy_fauna::parts::save::write_atomic;
 use bevy_fauna::skin::bake::encode;
@@ -16,30 +17,27 @@ pub struct Args {
 }
 
 /// Runs the command.
-pub fn run(args: &Args) -> Result<(), String> {
+pub fn run(args: &Args) -> crate::Result<()> {
     let spec = args.spec.as_str();
     let (parts, a) = load(spec)?;
     if parts.spec.value.model.is_some() {
-        return Err(format!(
+        return Err(CliError::Input(format!(
             "{spec}: the skin is the model's own mesh: nothing to grow or bake"
-        ));
+        )));
     }
     if crate::model_spec_text(spec).is_some() {
-        return Err(format!(
+        return Err(CliError::Input(format!(
             "{spec}: a spec naming a model is imported whenever it loads: bake the part files `fauna import --skin grown` writes"
-        ));
+        )));
     }
     let Some(file) = &parts.skin else {
-        return Err(format!(
+        return Err(CliError::Input(format!(
             "{spec}: the spec names no skin file (add `skin: \"{}.skin.ron\"`)",
             a.name
-        ));
+        )));
     };
     let progress = crate::progress::spinner(&format!("growing the skin of {spec}"));
-    let grown = file
-        .value
-        .grow(&a, file, parts.fit_target.as_ref())
-        .map_err(|e| e.to_string());
+    let grown = file.value.grow(&a, file, parts.fit_target.as_ref());
     progress.finish_and_clear();
     let (skin, stats) = grown?;
     let rel = file
@@ -49,7 +47,7 @@ pub fn run(args: &Args) -> Result<(), String> {
         .unwrap_or_else(|| format!("{}.skin.bin", a.name));
     let bin = bevy_fauna::parts::load::resolve(&file.path, &rel);
     let bytes = encode(&skin, file.value.input_hash(&a));
-    write_atomic(Path::new(&bin), &bytes).map_err(|e| format!("{bin}: {e}"))?;
+    write_atomic(Path::new(&bin), &bytes).map_err(CliError::io(&bin))?;
     out!(
         "wrote {bin}: {} vertices, {} triangles in {:.1} ms",
         skin.len(),
@@ -69,18 +67,17 @@ pub fn run(args: &Args) -> Result<(), String> {
                 };
                 text = format!("{before}{comma}\n    baked: \"{rel}\",\n)\n");
             }
-            None => return Err(format!("{}: not a RON struct", file.path)),
+            None => return Err(CliError::Input(format!("{}: not a RON struct", file.path))),
         }
         let check: Result<bevy_fauna::parts::SkinFile, _> =
             bevy_fauna::parts::parse(&file.path, &text);
         if !matches!(check, Ok(f) if f.baked.as_deref() == Some(rel.as_str())) {
-            return Err(format!(
+            return Err(CliError::Input(format!(
                 "{}: could not add `baked: \"{rel}\"` automatically; add it by hand",
                 file.path
-            ));
+            )));
         }
-        write_atomic(Path::new(&file.path), text.as_bytes())
-            .map_err(|e| format!("{}: {e}", file.path))?;
+        write_atomic(Path::new(&file.path), text.as_bytes()).map_err(CliError::io(&file.path))?;
         out!("named it in {}", file.path);
     }
     Ok(())

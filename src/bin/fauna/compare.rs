@@ -1,6 +1,7 @@
 //! `fauna compare`: the skin against linear-blend and dual-quaternion
 //! skinning on the same mesh and the same clip, in one run.
 
+use crate::CliError;
 use crate::load_animal;
 use bevy_fauna::animation::JointClip;
 use bevy_fauna::skin::blend::BlendSkinning;
@@ -46,7 +47,7 @@ pub struct Args {
 }
 
 /// Runs the command.
-pub fn run(args: &Args) -> Result<(), String> {
+pub fn run(args: &Args) -> crate::Result<()> {
     let spec = args.spec.as_str();
     let is_model = [".glb", ".gltf"]
         .iter()
@@ -55,7 +56,7 @@ pub fn run(args: &Args) -> Result<(), String> {
         use bevy_fauna::gltf::{ImportOptions, Model, bind::bind_model};
         args.model.check()?;
         let scale = args.model.scale;
-        let mut model = Model::read(Path::new(spec)).map_err(|e| format!("{spec}: {e}"))?;
+        let mut model = Model::read(Path::new(spec)).map_err(CliError::model(spec))?;
         model.scale(scale);
         let name = Path::new(spec)
             .file_stem()
@@ -70,7 +71,7 @@ pub fn run(args: &Args) -> Result<(), String> {
             },
             subdivision,
         )
-        .map_err(|e| format!("{spec}: {e}"))?;
+        .map_err(CliError::model(spec))?;
         let lbs = BlendSkinning::new(
             &b.anatomy,
             &b.bound.skin.rest_positions,
@@ -79,7 +80,7 @@ pub fn run(args: &Args) -> Result<(), String> {
         (b.anatomy, b.bound.skin, lbs, b.clips, "model", Some(model))
     } else {
         let l = load_animal(spec)?;
-        let clips = l.parts.joint_clips(&l.anatomy).map_err(|e| e.to_string())?;
+        let clips = l.parts.joint_clips(&l.anatomy)?;
         let (lbs, kind) = match &l.weights {
             Some(w) => (
                 BlendSkinning::new(&l.anatomy, &l.skin.rest_positions, w),
@@ -93,18 +94,24 @@ pub fn run(args: &Args) -> Result<(), String> {
         (l.anatomy, l.skin, lbs, clips, kind, l.model)
     };
     let joint = match &args.joint {
-        Some(name) => Some(
-            anatomy
-                .tree
-                .find(name)
-                .ok_or_else(|| format!("{spec}: no segment {name:?} (--joint names a segment)"))?,
-        ),
+        Some(name) => Some(anatomy.tree.find(name).ok_or_else(|| {
+            CliError::Input(format!(
+                "{spec}: no segment {name:?} (--joint names a segment)"
+            ))
+        })?),
         None => None,
     };
     let bend = args.bend;
     let clip = match (&args.clip, bend) {
-        (Some(_), Some(_)) => return Err("--clip and --bend exclude each other".into()),
-        (None, Some(degrees)) => JointClip::bend(joint.ok_or("--bend needs --joint")?, degrees),
+        (Some(_), Some(_)) => {
+            return Err(CliError::Usage(
+                "--clip and --bend exclude each other".into(),
+            ));
+        }
+        (None, Some(degrees)) => JointClip::bend(
+            joint.ok_or_else(|| CliError::Usage("--bend needs --joint".into()))?,
+            degrees,
+        ),
         (clip, None) => match clip {
             Some(name) => clips
                 .iter()
@@ -112,12 +119,15 @@ pub fn run(args: &Args) -> Result<(), String> {
                 .cloned()
                 .ok_or_else(|| {
                     let names: Vec<&str> = clips.iter().map(|c| c.name.as_str()).collect();
-                    format!("{spec}: no clip {name:?} (it has {})", names.join(", "))
+                    CliError::Input(format!(
+                        "{spec}: no clip {name:?} (it has {})",
+                        names.join(", ")
+                    ))
                 })?,
             None if clips.is_empty() && kind == "model" => {
-                return Err(format!(
+                return Err(CliError::Input(format!(
                     "{spec}: the model has no animation to compare on (bend a joint instead: --joint SEGMENT --bend DEGREES)"
-                ));
+                )));
             }
             None => clips
                 .first()
@@ -280,7 +290,10 @@ pub fn run(args: &Args) -> Result<(), String> {
         out!("  NaN               {}", c.nan_count);
     }
     if c.nan_count > 0 {
-        return Err(format!("{} non-finite coordinates", c.nan_count));
+        return Err(CliError::Failed(format!(
+            "{} non-finite coordinates",
+            c.nan_count
+        )));
     }
     Ok(())
 }

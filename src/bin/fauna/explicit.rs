@@ -1,6 +1,7 @@
 //! `fauna explicit`: the bones and muscles files with every default baked in
 //! as an explicit entry.
 
+use crate::CliError;
 use crate::load;
 use bevy_fauna::parts::{BonesFile, MusclesFile, save::write_atomic, to_ron};
 use std::path::{Path, PathBuf};
@@ -17,7 +18,7 @@ pub struct Args {
 }
 
 /// Runs the command.
-pub fn run(args: &Args) -> Result<(), String> {
+pub fn run(args: &Args) -> crate::Result<()> {
     let spec = args.spec.as_str();
     let (parts, a) = load(spec)?;
     let target = |named: Option<&str>, suffix: &str| -> PathBuf {
@@ -40,7 +41,7 @@ pub fn run(args: &Args) -> Result<(), String> {
         ),
     ];
     for (path, text) in files {
-        write_atomic(&path, text.as_bytes()).map_err(|e| format!("{}: {e}", path.display()))?;
+        write_atomic(&path, text.as_bytes()).map_err(CliError::io(path.display()))?;
         out!("wrote {}", path.display());
     }
     Ok(())

@@ -1,6 +1,7 @@
 //! `fauna export`: the relaxed skin over a clip, baked into a glTF binary
 //! and/or OBJ files.
 
+use crate::CliError;
 use crate::{load_skinned, write_obj};
 use bevy_fauna::parts::save::write_atomic;
 use std::path::Path;
@@ -30,19 +31,24 @@ pub struct Args {
 }
 
 /// Runs the command.
-pub fn run(args: &Args) -> Result<(), String> {
+pub fn run(args: &Args) -> crate::Result<()> {
     use bevy_fauna::gltf::export::{ExportOptions, export_glb};
     let spec = args.spec.as_str();
     let (parts, a, skin) = load_skinned(spec)?;
     let name = args.clip.as_str();
-    let clips = parts.joint_clips(&a).map_err(|e| e.to_string())?;
+    let clips = parts.joint_clips(&a)?;
     let clip = clips.iter().find(|c| c.name == name).ok_or_else(|| {
         let names: Vec<&str> = clips.iter().map(|c| c.name.as_str()).collect();
-        format!("{spec}: no clip {name:?} (it has {})", names.join(", "))
+        CliError::Input(format!(
+            "{spec}: no clip {name:?} (it has {})",
+            names.join(", ")
+        ))
     })?;
     let (glb, obj) = (args.gltf.as_deref(), args.obj_dir.as_deref());
     if glb.is_none() && obj.is_none() {
-        return Err("export needs --gltf OUT.glb or --obj-dir DIR".to_string());
+        return Err(CliError::Usage(
+            "export needs --gltf OUT.glb or --obj-dir DIR".into(),
+        ));
     }
     let options = ExportOptions {
         fps: args.fps,
@@ -52,9 +58,9 @@ pub fn run(args: &Args) -> Result<(), String> {
     let progress = crate::progress::spinner(&format!("baking {name}"));
     let exported = export_glb(&a, &skin, coat.as_ref(), clip, &options);
     progress.finish_and_clear();
-    let (bytes, baked) = exported.map_err(|e| format!("{spec}: {e}"))?;
+    let (bytes, baked) = exported.map_err(CliError::model(spec))?;
     if let Some(out) = glb {
-        write_atomic(Path::new(out), &bytes).map_err(|e| format!("{out}: {e}"))?;
+        write_atomic(Path::new(out), &bytes).map_err(CliError::io(out))?;
         out!(
             "{out}: {} frames at {:.2} fps, {} vertices",
             baked.frames(),
@@ -63,14 +69,13 @@ pub fn run(args: &Args) -> Result<(), String> {
         );
     }
     if let Some(dir) = obj {
-        std::fs::create_dir_all(dir).map_err(|e| format!("{dir}: {e}"))?;
+        std::fs::create_dir_all(dir).map_err(CliError::io(dir))?;
         let progress = crate::progress::bar(baked.frames() as u64, "writing OBJ files");
         for f in 0..baked.frames() {
             progress.inc(1);
             let (p, n) = baked.frame(f);
             let path = Path::new(dir).join(format!("{}_{f:05}.obj", a.name));
-            write_obj(&path, p, n, &skin.triangles)
-                .map_err(|e| format!("{}: {e}", path.display()))?;
+            write_obj(&path, p, n, &skin.triangles).map_err(CliError::io(path.display()))?;
         }
         progress.finish_and_clear();
         out!("{dir}: {} OBJ files", baked.frames());

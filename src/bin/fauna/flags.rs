@@ -50,8 +50,11 @@ pub struct Model {
 impl Model {
     /// The scale and subdivision checked as a spec's are, the error naming
     /// the flag.
-    pub fn check(&self) -> Result<(), String> {
-        bevy_fauna::parts::check_model_numbers(self.scale, self.subdivision)
-            .map_err(|(field, problem)| format!("--{}: {problem}", field.trim_end_matches(':')))
+    pub fn check(&self) -> crate::Result<()> {
+        bevy_fauna::parts::check_model_numbers(self.scale, self.subdivision).map_err(
+            |(field, problem)| {
+                crate::CliError::Usage(format!("--{}: {problem}", field.trim_end_matches(':')))
+            },
+        )
     }
 }

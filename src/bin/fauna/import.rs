@@ -1,5 +1,6 @@
 //! `fauna import`: an animal made from a rigged glTF model.
 
+use crate::CliError;
 use crate::load_skinned;
 use serde_json::json;
 use std::path::Path;
@@ -34,7 +35,7 @@ pub struct Args {
 }
 
 /// Runs the command.
-pub fn run(args: &Args) -> Result<(), String> {
+pub fn run(args: &Args) -> crate::Result<()> {
     use bevy_fauna::gltf::{ImportOptions, import_gltf};
     let model = args.spec.as_str();
     let out = args.out.as_str();
@@ -47,15 +48,19 @@ pub fn run(args: &Args) -> Result<(), String> {
         skin: match args.skin.as_str() {
             "model" => bevy_fauna::parts::SkinSource::Model,
             "grown" => bevy_fauna::parts::SkinSource::Grown,
-            other => return Err(format!("--skin takes model or grown, got {other:?}")),
+            other => {
+                return Err(CliError::Usage(format!(
+                    "--skin takes model or grown, got {other:?}"
+                )));
+            }
         },
         subdivision: args.model.subdivision,
         ..Default::default()
     };
     args.model.check()?;
     let progress = crate::progress::spinner(&format!("importing {model}"));
-    let report = import_gltf(Path::new(model), Path::new(out), &options)
-        .map_err(|e| format!("{model}: {e}"))?;
+    let report =
+        import_gltf(Path::new(model), Path::new(out), &options).map_err(CliError::model(model))?;
     let spec = report
         .files
         .first()
@@ -69,9 +74,9 @@ pub fn run(args: &Args) -> Result<(), String> {
     });
     let (_, _, skin) = load_skinned(&spec)?;
     progress.finish_and_clear();
-    let topology = bevy_fauna::skin::grow::topology::Topology::of(&skin.triangles);
+    let topology = bevy_fauna::skin::topology::Topology::of(&skin.triangles);
     let mut source =
-        bevy_fauna::gltf::Model::read(Path::new(model)).map_err(|e| format!("{model}: {e}"))?;
+        bevy_fauna::gltf::Model::read(Path::new(model)).map_err(CliError::model(model))?;
     source.scale(options.scale);
     let (lo, hi) = bevy_fauna::skin::point_bounds(&source.positions);
     let span = (hi - lo).max_element();
@@ -84,7 +89,7 @@ pub fn run(args: &Args) -> Result<(), String> {
     if let Some(w) = &warning {
         eprintln!("fauna: warning: {w}");
     }
-    let silhouette = bevy_fauna::gltf::import::silhouette_error(
+    let silhouette = bevy_fauna::gltf::silhouette_error(
         &source.positions,
         &skin.rest_positions,
         &skin.triangles,

@@ -17,17 +17,14 @@ pub struct Args {
 }
 
 /// Runs the command.
-pub fn run(args: &Args) -> Result<(), String> {
+pub fn run(args: &Args) -> crate::Result<()> {
     let spec = args.spec.as_str();
     let (parts, a) = load(spec)?;
     let (drift, span) = sweep_muscles(&a);
     // Grown afresh (not read from the baked file) so the timings are real.
     let skin = match &parts.skin {
         Some(file) => {
-            let (skin, mut stats) = file
-                .value
-                .grow(&a, file, parts.fit_target.as_ref())
-                .map_err(|e| e.to_string())?;
+            let (skin, mut stats) = file.value.grow(&a, file, parts.fit_target.as_ref())?;
             bevy_fauna::skin::diagnose(&a, &skin, &mut stats);
             Some((skin, stats))
         }
@@ -45,7 +42,7 @@ pub fn run(args: &Args) -> Result<(), String> {
             ))
         });
         let dihedral = skin.as_ref().map_or((0.0, 0.0), |(skin, _)| {
-            bevy_fauna::skin::grow::topology::dihedral_angles(&skin.rest_positions, &skin.triangles)
+            bevy_fauna::skin::topology::dihedral_angles(&skin.rest_positions, &skin.triangles)
         });
         let out = json!({
             "name": a.name,

@@ -11,6 +11,7 @@ mod out;
 mod animate;
 mod bake;
 mod compare;
+mod error;
 mod explicit;
 mod export;
 mod flags;
@@ -25,6 +26,7 @@ use bevy_fauna::parts::save::write_atomic;
 use bevy_fauna::skin::Skin;
 use bevy_fauna::skin::blend::SegmentWeights;
 use clap::{Parser, Subcommand};
+pub(crate) use error::{CliError, Result};
 use std::path::Path;
 use std::process::ExitCode;
 
@@ -67,7 +69,7 @@ fn main() -> ExitCode {
         Err(e) => {
             let _ = e.print();
             return if e.use_stderr() {
-                ExitCode::FAILURE
+                ExitCode::from(2)
             } else {
                 ExitCode::SUCCESS
             };
@@ -86,23 +88,23 @@ fn main() -> ExitCode {
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
-        Err(message) => {
-            eprintln!("fauna: {message}");
-            ExitCode::FAILURE
+        Err(e) => {
+            eprintln!("fauna: {e}");
+            e.exit_code()
         }
     }
 }
 
 /// The parts and anatomy of the animal at `spec` (a part-file spec, or one
 /// naming a model).
-pub(crate) fn load(spec: &str) -> Result<(AnimalParts, Anatomy), String> {
+pub(crate) fn load(spec: &str) -> crate::Result<(AnimalParts, Anatomy)> {
     if let Some(text) = model_spec_text(spec) {
         let loaded = load_model_spec(spec, text)?;
         return Ok((loaded.parts, loaded.anatomy));
     }
-    let mut parts = AnimalParts::load(spec).map_err(|e| e.to_string())?;
-    bevy_fauna::gltf::read_fit_target(&mut parts).map_err(|e| e.to_string())?;
-    let anatomy = Anatomy::try_from(&parts).map_err(|e| e.to_string())?;
+    let mut parts = AnimalParts::load(spec)?;
+    bevy_fauna::gltf::read_fit_target(&mut parts)?;
+    let anatomy = Anatomy::try_from(&parts)?;
     Ok((parts, anatomy))
 }
 
@@ -127,15 +129,14 @@ fn model_spec_text(spec: &str) -> Option<String> {
 
 /// A spec naming a model: the model read beside it, imported, and its mesh
 /// bound as the skin (or a skin grown, with `skin: Grown`).
-fn load_model_spec(spec: &str, text: String) -> Result<Loaded, String> {
+fn load_model_spec(spec: &str, text: String) -> crate::Result<Loaded> {
     use bevy_fauna::gltf::{Model, bind::bind_spec};
     use bevy_fauna::parts::{ModelSpecFile, SkinSource, load::Part, load::resolve};
-    let part: Part<ModelSpecFile> = Part::parse(spec, text).map_err(|e| e.to_string())?;
-    bevy_fauna::parts::check_model_numbers_in(&part, part.value.scale, part.value.subdivision)
-        .map_err(|e| e.to_string())?;
+    let part: Part<ModelSpecFile> = Part::parse(spec, text)?;
+    bevy_fauna::parts::check_model_numbers_in(&part, part.value.scale, part.value.subdivision)?;
     let path = resolve(spec, &part.value.model);
-    let model = Model::read(Path::new(&path)).map_err(|e| format!("{path}: {e}"))?;
-    let (model, b, warning) = bind_spec(&part.value, model).map_err(|e| format!("{path}: {e}"))?;
+    let model = Model::read(Path::new(&path)).map_err(CliError::model(&path))?;
+    let (model, b, warning) = bind_spec(&part.value, model).map_err(CliError::model(&path))?;
     if let Some(w) = warning {
         eprintln!("fauna: warning: {spec}: {w}");
     }
@@ -148,9 +149,8 @@ fn load_model_spec(spec: &str, text: String) -> Result<Loaded, String> {
             model: Some(model),
         }),
         SkinSource::Grown => {
-            let (skin, _) = bevy_fauna::parts::convert::load_or_grow(&b.anatomy, &b.parts)
-                .map_err(|e| e.to_string())?
-                .ok_or_else(|| format!("{spec}: the import names no skin file"))?;
+            let (skin, _) = bevy_fauna::parts::convert::load_or_grow(&b.anatomy, &b.parts)?
+                .ok_or_else(|| CliError::Input(format!("{spec}: the import names no skin file")))?;
             Ok(Loaded {
                 parts: b.parts,
                 anatomy: b.anatomy,
@@ -163,7 +163,7 @@ fn load_model_spec(spec: &str, text: String) -> Result<Loaded, String> {
 }
 
 /// The animal at `spec` and its skin (baked, grown, or a model's own mesh).
-pub(crate) fn load_animal(spec: &str) -> Result<Loaded, String> {
+pub(crate) fn load_animal(spec: &str) -> crate::Result<Loaded> {
     if let Some(text) = model_spec_text(spec) {
         return load_model_spec(spec, text);
     }
@@ -172,13 +172,12 @@ pub(crate) fn load_animal(spec: &str) -> Result<Loaded, String> {
         // Part files whose skin is a model's own mesh.
         use bevy_fauna::gltf::{Model, bind::bind_parts};
         use bevy_fauna::parts::load::resolve;
-        bevy_fauna::parts::check_model_numbers_in(&parts.spec, m.scale, m.subdivision)
-            .map_err(|e| e.to_string())?;
+        bevy_fauna::parts::check_model_numbers_in(&parts.spec, m.scale, m.subdivision)?;
         let path = resolve(spec, &m.path);
-        let mut model = Model::read(Path::new(&path)).map_err(|e| format!("{path}: {e}"))?;
+        let mut model = Model::read(Path::new(&path)).map_err(CliError::model(&path))?;
         model.scale(m.scale);
-        let bound = bind_parts(&model, &parts, &anatomy, m.subdivision)
-            .map_err(|e| format!("{path}: {e}"))?;
+        let bound =
+            bind_parts(&model, &parts, &anatomy, m.subdivision).map_err(CliError::model(&path))?;
         return Ok(Loaded {
             parts,
             anatomy,
@@ -187,9 +186,8 @@ pub(crate) fn load_animal(spec: &str) -> Result<Loaded, String> {
             model: Some(model),
         });
     }
-    let (skin, _) = bevy_fauna::parts::convert::load_or_grow(&anatomy, &parts)
-        .map_err(|e| e.to_string())?
-        .ok_or_else(|| format!("{spec}: the spec names no skin file"))?;
+    let (skin, _) = bevy_fauna::parts::convert::load_or_grow(&anatomy, &parts)?
+        .ok_or_else(|| CliError::Input(format!("{spec}: the spec names no skin file")))?;
     Ok(Loaded {
         parts,
         anatomy,
@@ -200,7 +198,7 @@ pub(crate) fn load_animal(spec: &str) -> Result<Loaded, String> {
 }
 
 /// [`load_animal`] without the weights.
-pub(crate) fn load_skinned(spec: &str) -> Result<(AnimalParts, Anatomy, Skin), String> {
+pub(crate) fn load_skinned(spec: &str) -> crate::Result<(AnimalParts, Anatomy, Skin)> {
     let l = load_animal(spec)?;
     Ok((l.parts, l.anatomy, l.skin))
 }

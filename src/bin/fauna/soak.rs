@@ -1,6 +1,7 @@
 //! `fauna soak`: every animal animated through random poses, checked every
 //! frame for NaN, with the memory at the start and the end.
 
+use crate::CliError;
 use crate::load_skinned;
 use bevy_fauna::anatomy::Anatomy;
 use serde_json::json;
@@ -50,7 +51,7 @@ fn memory_kib() -> (u64, u64) {
 }
 
 /// Runs the command.
-pub fn run(args: &Args) -> Result<(), String> {
+pub fn run(args: &Args) -> crate::Result<()> {
     use bevy::math::{EulerRot, Quat};
     use bevy_fauna::anatomy::AnatomyState;
     use bevy_fauna::skin::{RelaxSettings, SkinState};
@@ -60,10 +61,10 @@ pub fn run(args: &Args) -> Result<(), String> {
     if specs.is_empty() {
         let root = Path::new("assets/animals");
         let dirs = std::fs::read_dir(root).map_err(|e| {
-            format!(
+            CliError::Input(format!(
                 "{}: {e} (give spec files, or run from the repository)",
                 root.display()
-            )
+            ))
         })?;
         for dir in dirs.flatten() {
             let name = dir.file_name().to_string_lossy().into_owned();
@@ -114,7 +115,7 @@ pub fn run(args: &Args) -> Result<(), String> {
         });
     }
     if runs.is_empty() {
-        return Err("no animals to soak".into());
+        return Err(CliError::Input("no animals to soak".into()));
     }
     let (rss_start, _) = memory_kib();
     let start = Instant::now();
@@ -159,10 +160,10 @@ pub fn run(args: &Args) -> Result<(), String> {
             }
             let nan = run.sim.nan_count();
             if nan > 0 {
-                return Err(format!(
+                return Err(CliError::Failed(format!(
                     "{}: {nan} non-finite coordinates at frame {f}",
                     run.name
-                ));
+                )));
             }
             frames += 1;
             if frames.is_multiple_of(256) {

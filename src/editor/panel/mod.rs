@@ -5,12 +5,14 @@
 mod skin;
 mod widgets;
 
+use crate::anatomy::MuscleShape;
 use crate::anatomy::SegmentId;
+use crate::animation::MuscleActivation;
 use crate::asset::AnimalAsset;
-use crate::components::{Animal, AuthoredMuscle, MuscleActivation, PartOf};
+use crate::components::{Animal, AuthoredMuscle, PartOf};
 use crate::debug::DisplayLayers;
 use crate::edit::{Document, Edit, Editor, Selection, SkinBrushTool};
-use crate::parts::{Attachment, MuscleEntry, MuscleShape, StuffingEntry};
+use crate::parts::{Attachment, MuscleEntry, StuffingEntry};
 use bevy::animation::AnimationPlayer;
 use bevy::ecs::prelude::*;
 use bevy::math::{EulerRot, Vec3};

@@ -138,6 +138,11 @@ fn file_stem(name: &str) -> String {
 
 /// Imports `model` as the animal `name`: its part files as text, not yet
 /// written (see [`import_gltf`], which reads and writes them).
+///
+/// # Errors
+///
+/// [`GltfError`]: a model with no skinned mesh, a skeleton that does not
+/// make a segment tree (named), or numbers out of range.
 pub fn import(
     model: &Model,
     name: &str,
@@ -263,6 +268,11 @@ fn quat_of(a: &bevy::math::Affine3A) -> Quat {
 
 /// Imports the glTF model at `path` and writes its part files into
 /// `out_dir` (created if needed; each file written atomically).
+///
+/// # Errors
+///
+/// [`GltfError`]: a model that cannot be read ([`Model::read`]) or imported
+/// ([`import()`]), or an output file that cannot be written (naming it).
 pub fn import_gltf(
     path: &Path,
     out_dir: &Path,

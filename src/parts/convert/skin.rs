@@ -47,6 +47,12 @@ impl SkinFile {
     /// [`AnimalParts::fit_target`] read, if any) and applies the
     /// per-segment settings, moves and brushes. `file` locates errors (an
     /// unknown segment name).
+    ///
+    /// # Errors
+    ///
+    /// [`FaunaError`] located in the skin file: a parameter out of range, a
+    /// skin that cannot be grown ([`SkinError`]), or a
+    /// setting naming a segment the anatomy lacks.
     pub fn grow(
         &self,
         anatomy: &Anatomy,
@@ -69,6 +75,10 @@ impl SkinFile {
     /// Sets the jiggle mass and damping the per-segment settings and the
     /// brushes give, in file order: what a baked skin does not hold (the
     /// other settings are baked in). Errors as [`SkinFile::apply`]'s.
+    ///
+    /// # Errors
+    ///
+    /// As [`SkinFile::apply`].
     pub fn apply_jiggle(
         &self,
         anatomy: &Anatomy,
@@ -97,6 +107,12 @@ impl SkinFile {
     /// per-segment settings, the point moves, then the brushes. The editor
     /// calls this on a copy of the grown skin so these edits show at once,
     /// without growing again.
+    ///
+    /// # Errors
+    ///
+    /// [`FaunaError`] located in the skin file: a segment name the anatomy
+    /// lacks, or a value that is negative, past the largest coordinate or
+    /// not finite (a setting, a move, a brush).
     pub fn apply(
         &self,
         anatomy: &Anatomy,
@@ -217,6 +233,11 @@ fn parameter_error(file: &Part<SkinFile>, e: SkinError) -> FaunaError {
 ///
 /// A baked file that cannot be decoded is an error (naming it), not silently
 /// replaced: it may hold edits the user saved.
+///
+/// # Errors
+///
+/// [`FaunaError`]: a baked file that cannot be decoded (naming it), or the
+/// errors of [`SkinFile::grow`] and [`SkinFile::apply`].
 pub fn load_or_grow(
     anatomy: &Anatomy,
     parts: &AnimalParts,
@@ -231,11 +252,9 @@ pub fn load_or_grow(
     let hash = file.value.input_hash(anatomy);
     if let Some((path, bytes)) = &parts.baked_skin {
         let (skin, baked_hash) =
-            bake::decode(bytes, anatomy.ellipsoid_count()).map_err(|message| {
-                FaunaError::Invalid {
-                    location: SourceLocation::file(path),
-                    problem: Problem::Other(message),
-                }
+            bake::decode(bytes, anatomy.ellipsoid_count()).map_err(|e| FaunaError::Invalid {
+                location: SourceLocation::file(path),
+                problem: Problem::Baked(e),
             })?;
         if baked_hash == hash {
             let mut skin = skin;

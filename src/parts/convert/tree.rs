@@ -12,6 +12,12 @@ fn v3(v: V3) -> Vec3 {
 
 /// Builds the tree from the tree and geometry files, checking names,
 /// the single root, cycles and every number.
+///
+/// # Errors
+///
+/// [`FaunaError`] located in the tree or geometry file: a name used twice,
+/// no root or two, a cycle, a parent or segment that does not exist, or a
+/// number that is not finite or out of range.
 pub fn tree(tree: &Part<TreeFile>, geometry: &Part<GeometryFile>) -> Result<Tree> {
     let entries = &tree.value.segments;
     for (i, e) in entries.iter().enumerate() {

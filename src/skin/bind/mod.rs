@@ -152,6 +152,12 @@ pub fn weld(positions: &[Vec3], tolerance: f32) -> (Vec<Vec3>, Vec<u32>) {
 
 /// Binds `mesh` to `anatomy` in its rest pose, with every edge at
 /// `edge_stiffness` and every anchor at `anchor_stiffness`.
+///
+/// # Errors
+///
+/// [`BindError`]: a mesh with no triangles, a triangle naming a vertex
+/// that does not exist, a non-finite position, vertex and weight counts
+/// that differ, or an anatomy with no ellipsoid.
 pub fn bind(
     anatomy: &Anatomy,
     mesh: &BindMesh,

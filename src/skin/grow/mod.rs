@@ -108,7 +108,7 @@ fn ms(t: Instant) -> f64 {
 /// # Example
 /// ```no_run
 /// # use bevy_fauna::prelude::*;
-/// # use bevy_fauna::skin::{SkinParams, SkinState, grow::grow};
+/// # use bevy_fauna::skin::{SkinParams, SkinState, grow};
 /// let parts = AnimalParts::load("assets/animals/cat/cat.animal.ron")?;
 /// let anatomy = Anatomy::try_from(&parts)?;
 /// let (skin, stats) = grow(&anatomy, &SkinParams::default())?;
@@ -125,6 +125,10 @@ pub fn grow(anatomy: &Anatomy, params: &SkinParams) -> Result<(Skin, SkinStats),
 /// [`grow`], with the smoothed surface then fitted onto `model` (the
 /// surface of the model the anatomy was imported from, in the animal
 /// frame at rest; see `fit`) before it is anchored. Deterministic.
+///
+/// # Errors
+///
+/// As [`grow`].
 pub fn grow_onto(
     anatomy: &Anatomy,
     params: &SkinParams,
@@ -137,6 +141,10 @@ pub fn grow_onto(
 /// `workers`' threads ([`Workers`](crate::skin::Workers); [`grow`] and
 /// [`grow_onto`] use [`build_pool`](crate::skin::build_pool));
 /// the skin is bit for bit the one-thread build's ([`Serial`](crate::skin::Serial)).
+///
+/// # Errors
+///
+/// As [`grow`].
 pub fn grow_on(
     anatomy: &Anatomy,
     params: &SkinParams,

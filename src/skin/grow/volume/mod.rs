@@ -67,6 +67,11 @@ pub const MAX_RESOLUTION: u32 = 4096;
 /// The grid layout for `ellipsoids`: cubic cells, `resolution` cells along
 /// the longest side of their bounding box, and `margin` extra cells on
 /// every side (room for the filter to spread and the surface to close).
+///
+/// # Errors
+///
+/// [`VolumeError`]: a resolution under 2, or a resolution or margin past
+/// [`MAX_RESOLUTION`] (checked before any arithmetic on it).
 pub fn layout(
     ellipsoids: &[PlacedEllipsoid],
     resolution: u32,
