@@ -19,6 +19,8 @@ pub mod bind;
 pub mod blend;
 pub mod coat;
 pub mod compare;
+#[cfg(feature = "render")]
+pub mod gpu;
 pub(crate) mod grow;
 pub mod intersect;
 pub mod mesh;

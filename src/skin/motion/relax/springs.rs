@@ -223,6 +223,18 @@ impl SpringTable {
         &self.anchors
     }
 
+    /// Per point, its anchor ellipsoid's place in
+    /// [`Self::anchor_ellipsoids`].
+    pub fn slots(&self) -> &[u32] {
+        &self.slot
+    }
+
+    /// Per point, `1 / Σk` over its springs and virtual anchor (0 when that
+    /// is 0): what the normalised sum multiplies by.
+    pub fn inv_ksum(&self) -> &[f32] {
+        &self.inv_ksum
+    }
+
     /// Colours of the Gauss–Seidel order ([`SweepOrder::GaussSeidel`]): no
     /// edge joins two points of one colour.
     pub fn colors(&self) -> u32 {

@@ -1,0 +1,732 @@
+//! The skin moved on the GPU (paper §3.8): reprojection, the relaxation's
+//! Jacobi iterations (eq. 16–17), the store back into the ellipsoid frames
+//! and the normals, as WGSL compute passes (`skin.wgsl`) on a `wgpu`
+//! device: Bevy's render device in an app, or one of its own headless
+//! ([`request_device`]) for tests and tools.
+//!
+//! - [`GpuSkinData`]: what a skin's passes read and never change (per
+//!   point its anchor slot, half-edges, triangles, `1 / Σk` and anchor
+//!   `k`; the virtual anchors and rest positions), packed once per skin.
+//! - [`GpuRelax`]: the pipelines, made once per device.
+//! - [`GpuSkinBuffers`]: one animal's buffers (its state: the stored local
+//!   positions, the two Jacobi iterates, the virtual anchors in the animal
+//!   frame, the normals), filled from a [`SkinState`] and stepped by
+//!   [`GpuSkinBuffers::encode`] once its frames are written
+//!   ([`GpuSkinData::frames`]: two 3×4 matrices per anchor ellipsoid, all
+//!   that goes up per frame).
+//!
+//! The iteration is the CPU's [`SweepOrder::Jacobi`] with the normalised
+//! sum, plain (no Chebyshev step), without sleeping, collision, crease
+//! contact, the tissue floor or Delta Mush, on a skin without
+//! [`Skin::follow`] terms ([`GpuSkinData::supports`] says which settings
+//! and skins it runs; the rest stays on the CPU). Each point gathers its
+//! own springs (the CPU sweep scatters each spring's reaction to its other
+//! end): the same sums in another order, so the two agree to rounding
+//! (tested on lavapipe, `tests/gpu.rs`, within 1e-5 of the diagonal).
+
+use crate::ellipsoid::PlacedEllipsoid;
+use crate::skin::{RelaxSettings, Skin, SkinState, SpringSum, SweepOrder};
+use bevy::math::{Affine3A, Mat3A, Vec3, Vec3A};
+use wgpu::util::DeviceExt;
+
+/// The WGSL source of the passes.
+pub const SHADER: &str = include_str!("skin.wgsl");
+
+/// Invocations per workgroup of every pass (the shader's
+/// `@workgroup_size`).
+pub const WORKGROUP: u32 = 64;
+
+/// Why a skin or its settings stay on the CPU, or why no device was found.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum GpuError {
+    /// Settings the GPU passes do not implement (named).
+    #[error("the GPU skin does not run {0}")]
+    Unsupported(&'static str),
+    /// The skin has no points, or inconsistent tables.
+    #[error("the skin cannot go to the GPU: {0}")]
+    Skin(String),
+    /// No adapter or device could be had.
+    #[error("no GPU device: {0}")]
+    NoDevice(String),
+}
+
+/// One point as the passes read it (the shader's `Point`, 32 bytes).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct GpuPoint {
+    slot: u32,
+    edge_first: u32,
+    edge_end: u32,
+    tri_first: u32,
+    tri_end: u32,
+    inv_ksum: f32,
+    anchor_k: f32,
+    pad: u32,
+}
+
+/// One half-edge from the point reading it (the shader's `Edge`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct GpuEdge {
+    other: u32,
+    k: f32,
+    rest: f32,
+    pad: u32,
+}
+
+/// What a skin's GPU passes read and never change, packed once per skin
+/// and shared by every animal wearing it.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct GpuSkinData {
+    points: Vec<GpuPoint>,
+    edges: Vec<GpuEdge>,
+    /// Per point its triangles' corners, in triangle order.
+    triangles: Vec<[u32; 4]>,
+    /// The virtual anchors (parameterised), then the rest positions.
+    statics: Vec<[f32; 4]>,
+    /// The ellipsoids points are anchored to, ascending (a slot each).
+    anchors: Vec<u32>,
+    /// The points by colour (no edge joins two of one colour), and each
+    /// colour's run of them.
+    order: Vec<u32>,
+    colors: Vec<(u32, u32)>,
+    /// Compressed springs push (the skin's own setting).
+    compressed_push: bool,
+}
+
+fn pad(v: Vec3) -> [f32; 4] {
+    [v.x, v.y, v.z, 0.0]
+}
+
+impl GpuSkinData {
+    /// Packs `skin` (its springs as each end reads them: its own `k`, the
+    /// lower end's rest length, as the CPU sweep does).
+    ///
+    /// # Errors
+    ///
+    /// [`GpuError::Unsupported`] for a skin with [`Skin::follow`] terms (a
+    /// model's shared points follow its blend on the CPU only);
+    /// [`GpuError::Skin`] for an empty skin or tables of another size.
+    pub fn new(skin: &Skin) -> Result<Self, GpuError> {
+        let n = skin.len();
+        if n == 0 {
+            return Err(GpuError::Skin("it has no points".into()));
+        }
+        if !skin.follow.is_empty() {
+            return Err(GpuError::Unsupported("a skin following its model's blend"));
+        }
+        let adj = &skin.adjacency;
+        let halves = adj.neighbors.len();
+        if adj.offsets.len() != n + 1
+            || skin.reverse.len() != halves
+            || skin.edge_stiffness.len() != halves
+            || skin.rest_length.len() != halves
+            || skin.anchor_stiffness.len() != n
+            || skin.virtual_anchor.len() != n
+            || skin.ellipsoid.len() != n
+            || skin.triangles.iter().flatten().any(|&v| v as usize >= n)
+        {
+            return Err(GpuError::Skin("its tables do not match its points".into()));
+        }
+        let table = skin.spring_table();
+        let (anchors, slot, inv_ksum) = if table.fits(skin) {
+            (
+                table.anchor_ellipsoids().to_vec(),
+                table.slots().to_vec(),
+                table.inv_ksum().to_vec(),
+            )
+        } else {
+            let t = crate::skin::SpringTable::new(skin);
+            (
+                t.anchor_ellipsoids().to_vec(),
+                t.slots().to_vec(),
+                t.inv_ksum().to_vec(),
+            )
+        };
+        let mut corners: Vec<Vec<[u32; 4]>> = vec![Vec::new(); n];
+        for &[a, b, c] in &skin.triangles {
+            for v in [a, b, c] {
+                corners[v as usize].push([a, b, c, 0]);
+            }
+        }
+        let mut data = Self {
+            anchors,
+            compressed_push: skin.compressed_edges_push,
+            ..Default::default()
+        };
+        for i in 0..n {
+            let edge_first = data.edges.len() as u32;
+            for h in adj.range(i) {
+                let j = adj.neighbors[h];
+                // The lower end's rest length, as the CPU's spring table.
+                let rest = if (j as usize) > i {
+                    skin.rest_length[h]
+                } else {
+                    skin.rest_length[skin.reverse[h] as usize]
+                };
+                data.edges.push(GpuEdge {
+                    other: j,
+                    k: skin.edge_stiffness[h],
+                    rest,
+                    pad: 0,
+                });
+            }
+            let tri_first = data.triangles.len() as u32;
+            data.triangles.extend_from_slice(&corners[i]);
+            data.points.push(GpuPoint {
+                slot: slot[i],
+                edge_first,
+                edge_end: data.edges.len() as u32,
+                tri_first,
+                tri_end: data.triangles.len() as u32,
+                inv_ksum: inv_ksum[i],
+                anchor_k: skin.anchor_stiffness[i],
+                pad: 0,
+            });
+        }
+        (data.order, data.colors) = coloring(skin);
+        data.statics
+            .extend(skin.virtual_anchor.iter().map(|&v| pad(v)));
+        data.statics
+            .extend(skin.rest_positions.iter().map(|&v| pad(v)));
+        Ok(data)
+    }
+
+    /// Whether the passes run `settings` as the CPU would: the
+    /// Gauss–Seidel order (one dispatch per colour) or plain Jacobi, the
+    /// normalised sum. Sleeping is a CPU saving the passes do not make:
+    /// they relax every point (a sleeping point would move by less than
+    /// [`RelaxSettings::sleep`] if it did).
+    ///
+    /// # Errors
+    ///
+    /// [`GpuError::Unsupported`] naming the first setting they do not.
+    pub fn supports(settings: &RelaxSettings) -> Result<(), GpuError> {
+        let no = |what| Err(GpuError::Unsupported(what));
+        if settings.sum != SpringSum::Normalized {
+            return no("the literal sum");
+        }
+        if settings.order == SweepOrder::Jacobi && settings.chebyshev {
+            return no("Chebyshev acceleration");
+        }
+        if settings.collide {
+            return no("collision");
+        }
+        if settings.contact {
+            return no("crease contact");
+        }
+        if settings.tissue_floor {
+            return no("the tissue floor");
+        }
+        if settings.mush > 0 {
+            return no("Delta Mush");
+        }
+        Ok(())
+    }
+
+    /// Skin points.
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    /// Whether it has no points (never, once made).
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+
+    /// This frame's matrices, all that goes up per frame: per anchor
+    /// ellipsoid, its parameterised → animal-frame map and the inverse
+    /// (three rows of a row-major 3×4 each).
+    pub fn frames(&self, ellipsoids: &[PlacedEllipsoid]) -> Vec<[f32; 4]> {
+        let mut out = Vec::with_capacity(self.anchors.len() * 6);
+        for &e in &self.anchors {
+            let Some(e) = ellipsoids.get(e as usize) else {
+                out.extend([[0.0; 4]; 6]);
+                continue;
+            };
+            // As the CPU's reprojection and store (`SkinState`).
+            let world = Affine3A::from_scale_rotation_translation(
+                e.axes,
+                e.to_world.rotation,
+                e.to_world.translation.into(),
+            );
+            let inv = e.to_local;
+            let r = Mat3A::from_quat(inv.rotation);
+            let s = Vec3A::ONE / Vec3A::from(e.axes);
+            let local = Affine3A::from_mat3_translation(
+                Mat3A::from_cols(r.x_axis * s, r.y_axis * s, r.z_axis * s).into(),
+                (inv.translation * s).into(),
+            );
+            for m in [world, local] {
+                let (c, t) = (m.matrix3, m.translation);
+                out.push([c.x_axis.x, c.y_axis.x, c.z_axis.x, t.x]);
+                out.push([c.x_axis.y, c.y_axis.y, c.z_axis.y, t.y]);
+                out.push([c.x_axis.z, c.y_axis.z, c.z_axis.z, t.z]);
+            }
+        }
+        out
+    }
+}
+
+/// A greedy colouring of the skin's edges, each point the lowest colour
+/// none of its lower neighbours has (the CPU's Gauss–Seidel colouring): the
+/// points by colour, and each colour's run of them.
+fn coloring(skin: &Skin) -> (Vec<u32>, Vec<(u32, u32)>) {
+    let n = skin.len();
+    let adj = &skin.adjacency;
+    let mut color = vec![u32::MAX; n];
+    let mut taken = Vec::new();
+    for i in 0..n {
+        taken.clear();
+        taken.resize(adj.range(i).len() + 1, false);
+        for h in adj.range(i) {
+            let c = color.get(adj.neighbors[h] as usize).copied();
+            if let Some(c) = c.filter(|&c| (c as usize) < taken.len()) {
+                taken[c as usize] = true;
+            }
+        }
+        color[i] = taken.iter().position(|t| !t).unwrap_or(taken.len()) as u32;
+    }
+    let mut order: Vec<u32> = (0..n as u32).collect();
+    order.sort_by_key(|&i| (color[i as usize], i));
+    let mut runs: Vec<(u32, u32)> = Vec::new();
+    for (k, &i) in order.iter().enumerate() {
+        match runs.last_mut() {
+            Some((first, count)) if color[order[*first as usize] as usize] == color[i as usize] => {
+                *count += 1;
+            }
+            _ => runs.push((k as u32, 1)),
+        }
+    }
+    (order, runs)
+}
+
+/// Bytes between two colours' entries in the sweep uniform (WebGPU's
+/// `minUniformBufferOffsetAlignment` at its largest).
+const SWEEP_STRIDE: u64 = 256;
+
+/// The passes' pipelines on one device, made once.
+#[derive(Debug)]
+pub struct GpuRelax {
+    layout: wgpu::BindGroupLayout,
+    sweep_layout: wgpu::BindGroupLayout,
+    gauss_seidel: wgpu::ComputePipeline,
+    reproject: wgpu::ComputePipeline,
+    relax: [wgpu::ComputePipeline; 2],
+    store: [wgpu::ComputePipeline; 2],
+    normals: [wgpu::ComputePipeline; 2],
+}
+
+impl GpuRelax {
+    /// Compiles the passes on `device`.
+    pub fn new(device: &wgpu::Device) -> Self {
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("bevy_fauna skin"),
+            source: wgpu::ShaderSource::Wgsl(SHADER.into()),
+        });
+        let storage = |binding, read_only| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: wgpu::ShaderStages::COMPUTE,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Storage { read_only },
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            },
+            count: None,
+        };
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("bevy_fauna skin"),
+            entries: &[
+                wgpu::BindGroupLayoutEntry {
+                    binding: 0,
+                    visibility: wgpu::ShaderStages::COMPUTE,
+                    ty: wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Uniform,
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    },
+                    count: None,
+                },
+                storage(1, true),
+                storage(2, true),
+                storage(3, true),
+                storage(4, true),
+                storage(5, true),
+                storage(6, false),
+                storage(7, true),
+            ],
+        });
+        let sweep_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("bevy_fauna skin sweep"),
+            entries: &[wgpu::BindGroupLayoutEntry {
+                binding: 0,
+                visibility: wgpu::ShaderStages::COMPUTE,
+                ty: wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Uniform,
+                    has_dynamic_offset: true,
+                    min_binding_size: std::num::NonZeroU64::new(16),
+                },
+                count: None,
+            }],
+        });
+        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("bevy_fauna skin"),
+            bind_group_layouts: &[Some(&layout), Some(&sweep_layout)],
+            immediate_size: 0,
+        });
+        let pipeline = |entry: &str| {
+            device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(entry),
+                layout: Some(&pipeline_layout),
+                module: &module,
+                entry_point: Some(entry),
+                compilation_options: Default::default(),
+                cache: None,
+            })
+        };
+        Self {
+            reproject: pipeline("reproject"),
+            relax: [pipeline("relax_ab"), pipeline("relax_ba")],
+            store: [pipeline("store_a"), pipeline("store_b")],
+            normals: [pipeline("normals_a"), pipeline("normals_b")],
+            gauss_seidel: pipeline("gauss_seidel"),
+            layout,
+            sweep_layout,
+        }
+    }
+}
+
+/// One animal's buffers on the device and the bind group over them.
+#[derive(Debug)]
+pub struct GpuSkinBuffers {
+    points: u32,
+    /// Each colour's run, for the dispatches.
+    colors: Vec<(u32, u32)>,
+    /// The Gauss–Seidel order, or Jacobi.
+    gauss_seidel: bool,
+    iterations: u32,
+    sweep_group: wgpu::BindGroup,
+    frames: wgpu::Buffer,
+    state: wgpu::Buffer,
+    bind_group: wgpu::BindGroup,
+}
+
+fn bytes_of<T: Copy + ToBytes, const N: usize>(v: &[[T; N]]) -> Vec<u8> {
+    v.iter().flatten().flat_map(|x| x.to_bytes()).collect()
+}
+
+/// Little-endian bytes of a 32-bit scalar (what the buffers hold).
+trait ToBytes {
+    fn to_bytes(&self) -> [u8; 4];
+}
+
+impl ToBytes for f32 {
+    fn to_bytes(&self) -> [u8; 4] {
+        self.to_le_bytes()
+    }
+}
+
+impl ToBytes for u32 {
+    fn to_bytes(&self) -> [u8; 4] {
+        self.to_le_bytes()
+    }
+}
+
+impl GpuSkinBuffers {
+    /// The buffers of an animal wearing `data`'s skin, its state taken
+    /// from `state` (the stored local positions, the normals) as the CPU
+    /// has it now: the GPU goes on from where the CPU is.
+    pub fn new(
+        device: &wgpu::Device,
+        relax: &GpuRelax,
+        data: &GpuSkinData,
+        skin: &Skin,
+        state: &SkinState,
+        settings: &RelaxSettings,
+    ) -> Self {
+        let n = data.len();
+        let usage = wgpu::BufferUsages::STORAGE;
+        let init = |label, contents: &[u8], usage| {
+            device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some(label),
+                contents,
+                usage,
+            })
+        };
+        let wrinkles = u32::from(settings.wrinkles || data.compressed_push);
+        let params = init(
+            "bevy_fauna skin params",
+            &bytes_of(&[[n as u32, wrinkles, 0, 0]]),
+            wgpu::BufferUsages::UNIFORM,
+        );
+        let frames = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("bevy_fauna skin frames"),
+            size: (data.anchors.len().max(1) * 6 * 16) as u64,
+            usage: usage | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let points: Vec<[u32; 8]> = data
+            .points
+            .iter()
+            .map(|p| {
+                [
+                    p.slot,
+                    p.edge_first,
+                    p.edge_end,
+                    p.tri_first,
+                    p.tri_end,
+                    p.inv_ksum.to_bits(),
+                    p.anchor_k.to_bits(),
+                    0,
+                ]
+            })
+            .collect();
+        let edges: Vec<[u32; 4]> = data
+            .edges
+            .iter()
+            .map(|e| [e.other, e.k.to_bits(), e.rest.to_bits(), 0])
+            .collect();
+        // Never an empty binding.
+        let nonempty = |v: &[[u32; 4]]| {
+            if v.is_empty() {
+                vec![[0u32; 4]]
+            } else {
+                v.to_vec()
+            }
+        };
+        let points = init("bevy_fauna skin points", &bytes_of(&points), usage);
+        let edges = init("bevy_fauna skin edges", &bytes_of(&nonempty(&edges)), usage);
+        let triangles = init(
+            "bevy_fauna skin triangles",
+            &bytes_of(&nonempty(&data.triangles)),
+            usage,
+        );
+        let statics = init("bevy_fauna skin statics", &bytes_of(&data.statics), usage);
+        let order: Vec<u8> = data.order.iter().flat_map(|i| i.to_le_bytes()).collect();
+        let order = init("bevy_fauna skin order", &order, usage);
+        // One entry per colour, `SWEEP_STRIDE` apart.
+        let mut sweeps = vec![0u8; data.colors.len().max(1) * SWEEP_STRIDE as usize];
+        for (c, &(first, count)) in data.colors.iter().enumerate() {
+            let at = c * SWEEP_STRIDE as usize;
+            let entry = [first, count, settings.over_relaxation.to_bits(), 0];
+            sweeps[at..at + 16].copy_from_slice(&bytes_of(&[entry]));
+        }
+        let sweeps = init(
+            "bevy_fauna skin sweeps",
+            &sweeps,
+            wgpu::BufferUsages::UNIFORM,
+        );
+        let sweep_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("bevy_fauna skin sweep"),
+            layout: &relax.sweep_layout,
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                    buffer: &sweeps,
+                    offset: 0,
+                    size: std::num::NonZeroU64::new(16),
+                }),
+            }],
+        });
+        let mut start = vec![[0.0f32; 4]; 5 * n];
+        for (i, l) in state.local(skin).iter().take(n).enumerate() {
+            start[i] = pad(*l);
+        }
+        for (i, v) in state.normals.iter().take(n).enumerate() {
+            start[4 * n + i] = pad(*v);
+        }
+        let state = init(
+            "bevy_fauna skin state",
+            &bytes_of(&start),
+            usage | wgpu::BufferUsages::COPY_SRC,
+        );
+        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("bevy_fauna skin"),
+            layout: &relax.layout,
+            entries: &[
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: params.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: frames.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 2,
+                    resource: points.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 3,
+                    resource: edges.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 4,
+                    resource: triangles.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 5,
+                    resource: statics.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 6,
+                    resource: state.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 7,
+                    resource: order.as_entire_binding(),
+                },
+            ],
+        });
+        Self {
+            points: n as u32,
+            colors: data.colors.clone(),
+            gauss_seidel: settings.order == SweepOrder::GaussSeidel,
+            iterations: settings.iterations,
+            sweep_group,
+            frames,
+            state,
+            bind_group,
+        }
+    }
+
+    /// Writes this frame's matrices ([`GpuSkinData::frames`]).
+    pub fn write_frames(&self, queue: &wgpu::Queue, frames: &[[f32; 4]]) {
+        if !frames.is_empty() {
+            queue.write_buffer(&self.frames, 0, &bytes_of(frames));
+        }
+    }
+
+    /// Records one frame's passes: reproject, the iterations (per colour
+    /// in the Gauss–Seidel order, or Jacobi's ping-pong), store, normals.
+    pub fn encode(&self, relax: &GpuRelax, encoder: &mut wgpu::CommandEncoder) {
+        let groups = self.points.div_ceil(WORKGROUP);
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some("bevy_fauna skin"),
+            timestamp_writes: None,
+        });
+        pass.set_bind_group(0, &self.bind_group, &[]);
+        pass.set_bind_group(1, &self.sweep_group, &[0]);
+        pass.set_pipeline(&relax.reproject);
+        pass.dispatch_workgroups(groups, 1, 1);
+        if self.gauss_seidel {
+            pass.set_pipeline(&relax.gauss_seidel);
+            for _ in 0..self.iterations {
+                for (c, &(_, count)) in self.colors.iter().enumerate() {
+                    let offset = (c as u64 * SWEEP_STRIDE) as u32;
+                    pass.set_bind_group(1, &self.sweep_group, &[offset]);
+                    pass.dispatch_workgroups(count.div_ceil(WORKGROUP), 1, 1);
+                }
+            }
+        } else {
+            for it in 0..self.iterations {
+                pass.set_pipeline(&relax.relax[(it % 2) as usize]);
+                pass.dispatch_workgroups(groups, 1, 1);
+            }
+        }
+        let last = self.last_iterate();
+        pass.set_pipeline(&relax.store[last]);
+        pass.dispatch_workgroups(groups, 1, 1);
+        pass.set_pipeline(&relax.normals[last]);
+        pass.dispatch_workgroups(groups, 1, 1);
+    }
+
+    /// Which iterate holds the relaxed positions (0: the first).
+    fn last_iterate(&self) -> usize {
+        if self.gauss_seidel {
+            0
+        } else {
+            (self.iterations % 2) as usize
+        }
+    }
+
+    /// Where in the state buffer (in points) the relaxed positions are.
+    pub fn positions_at(&self) -> u64 {
+        u64::from(self.points) * (1 + self.last_iterate() as u64)
+    }
+
+    /// The state buffer: the stored local positions, the two iterates, the
+    /// virtual anchors in the animal frame and the normals, `n` points
+    /// (16 bytes each) apiece.
+    pub fn state(&self) -> &wgpu::Buffer {
+        &self.state
+    }
+
+    /// Skin points.
+    pub fn len(&self) -> usize {
+        self.points as usize
+    }
+
+    /// Whether it has no points (never, once made).
+    pub fn is_empty(&self) -> bool {
+        self.points == 0
+    }
+
+    /// Reads the relaxed positions and the normals back (waiting for the
+    /// device): for tests and tools, never per frame in a game.
+    ///
+    /// # Errors
+    ///
+    /// [`GpuError::NoDevice`] when the device is lost or the map fails.
+    pub fn read_back(
+        &self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+    ) -> Result<(Vec<Vec3>, Vec<Vec3>), GpuError> {
+        let n = self.points as u64;
+        let staging = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("bevy_fauna skin read back"),
+            size: 2 * n * 16,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let mut encoder = device.create_command_encoder(&Default::default());
+        encoder.copy_buffer_to_buffer(&self.state, self.positions_at() * 16, &staging, 0, n * 16);
+        encoder.copy_buffer_to_buffer(&self.state, 4 * n * 16, &staging, n * 16, n * 16);
+        queue.submit([encoder.finish()]);
+        let slice = staging.slice(..);
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| GpuError::NoDevice(e.to_string()))?;
+        rx.recv()
+            .map_err(|e| GpuError::NoDevice(e.to_string()))?
+            .map_err(|e| GpuError::NoDevice(e.to_string()))?;
+        let bytes = slice.get_mapped_range();
+        let f: Vec<f32> = bytes
+            .chunks_exact(4)
+            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+            .collect();
+        let v: Vec<Vec3> = f
+            .chunks_exact(4)
+            .map(|c| Vec3::new(c[0], c[1], c[2]))
+            .collect();
+        drop(bytes);
+        staging.unmap();
+        let (p, nrm) = v.split_at(n as usize);
+        Ok((p.to_vec(), nrm.to_vec()))
+    }
+}
+
+/// A headless device of its own (no window, no Bevy app): the first
+/// adapter the platform offers (on a machine without a GPU, Mesa's
+/// lavapipe where it is installed).
+///
+/// # Errors
+///
+/// [`GpuError::NoDevice`] when there is no adapter or it gives no device.
+pub fn request_device() -> Result<(wgpu::Device, wgpu::Queue), GpuError> {
+    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle());
+    let adapter = bevy::tasks::block_on(instance.request_adapter(&Default::default()))
+        .map_err(|e| GpuError::NoDevice(e.to_string()))?;
+    bevy::tasks::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+        label: Some("bevy_fauna"),
+        required_limits: adapter.limits(),
+        ..Default::default()
+    }))
+    .map_err(|e| GpuError::NoDevice(e.to_string()))
+}

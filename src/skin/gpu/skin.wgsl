@@ -1,0 +1,235 @@
+// The skin moved on the GPU (paper §3.8): reprojection of every point from
+// its anchor ellipsoid's new frame, the relaxation's Jacobi iterations
+// (eq. 16–17, the normalised sum), the store back into the ellipsoid
+// frames, and the area-weighted vertex normals. One invocation per skin
+// point; `skin::gpu` (Rust) packs the buffers and says what each holds.
+//
+// WebGPU's baseline only: six storage buffers (of the eight a stage may
+// have), no native-only feature, no infinities or NaN relied upon (a step
+// that is not finite is caught by its bits).
+
+struct Params {
+    // Skin points.
+    points: u32,
+    // 1: compressed springs push (wrinkles); 0: their factor is clamped at 0.
+    wrinkles: u32,
+    _pad0: u32,
+    _pad1: u32,
+}
+
+struct Point {
+    // The point's anchor ellipsoid, as its place in `frames`.
+    slot: u32,
+    // Its half-edges in `edges`, and its triangles in `triangles`.
+    edge_first: u32,
+    edge_end: u32,
+    tri_first: u32,
+    tri_end: u32,
+    // 1 / Σk over its springs and virtual anchor (0 when that is 0).
+    inv_ksum: f32,
+    // The virtual anchor's k.
+    anchor_k: f32,
+    _pad: u32,
+}
+
+struct Edge {
+    // The point at the other end.
+    other: u32,
+    // This end's spring constant.
+    k: f32,
+    // The rest length (the lower end's, as the CPU sweep reads it).
+    rest: f32,
+    _pad: u32,
+}
+
+@group(0) @binding(0) var<uniform> params: Params;
+// Per anchor slot, six rows: parameterised → animal frame (3 rows of a
+// row-major 3×4), then animal → parameterised (3 rows).
+@group(0) @binding(1) var<storage, read> frames: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read> points: array<Point>;
+@group(0) @binding(3) var<storage, read> edges: array<Edge>;
+// Per point, its triangles (three corners, xyz).
+@group(0) @binding(4) var<storage, read> triangles: array<vec4<u32>>;
+// [0, n): the virtual anchors (parameterised); [n, 2n): rest positions.
+@group(0) @binding(5) var<storage, read> statics: array<vec4<f32>>;
+// [0, n): the stored local positions (parameterised, §3.8);
+// [n, 2n) and [2n, 3n): positions, the two iterates of the Jacobi
+// iteration; [3n, 4n): the virtual anchors in the animal frame;
+// [4n, 5n): normals.
+@group(0) @binding(6) var<storage, read_write> state: array<vec4<f32>>;
+// The points by colour of the Gauss–Seidel order: no edge joins two points
+// of one colour.
+@group(0) @binding(7) var<storage, read> order: array<u32>;
+
+// One colour's run of `order` and the over-relaxation (a dynamic offset
+// per colour).
+struct Sweep {
+    first: u32,
+    count: u32,
+    omega: f32,
+    _pad: u32,
+}
+@group(1) @binding(0) var<uniform> sweep: Sweep;
+
+const COINCIDENT: f32 = 1e-12;
+
+fn to_world(slot: u32, p: vec3<f32>) -> vec3<f32> {
+    let r = slot * 6u;
+    let p1 = vec4<f32>(p, 1.0);
+    return vec3<f32>(dot(frames[r], p1), dot(frames[r + 1u], p1), dot(frames[r + 2u], p1));
+}
+
+fn to_local(slot: u32, p: vec3<f32>) -> vec3<f32> {
+    let r = slot * 6u + 3u;
+    let p1 = vec4<f32>(p, 1.0);
+    return vec3<f32>(dot(frames[r], p1), dot(frames[r + 1u], p1), dot(frames[r + 2u], p1));
+}
+
+// Whether every component is finite (by the bits: a shader may assume
+// there are no infinities or NaN and fold a comparison).
+fn finite3(v: vec3<f32>) -> bool {
+    let e = bitcast<vec3<u32>>(v) & vec3<u32>(0x7f800000u);
+    return all(e != vec3<u32>(0x7f800000u));
+}
+
+// Step 4: each point and its virtual anchor from the anchor's new frame.
+@compute @workgroup_size(64)
+fn reproject(@builtin(global_invocation_id) id: vec3<u32>) {
+    let n = params.points;
+    let i = id.x;
+    if i >= n {
+        return;
+    }
+    let slot = points[i].slot;
+    state[n + i] = vec4<f32>(to_world(slot, state[i].xyz), 0.0);
+    state[3u * n + i] = vec4<f32>(to_world(slot, statics[i].xyz), 0.0);
+}
+
+// Step 5, one Jacobi iteration from the iterate at `src` into `dst`
+// (eq. 16: each spring's displacement (l_p − l_r) / l_p · d, times k;
+// eq. 17 with the normalised sum: P += Σ k Dp / Σ k).
+fn relax(i: u32, src: u32, dst: u32) {
+    state[dst + i] = vec4<f32>(stepped(i, src, 1.0), 0.0);
+}
+
+// Point `i` stepped from the positions at `src`, the step carried `omega`
+// times as far.
+fn stepped(i: u32, src: u32, omega: f32) -> vec3<f32> {
+    let n = params.points;
+    let pt = points[i];
+    let p = state[src + i].xyz;
+    var sum = vec3<f32>(0.0);
+    for (var h = pt.edge_first; h < pt.edge_end; h++) {
+        let e = edges[h];
+        let d = state[src + e.other].xyz - p;
+        let lp2 = dot(d, d);
+        if lp2 > e.rest * e.rest * COINCIDENT {
+            var c = 1.0 - e.rest * inverseSqrt(lp2);
+            if params.wrinkles == 0u {
+                c = max(c, 0.0);
+            }
+            sum += e.k * c * d;
+        } else if e.rest > 0.0 {
+            // Coincident: apart by 1 % of the rest length along the
+            // rest-pose direction.
+            let r = statics[n + i].xyz - statics[n + e.other].xyz;
+            let l2 = dot(r, r);
+            var dir = vec3<f32>(1.0, 0.0, 0.0);
+            if l2 > 0.0 {
+                dir = r * inverseSqrt(l2);
+            }
+            sum += e.k * (0.01 * e.rest) * dir;
+        }
+    }
+    // The virtual anchor: rest length 0, so Dp = k (A − P).
+    sum += pt.anchor_k * (state[3u * n + i].xyz - p);
+    var step = sum * pt.inv_ksum;
+    if !finite3(step) {
+        step = vec3<f32>(0.0);
+    }
+    return p + omega * step;
+}
+
+// Step 5 in the Gauss–Seidel order, one colour: its points step in place
+// (they never neighbour each other, so none reads another's new position),
+// each step carried `omega` times as far (successive over-relaxation).
+@compute @workgroup_size(64)
+fn gauss_seidel(@builtin(global_invocation_id) id: vec3<u32>) {
+    if id.x >= sweep.count {
+        return;
+    }
+    let n = params.points;
+    let i = order[sweep.first + id.x];
+    state[n + i] = vec4<f32>(stepped(i, n, sweep.omega), 0.0);
+}
+
+@compute @workgroup_size(64)
+fn relax_ab(@builtin(global_invocation_id) id: vec3<u32>) {
+    let n = params.points;
+    if id.x < n {
+        relax(id.x, n, 2u * n);
+    }
+}
+
+@compute @workgroup_size(64)
+fn relax_ba(@builtin(global_invocation_id) id: vec3<u32>) {
+    let n = params.points;
+    if id.x < n {
+        relax(id.x, 2u * n, n);
+    }
+}
+
+// Step 6: the relaxed point stored back in its ellipsoid's frame.
+fn store(i: u32, src: u32) {
+    state[i] = vec4<f32>(to_local(points[i].slot, state[src + i].xyz), 0.0);
+}
+
+@compute @workgroup_size(64)
+fn store_a(@builtin(global_invocation_id) id: vec3<u32>) {
+    let n = params.points;
+    if id.x < n {
+        store(id.x, n);
+    }
+}
+
+@compute @workgroup_size(64)
+fn store_b(@builtin(global_invocation_id) id: vec3<u32>) {
+    let n = params.points;
+    if id.x < n {
+        store(id.x, 2u * n);
+    }
+}
+
+// Step 7: area-weighted vertex normals; a point whose triangles have no
+// area keeps its normal.
+fn normal(i: u32, src: u32) {
+    let n = params.points;
+    let pt = points[i];
+    var acc = vec3<f32>(0.0);
+    for (var t = pt.tri_first; t < pt.tri_end; t++) {
+        let c = triangles[t];
+        let a = state[src + c.x].xyz;
+        acc += cross(state[src + c.y].xyz - a, state[src + c.z].xyz - a);
+    }
+    let l2 = dot(acc, acc);
+    // Normal range only (1.1754944e-38: the smallest normal f32).
+    if l2 >= 1.1754944e-38 && finite3(vec3<f32>(l2)) {
+        state[4u * n + i] = vec4<f32>(acc * inverseSqrt(l2), 0.0);
+    }
+}
+
+@compute @workgroup_size(64)
+fn normals_a(@builtin(global_invocation_id) id: vec3<u32>) {
+    let n = params.points;
+    if id.x < n {
+        normal(id.x, n);
+    }
+}
+
+@compute @workgroup_size(64)
+fn normals_b(@builtin(global_invocation_id) id: vec3<u32>) {
+    let n = params.points;
+    if id.x < n {
+        normal(id.x, 2u * n);
+    }
+}

@@ -1,0 +1,279 @@
+//! The GPU skin's compute passes (`skin::gpu`) against the CPU path of the
+//! same iteration (plain Jacobi, the normalised sum), on a real device:
+//! Mesa's lavapipe here and in CI (software Vulkan on the CPU cores),
+//! whatever GPU a machine has elsewhere.
+//!
+//! Where no adapter can be had the tests say so and pass, unless
+//! `FAUNA_GPU_TESTS=require` (CI sets it, having installed lavapipe): then
+//! no device is a failure.
+#![cfg(feature = "render")]
+
+use bevy::math::Vec3;
+use bevy_fauna::anatomy::{Anatomy, AnatomyState};
+use bevy_fauna::animation::JointClip;
+use bevy_fauna::parts::convert::load_or_grow;
+use bevy_fauna::parts::load::AnimalParts;
+use bevy_fauna::skin::gpu::{GpuError, GpuRelax, GpuSkinBuffers, GpuSkinData, request_device};
+use bevy_fauna::skin::{RelaxSettings, SkinState, SweepOrder};
+
+/// The device, or `None` (said on stderr) where there is none and none is
+/// required.
+fn device() -> Option<(wgpu::Device, wgpu::Queue)> {
+    match request_device() {
+        Ok(d) => Some(d),
+        Err(e) if std::env::var("FAUNA_GPU_TESTS").as_deref() == Ok("require") => {
+            panic!("FAUNA_GPU_TESTS=require and {e}")
+        }
+        Err(e) => {
+            eprintln!("skipped: {e} (install mesa-vulkan-drivers for lavapipe)");
+            None
+        }
+    }
+}
+
+/// The settings both paths run: what the GPU passes implement.
+fn jacobi() -> RelaxSettings {
+    RelaxSettings {
+        order: SweepOrder::Jacobi,
+        chebyshev: false,
+        sleep: 0.0,
+        ..Default::default()
+    }
+}
+
+fn spec(name: &str) -> String {
+    format!(
+        "{}/assets/animals/{name}/{name}.animal.ron",
+        env!("CARGO_MANIFEST_DIR")
+    )
+}
+
+/// One animal's skin, anatomy and rest diagonal.
+fn animal(name: &str) -> (Anatomy, bevy_fauna::skin::Skin, f32) {
+    let parts = AnimalParts::load(spec(name)).unwrap();
+    let anatomy = Anatomy::try_from(&parts).unwrap();
+    let (skin, _) = load_or_grow(&anatomy, &parts).unwrap().unwrap();
+    let (lo, hi) = bevy_fauna::skin::point_bounds(&skin.rest_positions);
+    (anatomy, skin, (hi - lo).length())
+}
+
+/// Per frame (far apart in a sweep of every joint: each starts far from
+/// its answer), the GPU's positions and normals under `settings`, beside
+/// the CPU's under each of `cpu` (the same skin, the same frames).
+#[expect(clippy::type_complexity, reason = "a test's frames, as they come")]
+fn frames(
+    (device, queue): &(wgpu::Device, wgpu::Queue),
+    relax: &GpuRelax,
+    name: &str,
+    frames: usize,
+    settings: &RelaxSettings,
+    cpu: &[RelaxSettings],
+) -> (f32, Vec<(Vec<Vec3>, Vec<Vec3>, Vec<SkinState>)>) {
+    let (anatomy, skin, diagonal) = animal(name);
+    GpuSkinData::supports(settings).unwrap();
+    let data = GpuSkinData::new(&skin).unwrap();
+    let mut states: Vec<SkinState> = cpu
+        .iter()
+        .map(|_| SkinState::new(&skin, &anatomy))
+        .collect();
+    let gpu = GpuSkinBuffers::new(device, relax, &data, &skin, &states[0], settings);
+    let clip = JointClip::sweep(&anatomy, 60.0, 0.5);
+    let mut pose = anatomy.rest_pose();
+    let mut placed = AnatomyState::default();
+    let mut out = Vec::new();
+    for f in 0..frames {
+        clip.sample(clip.duration * (f as f32 + 0.5) / frames as f32, &mut pose);
+        placed.update(&anatomy, &pose);
+        for (state, s) in states.iter_mut().zip(cpu) {
+            state.step(&skin, &placed.ellipsoids, s);
+        }
+        gpu.write_frames(queue, &data.frames(&placed.ellipsoids));
+        let mut encoder = device.create_command_encoder(&Default::default());
+        gpu.encode(relax, &mut encoder);
+        queue.submit([encoder.finish()]);
+        let (positions, normals) = gpu.read_back(device, queue).unwrap();
+        out.push((positions, normals, states.clone()));
+    }
+    (diagonal, out)
+}
+
+/// Over `frames` frames, the largest distance between the GPU's and the
+/// CPU's points under the same settings, over the rest diagonal; the
+/// largest angle between their normals (degrees); the NaN count.
+fn parity(
+    dev: &(wgpu::Device, wgpu::Queue),
+    relax: &GpuRelax,
+    name: &str,
+    frames_: usize,
+    settings: &RelaxSettings,
+) -> (f32, f32, usize) {
+    let (diagonal, run) = frames(
+        dev,
+        relax,
+        name,
+        frames_,
+        settings,
+        std::slice::from_ref(settings),
+    );
+    let (mut worst, mut worst_angle, mut nan) = (0.0f32, 0.0f32, 0);
+    for (positions, normals, cpu) in &run {
+        let cpu = &cpu[0];
+        nan += positions
+            .iter()
+            .chain(normals)
+            .filter(|p| !p.is_finite())
+            .count();
+        for (g, c) in positions.iter().zip(&cpu.positions) {
+            worst = worst.max(g.distance(*c) / diagonal);
+        }
+        for (g, c) in normals.iter().zip(&cpu.normals) {
+            // (By the cross product: `acos` near 1 is blind below 0.04°.)
+            let angle = g.cross(*c).length().atan2(g.dot(*c));
+            worst_angle = worst_angle.max(angle.to_degrees());
+        }
+    }
+    (worst, worst_angle, nan)
+}
+
+const GROWN: [&str; 6] = ["two_armed", "cat", "bird", "lizard", "toad", "human"];
+
+/// On every grown animal of the menagerie: the GPU's points within 1e-5 of
+/// the diagonal of the CPU's under plain Jacobi (the issue asks 1e-4),
+/// normals within 0.05°, no NaN. The difference is rounding alone: each
+/// point gathers its springs on the GPU, the CPU scatters each spring's
+/// reaction to its other end.
+#[test]
+fn the_gpu_passes_match_the_cpu_jacobi_iteration_on_every_grown_animal() {
+    let Some(dev) = device() else {
+        return;
+    };
+    let relax = GpuRelax::new(&dev.0);
+    for name in GROWN {
+        let (d, angle, nan) = parity(&dev, &relax, name, 4, &jacobi());
+        eprintln!("jacobi {name}: {d:.2e} of the diagonal, normals {angle:.4}°, {nan} NaN");
+        assert_eq!(nan, 0, "{name}");
+        assert!(d < 1e-5, "{name}: {d:e} of the diagonal");
+        assert!(angle < 0.05, "{name}: normals {angle}° apart");
+    }
+}
+
+/// The default order, Gauss–Seidel over-relaxed by 1.5: one dispatch per
+/// colour on the GPU, the CPU stepping eight points at a time in the same
+/// colour order (a block of eight spanning two colours would read its
+/// points' positions from before the block, where the GPU's later colour
+/// reads the earlier one's new ones; on these skins they agree to
+/// rounding). Within 1e-5 of the diagonal of the CPU's (the issue asks
+/// 1e-4); and, the same test the CPU's default has
+/// (`tests/menagerie.rs`), at least as close to the converged skin as five
+/// plain Jacobi iterations.
+#[test]
+fn the_gpu_gauss_seidel_sweeps_match_the_cpus_and_converge_as_far() {
+    let Some(dev) = device() else {
+        return;
+    };
+    let relax = GpuRelax::new(&dev.0);
+    let default = RelaxSettings {
+        sleep: 0.0,
+        simd: false,
+        ..Default::default()
+    };
+    assert_eq!(default.order, SweepOrder::GaussSeidel);
+    let five = RelaxSettings {
+        iterations: 5,
+        ..jacobi()
+    };
+    let converged = RelaxSettings {
+        iterations: 60,
+        ..default.clone()
+    };
+    for name in GROWN {
+        let (diagonal, run) = frames(
+            &dev,
+            &relax,
+            name,
+            4,
+            &default,
+            &[default.clone(), five.clone(), converged.clone()],
+        );
+        let (mut apart, mut sums) = (0.0f32, [0.0f64; 3]);
+        for (positions, _, cpu) in &run {
+            for (k, (g, c)) in positions.iter().zip(&cpu[0].positions).enumerate() {
+                apart = apart.max(g.distance(*c) / diagonal);
+                let goal = cpu[2].positions[k];
+                sums[0] += f64::from(g.distance(goal));
+                sums[1] += f64::from(c.distance(goal));
+                sums[2] += f64::from(cpu[1].positions[k].distance(goal));
+            }
+        }
+        eprintln!(
+            "gauss-seidel {name}: {apart:.2e} of the diagonal from the CPU's; from converged, summed: gpu {:.4}, cpu {:.4}, five jacobi {:.4}",
+            sums[0], sums[1], sums[2]
+        );
+        assert!(apart < 1e-5, "{name}: {apart:e} of the diagonal");
+        assert!(sums[0] <= sums[2], "{name}: {sums:?}");
+    }
+}
+
+/// The check can fail: a frame the GPU is not told of (its matrices left
+/// at the rest pose's) puts it far from the CPU's skin.
+#[test]
+fn a_frame_the_gpu_misses_shows() {
+    let Some((device, queue)) = device() else {
+        return;
+    };
+    let relax = GpuRelax::new(&device);
+    let parts = AnimalParts::load(spec("two_armed")).unwrap();
+    let anatomy = Anatomy::try_from(&parts).unwrap();
+    let (skin, _) = load_or_grow(&anatomy, &parts).unwrap().unwrap();
+    let settings = jacobi();
+    let data = GpuSkinData::new(&skin).unwrap();
+    let mut cpu = SkinState::new(&skin, &anatomy);
+    let gpu = GpuSkinBuffers::new(&device, &relax, &data, &skin, &cpu, &settings);
+    let rest = AnatomyState::new(&anatomy, &anatomy.rest_pose());
+    gpu.write_frames(&queue, &data.frames(&rest.ellipsoids));
+    let mut pose = anatomy.rest_pose();
+    let elbow = anatomy.tree.find("l_lower_arm").unwrap();
+    pose.set(elbow, bevy::math::Quat::from_rotation_x(1.2));
+    let bent = AnatomyState::new(&anatomy, &pose);
+    cpu.step(&skin, &bent.ellipsoids, &settings);
+    let mut encoder = device.create_command_encoder(&Default::default());
+    gpu.encode(&relax, &mut encoder);
+    queue.submit([encoder.finish()]);
+    let (positions, _) = gpu.read_back(&device, &queue).unwrap();
+    let (lo, hi) = bevy_fauna::skin::point_bounds(&skin.rest_positions);
+    let worst = positions
+        .iter()
+        .zip(&cpu.positions)
+        .map(|(g, c)| g.distance(*c))
+        .fold(0.0f32, f32::max);
+    assert!(worst > 0.01 * (hi - lo).length(), "{worst}");
+}
+
+/// What the passes do not implement is refused, named, and so is a skin
+/// that follows its model's blend: those stay on the CPU.
+#[test]
+fn unsupported_settings_and_skins_are_named() {
+    assert!(GpuSkinData::supports(&RelaxSettings::default()).is_ok());
+    let chebyshev = RelaxSettings {
+        chebyshev: true,
+        ..jacobi()
+    };
+    assert!(matches!(
+        GpuSkinData::supports(&chebyshev),
+        Err(GpuError::Unsupported(s)) if s.contains("Chebyshev")
+    ));
+    let floor = RelaxSettings {
+        tissue_floor: true,
+        ..jacobi()
+    };
+    assert!(GpuSkinData::supports(&floor).is_err());
+    let parts = AnimalParts::load(spec("two_armed")).unwrap();
+    let anatomy = Anatomy::try_from(&parts).unwrap();
+    let (mut skin, _) = load_or_grow(&anatomy, &parts).unwrap().unwrap();
+    assert!(GpuSkinData::new(&skin).is_ok());
+    skin.follow = vec![(0, 0.5)];
+    assert!(matches!(
+        GpuSkinData::new(&skin),
+        Err(GpuError::Unsupported(_))
+    ));
+}
