@@ -69,6 +69,8 @@ struct Options {
     tissue_floor: bool,
     /// Delta Mush passes (`--mush N`; 0 off).
     mush: u32,
+    /// The skins moved in compute passes on the GPU (`--backend gpu`).
+    gpu: bool,
     /// Hold the clip at this time (seconds).
     at: Option<f32>,
     /// Frames saved in a row from `--screenshot` on (`--record N`).
@@ -109,6 +111,13 @@ fn options() -> Result<Options, String> {
                             "--skinning takes anatomy, lbs or dqs, got {other:?}"
                         ));
                     }
+                }
+            }
+            "--backend" => {
+                o.gpu = match value()?.as_str() {
+                    "gpu" => true,
+                    "cpu" => false,
+                    other => return Err(format!("--backend takes cpu or gpu, got {other:?}")),
                 }
             }
             "--jiggle" => o.jiggle = true,
@@ -196,6 +205,11 @@ fn main() {
                 tissue_floor: options.tissue_floor,
                 mush: options.mush,
                 ..Default::default()
+            },
+            backend: if options.gpu {
+                Backend::Gpu
+            } else {
+                Backend::Cpu
             },
             ..Default::default()
         })

@@ -133,6 +133,8 @@ pub mod prelude {
         RigSegments, RigSkin, RigState, SegmentOf, SkinJiggle, SkinMotion, SkinOf, SkinVertices,
         Skinning,
     };
+    #[cfg(feature = "render")]
+    pub use crate::components::{AnimalBackend, Backend};
     pub use crate::ellipsoid::{Ellipsoid, PlacedEllipsoid};
     #[cfg(feature = "render")]
     pub use crate::material::{FaunaMaterialPlugin, SkinMaterial};

@@ -48,6 +48,9 @@ pub struct AnimalLoadError(pub String);
 #[reflect(Component)]
 pub struct AnimalPose(pub Pose);
 
+#[cfg(feature = "render")]
+pub use super::gpu::{AnimalBackend, Backend, SkinOnGpu};
+
 /// Relaxation settings for one animal, overriding
 /// [`crate::FaunaSettings::relax`].
 #[derive(Component, Reflect, Clone, Debug, Default)]

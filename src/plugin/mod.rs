@@ -17,6 +17,8 @@ pub mod components;
 pub mod debug;
 pub mod detail;
 #[cfg(feature = "render")]
+mod gpu;
+#[cfg(feature = "render")]
 pub mod material;
 pub mod rig;
 #[cfg(feature = "gltf")]
@@ -220,6 +222,13 @@ pub struct FaunaSettings {
     /// never shares. (Bevy's default pools give a 2-core machine's compute
     /// pool one thread: nothing is shared there.)
     pub shared_sweep_points: usize,
+    /// Where skins without an
+    /// [`AnimalBackend`](components::AnimalBackend) move (feature
+    /// `render`): on the CPU (the default) or in compute passes on the
+    /// render device, writing the mesh in place
+    /// ([`Backend`](components::Backend)).
+    #[cfg(feature = "render")]
+    pub backend: components::Backend,
 }
 
 impl Default for FaunaSettings {
@@ -231,6 +240,8 @@ impl Default for FaunaSettings {
             jiggle: false,
             reflex: false,
             shared_sweep_points: crate::skin::SHARED_SWEEP_POINTS,
+            #[cfg(feature = "render")]
+            backend: components::Backend::Cpu,
         }
     }
 }

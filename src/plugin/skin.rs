@@ -56,7 +56,8 @@ impl Plugin for FaunaSkinPlugin {
         app.add_systems(
             s,
             skin_bounds.after(write_meshes).in_set(FaunaStep::WriteMesh),
-        );
+        )
+        .add_plugins(super::gpu::FaunaGpuPlugin { schedule: s });
     }
 }
 
@@ -144,6 +145,13 @@ fn per_skin() -> BatchingStrategy {
 /// Skins the anatomy moves.
 type Anatomical = (Without<BakedPlayback>, Without<BlendedSkin>);
 
+/// Skins moved on the CPU (not by the GPU passes, which write their own
+/// meshes).
+#[cfg(feature = "render")]
+type OnCpu = Without<SkinOnGpu>;
+#[cfg(not(feature = "render"))]
+type OnCpu = ();
+
 /// Gives a skin its [`BlendedSkin`] when its animal's [`Skinning`] asks
 /// for a blend (or another blend than the one it has), and takes it off
 /// when not.
@@ -223,7 +231,7 @@ type Relaxing<'a> = (
 /// ([`SkinState::reproject_on`](crate::skin::SkinState::reproject_on),
 /// [`SkinState::relax_on`](crate::skin::SkinState::relax_on)).
 fn relax(
-    mut skins: Query<Relaxing, Anatomical>,
+    mut skins: Query<Relaxing, (Anatomical, OnCpu)>,
     rigs: Query<&RigState>,
     overrides: Query<&AnimalRelax>,
     settings: Res<FaunaSettings>,
@@ -387,7 +395,7 @@ fn compute_normals(mut skins: Query<Drawn, (Anatomical, With<SkinJiggle>)>) {
 
 /// Each moving skin's mesh positions and normals gathered, on every core,
 /// for [`write_meshes`] to swap in.
-fn gather_vertices(mut skins: Query<Drawn, OwnMesh>) {
+fn gather_vertices(mut skins: Query<Drawn, (OwnMesh, OnCpu)>) {
     skins
         .par_iter_mut()
         .batching_strategy(per_skin())
@@ -401,7 +409,7 @@ fn gather_vertices(mut skins: Query<Drawn, OwnMesh>) {
 
 /// Positions and normals into the mesh's own buffers: the gathered ones
 /// swapped in, else copied.
-fn write_meshes(mut skins: Query<Drawn, OwnMesh>, mut meshes: ResMut<Assets<Mesh>>) {
+fn write_meshes(mut skins: Query<Drawn, (OwnMesh, OnCpu)>, mut meshes: ResMut<Assets<Mesh>>) {
     for (v, mut m, d) in &mut skins {
         if SkinDetail::waits(d) {
             continue;

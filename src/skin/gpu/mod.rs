@@ -311,7 +311,9 @@ const SWEEP_STRIDE: u64 = 256;
 pub struct GpuRelax {
     layout: wgpu::BindGroupLayout,
     sweep_layout: wgpu::BindGroupLayout,
+    mesh_layout: wgpu::BindGroupLayout,
     gauss_seidel: wgpu::ComputePipeline,
+    write_mesh: wgpu::ComputePipeline,
     reproject: wgpu::ComputePipeline,
     relax: [wgpu::ComputePipeline; 2],
     store: [wgpu::ComputePipeline; 2],
@@ -375,6 +377,35 @@ impl GpuRelax {
             bind_group_layouts: &[Some(&layout), Some(&sweep_layout)],
             immediate_size: 0,
         });
+        let mesh_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("bevy_fauna skin mesh"),
+            entries: &[
+                wgpu::BindGroupLayoutEntry {
+                    binding: 0,
+                    visibility: wgpu::ShaderStages::COMPUTE,
+                    ty: wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Uniform,
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    },
+                    count: None,
+                },
+                storage(1, false),
+            ],
+        });
+        let mesh_pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("bevy_fauna skin mesh"),
+            bind_group_layouts: &[Some(&layout), Some(&sweep_layout), Some(&mesh_layout)],
+            immediate_size: 0,
+        });
+        let write_mesh = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some("write_mesh"),
+            layout: Some(&mesh_pipeline_layout),
+            module: &module,
+            entry_point: Some("write_mesh"),
+            compilation_options: Default::default(),
+            cache: None,
+        });
         let pipeline = |entry: &str| {
             device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
                 label: Some(entry),
@@ -391,10 +422,24 @@ impl GpuRelax {
             store: [pipeline("store_a"), pipeline("store_b")],
             normals: [pipeline("normals_a"), pipeline("normals_b")],
             gauss_seidel: pipeline("gauss_seidel"),
+            write_mesh,
             layout,
             sweep_layout,
+            mesh_layout,
         }
     }
+}
+
+/// Where a mesh's vertex holds its position and normal, in floats (the
+/// interleaved layout of Bevy's mesh slabs).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct MeshLayout {
+    /// Floats per vertex.
+    pub stride: u32,
+    /// The position's first float.
+    pub position: u32,
+    /// The normal's first float.
+    pub normal: u32,
 }
 
 /// One animal's buffers on the device and the bind group over them.
@@ -407,6 +452,9 @@ pub struct GpuSkinBuffers {
     gauss_seidel: bool,
     iterations: u32,
     sweep_group: wgpu::BindGroup,
+    /// The mesh write's bind group, for the slab, first vertex and layout
+    /// it was made for (a mesh stays where it is from frame to frame).
+    mesh_group: Option<((wgpu::Buffer, u32, MeshLayout), wgpu::BindGroup)>,
     frames: wgpu::Buffer,
     state: wgpu::Buffer,
     bind_group: wgpu::BindGroup,
@@ -585,6 +633,7 @@ impl GpuSkinBuffers {
             gauss_seidel: settings.order == SweepOrder::GaussSeidel,
             iterations: settings.iterations,
             sweep_group,
+            mesh_group: None,
             frames,
             state,
             bind_group,
@@ -630,6 +679,79 @@ impl GpuSkinBuffers {
         pass.dispatch_workgroups(groups, 1, 1);
         pass.set_pipeline(&relax.normals[last]);
         pass.dispatch_workgroups(groups, 1, 1);
+    }
+
+    /// Records the write of the relaxed positions and normals into a mesh's
+    /// vertex buffer in place: `slab` (a buffer with `STORAGE` usage, Bevy's
+    /// mesh slab), the mesh's vertices starting at vertex `first`, each
+    /// `layout` (in floats: stride, position and normal offsets), vertex
+    /// `v` being skin point `v`. After [`Self::encode`].
+    pub fn encode_mesh_write(
+        &mut self,
+        device: &wgpu::Device,
+        relax: &GpuRelax,
+        encoder: &mut wgpu::CommandEncoder,
+        slab: &wgpu::Buffer,
+        first: u32,
+        layout: MeshLayout,
+    ) {
+        let key = (slab.clone(), first, layout);
+        if self.mesh_group.as_ref().is_none_or(|(k, _)| *k != key) {
+            let group = self.mesh_group_for(device, relax, slab, first, layout);
+            self.mesh_group = Some((key, group));
+        }
+        let Some((_, group)) = &self.mesh_group else {
+            return;
+        };
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some("bevy_fauna skin mesh"),
+            timestamp_writes: None,
+        });
+        pass.set_bind_group(0, &self.bind_group, &[]);
+        pass.set_bind_group(1, &self.sweep_group, &[0]);
+        pass.set_bind_group(2, group, &[]);
+        pass.set_pipeline(&relax.write_mesh);
+        pass.dispatch_workgroups(self.points.div_ceil(WORKGROUP), 1, 1);
+    }
+
+    /// The mesh write's uniform and bind group over `slab`.
+    fn mesh_group_for(
+        &self,
+        device: &wgpu::Device,
+        relax: &GpuRelax,
+        slab: &wgpu::Buffer,
+        first: u32,
+        layout: MeshLayout,
+    ) -> wgpu::BindGroup {
+        let uniform = [
+            first * layout.stride,
+            layout.stride,
+            layout.position,
+            layout.normal,
+            self.positions_at() as u32,
+            0,
+            0,
+            0,
+        ];
+        let uniform = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("bevy_fauna skin mesh layout"),
+            contents: &bytes_of(&[uniform]),
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
+        device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("bevy_fauna skin mesh"),
+            layout: &relax.mesh_layout,
+            entries: &[
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: uniform.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: slab.as_entire_binding(),
+                },
+            ],
+        })
     }
 
     /// Which iterate holds the relaxed positions (0: the first).

@@ -233,3 +233,39 @@ fn normals_b(@builtin(global_invocation_id) id: vec3<u32>) {
         normal(id.x, 2u * n);
     }
 }
+
+// Step 8: positions and normals into the mesh's own vertex buffer, in
+// place (Bevy's mesh slab, interleaved: `stride` floats a vertex, position
+// and normal at their offsets; vertex `v` is skin point `v`).
+struct MeshLayout {
+    // The mesh's first float in the slab.
+    base: u32,
+    stride: u32,
+    position: u32,
+    normal: u32,
+    // The iterate holding the relaxed positions (in points).
+    src: u32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
+}
+@group(2) @binding(0) var<uniform> mesh: MeshLayout;
+@group(2) @binding(1) var<storage, read_write> slab: array<f32>;
+
+@compute @workgroup_size(64)
+fn write_mesh(@builtin(global_invocation_id) id: vec3<u32>) {
+    let n = params.points;
+    let i = id.x;
+    if i >= n {
+        return;
+    }
+    let p = state[mesh.src + i].xyz;
+    let q = state[4u * n + i].xyz;
+    let v = mesh.base + i * mesh.stride;
+    slab[v + mesh.position] = p.x;
+    slab[v + mesh.position + 1u] = p.y;
+    slab[v + mesh.position + 2u] = p.z;
+    slab[v + mesh.normal] = q.x;
+    slab[v + mesh.normal + 1u] = q.y;
+    slab[v + mesh.normal + 2u] = q.z;
+}
