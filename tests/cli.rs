@@ -957,3 +957,43 @@ fn usage_errors_exit_with_2_and_bad_input_with_1() {
     assert_eq!(c, Some(1), "{err}");
     assert!(err.contains("none.animal.ron"), "{err}");
 }
+
+/// `fauna animate --backend gpu` runs the compute passes beside the CPU
+/// path on the same frames and says how far apart they end (lavapipe
+/// here; skipped, saying so, where no device can be had unless
+/// `FAUNA_GPU_TESTS=require`).
+#[test]
+fn animate_on_the_gpu_reports_its_distance_from_the_cpu() {
+    let out = fauna(&[
+        "animate",
+        TWO_ARMED,
+        "--frames",
+        "12",
+        "--backend",
+        "gpu",
+        "--json",
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    if !out.status.success()
+        && err.contains("no GPU device")
+        && std::env::var("FAUNA_GPU_TESTS").as_deref() != Ok("require")
+    {
+        eprintln!("skipped: {err}");
+        return;
+    }
+    assert!(out.status.success(), "{err}");
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["backend"], "gpu");
+    let gpu = &v["gpu"];
+    assert_eq!(gpu["nan_count"], 0, "{v}");
+    // The default settings: the GPU relaxes the points the CPU lets sleep
+    // (they move by less than the sleep threshold).
+    let d = gpu["gpu_deviation_max"].as_f64().unwrap();
+    assert!(d < 1e-4, "{v}");
+    assert!(v["cpu_skin_ms_median"].as_f64().unwrap() > 0.0);
+    // What the passes do not run is refused, named.
+    fails_saying(
+        &["animate", TWO_ARMED, "--backend", "gpu", "--tissue-floor"],
+        &["--backend gpu", "tissue floor"],
+    );
+}

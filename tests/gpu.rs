@@ -20,7 +20,7 @@ use bevy_fauna::skin::{RelaxSettings, SkinState, SweepOrder};
 /// required.
 fn device() -> Option<(wgpu::Device, wgpu::Queue)> {
     match request_device() {
-        Ok(d) => Some(d),
+        Ok((device, queue, _)) => Some((device, queue)),
         Err(e) if std::env::var("FAUNA_GPU_TESTS").as_deref() == Ok("require") => {
             panic!("FAUNA_GPU_TESTS=require and {e}")
         }

@@ -46,9 +46,24 @@ pub struct Args {
     /// `jiggle_max_offset`.
     #[arg(long)]
     pub jiggle: bool,
+    /// Where the skin moves: `cpu`, or `gpu` (the compute passes of
+    /// `skin::gpu` on a headless device of their own, run beside the CPU
+    /// path on the same frames: reports `gpu_deviation_max`, the GPU's
+    /// distance from the CPU's points over the diagonal, and its NaN).
+    #[arg(long, value_name = "cpu|gpu", default_value = "cpu")]
+    pub backend: Backend,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
+}
+
+/// `--backend`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Backend {
+    /// The CPU path only.
+    Cpu,
+    /// The GPU passes beside the CPU path.
+    Gpu,
 }
 
 /// Runs the command.
@@ -112,6 +127,12 @@ pub fn run(args: &Args) -> crate::Result<()> {
     let mut jiggle = args
         .jiggle
         .then(|| bevy_fauna::skin::motion::jiggle::JiggleState::new(&skin));
+    let mut gpu = match args.backend {
+        Backend::Cpu => None,
+        Backend::Gpu => Some(GpuRun::new(&skin, &sim, &settings, args.jiggle)?),
+    };
+    let (mut gpu_deviation, mut gpu_nan, mut cpu_skin) = (0.0f32, 0usize, Vec::new());
+    let mut gpu_side = Vec::new();
     let mut jiggle_max = 0.0f32;
     let mut crossings_max = 0usize;
     let mut lbs_points = Vec::with_capacity(skin.len());
@@ -124,7 +145,9 @@ pub fn run(args: &Args) -> crate::Result<()> {
         clip.sample_activations(f as f32 / fps, &mut state.activations);
         let t = Instant::now();
         state.update(&a, &pose);
+        let t_skin = Instant::now();
         residual = sim.step(&skin, &state.ellipsoids, &settings);
+        cpu_skin.push(t_skin.elapsed().as_secs_f64() * 1e3);
         if let Some(j) = &mut jiggle {
             j.step(&skin, &mut sim.positions, 1.0 / fps);
             sim.compute_normals(&skin);
@@ -134,6 +157,14 @@ pub fn run(args: &Args) -> crate::Result<()> {
         let t = Instant::now();
         lbs.pose(&state.frames, &mut lbs_points);
         lbs_times.push(t.elapsed().as_secs_f64() * 1e3);
+        if let Some(g) = &mut gpu {
+            let (ms, positions) = g.frame(&state.ellipsoids)?;
+            gpu_side.push(ms);
+            gpu_nan += positions.iter().filter(|p| !p.is_finite()).count();
+            for (p, c) in positions.iter().zip(&sim.positions) {
+                gpu_deviation = gpu_deviation.max(p.distance(*c) / diagonal);
+            }
+        }
         max_dist = max_dist.max(sim.max_distance_to_virtual_anchor() / diagonal);
         crossings_max = crossings_max.max(bevy_fauna::skin::intersect::self_intersections(
             &sim.positions,
@@ -151,6 +182,17 @@ pub fn run(args: &Args) -> crate::Result<()> {
     }
     use bevy_fauna::skin::compare::median;
     let (median, lbs_median) = (median(times), median(lbs_times));
+    let cpu_skin_median = bevy_fauna::skin::compare::median(match args.backend {
+        Backend::Cpu => cpu_skin,
+        Backend::Gpu => gpu_side,
+    });
+    let gpu_json = gpu.as_ref().map(|g| {
+        json!({
+            "adapter": g.adapter,
+            "gpu_deviation_max": gpu_deviation,
+            "nan_count": gpu_nan,
+        })
+    });
     if args.lod && herd == 0 {
         return Err(CliError::Usage("--lod needs --herd N".into()));
     }
@@ -175,6 +217,9 @@ pub fn run(args: &Args) -> crate::Result<()> {
                 "collide": settings.collide,
                 "contact": settings.contact,
                 "frame_ms_median": median,
+                "backend": format!("{:?}", args.backend).to_lowercase(),
+                "cpu_skin_ms_median": cpu_skin_median,
+                "gpu": gpu_json,
                 "lbs_frame_ms_median": lbs_median,
                 "herd": herd,
                 "herd_frame_ms_median": herd_median,
@@ -208,6 +253,13 @@ pub fn run(args: &Args) -> crate::Result<()> {
         out!(
             "  frame time (median)           {median:.3} ms (LBS of the same points {lbs_median:.3} ms)"
         );
+        out!("  CPU time in the skin (median)  {cpu_skin_median:.3} ms a frame");
+        if let Some(g) = &gpu {
+            out!(
+                "  GPU ({}) from the CPU's points {gpu_deviation:.2e} of the diagonal at most, {gpu_nan} NaN",
+                g.adapter
+            );
+        }
         if let Some(h) = herd_median {
             out!("  herd of {herd} (headless app)  {h:.3} ms a frame (median)");
         }
@@ -223,10 +275,72 @@ pub fn run(args: &Args) -> crate::Result<()> {
         out!("  self-intersections, worst      {crossings_max} triangle pairs");
         out!("  NaN                            {nan}");
     }
-    if nan > 0 {
-        return Err(CliError::Failed(format!("{nan} non-finite coordinates")));
+    if nan + gpu_nan > 0 {
+        return Err(CliError::Failed(format!(
+            "{} non-finite coordinates",
+            nan + gpu_nan
+        )));
     }
     Ok(())
+}
+
+/// The GPU passes of one animal on a headless device, beside the CPU run.
+struct GpuRun {
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    relax: bevy_fauna::skin::gpu::GpuRelax,
+    data: bevy_fauna::skin::gpu::GpuSkinData,
+    buffers: bevy_fauna::skin::gpu::GpuSkinBuffers,
+    adapter: String,
+}
+
+impl GpuRun {
+    fn new(
+        skin: &bevy_fauna::skin::Skin,
+        sim: &bevy_fauna::skin::SkinState,
+        settings: &bevy_fauna::skin::RelaxSettings,
+        jiggle: bool,
+    ) -> crate::Result<Self> {
+        use bevy_fauna::skin::gpu::{GpuRelax, GpuSkinBuffers, GpuSkinData, request_device};
+        if jiggle {
+            return Err(CliError::Usage("--backend gpu does not jiggle".into()));
+        }
+        let gpu =
+            |e: bevy_fauna::skin::gpu::GpuError| CliError::Input(format!("--backend gpu: {e}"));
+        GpuSkinData::supports(settings).map_err(gpu)?;
+        let data = GpuSkinData::new(skin).map_err(gpu)?;
+        let (device, queue, info) = request_device().map_err(gpu)?;
+        let relax = GpuRelax::new(&device);
+        let buffers = GpuSkinBuffers::new(&device, &relax, &data, skin, sim, settings);
+        Ok(Self {
+            adapter: format!("{} ({:?})", info.name, info.device_type),
+            device,
+            queue,
+            relax,
+            data,
+            buffers,
+        })
+    }
+
+    /// One frame: the CPU's time to send it (matrices up, passes recorded
+    /// and submitted), and the positions read back.
+    fn frame(
+        &mut self,
+        ellipsoids: &[bevy_fauna::ellipsoid::PlacedEllipsoid],
+    ) -> crate::Result<(f64, Vec<bevy::math::Vec3>)> {
+        let t = std::time::Instant::now();
+        self.buffers
+            .write_frames(&self.queue, &self.data.frames(ellipsoids));
+        let mut encoder = self.device.create_command_encoder(&Default::default());
+        self.buffers.encode(&self.relax, &mut encoder);
+        self.queue.submit([encoder.finish()]);
+        let ms = t.elapsed().as_secs_f64() * 1e3;
+        let (positions, _) = self
+            .buffers
+            .read_back(&self.device, &self.queue)
+            .map_err(|e| CliError::Failed(format!("--backend gpu: {e}")))?;
+        Ok((ms, positions))
+    }
 }
 
 /// A herd's run: its median frame, and with level of detail how many

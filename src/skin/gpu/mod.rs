@@ -836,19 +836,20 @@ impl GpuSkinBuffers {
 
 /// A headless device of its own (no window, no Bevy app): the first
 /// adapter the platform offers (on a machine without a GPU, Mesa's
-/// lavapipe where it is installed).
+/// lavapipe where it is installed), and what the adapter says it is.
 ///
 /// # Errors
 ///
 /// [`GpuError::NoDevice`] when there is no adapter or it gives no device.
-pub fn request_device() -> Result<(wgpu::Device, wgpu::Queue), GpuError> {
+pub fn request_device() -> Result<(wgpu::Device, wgpu::Queue, wgpu::AdapterInfo), GpuError> {
     let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle());
     let adapter = bevy::tasks::block_on(instance.request_adapter(&Default::default()))
         .map_err(|e| GpuError::NoDevice(e.to_string()))?;
-    bevy::tasks::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+    let (device, queue) = bevy::tasks::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
         label: Some("bevy_fauna"),
         required_limits: adapter.limits(),
         ..Default::default()
     }))
-    .map_err(|e| GpuError::NoDevice(e.to_string()))
+    .map_err(|e| GpuError::NoDevice(e.to_string()))?;
+    Ok((device, queue, adapter.get_info()))
 }
