@@ -76,7 +76,7 @@ fn frames(
         .iter()
         .map(|_| SkinState::new(&skin, &anatomy))
         .collect();
-    let gpu = GpuSkinBuffers::new(device, relax, &data, &skin, &states[0], settings);
+    let gpu = GpuSkinBuffers::new(device, relax, &data, &skin, &[&states[0]], settings);
     let clip = JointClip::sweep(&anatomy, 60.0, 0.5);
     let mut pose = anatomy.rest_pose();
     let mut placed = AnatomyState::default();
@@ -91,7 +91,7 @@ fn frames(
         let mut encoder = device.create_command_encoder(&Default::default());
         gpu.encode(relax, &mut encoder);
         queue.submit([encoder.finish()]);
-        let (positions, normals) = gpu.read_back(device, queue).unwrap();
+        let (positions, normals) = gpu.read_back(device, queue, 0).unwrap();
         out.push((positions, normals, states.clone()));
     }
     (diagonal, out)
@@ -228,7 +228,7 @@ fn a_frame_the_gpu_misses_shows() {
     let settings = jacobi();
     let data = GpuSkinData::new(&skin).unwrap();
     let mut cpu = SkinState::new(&skin, &anatomy);
-    let gpu = GpuSkinBuffers::new(&device, &relax, &data, &skin, &cpu, &settings);
+    let gpu = GpuSkinBuffers::new(&device, &relax, &data, &skin, &[&cpu], &settings);
     let rest = AnatomyState::new(&anatomy, &anatomy.rest_pose());
     gpu.write_frames(&queue, &data.frames(&rest.ellipsoids));
     let mut pose = anatomy.rest_pose();
@@ -239,7 +239,7 @@ fn a_frame_the_gpu_misses_shows() {
     let mut encoder = device.create_command_encoder(&Default::default());
     gpu.encode(&relax, &mut encoder);
     queue.submit([encoder.finish()]);
-    let (positions, _) = gpu.read_back(&device, &queue).unwrap();
+    let (positions, _) = gpu.read_back(&device, &queue, 0).unwrap();
     let (lo, hi) = bevy_fauna::skin::point_bounds(&skin.rest_positions);
     let worst = positions
         .iter()
@@ -276,4 +276,64 @@ fn unsupported_settings_and_skins_are_named() {
         GpuSkinData::new(&skin),
         Err(GpuError::Unsupported(_))
     ));
+}
+
+/// A herd in one dispatch per pass: three cats, each at its own time of
+/// the sweep, each within 1e-5 of the diagonal of its own CPU skin; and
+/// when the herd is made again with a fourth (an animal joined), the three
+/// go on from where they were (`copy_animal`), the newcomer from its start.
+#[test]
+fn a_herd_moves_in_one_dispatch_each_animal_as_its_own_cpu_skin() {
+    let Some((device, queue)) = device() else {
+        return;
+    };
+    let relax = GpuRelax::new(&device);
+    let (anatomy, skin, diagonal) = animal("cat");
+    let settings = RelaxSettings {
+        sleep: 0.0,
+        ..Default::default()
+    };
+    let data = GpuSkinData::new(&skin).unwrap();
+    let clip = JointClip::sweep(&anatomy, 60.0, 0.5);
+    let mut cpu: Vec<SkinState> = (0..4).map(|_| SkinState::new(&skin, &anatomy)).collect();
+    let starts: Vec<&SkinState> = cpu[..3].iter().collect();
+    let mut herd = GpuSkinBuffers::new(&device, &relax, &data, &skin, &starts, &settings);
+    assert_eq!(herd.animals(), 3);
+    let mut pose = anatomy.rest_pose();
+    let mut placed = AnatomyState::default();
+    for f in 0..4 {
+        if f == 2 {
+            // A fourth joins: a new herd, the three copied over.
+            let starts: Vec<&SkinState> = cpu.iter().collect();
+            let bigger = GpuSkinBuffers::new(&device, &relax, &data, &skin, &starts, &settings);
+            let mut encoder = device.create_command_encoder(&Default::default());
+            for a in 0..3 {
+                bigger.copy_animal(&mut encoder, &herd, a, a);
+            }
+            queue.submit([encoder.finish()]);
+            herd = bigger;
+        }
+        let mut frames = Vec::new();
+        for (a, state) in cpu.iter_mut().take(herd.animals() as usize).enumerate() {
+            let t = clip.duration * (0.1 + 0.2 * a as f32 + 0.05 * f as f32);
+            clip.sample(t, &mut pose);
+            placed.update(&anatomy, &pose);
+            state.step(&skin, &placed.ellipsoids, &settings);
+            frames.extend(data.frames(&placed.ellipsoids));
+        }
+        herd.write_frames(&queue, &frames);
+        let mut encoder = device.create_command_encoder(&Default::default());
+        herd.encode(&relax, &mut encoder);
+        queue.submit([encoder.finish()]);
+        for a in 0..herd.animals() {
+            let (positions, _) = herd.read_back(&device, &queue, a).unwrap();
+            let apart = positions
+                .iter()
+                .zip(&cpu[a as usize].positions)
+                .map(|(g, c)| g.distance(*c) / diagonal)
+                .fold(0.0f32, f32::max);
+            assert!(apart < 1e-5, "frame {f}, animal {a}: {apart:e}");
+        }
+    }
+    assert!(herd.read_back(&device, &queue, 4).is_err());
 }

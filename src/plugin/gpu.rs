@@ -29,6 +29,7 @@ use bevy::ecs::prelude::*;
 use bevy::ecs::schedule::ScheduleLabel;
 use bevy::mesh::Mesh;
 use bevy::platform::collections::HashMap;
+use bevy::prelude::{Deref, DerefMut};
 use bevy::reflect::Reflect;
 use bevy::render::mesh::allocator::{MeshAllocator, MeshAllocatorSettings};
 use bevy::render::render_resource::BufferUsages;
@@ -122,6 +123,7 @@ type Candidate<'a> = (
 
 /// Puts [`SkinOnGpu`] on the skins whose backend is the GPU and that the
 /// passes cover, and takes it off the others.
+#[expect(clippy::too_many_arguments, reason = "a system's parameters")]
 fn choose_backend(
     skins: Query<Candidate>,
     animals: Query<Option<&AnimalBackend>>,
@@ -129,8 +131,10 @@ fn choose_backend(
     settings: Res<FaunaSettings>,
     meshes: Res<Assets<Mesh>>,
     available: Option<Res<GpuAvailable>>,
+    mut packed: Local<Packed>,
     mut commands: Commands,
 ) {
+    packed.retain(|_, (skin, _)| skin.strong_count() > 0);
     for (e, of, v, m, on, jiggles, baked, blended) in &skins {
         let backend = animals
             .get(of.0)
@@ -149,11 +153,11 @@ fn choose_backend(
                 let layout = meshes
                     .get(&m.mesh)
                     .and_then(|mesh| layout_of(mesh, v.skin.len()));
-                match (GpuSkinData::new(&v.skin), layout) {
+                match (packed.of(&v.skin), layout) {
                     (Ok(data), Some(layout)) => {
                         bevy::log::debug!("skin {e} moves on the GPU ({} points)", data.len());
                         commands.entity(e).try_insert(SkinOnGpu {
-                            data: Arc::new(data),
+                            data,
                             start: Arc::new(m.state.clone()),
                             skin: v.skin.clone(),
                             settings: relax.clone(),
@@ -178,6 +182,29 @@ fn choose_backend(
             }
             (false, None) => {}
         }
+    }
+}
+
+/// Each skin's packed tables, made once and shared by every animal
+/// wearing it (so they move in one herd): by the skin's address, with a
+/// weak reference to tell a freed skin's reused address.
+#[derive(Default, Deref, DerefMut)]
+struct Packed(HashMap<usize, (std::sync::Weak<crate::skin::Skin>, Arc<GpuSkinData>)>);
+
+impl Packed {
+    fn of(
+        &mut self,
+        skin: &Arc<crate::skin::Skin>,
+    ) -> Result<Arc<GpuSkinData>, crate::skin::gpu::GpuError> {
+        let key = Arc::as_ptr(skin) as usize;
+        if let Some((weak, data)) = self.get(&key)
+            && weak.upgrade().is_some_and(|s| Arc::ptr_eq(&s, skin))
+        {
+            return Ok(data.clone());
+        }
+        let data = Arc::new(GpuSkinData::new(skin)?);
+        self.insert(key, (Arc::downgrade(skin), data.clone()));
+        Ok(data)
     }
 }
 
@@ -212,14 +239,44 @@ struct Extracted {
     frames: Vec<[f32; 4]>,
 }
 
-/// The render world's GPU skins: the pipelines, and per skin entity of the
-/// main world its buffers (made on its first frame) and this frame's
-/// matrices.
+/// Skins that move in one herd: the same packed skin and the same
+/// settings (what the passes read per herd).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+struct HerdKey {
+    skin: usize,
+    iterations: u32,
+    gauss_seidel: bool,
+    over_relaxation: u32,
+    wrinkles: bool,
+}
+
+impl HerdKey {
+    fn of(on: &SkinOnGpu) -> Self {
+        let s = &on.settings;
+        Self {
+            skin: Arc::as_ptr(&on.data) as usize,
+            iterations: s.iterations,
+            gauss_seidel: s.order == crate::skin::SweepOrder::GaussSeidel,
+            over_relaxation: s.over_relaxation.to_bits(),
+            wrinkles: s.wrinkles,
+        }
+    }
+}
+
+/// One herd's buffers and who is in it, in order (each with the state it
+/// started from on the GPU).
+struct Herd {
+    members: Vec<(Entity, Arc<crate::skin::SkinState>)>,
+    buffers: GpuSkinBuffers,
+}
+
+/// The render world's GPU skins: the pipelines, this frame's skins (by
+/// skin entity of the main world) and the herds they move in.
 #[derive(Resource, Default)]
 struct GpuSkins {
     relax: Option<GpuRelax>,
     frame: HashMap<Entity, Extracted>,
-    buffers: HashMap<Entity, (Arc<crate::skin::SkinState>, GpuSkinBuffers)>,
+    herds: HashMap<HerdKey, Herd>,
 }
 
 /// Each GPU skin's matrices for this frame, from its animal's placed
@@ -245,7 +302,10 @@ fn extract_gpu_skins(
     }
 }
 
-/// Steps every GPU skin and writes its mesh, before the cameras draw.
+/// Steps every herd of GPU skins (one dispatch per pass for all of a
+/// herd) and writes each skin's mesh, before the cameras draw. A herd
+/// whose members changed is made again, each animal that stays keeping
+/// its state.
 fn run_gpu_skins(
     mut ctx: RenderContext,
     mut gpu: ResMut<GpuSkins>,
@@ -256,41 +316,78 @@ fn run_gpu_skins(
     let gpu = &mut *gpu;
     let device = device.wgpu_device();
     let relax = gpu.relax.get_or_insert_with(|| GpuRelax::new(device));
-    let frame = &gpu.frame;
-    gpu.buffers.retain(|e, _| frame.contains_key(e));
-    for (e, x) in frame {
-        let fresh = match gpu.buffers.get(e) {
-            Some((start, _)) => !Arc::ptr_eq(start, &x.on.start),
-            None => true,
-        };
-        if fresh {
-            let b = GpuSkinBuffers::new(
+    // This frame's herds, members in entity order.
+    let mut wanted: HashMap<HerdKey, Vec<Entity>> = HashMap::default();
+    for (e, x) in &gpu.frame {
+        wanted.entry(HerdKey::of(&x.on)).or_default().push(*e);
+    }
+    gpu.herds.retain(|k, _| wanted.contains_key(k));
+    let encoder = ctx.command_encoder();
+    for (key, mut members) in wanted {
+        members.sort_unstable();
+        let frame = &gpu.frame;
+        let same = gpu.herds.get(&key).is_some_and(|h| {
+            h.members.len() == members.len()
+                && h.members
+                    .iter()
+                    .zip(&members)
+                    .all(|((e, start), m)| e == m && Arc::ptr_eq(start, &frame[m].on.start))
+        });
+        if !same {
+            let first = &frame[&members[0]].on;
+            let starts: Vec<&crate::skin::SkinState> =
+                members.iter().map(|m| &*frame[m].on.start).collect();
+            let buffers = GpuSkinBuffers::new(
                 device,
                 relax,
-                &x.on.data,
-                &x.on.skin,
-                &x.on.start,
-                &x.on.settings,
+                &first.data,
+                &first.skin,
+                &starts,
+                &first.settings,
             );
-            gpu.buffers.insert(*e, (x.on.start.clone(), b));
+            // Who was in the old herd goes on from where it was.
+            if let Some(old) = gpu.herds.get(&key) {
+                for (to, m) in members.iter().enumerate() {
+                    let from = old
+                        .members
+                        .iter()
+                        .position(|(e, start)| e == m && Arc::ptr_eq(start, &frame[m].on.start));
+                    if let Some(from) = from {
+                        buffers.copy_animal(encoder, &old.buffers, from as u32, to as u32);
+                    }
+                }
+            }
+            let members = members
+                .iter()
+                .map(|m| (*m, frame[m].on.start.clone()))
+                .collect();
+            gpu.herds.insert(key, Herd { members, buffers });
         }
-        let Some((_, b)) = gpu.buffers.get_mut(e) else {
+        let Some(herd) = gpu.herds.get_mut(&key) else {
             continue;
         };
-        let Some(slice) = allocator.mesh_vertex_slice(&x.mesh) else {
-            continue;
-        };
-        b.write_frames(&queue, &x.frames);
-        let encoder = ctx.command_encoder();
-        b.encode(relax, encoder);
-        b.encode_mesh_write(
-            device,
-            relax,
-            encoder,
-            slice.buffer,
-            slice.range.start,
-            x.on.layout,
-        );
+        let frames: Vec<[f32; 4]> = herd
+            .members
+            .iter()
+            .flat_map(|(e, _)| frame[e].frames.iter().copied())
+            .collect();
+        herd.buffers.write_frames(&queue, &frames);
+        herd.buffers.encode(relax, encoder);
+        for (animal, (e, _)) in herd.members.iter().enumerate() {
+            let x = &frame[e];
+            let Some(slice) = allocator.mesh_vertex_slice(&x.mesh) else {
+                continue;
+            };
+            herd.buffers.encode_mesh_write(
+                device,
+                relax,
+                encoder,
+                animal as u32,
+                slice.buffer,
+                slice.range.start,
+                x.on.layout,
+            );
+        }
     }
 }
 
@@ -324,5 +421,154 @@ mod tests {
         let no_normals = Mesh::new(PrimitiveTopology::TriangleList, RenderAssetUsages::all())
             .with_inserted_attribute(Mesh::ATTRIBUTE_POSITION, vec![[0.0f32; 3]; 3]);
         assert!(layout_of(&no_normals, 3).is_none());
+    }
+
+    /// Through Bevy, headless on the render device (lavapipe here; skipped
+    /// where there is none, unless `FAUNA_GPU_TESTS=require`): three cats
+    /// and the two-armed structure with `Backend::Gpu`, each held in its
+    /// own pose. The cats move as one herd (one dispatch per pass), the
+    /// structure in its own; every skin's GPU state, read back from the
+    /// render world, ends within 1e-4 of the diagonal of the CPU's skin
+    /// relaxed as many frames in the same pose; and when a cat leaves, the
+    /// herd is made again with the other two where they were.
+    #[test]
+    fn gpu_skins_in_an_app_move_in_herds_and_match_the_cpu() {
+        use crate::prelude::*;
+        use bevy::prelude::{
+            App, AssetPlugin, DefaultPlugins, PluginGroup, Transform, WindowPlugin,
+        };
+        if crate::skin::gpu::request_device().is_err() {
+            assert!(
+                std::env::var("FAUNA_GPU_TESTS").as_deref() != Ok("require"),
+                "FAUNA_GPU_TESTS=require and no device"
+            );
+            eprintln!("skipped: no GPU device");
+            return;
+        }
+        let mut app = App::new();
+        app.add_plugins((
+            DefaultPlugins
+                .set(AssetPlugin {
+                    file_path: concat!(env!("CARGO_MANIFEST_DIR"), "/assets").into(),
+                    ..Default::default()
+                })
+                .set(WindowPlugin {
+                    primary_window: None,
+                    exit_condition: bevy::window::ExitCondition::DontExit,
+                    ..Default::default()
+                })
+                .disable::<bevy::winit::WinitPlugin>()
+                // The render world stays a sub-app the test can read.
+                .disable::<bevy::render::pipelined_rendering::PipelinedRenderingPlugin>(),
+            FaunaPlugins::default(),
+        ));
+        let relax = crate::skin::RelaxSettings {
+            sleep: 0.0,
+            ..Default::default()
+        };
+        {
+            let mut s = app.world_mut().resource_mut::<FaunaSettings>();
+            s.backend = Backend::Gpu;
+            s.relax = relax.clone();
+        }
+        let assets = app.world().resource::<bevy::asset::AssetServer>().clone();
+        let cat = assets.load("animals/cat/cat.animal.ron");
+        let arms = assets.load("animals/two_armed/two_armed.animal.ron");
+        let animals: Vec<Entity> = [&cat, &cat, &cat, &arms]
+            .iter()
+            .enumerate()
+            .map(|(i, h)| {
+                app.world_mut()
+                    .spawn((
+                        Animal((*h).clone()),
+                        Transform::from_xyz(3.0 * i as f32, 0.0, 0.0),
+                    ))
+                    .id()
+            })
+            .collect();
+        app.finish();
+        app.cleanup();
+        // Until every animal is built, then each held in a pose of its own.
+        let mut built = false;
+        for _ in 0..600 {
+            app.update();
+            if animals
+                .iter()
+                .all(|e| app.world().get::<AnimalRig>(*e).is_some())
+            {
+                built = true;
+                break;
+            }
+        }
+        assert!(built, "the animals did not load");
+        for (k, e) in animals.iter().enumerate() {
+            let rig = app.world().get::<AnimalRig>(*e).unwrap().anatomy.clone();
+            let mut pose = rig.rest_pose();
+            for (j, joint) in rig.tree.joints().enumerate() {
+                let angle = 0.3 * ((j + k) % 3) as f32;
+                pose.set(joint, bevy::math::Quat::from_rotation_x(angle));
+            }
+            app.world_mut().entity_mut(*e).insert(AnimalPose(pose));
+        }
+        let skin_of = |app: &App, e: Entity| app.world().get::<RigSkin>(e).unwrap().entity();
+        let frames = 40;
+        for _ in 0..frames {
+            app.update();
+        }
+        // Every skin went over to the GPU.
+        for e in &animals {
+            let s = skin_of(&app, *e);
+            assert!(
+                app.world().get::<SkinOnGpu>(s).is_some(),
+                "{e} stayed on the CPU"
+            );
+        }
+        let check = |app: &mut App, animals: &[Entity]| {
+            let render = app.sub_app(RenderApp).world();
+            let gpu = render.resource::<GpuSkins>();
+            let device = render.resource::<RenderDevice>().wgpu_device().clone();
+            let queue = render.resource::<RenderQueue>();
+            let mut sizes: Vec<usize> = gpu.herds.values().map(|h| h.members.len()).collect();
+            sizes.sort_unstable();
+            for e in animals {
+                let s = skin_of(app, *e);
+                let (herd, animal) = gpu
+                    .herds
+                    .values()
+                    .find_map(|h| {
+                        let at = h.members.iter().position(|(m, _)| *m == s)?;
+                        Some((h, at as u32))
+                    })
+                    .expect("the skin is in a herd");
+                let (positions, _) = herd.buffers.read_back(&device, queue, animal).unwrap();
+                // The CPU's skin relaxed over as many frames in the same pose.
+                let v = app.world().get::<SkinVertices>(s).unwrap();
+                let rig = app.world().get::<RigState>(*e).unwrap();
+                let anatomy = &app.world().get::<AnimalRig>(*e).unwrap().anatomy;
+                let ellipsoids = rig.placed_ellipsoids().unwrap();
+                let mut cpu = crate::skin::SkinState::new(&v.skin, anatomy);
+                for _ in 0..200 {
+                    cpu.step(&v.skin, ellipsoids, &relax);
+                }
+                let (lo, hi) = crate::skin::point_bounds(&v.skin.rest_positions);
+                let apart = positions
+                    .iter()
+                    .zip(&cpu.positions)
+                    .map(|(g, c)| g.distance(*c))
+                    .fold(0.0f32, f32::max)
+                    / (hi - lo).length();
+                assert!(positions.iter().all(|p| p.is_finite()));
+                assert!(apart < 1e-4, "{e}: {apart:e} of the diagonal");
+            }
+            sizes
+        };
+        assert_eq!(check(&mut app, &animals), vec![1, 3]);
+        // A cat leaves: its herd is made again, the other two where they were.
+        app.world_mut().despawn(animals[1]);
+        for _ in 0..3 {
+            app.update();
+        }
+        let left = [animals[0], animals[2], animals[3]];
+        assert_eq!(check(&mut app, &left), vec![1, 2]);
     }
 }

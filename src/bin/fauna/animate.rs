@@ -311,7 +311,7 @@ impl GpuRun {
         let data = GpuSkinData::new(skin).map_err(gpu)?;
         let (device, queue, info) = request_device().map_err(gpu)?;
         let relax = GpuRelax::new(&device);
-        let buffers = GpuSkinBuffers::new(&device, &relax, &data, skin, sim, settings);
+        let buffers = GpuSkinBuffers::new(&device, &relax, &data, skin, &[sim], settings);
         Ok(Self {
             adapter: format!("{} ({:?})", info.name, info.device_type),
             device,
@@ -337,7 +337,7 @@ impl GpuRun {
         let ms = t.elapsed().as_secs_f64() * 1e3;
         let (positions, _) = self
             .buffers
-            .read_back(&self.device, &self.queue)
+            .read_back(&self.device, &self.queue, 0)
             .map_err(|e| CliError::Failed(format!("--backend gpu: {e}")))?;
         Ok((ms, positions))
     }

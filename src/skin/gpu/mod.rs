@@ -442,23 +442,31 @@ pub struct MeshLayout {
     pub normal: u32,
 }
 
-/// One animal's buffers on the device and the bind group over them.
+/// The buffers of a herd wearing one skin (one animal or many: every
+/// pass is one dispatch for all of them) and the bind group over them.
 #[derive(Debug)]
 pub struct GpuSkinBuffers {
     points: u32,
+    /// Animals, and anchor slots per animal.
+    animals: u32,
+    anchors: u32,
     /// Each colour's run, for the dispatches.
     colors: Vec<(u32, u32)>,
     /// The Gauss–Seidel order, or Jacobi.
     gauss_seidel: bool,
     iterations: u32,
     sweep_group: wgpu::BindGroup,
-    /// The mesh write's bind group, for the slab, first vertex and layout
-    /// it was made for (a mesh stays where it is from frame to frame).
-    mesh_group: Option<((wgpu::Buffer, u32, MeshLayout), wgpu::BindGroup)>,
+    /// Per animal, the mesh write's bind group, for the slab, first vertex
+    /// and layout it was made for (a mesh stays where it is from frame to
+    /// frame).
+    mesh_groups: Vec<Option<MeshGroup>>,
     frames: wgpu::Buffer,
     state: wgpu::Buffer,
     bind_group: wgpu::BindGroup,
 }
+
+/// A mesh write's bind group and what it was made for.
+type MeshGroup = ((wgpu::Buffer, u32, MeshLayout), wgpu::BindGroup);
 
 fn bytes_of<T: Copy + ToBytes, const N: usize>(v: &[[T; N]]) -> Vec<u8> {
     v.iter().flatten().flat_map(|x| x.to_bytes()).collect()
@@ -482,18 +490,21 @@ impl ToBytes for u32 {
 }
 
 impl GpuSkinBuffers {
-    /// The buffers of an animal wearing `data`'s skin, its state taken
-    /// from `state` (the stored local positions, the normals) as the CPU
-    /// has it now: the GPU goes on from where the CPU is.
+    /// The buffers of a herd wearing `data`'s skin, one animal per entry of
+    /// `states`, each animal's state taken from its entry (the stored local
+    /// positions, the normals) as the CPU has it now: the GPU goes on from
+    /// where the CPU is.
     pub fn new(
         device: &wgpu::Device,
         relax: &GpuRelax,
         data: &GpuSkinData,
         skin: &Skin,
-        state: &SkinState,
+        states: &[&SkinState],
         settings: &RelaxSettings,
     ) -> Self {
         let n = data.len();
+        let animals = states.len().max(1);
+        let anchors = data.anchors.len();
         let usage = wgpu::BufferUsages::STORAGE;
         let init = |label, contents: &[u8], usage| {
             device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -505,12 +516,12 @@ impl GpuSkinBuffers {
         let wrinkles = u32::from(settings.wrinkles || data.compressed_push);
         let params = init(
             "bevy_fauna skin params",
-            &bytes_of(&[[n as u32, wrinkles, 0, 0]]),
+            &bytes_of(&[[n as u32, wrinkles, anchors as u32, states.len() as u32]]),
             wgpu::BufferUsages::UNIFORM,
         );
         let frames = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("bevy_fauna skin frames"),
-            size: (data.anchors.len().max(1) * 6 * 16) as u64,
+            size: (animals * anchors.max(1) * 6 * 16) as u64,
             usage: usage | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
@@ -577,17 +588,20 @@ impl GpuSkinBuffers {
                 }),
             }],
         });
-        let mut start = vec![[0.0f32; 4]; 5 * n];
-        for (i, l) in state.local(skin).iter().take(n).enumerate() {
-            start[i] = pad(*l);
-        }
-        for (i, v) in state.normals.iter().take(n).enumerate() {
-            start[4 * n + i] = pad(*v);
+        let mut start = vec![[0.0f32; 4]; 5 * n * animals];
+        for (a, state) in states.iter().enumerate() {
+            let base = 5 * n * a;
+            for (i, l) in state.local(skin).iter().take(n).enumerate() {
+                start[base + i] = pad(*l);
+            }
+            for (i, v) in state.normals.iter().take(n).enumerate() {
+                start[base + 4 * n + i] = pad(*v);
+            }
         }
         let state = init(
             "bevy_fauna skin state",
             &bytes_of(&start),
-            usage | wgpu::BufferUsages::COPY_SRC,
+            usage | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
         );
         let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("bevy_fauna skin"),
@@ -629,19 +643,25 @@ impl GpuSkinBuffers {
         });
         Self {
             points: n as u32,
+            animals: states.len() as u32,
+            anchors: anchors as u32,
             colors: data.colors.clone(),
             gauss_seidel: settings.order == SweepOrder::GaussSeidel,
             iterations: settings.iterations,
             sweep_group,
-            mesh_group: None,
+            mesh_groups: vec![None; states.len()],
             frames,
             state,
             bind_group,
         }
     }
 
-    /// Writes this frame's matrices ([`GpuSkinData::frames`]).
+    /// Writes this frame's matrices: each animal's [`GpuSkinData::frames`],
+    /// one after another in the herd's order.
+    /// Rows past the herd's (`6 × anchors × animals`) are left out.
     pub fn write_frames(&self, queue: &wgpu::Queue, frames: &[[f32; 4]]) {
+        let rows = (6 * self.anchors * self.animals) as usize;
+        let frames = &frames[..frames.len().min(rows)];
         if !frames.is_empty() {
             queue.write_buffer(&self.frames, 0, &bytes_of(frames));
         }
@@ -650,6 +670,9 @@ impl GpuSkinBuffers {
     /// Records one frame's passes: reproject, the iterations (per colour
     /// in the Gauss–Seidel order, or Jacobi's ping-pong), store, normals.
     pub fn encode(&self, relax: &GpuRelax, encoder: &mut wgpu::CommandEncoder) {
+        if self.animals == 0 {
+            return;
+        }
         let groups = self.points.div_ceil(WORKGROUP);
         let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
             label: Some("bevy_fauna skin"),
@@ -658,49 +681,55 @@ impl GpuSkinBuffers {
         pass.set_bind_group(0, &self.bind_group, &[]);
         pass.set_bind_group(1, &self.sweep_group, &[0]);
         pass.set_pipeline(&relax.reproject);
-        pass.dispatch_workgroups(groups, 1, 1);
+        pass.dispatch_workgroups(groups, self.animals, 1);
         if self.gauss_seidel {
             pass.set_pipeline(&relax.gauss_seidel);
             for _ in 0..self.iterations {
                 for (c, &(_, count)) in self.colors.iter().enumerate() {
                     let offset = (c as u64 * SWEEP_STRIDE) as u32;
                     pass.set_bind_group(1, &self.sweep_group, &[offset]);
-                    pass.dispatch_workgroups(count.div_ceil(WORKGROUP), 1, 1);
+                    pass.dispatch_workgroups(count.div_ceil(WORKGROUP), self.animals, 1);
                 }
             }
         } else {
             for it in 0..self.iterations {
                 pass.set_pipeline(&relax.relax[(it % 2) as usize]);
-                pass.dispatch_workgroups(groups, 1, 1);
+                pass.dispatch_workgroups(groups, self.animals, 1);
             }
         }
         let last = self.last_iterate();
         pass.set_pipeline(&relax.store[last]);
-        pass.dispatch_workgroups(groups, 1, 1);
+        pass.dispatch_workgroups(groups, self.animals, 1);
         pass.set_pipeline(&relax.normals[last]);
-        pass.dispatch_workgroups(groups, 1, 1);
+        pass.dispatch_workgroups(groups, self.animals, 1);
     }
 
-    /// Records the write of the relaxed positions and normals into a mesh's
-    /// vertex buffer in place: `slab` (a buffer with `STORAGE` usage, Bevy's
-    /// mesh slab), the mesh's vertices starting at vertex `first`, each
-    /// `layout` (in floats: stride, position and normal offsets), vertex
-    /// `v` being skin point `v`. After [`Self::encode`].
+    /// Records the write of animal `animal`'s relaxed positions and normals
+    /// into its mesh's vertex buffer in place: `slab` (a buffer with
+    /// `STORAGE` usage, Bevy's mesh slab), the mesh's vertices starting at
+    /// vertex `first`, each `layout` (in floats: stride, position and
+    /// normal offsets), vertex `v` being skin point `v`. After
+    /// [`Self::encode`].
+    #[expect(clippy::too_many_arguments, reason = "what a mesh write needs")]
     pub fn encode_mesh_write(
         &mut self,
         device: &wgpu::Device,
         relax: &GpuRelax,
         encoder: &mut wgpu::CommandEncoder,
+        animal: u32,
         slab: &wgpu::Buffer,
         first: u32,
         layout: MeshLayout,
     ) {
+        let Some(cached) = self.mesh_groups.get(animal as usize) else {
+            return;
+        };
         let key = (slab.clone(), first, layout);
-        if self.mesh_group.as_ref().is_none_or(|(k, _)| *k != key) {
-            let group = self.mesh_group_for(device, relax, slab, first, layout);
-            self.mesh_group = Some((key, group));
+        if cached.as_ref().is_none_or(|(k, _)| *k != key) {
+            let group = self.mesh_group_for(device, relax, animal, slab, first, layout);
+            self.mesh_groups[animal as usize] = Some((key, group));
         }
-        let Some((_, group)) = &self.mesh_group else {
+        let Some((_, group)) = &self.mesh_groups[animal as usize] else {
             return;
         };
         let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
@@ -719,6 +748,7 @@ impl GpuSkinBuffers {
         &self,
         device: &wgpu::Device,
         relax: &GpuRelax,
+        animal: u32,
         slab: &wgpu::Buffer,
         first: u32,
         layout: MeshLayout,
@@ -729,7 +759,7 @@ impl GpuSkinBuffers {
             layout.position,
             layout.normal,
             self.positions_at() as u32,
-            0,
+            animal,
             0,
             0,
         ];
@@ -763,19 +793,47 @@ impl GpuSkinBuffers {
         }
     }
 
-    /// Where in the state buffer (in points) the relaxed positions are.
+    /// Copies animal `from`'s state in `other` (a herd of the same skin)
+    /// into animal `to`'s here: an animal keeps where it was when its herd
+    /// is made again (one joined or left).
+    pub fn copy_animal(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        other: &GpuSkinBuffers,
+        from: u32,
+        to: u32,
+    ) {
+        if other.points != self.points || from >= other.animals || to >= self.animals {
+            return;
+        }
+        let size = 5 * u64::from(self.points) * 16;
+        encoder.copy_buffer_to_buffer(
+            &other.state,
+            u64::from(from) * size,
+            &self.state,
+            u64::from(to) * size,
+            size,
+        );
+    }
+
+    /// Animals in the herd.
+    pub fn animals(&self) -> u32 {
+        self.animals
+    }
+
+    /// Where in an animal's state (in points) the relaxed positions are.
     pub fn positions_at(&self) -> u64 {
         u64::from(self.points) * (1 + self.last_iterate() as u64)
     }
 
-    /// The state buffer: the stored local positions, the two iterates, the
-    /// virtual anchors in the animal frame and the normals, `n` points
-    /// (16 bytes each) apiece.
+    /// The state buffer: per animal, the stored local positions, the two
+    /// iterates, the virtual anchors in the animal frame and the normals,
+    /// `n` points (16 bytes each) apiece.
     pub fn state(&self) -> &wgpu::Buffer {
         &self.state
     }
 
-    /// Skin points.
+    /// Skin points (of each animal).
     pub fn len(&self) -> usize {
         self.points as usize
     }
@@ -785,8 +843,8 @@ impl GpuSkinBuffers {
         self.points == 0
     }
 
-    /// Reads the relaxed positions and the normals back (waiting for the
-    /// device): for tests and tools, never per frame in a game.
+    /// Reads animal `animal`'s relaxed positions and normals back (waiting
+    /// for the device): for tests and tools, never per frame in a game.
     ///
     /// # Errors
     ///
@@ -795,8 +853,16 @@ impl GpuSkinBuffers {
         &self,
         device: &wgpu::Device,
         queue: &wgpu::Queue,
+        animal: u32,
     ) -> Result<(Vec<Vec3>, Vec<Vec3>), GpuError> {
+        if animal >= self.animals {
+            return Err(GpuError::Skin(format!(
+                "animal {animal} of a herd of {}",
+                self.animals
+            )));
+        }
         let n = self.points as u64;
+        let base = 5 * n * 16 * u64::from(animal);
         let staging = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("bevy_fauna skin read back"),
             size: 2 * n * 16,
@@ -804,8 +870,14 @@ impl GpuSkinBuffers {
             mapped_at_creation: false,
         });
         let mut encoder = device.create_command_encoder(&Default::default());
-        encoder.copy_buffer_to_buffer(&self.state, self.positions_at() * 16, &staging, 0, n * 16);
-        encoder.copy_buffer_to_buffer(&self.state, 4 * n * 16, &staging, n * 16, n * 16);
+        encoder.copy_buffer_to_buffer(
+            &self.state,
+            base + self.positions_at() * 16,
+            &staging,
+            0,
+            n * 16,
+        );
+        encoder.copy_buffer_to_buffer(&self.state, base + 4 * n * 16, &staging, n * 16, n * 16);
         queue.submit([encoder.finish()]);
         let slice = staging.slice(..);
         let (tx, rx) = std::sync::mpsc::channel();

@@ -2,7 +2,8 @@
 // its anchor ellipsoid's new frame, the relaxation's Jacobi iterations
 // (eq. 16–17, the normalised sum), the store back into the ellipsoid
 // frames, and the area-weighted vertex normals. One invocation per skin
-// point; `skin::gpu` (Rust) packs the buffers and says what each holds.
+// point and animal (x: the point, y: the animal of a herd wearing the same
+// skin); `skin::gpu` (Rust) packs the buffers and says what each holds.
 //
 // WebGPU's baseline only: six storage buffers (of the eight a stage may
 // have), no native-only feature, no infinities or NaN relied upon (a step
@@ -13,8 +14,10 @@ struct Params {
     points: u32,
     // 1: compressed springs push (wrinkles); 0: their factor is clamped at 0.
     wrinkles: u32,
-    _pad0: u32,
-    _pad1: u32,
+    // Anchor ellipsoids (slots) per animal.
+    anchors: u32,
+    // Animals in the herd.
+    animals: u32,
 }
 
 struct Point {
@@ -43,8 +46,8 @@ struct Edge {
 }
 
 @group(0) @binding(0) var<uniform> params: Params;
-// Per anchor slot, six rows: parameterised → animal frame (3 rows of a
-// row-major 3×4), then animal → parameterised (3 rows).
+// Per animal, per anchor slot, six rows: parameterised → animal frame (3
+// rows of a row-major 3×4), then animal → parameterised (3 rows).
 @group(0) @binding(1) var<storage, read> frames: array<vec4<f32>>;
 @group(0) @binding(2) var<storage, read> points: array<Point>;
 @group(0) @binding(3) var<storage, read> edges: array<Edge>;
@@ -52,10 +55,10 @@ struct Edge {
 @group(0) @binding(4) var<storage, read> triangles: array<vec4<u32>>;
 // [0, n): the virtual anchors (parameterised); [n, 2n): rest positions.
 @group(0) @binding(5) var<storage, read> statics: array<vec4<f32>>;
-// [0, n): the stored local positions (parameterised, §3.8);
-// [n, 2n) and [2n, 3n): positions, the two iterates of the Jacobi
-// iteration; [3n, 4n): the virtual anchors in the animal frame;
-// [4n, 5n): normals.
+// Per animal, 5n entries: [0, n) the stored local positions
+// (parameterised, §3.8); [n, 2n) and [2n, 3n) positions, the two iterates
+// of the Jacobi iteration; [3n, 4n) the virtual anchors in the animal
+// frame; [4n, 5n) normals.
 @group(0) @binding(6) var<storage, read_write> state: array<vec4<f32>>;
 // The points by colour of the Gauss–Seidel order: no edge joins two points
 // of one colour.
@@ -73,14 +76,37 @@ struct Sweep {
 
 const COINCIDENT: f32 = 1e-12;
 
+// The animal this invocation works on: its first state entry and first
+// frames row.
+var<private> base: u32;
+var<private> fbase: u32;
+
+// Enters animal `a`; false past the herd.
+fn enter(a: u32) -> bool {
+    if a >= params.animals {
+        return false;
+    }
+    base = a * 5u * params.points;
+    fbase = a * params.anchors * 6u;
+    return true;
+}
+
+fn st(k: u32) -> vec3<f32> {
+    return state[base + k].xyz;
+}
+
+fn put(k: u32, v: vec3<f32>) {
+    state[base + k] = vec4<f32>(v, 0.0);
+}
+
 fn to_world(slot: u32, p: vec3<f32>) -> vec3<f32> {
-    let r = slot * 6u;
+    let r = fbase + slot * 6u;
     let p1 = vec4<f32>(p, 1.0);
     return vec3<f32>(dot(frames[r], p1), dot(frames[r + 1u], p1), dot(frames[r + 2u], p1));
 }
 
 fn to_local(slot: u32, p: vec3<f32>) -> vec3<f32> {
-    let r = slot * 6u + 3u;
+    let r = fbase + slot * 6u + 3u;
     let p1 = vec4<f32>(p, 1.0);
     return vec3<f32>(dot(frames[r], p1), dot(frames[r + 1u], p1), dot(frames[r + 2u], p1));
 }
@@ -97,31 +123,26 @@ fn finite3(v: vec3<f32>) -> bool {
 fn reproject(@builtin(global_invocation_id) id: vec3<u32>) {
     let n = params.points;
     let i = id.x;
-    if i >= n {
+    if i >= n || !enter(id.y) {
         return;
     }
     let slot = points[i].slot;
-    state[n + i] = vec4<f32>(to_world(slot, state[i].xyz), 0.0);
-    state[3u * n + i] = vec4<f32>(to_world(slot, statics[i].xyz), 0.0);
+    put(n + i, to_world(slot, st(i)));
+    put(3u * n + i, to_world(slot, statics[i].xyz));
 }
 
-// Step 5, one Jacobi iteration from the iterate at `src` into `dst`
-// (eq. 16: each spring's displacement (l_p − l_r) / l_p · d, times k;
-// eq. 17 with the normalised sum: P += Σ k Dp / Σ k).
-fn relax(i: u32, src: u32, dst: u32) {
-    state[dst + i] = vec4<f32>(stepped(i, src, 1.0), 0.0);
-}
-
-// Point `i` stepped from the positions at `src`, the step carried `omega`
-// times as far.
+// Step 5: point `i` stepped from the positions at `src` (eq. 16: each
+// spring's displacement (l_p − l_r) / l_p · d, times k; eq. 17 with the
+// normalised sum: P += Σ k Dp / Σ k), the step carried `omega` times as
+// far.
 fn stepped(i: u32, src: u32, omega: f32) -> vec3<f32> {
     let n = params.points;
     let pt = points[i];
-    let p = state[src + i].xyz;
+    let p = st(src + i);
     var sum = vec3<f32>(0.0);
     for (var h = pt.edge_first; h < pt.edge_end; h++) {
         let e = edges[h];
-        let d = state[src + e.other].xyz - p;
+        let d = st(src + e.other) - p;
         let lp2 = dot(d, d);
         if lp2 > e.rest * e.rest * COINCIDENT {
             var c = 1.0 - e.rest * inverseSqrt(lp2);
@@ -142,7 +163,7 @@ fn stepped(i: u32, src: u32, omega: f32) -> vec3<f32> {
         }
     }
     // The virtual anchor: rest length 0, so Dp = k (A − P).
-    sum += pt.anchor_k * (state[3u * n + i].xyz - p);
+    sum += pt.anchor_k * (st(3u * n + i) - p);
     var step = sum * pt.inv_ksum;
     if !finite3(step) {
         step = vec3<f32>(0.0);
@@ -155,39 +176,40 @@ fn stepped(i: u32, src: u32, omega: f32) -> vec3<f32> {
 // each step carried `omega` times as far (successive over-relaxation).
 @compute @workgroup_size(64)
 fn gauss_seidel(@builtin(global_invocation_id) id: vec3<u32>) {
-    if id.x >= sweep.count {
+    if id.x >= sweep.count || !enter(id.y) {
         return;
     }
     let n = params.points;
     let i = order[sweep.first + id.x];
-    state[n + i] = vec4<f32>(stepped(i, n, sweep.omega), 0.0);
+    put(n + i, stepped(i, n, sweep.omega));
 }
 
+// Step 5, one Jacobi iteration from one iterate into the other.
 @compute @workgroup_size(64)
 fn relax_ab(@builtin(global_invocation_id) id: vec3<u32>) {
     let n = params.points;
-    if id.x < n {
-        relax(id.x, n, 2u * n);
+    if id.x < n && enter(id.y) {
+        put(2u * n + id.x, stepped(id.x, n, 1.0));
     }
 }
 
 @compute @workgroup_size(64)
 fn relax_ba(@builtin(global_invocation_id) id: vec3<u32>) {
     let n = params.points;
-    if id.x < n {
-        relax(id.x, 2u * n, n);
+    if id.x < n && enter(id.y) {
+        put(n + id.x, stepped(id.x, 2u * n, 1.0));
     }
 }
 
 // Step 6: the relaxed point stored back in its ellipsoid's frame.
 fn store(i: u32, src: u32) {
-    state[i] = vec4<f32>(to_local(points[i].slot, state[src + i].xyz), 0.0);
+    put(i, to_local(points[i].slot, st(src + i)));
 }
 
 @compute @workgroup_size(64)
 fn store_a(@builtin(global_invocation_id) id: vec3<u32>) {
     let n = params.points;
-    if id.x < n {
+    if id.x < n && enter(id.y) {
         store(id.x, n);
     }
 }
@@ -195,7 +217,7 @@ fn store_a(@builtin(global_invocation_id) id: vec3<u32>) {
 @compute @workgroup_size(64)
 fn store_b(@builtin(global_invocation_id) id: vec3<u32>) {
     let n = params.points;
-    if id.x < n {
+    if id.x < n && enter(id.y) {
         store(id.x, 2u * n);
     }
 }
@@ -208,20 +230,20 @@ fn normal(i: u32, src: u32) {
     var acc = vec3<f32>(0.0);
     for (var t = pt.tri_first; t < pt.tri_end; t++) {
         let c = triangles[t];
-        let a = state[src + c.x].xyz;
-        acc += cross(state[src + c.y].xyz - a, state[src + c.z].xyz - a);
+        let a = st(src + c.x);
+        acc += cross(st(src + c.y) - a, st(src + c.z) - a);
     }
     let l2 = dot(acc, acc);
     // Normal range only (1.1754944e-38: the smallest normal f32).
     if l2 >= 1.1754944e-38 && finite3(vec3<f32>(l2)) {
-        state[4u * n + i] = vec4<f32>(acc * inverseSqrt(l2), 0.0);
+        put(4u * n + i, acc * inverseSqrt(l2));
     }
 }
 
 @compute @workgroup_size(64)
 fn normals_a(@builtin(global_invocation_id) id: vec3<u32>) {
     let n = params.points;
-    if id.x < n {
+    if id.x < n && enter(id.y) {
         normal(id.x, n);
     }
 }
@@ -229,14 +251,15 @@ fn normals_a(@builtin(global_invocation_id) id: vec3<u32>) {
 @compute @workgroup_size(64)
 fn normals_b(@builtin(global_invocation_id) id: vec3<u32>) {
     let n = params.points;
-    if id.x < n {
+    if id.x < n && enter(id.y) {
         normal(id.x, 2u * n);
     }
 }
 
-// Step 8: positions and normals into the mesh's own vertex buffer, in
-// place (Bevy's mesh slab, interleaved: `stride` floats a vertex, position
-// and normal at their offsets; vertex `v` is skin point `v`).
+// Step 8: one animal's positions and normals into its mesh's own vertex
+// buffer, in place (Bevy's mesh slab, interleaved: `stride` floats a
+// vertex, position and normal at their offsets; vertex `v` is skin point
+// `v`).
 struct MeshLayout {
     // The mesh's first float in the slab.
     base: u32,
@@ -245,9 +268,10 @@ struct MeshLayout {
     normal: u32,
     // The iterate holding the relaxed positions (in points).
     src: u32,
+    // The animal, in the herd.
+    animal: u32,
     _pad0: u32,
     _pad1: u32,
-    _pad2: u32,
 }
 @group(2) @binding(0) var<uniform> mesh: MeshLayout;
 @group(2) @binding(1) var<storage, read_write> slab: array<f32>;
@@ -256,11 +280,11 @@ struct MeshLayout {
 fn write_mesh(@builtin(global_invocation_id) id: vec3<u32>) {
     let n = params.points;
     let i = id.x;
-    if i >= n {
+    if i >= n || !enter(mesh.animal) {
         return;
     }
-    let p = state[mesh.src + i].xyz;
-    let q = state[4u * n + i].xyz;
+    let p = st(mesh.src + i);
+    let q = st(4u * n + i);
     let v = mesh.base + i * mesh.stride;
     slab[v + mesh.position] = p.x;
     slab[v + mesh.position + 1u] = p.y;
