@@ -35,6 +35,8 @@ pub use grow::{
     MAX_DENSITY, MAX_SAMPLES, SEPARATION_LEVEL, SPECK_FRACTION, SkinStats, TriMesh, diagnose, grow,
     grow_on, grow_onto, topology,
 };
+#[cfg(feature = "render")]
+pub(crate) use motion::relax::greedy_colors;
 pub use motion::relax::{
     CHEBYSHEV_MARGIN, PLACE_CHUNK, RelaxSettings, SHARED_SWEEP_POINTS, SkinState, SpringSum,
     SpringTable, SweepOrder,

@@ -269,25 +269,11 @@ impl GpuSkinData {
     }
 }
 
-/// A greedy colouring of the skin's edges, each point the lowest colour
-/// none of its lower neighbours has (the CPU's Gauss–Seidel colouring): the
-/// points by colour, and each colour's run of them.
+/// The points by the colour of the CPU's Gauss–Seidel colouring (no edge
+/// joins two points of one colour), and each colour's run of them.
 fn coloring(skin: &Skin) -> (Vec<u32>, Vec<(u32, u32)>) {
     let n = skin.len();
-    let adj = &skin.adjacency;
-    let mut color = vec![u32::MAX; n];
-    let mut taken = Vec::new();
-    for i in 0..n {
-        taken.clear();
-        taken.resize(adj.range(i).len() + 1, false);
-        for h in adj.range(i) {
-            let c = color.get(adj.neighbors[h] as usize).copied();
-            if let Some(c) = c.filter(|&c| (c as usize) < taken.len()) {
-                taken[c as usize] = true;
-            }
-        }
-        color[i] = taken.iter().position(|t| !t).unwrap_or(taken.len()) as u32;
-    }
+    let color = crate::skin::greedy_colors(skin);
     let mut order: Vec<u32> = (0..n as u32).collect();
     order.sort_by_key(|&i| (color[i as usize], i));
     let mut runs: Vec<(u32, u32)> = Vec::new();
@@ -316,8 +302,8 @@ pub struct GpuRelax {
     write_mesh: wgpu::ComputePipeline,
     reproject: wgpu::ComputePipeline,
     relax: [wgpu::ComputePipeline; 2],
-    store: [wgpu::ComputePipeline; 2],
-    normals: [wgpu::ComputePipeline; 2],
+    /// Store and normals, from either iterate.
+    finish: [wgpu::ComputePipeline; 2],
 }
 
 impl GpuRelax {
@@ -337,19 +323,25 @@ impl GpuRelax {
             },
             count: None,
         };
+        // A uniform, at a dynamic offset (16 bytes a colour) or not.
+        let uniform = |binding, dynamic: bool| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: wgpu::ShaderStages::COMPUTE,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Uniform,
+                has_dynamic_offset: dynamic,
+                min_binding_size: if dynamic {
+                    std::num::NonZeroU64::new(16)
+                } else {
+                    None
+                },
+            },
+            count: None,
+        };
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("bevy_fauna skin"),
             entries: &[
-                wgpu::BindGroupLayoutEntry {
-                    binding: 0,
-                    visibility: wgpu::ShaderStages::COMPUTE,
-                    ty: wgpu::BindingType::Buffer {
-                        ty: wgpu::BufferBindingType::Uniform,
-                        has_dynamic_offset: false,
-                        min_binding_size: None,
-                    },
-                    count: None,
-                },
+                uniform(0, false),
                 storage(1, true),
                 storage(2, true),
                 storage(3, true),
@@ -361,16 +353,7 @@ impl GpuRelax {
         });
         let sweep_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("bevy_fauna skin sweep"),
-            entries: &[wgpu::BindGroupLayoutEntry {
-                binding: 0,
-                visibility: wgpu::ShaderStages::COMPUTE,
-                ty: wgpu::BindingType::Buffer {
-                    ty: wgpu::BufferBindingType::Uniform,
-                    has_dynamic_offset: true,
-                    min_binding_size: std::num::NonZeroU64::new(16),
-                },
-                count: None,
-            }],
+            entries: &[uniform(0, true)],
         });
         let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("bevy_fauna skin"),
@@ -379,19 +362,7 @@ impl GpuRelax {
         });
         let mesh_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("bevy_fauna skin mesh"),
-            entries: &[
-                wgpu::BindGroupLayoutEntry {
-                    binding: 0,
-                    visibility: wgpu::ShaderStages::COMPUTE,
-                    ty: wgpu::BindingType::Buffer {
-                        ty: wgpu::BufferBindingType::Uniform,
-                        has_dynamic_offset: false,
-                        min_binding_size: None,
-                    },
-                    count: None,
-                },
-                storage(1, false),
-            ],
+            entries: &[uniform(0, false), storage(1, false)],
         });
         let mesh_pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("bevy_fauna skin mesh"),
@@ -419,8 +390,7 @@ impl GpuRelax {
         Self {
             reproject: pipeline("reproject"),
             relax: [pipeline("relax_ab"), pipeline("relax_ba")],
-            store: [pipeline("store_a"), pipeline("store_b")],
-            normals: [pipeline("normals_a"), pipeline("normals_b")],
+            finish: [pipeline("finish_a"), pipeline("finish_b")],
             gauss_seidel: pipeline("gauss_seidel"),
             write_mesh,
             layout,
@@ -698,9 +668,7 @@ impl GpuSkinBuffers {
             }
         }
         let last = self.last_iterate();
-        pass.set_pipeline(&relax.store[last]);
-        pass.dispatch_workgroups(groups, self.animals, 1);
-        pass.set_pipeline(&relax.normals[last]);
+        pass.set_pipeline(&relax.finish[last]);
         pass.dispatch_workgroups(groups, self.animals, 1);
     }
 

@@ -206,22 +206,6 @@ fn store(i: u32, src: u32) {
     put(i, to_local(points[i].slot, st(src + i)));
 }
 
-@compute @workgroup_size(64)
-fn store_a(@builtin(global_invocation_id) id: vec3<u32>) {
-    let n = params.points;
-    if id.x < n && enter(id.y) {
-        store(id.x, n);
-    }
-}
-
-@compute @workgroup_size(64)
-fn store_b(@builtin(global_invocation_id) id: vec3<u32>) {
-    let n = params.points;
-    if id.x < n && enter(id.y) {
-        store(id.x, 2u * n);
-    }
-}
-
 // Step 7: area-weighted vertex normals; a point whose triangles have no
 // area keeps its normal.
 fn normal(i: u32, src: u32) {
@@ -240,18 +224,23 @@ fn normal(i: u32, src: u32) {
     }
 }
 
+// Steps 6 and 7 in one pass, from the iterate holding the relaxed
+// positions (the store writes the local positions, the normals read the
+// positions: neither reads what the other writes).
 @compute @workgroup_size(64)
-fn normals_a(@builtin(global_invocation_id) id: vec3<u32>) {
+fn finish_a(@builtin(global_invocation_id) id: vec3<u32>) {
     let n = params.points;
     if id.x < n && enter(id.y) {
+        store(id.x, n);
         normal(id.x, n);
     }
 }
 
 @compute @workgroup_size(64)
-fn normals_b(@builtin(global_invocation_id) id: vec3<u32>) {
+fn finish_b(@builtin(global_invocation_id) id: vec3<u32>) {
     let n = params.points;
     if id.x < n && enter(id.y) {
+        store(id.x, 2u * n);
         normal(id.x, 2u * n);
     }
 }

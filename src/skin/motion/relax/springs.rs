@@ -72,19 +72,7 @@ impl Colored {
         if adj.offsets.len() != n + 1 {
             return Self::default();
         }
-        let mut color = vec![u32::MAX; n];
-        let mut taken = Vec::new();
-        for i in 0..n {
-            taken.clear();
-            taken.resize(adj.range(i).len() + 1, false);
-            for h in adj.range(i) {
-                let c = color.get(adj.neighbors[h] as usize).copied();
-                if let Some(c) = c.filter(|&c| (c as usize) < taken.len()) {
-                    taken[c as usize] = true;
-                }
-            }
-            color[i] = taken.iter().position(|t| !t).unwrap_or(taken.len()) as u32;
-        }
+        let color = greedy_colors(skin);
         // Within a colour by valence: a block's eight points then have as
         // many springs each, so it pads few slots (the cat: 19 % of its
         // slots were padding, 0.6 % so). Points of a colour never read
@@ -114,6 +102,31 @@ impl Colored {
             order,
         }
     }
+}
+
+/// A greedy colouring of the skin's edges: each point the lowest colour
+/// none of its lower neighbours has (no edge joins two points of one
+/// colour). The Gauss–Seidel order's, on the CPU and the GPU.
+pub(crate) fn greedy_colors(skin: &Skin) -> Vec<u32> {
+    let n = skin.len();
+    let adj = &skin.adjacency;
+    let mut color = vec![u32::MAX; n];
+    if adj.offsets.len() != n + 1 {
+        return color;
+    }
+    let mut taken = Vec::new();
+    for i in 0..n {
+        taken.clear();
+        taken.resize(adj.range(i).len() + 1, false);
+        for h in adj.range(i) {
+            let c = color.get(adj.neighbors[h] as usize).copied();
+            if let Some(c) = c.filter(|&c| (c as usize) < taken.len()) {
+                taken[c as usize] = true;
+            }
+        }
+        color[i] = taken.iter().position(|t| !t).unwrap_or(taken.len()) as u32;
+    }
+    color
 }
 
 /// One spring as the loop reads it, from its lower end.
