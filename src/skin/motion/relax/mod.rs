@@ -22,6 +22,7 @@ pub use reproject::PLACE_CHUNK;
 use reproject::{FollowGroup, FollowGroups, Placing, put_offset};
 pub use settings::{CHEBYSHEV_MARGIN, RelaxSettings, SHARED_SWEEP_POINTS, SpringSum, SweepOrder};
 pub use springs::SpringTable;
+#[cfg(feature = "render")]
 pub(crate) use springs::greedy_colors;
 use springs::{Colored, Pass, Sweep, inv_sqrt};
 
