@@ -164,8 +164,8 @@ fn choose_backend(
                             layout,
                         });
                     }
-                    (Err(why), _) => {
-                        bevy::log::debug!("skin {e} stays on the CPU: {why}");
+                    (Err(_), _) => {
+                        // (Said once per skin, when it was packed.)
                         if on.is_some() {
                             commands.entity(e).try_remove::<SkinOnGpu>();
                         }
@@ -185,26 +185,30 @@ fn choose_backend(
     }
 }
 
+/// A skin's packed tables, or why the passes cannot move it.
+type PackedSkin = Result<Arc<GpuSkinData>, crate::skin::gpu::GpuError>;
+
 /// Each skin's packed tables, made once and shared by every animal
-/// wearing it (so they move in one herd): by the skin's address, with a
-/// weak reference to tell a freed skin's reused address.
+/// wearing it (so they move in one herd), or why it stays on the CPU
+/// (said once, at debug level): by the skin's address, with a weak
+/// reference to tell a freed skin's reused address.
 #[derive(Default, Deref, DerefMut)]
-struct Packed(HashMap<usize, (std::sync::Weak<crate::skin::Skin>, Arc<GpuSkinData>)>);
+struct Packed(HashMap<usize, (std::sync::Weak<crate::skin::Skin>, PackedSkin)>);
 
 impl Packed {
-    fn of(
-        &mut self,
-        skin: &Arc<crate::skin::Skin>,
-    ) -> Result<Arc<GpuSkinData>, crate::skin::gpu::GpuError> {
+    fn of(&mut self, skin: &Arc<crate::skin::Skin>) -> PackedSkin {
         let key = Arc::as_ptr(skin) as usize;
         if let Some((weak, data)) = self.get(&key)
             && weak.upgrade().is_some_and(|s| Arc::ptr_eq(&s, skin))
         {
-            return Ok(data.clone());
+            return data.clone();
         }
-        let data = Arc::new(GpuSkinData::new(skin)?);
+        let data = GpuSkinData::new(skin).map(Arc::new);
+        if let Err(why) = &data {
+            bevy::log::debug!("a skin of {} points stays on the CPU: {why}", skin.len());
+        }
         self.insert(key, (Arc::downgrade(skin), data.clone()));
-        Ok(data)
+        data
     }
 }
 
@@ -421,6 +425,28 @@ mod tests {
         let no_normals = Mesh::new(PrimitiveTopology::TriangleList, RenderAssetUsages::all())
             .with_inserted_attribute(Mesh::ATTRIBUTE_POSITION, vec![[0.0f32; 3]; 3]);
         assert!(layout_of(&no_normals, 3).is_none());
+    }
+
+    /// A skin is packed once and shared (the animals wearing it make one
+    /// herd); a skin the passes cannot move is refused once and stays
+    /// refused; a freed skin's entry goes with it.
+    #[test]
+    fn skins_are_packed_once_and_refusals_kept() {
+        let (_, skin) = crate::test_util::two_armed_skin();
+        let skin = Arc::new(skin);
+        let mut packed = Packed::default();
+        let a = packed.of(&skin).unwrap();
+        let b = packed.of(&skin).unwrap();
+        assert!(Arc::ptr_eq(&a, &b));
+        let mut following = (*skin).clone();
+        following.follow = vec![(0, 0.5)];
+        let following = Arc::new(following);
+        assert!(packed.of(&following).is_err());
+        assert!(packed.of(&following).is_err());
+        assert_eq!(packed.len(), 2);
+        drop(following);
+        packed.retain(|_, (skin, _)| skin.strong_count() > 0);
+        assert_eq!(packed.len(), 1);
     }
 
     /// Through Bevy, headless on the render device (lavapipe here; skipped
