@@ -51,36 +51,16 @@ pub enum GpuError {
     NoDevice(String),
 }
 
-/// One point as the passes read it (the shader's `Point`, 32 bytes).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-struct GpuPoint {
-    slot: u32,
-    edge_first: u32,
-    edge_end: u32,
-    tri_first: u32,
-    tri_end: u32,
-    inv_ksum: f32,
-    anchor_k: f32,
-    pad: u32,
-}
-
-/// One half-edge from the point reading it (the shader's `Edge`).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-struct GpuEdge {
-    other: u32,
-    k: f32,
-    rest: f32,
-    pad: u32,
-}
-
 /// What a skin's GPU passes read and never change, packed once per skin
 /// and shared by every animal wearing it.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct GpuSkinData {
-    points: Vec<GpuPoint>,
-    edges: Vec<GpuEdge>,
+    /// Per point, the shader's `Point` as its eight words: anchor slot,
+    /// half-edge run, triangle run, `1 / Σk` and anchor `k` (bits), pad.
+    points: Vec<[u32; 8]>,
+    /// Per half-edge from the point reading it, the shader's `Edge`: the
+    /// other end, this end's `k` and the rest length (bits), pad.
+    edges: Vec<[u32; 4]>,
     /// Per point its triangles' corners, in triangle order.
     triangles: Vec<[u32; 4]>,
     /// The virtual anchors (parameterised), then the rest positions.
@@ -165,25 +145,28 @@ impl GpuSkinData {
                 } else {
                     skin.rest_length[skin.reverse[h] as usize]
                 };
-                data.edges.push(GpuEdge {
-                    other: j,
-                    k: skin.edge_stiffness[h],
-                    rest,
-                    pad: 0,
-                });
+                data.edges
+                    .push([j, skin.edge_stiffness[h].to_bits(), rest.to_bits(), 0]);
             }
             let tri_first = data.triangles.len() as u32;
             data.triangles.extend_from_slice(&corners[i]);
-            data.points.push(GpuPoint {
-                slot: slot[i],
+            data.points.push([
+                slot[i],
                 edge_first,
-                edge_end: data.edges.len() as u32,
+                data.edges.len() as u32,
                 tri_first,
-                tri_end: data.triangles.len() as u32,
-                inv_ksum: inv_ksum[i],
-                anchor_k: skin.anchor_stiffness[i],
-                pad: 0,
-            });
+                data.triangles.len() as u32,
+                inv_ksum[i].to_bits(),
+                skin.anchor_stiffness[i].to_bits(),
+                0,
+            ]);
+        }
+        // Never an empty binding (a skin without edges or triangles).
+        if data.edges.is_empty() {
+            data.edges.push([0; 4]);
+        }
+        if data.triangles.is_empty() {
+            data.triangles.push([0; 4]);
         }
         (data.order, data.colors) = coloring(skin);
         data.statics
@@ -495,40 +478,11 @@ impl GpuSkinBuffers {
             usage: usage | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        let points: Vec<[u32; 8]> = data
-            .points
-            .iter()
-            .map(|p| {
-                [
-                    p.slot,
-                    p.edge_first,
-                    p.edge_end,
-                    p.tri_first,
-                    p.tri_end,
-                    p.inv_ksum.to_bits(),
-                    p.anchor_k.to_bits(),
-                    0,
-                ]
-            })
-            .collect();
-        let edges: Vec<[u32; 4]> = data
-            .edges
-            .iter()
-            .map(|e| [e.other, e.k.to_bits(), e.rest.to_bits(), 0])
-            .collect();
-        // Never an empty binding.
-        let nonempty = |v: &[[u32; 4]]| {
-            if v.is_empty() {
-                vec![[0u32; 4]]
-            } else {
-                v.to_vec()
-            }
-        };
-        let points = init("bevy_fauna skin points", &bytes_of(&points), usage);
-        let edges = init("bevy_fauna skin edges", &bytes_of(&nonempty(&edges)), usage);
+        let points = init("bevy_fauna skin points", &bytes_of(&data.points), usage);
+        let edges = init("bevy_fauna skin edges", &bytes_of(&data.edges), usage);
         let triangles = init(
             "bevy_fauna skin triangles",
-            &bytes_of(&nonempty(&data.triangles)),
+            &bytes_of(&data.triangles),
             usage,
         );
         let statics = init("bevy_fauna skin statics", &bytes_of(&data.statics), usage);
