@@ -56,10 +56,10 @@ fn herd(c: &mut Criterion) {
             let buffers = GpuSkinBuffers::new(&device, &relax, &data, &skin, &starts, &settings);
             group.bench_function("gpu_skin_cpu_side", |b| {
                 b.iter(|| {
-                    let frames: Vec<[f32; 4]> = placed
-                        .iter()
-                        .flat_map(|p| data.frames(&p.ellipsoids))
-                        .collect();
+                    let mut frames = Vec::new();
+                    for (s, p) in states.iter().zip(&placed) {
+                        data.frames_into(s, &p.ellipsoids, &mut frames);
+                    }
                     buffers.write_frames(&queue, &frames);
                     let mut encoder = device.create_command_encoder(&Default::default());
                     buffers.encode(&relax, &mut encoder);

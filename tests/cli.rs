@@ -21,6 +21,7 @@ fn fails_saying(args: &[&str], says: &[&str]) {
 }
 
 const TWO_ARMED: &str = "assets/animals/two_armed/two_armed.animal.ron";
+const CAT: &str = "assets/animals/cat/cat.animal.ron";
 
 #[test]
 fn inspect_json_is_one_object_with_the_counts() {
@@ -991,6 +992,46 @@ fn animate_on_the_gpu_reports_its_distance_from_the_cpu() {
     let d = gpu["gpu_deviation_max"].as_f64().unwrap();
     assert!(d < 1e-4, "{v}");
     assert!(v["cpu_skin_ms_median"].as_f64().unwrap() > 0.0);
+    // A herd in a headless render app: the same animals on the CPU
+    // backend first, then in the render world's passes.
+    let out = fauna(&[
+        "animate",
+        CAT,
+        "--frames",
+        "4",
+        "--herd",
+        "3",
+        "--backend",
+        "gpu",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let h = &v["herd_skin"];
+    assert_eq!(h["backend"], "gpu", "{v}");
+    assert_eq!(h["on_gpu"], 3, "every cat moved on the GPU: {v}");
+    assert_eq!(h["meshes_written"], 3, "and its mesh was written: {v}");
+    let ms = |x: &serde_json::Value| x.as_f64().filter(|m| m.is_finite() && *m > 0.0);
+    assert!(ms(&v["herd_frame_ms_median"]).is_some(), "{v}");
+    let (skin, render) = (
+        ms(&h["cpu_skin_ms_median"]),
+        ms(&h["render_world_cpu_ms_median"]),
+    );
+    assert!(
+        skin.zip(render).is_some_and(|(s, r)| s > r),
+        "the main world's part and the render world's: {v}"
+    );
+    assert!(ms(&h["cpu_backend"]["cpu_skin_ms_median"]).is_some(), "{v}");
+    assert!(
+        ms(&h["cpu_backend"]["herd_frame_ms_median"]).is_some(),
+        "{v}"
+    );
+    // The device's time, where it has timestamp queries (lavapipe has).
+    assert!(h["gpu_skin_ms_median"].is_null() || ms(&h["gpu_skin_ms_median"]).is_some());
     // What the passes do not run is refused, named.
     fails_saying(
         &["animate", TWO_ARMED, "--backend", "gpu", "--tissue-floor"],

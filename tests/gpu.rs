@@ -87,7 +87,7 @@ fn frames(
         for (state, s) in states.iter_mut().zip(cpu) {
             state.step(&skin, &placed.ellipsoids, s);
         }
-        gpu.write_frames(queue, &data.frames(&placed.ellipsoids));
+        gpu.write_frames(queue, &data.frames(&states[0], &placed.ellipsoids));
         let mut encoder = device.create_command_encoder(&Default::default());
         gpu.encode(relax, &mut encoder);
         queue.submit([encoder.finish()]);
@@ -230,7 +230,7 @@ fn a_frame_the_gpu_misses_shows() {
     let mut cpu = SkinState::new(&skin, &anatomy);
     let gpu = GpuSkinBuffers::new(&device, &relax, &data, &skin, &[&cpu], &settings);
     let rest = AnatomyState::new(&anatomy, &anatomy.rest_pose());
-    gpu.write_frames(&queue, &data.frames(&rest.ellipsoids));
+    gpu.write_frames(&queue, &data.frames(&cpu, &rest.ellipsoids));
     let mut pose = anatomy.rest_pose();
     let elbow = anatomy.tree.find("l_lower_arm").unwrap();
     pose.set(elbow, bevy::math::Quat::from_rotation_x(1.2));
@@ -249,8 +249,8 @@ fn a_frame_the_gpu_misses_shows() {
     assert!(worst > 0.01 * (hi - lo).length(), "{worst}");
 }
 
-/// What the passes do not implement is refused, named, and so is a skin
-/// that follows its model's blend: those stay on the CPU.
+/// What the passes do not implement is refused, named, and so are tables
+/// that do not fit the skin: those stay on the CPU.
 #[test]
 fn unsupported_settings_and_skins_are_named() {
     assert!(GpuSkinData::supports(&RelaxSettings::default()).is_ok());
@@ -271,10 +271,25 @@ fn unsupported_settings_and_skins_are_named() {
     let anatomy = Anatomy::try_from(&parts).unwrap();
     let (mut skin, _) = load_or_grow(&anatomy, &parts).unwrap().unwrap();
     assert!(GpuSkinData::new(&skin).is_ok());
-    skin.follow = vec![(0, 0.5)];
+    // A drawing made for another skin.
+    let drawing = bevy_fauna::skin::mesh::Drawing {
+        vertex_point: vec![0, skin.len() as u32],
+        triangles: Vec::new(),
+        colors: Vec::new(),
+        uvs: Vec::new(),
+        points: skin.len(),
+    };
+    assert!(matches!(
+        GpuSkinData::new(&skin).unwrap().with_drawing(&drawing),
+        Err(GpuError::Skin(s)) if s.contains("drawing")
+    ));
+    // Follow terms past the end of their table.
+    let n = skin.len();
+    skin.follow_first = vec![0; n + 1];
+    skin.follow_first[n] = 1;
     assert!(matches!(
         GpuSkinData::new(&skin),
-        Err(GpuError::Unsupported(_))
+        Err(GpuError::Skin(s)) if s.contains("follow")
     ));
 }
 
@@ -319,7 +334,7 @@ fn a_herd_moves_in_one_dispatch_each_animal_as_its_own_cpu_skin() {
             clip.sample(t, &mut pose);
             placed.update(&anatomy, &pose);
             state.step(&skin, &placed.ellipsoids, &settings);
-            frames.extend(data.frames(&placed.ellipsoids));
+            frames.extend(data.frames(state, &placed.ellipsoids));
         }
         herd.write_frames(&queue, &frames);
         let mut encoder = device.create_command_encoder(&Default::default());
@@ -336,4 +351,190 @@ fn a_herd_moves_in_one_dispatch_each_animal_as_its_own_cpu_skin() {
         }
     }
     assert!(herd.read_back(&device, &queue, 4).is_err());
+}
+
+/// The device's own time for the passes (`GpuTimer`, timestamp queries at
+/// pass boundaries): more iterations of a herd take longer than one; a
+/// stretch begun while the last is still in flight goes untimed; nothing
+/// is there to read before the device is polled.
+#[test]
+fn the_timer_reads_the_devices_time_for_the_passes() {
+    use bevy_fauna::skin::gpu::GpuTimer;
+    let Some(gpu) = device() else { return };
+    let (device, queue) = &gpu;
+    let Some(mut timer) = GpuTimer::new(device, queue) else {
+        eprintln!("skipped: the device has no timestamp queries");
+        return;
+    };
+    let relax = GpuRelax::new(device);
+    let (anatomy, skin, _) = animal("cat");
+    let data = GpuSkinData::new(&skin).unwrap();
+    let state = SkinState::new(&skin, &anatomy);
+    let mut pose = AnatomyState::default();
+    pose.update(&anatomy, &anatomy.rest_pose());
+    let time = |timer: &mut GpuTimer, iterations: u32| {
+        let settings = RelaxSettings {
+            iterations,
+            sleep: 0.0,
+            ..Default::default()
+        };
+        let herd = [&state; 4];
+        let buffers = GpuSkinBuffers::new(device, &relax, &data, &skin, &herd, &settings);
+        let frames: Vec<[f32; 4]> = (0..4)
+            .flat_map(|_| data.frames(&state, &pose.ellipsoids))
+            .collect();
+        buffers.write_frames(queue, &frames);
+        let mut encoder = device.create_command_encoder(&Default::default());
+        timer.begin(&mut encoder);
+        buffers.encode(&relax, &mut encoder);
+        timer.end(&mut encoder);
+        queue.submit([encoder.finish()]);
+        // A second stretch while the first is in flight: untimed.
+        let mut encoder = device.create_command_encoder(&Default::default());
+        timer.begin(&mut encoder);
+        buffers.encode(&relax, &mut encoder);
+        timer.end(&mut encoder);
+        queue.submit([encoder.finish()]);
+        device.poll(wgpu::PollType::wait_indefinitely()).unwrap();
+        let ms = timer
+            .take()
+            .expect("the stretch's figure, once the device is done");
+        assert!(timer.take().is_none(), "one figure per timed stretch");
+        ms
+    };
+    let mut encoder = device.create_command_encoder(&Default::default());
+    timer.begin(&mut encoder);
+    timer.end(&mut encoder);
+    assert!(
+        timer.take().is_none(),
+        "nothing before it is submitted and polled"
+    );
+    queue.submit([encoder.finish()]);
+    device.poll(wgpu::PollType::wait_indefinitely()).unwrap();
+    let empty = timer.take().expect("an empty stretch is timed too");
+    let short = time(&mut timer, 1);
+    let long = time(&mut timer, 40);
+    assert!(empty >= 0.0 && short > 0.0, "{empty} ms, {short} ms");
+    assert!(long > short, "40 iterations {long} ms, one {short} ms");
+}
+
+/// A model's own mesh (the husky, bound at the shipped spec's scale):
+/// its points' follow terms on the GPU as on the CPU over its deepest
+/// clip, in the default order without sleeping, within 1e-5 of the
+/// diagonal; and the mesh write through its drawing map puts every drawn
+/// vertex (its seams split) where its point is.
+#[cfg(feature = "gltf")]
+#[test]
+fn the_huskys_own_mesh_moves_on_the_gpu_as_on_the_cpu() {
+    use bevy_fauna::gltf::{ImportOptions, Model, bind::bind_model};
+    use bevy_fauna::skin::gpu::MeshLayout;
+    use bevy_fauna::skin::mesh::Drawing;
+    let Some(gpu) = device() else { return };
+    let (device, queue) = &gpu;
+    let relax = GpuRelax::new(device);
+    let scale = 0.3;
+    let mut model = Model::read(std::path::Path::new(&format!(
+        "{}/assets/models/Husky.gltf",
+        env!("CARGO_MANIFEST_DIR")
+    )))
+    .unwrap();
+    model.scale(scale);
+    let options = ImportOptions {
+        scale,
+        ..Default::default()
+    };
+    let b = bind_model(
+        &model,
+        "husky",
+        &options,
+        bevy_fauna::parts::DEFAULT_SUBDIVISION,
+    )
+    .unwrap();
+    let (anatomy, skin) = (&b.anatomy, &b.bound.skin);
+    assert!(!skin.follow.is_empty(), "the model's shared points follow");
+    let drawing = Drawing {
+        vertex_point: b.bound.vertex_point.clone(),
+        triangles: b.bound.drawn_triangles.clone(),
+        colors: Vec::new(),
+        uvs: Vec::new(),
+        points: skin.len(),
+    };
+    assert!(drawing.vertex_point.len() > skin.len(), "seams split");
+    let data = GpuSkinData::new(skin)
+        .unwrap()
+        .with_drawing(&drawing)
+        .unwrap();
+    let settings = RelaxSettings {
+        sleep: 0.0,
+        ..Default::default()
+    };
+    let mut cpu = SkinState::new(skin, anatomy);
+    let mut buffers = GpuSkinBuffers::new(device, &relax, &data, skin, &[&cpu], &settings);
+    let (lo, hi) = bevy_fauna::skin::point_bounds(&skin.rest_positions);
+    let diagonal = (hi - lo).length();
+    let clip = b.clips.iter().find(|c| c.name == "Gallop_Jump").unwrap();
+    let mut pose = anatomy.rest_pose();
+    let mut placed = AnatomyState::default();
+    // A slab of its own: position then normal, 6 floats a vertex, the
+    // mesh from vertex 5 on.
+    let (stride, first) = (6u32, 5u32);
+    let vertices = drawing.vertex_point.len() as u64;
+    let slab = device.create_buffer(&wgpu::BufferDescriptor {
+        label: None,
+        size: (first as u64 + vertices) * stride as u64 * 4,
+        usage: wgpu::BufferUsages::STORAGE
+            | wgpu::BufferUsages::COPY_SRC
+            | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let mut worst = 0.0f32;
+    for f in 0..6 {
+        clip.sample(clip.duration * (f as f32 + 0.5) / 6.0, &mut pose);
+        placed.update(anatomy, &pose);
+        cpu.step(skin, &placed.ellipsoids, &settings);
+        buffers.write_frames(queue, &data.frames(&cpu, &placed.ellipsoids));
+        let mut encoder = device.create_command_encoder(&Default::default());
+        buffers.encode(&relax, &mut encoder);
+        let layout = MeshLayout {
+            stride,
+            position: 0,
+            normal: 3,
+        };
+        buffers.encode_mesh_write(device, &relax, &mut encoder, 0, &slab, first, layout);
+        queue.submit([encoder.finish()]);
+        let (positions, _) = buffers.read_back(device, queue, 0).unwrap();
+        assert!(positions.iter().all(|p| p.is_finite()));
+        for (g, c) in positions.iter().zip(&cpu.positions) {
+            worst = worst.max(g.distance(*c) / diagonal);
+        }
+        // The drawn vertices, read from the slab.
+        let staging = device.create_buffer(&wgpu::BufferDescriptor {
+            label: None,
+            size: slab.size(),
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let mut encoder = device.create_command_encoder(&Default::default());
+        encoder.copy_buffer_to_buffer(&slab, 0, &staging, 0, slab.size());
+        queue.submit([encoder.finish()]);
+        staging.slice(..).map_async(wgpu::MapMode::Read, |_| {});
+        device.poll(wgpu::PollType::wait_indefinitely()).unwrap();
+        let floats: Vec<f32> = staging
+            .slice(..)
+            .get_mapped_range()
+            .chunks_exact(4)
+            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+            .collect();
+        for (v, &p) in drawing.vertex_point.iter().enumerate() {
+            let at = (first as usize + v) * stride as usize;
+            let drawn = Vec3::new(floats[at], floats[at + 1], floats[at + 2]);
+            assert_eq!(drawn, positions[p as usize], "vertex {v} of point {p}");
+        }
+        assert!(
+            floats[..first as usize * stride as usize]
+                .iter()
+                .all(|&x| x == 0.0)
+        );
+    }
+    assert!(worst < 1e-5, "{worst:e} of the diagonal");
 }

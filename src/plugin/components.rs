@@ -49,7 +49,7 @@ pub struct AnimalLoadError(pub String);
 pub struct AnimalPose(pub Pose);
 
 #[cfg(feature = "render")]
-pub use super::gpu::{AnimalBackend, Backend, SkinOnGpu};
+pub use super::gpu::{AnimalBackend, Backend, GpuSkinCost, GpuSkinFrame, SkinOnGpu};
 
 /// Relaxation settings for one animal, overriding
 /// [`crate::FaunaSettings::relax`].

@@ -8,11 +8,12 @@
 //! not touched on the CPU. Its bounds come from the anatomy as for every
 //! skin (the box of the present ellipsoids grown by the skin's reach).
 //!
-//! A skin stays on the CPU (and says why, once, at debug level) where the
-//! passes do not cover it: jiggle, a baked or blended skin, a drawing map
-//! (a model's mesh whose vertices are not the skin's points), a skin
-//! following its model's blend, and the settings
-//! [`GpuSkinData::supports`] refuses. While on the GPU the skin's
+//! A model's own mesh (a spec's `model:` skin: its follow terms, its
+//! vertices drawn through a map to the points) moves there as a grown
+//! skin does. A skin stays on the CPU (and says why, once, at debug level)
+//! where the passes do not cover it: jiggle, a baked or blended skin, a
+//! taken-over glTF scene (its primitives are written on the CPU, each in
+//! its own frame), and the settings [`GpuSkinData::supports`] refuses. While on the GPU the skin's
 //! [`SkinMotion`] state is not moved (it holds where the skin was when it
 //! went over): what reads it (the editor's brush, the debug layers'
 //! anchors) sees that, and an animal switched back to [`Backend::Cpu`]
@@ -21,7 +22,7 @@
 
 use super::components::*;
 use super::{FaunaSettings, FaunaStep};
-use crate::skin::gpu::{GpuRelax, GpuSkinBuffers, GpuSkinData, MeshLayout};
+use crate::skin::gpu::{GpuRelax, GpuSkinBuffers, GpuSkinData, GpuTimer, MeshLayout};
 use bevy::app::{App, Plugin};
 use bevy::asset::{AssetId, Assets};
 use bevy::ecs::intern::Interned;
@@ -51,6 +52,85 @@ pub enum Backend {
     /// The GPU where the app renders (a render device) and the skin allows,
     /// else the CPU. For now the same as [`Backend::Gpu`].
     Auto,
+}
+
+/// What the GPU skins cost, measured in the render world every frame they
+/// move and readable from the main world (a resource in both: the same
+/// shared figures). Also in Bevy's `DiagnosticsStore` as
+/// [`GpuSkinCost::RENDER_CPU`] and [`GpuSkinCost::GPU`].
+#[derive(Resource, Clone, Debug, Default)]
+pub struct GpuSkinCost(Arc<std::sync::Mutex<Option<GpuSkinFrame>>>);
+
+/// One frame's [`GpuSkinCost`].
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct GpuSkinFrame {
+    /// The render world's CPU time for the GPU skins, in milliseconds:
+    /// their extraction, the matrices made and written, every herd's
+    /// passes and mesh writes recorded.
+    pub render_cpu_ms: f64,
+    /// The device's time running the passes and mesh writes of an earlier
+    /// frame (timestamp queries read back without waiting, so a figure
+    /// comes every frame or two), in milliseconds; `None` where this frame
+    /// brought none or the device has no timestamp queries.
+    pub gpu_ms: Option<f64>,
+    /// How many skins moved on the GPU.
+    pub skins: usize,
+    /// How many of their meshes were written (a mesh not yet in Bevy's
+    /// slabs is not).
+    pub written: usize,
+    /// Counts the frames recorded (a new figure has a new number).
+    pub frame: u64,
+}
+
+impl GpuSkinCost {
+    /// [`GpuSkinFrame::render_cpu_ms`] in Bevy's diagnostics.
+    pub const RENDER_CPU: bevy::diagnostic::DiagnosticPath =
+        bevy::diagnostic::DiagnosticPath::const_new("fauna/gpu_skin/render_cpu_ms");
+    /// [`GpuSkinFrame::gpu_ms`] in Bevy's diagnostics.
+    pub const GPU: bevy::diagnostic::DiagnosticPath =
+        bevy::diagnostic::DiagnosticPath::const_new("fauna/gpu_skin/gpu_ms");
+
+    /// The last frame measured, if the GPU skins ever moved.
+    pub fn last(&self) -> Option<GpuSkinFrame> {
+        *self
+            .0
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    fn record(&self, render_cpu_ms: f64, gpu_ms: Option<f64>, skins: usize, written: usize) {
+        let mut last = self
+            .0
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        let frame = last.map_or(0, |l| l.frame + 1);
+        *last = Some(GpuSkinFrame {
+            render_cpu_ms,
+            gpu_ms,
+            skins,
+            written,
+            frame,
+        });
+    }
+}
+
+/// The render world's newest [`GpuSkinCost`] into Bevy's diagnostics.
+fn publish_cost(
+    cost: Res<GpuSkinCost>,
+    mut seen: Local<Option<u64>>,
+    mut diagnostics: bevy::diagnostic::Diagnostics,
+) {
+    let Some(last) = cost.last() else {
+        return;
+    };
+    if *seen == Some(last.frame) {
+        return;
+    }
+    *seen = Some(last.frame);
+    diagnostics.add_measurement(&GpuSkinCost::RENDER_CPU, || last.render_cpu_ms);
+    if let Some(ms) = last.gpu_ms {
+        diagnostics.add_measurement(&GpuSkinCost::GPU, || ms);
+    }
 }
 
 /// The backend for one animal, overriding [`FaunaSettings::backend`].
@@ -87,14 +167,23 @@ impl Plugin for FaunaGpuPlugin {
         let Some(render_app) = app.get_sub_app_mut(RenderApp) else {
             return;
         };
+        let cost = GpuSkinCost::default();
         render_app
+            .insert_resource(cost.clone())
             .init_resource::<GpuSkins>()
             .add_systems(ExtractSchedule, extract_gpu_skins)
             .add_systems(
                 RenderGraph,
                 run_gpu_skins.before(bevy::core_pipeline::schedule::camera_driver),
             );
-        app.insert_resource(GpuAvailable);
+        {
+            use bevy::diagnostic::{Diagnostic, RegisterDiagnostic};
+            app.register_diagnostic(Diagnostic::new(GpuSkinCost::RENDER_CPU).with_suffix("ms"))
+                .register_diagnostic(Diagnostic::new(GpuSkinCost::GPU).with_suffix("ms"));
+        }
+        app.insert_resource(GpuAvailable)
+            .insert_resource(cost)
+            .add_systems(bevy::app::First, publish_cost);
     }
 
     fn finish(&self, app: &mut App) {
@@ -134,7 +223,7 @@ fn choose_backend(
     mut packed: Local<Packed>,
     mut commands: Commands,
 ) {
-    packed.retain(|_, (skin, _)| skin.strong_count() > 0);
+    packed.forget_freed();
     for (e, of, v, m, on, jiggles, baked, blended) in &skins {
         let backend = animals
             .get(of.0)
@@ -142,18 +231,22 @@ fn choose_backend(
             .flatten()
             .map_or(settings.backend, |b| b.0);
         let relax = settings.relax_for(of.0, &overrides);
+        // (A taken-over glTF scene's skin has no mesh of its own: its
+        // primitives are written on the CPU, and `layout_of` finds none.)
         let wanted = available.is_some()
             && backend != Backend::Cpu
             && !(jiggles || baked || blended)
-            && v.drawing.is_none()
             && GpuSkinData::supports(relax).is_ok();
         match (wanted, on) {
             (true, Some(g)) if Arc::ptr_eq(&g.skin, &v.skin) && g.settings == *relax => {}
             (true, _) => {
-                let layout = meshes
-                    .get(&m.mesh)
-                    .and_then(|mesh| layout_of(mesh, v.skin.len()));
-                match (packed.of(&v.skin), layout) {
+                let data = packed.of(&v.skin, v.drawing.as_ref());
+                let layout = data.as_ref().ok().and_then(|d| {
+                    meshes
+                        .get(&m.mesh)
+                        .and_then(|mesh| layout_of(mesh, d.vertices()))
+                });
+                match (data, layout) {
                     (Ok(data), Some(layout)) => {
                         bevy::log::debug!("skin {e} moves on the GPU ({} points)", data.len());
                         commands.entity(e).try_insert(SkinOnGpu {
@@ -188,35 +281,70 @@ fn choose_backend(
 /// A skin's packed tables, or why the passes cannot move it.
 type PackedSkin = Result<Arc<GpuSkinData>, crate::skin::gpu::GpuError>;
 
-/// Each skin's packed tables, made once and shared by every animal
-/// wearing it (so they move in one herd), or why it stays on the CPU
-/// (said once, at debug level): by the skin's address, with a weak
-/// reference to tell a freed skin's reused address.
+/// Each skin's packed tables (with the drawing it is drawn through), made
+/// once and shared by every animal wearing it (so they move in one herd),
+/// or why it stays on the CPU (said once, at debug level): by the skin's
+/// and drawing's addresses, with weak references to tell a freed one's
+/// reused address.
 #[derive(Default, Deref, DerefMut)]
-struct Packed(HashMap<usize, (std::sync::Weak<crate::skin::Skin>, PackedSkin)>);
+struct Packed(HashMap<(usize, usize), PackedEntry>);
+
+/// A [`Packed`] entry: who it was made for, and the tables.
+type PackedEntry = (
+    std::sync::Weak<crate::skin::Skin>,
+    Option<std::sync::Weak<crate::skin::mesh::Drawing>>,
+    PackedSkin,
+);
 
 impl Packed {
-    fn of(&mut self, skin: &Arc<crate::skin::Skin>) -> PackedSkin {
-        let key = Arc::as_ptr(skin) as usize;
-        if let Some((weak, data)) = self.get(&key)
+    fn of(
+        &mut self,
+        skin: &Arc<crate::skin::Skin>,
+        drawing: Option<&Arc<crate::skin::mesh::Drawing>>,
+    ) -> PackedSkin {
+        let key = (
+            Arc::as_ptr(skin) as usize,
+            drawing.map_or(0, |d| Arc::as_ptr(d) as usize),
+        );
+        if let Some((weak, drawn, data)) = self.get(&key)
             && weak.upgrade().is_some_and(|s| Arc::ptr_eq(&s, skin))
+            && drawn.as_ref().and_then(std::sync::Weak::upgrade).as_ref() == drawing
         {
             return data.clone();
         }
-        let data = GpuSkinData::new(skin).map(Arc::new);
+        let data = GpuSkinData::new(skin)
+            .and_then(|d| match drawing {
+                Some(drawing) => d.with_drawing(drawing),
+                None => Ok(d),
+            })
+            .map(Arc::new);
         if let Err(why) = &data {
             bevy::log::debug!("a skin of {} points stays on the CPU: {why}", skin.len());
         }
-        self.insert(key, (Arc::downgrade(skin), data.clone()));
+        self.insert(
+            key,
+            (
+                Arc::downgrade(skin),
+                drawing.map(Arc::downgrade),
+                data.clone(),
+            ),
+        );
         data
+    }
+
+    /// Drops the entries of freed skins and drawings.
+    fn forget_freed(&mut self) {
+        self.retain(|_, (skin, drawing, _)| {
+            skin.strong_count() > 0 && drawing.as_ref().is_none_or(|d| d.strong_count() > 0)
+        });
     }
 }
 
-/// Where a mesh of `points` vertices keeps its positions and normals in
+/// Where a mesh of `vertices` vertices keeps its positions and normals in
 /// the slab (its attributes interleaved in id order), in floats; `None`
 /// for a mesh the passes cannot write (another vertex count, no normals).
-fn layout_of(mesh: &Mesh, points: usize) -> Option<MeshLayout> {
-    if mesh.count_vertices() != points {
+fn layout_of(mesh: &Mesh, vertices: usize) -> Option<MeshLayout> {
+    if mesh.count_vertices() != vertices {
         return None;
     }
     let (mut at, mut position, mut normal) = (0u64, None, None);
@@ -240,7 +368,9 @@ fn layout_of(mesh: &Mesh, points: usize) -> Option<MeshLayout> {
 struct Extracted {
     on: SkinOnGpu,
     mesh: AssetId<Mesh>,
-    frames: Vec<[f32; 4]>,
+    /// Its animal's placed ellipsoids (made into the passes' matrices in
+    /// [`run_gpu_skins`], inside its diagnostic span).
+    ellipsoids: Vec<crate::ellipsoid::PlacedEllipsoid>,
 }
 
 /// Skins that move in one herd: the same packed skin and the same
@@ -281,6 +411,10 @@ struct GpuSkins {
     relax: Option<GpuRelax>,
     frame: HashMap<Entity, Extracted>,
     herds: HashMap<HerdKey, Herd>,
+    /// The device's timer, once asked for (`Some(None)`: no timestamps).
+    timer: Option<Option<GpuTimer>>,
+    /// This frame's extraction time, in milliseconds.
+    extract_ms: f64,
 }
 
 /// Each GPU skin's matrices for this frame, from its animal's placed
@@ -290,6 +424,7 @@ fn extract_gpu_skins(
     rigs: Extract<Query<&RigState>>,
     mut gpu: ResMut<GpuSkins>,
 ) {
+    let t = std::time::Instant::now();
     gpu.frame.clear();
     for (e, on, of, m) in &skins {
         let Some(ellipsoids) = rigs.get(of.0).ok().and_then(|r| r.placed_ellipsoids()) else {
@@ -300,24 +435,59 @@ fn extract_gpu_skins(
             Extracted {
                 on: on.clone(),
                 mesh: m.mesh.id(),
-                frames: on.data.frames(ellipsoids),
+                ellipsoids: ellipsoids.to_vec(),
             },
         );
     }
+    gpu.extract_ms = t.elapsed().as_secs_f64() * 1e3;
 }
 
 /// Steps every herd of GPU skins (one dispatch per pass for all of a
 /// herd) and writes each skin's mesh, before the cameras draw. A herd
 /// whose members changed is made again, each animal that stays keeping
-/// its state.
+/// its state. Timed into [`GpuSkinCost`] (the CPU's time, and the
+/// device's where it has timestamp queries).
 fn run_gpu_skins(
     mut ctx: RenderContext,
     mut gpu: ResMut<GpuSkins>,
     allocator: Res<MeshAllocator>,
     device: Res<RenderDevice>,
     queue: Res<RenderQueue>,
+    cost: Res<GpuSkinCost>,
 ) {
+    if gpu.frame.is_empty() && gpu.herds.is_empty() {
+        return;
+    }
+    let t = std::time::Instant::now();
     let gpu = &mut *gpu;
+    let mut timer = gpu
+        .timer
+        .take()
+        .unwrap_or_else(|| GpuTimer::new(device.wgpu_device(), &queue));
+    let gpu_ms = timer.as_mut().and_then(GpuTimer::take);
+    let encoder = ctx.command_encoder();
+    if let Some(timer) = &mut timer {
+        timer.begin(encoder);
+    }
+    let written = step_herds(gpu, encoder, &allocator, &device, &queue);
+    if let Some(timer) = &mut timer {
+        timer.end(encoder);
+    }
+    gpu.timer = Some(timer);
+    let render_cpu_ms = gpu.extract_ms + t.elapsed().as_secs_f64() * 1e3;
+    cost.record(render_cpu_ms, gpu_ms, gpu.frame.len(), written);
+}
+
+/// [`run_gpu_skins`]' work, recorded into `encoder`; how many meshes it
+/// wrote.
+fn step_herds(
+    gpu: &mut GpuSkins,
+    encoder: &mut bevy::render::render_resource::CommandEncoder,
+    allocator: &MeshAllocator,
+    device: &RenderDevice,
+    queue: &RenderQueue,
+) -> usize {
+    let mut written = 0;
     let device = device.wgpu_device();
     let relax = gpu.relax.get_or_insert_with(|| GpuRelax::new(device));
     // This frame's herds, members in entity order.
@@ -326,7 +496,7 @@ fn run_gpu_skins(
         wanted.entry(HerdKey::of(&x.on)).or_default().push(*e);
     }
     gpu.herds.retain(|k, _| wanted.contains_key(k));
-    let encoder = ctx.command_encoder();
+    let mut frames = Vec::new();
     for (key, mut members) in wanted {
         members.sort_unstable();
         let frame = &gpu.frame;
@@ -370,18 +540,20 @@ fn run_gpu_skins(
         let Some(herd) = gpu.herds.get_mut(&key) else {
             continue;
         };
-        let frames: Vec<[f32; 4]> = herd
-            .members
-            .iter()
-            .flat_map(|(e, _)| frame[e].frames.iter().copied())
-            .collect();
-        herd.buffers.write_frames(&queue, &frames);
+        frames.clear();
+        for (e, _) in &herd.members {
+            let x = &frame[e];
+            x.on.data
+                .frames_into(&x.on.start, &x.ellipsoids, &mut frames);
+        }
+        herd.buffers.write_frames(queue, &frames);
         herd.buffers.encode(relax, encoder);
         for (animal, (e, _)) in herd.members.iter().enumerate() {
             let x = &frame[e];
             let Some(slice) = allocator.mesh_vertex_slice(&x.mesh) else {
                 continue;
             };
+            written += 1;
             herd.buffers.encode_mesh_write(
                 device,
                 relax,
@@ -393,6 +565,7 @@ fn run_gpu_skins(
             );
         }
     }
+    written
 }
 
 #[cfg(test)]
@@ -428,35 +601,54 @@ mod tests {
     }
 
     /// A skin is packed once and shared (the animals wearing it make one
-    /// herd); a skin the passes cannot move is refused once and stays
-    /// refused; a freed skin's entry goes with it.
+    /// herd), once more for each drawing it is drawn through; a skin the
+    /// passes cannot move is refused once and stays refused; a freed
+    /// skin's or drawing's entry goes with it.
     #[test]
     fn skins_are_packed_once_and_refusals_kept() {
         let (_, skin) = crate::test_util::two_armed_skin();
+        let n = skin.len();
         let skin = Arc::new(skin);
         let mut packed = Packed::default();
-        let a = packed.of(&skin).unwrap();
-        let b = packed.of(&skin).unwrap();
+        let a = packed.of(&skin, None).unwrap();
+        let b = packed.of(&skin, None).unwrap();
         assert!(Arc::ptr_eq(&a, &b));
-        let mut following = (*skin).clone();
-        following.follow = vec![(0, 0.5)];
-        let following = Arc::new(following);
-        assert!(packed.of(&following).is_err());
-        assert!(packed.of(&following).is_err());
-        assert_eq!(packed.len(), 2);
-        drop(following);
-        packed.retain(|_, (skin, _)| skin.strong_count() > 0);
+        // Drawn through a map (every point twice): packed on its own.
+        let drawing = Arc::new(crate::skin::mesh::Drawing {
+            vertex_point: (0..2 * n as u32).map(|v| v / 2).collect(),
+            triangles: Vec::new(),
+            colors: Vec::new(),
+            uvs: Vec::new(),
+            points: n,
+        });
+        let drawn = packed.of(&skin, Some(&drawing)).unwrap();
+        assert_eq!((drawn.vertices(), a.vertices()), (2 * n, n));
+        assert!(Arc::ptr_eq(
+            &drawn,
+            &packed.of(&skin, Some(&drawing)).unwrap()
+        ));
+        // Follow terms past the end of the table: refused, once.
+        let mut broken = (*skin).clone();
+        broken.follow_first = vec![0; n + 1];
+        broken.follow_first[n] = 3;
+        let broken = Arc::new(broken);
+        assert!(packed.of(&broken, None).is_err());
+        assert!(packed.of(&broken, None).is_err());
+        assert_eq!(packed.len(), 3);
+        drop((broken, drawing));
+        packed.forget_freed();
         assert_eq!(packed.len(), 1);
     }
 
     /// Through Bevy, headless on the render device (lavapipe here; skipped
-    /// where there is none, unless `FAUNA_GPU_TESTS=require`): three cats
-    /// and the two-armed structure with `Backend::Gpu`, each held in its
-    /// own pose. The cats move as one herd (one dispatch per pass), the
-    /// structure in its own; every skin's GPU state, read back from the
-    /// render world, ends within 1e-4 of the diagonal of the CPU's skin
-    /// relaxed as many frames in the same pose; and when a cat leaves, the
-    /// herd is made again with the other two where they were.
+    /// where there is none, unless `FAUNA_GPU_TESTS=require`): three cats,
+    /// the two-armed structure and the husky's own mesh with
+    /// `Backend::Gpu`, each held in its own pose. The cats move as one herd
+    /// (one dispatch per pass), the others in their own; every skin's GPU
+    /// state, read back from the render world, ends within 1e-4 of the
+    /// diagonal of the CPU's skin relaxed as many frames in the same pose,
+    /// inside its bounds; what they cost is measured; and when a cat
+    /// leaves, the herd is made again with the other two where they were.
     #[test]
     fn gpu_skins_in_an_app_move_in_herds_and_match_the_cpu() {
         use crate::prelude::*;
@@ -500,7 +692,9 @@ mod tests {
         let assets = app.world().resource::<bevy::asset::AssetServer>().clone();
         let cat = assets.load("animals/cat/cat.animal.ron");
         let arms = assets.load("animals/two_armed/two_armed.animal.ron");
-        let animals: Vec<Entity> = [&cat, &cat, &cat, &arms]
+        // A model's own mesh: follow terms, drawn through its map.
+        let husky = assets.load("models/husky.animal.ron");
+        let animals: Vec<Entity> = [&cat, &cat, &cat, &arms, &husky]
             .iter()
             .enumerate()
             .map(|(i, h)| {
@@ -585,16 +779,39 @@ mod tests {
                     / (hi - lo).length();
                 assert!(positions.iter().all(|p| p.is_finite()));
                 assert!(apart < 1e-4, "{e}: {apart:e} of the diagonal");
+                // Its bounds (from the anatomy, never read back) hold it.
+                let aabb = app
+                    .world()
+                    .get::<bevy::camera::primitives::Aabb>(s)
+                    .expect("bounds");
+                let (lo, hi) = (aabb.min(), aabb.max());
+                assert!(
+                    positions
+                        .iter()
+                        .all(|p| p.cmpge(lo.into()).all() && p.cmple(hi.into()).all()),
+                    "{e}: a GPU skin's point outside its bounds"
+                );
             }
             sizes
         };
-        assert_eq!(check(&mut app, &animals), vec![1, 3]);
+        assert_eq!(check(&mut app, &animals), vec![1, 1, 3]);
+        // What they cost, measured in the render world, in the main world's
+        // resource and Bevy's diagnostics.
+        let cost = app.world().resource::<GpuSkinCost>().last().unwrap();
+        assert_eq!((cost.skins, cost.written), (5, 5));
+        assert!(cost.render_cpu_ms > 0.0 && cost.frame >= frames as u64 / 2);
+        let store = app.world().resource::<bevy::diagnostic::DiagnosticsStore>();
+        let measured = store
+            .get(&GpuSkinCost::RENDER_CPU)
+            .and_then(|d| d.measurement())
+            .map(|m| m.value);
+        assert!(measured.is_some_and(|ms| ms > 0.0), "{measured:?}");
         // A cat leaves: its herd is made again, the other two where they were.
         app.world_mut().despawn(animals[1]);
         for _ in 0..3 {
             app.update();
         }
-        let left = [animals[0], animals[2], animals[3]];
-        assert_eq!(check(&mut app, &left), vec![1, 2]);
+        let left = [animals[0], animals[2], animals[3], animals[4]];
+        assert_eq!(check(&mut app, &left), vec![1, 1, 2]);
     }
 }

@@ -70,6 +70,13 @@ impl Plugin for FaunaSkinPlugin {
 #[derive(Component, Clone, Copy, Debug, Default)]
 pub(crate) struct SkinReach(f32);
 
+/// The margin a GPU skin's bounds get beyond the reach measured on the CPU
+/// before it went over, as a share of its anatomy box's diagonal: the
+/// relaxed skin stays within about 1 % of the diagonal of its anchors on
+/// every shipped animal (`fauna animate`'s `max_dist_to_virtual_anchor`).
+#[cfg(feature = "render")]
+const GPU_REACH_MARGIN: f32 = 0.05;
+
 /// A skin drawn in its own mesh, with its level of detail and reach.
 #[cfg(feature = "render")]
 type Bounded<'a> = (
@@ -78,13 +85,16 @@ type Bounded<'a> = (
     &'a SkinMotion,
     Option<&'a SkinDetail>,
     Option<&'a mut SkinReach>,
+    Has<super::gpu::SkinOnGpu>,
 );
 
 /// Each skin's bounds for Bevy's visibility (its `Aabb`, in the animal's
 /// frame like the mesh): the anatomy's present box grown by the skin's
 /// [`SkinReach`], itself measured from the points whenever the skin moved
 /// this frame. Written before Bevy's bounds calculation, which leaves it
-/// (`NoAutoAabb`).
+/// (`NoAutoAabb`). A skin moving on the GPU keeps the reach last measured
+/// on the CPU, grown by [`GPU_REACH_MARGIN`] of the anatomy's box (its
+/// points are never read back; its CPU state is frozen at the switch).
 #[cfg(feature = "render")]
 fn skin_bounds(
     mut skins: Query<Bounded, OwnMesh>,
@@ -92,10 +102,20 @@ fn skin_bounds(
     mut boxes: Query<&mut bevy::camera::primitives::Aabb>,
     mut commands: Commands,
 ) {
-    for (e, of, m, d, reach) in &mut skins {
+    for (e, of, m, d, reach, on_gpu) in &mut skins {
         let Ok(rig) = rigs.get(of.0) else { continue };
         let (alo, ahi) = rig.present.bounds();
         if !(alo.is_finite() && ahi.is_finite()) {
+            continue;
+        }
+        if on_gpu && let Some(have) = &reach {
+            let r = have.0 + GPU_REACH_MARGIN * (ahi - alo).length();
+            let aabb = bevy::camera::primitives::Aabb::from_min_max(alo - r, ahi + r);
+            if let Ok(mut b) = boxes.get_mut(e)
+                && *b != aabb
+            {
+                *b = aabb;
+            }
             continue;
         }
         let measured = if SkinDetail::waits(d) {

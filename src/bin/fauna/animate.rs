@@ -33,7 +33,9 @@ pub struct Args {
     #[arg(long, value_name = "DIR")]
     pub export_obj: Option<String>,
     /// Also run N copies in a headless Bevy app on all cores and report
-    /// its median frame (`herd_frame_ms_median`).
+    /// its median frame (`herd_frame_ms_median`) and the crate's skin
+    /// systems' share of it (`herd_skin`); with `--backend gpu` the app
+    /// renders headless and the same herd runs on both backends.
     #[arg(long, value_name = "N")]
     pub herd: Option<usize>,
     /// With `--herd`: the herd spread from 3 to 100 m in front of one
@@ -49,7 +51,8 @@ pub struct Args {
     /// Where the skin moves: `cpu`, or `gpu` (the compute passes of
     /// `skin::gpu` on a headless device of their own, run beside the CPU
     /// path on the same frames: reports `gpu_deviation_max`, the GPU's
-    /// distance from the CPU's points over the diagonal, and its NaN).
+    /// distance from the CPU's points over the diagonal, and its NaN;
+    /// with `--herd`, the herd's skins move in the app's render world).
     #[arg(long, value_name = "cpu|gpu", default_value = "cpu")]
     pub backend: Backend,
     /// Print one JSON object.
@@ -158,7 +161,7 @@ pub fn run(args: &Args) -> crate::Result<()> {
         lbs.pose(&state.frames, &mut lbs_points);
         lbs_times.push(t.elapsed().as_secs_f64() * 1e3);
         if let Some(g) = &mut gpu {
-            let (ms, positions) = g.frame(&state.ellipsoids)?;
+            let (ms, positions) = g.frame(&sim, &state.ellipsoids)?;
             gpu_side.push(ms);
             gpu_nan += positions.iter().filter(|p| !p.is_finite()).count();
             for (p, c) in positions.iter().zip(&sim.positions) {
@@ -197,8 +200,14 @@ pub fn run(args: &Args) -> crate::Result<()> {
         return Err(CliError::Usage("--lod needs --herd N".into()));
     }
     let herd_run = if herd > 0 {
-        Some(herd_frame_ms(
-            spec, herd, args.lod, &clip, frames, &settings,
+        Some(crate::herd::run(
+            spec,
+            herd,
+            args.lod,
+            &clip,
+            frames,
+            &settings,
+            args.backend,
         )?)
     } else {
         None
@@ -225,6 +234,7 @@ pub fn run(args: &Args) -> crate::Result<()> {
                 "herd_frame_ms_median": herd_median,
                 "herd_lod": args.lod,
                 "herd_levels": herd_levels.as_ref().map(|l| l.to_json()),
+                "herd_skin": herd_run.as_ref().map(|h| h.skin.to_json()),
                 "max_dist_to_virtual_anchor": max_dist,
                 "nan_count": nan,
                 "volume_ratio_min": vmin,
@@ -265,6 +275,11 @@ pub fn run(args: &Args) -> crate::Result<()> {
         }
         if let Some(l) = &herd_levels {
             out!("  levels of detail, last frame  {}", l.describe());
+        }
+        if let Some(h) = &herd_run {
+            for line in h.skin.describe() {
+                out!("{line}");
+            }
         }
         out!("  max distance to virtual anchor {max_dist:.4} of the diagonal");
         out!("  enclosed volume / rest         {vmin:.3} .. {vmax:.3}");
@@ -326,11 +341,12 @@ impl GpuRun {
     /// and submitted), and the positions read back.
     fn frame(
         &mut self,
+        state: &bevy_fauna::skin::SkinState,
         ellipsoids: &[bevy_fauna::ellipsoid::PlacedEllipsoid],
     ) -> crate::Result<(f64, Vec<bevy::math::Vec3>)> {
         let t = std::time::Instant::now();
         self.buffers
-            .write_frames(&self.queue, &self.data.frames(ellipsoids));
+            .write_frames(&self.queue, &self.data.frames(state, ellipsoids));
         let mut encoder = self.device.create_command_encoder(&Default::default());
         self.buffers.encode(&self.relax, &mut encoder);
         self.queue.submit([encoder.finish()]);
@@ -341,170 +357,4 @@ impl GpuRun {
             .map_err(|e| CliError::Failed(format!("--backend gpu: {e}")))?;
         Ok((ms, positions))
     }
-}
-
-/// A herd's run: its median frame, and with level of detail how many
-/// skins were at each level in the last frame.
-struct HerdRun {
-    median: f64,
-    levels: Option<Levels>,
-}
-
-/// Skins per level of detail: seen ones by their iterations, and the
-/// unseen.
-#[derive(Clone, Default)]
-struct Levels {
-    iterations: std::collections::BTreeMap<u32, usize>,
-    intervals: std::collections::BTreeMap<u32, usize>,
-    unseen: usize,
-}
-
-impl Levels {
-    fn to_json(&self) -> serde_json::Value {
-        let mut m = serde_json::Map::new();
-        for (it, n) in &self.iterations {
-            m.insert(format!("iterations_{it}"), json!(n));
-        }
-        for (every, n) in &self.intervals {
-            m.insert(format!("every_{every}_frames"), json!(n));
-        }
-        m.insert("unseen".into(), json!(self.unseen));
-        serde_json::Value::Object(m)
-    }
-
-    fn describe(&self) -> String {
-        let mut parts: Vec<String> = self
-            .iterations
-            .iter()
-            .rev()
-            .map(|(it, n)| format!("{n} at {it} iterations"))
-            .collect();
-        parts.extend(
-            self.intervals
-                .iter()
-                .map(|(every, n)| format!("{n} every {every} frames")),
-        );
-        parts.push(format!("{} unseen", self.unseen));
-        parts.join(", ")
-    }
-}
-
-/// A headless Bevy app (all cores) running `n` copies of the animal at
-/// `spec`, each posed by `clip` (offset in time a little from the last)
-/// with `settings`; with `lod`, spread from 3 to 100 m in front of one
-/// camera under the default level of detail.
-fn herd_frame_ms(
-    spec: &str,
-    n: usize,
-    lod: bool,
-    clip: &bevy_fauna::animation::JointClip,
-    frames: usize,
-    settings: &bevy_fauna::skin::RelaxSettings,
-) -> crate::Result<HerdRun> {
-    use bevy::prelude::*;
-    use bevy_fauna::detail::{LevelOfDetail, SkinDetail};
-    use bevy_fauna::prelude::*;
-    use std::time::{Duration, Instant};
-    let path = std::path::Path::new(spec);
-    let root = std::fs::canonicalize(path.parent().unwrap_or(std::path::Path::new(".")))
-        .map_err(CliError::io(spec))?;
-    let file = path
-        .file_name()
-        .map(|f| f.to_string_lossy().into_owned())
-        .ok_or_else(|| CliError::Input(format!("{spec}: not a file")))?;
-    let mut app = App::new();
-    // Bevy's default split gives the compute pool one thread on two
-    // cores; ask for enough that the herd uses every core.
-    let threads = std::thread::available_parallelism().map_or(2, |n| n.get());
-    app.add_plugins((
-        MinimalPlugins.set(bevy::app::TaskPoolPlugin {
-            task_pool_options: bevy::app::TaskPoolOptions::with_num_threads(2 * threads),
-        }),
-        bevy::asset::AssetPlugin {
-            file_path: root.to_string_lossy().into_owned(),
-            ..Default::default()
-        },
-        bevy::transform::TransformPlugin,
-        bevy::animation::AnimationPlugin,
-        FaunaPlugins::default(),
-    ))
-    .insert_resource(bevy::time::TimeUpdateStrategy::ManualDuration(
-        Duration::from_secs_f32(1.0 / 60.0),
-    ));
-    app.world_mut().resource_mut::<FaunaSettings>().relax = settings.clone();
-    let handle: Handle<AnimalAsset> = app.world().resource::<AssetServer>().load(file);
-    let animals: Vec<Entity> = (0..n)
-        .map(|i| {
-            let at = if lod {
-                // A few near, most far: rows of five widening with depth.
-                let depth = 97.0 * i as f32 / n.max(2).saturating_sub(1) as f32;
-                let x = ((i % 5) as f32 - 2.0) * 2.0 * (1.0 + depth / 20.0);
-                Vec3::new(x, 0.0, -3.0 - depth)
-            } else {
-                Vec3::new((i % 10) as f32 * 3.0, 0.0, (i / 10) as f32 * 3.0)
-            };
-            app.world_mut()
-                .spawn((Animal(handle.clone()), Transform::from_translation(at)))
-                .id()
-        })
-        .collect();
-    if lod {
-        use bevy::camera::{PerspectiveProjection, Projection};
-        app.world_mut().spawn((
-            Transform::from_xyz(0.0, 1.5, 0.0).looking_at(Vec3::new(0.0, 0.5, -50.0), Vec3::Y),
-            Projection::Perspective(PerspectiveProjection::default()),
-        ));
-        app.world_mut().resource_mut::<FaunaSettings>().lod = Some(LevelOfDetail::default());
-    }
-    let start = Instant::now();
-    while animals
-        .iter()
-        .any(|e| app.world().get::<AnimalRig>(*e).is_none())
-    {
-        if let Some(err) = app.world().get::<AnimalLoadError>(animals[0]) {
-            return Err(CliError::Input(err.0.clone()));
-        }
-        if start.elapsed() > Duration::from_secs(300) {
-            return Err(CliError::Failed(format!(
-                "{spec}: the herd did not load in 300 s"
-            )));
-        }
-        app.update();
-    }
-    let rig = app.world().get::<AnimalRig>(animals[0]).unwrap().clone();
-    let mut pose = rig.anatomy.rest_pose();
-    let mut times = Vec::with_capacity(frames);
-    for f in 0..frames {
-        for (i, e) in animals.iter().enumerate() {
-            clip.sample(f as f32 / 60.0 + i as f32 * 0.02, &mut pose);
-            app.world_mut()
-                .entity_mut(*e)
-                .insert(AnimalPose(pose.clone()));
-        }
-        let t = Instant::now();
-        app.update();
-        times.push(t.elapsed().as_secs_f64() * 1e3);
-    }
-    let levels = lod.then(|| {
-        let mut levels = Levels::default();
-        for e in &animals {
-            let detail = app
-                .world()
-                .get::<RigSkin>(*e)
-                .and_then(|s| app.world().get::<SkinDetail>(s.entity()));
-            match detail {
-                Some(d) if !d.seen => levels.unseen += 1,
-                Some(d) => {
-                    *levels.iterations.entry(d.iterations).or_default() += 1;
-                    *levels.intervals.entry(d.interval).or_default() += 1;
-                }
-                None => {}
-            }
-        }
-        levels
-    });
-    Ok(HerdRun {
-        median: bevy_fauna::skin::compare::median(times),
-        levels,
-    })
 }

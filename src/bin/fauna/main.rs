@@ -15,6 +15,7 @@ mod error;
 mod explicit;
 mod export;
 mod flags;
+mod herd;
 mod import;
 mod inspect;
 mod progress;

@@ -1,33 +1,43 @@
-//! The skin moved on the GPU (paper §3.8): reprojection, the relaxation's
-//! Jacobi iterations (eq. 16–17), the store back into the ellipsoid frames
-//! and the normals, as WGSL compute passes (`skin.wgsl`) on a `wgpu`
-//! device: Bevy's render device in an app, or one of its own headless
-//! ([`request_device`]) for tests and tools.
+//! The skin moved on the GPU (paper §3.8): reprojection, the relaxation
+//! (eq. 16–17), the store back into the ellipsoid frames and the normals,
+//! as WGSL compute passes (`skin.wgsl`) on a `wgpu` device: Bevy's render
+//! device in an app, or one of its own headless ([`request_device`]) for
+//! tests and tools.
 //!
 //! - [`GpuSkinData`]: what a skin's passes read and never change (per
 //!   point its anchor slot, half-edges, triangles, `1 / Σk` and anchor
-//!   `k`; the virtual anchors and rest positions), packed once per skin.
+//!   `k`, a model's follow terms; the virtual anchors and rest positions;
+//!   a model's drawing map), packed once per skin.
 //! - [`GpuRelax`]: the pipelines, made once per device.
-//! - [`GpuSkinBuffers`]: one animal's buffers (its state: the stored local
-//!   positions, the two Jacobi iterates, the virtual anchors in the animal
-//!   frame, the normals), filled from a [`SkinState`] and stepped by
+//! - [`GpuSkinBuffers`]: a herd's buffers (per animal its state: the
+//!   stored local positions, the two iterates, the virtual anchors in the
+//!   animal frame, the normals), filled from [`SkinState`]s and stepped by
 //!   [`GpuSkinBuffers::encode`] once its frames are written
-//!   ([`GpuSkinData::frames`]: two 3×4 matrices per anchor ellipsoid, all
-//!   that goes up per frame).
+//!   ([`GpuSkinData::frames`]: two 3×4 matrices per anchor ellipsoid, and
+//!   one per followed segment, all that goes up per frame).
+//! - [`GpuTimer`]: the device's own time for the passes (timestamp
+//!   queries).
 //!
-//! The iteration is the CPU's [`SweepOrder::Jacobi`] with the normalised
-//! sum, plain (no Chebyshev step), without sleeping, collision, crease
-//! contact, the tissue floor or Delta Mush, on a skin without
-//! [`Skin::follow`] terms ([`GpuSkinData::supports`] says which settings
-//! and skins it runs; the rest stays on the CPU). Each point gathers its
-//! own springs (the CPU sweep scatters each spring's reaction to its other
-//! end): the same sums in another order, so the two agree to rounding
-//! (tested on lavapipe, `tests/gpu.rs`, within 1e-5 of the diagonal).
+//! The iteration is the CPU's [`SweepOrder::GaussSeidel`] (one dispatch
+//! per colour) or plain [`SweepOrder::Jacobi`], with the normalised sum,
+//! without sleeping, Chebyshev steps, collision, crease contact, the
+//! tissue floor or Delta Mush ([`GpuSkinData::supports`] says which
+//! settings it runs; the rest stays on the CPU). A model's own mesh moves
+//! as on the CPU: its points' [`Skin::follow`] share of their segments'
+//! blend added at reprojection and taken off at the store, its vertices
+//! drawn through the drawing map. Each point gathers its own springs (the
+//! CPU sweep scatters each spring's reaction to its other end): the same
+//! sums in another order, so the two agree to rounding (tested on
+//! lavapipe, `tests/gpu.rs`, within 1e-5 of the diagonal).
 
 use crate::ellipsoid::PlacedEllipsoid;
+use crate::skin::mesh::Drawing;
 use crate::skin::{RelaxSettings, Skin, SkinState, SpringSum, SweepOrder};
 use bevy::math::{Affine3A, Mat3A, Vec3, Vec3A};
 use wgpu::util::DeviceExt;
+
+mod timer;
+pub use timer::GpuTimer;
 
 /// The WGSL source of the passes.
 pub const SHADER: &str = include_str!("skin.wgsl");
@@ -56,10 +66,12 @@ pub enum GpuError {
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct GpuSkinData {
     /// Per point, the shader's `Point` as its eight words: anchor slot,
-    /// half-edge run, triangle run, `1 / Σk` and anchor `k` (bits), pad.
+    /// half-edge run, triangle run, `1 / Σk` and anchor `k` (bits), the end
+    /// of its follow terms (after its half-edges in `edges`).
     points: Vec<[u32; 8]>,
     /// Per half-edge from the point reading it, the shader's `Edge`: the
-    /// other end, this end's `k` and the rest length (bits), pad.
+    /// other end, this end's `k` and the rest length (bits), pad; each
+    /// point's follow terms after its half-edges (segment, β).
     edges: Vec<[u32; 4]>,
     /// Per point its triangles' corners, in triangle order.
     triangles: Vec<[u32; 4]>,
@@ -73,6 +85,12 @@ pub struct GpuSkinData {
     colors: Vec<(u32, u32)>,
     /// Compressed springs push (the skin's own setting).
     compressed_push: bool,
+    /// Segments whose motion from rest the follow terms read (the highest
+    /// named, plus one; 0 without follow terms).
+    segments: u32,
+    /// Per drawn vertex its point (a drawing map: a model's own mesh with
+    /// its seams split); empty when vertex `v` is point `v`.
+    vertex_point: Vec<u32>,
 }
 
 fn pad(v: Vec3) -> [f32; 4] {
@@ -81,20 +99,25 @@ fn pad(v: Vec3) -> [f32; 4] {
 
 impl GpuSkinData {
     /// Packs `skin` (its springs as each end reads them: its own `k`, the
-    /// lower end's rest length, as the CPU sweep does).
+    /// lower end's rest length, as the CPU sweep does; a model's own
+    /// mesh's [`Skin::follow`] terms beside them).
     ///
     /// # Errors
     ///
-    /// [`GpuError::Unsupported`] for a skin with [`Skin::follow`] terms (a
-    /// model's shared points follow its blend on the CPU only);
     /// [`GpuError::Skin`] for an empty skin or tables of another size.
     pub fn new(skin: &Skin) -> Result<Self, GpuError> {
         let n = skin.len();
         if n == 0 {
             return Err(GpuError::Skin("it has no points".into()));
         }
-        if !skin.follow.is_empty() {
-            return Err(GpuError::Unsupported("a skin following its model's blend"));
+        let follows = skin.follow_first.len() == n + 1;
+        if follows
+            && (skin.follow_first.windows(2).any(|w| w[0] > w[1])
+                || skin.follow_first[n] as usize > skin.follow.len())
+        {
+            return Err(GpuError::Skin(
+                "its follow terms do not match its points".into(),
+            ));
         }
         let adj = &skin.adjacency;
         let halves = adj.neighbors.len();
@@ -148,17 +171,25 @@ impl GpuSkinData {
                 data.edges
                     .push([j, skin.edge_stiffness[h].to_bits(), rest.to_bits(), 0]);
             }
+            let edge_end = data.edges.len() as u32;
+            if follows {
+                let terms = skin.follow_first[i] as usize..skin.follow_first[i + 1] as usize;
+                for &(segment, beta) in &skin.follow[terms] {
+                    data.edges.push([segment, beta.to_bits(), 0, 0]);
+                    data.segments = data.segments.max(segment + 1);
+                }
+            }
             let tri_first = data.triangles.len() as u32;
             data.triangles.extend_from_slice(&corners[i]);
             data.points.push([
                 slot[i],
                 edge_first,
-                data.edges.len() as u32,
+                edge_end,
                 tri_first,
                 data.triangles.len() as u32,
                 inv_ksum[i].to_bits(),
                 skin.anchor_stiffness[i].to_bits(),
-                0,
+                data.edges.len() as u32,
             ]);
         }
         // Never an empty binding (a skin without edges or triangles).
@@ -174,6 +205,36 @@ impl GpuSkinData {
         data.statics
             .extend(skin.rest_positions.iter().map(|&v| pad(v)));
         Ok(data)
+    }
+
+    /// The same, drawn through a model's own vertices: the mesh write puts
+    /// each drawn vertex where its point is ([`Drawing::vertex_point`]).
+    ///
+    /// # Errors
+    ///
+    /// [`GpuError::Skin`] for a drawing made for another skin.
+    pub fn with_drawing(mut self, drawing: &Drawing) -> Result<Self, GpuError> {
+        if drawing.points != self.len()
+            || drawing
+                .vertex_point
+                .iter()
+                .any(|&p| p as usize >= self.len())
+        {
+            return Err(GpuError::Skin(
+                "its drawing was made for another skin".into(),
+            ));
+        }
+        self.vertex_point.clone_from(&drawing.vertex_point);
+        Ok(self)
+    }
+
+    /// Vertices the mesh write draws: the drawing's, or one per point.
+    pub fn vertices(&self) -> usize {
+        if self.vertex_point.is_empty() {
+            self.len()
+        } else {
+            self.vertex_point.len()
+        }
     }
 
     /// Whether the passes run `settings` as the CPU would: the
@@ -218,11 +279,31 @@ impl GpuSkinData {
         self.points.is_empty()
     }
 
+    /// Rows of [`Self::frames`] per animal.
+    fn rows(&self) -> usize {
+        self.anchors.len() * 6 + self.segments as usize * 3
+    }
+
     /// This frame's matrices, all that goes up per frame: per anchor
     /// ellipsoid, its parameterised → animal-frame map and the inverse
-    /// (three rows of a row-major 3×4 each).
-    pub fn frames(&self, ellipsoids: &[PlacedEllipsoid]) -> Vec<[f32; 4]> {
-        let mut out = Vec::with_capacity(self.anchors.len() * 6);
+    /// (three rows of a row-major 3×4 each); then, for a skin with follow
+    /// terms, each segment's motion from rest (three rows), as `state`'s
+    /// reprojection takes it.
+    pub fn frames(&self, state: &SkinState, ellipsoids: &[PlacedEllipsoid]) -> Vec<[f32; 4]> {
+        let mut out = Vec::with_capacity(self.rows());
+        self.frames_into(state, ellipsoids, &mut out);
+        out
+    }
+
+    /// [`GpuSkinData::frames`] appended to `out` (a herd's animals one
+    /// after another, in one buffer).
+    pub fn frames_into(
+        &self,
+        state: &SkinState,
+        ellipsoids: &[PlacedEllipsoid],
+        out: &mut Vec<[f32; 4]>,
+    ) {
+        out.reserve(self.rows());
         for &e in &self.anchors {
             let Some(e) = ellipsoids.get(e as usize) else {
                 out.extend([[0.0; 4]; 6]);
@@ -248,7 +329,13 @@ impl GpuSkinData {
                 out.push([c.x_axis.z, c.y_axis.z, c.z_axis.z, t.z]);
             }
         }
-        out
+        for k in 0..self.segments as usize {
+            let m = state.segment_motion(ellipsoids, k);
+            let (c, t) = (m.matrix3, m.translation);
+            out.push([c.x_axis.x, c.y_axis.x, c.z_axis.x, t.x]);
+            out.push([c.x_axis.y, c.y_axis.y, c.z_axis.y, t.y]);
+            out.push([c.x_axis.z, c.y_axis.z, c.z_axis.z, t.z]);
+        }
     }
 }
 
@@ -280,6 +367,7 @@ const SWEEP_STRIDE: u64 = 256;
 pub struct GpuRelax {
     layout: wgpu::BindGroupLayout,
     sweep_layout: wgpu::BindGroupLayout,
+    mesh_state_layout: wgpu::BindGroupLayout,
     mesh_layout: wgpu::BindGroupLayout,
     gauss_seidel: wgpu::ComputePipeline,
     write_mesh: wgpu::ComputePipeline,
@@ -343,13 +431,19 @@ impl GpuRelax {
             bind_group_layouts: &[Some(&layout), Some(&sweep_layout)],
             immediate_size: 0,
         });
+        // The mesh write reads the params and the state only, and writes
+        // the slab through the drawing map: three storage buffers.
+        let mesh_state_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("bevy_fauna skin mesh state"),
+            entries: &[uniform(0, false), storage(6, false)],
+        });
         let mesh_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("bevy_fauna skin mesh"),
-            entries: &[uniform(0, false), storage(1, false)],
+            entries: &[uniform(0, false), storage(1, false), storage(2, true)],
         });
         let mesh_pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("bevy_fauna skin mesh"),
-            bind_group_layouts: &[Some(&layout), Some(&sweep_layout), Some(&mesh_layout)],
+            bind_group_layouts: &[Some(&mesh_state_layout), None, Some(&mesh_layout)],
             immediate_size: 0,
         });
         let write_mesh = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
@@ -378,6 +472,7 @@ impl GpuRelax {
             write_mesh,
             layout,
             sweep_layout,
+            mesh_state_layout,
             mesh_layout,
         }
     }
@@ -400,9 +495,8 @@ pub struct MeshLayout {
 #[derive(Debug)]
 pub struct GpuSkinBuffers {
     points: u32,
-    /// Animals, and anchor slots per animal.
+    /// Animals.
     animals: u32,
-    anchors: u32,
     /// Each colour's run, for the dispatches.
     colors: Vec<(u32, u32)>,
     /// The Gauss–Seidel order, or Jacobi.
@@ -413,6 +507,15 @@ pub struct GpuSkinBuffers {
     /// and layout it was made for (a mesh stays where it is from frame to
     /// frame).
     mesh_groups: Vec<Option<MeshGroup>>,
+    /// The mesh write's group 0 (the params and the state).
+    mesh_state_group: wgpu::BindGroup,
+    /// The drawing map (one word when there is none), and the vertices
+    /// drawn.
+    vertex_point: wgpu::Buffer,
+    vertices: u32,
+    mapped: bool,
+    /// Rows of frames per animal.
+    rows: u32,
     frames: wgpu::Buffer,
     state: wgpu::Buffer,
     bind_group: wgpu::BindGroup,
@@ -469,12 +572,21 @@ impl GpuSkinBuffers {
         let wrinkles = u32::from(settings.wrinkles || data.compressed_push);
         let params = init(
             "bevy_fauna skin params",
-            &bytes_of(&[[n as u32, wrinkles, anchors as u32, states.len() as u32]]),
+            &bytes_of(&[[
+                n as u32,
+                wrinkles,
+                anchors as u32,
+                states.len() as u32,
+                data.segments,
+                0,
+                0,
+                0,
+            ]]),
             wgpu::BufferUsages::UNIFORM,
         );
         let frames = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("bevy_fauna skin frames"),
-            size: (animals * anchors.max(1) * 6 * 16) as u64,
+            size: (animals * data.rows().max(6) * 16) as u64,
             usage: usage | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
@@ -565,10 +677,37 @@ impl GpuSkinBuffers {
                 },
             ],
         });
+        let mesh_state_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("bevy_fauna skin mesh state"),
+            layout: &relax.mesh_state_layout,
+            entries: &[
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: params.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 6,
+                    resource: state.as_entire_binding(),
+                },
+            ],
+        });
+        let map: Vec<u8> = if data.vertex_point.is_empty() {
+            vec![0; 4]
+        } else {
+            data.vertex_point
+                .iter()
+                .flat_map(|i| i.to_le_bytes())
+                .collect()
+        };
+        let vertex_point = init("bevy_fauna skin drawing map", &map, usage);
         Self {
+            mesh_state_group,
+            vertex_point,
+            vertices: data.vertices() as u32,
+            mapped: !data.vertex_point.is_empty(),
+            rows: data.rows() as u32,
             points: n as u32,
             animals: states.len() as u32,
-            anchors: anchors as u32,
             colors: data.colors.clone(),
             gauss_seidel: settings.order == SweepOrder::GaussSeidel,
             iterations: settings.iterations,
@@ -582,9 +721,9 @@ impl GpuSkinBuffers {
 
     /// Writes this frame's matrices: each animal's [`GpuSkinData::frames`],
     /// one after another in the herd's order.
-    /// Rows past the herd's (`6 × anchors × animals`) are left out.
+    /// Rows past the herd's are left out.
     pub fn write_frames(&self, queue: &wgpu::Queue, frames: &[[f32; 4]]) {
-        let rows = (6 * self.anchors * self.animals) as usize;
+        let rows = (self.rows * self.animals) as usize;
         let frames = &frames[..frames.len().min(rows)];
         if !frames.is_empty() {
             queue.write_buffer(&self.frames, 0, &bytes_of(frames));
@@ -630,8 +769,8 @@ impl GpuSkinBuffers {
     /// into its mesh's vertex buffer in place: `slab` (a buffer with
     /// `STORAGE` usage, Bevy's mesh slab), the mesh's vertices starting at
     /// vertex `first`, each `layout` (in floats: stride, position and
-    /// normal offsets), vertex `v` being skin point `v`. After
-    /// [`Self::encode`].
+    /// normal offsets), vertex `v` being skin point `v` or, with a drawing
+    /// ([`GpuSkinData::with_drawing`]), its point. After [`Self::encode`].
     #[expect(clippy::too_many_arguments, reason = "what a mesh write needs")]
     pub fn encode_mesh_write(
         &mut self,
@@ -658,11 +797,10 @@ impl GpuSkinBuffers {
             label: Some("bevy_fauna skin mesh"),
             timestamp_writes: None,
         });
-        pass.set_bind_group(0, &self.bind_group, &[]);
-        pass.set_bind_group(1, &self.sweep_group, &[0]);
+        pass.set_bind_group(0, &self.mesh_state_group, &[]);
         pass.set_bind_group(2, group, &[]);
         pass.set_pipeline(&relax.write_mesh);
-        pass.dispatch_workgroups(self.points.div_ceil(WORKGROUP), 1, 1);
+        pass.dispatch_workgroups(self.vertices.div_ceil(WORKGROUP), 1, 1);
     }
 
     /// The mesh write's uniform and bind group over `slab`.
@@ -682,8 +820,8 @@ impl GpuSkinBuffers {
             layout.normal,
             self.positions_at() as u32,
             animal,
-            0,
-            0,
+            self.vertices,
+            u32::from(self.mapped),
         ];
         let uniform = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("bevy_fauna skin mesh layout"),
@@ -701,6 +839,10 @@ impl GpuSkinBuffers {
                 wgpu::BindGroupEntry {
                     binding: 1,
                     resource: slab.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 2,
+                    resource: self.vertex_point.as_entire_binding(),
                 },
             ],
         })
@@ -842,6 +984,8 @@ pub fn request_device() -> Result<(wgpu::Device, wgpu::Queue, wgpu::AdapterInfo)
     let (device, queue) = bevy::tasks::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
         label: Some("bevy_fauna"),
         required_limits: adapter.limits(),
+        // For a `GpuTimer`, where the adapter has them.
+        required_features: adapter.features() & wgpu::Features::TIMESTAMP_QUERY,
         ..Default::default()
     }))
     .map_err(|e| GpuError::NoDevice(e.to_string()))?;

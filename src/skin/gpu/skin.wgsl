@@ -1,13 +1,15 @@
 // The skin moved on the GPU (paper §3.8): reprojection of every point from
 // its anchor ellipsoid's new frame, the relaxation's Jacobi iterations
 // (eq. 16–17, the normalised sum), the store back into the ellipsoid
-// frames, and the area-weighted vertex normals. One invocation per skin
+// frames, and the area-weighted vertex normals; for a model's own mesh,
+// its points' share of their segments' blend (`Skin::follow`) and the
+// drawing map from its vertices to the points. One invocation per skin
 // point and animal (x: the point, y: the animal of a herd wearing the same
 // skin); `skin::gpu` (Rust) packs the buffers and says what each holds.
 //
-// WebGPU's baseline only: six storage buffers (of the eight a stage may
-// have), no native-only feature, no infinities or NaN relied upon (a step
-// that is not finite is caught by its bits).
+// WebGPU's baseline only: at most seven storage buffers a pipeline (of the
+// eight a stage may have), no native-only feature, no infinities or NaN
+// relied upon (a step that is not finite is caught by its bits).
 
 struct Params {
     // Skin points.
@@ -18,6 +20,12 @@ struct Params {
     anchors: u32,
     // Animals in the herd.
     animals: u32,
+    // Segments whose motion from rest follows the anchor slots in `frames`
+    // (the follow terms' segments; 0 for a grown skin).
+    segments: u32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
 }
 
 struct Point {
@@ -32,9 +40,12 @@ struct Point {
     inv_ksum: f32,
     // The virtual anchor's k.
     anchor_k: f32,
-    _pad: u32,
+    // Its follow terms in `edges` are [edge_end, follow_end) (none: equal).
+    follow_end: u32,
 }
 
+// A half-edge, or (past a point's half-edges) a follow term: `other` the
+// segment, `k` its share β.
 struct Edge {
     // The point at the other end.
     other: u32,
@@ -47,7 +58,8 @@ struct Edge {
 
 @group(0) @binding(0) var<uniform> params: Params;
 // Per animal, per anchor slot, six rows: parameterised → animal frame (3
-// rows of a row-major 3×4), then animal → parameterised (3 rows).
+// rows of a row-major 3×4), then animal → parameterised (3 rows); then per
+// followed segment, its motion from rest (3 rows).
 @group(0) @binding(1) var<storage, read> frames: array<vec4<f32>>;
 @group(0) @binding(2) var<storage, read> points: array<Point>;
 @group(0) @binding(3) var<storage, read> edges: array<Edge>;
@@ -87,7 +99,7 @@ fn enter(a: u32) -> bool {
         return false;
     }
     base = a * 5u * params.points;
-    fbase = a * params.anchors * 6u;
+    fbase = a * (params.anchors * 6u + params.segments * 3u);
     return true;
 }
 
@@ -111,6 +123,34 @@ fn to_local(slot: u32, p: vec3<f32>) -> vec3<f32> {
     return vec3<f32>(dot(frames[r], p1), dot(frames[r + 1u], p1), dot(frames[r + 2u], p1));
 }
 
+// Segment `k`'s motion from rest applied to `p`.
+fn segment_motion(k: u32, p: vec3<f32>) -> vec3<f32> {
+    if k >= params.segments {
+        return p;
+    }
+    let r = fbase + params.anchors * 6u + k * 3u;
+    let p1 = vec4<f32>(p, 1.0);
+    return vec3<f32>(dot(frames[r], p1), dot(frames[r + 1u], p1), dot(frames[r + 2u], p1));
+}
+
+// Point `i`'s share of the model's own blend, `Σ β S_k r` (`Skin::follow`:
+// r its rest position; zero where not finite), as the CPU's reprojection.
+fn follow_offset(i: u32) -> vec3<f32> {
+    let pt = points[i];
+    var c = vec3<f32>(0.0);
+    if pt.follow_end > pt.edge_end {
+        let r = statics[params.points + i].xyz;
+        for (var h = pt.edge_end; h < pt.follow_end; h++) {
+            let t = edges[h];
+            c += t.k * segment_motion(t.other, r);
+        }
+        if !finite3(c) {
+            c = vec3<f32>(0.0);
+        }
+    }
+    return c;
+}
+
 // Whether every component is finite (by the bits: a shader may assume
 // there are no infinities or NaN and fold a comparison).
 fn finite3(v: vec3<f32>) -> bool {
@@ -118,7 +158,8 @@ fn finite3(v: vec3<f32>) -> bool {
     return all(e != vec3<u32>(0x7f800000u));
 }
 
-// Step 4: each point and its virtual anchor from the anchor's new frame.
+// Step 4: each point and its virtual anchor from the anchor's new frame,
+// plus the point's follow offset.
 @compute @workgroup_size(64)
 fn reproject(@builtin(global_invocation_id) id: vec3<u32>) {
     let n = params.points;
@@ -127,8 +168,9 @@ fn reproject(@builtin(global_invocation_id) id: vec3<u32>) {
         return;
     }
     let slot = points[i].slot;
-    put(n + i, to_world(slot, st(i)));
-    put(3u * n + i, to_world(slot, statics[i].xyz));
+    let c = follow_offset(i);
+    put(n + i, to_world(slot, st(i)) + c);
+    put(3u * n + i, to_world(slot, statics[i].xyz) + c);
 }
 
 // Step 5: point `i` stepped from the positions at `src` (eq. 16: each
@@ -201,9 +243,10 @@ fn relax_ba(@builtin(global_invocation_id) id: vec3<u32>) {
     }
 }
 
-// Step 6: the relaxed point stored back in its ellipsoid's frame.
+// Step 6: the relaxed point, less its follow offset (added again at the
+// next reprojection), stored back in its ellipsoid's frame.
 fn store(i: u32, src: u32) {
-    put(i, to_local(points[i].slot, st(src + i)));
+    put(i, to_local(points[i].slot, st(src + i) - follow_offset(i)));
 }
 
 // Step 7: area-weighted vertex normals; a point whose triangles have no
@@ -247,8 +290,10 @@ fn finish_b(@builtin(global_invocation_id) id: vec3<u32>) {
 
 // Step 8: one animal's positions and normals into its mesh's own vertex
 // buffer, in place (Bevy's mesh slab, interleaved: `stride` floats a
-// vertex, position and normal at their offsets; vertex `v` is skin point
-// `v`).
+// vertex, position and normal at their offsets): vertex `v` is skin point
+// `v`, or with a drawing map (a model's own mesh, its seams split) point
+// `vertex_point[v]`. Its own pipeline layout: group 0 holds `params` and `state`
+// only, so the pass has three storage buffers.
 struct MeshLayout {
     // The mesh's first float in the slab.
     base: u32,
@@ -259,22 +304,29 @@ struct MeshLayout {
     src: u32,
     // The animal, in the herd.
     animal: u32,
-    _pad0: u32,
-    _pad1: u32,
+    // Drawn vertices.
+    vertices: u32,
+    // 1: through `vertex_point`; 0: vertex `v` is point `v`.
+    mapped: u32,
 }
 @group(2) @binding(0) var<uniform> mesh: MeshLayout;
 @group(2) @binding(1) var<storage, read_write> slab: array<f32>;
+@group(2) @binding(2) var<storage, read> vertex_point: array<u32>;
 
 @compute @workgroup_size(64)
 fn write_mesh(@builtin(global_invocation_id) id: vec3<u32>) {
     let n = params.points;
-    let i = id.x;
-    if i >= n || !enter(mesh.animal) {
+    let v_index = id.x;
+    if v_index >= mesh.vertices || !enter(mesh.animal) {
         return;
+    }
+    var i = v_index;
+    if mesh.mapped != 0u {
+        i = min(vertex_point[v_index], n - 1u);
     }
     let p = st(mesh.src + i);
     let q = st(4u * n + i);
-    let v = mesh.base + i * mesh.stride;
+    let v = mesh.base + v_index * mesh.stride;
     slab[v + mesh.position] = p.x;
     slab[v + mesh.position + 1u] = p.y;
     slab[v + mesh.position + 2u] = p.z;

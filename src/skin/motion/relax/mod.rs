@@ -364,6 +364,23 @@ impl SkinState {
 
     /// Each segment's motion from rest, read from a rigid ellipsoid of it
     /// (`None` for a segment with neither bone nor stuffing).
+    /// Segment `k`'s motion from rest this frame, as the follow terms read
+    /// it (the identity for a segment without a bone or stuffing to observe
+    /// it by): for the GPU passes, which get it as a matrix per frame.
+    #[cfg(feature = "render")]
+    pub(crate) fn segment_motion(&self, ellipsoids: &[PlacedEllipsoid], k: usize) -> Affine3A {
+        match self.follow_ref.get(k).and_then(Option::as_ref) {
+            Some((e, rest_local)) => match ellipsoids.get(*e as usize) {
+                Some(e) => {
+                    let m = e.to_world * *rest_local;
+                    Affine3A::from_rotation_translation(m.rotation, m.translation.into())
+                }
+                None => Affine3A::IDENTITY,
+            },
+            None => Affine3A::IDENTITY,
+        }
+    }
+
     fn observe_segments(&mut self, ellipsoids: &[PlacedEllipsoid]) {
         self.scratch.motion.clear();
         self.scratch.motion.extend(self.follow_ref.iter().map(|r| {
