@@ -69,8 +69,9 @@ struct Options {
     tissue_floor: bool,
     /// Delta Mush passes (`--mush N`; 0 off).
     mush: u32,
-    /// The skins moved in compute passes on the GPU (`--backend gpu`).
-    gpu: bool,
+    /// Where the skins move (`--backend cpu|gpu|auto`; by default `auto`:
+    /// compute passes on a hardware GPU, else the CPU).
+    backend: Backend,
     /// Hold the clip at this time (seconds).
     at: Option<f32>,
     /// Frames saved in a row from `--screenshot` on (`--record N`).
@@ -114,10 +115,13 @@ fn options() -> Result<Options, String> {
                 }
             }
             "--backend" => {
-                o.gpu = match value()?.as_str() {
-                    "gpu" => true,
-                    "cpu" => false,
-                    other => return Err(format!("--backend takes cpu or gpu, got {other:?}")),
+                o.backend = match value()?.as_str() {
+                    "gpu" => Backend::Gpu,
+                    "cpu" => Backend::Cpu,
+                    "auto" => Backend::Auto,
+                    other => {
+                        return Err(format!("--backend takes cpu, gpu or auto, got {other:?}"));
+                    }
                 }
             }
             "--jiggle" => o.jiggle = true,
@@ -206,11 +210,7 @@ fn main() {
                 mush: options.mush,
                 ..Default::default()
             },
-            backend: if options.gpu {
-                Backend::Gpu
-            } else {
-                Backend::Cpu
-            },
+            backend: options.backend,
             ..Default::default()
         })
         .insert_resource(layers)

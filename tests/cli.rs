@@ -11,6 +11,17 @@ fn fauna(args: &[&str]) -> std::process::Output {
         .expect("fauna runs")
 }
 
+/// Runs the CLI, which must succeed, and parses its one JSON object.
+fn fauna_json(args: &[&str]) -> serde_json::Value {
+    let out = fauna(args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
 /// Runs `fauna` with `args`, which must fail with every one of `says` in
 /// its error output.
 fn fails_saying(args: &[&str], says: &[&str]) {
@@ -243,15 +254,9 @@ fn animate_json_reports_a_healthy_skin() {
     assert_eq!(r["self_intersections_max"], 0);
     // --jiggle: the waving arms swing the skin past the relaxed one, by a
     // little, with no NaN.
-    let out = fauna(&[
+    let j = fauna_json(&[
         "animate", TWO_ARMED, "--clip", "wave", "--frames", "40", "--jiggle", "--json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(j["jiggle"], true);
     assert_eq!(j["nan_count"], 0);
     let offset = j["jiggle_max_offset"].as_f64().unwrap();
@@ -285,15 +290,9 @@ fn animate_json_reports_a_healthy_skin() {
         "{held} against {plain}"
     );
     // A herd in a headless app, beside the one animal.
-    let out = fauna(&[
+    let h = fauna_json(&[
         "animate", TWO_ARMED, "--frames", "8", "--herd", "4", "--json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let h: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(h["herd"], 4);
     let herd = h["herd_frame_ms_median"].as_f64().unwrap();
     assert!(herd > 0.0 && herd.is_finite(), "{h}");
@@ -301,15 +300,9 @@ fn animate_json_reports_a_healthy_skin() {
     // Spread in front of a camera, level of detail on: every animal
     // counted once by iterations and once by interval, near and far at
     // different levels.
-    let out = fauna(&[
+    let h = fauna_json(&[
         "animate", TWO_ARMED, "--frames", "8", "--herd", "4", "--lod", "--json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let h: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let levels = h["herd_levels"].as_object().expect("herd_levels");
     let sum = |prefix: &str| {
         levels
@@ -511,7 +504,7 @@ fn soak_million_frames() {
 fn import_writes_an_animal_that_inspects_clean() {
     let out_dir = std::env::temp_dir().join(format!("fauna-import-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out_dir);
-    let out = fauna(&[
+    let v = fauna_json(&[
         "import",
         "assets/models/Husky.gltf",
         "--out",
@@ -522,12 +515,6 @@ fn import_writes_an_animal_that_inspects_clean() {
         "grown",
         "--json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["name"], "dog");
     assert_eq!(v["skin"], "grown");
     assert_eq!(v["closed"], true);
@@ -547,7 +534,7 @@ fn import_writes_an_animal_that_inspects_clean() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let out = fauna(&[
+    let a = fauna_json(&[
         "animate",
         spec.to_str().unwrap(),
         "--clip",
@@ -556,12 +543,6 @@ fn import_writes_an_animal_that_inspects_clean() {
         "20",
         "--json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let a: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(a["nan_count"], 0);
     // Not a model: a clear error, non-zero exit.
     let out = fauna(&["import", TWO_ARMED, "--out", out_dir.to_str().unwrap()]);
@@ -577,7 +558,7 @@ fn import_writes_an_animal_that_inspects_clean() {
 fn import_with_the_models_own_mesh_writes_part_files_naming_it() {
     let out_dir = std::env::temp_dir().join(format!("fauna-import-model-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out_dir);
-    let out = fauna(&[
+    let v = fauna_json(&[
         "import",
         "assets/models/Husky.gltf",
         "--out",
@@ -590,12 +571,6 @@ fn import_with_the_models_own_mesh_writes_part_files_naming_it() {
         "0",
         "--json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["skin"], "model");
     // The model's own surface: its vertices are the skin's points.
     assert!(v["silhouette_error"].as_f64().unwrap() < 1e-4, "{v}");
@@ -617,15 +592,9 @@ fn import_with_the_models_own_mesh_writes_part_files_naming_it() {
         "{text}"
     );
     let spec = spec.to_str().unwrap();
-    let out = fauna(&[
+    let c = fauna_json(&[
         "compare", spec, "--clip", "Gallop", "--frames", "12", "--json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let c: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(c["vertices"], points, "{c}");
     assert_eq!(c["nan_count"], 0);
     assert!(c["deviation_mean"].as_f64().unwrap() < 0.01, "{c}");
@@ -780,19 +749,13 @@ fn each_command_has_help_and_bad_flags_are_named() {
     let out = fauna(&["export", TWO_ARMED, "--gltf", "x.glb"]);
     assert!(!out.status.success(), "export needs --clip");
     assert!(String::from_utf8_lossy(&out.stderr).contains("--clip"));
-    let out = fauna(&[
+    let v = fauna_json(&[
         "animate",
         TWO_ARMED,
         "--frames=2",
         "--iterations=1",
         "--json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["frames"], 2);
     assert_eq!(v["iterations"], 1);
 }
@@ -994,7 +957,7 @@ fn animate_on_the_gpu_reports_its_distance_from_the_cpu() {
     assert!(v["cpu_skin_ms_median"].as_f64().unwrap() > 0.0);
     // A herd in a headless render app: the same animals on the CPU
     // backend first, then in the render world's passes.
-    let out = fauna(&[
+    let v = fauna_json(&[
         "animate",
         CAT,
         "--frames",
@@ -1005,12 +968,6 @@ fn animate_on_the_gpu_reports_its_distance_from_the_cpu() {
         "gpu",
         "--json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let h = &v["herd_skin"];
     assert_eq!(h["backend"], "gpu", "{v}");
     assert_eq!(h["on_gpu"], 3, "every cat moved on the GPU: {v}");

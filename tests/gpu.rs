@@ -293,6 +293,36 @@ fn unsupported_settings_and_skins_are_named() {
     ));
 }
 
+/// A herd of cats at default settings without sleeping: the skin packed,
+/// the sweep, and each animal's CPU skin.
+struct CatHerd {
+    anatomy: Anatomy,
+    skin: bevy_fauna::skin::Skin,
+    diagonal: f32,
+    settings: RelaxSettings,
+    data: GpuSkinData,
+    clip: JointClip,
+    cpu: Vec<SkinState>,
+}
+
+fn cat_herd(animals: usize) -> CatHerd {
+    let (anatomy, skin, diagonal) = animal("cat");
+    CatHerd {
+        settings: RelaxSettings {
+            sleep: 0.0,
+            ..Default::default()
+        },
+        data: GpuSkinData::new(&skin).unwrap(),
+        clip: JointClip::sweep(&anatomy, 60.0, 0.5),
+        cpu: (0..animals)
+            .map(|_| SkinState::new(&skin, &anatomy))
+            .collect(),
+        anatomy,
+        skin,
+        diagonal,
+    }
+}
+
 /// A herd in one dispatch per pass: three cats, each at its own time of
 /// the sweep, each within 1e-5 of the diagonal of its own CPU skin; and
 /// when the herd is made again with a fourth (an animal joined), the three
@@ -303,14 +333,15 @@ fn a_herd_moves_in_one_dispatch_each_animal_as_its_own_cpu_skin() {
         return;
     };
     let relax = GpuRelax::new(&device);
-    let (anatomy, skin, diagonal) = animal("cat");
-    let settings = RelaxSettings {
-        sleep: 0.0,
-        ..Default::default()
-    };
-    let data = GpuSkinData::new(&skin).unwrap();
-    let clip = JointClip::sweep(&anatomy, 60.0, 0.5);
-    let mut cpu: Vec<SkinState> = (0..4).map(|_| SkinState::new(&skin, &anatomy)).collect();
+    let CatHerd {
+        anatomy,
+        skin,
+        diagonal,
+        settings,
+        data,
+        clip,
+        mut cpu,
+    } = cat_herd(4);
     let starts: Vec<&SkinState> = cpu[..3].iter().collect();
     let mut herd = GpuSkinBuffers::new(&device, &relax, &data, &skin, &starts, &settings);
     assert_eq!(herd.animals(), 3);
@@ -537,4 +568,68 @@ fn the_huskys_own_mesh_moves_on_the_gpu_as_on_the_cpu() {
         );
     }
     assert!(worst < 1e-5, "{worst:e} of the diagonal");
+}
+
+/// An animal of a herd that waits (unseen, or not its turn under level of
+/// detail: `GpuSkinData::waiting_into`) is left exactly as it was while the
+/// others move on; on its next turn it goes on from there as its CPU skin
+/// does.
+#[test]
+fn a_waiting_animal_is_left_as_it_was() {
+    let Some((device, queue)) = device() else {
+        return;
+    };
+    let relax = GpuRelax::new(&device);
+    let CatHerd {
+        anatomy,
+        skin,
+        diagonal,
+        settings,
+        data,
+        clip,
+        mut cpu,
+    } = cat_herd(2);
+    let starts: Vec<&SkinState> = cpu.iter().collect();
+    let herd = GpuSkinBuffers::new(&device, &relax, &data, &skin, &starts, &settings);
+    let mut pose = anatomy.rest_pose();
+    let mut placed = AnatomyState::default();
+    let mut last: Option<Vec<Vec3>> = None;
+    for f in 0..3 {
+        // Animal 1 waits in frame 1.
+        let waits = f == 1;
+        let mut frames = Vec::new();
+        for (a, state) in cpu.iter_mut().enumerate() {
+            clip.sample(
+                clip.duration * (0.2 + 0.3 * f as f32 + 0.1 * a as f32),
+                &mut pose,
+            );
+            placed.update(&anatomy, &pose);
+            if a == 1 && waits {
+                data.waiting_into(&mut frames);
+            } else {
+                state.step(&skin, &placed.ellipsoids, &settings);
+                data.frames_into(state, &placed.ellipsoids, &mut frames);
+            }
+        }
+        herd.write_frames(&queue, &frames);
+        let mut encoder = device.create_command_encoder(&Default::default());
+        herd.encode(&relax, &mut encoder);
+        queue.submit([encoder.finish()]);
+        for (a, state) in cpu.iter().enumerate() {
+            let (positions, _) = herd.read_back(&device, &queue, a as u32).unwrap();
+            let apart = positions
+                .iter()
+                .zip(&state.positions)
+                .map(|(g, c)| g.distance(*c))
+                .fold(0.0f32, f32::max)
+                / diagonal;
+            assert!(apart < 1e-5, "frame {f}, animal {a}: {apart:e}");
+            if a == 1 {
+                if waits {
+                    assert_eq!(Some(&positions), last.as_ref(), "it waited where it was");
+                }
+                last = Some(positions);
+            }
+        }
+    }
 }

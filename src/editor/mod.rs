@@ -17,6 +17,7 @@ pub mod picking;
 
 use crate::edit::{Editor, FaunaEditPlugin};
 
+use crate::components::{AnimalBackend, Backend};
 use bevy::ecs::prelude::*;
 use bevy::gizmos::AppGizmoBuilder;
 use bevy::gizmos::config::{GizmoConfig, GizmoConfigGroup, GizmoLineConfig};
@@ -52,14 +53,36 @@ impl Plugin for FaunaEditorPlugin {
         );
         // Everything waits for an `Editor` resource.
         let on = resource_exists::<Editor>;
-        app.add_systems(Update, (picking::pick, shortcuts).run_if(on))
-            .add_systems(EguiPrimaryContextPass, panel::panel.run_if(on))
-            .add_systems(
-                PostUpdate,
-                picking::highlight
-                    .run_if(on)
-                    .after(bevy::transform::TransformSystems::Propagate),
-            );
+        app.add_systems(
+            Update,
+            (picking::pick, shortcuts, edit_on_the_cpu).run_if(on),
+        )
+        .add_systems(EguiPrimaryContextPass, panel::panel.run_if(on))
+        .add_systems(
+            PostUpdate,
+            picking::highlight
+                .run_if(on)
+                .after(bevy::transform::TransformSystems::Propagate),
+        );
+    }
+}
+
+/// The animal being edited moves on the CPU ([`Backend::Cpu`]): the brush
+/// and picking read its skin's points, which a skin moving on the GPU
+/// does not keep on the CPU. (Its [`AnimalBackend`] is set; put another
+/// back once editing is done.)
+fn edit_on_the_cpu(
+    editor: bevy::prelude::Res<Editor>,
+    backends: bevy::prelude::Query<&AnimalBackend>,
+    mut commands: bevy::prelude::Commands,
+) {
+    let Some(animal) = editor.animal else {
+        return;
+    };
+    if backends.get(animal).map_or(true, |b| b.0 != Backend::Cpu)
+        && let Ok(mut e) = commands.get_entity(animal)
+    {
+        e.try_insert(AnimalBackend(Backend::Cpu));
     }
 }
 

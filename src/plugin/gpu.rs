@@ -17,12 +17,14 @@
 //! [`SkinMotion`] state is not moved (it holds where the skin was when it
 //! went over): what reads it (the editor's brush, the debug layers'
 //! anchors) sees that, and an animal switched back to [`Backend::Cpu`]
-//! goes on from there. Level of detail does not slow a GPU skin (it moves
-//! every frame).
+//! goes on from there. Level of detail's waits hold for a GPU skin as for a
+//! CPU one (unseen, or not its turn: its passes and mesh write wait); its
+//! fewer iterations for a small skin on screen do not (a herd runs one
+//! count).
 
 use super::components::*;
 use super::{FaunaSettings, FaunaStep};
-use crate::skin::gpu::{GpuRelax, GpuSkinBuffers, GpuSkinData, GpuTimer, MeshLayout};
+use crate::skin::gpu::{GpuRelax, GpuSkinBuffers, GpuSkinData, GpuTimer, MeshLayout, MeshWrite};
 use bevy::app::{App, Plugin};
 use bevy::asset::{AssetId, Assets};
 use bevy::ecs::intern::Interned;
@@ -42,15 +44,20 @@ use std::sync::Arc;
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Reflect)]
 #[non_exhaustive]
 pub enum Backend {
-    /// On the CPU (the default): every setting, jiggle, level of detail,
-    /// and the state readable every frame.
-    #[default]
+    /// On the CPU: every setting, jiggle, level of detail, and the state
+    /// readable every frame.
     Cpu,
-    /// In compute passes on the render device, where the skin and its
-    /// settings allow (else on the CPU).
+    /// In compute passes on the render device, where the device's limits,
+    /// the skin and its settings allow (else on the CPU), a software
+    /// adapter included.
     Gpu,
-    /// The GPU where the app renders (a render device) and the skin allows,
-    /// else the CPU. For now the same as [`Backend::Gpu`].
+    /// The default: the GPU where the app renders on a hardware GPU whose
+    /// limits fit the passes ([`GpuSkinData::fits_device`]) and the skin
+    /// and its settings allow, else the CPU. A software adapter (Mesa's
+    /// lavapipe, WARP: `wgpu::DeviceType::Cpu`) runs the passes on the
+    /// CPU's own cores, far slower than the CPU path's SIMD sweeps: there
+    /// it is the CPU.
+    #[default]
     Auto,
 }
 
@@ -73,7 +80,8 @@ pub struct GpuSkinFrame {
     /// comes every frame or two), in milliseconds; `None` where this frame
     /// brought none or the device has no timestamp queries.
     pub gpu_ms: Option<f64>,
-    /// How many skins moved on the GPU.
+    /// How many skins moved on the GPU (those waiting under level of
+    /// detail left out).
     pub skins: usize,
     /// How many of their meshes were written (a mesh not yet in Bevy's
     /// slabs is not).
@@ -159,6 +167,27 @@ pub(super) struct FaunaGpuPlugin {
 #[derive(Resource)]
 struct GpuAvailable;
 
+/// What [`choose_backend`] asks of the app: a render world, its device and
+/// adapter, and the display layers shown.
+#[derive(bevy::ecs::system::SystemParam)]
+struct Offer<'w> {
+    available: Option<Res<'w, GpuAvailable>>,
+    device: Option<Res<'w, RenderDevice>>,
+    adapter: Option<Res<'w, bevy::render::renderer::RenderAdapterInfo>>,
+    layers: Option<Res<'w, crate::debug::DisplayLayers>>,
+}
+
+/// What the render device offers the passes: whether they fit its limits,
+/// and whether it is hardware (not a software adapter).
+fn device_offers(
+    device: Option<&RenderDevice>,
+    adapter: Option<&bevy::render::renderer::RenderAdapterInfo>,
+) -> (bool, bool) {
+    let fits = device.is_some_and(|d| GpuSkinData::fits_device(&d.limits()).is_ok());
+    let hardware = adapter.is_some_and(|a| a.device_type != wgpu::DeviceType::Cpu);
+    (fits, hardware)
+}
+
 impl Plugin for FaunaGpuPlugin {
     fn build(&self, app: &mut App) {
         app.register_type::<AnimalBackend>()
@@ -219,11 +248,15 @@ fn choose_backend(
     overrides: Query<&AnimalRelax>,
     settings: Res<FaunaSettings>,
     meshes: Res<Assets<Mesh>>,
-    available: Option<Res<GpuAvailable>>,
+    offer: Offer,
     mut packed: Local<Packed>,
     mut commands: Commands,
 ) {
     packed.forget_freed();
+    let (fits, hardware) = device_offers(offer.device.as_deref(), offer.adapter.as_deref());
+    // The wireframe and anchor layers draw the skin's CPU state.
+    let shown = offer.layers.is_some_and(|l| l.wireframe || l.anchors);
+    let available = offer.available;
     for (e, of, v, m, on, jiggles, baked, blended) in &skins {
         let backend = animals
             .get(of.0)
@@ -233,8 +266,15 @@ fn choose_backend(
         let relax = settings.relax_for(of.0, &overrides);
         // (A taken-over glTF scene's skin has no mesh of its own: its
         // primitives are written on the CPU, and `layout_of` finds none.)
+        let on_device = match backend {
+            Backend::Cpu => false,
+            Backend::Gpu => true,
+            Backend::Auto => hardware,
+        };
         let wanted = available.is_some()
-            && backend != Backend::Cpu
+            && fits
+            && on_device
+            && !shown
             && !(jiggles || baked || blended)
             && GpuSkinData::supports(relax).is_ok();
         match (wanted, on) {
@@ -369,8 +409,11 @@ struct Extracted {
     on: SkinOnGpu,
     mesh: AssetId<Mesh>,
     /// Its animal's placed ellipsoids (made into the passes' matrices in
-    /// [`run_gpu_skins`], inside its diagnostic span).
+    /// [`run_gpu_skins`]).
     ellipsoids: Vec<crate::ellipsoid::PlacedEllipsoid>,
+    /// Whether it moves this frame (not waiting under level of detail:
+    /// unseen, or not its turn).
+    moves: bool,
 }
 
 /// Skins that move in one herd: the same packed skin and the same
@@ -417,16 +460,25 @@ struct GpuSkins {
     extract_ms: f64,
 }
 
+/// A GPU skin as [`extract_gpu_skins`] reads it.
+type GpuSkinItem<'a> = (
+    Entity,
+    &'a SkinOnGpu,
+    &'a SkinOf,
+    &'a SkinMotion,
+    Option<&'a crate::detail::SkinDetail>,
+);
+
 /// Each GPU skin's matrices for this frame, from its animal's placed
 /// ellipsoids.
 fn extract_gpu_skins(
-    skins: Extract<Query<(Entity, &SkinOnGpu, &SkinOf, &SkinMotion)>>,
+    skins: Extract<Query<GpuSkinItem>>,
     rigs: Extract<Query<&RigState>>,
     mut gpu: ResMut<GpuSkins>,
 ) {
     let t = std::time::Instant::now();
     gpu.frame.clear();
-    for (e, on, of, m) in &skins {
+    for (e, on, of, m, detail) in &skins {
         let Some(ellipsoids) = rigs.get(of.0).ok().and_then(|r| r.placed_ellipsoids()) else {
             continue;
         };
@@ -435,7 +487,12 @@ fn extract_gpu_skins(
             Extracted {
                 on: on.clone(),
                 mesh: m.mesh.id(),
-                ellipsoids: ellipsoids.to_vec(),
+                ellipsoids: if crate::detail::SkinDetail::waits(detail) {
+                    Vec::new()
+                } else {
+                    ellipsoids.to_vec()
+                },
+                moves: !crate::detail::SkinDetail::waits(detail),
             },
         );
     }
@@ -475,7 +532,8 @@ fn run_gpu_skins(
     }
     gpu.timer = Some(timer);
     let render_cpu_ms = gpu.extract_ms + t.elapsed().as_secs_f64() * 1e3;
-    cost.record(render_cpu_ms, gpu_ms, gpu.frame.len(), written);
+    let moved = gpu.frame.values().filter(|x| x.moves).count();
+    cost.record(render_cpu_ms, gpu_ms, moved, written);
 }
 
 /// [`run_gpu_skins`]' work, recorded into `encoder`; how many meshes it
@@ -543,27 +601,40 @@ fn step_herds(
         frames.clear();
         for (e, _) in &herd.members {
             let x = &frame[e];
-            x.on.data
-                .frames_into(&x.on.start, &x.ellipsoids, &mut frames);
+            if x.moves {
+                x.on.data
+                    .frames_into(&x.on.start, &x.ellipsoids, &mut frames);
+            } else {
+                x.on.data.waiting_into(&mut frames);
+            }
         }
         herd.buffers.write_frames(queue, &frames);
         herd.buffers.encode(relax, encoder);
-        for (animal, (e, _)) in herd.members.iter().enumerate() {
-            let x = &frame[e];
-            let Some(slice) = allocator.mesh_vertex_slice(&x.mesh) else {
-                continue;
-            };
-            written += 1;
-            herd.buffers.encode_mesh_write(
-                device,
-                relax,
-                encoder,
-                animal as u32,
-                slice.buffer,
-                slice.range.start,
-                x.on.layout,
-            );
-        }
+        let slices: Vec<_> = herd
+            .members
+            .iter()
+            .enumerate()
+            .filter_map(|(animal, (e, _))| {
+                let x = &frame[e];
+                if !x.moves {
+                    return None;
+                }
+                let slice = allocator.mesh_vertex_slice(&x.mesh)?;
+                Some((animal as u32, slice, x.on.layout))
+            })
+            .collect();
+        let writes: Vec<MeshWrite> = slices
+            .iter()
+            .map(|(animal, slice, layout)| MeshWrite {
+                animal: *animal,
+                slab: slice.buffer,
+                first: slice.range.start,
+                layout: *layout,
+            })
+            .collect();
+        written += writes.len();
+        herd.buffers
+            .encode_mesh_writes(device, relax, encoder, &writes);
     }
     written
 }
@@ -813,5 +884,39 @@ mod tests {
         }
         let left = [animals[0], animals[2], animals[3], animals[4]];
         assert_eq!(check(&mut app, &left), vec![1, 1, 2]);
+        let on_gpu = |app: &mut App| {
+            left.iter()
+                .filter(|e| app.world().get::<SkinOnGpu>(skin_of(app, **e)).is_some())
+                .count()
+        };
+        // The anchors layer draws the skins' CPU state: they come back.
+        app.insert_resource(crate::debug::DisplayLayers {
+            anchors: true,
+            ..Default::default()
+        });
+        app.update();
+        app.update();
+        assert_eq!(
+            on_gpu(&mut app),
+            0,
+            "the anchors layer shows the CPU's skin"
+        );
+        app.world_mut()
+            .remove_resource::<crate::debug::DisplayLayers>();
+        app.update();
+        app.update();
+        assert_eq!(on_gpu(&mut app), left.len());
+        // `Auto`: on the GPU where it is hardware, not on a software
+        // adapter such as lavapipe.
+        app.world_mut().resource_mut::<FaunaSettings>().backend = Backend::Auto;
+        app.update();
+        app.update();
+        let hardware = app
+            .world()
+            .resource::<bevy::render::renderer::RenderAdapterInfo>()
+            .device_type
+            != wgpu::DeviceType::Cpu;
+        let want = if hardware { left.len() } else { 0 };
+        assert_eq!(on_gpu(&mut app), want, "Auto on hardware: {hardware}");
     }
 }

@@ -224,9 +224,10 @@ pub struct FaunaSettings {
     pub shared_sweep_points: usize,
     /// Where skins without an
     /// [`AnimalBackend`](components::AnimalBackend) move (feature
-    /// `render`): on the CPU (the default) or in compute passes on the
-    /// render device, writing the mesh in place
-    /// ([`Backend`](components::Backend)).
+    /// `render`): on the CPU, or in compute passes on the render device,
+    /// writing the mesh in place ([`Backend`](components::Backend); by
+    /// default [`Backend::Auto`](components::Backend::Auto): the GPU on a
+    /// hardware GPU, else the CPU).
     #[cfg(feature = "render")]
     pub backend: components::Backend,
 }
@@ -241,7 +242,7 @@ impl Default for FaunaSettings {
             reflex: false,
             shared_sweep_points: crate::skin::SHARED_SWEEP_POINTS,
             #[cfg(feature = "render")]
-            backend: components::Backend::Cpu,
+            backend: components::Backend::Auto,
         }
     }
 }

@@ -269,6 +269,30 @@ impl GpuSkinData {
         Ok(())
     }
 
+    /// Whether a device with `limits` runs the passes: eight storage
+    /// buffers in a compute stage, 64 invocations a workgroup, 256-byte
+    /// uniform offsets (WebGPU's defaults; WebGL2 has no storage buffers).
+    ///
+    /// # Errors
+    ///
+    /// [`GpuError::Unsupported`] naming the first limit that falls short.
+    pub fn fits_device(limits: &wgpu::Limits) -> Result<(), GpuError> {
+        if limits.max_storage_buffers_per_shader_stage < 8 {
+            return Err(GpuError::Unsupported(
+                "fewer than 8 storage buffers a stage",
+            ));
+        }
+        if limits.max_compute_invocations_per_workgroup < WORKGROUP
+            || limits.max_compute_workgroup_size_x < WORKGROUP
+        {
+            return Err(GpuError::Unsupported("workgroups of 64 invocations"));
+        }
+        if u64::from(limits.min_uniform_buffer_offset_alignment) > SWEEP_STRIDE {
+            return Err(GpuError::Unsupported("uniform offsets 256 bytes apart"));
+        }
+        Ok(())
+    }
+
     /// Skin points.
     pub fn len(&self) -> usize {
         self.points.len()
@@ -281,14 +305,15 @@ impl GpuSkinData {
 
     /// Rows of [`Self::frames`] per animal.
     fn rows(&self) -> usize {
-        self.anchors.len() * 6 + self.segments as usize * 3
+        self.anchors.len() * 6 + self.segments as usize * 3 + 1
     }
 
     /// This frame's matrices, all that goes up per frame: per anchor
     /// ellipsoid, its parameterised → animal-frame map and the inverse
     /// (three rows of a row-major 3×4 each); then, for a skin with follow
     /// terms, each segment's motion from rest (three rows), as `state`'s
-    /// reprojection takes it.
+    /// reprojection takes it; then a row saying the animal moves this
+    /// frame (see [`Self::waiting_into`] for one that waits).
     pub fn frames(&self, state: &SkinState, ellipsoids: &[PlacedEllipsoid]) -> Vec<[f32; 4]> {
         let mut out = Vec::with_capacity(self.rows());
         self.frames_into(state, ellipsoids, &mut out);
@@ -336,6 +361,14 @@ impl GpuSkinData {
             out.push([c.x_axis.y, c.y_axis.y, c.z_axis.y, t.y]);
             out.push([c.x_axis.z, c.y_axis.z, c.z_axis.z, t.z]);
         }
+        out.push([1.0, 0.0, 0.0, 0.0]);
+    }
+
+    /// The rows of an animal of a herd that waits this frame (unseen, or
+    /// not its turn under level of detail), appended to `out`: the passes
+    /// leave its state and its mesh as they are.
+    pub fn waiting_into(&self, out: &mut Vec<[f32; 4]>) {
+        out.extend(std::iter::repeat_n([0.0; 4], self.rows()));
     }
 }
 
@@ -490,6 +523,21 @@ pub struct MeshLayout {
     pub normal: u32,
 }
 
+/// One mesh write of [`GpuSkinBuffers::encode_mesh_writes`]: the herd's
+/// animal, the slab holding its mesh, the mesh's first vertex there and
+/// its layout.
+#[derive(Clone, Copy, Debug)]
+pub struct MeshWrite<'a> {
+    /// The animal, in the herd.
+    pub animal: u32,
+    /// The vertex buffer (with `STORAGE` usage).
+    pub slab: &'a wgpu::Buffer,
+    /// The mesh's first vertex in it.
+    pub first: u32,
+    /// Where a vertex holds its position and normal.
+    pub layout: MeshLayout,
+}
+
 /// The buffers of a herd wearing one skin (one animal or many: every
 /// pass is one dispatch for all of them) and the bind group over them.
 #[derive(Debug)]
@@ -586,7 +634,7 @@ impl GpuSkinBuffers {
         );
         let frames = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("bevy_fauna skin frames"),
-            size: (animals * data.rows().max(6) * 16) as u64,
+            size: (animals * data.rows() * 16) as u64,
             usage: usage | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
@@ -782,25 +830,50 @@ impl GpuSkinBuffers {
         first: u32,
         layout: MeshLayout,
     ) {
-        let Some(cached) = self.mesh_groups.get(animal as usize) else {
-            return;
+        let write = MeshWrite {
+            animal,
+            slab,
+            first,
+            layout,
         };
-        let key = (slab.clone(), first, layout);
-        if cached.as_ref().is_none_or(|(k, _)| *k != key) {
-            let group = self.mesh_group_for(device, relax, animal, slab, first, layout);
-            self.mesh_groups[animal as usize] = Some((key, group));
+        self.encode_mesh_writes(device, relax, encoder, &[write]);
+    }
+
+    /// [`Self::encode_mesh_write`] for several of the herd's meshes, in
+    /// one compute pass.
+    pub fn encode_mesh_writes(
+        &mut self,
+        device: &wgpu::Device,
+        relax: &GpuRelax,
+        encoder: &mut wgpu::CommandEncoder,
+        writes: &[MeshWrite<'_>],
+    ) {
+        // Each animal's bind group, made again only where its mesh moved.
+        for w in writes {
+            let Some(cached) = self.mesh_groups.get(w.animal as usize) else {
+                continue;
+            };
+            let key = (w.slab.clone(), w.first, w.layout);
+            if cached.as_ref().is_none_or(|(k, _)| *k != key) {
+                let group = self.mesh_group_for(device, relax, w.animal, w.slab, w.first, w.layout);
+                self.mesh_groups[w.animal as usize] = Some((key, group));
+            }
         }
-        let Some((_, group)) = &self.mesh_groups[animal as usize] else {
+        if writes.is_empty() {
             return;
-        };
+        }
         let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
             label: Some("bevy_fauna skin mesh"),
             timestamp_writes: None,
         });
-        pass.set_bind_group(0, &self.mesh_state_group, &[]);
-        pass.set_bind_group(2, group, &[]);
         pass.set_pipeline(&relax.write_mesh);
-        pass.dispatch_workgroups(self.vertices.div_ceil(WORKGROUP), 1, 1);
+        pass.set_bind_group(0, &self.mesh_state_group, &[]);
+        for w in writes {
+            if let Some(Some((_, group))) = self.mesh_groups.get(w.animal as usize) {
+                pass.set_bind_group(2, group, &[]);
+                pass.dispatch_workgroups(self.vertices.div_ceil(WORKGROUP), 1, 1);
+            }
+        }
     }
 
     /// The mesh write's uniform and bind group over `slab`.

@@ -59,7 +59,9 @@ struct Edge {
 @group(0) @binding(0) var<uniform> params: Params;
 // Per animal, per anchor slot, six rows: parameterised → animal frame (3
 // rows of a row-major 3×4), then animal → parameterised (3 rows); then per
-// followed segment, its motion from rest (3 rows).
+// followed segment, its motion from rest (3 rows); then one row whose x is
+// 1 when the animal moves this frame, 0 when it waits (unseen, or not its
+// turn under level of detail: its state and mesh are left as they are).
 @group(0) @binding(1) var<storage, read> frames: array<vec4<f32>>;
 @group(0) @binding(2) var<storage, read> points: array<Point>;
 @group(0) @binding(3) var<storage, read> edges: array<Edge>;
@@ -93,14 +95,15 @@ const COINCIDENT: f32 = 1e-12;
 var<private> base: u32;
 var<private> fbase: u32;
 
-// Enters animal `a`; false past the herd.
+// Enters animal `a`; false past the herd or when it waits this frame.
 fn enter(a: u32) -> bool {
     if a >= params.animals {
         return false;
     }
+    let rows = params.anchors * 6u + params.segments * 3u;
     base = a * 5u * params.points;
-    fbase = a * (params.anchors * 6u + params.segments * 3u);
-    return true;
+    fbase = a * (rows + 1u);
+    return frames[fbase + rows].x != 0.0;
 }
 
 fn st(k: u32) -> vec3<f32> {
@@ -317,9 +320,12 @@ struct MeshLayout {
 fn write_mesh(@builtin(global_invocation_id) id: vec3<u32>) {
     let n = params.points;
     let v_index = id.x;
-    if v_index >= mesh.vertices || !enter(mesh.animal) {
+    // (Its state only: whether the animal waits this frame is for the
+    // recording side, which writes no mesh of a waiting animal.)
+    if v_index >= mesh.vertices || mesh.animal >= params.animals {
         return;
     }
+    base = mesh.animal * 5u * params.points;
     var i = v_index;
     if mesh.mapped != 0u {
         i = min(vertex_point[v_index], n - 1u);
