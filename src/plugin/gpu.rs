@@ -13,11 +13,13 @@
 //! skin does. A skin stays on the CPU (and says why, once, at debug level)
 //! where the passes do not cover it: jiggle, a baked or blended skin, a
 //! taken-over glTF scene (its primitives are written on the CPU, each in
-//! its own frame), and the settings [`GpuSkinData::supports`] refuses. While on the GPU the skin's
+//! its own frame), and the settings [`GpuSkinData::supports`] refuses;
+//! and while what draws the skin's CPU state is on (the wireframe and
+//! anchors display layers: every skin comes back to the CPU; the editor
+//! puts the animal it edits on the CPU). While on the GPU the skin's
 //! [`SkinMotion`] state is not moved (it holds where the skin was when it
-//! went over): what reads it (the editor's brush, the debug layers'
-//! anchors) sees that, and an animal switched back to [`Backend::Cpu`]
-//! goes on from there. Level of detail's waits hold for a GPU skin as for a
+//! went over), and an animal switched back to [`Backend::Cpu`] goes on
+//! from there. Level of detail's waits hold for a GPU skin as for a
 //! CPU one (unseen, or not its turn: its passes and mesh write wait); its
 //! fewer iterations for a small skin on screen do not (a herd runs one
 //! count).
@@ -482,17 +484,18 @@ fn extract_gpu_skins(
         let Some(ellipsoids) = rigs.get(of.0).ok().and_then(|r| r.placed_ellipsoids()) else {
             continue;
         };
+        let moves = !crate::detail::SkinDetail::waits(detail);
         gpu.frame.insert(
             e,
             Extracted {
                 on: on.clone(),
                 mesh: m.mesh.id(),
-                ellipsoids: if crate::detail::SkinDetail::waits(detail) {
-                    Vec::new()
-                } else {
+                ellipsoids: if moves {
                     ellipsoids.to_vec()
+                } else {
+                    Vec::new()
                 },
-                moves: !crate::detail::SkinDetail::waits(detail),
+                moves,
             },
         );
     }
