@@ -156,7 +156,8 @@ fn clock_stop(mut clock: ResMut<SkinClock>) {
 /// with `settings`; with `lod`, spread from 3 to 100 m in front of one
 /// camera under the default level of detail. With the GPU backend the app
 /// renders (no window): the herd runs `frames` frames on the CPU backend,
-/// then as many on the GPU's, with the render world's diagnostics on.
+/// then as many on the GPU's, with the GPU skins' cost read each frame
+/// ([`GpuSkinCost`]).
 pub fn run(
     spec: &str,
     n: usize,
@@ -218,7 +219,13 @@ pub fn run(
     }
     app.finish();
     app.cleanup();
-    app.world_mut().resource_mut::<FaunaSettings>().relax = settings.clone();
+    {
+        let mut s = app.world_mut().resource_mut::<FaunaSettings>();
+        s.relax = settings.clone();
+        // The first run is the CPU backend's whatever the device (the
+        // default, `Auto`, would take a hardware GPU).
+        s.backend = bevy_fauna::prelude::Backend::Cpu;
+    }
     let handle: Handle<AnimalAsset> = app.world().resource::<AssetServer>().load(file);
     let animals: Vec<Entity> = (0..n)
         .map(|i| {
